@@ -1,0 +1,17 @@
+// Buffer references shared by every kernel. Kernels take buffers as device addresses in their
+// push constants rather than descriptor bindings: one binding may cover at most 128 MiB on
+// lavapipe, and the sort must reach hundreds of MiB of keys.
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_buffer_reference2 : require
+#extension GL_EXT_scalar_block_layout : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+
+layout(buffer_reference, scalar, buffer_reference_align = 4) buffer F32Buf { float v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 4) buffer U32Buf { uint v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 16) buffer Vec4Buf { vec4 v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 16) buffer UVec4Buf { uvec4 v[]; };
+
+// Workgroups of a 1D launch may be spread over y when x would pass 65,535 (see `dispatch_1d`).
+uint flat_workgroup() {
+    return gl_WorkGroupID.x + gl_WorkGroupID.y * gl_NumWorkGroups.x;
+}

@@ -1,0 +1,35 @@
+#version 460
+//! emit_isects: one invocation writes the (tile, Gaussian) intersections of the Gaussian at one
+//! depth rank, row by row over its tile box, from its scanned offset. Ranks are in depth order,
+//! so a stable sort by tile keeps each tile's list front to back (equal depths by index).
+//! Intersections past the capacity are not written; the frame reports the overflow.
+#include "common/buffers.glsl"
+#include "common/frame.glsl"
+
+layout(local_size_x = 256) in;
+
+layout(push_constant, scalar) uniform Push {
+    FrameBuf frame;             // Frame
+    U32Buf gaussian_from_rank;  // [N] u32
+    U32Buf isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
+    UVec4Buf tile_rect;         // [N] uvec4 per Gaussian
+    U32Buf isect_tiles;         // out [capacity] u32 tile id (the sort key)
+    U32Buf gaussian_from_isect; // out [capacity] u32
+} pc;
+
+void main() {
+    uint r = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    Frame f = pc.frame.f;
+    if (r >= f.n_gaussians) return;
+    uint g = pc.gaussian_from_rank.v[r];
+    uvec4 rect = pc.tile_rect.v[g];
+    uint at = pc.isect_offsets.v[r];
+    for (uint ty = rect.y; ty < rect.w; ty++) {
+        for (uint tx = rect.x; tx < rect.z; tx++) {
+            if (at >= f.isect_capacity) return;
+            pc.isect_tiles.v[at] = ty * f.tiles_x + tx;
+            pc.gaussian_from_isect.v[at] = g;
+            at++;
+        }
+    }
+}

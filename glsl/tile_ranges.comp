@@ -1,0 +1,24 @@
+#version 460
+//! tile_ranges: one invocation looks at one sorted intersection and, where the tile id changes,
+//! records where a tile's list starts or ends (ranges[2 * tile] and ranges[2 * tile + 1]).
+#include "common/buffers.glsl"
+
+layout(local_size_x = 256) in;
+
+layout(push_constant, scalar) uniform Push {
+    U32Buf isect_tiles;   // [count] u32 sorted tile ids
+    U32Buf state;         // [8] u32 from sort_setup: count at 0
+    U32Buf tile_ranges;   // out [tiles, 2] u32 (zeroed before)
+} pc;
+
+void main() {
+    uint count = pc.state.v[0];
+    uint base = flat_workgroup() * 4096u;
+    for (uint k = 0u; k < 16u; k++) {
+        uint i = base + k * 256u + gl_LocalInvocationID.x;
+        if (i >= count) return;
+        uint tile = pc.isect_tiles.v[i];
+        if (i == 0u || pc.isect_tiles.v[i - 1u] != tile) pc.tile_ranges.v[2u * tile] = i;
+        if (i + 1u == count || pc.isect_tiles.v[i + 1u] != tile) pc.tile_ranges.v[2u * tile + 1u] = i + 1u;
+    }
+}

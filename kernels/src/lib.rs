@@ -1,0 +1,23 @@
+//! The kernels of the persona engine: SPIR-V compiled from `glsl/` at build time, one table of
+//! every kernel with its push-constant struct, and the CPU twin of each kernel (`cpu`).
+pub mod cpu;
+mod table;
+pub use table::*;
+
+/// One compiled kernel, as `build.rs` reflected it.
+#[derive(Clone, Copy, Debug)]
+pub struct KernelSpirv {
+    /// The stage's one name: `.comp` file, binding, CPU twin, debug label, bench stage.
+    pub name: &'static str,
+    /// SPIR-V bytes (little endian words).
+    pub spirv: &'static [u8],
+    /// Size of the shader's push-constant block in bytes.
+    pub push_size: u32,
+    /// Workgroup size.
+    pub local_size: [u32; 3],
+}
+
+mod gen {
+    use super::KernelSpirv;
+    include!(concat!(env!("OUT_DIR"), "/kernels_gen.rs"));
+}

@@ -1,0 +1,197 @@
+//! The one table of every kernel: its SPIR-V and the `#[repr(C)]` push-constant struct the host
+//! fills. Each entry checks at compile time that the struct's size is the shader's block size.
+use crate::{gen, KernelSpirv};
+use bytemuck::{Pod, Zeroable};
+
+/// A kernel the engine can dispatch, with the byte size of its push constants.
+#[derive(Clone, Copy, Debug)]
+pub struct Kernel {
+    pub spirv: KernelSpirv,
+    pub push_size: u32,
+}
+
+impl Kernel {
+    pub fn name(&self) -> &'static str {
+        self.spirv.name
+    }
+}
+
+macro_rules! kernel_table {
+    ($($id:ident = $spv:ident, $push:ty;)*) => {
+        $(
+            pub const $id: Kernel = Kernel { spirv: gen::$spv, push_size: std::mem::size_of::<$push>() as u32 };
+            const _: () = assert!(
+                std::mem::size_of::<$push>() as u32 == gen::$spv.push_size,
+                concat!("the push-constant struct of ", stringify!($spv), " disagrees with its shader")
+            );
+        )*
+        /// Every kernel, in table order.
+        pub const ALL_KERNELS: &[Kernel] = &[$($id),*];
+    };
+}
+
+kernel_table! {
+    PROJECT_FWD = PROJECT_FWD, ProjectFwdPush;
+    SORT_SETUP = SORT_SETUP, SortSetupPush;
+    SORT_COUNT = SORT_COUNT, SortCountPush;
+    SORT_SCATTER = SORT_SCATTER, SortScatterPush;
+    SCAN_BLOCKS = SCAN_BLOCKS, ScanPush;
+    SCAN_ADD = SCAN_ADD, ScanPush;
+    GATHER_COUNTS = GATHER_COUNTS, GatherCountsPush;
+    EMIT_ISECTS = EMIT_ISECTS, EmitIsectsPush;
+    TILE_RANGES = TILE_RANGES, TileRangesPush;
+    RASTERIZE_FWD = RASTERIZE_FWD, RasterizeFwdPush;
+}
+
+/// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct FrameParams {
+    /// World-to-camera rotation, row-major.
+    pub rot: [f32; 9],
+    pub trans: [f32; 3],
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    /// Variance in px^2 added to every projected covariance.
+    pub filter2d: f32,
+    /// 1: multiply opacity by sqrt(det S / det S') (Mip-Splatting).
+    pub compensation: u32,
+    /// World-space variance of the Mip-Splatting 3D filter; 0 turns it off.
+    pub filter3d: f32,
+    pub near: f32,
+    pub width: u32,
+    pub height: u32,
+    pub tiles_x: u32,
+    pub tiles_y: u32,
+    pub n_gaussians: u32,
+    pub channels: u32,
+    /// Room for (tile, Gaussian) intersections; more is an overflow.
+    pub isect_capacity: u32,
+    pub _pad0: u32,
+    pub background: [f32; 16],
+}
+
+/// Device addresses are `u64`; every push struct lists them before its scalars.
+pub type Addr = u64;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ProjectFwdPush {
+    pub frame: Addr,
+    pub means: Addr,
+    pub sigmas: Addr,
+    pub opacities: Addr,
+    pub splat2d: Addr,
+    pub tile_rect: Addr,
+    pub tile_counts: Addr,
+    pub depth_keys: Addr,
+    pub depth_vals: Addr,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SortSetupPush {
+    pub src: Addr,
+    pub state: Addr,
+    pub capacity: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SortCountPush {
+    pub keys: Addr,
+    pub state: Addr,
+    pub hist: Addr,
+    pub stride: u32,
+    pub shift: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SortScatterPush {
+    pub keys_in: Addr,
+    pub vals_in: Addr,
+    pub state: Addr,
+    pub hist: Addr,
+    pub keys_out: Addr,
+    pub vals_out: Addr,
+    pub stride: u32,
+    pub shift: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ScanPush {
+    pub data: Addr,
+    pub sums: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GatherCountsPush {
+    pub tile_counts: Addr,
+    pub gaussian_from_rank: Addr,
+    pub counts_by_rank: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct EmitIsectsPush {
+    pub frame: Addr,
+    pub gaussian_from_rank: Addr,
+    pub isect_offsets: Addr,
+    pub tile_rect: Addr,
+    pub isect_tiles: Addr,
+    pub gaussian_from_isect: Addr,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct TileRangesPush {
+    pub isect_tiles: Addr,
+    pub state: Addr,
+    pub tile_ranges: Addr,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct RasterizeFwdPush {
+    pub frame: Addr,
+    pub tile_ranges: Addr,
+    pub gaussian_from_isect: Addr,
+    pub splat2d: Addr,
+    pub features: Addr,
+    pub out_features: Addr,
+    pub out_alpha: Addr,
+    pub out_depth: Addr,
+    pub out_transmittance: Addr,
+    pub out_last: Addr,
+}
+
+/// Keys a sort workgroup handles (`glsl/common/sort.glsl`).
+pub const SORT_BLOCK: u32 = 4096;
+/// Bits per radix-sort pass.
+pub const SORT_RADIX_BITS: u32 = 4;
+/// Values one scan workgroup handles.
+pub const SCAN_BLOCK: u32 = 4096;
+/// Tile edge in pixels.
+pub const TILE: u32 = 16;
+/// Most feature channels per Gaussian.
+pub const MAX_CHANNELS: u32 = 16;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_compiled_kernel_is_in_the_table() {
+        let compiled = include_str!(concat!(env!("OUT_DIR"), "/kernels_gen.rs"));
+        let n = compiled.lines().filter(|l| l.starts_with("pub const")).count();
+        assert_eq!(n, super::ALL_KERNELS.len(), "a glsl/*.comp is missing from the kernel table");
+    }
+}
