@@ -1,0 +1,148 @@
+//! GPU buffers: device memory reached by device address, with uploads and downloads that go
+//! straight through the mapping when the memory is host-visible (lavapipe, integrated GPUs)
+//! and through a staging buffer otherwise.
+use super::{c_name, Device, Shared};
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
+
+/// A storage buffer owned by the engine; dropping it frees its memory.
+pub struct Buffer {
+    shared: Arc<Shared>,
+    raw: vk::Buffer,
+    allocation: Option<Allocation>,
+    size: u64,
+    address: u64,
+    name: String,
+}
+
+impl Buffer {
+    /// A device-local buffer of `size` bytes (at least 16, so empty inputs still have an address).
+    pub fn new(dev: &Device, name: &str, size: u64) -> Result<Buffer> {
+        Self::with_location(dev, name, size, MemoryLocation::GpuOnly)
+    }
+
+    fn with_location(dev: &Device, name: &str, size: u64, location: MemoryLocation) -> Result<Buffer> {
+        let shared = dev.shared.clone();
+        let max = shared.info.max_allocation;
+        if max > 0 && size > max {
+            return Err(Error::Limit { what: format!("buffer {name}"), size, limit: max });
+        }
+        let size = size.max(16).next_multiple_of(4);
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::TRANSFER_SRC
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::INDIRECT_BUFFER
+            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let d = &shared.device;
+        // SAFETY: valid device and create info.
+        let raw = unsafe { d.create_buffer(&info, None)? };
+        // SAFETY: `raw` was just created on this device.
+        let requirements = unsafe { d.get_buffer_memory_requirements(raw) };
+        let alloc = shared.allocator.lock().unwrap().allocate(&AllocationCreateDesc {
+            name,
+            requirements,
+            location,
+            linear: true,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        });
+        let allocation = match alloc {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: the buffer is unused and unbound.
+                unsafe { d.destroy_buffer(raw, None) };
+                return Err(e.into());
+            }
+        };
+        // SAFETY: memory and offset come from an allocation made for these requirements.
+        unsafe { d.bind_buffer_memory(raw, allocation.memory(), allocation.offset())? };
+        // SAFETY: the buffer has SHADER_DEVICE_ADDRESS usage and bound memory.
+        let address = unsafe { d.get_buffer_device_address(&vk::BufferDeviceAddressInfo::default().buffer(raw)) };
+        if let Some(du) = &shared.debug_utils {
+            let cname = c_name(name);
+            let ni = vk::DebugUtilsObjectNameInfoEXT::default().object_handle(raw).object_name(&cname);
+            // SAFETY: naming a live object.
+            let _ = unsafe { du.set_debug_utils_object_name(&ni) };
+        }
+        Ok(Buffer { shared, raw, allocation: Some(allocation), size, address, name: name.into() })
+    }
+
+    /// A device buffer holding `data`.
+    pub fn from_slice<T: bytemuck::Pod>(dev: &Device, name: &str, data: &[T]) -> Result<Buffer> {
+        let b = Buffer::new(dev, name, std::mem::size_of_val(data) as u64)?;
+        b.write(dev, 0, bytemuck::cast_slice(data))?;
+        Ok(b)
+    }
+
+    pub fn address(&self) -> u64 {
+        self.address
+    }
+    pub fn size(&self) -> u64 {
+        self.size
+    }
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    pub(crate) fn raw(&self) -> vk::Buffer {
+        self.raw
+    }
+
+    fn mapped(&self) -> Option<std::ptr::NonNull<std::ffi::c_void>> {
+        self.allocation.as_ref().and_then(|a| a.mapped_ptr())
+    }
+
+    /// Writes `bytes` at `offset`. The GPU must not be using the buffer.
+    pub fn write(&self, dev: &Device, offset: u64, bytes: &[u8]) -> Result<()> {
+        assert!(offset + bytes.len() as u64 <= self.size, "write past the end of {}", self.name);
+        if bytes.is_empty() {
+            return Ok(());
+        }
+        if let Some(p) = self.mapped() {
+            // SAFETY: the range is inside the mapped allocation (asserted), memory is
+            // host-coherent as gpu-allocator maps it, and no GPU work touches it now.
+            unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), (p.as_ptr() as *mut u8).add(offset as usize), bytes.len()) };
+            return Ok(());
+        }
+        let staging = Buffer::with_location(dev, "staging_upload", bytes.len() as u64, MemoryLocation::CpuToGpu)?;
+        staging.write(dev, 0, bytes)?;
+        let mut rec = dev.recorder()?;
+        rec.copy(&staging, 0, self, offset, bytes.len() as u64);
+        rec.submit()?;
+        Ok(())
+    }
+
+    /// Reads `len` bytes at `offset`. Waits for nothing: call after the work that wrote it.
+    pub fn read(&self, dev: &Device, offset: u64, len: u64) -> Result<Vec<u8>> {
+        assert!(offset + len <= self.size, "read past the end of {}", self.name);
+        if let Some(p) = self.mapped() {
+            let mut out = vec![0u8; len as usize];
+            // SAFETY: range inside the mapped allocation; the GPU work that wrote it finished.
+            unsafe { std::ptr::copy_nonoverlapping((p.as_ptr() as *const u8).add(offset as usize), out.as_mut_ptr(), len as usize) };
+            return Ok(out);
+        }
+        let staging = Buffer::with_location(dev, "staging_download", len, MemoryLocation::GpuToCpu)?;
+        let mut rec = dev.recorder()?;
+        rec.copy(self, offset, &staging, 0, len);
+        rec.submit()?;
+        staging.read(dev, 0, len)
+    }
+
+    /// The first `count` elements as `T`.
+    pub fn read_vec<T: bytemuck::Pod>(&self, dev: &Device, count: usize) -> Result<Vec<T>> {
+        let bytes = self.read(dev, 0, (count * std::mem::size_of::<T>()) as u64)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        if let Some(a) = self.allocation.take() {
+            let _ = self.shared.allocator.lock().unwrap().free(a);
+        }
+        // SAFETY: recorders wait for their submissions, so no GPU work uses the buffer.
+        unsafe { self.shared.device.destroy_buffer(self.raw, None) };
+    }
+}

@@ -1,0 +1,340 @@
+//! The device layer: Vulkan instance and device (owned, or borrowed from a host application),
+//! memory, pipelines, command recording. The only home of `unsafe` in the engine.
+mod buffer;
+mod pipeline;
+mod recorder;
+mod select;
+
+pub use buffer::Buffer;
+pub use recorder::{Recorder, StageTimes};
+pub use select::{list_devices, DeviceReport};
+
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use std::ffi::{c_void, CStr, CString};
+use std::mem::ManuallyDrop;
+use std::sync::{Arc, Mutex};
+
+/// How to open a device.
+#[derive(Clone, Debug, Default)]
+pub struct DeviceOptions {
+    /// Index or case-insensitive name substring; `None` reads `PERSONA_DEVICE`, else the best.
+    pub device: Option<String>,
+    /// Turn the Khronos validation layer on (also with `PERSONA_VALIDATION=1`).
+    pub validation: bool,
+}
+
+/// Vulkan handles of a host application the engine runs inside, without owning them.
+/// The host must have created the device with Vulkan 1.2's `bufferDeviceAddress` and
+/// `scalarBlockLayout` and core `shaderInt64` enabled (`persona devices` lists them).
+pub struct ExternalDevice {
+    pub entry: ash::Entry,
+    pub instance: vk::Instance,
+    pub physical_device: vk::PhysicalDevice,
+    pub device: vk::Device,
+    pub queue: vk::Queue,
+    pub queue_family: u32,
+}
+
+/// What the engine knows of the device it runs on.
+#[derive(Clone, Debug)]
+pub struct DeviceInfo {
+    pub name: String,
+    pub kind: String,
+    pub api_version: String,
+    pub timestamp_period_ns: f64,
+    pub timestamps: bool,
+    pub max_workgroups: [u32; 3],
+    pub max_shared_memory: u32,
+    pub max_allocation: u64,
+    pub subgroup_size: u32,
+}
+
+pub(crate) struct Shared {
+    pub entry: ash::Entry,
+    pub instance: ash::Instance,
+    pub physical: vk::PhysicalDevice,
+    pub device: ash::Device,
+    pub queue: vk::Queue,
+    pub queue_family: u32,
+    pub allocator: ManuallyDrop<Mutex<Allocator>>,
+    pub debug_utils: Option<ash::ext::debug_utils::Device>,
+    messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT, *mut Messages)>,
+    pub pipelines: Mutex<pipeline::Cache>,
+    pub command_pool: Mutex<vk::CommandPool>,
+    pub info: DeviceInfo,
+    owned: bool,
+}
+
+// SAFETY: the raw messenger pointer is only touched at creation and drop; Vulkan handles are
+// plain values and every mutable piece is behind a Mutex.
+unsafe impl Send for Shared {}
+unsafe impl Sync for Shared {}
+
+type Messages = Mutex<Vec<String>>;
+
+/// An open Vulkan device, cheap to clone. Dropping the last clone frees everything the engine
+/// created (and, when the engine created them, the device and instance).
+#[derive(Clone)]
+pub struct Device {
+    pub(crate) shared: Arc<Shared>,
+}
+
+pub(crate) const REQUIRED_EXTENSIONS: &[&CStr] = &[];
+
+impl Device {
+    /// Opens the best device, or the one `options`/`PERSONA_DEVICE` names.
+    pub fn new(options: &DeviceOptions) -> Result<Device> {
+        let validation = options.validation
+            || std::env::var("PERSONA_VALIDATION").is_ok_and(|v| v != "0" && !v.is_empty());
+        let entry = load_entry()?;
+        let instance = create_instance(&entry, validation)?;
+        let (messenger, messages) = if validation {
+            match create_messenger(&entry, &instance) {
+                Ok(m) => (Some(m.0), m.1),
+                Err(e) => {
+                    // SAFETY: nothing else was created from the instance yet.
+                    unsafe { instance.destroy_instance(None) };
+                    return Err(e);
+                }
+            }
+        } else {
+            (None, std::ptr::null_mut())
+        };
+        let wanted = options.device.clone().or_else(|| std::env::var("PERSONA_DEVICE").ok());
+        let opened = select::pick(&instance, wanted.as_deref()).and_then(|physical| {
+            let family = select::compute_queue_family(&instance, physical).ok_or(Error::NoDevice)?;
+            Ok((physical, family, create_device(&instance, physical, family)?))
+        });
+        let (physical, family, device) = match opened {
+            Ok(x) => x,
+            Err(e) => {
+                destroy_messenger_and_instance(&instance, messenger.map(|m| (m.0, m.1, messages)));
+                return Err(e);
+            }
+        };
+        // SAFETY: the queue family was requested with one queue at device creation.
+        let queue = unsafe { device.get_device_queue(family, 0) };
+        let mut shared = Shared::build(entry, instance, physical, device, queue, family, validation, true)?;
+        shared.messenger = messenger.map(|(loader, m)| (loader, m, messages));
+        Ok(Device { shared: Arc::new(shared) })
+    }
+
+    /// Runs on a host application's instance, device and queue. The engine never destroys them;
+    /// it only frees its own memory, pipelines and command pool when dropped.
+    pub fn from_external(ext: ExternalDevice) -> Result<Device> {
+        // SAFETY: the host guarantees the handles are valid and outlive this Device.
+        let instance = unsafe { ash::Instance::load(ext.entry.static_fn(), ext.instance) };
+        if let Err(missing) = select::check(&instance, ext.physical_device) {
+            let name = select::device_name(&instance, ext.physical_device);
+            return Err(Error::MissingFeatures { device: name, missing });
+        }
+        // SAFETY: as above.
+        let device = unsafe { ash::Device::load(instance.fp_v1_0(), ext.device) };
+        let shared = Shared::build(ext.entry, instance, ext.physical_device, device, ext.queue, ext.queue_family, false, false)?;
+        Ok(Device { shared: Arc::new(shared) })
+    }
+
+    pub fn info(&self) -> &DeviceInfo {
+        &self.shared.info
+    }
+
+    /// Validation warnings and errors reported so far (empty without validation).
+    pub fn validation_messages(&self) -> Vec<String> {
+        match &self.shared.messenger {
+            // SAFETY: the pointer is a leaked Box kept alive until Shared drops.
+            Some((_, _, m)) => unsafe { &**m }.lock().unwrap().clone(),
+            None => Vec::new(),
+        }
+    }
+
+    pub fn validation_enabled(&self) -> bool {
+        self.shared.messenger.is_some()
+    }
+
+    /// Waits until the device is idle.
+    pub fn wait_idle(&self) -> Result<()> {
+        // SAFETY: the device is valid; no other thread submits to our queue concurrently
+        // (submissions hold the command-pool lock).
+        let _guard = self.shared.command_pool.lock().unwrap();
+        unsafe { self.shared.device.device_wait_idle()? };
+        Ok(())
+    }
+}
+
+impl Shared {
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        entry: ash::Entry,
+        instance: ash::Instance,
+        physical: vk::PhysicalDevice,
+        device: ash::Device,
+        queue: vk::Queue,
+        queue_family: u32,
+        debug: bool,
+        owned: bool,
+    ) -> Result<Shared> {
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device: physical,
+            debug_settings: Default::default(),
+            buffer_device_address: true,
+            allocation_sizes: Default::default(),
+        })?;
+        let pool_info = vk::CommandPoolCreateInfo::default()
+            .queue_family_index(queue_family)
+            .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER);
+        // SAFETY: valid device and create info.
+        let command_pool = unsafe { device.create_command_pool(&pool_info, None)? };
+        let info = select::device_info(&instance, physical);
+        let debug_utils = debug.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        Ok(Shared {
+            entry,
+            instance,
+            physical,
+            device,
+            queue,
+            queue_family,
+            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            debug_utils,
+            messenger: None,
+            pipelines: Mutex::new(pipeline::Cache::default()),
+            command_pool: Mutex::new(command_pool),
+            info,
+            owned,
+        })
+    }
+}
+
+impl Drop for Shared {
+    fn drop(&mut self) {
+        // SAFETY: every Buffer and Recorder holds an Arc<Shared>, so none is alive now; waiting
+        // for idle makes sure the GPU no longer uses what we destroy.
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            self.pipelines.get_mut().unwrap().destroy(&self.device);
+            self.device.destroy_command_pool(*self.command_pool.get_mut().unwrap(), None);
+            ManuallyDrop::drop(&mut self.allocator);
+            if self.owned {
+                self.device.destroy_device(None);
+                destroy_messenger_and_instance(&self.instance, self.messenger.take());
+            }
+        }
+        let _ = &self.entry;
+    }
+}
+
+fn load_entry() -> Result<ash::Entry> {
+    // SAFETY: loading the system Vulkan loader runs its initialisers, as any Vulkan app does.
+    unsafe { ash::Entry::load() }.map_err(|e| Error::Loader(e.to_string()))
+}
+
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance> {
+    let app = vk::ApplicationInfo::default()
+        .application_name(c"persona")
+        .engine_name(c"persona")
+        .api_version(vk::API_VERSION_1_2);
+    let mut layers = Vec::new();
+    let mut exts = Vec::new();
+    if validation {
+        // SAFETY: plain query.
+        let available = unsafe { entry.enumerate_instance_layer_properties()? };
+        let found = available.iter().any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
+        if !found {
+            return Err(Error::NoValidationLayer);
+        }
+        layers.push(VALIDATION_LAYER.as_ptr());
+        exts.push(ash::ext::debug_utils::NAME.as_ptr());
+    }
+    let info = vk::InstanceCreateInfo::default()
+        .application_info(&app)
+        .enabled_layer_names(&layers)
+        .enabled_extension_names(&exts);
+    // SAFETY: the create info points at live locals.
+    Ok(unsafe { entry.create_instance(&info, None)? })
+}
+
+unsafe extern "system" fn on_message(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _kind: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user: *mut c_void,
+) -> vk::Bool32 {
+    // SAFETY: the layer passes a valid callback struct; `user` is our leaked Messages box.
+    let text = unsafe {
+        let d = &*data;
+        if d.p_message.is_null() { String::new() } else { CStr::from_ptr(d.p_message).to_string_lossy().into_owned() }
+    };
+    let level = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) { "error" } else { "warning" };
+    eprintln!("[vulkan validation {level}] {text}");
+    // SAFETY: see above.
+    if let Ok(mut m) = unsafe { &*(user as *const Messages) }.lock() {
+        m.push(format!("{level}: {text}"));
+    }
+    vk::FALSE
+}
+
+type Messenger = (ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT);
+
+fn create_messenger(entry: &ash::Entry, instance: &ash::Instance) -> Result<(Messenger, *mut Messages)> {
+    let messages: *mut Messages = Box::into_raw(Box::new(Mutex::new(Vec::new())));
+    let loader = ash::ext::debug_utils::Instance::new(entry, instance);
+    let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+        .message_severity(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
+        .message_type(
+            vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+        )
+        .pfn_user_callback(Some(on_message))
+        .user_data(messages as *mut c_void);
+    // SAFETY: `messages` lives until the messenger is destroyed.
+    match unsafe { loader.create_debug_utils_messenger(&info, None) } {
+        Ok(m) => Ok(((loader, m), messages)),
+        Err(e) => {
+            // SAFETY: the box was never shared.
+            drop(unsafe { Box::from_raw(messages) });
+            Err(e.into())
+        }
+    }
+}
+
+fn destroy_messenger_and_instance(
+    instance: &ash::Instance,
+    messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT, *mut Messages)>,
+) {
+    // SAFETY: called once, after everything made from the instance is gone.
+    unsafe {
+        if let Some((loader, m, messages)) = messenger {
+            loader.destroy_debug_utils_messenger(m, None);
+            drop(Box::from_raw(messages));
+        }
+        instance.destroy_instance(None);
+    }
+}
+
+fn create_device(instance: &ash::Instance, physical: vk::PhysicalDevice, family: u32) -> Result<ash::Device> {
+    let priorities = [1.0f32];
+    let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
+    let mut v12 = vk::PhysicalDeviceVulkan12Features::default()
+        .buffer_device_address(true)
+        .scalar_block_layout(true);
+    let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);
+    let exts: Vec<*const i8> = REQUIRED_EXTENSIONS.iter().map(|e| e.as_ptr()).collect();
+    let info = vk::DeviceCreateInfo::default()
+        .queue_create_infos(&queues)
+        .enabled_extension_names(&exts)
+        .enabled_features(&core)
+        .push_next(&mut v12);
+    // SAFETY: the physical device passed `select::check`, so these features exist.
+    Ok(unsafe { instance.create_device(physical, &info, None)? })
+}
+
+/// A C string for debug names.
+pub(crate) fn c_name(s: &str) -> CString {
+    CString::new(s.replace('\0', " ")).unwrap()
+}

@@ -1,0 +1,67 @@
+//! Compute pipelines, built on first use per (kernel, specialization constants) and cached.
+use crate::Result;
+use ash::vk;
+use persona_kernels::Kernel;
+use std::collections::HashMap;
+
+#[derive(Clone, Copy)]
+pub(crate) struct Pipeline {
+    pub pipeline: vk::Pipeline,
+    pub layout: vk::PipelineLayout,
+}
+
+#[derive(Default)]
+pub(crate) struct Cache {
+    map: HashMap<(&'static str, Vec<u32>), (Pipeline, vk::ShaderModule)>,
+}
+
+impl Cache {
+    pub fn get(&mut self, device: &ash::Device, kernel: &Kernel, spec: &[u32]) -> Result<Pipeline> {
+        let key = (kernel.name(), spec.to_vec());
+        if let Some((p, _)) = self.map.get(&key) {
+            return Ok(*p);
+        }
+        let words = ash::util::read_spv(&mut std::io::Cursor::new(kernel.spirv.spirv)).expect("SPIR-V from build.rs");
+        // SAFETY: valid SPIR-V produced by shaderc at build time.
+        let module = unsafe { device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)? };
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .offset(0)
+            .size(kernel.push_size)];
+        let li = vk::PipelineLayoutCreateInfo::default().push_constant_ranges(if kernel.push_size > 0 { &ranges } else { &[] });
+        // SAFETY: valid create info.
+        let layout = unsafe { device.create_pipeline_layout(&li, None)? };
+        let entries: Vec<vk::SpecializationMapEntry> = (0..spec.len() as u32)
+            .map(|i| vk::SpecializationMapEntry { constant_id: i, offset: i * 4, size: 4 })
+            .collect();
+        let spec_bytes: &[u8] = bytemuck::cast_slice(spec);
+        let spec_info = vk::SpecializationInfo::default().map_entries(&entries).data(spec_bytes);
+        let mut stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main");
+        if !spec.is_empty() {
+            stage = stage.specialization_info(&spec_info);
+        }
+        let ci = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
+        // SAFETY: valid create info; module and layout are live.
+        let pipeline = unsafe { device.create_compute_pipelines(vk::PipelineCache::null(), &ci, None) }
+            .map_err(|(_, e)| e)?[0];
+        let p = Pipeline { pipeline, layout };
+        self.map.insert(key, (p, module));
+        Ok(p)
+    }
+
+    /// # Safety
+    /// No pipeline may be in use by the GPU.
+    pub unsafe fn destroy(&mut self, device: &ash::Device) {
+        for (_, (p, m)) in self.map.drain() {
+            // SAFETY: per the caller's guarantee.
+            unsafe {
+                device.destroy_pipeline(p.pipeline, None);
+                device.destroy_pipeline_layout(p.layout, None);
+                device.destroy_shader_module(m, None);
+            }
+        }
+    }
+}

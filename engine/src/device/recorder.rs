@@ -1,0 +1,248 @@
+//! Recording is separate from execution: a `Recorder` collects dispatches, fills and copies
+//! into one command buffer, with a barrier after each and optional GPU timestamps per named
+//! stage; `submit` runs it and waits.
+use super::{c_name, Buffer, Device, Shared};
+use crate::Result;
+use ash::vk;
+use persona_kernels::Kernel;
+use std::sync::Arc;
+
+/// Milliseconds per stage, in first-seen order (stages recorded twice are summed).
+#[derive(Clone, Debug, Default)]
+pub struct StageTimes(pub Vec<(String, f64)>);
+
+impl StageTimes {
+    pub fn total(&self) -> f64 {
+        self.0.iter().map(|(_, t)| t).sum()
+    }
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, t)| *t)
+    }
+}
+
+const MAX_QUERIES: u32 = 512;
+
+pub struct Recorder {
+    shared: Arc<Shared>,
+    cmd: vk::CommandBuffer,
+    queries: Option<vk::QueryPool>,
+    /// (stage name, index of the timestamp written when it began)
+    stages: Vec<(String, u32)>,
+    next_query: u32,
+    label_open: bool,
+}
+
+impl Device {
+    /// Starts a command buffer.
+    pub fn recorder(&self) -> Result<Recorder> {
+        let shared = self.shared.clone();
+        let d = &shared.device;
+        let cmd = {
+            let pool = shared.command_pool.lock().unwrap();
+            let ai = vk::CommandBufferAllocateInfo::default()
+                .command_pool(*pool)
+                .level(vk::CommandBufferLevel::PRIMARY)
+                .command_buffer_count(1);
+            // SAFETY: the pool is locked while in use.
+            unsafe { d.allocate_command_buffers(&ai)?[0] }
+        };
+        let bi = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+        // SAFETY: a freshly allocated command buffer.
+        unsafe { d.begin_command_buffer(cmd, &bi)? };
+        Ok(Recorder { shared, cmd, queries: None, stages: Vec::new(), next_query: 0, label_open: false })
+    }
+}
+
+impl Recorder {
+    /// Turns on GPU timestamps: `stage` then marks where each named stage begins.
+    pub fn with_timestamps(mut self) -> Result<Self> {
+        if !self.shared.info.timestamps {
+            return Ok(self);
+        }
+        let qi = vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(MAX_QUERIES);
+        // SAFETY: valid create info; the pool is reset before use below.
+        let pool = unsafe { self.shared.device.create_query_pool(&qi, None)? };
+        // SAFETY: recording state; resetting the whole pool before any write.
+        unsafe { self.shared.device.cmd_reset_query_pool(self.cmd, pool, 0, MAX_QUERIES) };
+        self.queries = Some(pool);
+        Ok(self)
+    }
+
+    /// Begins a named stage (ending the previous one): a debug label and, with timestamps on,
+    /// a timestamp.
+    pub fn stage(&mut self, name: &str) {
+        self.close_label();
+        if let Some(du) = &self.shared.debug_utils {
+            let n = c_name(name);
+            // SAFETY: recording state; the label is closed before the next one or at submit.
+            unsafe { du.cmd_begin_debug_utils_label(self.cmd, &vk::DebugUtilsLabelEXT::default().label_name(&n)) };
+            self.label_open = true;
+        }
+        if let Some(q) = self.stamp() {
+            self.stages.push((name.to_string(), q));
+        }
+    }
+
+    fn close_label(&mut self) {
+        if self.label_open {
+            if let Some(du) = &self.shared.debug_utils {
+                // SAFETY: matches the begin in `stage`.
+                unsafe { du.cmd_end_debug_utils_label(self.cmd) };
+            }
+            self.label_open = false;
+        }
+    }
+
+    fn stamp(&mut self) -> Option<u32> {
+        let pool = self.queries?;
+        if self.next_query >= MAX_QUERIES {
+            return None;
+        }
+        let q = self.next_query;
+        self.next_query += 1;
+        // SAFETY: the query was reset at the start of this command buffer and is written once.
+        unsafe { self.shared.device.cmd_write_timestamp(self.cmd, vk::PipelineStageFlags::BOTTOM_OF_PIPE, pool, q) };
+        Some(q)
+    }
+
+    fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P) -> Result<()> {
+        assert_eq!(std::mem::size_of::<P>() as u32, kernel.push_size, "push constants of {}", kernel.name());
+        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;
+        let d = &self.shared.device;
+        // SAFETY: recording state; pipeline and layout are live for the device's lifetime.
+        unsafe {
+            d.cmd_bind_pipeline(self.cmd, vk::PipelineBindPoint::COMPUTE, p.pipeline);
+            if kernel.push_size > 0 {
+                d.cmd_push_constants(self.cmd, p.layout, vk::ShaderStageFlags::COMPUTE, 0, bytemuck::bytes_of(push));
+            }
+        }
+        Ok(())
+    }
+
+    /// Dispatches `groups` workgroups.
+    pub fn dispatch<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P, groups: [u32; 3]) -> Result<()> {
+        if groups.contains(&0) {
+            return Ok(());
+        }
+        self.bind(kernel, spec, push)?;
+        // SAFETY: recording state with a bound compute pipeline.
+        unsafe { self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]) };
+        self.barrier();
+        Ok(())
+    }
+
+    /// Dispatches enough workgroups for `items` work items of `per_group` each; beyond 65,535
+    /// groups they spread over y (kernels flatten with `flat_workgroup`).
+    pub fn dispatch_1d<P: bytemuck::Pod>(&mut self, kernel: &Kernel, push: &P, items: u64, per_group: u32) -> Result<()> {
+        let groups = items.div_ceil(per_group as u64);
+        let x = groups.min(65535) as u32;
+        let y = if x == 0 { 0 } else { groups.div_ceil(x as u64) as u32 };
+        self.dispatch(kernel, &[], push, [x, y, 1])
+    }
+
+    /// Dispatches with workgroup counts a kernel wrote to `args` at `offset`.
+    pub fn dispatch_indirect<P: bytemuck::Pod>(&mut self, kernel: &Kernel, push: &P, args: &Buffer, offset: u64) -> Result<()> {
+        self.bind(kernel, &[], push)?;
+        // SAFETY: recording state; `args` has INDIRECT_BUFFER usage and room for 3 u32.
+        unsafe { self.shared.device.cmd_dispatch_indirect(self.cmd, args.raw(), offset) };
+        self.barrier();
+        Ok(())
+    }
+
+    /// Fills `size` bytes (whole buffer with `vk::WHOLE_SIZE`) with a repeated u32.
+    pub fn fill(&mut self, buf: &Buffer, value: u32) {
+        // SAFETY: recording state; the buffer has TRANSFER_DST usage.
+        unsafe { self.shared.device.cmd_fill_buffer(self.cmd, buf.raw(), 0, vk::WHOLE_SIZE, value) };
+        self.barrier();
+    }
+
+    pub fn copy(&mut self, src: &Buffer, src_offset: u64, dst: &Buffer, dst_offset: u64, size: u64) {
+        if size == 0 {
+            return;
+        }
+        let region = [vk::BufferCopy { src_offset, dst_offset, size }];
+        // SAFETY: recording state; both buffers have transfer usage; the caller keeps the ranges in bounds.
+        unsafe { self.shared.device.cmd_copy_buffer(self.cmd, src.raw(), dst.raw(), &region) };
+        self.barrier();
+    }
+
+    /// Makes every earlier write visible to every later read, indirect arguments included.
+    fn barrier(&mut self) {
+        let mb = [vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(
+                vk::AccessFlags::SHADER_READ
+                    | vk::AccessFlags::SHADER_WRITE
+                    | vk::AccessFlags::INDIRECT_COMMAND_READ
+                    | vk::AccessFlags::TRANSFER_READ
+                    | vk::AccessFlags::TRANSFER_WRITE,
+            )];
+        // SAFETY: recording state; a plain global memory barrier.
+        unsafe {
+            self.shared.device.cmd_pipeline_barrier(
+                self.cmd,
+                vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::TRANSFER,
+                vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::DRAW_INDIRECT,
+                vk::DependencyFlags::empty(),
+                &mb,
+                &[],
+                &[],
+            )
+        };
+    }
+
+    /// Runs the recorded work, waits for it, and returns the stage times (empty without
+    /// timestamps).
+    pub fn submit(mut self) -> Result<StageTimes> {
+        self.close_label();
+        let end_q = self.stamp();
+        let d = &self.shared.device;
+        // SAFETY: recording state.
+        unsafe { d.end_command_buffer(self.cmd)? };
+        // SAFETY: valid create info.
+        let fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None)? };
+        let cmds = [self.cmd];
+        let si = [vk::SubmitInfo::default().command_buffers(&cmds)];
+        let result = {
+            // The pool lock also serialises queue access (queues are externally synchronised).
+            let _pool = self.shared.command_pool.lock().unwrap();
+            // SAFETY: the command buffer is complete; the fence is unsignalled.
+            unsafe { d.queue_submit(self.shared.queue, &si, fence) }
+        };
+        // SAFETY: the fence belongs to this device.
+        let waited = result.and_then(|_| unsafe { d.wait_for_fences(&[fence], true, u64::MAX) });
+        // SAFETY: the wait finished (or the submit failed), so the fence is not in use.
+        unsafe { d.destroy_fence(fence, None) };
+        waited?;
+        let mut times = StageTimes::default();
+        if let (Some(pool), Some(end)) = (self.queries, end_q) {
+            let mut raw = vec![0u64; end as usize + 1];
+            // SAFETY: queries 0..=end were written in this submission, which finished.
+            unsafe { d.get_query_pool_results(pool, 0, &mut raw, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)? };
+            let period = self.shared.info.timestamp_period_ns;
+            for (i, (name, q)) in self.stages.iter().enumerate() {
+                let next = self.stages.get(i + 1).map(|s| s.1).unwrap_or(end);
+                let ms = raw[next as usize].saturating_sub(raw[*q as usize]) as f64 * period / 1e6;
+                match times.0.iter_mut().find(|(n, _)| n == name) {
+                    Some(e) => e.1 += ms,
+                    None => times.0.push((name.clone(), ms)),
+                }
+            }
+        }
+        Ok(times)
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        let d = &self.shared.device;
+        // SAFETY: `submit` waited for the GPU, or the buffer was never submitted.
+        unsafe {
+            if let Some(q) = self.queries.take() {
+                d.destroy_query_pool(q, None);
+            }
+            let pool = self.shared.command_pool.lock().unwrap();
+            d.free_command_buffers(*pool, &[self.cmd]);
+        }
+    }
+}

@@ -1,0 +1,302 @@
+//! NumPy `.npz` archives (stored or deflated) of little-endian `.npy` arrays: read with
+//! shape and dtype checks that name the file and key, written atomically.
+use crate::{Error, Result};
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::Path;
+
+/// Element type of an array as stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dtype {
+    F32,
+    F64,
+    I32,
+    I64,
+    U32,
+    U64,
+    U8,
+    Bool,
+}
+
+impl Dtype {
+    fn parse(d: &str) -> Option<Dtype> {
+        Some(match d {
+            "<f4" => Dtype::F32,
+            "<f8" => Dtype::F64,
+            "<i4" => Dtype::I32,
+            "<i8" => Dtype::I64,
+            "<u4" => Dtype::U32,
+            "<u8" => Dtype::U64,
+            "|u1" | "<u1" => Dtype::U8,
+            "|b1" => Dtype::Bool,
+            _ => return None,
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            Dtype::F32 | Dtype::I32 | Dtype::U32 => 4,
+            Dtype::F64 | Dtype::I64 | Dtype::U64 => 8,
+            Dtype::U8 | Dtype::Bool => 1,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Dtype::F32 => "float32",
+            Dtype::F64 => "float64",
+            Dtype::I32 => "int32",
+            Dtype::I64 => "int64",
+            Dtype::U32 => "uint32",
+            Dtype::U64 => "uint64",
+            Dtype::U8 => "uint8",
+            Dtype::Bool => "bool",
+        }
+    }
+    fn descr(self) -> &'static str {
+        match self {
+            Dtype::F32 => "<f4",
+            Dtype::F64 => "<f8",
+            Dtype::I32 => "<i4",
+            Dtype::I64 => "<i8",
+            Dtype::U32 => "<u4",
+            Dtype::U64 => "<u8",
+            Dtype::U8 => "|u1",
+            Dtype::Bool => "|b1",
+        }
+    }
+}
+
+/// One array: shape, dtype and raw little-endian bytes in C order.
+#[derive(Clone, Debug)]
+pub struct Array {
+    pub dtype: Dtype,
+    pub shape: Vec<usize>,
+    pub data: Vec<u8>,
+}
+
+impl Array {
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn from_f32(shape: &[usize], v: &[f32]) -> Array {
+        assert_eq!(shape.iter().product::<usize>(), v.len());
+        Array { dtype: Dtype::F32, shape: shape.to_vec(), data: bytemuck::cast_slice(v).to_vec() }
+    }
+    pub fn from_f64(shape: &[usize], v: &[f64]) -> Array {
+        assert_eq!(shape.iter().product::<usize>(), v.len());
+        Array { dtype: Dtype::F64, shape: shape.to_vec(), data: bytemuck::cast_slice(v).to_vec() }
+    }
+    pub fn from_i64(shape: &[usize], v: &[i64]) -> Array {
+        assert_eq!(shape.iter().product::<usize>(), v.len());
+        Array { dtype: Dtype::I64, shape: shape.to_vec(), data: bytemuck::cast_slice(v).to_vec() }
+    }
+
+    /// Values as f64, whatever the stored type.
+    pub fn to_f64(&self) -> Vec<f64> {
+        let d = &self.data;
+        let n = self.len();
+        let at = |i: usize, s: usize| &d[i * s..(i + 1) * s];
+        (0..n)
+            .map(|i| match self.dtype {
+                Dtype::F32 => f32::from_le_bytes(at(i, 4).try_into().unwrap()) as f64,
+                Dtype::F64 => f64::from_le_bytes(at(i, 8).try_into().unwrap()),
+                Dtype::I32 => i32::from_le_bytes(at(i, 4).try_into().unwrap()) as f64,
+                Dtype::I64 => i64::from_le_bytes(at(i, 8).try_into().unwrap()) as f64,
+                Dtype::U32 => u32::from_le_bytes(at(i, 4).try_into().unwrap()) as f64,
+                Dtype::U64 => u64::from_le_bytes(at(i, 8).try_into().unwrap()) as f64,
+                Dtype::U8 | Dtype::Bool => d[i] as f64,
+            })
+            .collect()
+    }
+
+    fn to_npy(&self) -> Vec<u8> {
+        let shape = match self.shape.len() {
+            0 => "()".to_string(),
+            1 => format!("({},)", self.shape[0]),
+            _ => format!("({})", self.shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
+        };
+        let mut header = format!("{{'descr': '{}', 'fortran_order': False, 'shape': {shape}, }}", self.dtype.descr());
+        // Magic (6) + version (2) + length (2) + header, padded with spaces to a multiple of 64, then '\n'.
+        let total = (10 + header.len() + 1).div_ceil(64) * 64;
+        header.push_str(&" ".repeat(total - 10 - header.len() - 1));
+        header.push('\n');
+        let mut out = Vec::with_capacity(total + self.data.len());
+        out.extend_from_slice(b"\x93NUMPY\x01\x00");
+        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        out.extend_from_slice(&self.data);
+        out
+    }
+}
+
+/// The arrays of one `.npz` file, by key.
+#[derive(Clone, Debug)]
+pub struct Npz {
+    pub file: String,
+    pub arrays: BTreeMap<String, Array>,
+}
+
+/// How a dimension must look.
+#[derive(Clone, Copy, Debug)]
+pub enum Dim {
+    Exactly(usize),
+    Any,
+}
+
+impl Npz {
+    pub fn read(path: &Path) -> Result<Npz> {
+        let file = path.display().to_string();
+        let f = std::fs::File::open(path).map_err(|e| Error::file(&file, e))?;
+        let mut zip = zip::ZipArchive::new(f).map_err(|e| Error::file(&file, format!("not an npz (zip) archive: {e}")))?;
+        let mut arrays = BTreeMap::new();
+        for i in 0..zip.len() {
+            let mut entry = zip.by_index(i).map_err(|e| Error::file(&file, e))?;
+            let name = entry.name().to_string();
+            let Some(key) = name.strip_suffix(".npy") else { continue };
+            let mut bytes = Vec::new();
+            entry.read_to_end(&mut bytes).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
+            let a = parse_npy(&bytes).map_err(|m| Error::input(&file, key, m))?;
+            arrays.insert(key.to_string(), a);
+        }
+        Ok(Npz { file, arrays })
+    }
+
+    pub fn new(file: &str) -> Npz {
+        Npz { file: file.into(), arrays: BTreeMap::new() }
+    }
+
+    pub fn insert(&mut self, key: &str, a: Array) {
+        self.arrays.insert(key.into(), a);
+    }
+
+    pub fn has(&self, key: &str) -> bool {
+        self.arrays.contains_key(key)
+    }
+
+    /// The array under `key`, checked against `shape`; Any dims are returned resolved.
+    pub fn get(&self, key: &str, shape: &[Dim]) -> Result<&Array> {
+        let a = self.arrays.get(key).ok_or_else(|| {
+            Error::input(&self.file, key, format!("missing; the file has {}", self.arrays.keys().cloned().collect::<Vec<_>>().join(", ")))
+        })?;
+        let fits = a.shape.len() == shape.len()
+            && a.shape.iter().zip(shape).all(|(s, d)| match d {
+                Dim::Exactly(x) => s == x,
+                Dim::Any => true,
+            });
+        if !fits {
+            let want: Vec<String> = shape.iter().map(|d| match d { Dim::Exactly(x) => x.to_string(), Dim::Any => "N".into() }).collect();
+            return Err(Error::input(&self.file, key, format!("expected shape [{}], found {:?}", want.join(","), a.shape)));
+        }
+        Ok(a)
+    }
+
+    /// A float array (float32 or float64 accepted) as f32; non-finite values are an error.
+    pub fn f32s(&self, key: &str, shape: &[Dim]) -> Result<Vec<f32>> {
+        let a = self.get(key, shape)?;
+        if !matches!(a.dtype, Dtype::F32 | Dtype::F64) {
+            return Err(Error::input(&self.file, key, format!("expected float32 or float64, found {}", a.dtype.name())));
+        }
+        let v = a.to_f64();
+        let bad = v.iter().filter(|x| !x.is_finite()).count();
+        if bad > 0 {
+            return Err(Error::input(&self.file, key, format!("expected finite values, found {bad} NaN or infinite")));
+        }
+        Ok(v.into_iter().map(|x| x as f32).collect())
+    }
+
+    /// A float array as f64 (finite).
+    pub fn f64s(&self, key: &str, shape: &[Dim]) -> Result<Vec<f64>> {
+        let a = self.get(key, shape)?;
+        if !matches!(a.dtype, Dtype::F32 | Dtype::F64) {
+            return Err(Error::input(&self.file, key, format!("expected float32 or float64, found {}", a.dtype.name())));
+        }
+        let v = a.to_f64();
+        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            return Err(Error::input(&self.file, key, format!("expected finite values, found {x}")));
+        }
+        Ok(v)
+    }
+
+    /// A float scalar (0-d or one element).
+    pub fn scalar_f64(&self, key: &str) -> Result<f64> {
+        let a = self.arrays.get(key).ok_or_else(|| Error::input(&self.file, key, "missing"))?;
+        if a.len() != 1 || a.shape.len() > 1 {
+            return Err(Error::input(&self.file, key, format!("expected a scalar, found shape {:?}", a.shape)));
+        }
+        let v = a.to_f64()[0];
+        if !v.is_finite() {
+            return Err(Error::input(&self.file, key, format!("expected a finite value, found {v}")));
+        }
+        Ok(v)
+    }
+
+    /// An integer scalar.
+    pub fn scalar_i64(&self, key: &str) -> Result<i64> {
+        let a = self.arrays.get(key).ok_or_else(|| Error::input(&self.file, key, "missing"))?;
+        if !matches!(a.dtype, Dtype::I32 | Dtype::I64 | Dtype::U32 | Dtype::U64 | Dtype::U8 | Dtype::Bool) {
+            return Err(Error::input(&self.file, key, format!("expected an integer, found {}", a.dtype.name())));
+        }
+        if a.len() != 1 || a.shape.len() > 1 {
+            return Err(Error::input(&self.file, key, format!("expected a scalar, found shape {:?}", a.shape)));
+        }
+        Ok(a.to_f64()[0] as i64)
+    }
+
+    /// Writes every array to `path` (deflated) atomically.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        super::write_atomic(path, |f| {
+            let mut zip = zip::ZipWriter::new(f);
+            let opts = zip::write::SimpleFileOptions::default()
+                .compression_method(zip::CompressionMethod::Deflated)
+                .large_file(true);
+            for (k, a) in &self.arrays {
+                zip.start_file(format!("{k}.npy"), opts).map_err(std::io::Error::other)?;
+                zip.write_all(&a.to_npy())?;
+            }
+            zip.finish().map_err(std::io::Error::other)?;
+            Ok(())
+        })
+    }
+}
+
+fn parse_npy(b: &[u8]) -> std::result::Result<Array, String> {
+    if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
+        return Err("not a .npy array".into());
+    }
+    let (hlen, start) = match b[6] {
+        1 => (u16::from_le_bytes([b[8], b[9]]) as usize, 10),
+        2 | 3 => {
+            if b.len() < 12 {
+                return Err("truncated .npy header".into());
+            }
+            (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12)
+        }
+        v => return Err(format!("unsupported .npy version {v}")),
+    };
+    let header = std::str::from_utf8(b.get(start..start + hlen).ok_or("truncated .npy header")?).map_err(|_| "bad .npy header")?;
+    let field = |name: &str| -> Option<&str> {
+        let i = header.find(&format!("'{name}'"))?;
+        Some(header[i + name.len() + 2..].trim_start().trim_start_matches(':').trim_start())
+    };
+    let descr = field("descr").and_then(|s| s.strip_prefix('\'')).and_then(|s| s.split('\'').next()).ok_or("no dtype in .npy header")?;
+    let dtype = Dtype::parse(descr).ok_or_else(|| format!("unsupported dtype {descr:?} (expected little-endian float, int, uint or bool)"))?;
+    if field("fortran_order").is_some_and(|s| s.starts_with("True")) {
+        return Err("Fortran-order arrays are not supported".into());
+    }
+    let shape_s = field("shape").and_then(|s| s.strip_prefix('(')).and_then(|s| s.split(')').next()).ok_or("no shape in .npy header")?;
+    let shape: Vec<usize> = shape_s
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s:?}")))
+        .collect::<std::result::Result<_, _>>()?;
+    let n: usize = shape.iter().product();
+    let data = &b[start + hlen..];
+    let want = n.checked_mul(dtype.size()).ok_or("shape too large")?;
+    if data.len() < want {
+        return Err(format!("truncated: {} bytes of data for shape {shape:?} {}", data.len(), dtype.name()));
+    }
+    Ok(Array { dtype, shape, data: data[..want].to_vec() })
+}

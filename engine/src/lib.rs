@@ -1,0 +1,12 @@
+//! persona: a Vulkan compute engine that renders, animates and trains PERSONA Gaussian avatars.
+pub mod device;
+pub mod error;
+pub mod io;
+pub mod passes;
+pub mod scene;
+
+pub use device::{Buffer, Device, DeviceOptions, Recorder, StageTimes};
+pub use error::{Error, Result};
+pub use passes::render::{FrameStats, GpuGaussians, Images, Renderer};
+pub use persona_kernels as kernels;
+pub use scene::{Camera, Gaussians, RenderSettings};

@@ -1,0 +1,4 @@
+//! Passes: GPU stages recorded from kernels. Each records into a `Recorder`; none submits
+//! inside a frame.
+pub mod render;
+pub mod sort;

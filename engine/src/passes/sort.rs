@@ -1,0 +1,182 @@
+//! The portable radix sort and the multi-level scan it stands on.
+//!
+//! Stable LSD radix sort of u32 key/value pairs, 4 bits a pass: `sort_count` (per-block digit
+//! histograms), a scan of the digit-major histogram, `sort_scatter` (stable ranks within each
+//! block). No subgroup operations, no inter-workgroup forward progress (no decoupled
+//! look-back): each pass is three dependent dispatches. The key count may come from the GPU
+//! (`sort_setup` turns it into indirect dispatches), so a frame never reads it back.
+use crate::device::{Buffer, Device, Recorder};
+use crate::Result;
+use persona_kernels::cpu::sort::sort_passes;
+use persona_kernels::{self as k, ScanPush, SortCountPush, SortScatterPush, SortSetupPush, SCAN_BLOCK, SORT_BLOCK, SORT_RADIX_BITS};
+
+/// In-place exclusive scan of `n` u32 values, any length.
+pub struct Scan {
+    n: u32,
+    /// Block totals of each level; the last holds one value, the grand total.
+    levels: Vec<(Buffer, u32)>,
+}
+
+impl Scan {
+    pub fn new(dev: &Device, name: &str, n: u32) -> Result<Scan> {
+        let mut levels = Vec::new();
+        let mut len = n;
+        loop {
+            len = len.div_ceil(SCAN_BLOCK);
+            levels.push((Buffer::new(dev, &format!("{name}.scan_sums{}", levels.len()), len as u64 * 4)?, len));
+            if len <= 1 {
+                break;
+            }
+        }
+        Ok(Scan { n, levels })
+    }
+
+    pub fn len(&self) -> u32 {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The buffer whose first u32 is the sum of all values, once `record`'s work has run.
+    pub fn total(&self) -> &Buffer {
+        &self.levels.last().unwrap().0
+    }
+
+    /// Records the scan of `data[0..n]`.
+    pub fn record(&self, rec: &mut Recorder, data: &Buffer) -> Result<()> {
+        if self.n == 0 {
+            rec.fill(self.total(), 0);
+            return Ok(());
+        }
+        let mut chain = vec![(data.address(), self.n)];
+        chain.extend(self.levels.iter().map(|(b, n)| (b.address(), *n)));
+        for l in 0..self.levels.len() {
+            let push = ScanPush { data: chain[l].0, sums: chain[l + 1].0, n: chain[l].1, _pad: 0 };
+            rec.dispatch_1d(&k::SCAN_BLOCKS, &push, chain[l].1 as u64, SCAN_BLOCK)?;
+        }
+        for l in (0..self.levels.len().saturating_sub(1)).rev() {
+            let push = ScanPush { data: chain[l].0, sums: chain[l + 1].0, n: chain[l].1, _pad: 0 };
+            rec.dispatch_1d(&k::SCAN_ADD, &push, chain[l].1 as u64, SCAN_BLOCK)?;
+        }
+        Ok(())
+    }
+}
+
+/// Where the sorted pairs are after `RadixSort::record`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SortedIn {
+    /// The buffers passed in.
+    Input,
+    /// The sort's own scratch buffers (`keys_scratch`, `vals_scratch`).
+    Scratch,
+}
+
+/// A stable radix sort with room for `capacity` pairs.
+pub struct RadixSort {
+    capacity: u32,
+    stride: u32,
+    keys_scratch: Buffer,
+    vals_scratch: Buffer,
+    hist: Buffer,
+    hist_scan: Scan,
+    /// [8] u32: count, requested count, indirect dispatch (x, y, z), blocks.
+    state: Buffer,
+}
+
+impl RadixSort {
+    pub fn new(dev: &Device, name: &str, capacity: u32) -> Result<RadixSort> {
+        let stride = capacity.div_ceil(SORT_BLOCK).max(1);
+        let bins = 1u32 << SORT_RADIX_BITS;
+        Ok(RadixSort {
+            capacity,
+            stride,
+            keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * 4)?,
+            vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * 4)?,
+            hist: Buffer::new(dev, &format!("{name}.hist"), (bins * stride) as u64 * 4)?,
+            hist_scan: Scan::new(dev, name, bins * stride)?,
+            state: Buffer::new(dev, &format!("{name}.state"), 32)?,
+        })
+    }
+
+    pub fn capacity(&self) -> u32 {
+        self.capacity
+    }
+    pub fn keys_scratch(&self) -> &Buffer {
+        &self.keys_scratch
+    }
+    pub fn vals_scratch(&self) -> &Buffer {
+        &self.vals_scratch
+    }
+    /// [8] u32: sorted count (clamped to capacity) at 0, requested count at 1.
+    pub fn state(&self) -> &Buffer {
+        &self.state
+    }
+
+    /// Records a stable sort of the first `count` pairs of `keys`/`vals`, where `count` is the
+    /// u32 at the start of `count_src` (clamped to the capacity; the requested count stays in
+    /// `state()[1]` for overflow checks). Keys must be below `2^bits`.
+    pub fn record(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<SortedIn> {
+        let setup = SortSetupPush { src: count_src.address(), state: self.state.address(), capacity: self.capacity, _pad: 0 };
+        rec.dispatch(&k::SORT_SETUP, &[], &setup, [1, 1, 1])?;
+        let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
+        let passes = sort_passes(bits);
+        for pass in 0..passes {
+            let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
+            let shift = pass * SORT_RADIX_BITS;
+            // Blocks past the count are never written, and the scan runs in place: their
+            // entries must be zeroed again before every pass.
+            rec.fill(&self.hist, 0);
+            let count = SortCountPush {
+                keys: src.0.address(),
+                state: self.state.address(),
+                hist: self.hist.address(),
+                stride: self.stride,
+                shift,
+            };
+            rec.dispatch_indirect(&k::SORT_COUNT, &count, &self.state, 8)?;
+            self.hist_scan.record(rec, &self.hist)?;
+            let scatter = SortScatterPush {
+                keys_in: src.0.address(),
+                vals_in: src.1.address(),
+                state: self.state.address(),
+                hist: self.hist.address(),
+                keys_out: dst.0.address(),
+                vals_out: dst.1.address(),
+                stride: self.stride,
+                shift,
+            };
+            rec.dispatch_indirect(&k::SORT_SCATTER, &scatter, &self.state, 8)?;
+        }
+        Ok(if passes % 2 == 0 { SortedIn::Input } else { SortedIn::Scratch })
+    }
+}
+
+/// Sorts pairs on the GPU and returns them (a convenience for tools and tests; a frame uses
+/// `RadixSort::record`). Keys must be below `2^bits`.
+pub fn sort_pairs(dev: &Device, keys: &[u32], vals: &[u32], bits: u32) -> Result<(Vec<u32>, Vec<u32>)> {
+    sort_pairs_with_capacity(dev, keys, vals, bits, keys.len() as u32)
+}
+
+/// `sort_pairs` in a sort sized for `capacity >= keys.len()` pairs, as a frame sizes it.
+pub fn sort_pairs_with_capacity(dev: &Device, keys: &[u32], vals: &[u32], bits: u32, capacity: u32) -> Result<(Vec<u32>, Vec<u32>)> {
+    assert_eq!(keys.len(), vals.len());
+    let n = keys.len() as u32;
+    assert!(capacity >= n);
+    let mut kv = keys.to_vec();
+    kv.resize(capacity as usize, u32::MAX);
+    let kb = Buffer::from_slice(dev, "sort.keys", &kv)?;
+    let vb = Buffer::new(dev, "sort.vals", capacity as u64 * 4)?;
+    vb.write(dev, 0, bytemuck::cast_slice(vals))?;
+    let nb = Buffer::from_slice(dev, "sort.count", &[n])?;
+    let sort = RadixSort::new(dev, "sort", capacity)?;
+    let mut rec = dev.recorder()?;
+    let at = sort.record(&mut rec, &kb, &vb, &nb, bits)?;
+    rec.submit()?;
+    let (kb, vb) = match at {
+        SortedIn::Input => (&kb, &vb),
+        SortedIn::Scratch => (sort.keys_scratch(), sort.vals_scratch()),
+    };
+    Ok((kb.read_vec(dev, n as usize)?, vb.read_vec(dev, n as usize)?))
+}

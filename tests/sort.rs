@@ -1,0 +1,102 @@
+//! The GPU radix sort against a stable CPU sort: random, all-equal, sorted and reversed keys,
+//! sizes 0, 1, 2^k +- 1 and 10 million; the CPU twin against `sort_by_key`.
+use persona_engine::kernels::cpu::sort::{exclusive_scan, radix_sort};
+use persona_engine::passes::sort::{sort_pairs, sort_pairs_with_capacity, Scan};
+use persona_engine::Buffer;
+use persona_tests::{assert_clean, device, Rng};
+
+fn expected(keys: &[u32]) -> (Vec<u32>, Vec<u32>) {
+    let mut idx: Vec<u32> = (0..keys.len() as u32).collect();
+    idx.sort_by_key(|&i| keys[i as usize]); // stable
+    (idx.iter().map(|&i| keys[i as usize]).collect(), idx)
+}
+
+fn check(dev: &persona_engine::Device, keys: &[u32], bits: u32, what: &str) {
+    let vals: Vec<u32> = (0..keys.len() as u32).collect();
+    let (k, v) = sort_pairs(dev, keys, &vals, bits).unwrap();
+    let (ek, ev) = expected(keys);
+    assert!(k == ek, "{what}: keys out of order (n = {})", keys.len());
+    assert!(v == ev, "{what}: values not stable (n = {})", keys.len());
+}
+
+#[test]
+fn sorts_like_a_stable_cpu_sort() {
+    let dev = device();
+    let mut rng = Rng::new(7);
+    let mut sizes = vec![0usize, 1, 2, 3, 255, 4095, 4096, 4097];
+    for k in [13, 16, 17] {
+        sizes.extend([(1usize << k) - 1, (1 << k) + 1]);
+    }
+    for &n in &sizes {
+        for bits in [4u32, 10, 21, 32] {
+            let mask = if bits == 32 { u32::MAX } else { (1 << bits) - 1 };
+            let random: Vec<u32> = (0..n).map(|_| rng.u32() & mask).collect();
+            check(&dev, &random, bits, &format!("random {bits}-bit"));
+        }
+        check(&dev, &vec![5u32; n], 32, "all equal");
+        let sorted: Vec<u32> = (0..n as u32).collect();
+        check(&dev, &sorted, 32, "sorted");
+        let reversed: Vec<u32> = (0..n as u32).rev().collect();
+        check(&dev, &reversed, 32, "reversed");
+    }
+    assert_clean(&dev);
+}
+
+#[test]
+fn sorts_a_gpu_count_below_capacity() {
+    // A frame's sort is sized ahead and sorts however many keys the GPU produced.
+    let dev = device();
+    let mut rng = Rng::new(9);
+    for (n, capacity) in [(0usize, 5000u32), (465, 65536), (5000, 70_000), (100_000, 1 << 20)] {
+        for bits in [5u32, 10, 32] {
+            let mask = if bits == 32 { u32::MAX } else { (1 << bits) - 1 };
+            let keys: Vec<u32> = (0..n).map(|_| rng.u32() & mask).collect();
+            let vals: Vec<u32> = (0..n as u32).collect();
+            let (k, v) = sort_pairs_with_capacity(&dev, &keys, &vals, bits, capacity).unwrap();
+            let (ek, ev) = expected(&keys);
+            assert!(k == ek && v == ev, "n {n} capacity {capacity} bits {bits}");
+        }
+    }
+    assert_clean(&dev);
+}
+
+#[test]
+fn sorts_ten_million_keys() {
+    let dev = device();
+    let mut rng = Rng::new(11);
+    let keys: Vec<u32> = (0..10_000_000).map(|_| rng.u32()).collect();
+    check(&dev, &keys, 32, "10M random");
+    assert_clean(&dev);
+}
+
+#[test]
+fn cpu_twin_is_a_stable_sort() {
+    let mut rng = Rng::new(3);
+    for n in [0usize, 1, 100, 5000] {
+        let mut keys: Vec<u32> = (0..n).map(|_| rng.u32() & 0xfff).collect();
+        let (ek, ev) = expected(&keys);
+        let mut vals: Vec<u32> = (0..n as u32).collect();
+        radix_sort(&mut keys, &mut vals, 12);
+        assert_eq!(keys, ek);
+        assert_eq!(vals, ev);
+    }
+}
+
+#[test]
+fn scan_matches_cpu_at_every_level() {
+    let dev = device();
+    let mut rng = Rng::new(5);
+    for n in [0u32, 1, 4095, 4096, 4097, 100_000, 16_777_217] {
+        let data: Vec<u32> = (0..n).map(|_| rng.u32() % 7).collect();
+        let buf = Buffer::from_slice(&dev, "scan.data", &data).unwrap();
+        let scan = Scan::new(&dev, "scan", n).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        scan.record(&mut rec, &buf).unwrap();
+        rec.submit().unwrap();
+        let mut want = data.clone();
+        let total = exclusive_scan(&mut want);
+        assert!(buf.read_vec::<u32>(&dev, n as usize).unwrap() == want, "scan of {n}");
+        assert_eq!(scan.total().read_vec::<u32>(&dev, 1).unwrap()[0], total, "total of {n}");
+    }
+    assert_clean(&dev);
+}
