@@ -1,9 +1,11 @@
 //! persona: a Vulkan compute engine that renders, animates and trains PERSONA Gaussian avatars.
+pub mod bench;
 pub mod device;
 pub mod error;
 pub mod io;
 pub mod passes;
 pub mod scene;
+pub mod synth;
 
 pub use device::{Buffer, Device, DeviceOptions, Recorder, StageTimes};
 pub use error::{Error, Result};

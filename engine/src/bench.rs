@@ -1,0 +1,148 @@
+//! Benchmarks behind `persona bench`: GPU timestamps per stage, medians over frames after
+//! warm-up, one report shape for every subcommand.
+use crate::device::{Buffer, Device, StageTimes};
+use crate::passes::render::{GpuGaussians, Renderer};
+use crate::passes::sort::RadixSort;
+use crate::scene::RenderSettings;
+use crate::synth::{body_cloud, framing_camera};
+use crate::Result;
+
+/// What every `persona bench` subcommand reports.
+#[derive(Clone, Debug)]
+pub struct BenchReport {
+    pub device: String,
+    pub gaussians: u64,
+    pub width: u32,
+    pub height: u32,
+    pub frames: u32,
+    /// Median milliseconds per stage, in pipeline order.
+    pub stages_ms: Vec<(String, f64)>,
+    /// Median GPU milliseconds of a whole frame.
+    pub total_ms: f64,
+    pub fps: f64,
+    /// Median wall-clock milliseconds per frame, submission and wait included.
+    pub wall_ms: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 { v[m] } else { 0.5 * (v[m - 1] + v[m]) }
+}
+
+impl BenchReport {
+    fn from_frames(dev: &Device, gaussians: u64, width: u32, height: u32, frames: &[StageTimes], walls: Vec<f64>) -> BenchReport {
+        let names: Vec<String> = frames.first().map(|f| f.0.iter().map(|(n, _)| n.clone()).collect()).unwrap_or_default();
+        let stages_ms = names.iter().map(|n| (n.clone(), median(frames.iter().map(|f| f.get(n).unwrap_or(0.0)).collect()))).collect();
+        let total_ms = median(frames.iter().map(|f| f.total()).collect());
+        BenchReport {
+            device: dev.info().name.clone(),
+            gaussians,
+            width,
+            height,
+            frames: frames.len() as u32,
+            stages_ms,
+            total_ms,
+            fps: if total_ms > 0.0 { 1000.0 / total_ms } else { 0.0 },
+            wall_ms: median(walls),
+        }
+    }
+
+    /// One JSON object: device, gaussians, width, height, frames, stages_ms, total_ms, fps.
+    pub fn to_json(&self) -> String {
+        let stages: Vec<String> = self.stages_ms.iter().map(|(n, t)| format!("{}: {t:.4}", json_str(n))).collect();
+        format!(
+            "{{\"device\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}}}",
+            json_str(&self.device),
+            self.gaussians,
+            self.width,
+            self.height,
+            self.frames,
+            stages.join(", "),
+            self.total_ms,
+            self.fps,
+            self.wall_ms
+        )
+    }
+
+    /// A table for people.
+    pub fn to_table(&self) -> String {
+        let mut s = format!("device: {}\n{} Gaussians, {}x{}, median of {} frames\n", self.device, self.gaussians, self.width, self.height, self.frames);
+        for (n, t) in &self.stages_ms {
+            s += &format!("  {n:<16} {t:>9.3} ms\n");
+        }
+        s += &format!("  {:<16} {:>9.3} ms  ({:.1} FPS; wall clock {:.3} ms)\n", "total", self.total_ms, self.fps, self.wall_ms);
+        s
+    }
+}
+
+fn json_str(s: &str) -> String {
+    let mut o = String::from("\"");
+    for c in s.chars() {
+        match c {
+            '"' => o += "\\\"",
+            '\\' => o += "\\\\",
+            c if (c as u32) < 0x20 => o += &format!("\\u{:04x}", c as u32),
+            c => o.push(c),
+        }
+    }
+    o + "\""
+}
+
+/// Renders the body-shaped cloud: `warmup` untimed frames, then `frames` timed ones.
+pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, warmup: u32) -> Result<BenchReport> {
+    let cloud = body_cloud(gaussians, 1);
+    let cam = framing_camera(width, height);
+    let settings = RenderSettings::persona(3);
+    let g = GpuGaussians::upload(dev, &cloud)?;
+    let mut r = Renderer::new(dev)?;
+    for _ in 0..warmup {
+        r.render(&g, &cam, &settings, false)?;
+    }
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    for _ in 0..frames {
+        let t0 = std::time::Instant::now();
+        let st = r.render(&g, &cam, &settings, true)?;
+        walls.push(t0.elapsed().as_secs_f64() * 1e3);
+        times.push(st.stages);
+    }
+    Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
+}
+
+/// Sorts `keys` random 32-bit keys with values, `frames` times after one warm-up.
+pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<BenchReport> {
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let data: Vec<u32> = (0..keys)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = (x >> 32) as u32;
+            if bits >= 32 { v } else { v & ((1 << bits) - 1) }
+        })
+        .collect();
+    let src = Buffer::from_slice(dev, "bench.keys_src", &data)?;
+    let kb = Buffer::new(dev, "bench.keys", keys as u64 * 4)?;
+    let vb = Buffer::new(dev, "bench.vals", keys as u64 * 4)?;
+    let nb = Buffer::from_slice(dev, "bench.count", &[keys])?;
+    let sort = RadixSort::new(dev, "sort", keys)?;
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    for i in 0..=frames {
+        let mut rec = dev.recorder()?.with_timestamps()?;
+        rec.copy(&src, 0, &kb, 0, keys as u64 * 4);
+        rec.stage("sort");
+        sort.record(&mut rec, &kb, &vb, &nb, bits)?;
+        let t0 = std::time::Instant::now();
+        let st = rec.submit()?;
+        if i > 0 {
+            walls.push(t0.elapsed().as_secs_f64() * 1e3);
+            times.push(StageTimes(st.0.into_iter().filter(|(n, _)| n == "sort").collect()));
+        }
+    }
+    Ok(BenchReport::from_frames(dev, keys as u64, 0, 0, &times, walls))
+}

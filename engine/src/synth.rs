@@ -1,0 +1,152 @@
+//! Synthetic scenes made in code: a body-shaped cloud of Gaussians on the surface of a 1.7 m
+//! humanoid (the benchmark's stand-in for a subdivided SMPL-X avatar) and a camera that frames
+//! it. Deterministic for a given seed.
+use crate::scene::{Camera, Gaussians};
+
+/// A capsule: segment `a`-`b` with radius `r`, and its colour.
+struct Capsule {
+    a: [f64; 3],
+    b: [f64; 3],
+    r: f64,
+    color: [f32; 3],
+}
+
+const SKIN: [f32; 3] = [0.87, 0.68, 0.55];
+const SHIRT: [f32; 3] = [0.20, 0.45, 0.75];
+const TROUSERS: [f32; 3] = [0.25, 0.25, 0.30];
+const SHOES: [f32; 3] = [0.55, 0.22, 0.12];
+
+/// World: metres, y up, feet at y = 0, facing +z.
+fn humanoid() -> Vec<Capsule> {
+    let c = |a: [f64; 3], b: [f64; 3], r: f64, color| Capsule { a, b, r, color };
+    let mut parts = vec![
+        c([-0.07, 0.98, 0.0], [-0.07, 1.33, 0.0], 0.13, SHIRT),
+        c([0.07, 0.98, 0.0], [0.07, 1.33, 0.0], 0.13, SHIRT),
+        c([0.0, 1.40, 0.0], [0.0, 1.52, 0.0], 0.05, SKIN),
+        c([0.0, 1.57, 0.0], [0.0, 1.61, 0.0], 0.095, SKIN),
+    ];
+    for s in [-1.0, 1.0] {
+        parts.extend([
+            c([0.10 * s, 0.92, 0.0], [0.11 * s, 0.48, 0.0], 0.075, TROUSERS),
+            c([0.11 * s, 0.48, 0.0], [0.12 * s, 0.09, 0.0], 0.055, TROUSERS),
+            c([0.12 * s, 0.05, -0.02], [0.13 * s, 0.04, 0.14], 0.045, SHOES),
+            c([0.21 * s, 1.38, 0.0], [0.31 * s, 1.12, 0.0], 0.047, SHIRT),
+            c([0.31 * s, 1.12, 0.0], [0.38 * s, 0.88, 0.02], 0.038, SKIN),
+            c([0.38 * s, 0.88, 0.02], [0.41 * s, 0.78, 0.03], 0.033, SKIN),
+        ]);
+    }
+    parts
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn norm(a: [f64; 3]) -> [f64; 3] {
+    let l = dot(a, a).sqrt();
+    [a[0] / l, a[1] / l, a[2] / l]
+}
+
+fn inside(c: &Capsule, p: [f64; 3]) -> bool {
+    let ab = sub(c.b, c.a);
+    let t = (dot(sub(p, c.a), ab) / dot(ab, ab).max(1e-12)).clamp(0.0, 1.0);
+    let q = [c.a[0] + ab[0] * t, c.a[1] + ab[1] * t, c.a[2] + ab[2] * t];
+    let d = sub(p, q);
+    dot(d, d) < c.r * c.r * 0.999
+}
+
+struct Rng(u64);
+impl Rng {
+    fn f64(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Total surface area of the humanoid's parts (overlaps included), m^2.
+fn area(parts: &[Capsule]) -> Vec<f64> {
+    parts.iter().map(|c| 2.0 * std::f64::consts::PI * c.r * dot(sub(c.b, c.a), sub(c.b, c.a)).sqrt() + 4.0 * std::f64::consts::PI * c.r * c.r).collect()
+}
+
+/// `n` Gaussians on the humanoid's visible surface: opacity 1, sigma the sample spacing (as
+/// the RMS distance to 3 neighbours gives on a subdivided SMPL-X mesh), RGB by body part with
+/// stripes so that motion is visible.
+pub fn body_cloud(n: usize, seed: u64) -> Gaussians {
+    let parts = humanoid();
+    let areas = area(&parts);
+    let total: f64 = areas.iter().sum();
+    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut g = Gaussians { channels: 3, ..Default::default() };
+    // Roughly a fifth of the capsule area hides inside other parts; the spacing uses what shows.
+    let spacing = (total * 0.8 / n.max(1) as f64).sqrt();
+    while g.sigmas.len() < n {
+        let mut pick = rng.f64() * total;
+        let mut k = 0;
+        while k + 1 < parts.len() && pick > areas[k] {
+            pick -= areas[k];
+            k += 1;
+        }
+        let c = &parts[k];
+        let axis = sub(c.b, c.a);
+        let len = dot(axis, axis).sqrt();
+        let w = if len > 1e-9 { norm(axis) } else { [0.0, 1.0, 0.0] };
+        let u = norm(cross(w, if w[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] }));
+        let v = cross(w, u);
+        let cyl = 2.0 * std::f64::consts::PI * c.r * len;
+        let p = if rng.f64() * (cyl + 4.0 * std::f64::consts::PI * c.r * c.r) < cyl {
+            let (t, phi) = (rng.f64(), rng.f64() * std::f64::consts::TAU);
+            let (cs, sn) = (phi.cos() * c.r, phi.sin() * c.r);
+            [0, 1, 2].map(|i| c.a[i] + axis[i] * t + u[i] * cs + v[i] * sn)
+        } else {
+            let zz = rng.f64() * 2.0 - 1.0;
+            let phi = rng.f64() * std::f64::consts::TAU;
+            let s = (1.0 - zz * zz).sqrt();
+            let d = [s * phi.cos(), s * phi.sin(), zz];
+            let end = if dot(d, w) >= 0.0 { c.b } else { c.a };
+            [0, 1, 2].map(|i| end[i] + d[i] * c.r)
+        };
+        if parts.iter().enumerate().any(|(j, o)| j != k && inside(o, p)) {
+            continue;
+        }
+        let stripe = if ((p[1] * 40.0).floor() as i64).rem_euclid(2) == 0 { 1.0 } else { 0.8 };
+        g.means.extend(p.map(|x| x as f32));
+        g.sigmas.push(spacing as f32);
+        g.opacities.push(1.0);
+        g.features.extend(c.color.map(|x| x * stripe as f32));
+    }
+    g
+}
+
+/// A front camera (OpenCV axes) whose image the 1.7 m body fills to about 90% of the height.
+pub fn framing_camera(width: u32, height: u32) -> Camera {
+    let f = 1.2 * height as f64;
+    let body = 1.72;
+    let dist = f * body / (0.9 * height as f64);
+    // World y up, camera y down: R = diag(1, -1, -1); the camera sits at (0, 0.86, dist).
+    let centre = [0.0, 0.86, dist];
+    let rot = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+    let trans = [0, 1, 2].map(|i| -(rot[i][0] * centre[0] + rot[i][1] * centre[1] + rot[i][2] * centre[2]));
+    Camera { rot, trans, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0, width, height }
+}
+
+/// `framing_camera` turned by `angle` radians about the body's vertical axis.
+pub fn orbit_camera(width: u32, height: u32, angle: f64) -> Camera {
+    let mut cam = framing_camera(width, height);
+    let dist = -cam.trans[2];
+    let (s, c) = angle.sin_cos();
+    // Camera centre on a circle around the body's axis, looking at it.
+    let centre = [dist * s, 0.86, dist * c];
+    let fwd = norm([-centre[0], 0.0, -centre[2]]);
+    let down = [0.0, -1.0, 0.0];
+    let right = cross(down, fwd);
+    cam.rot = [right, down, fwd];
+    cam.trans = [0, 1, 2].map(|i| -dot(cam.rot[i], centre));
+    cam
+}

@@ -1,0 +1,63 @@
+//! `persona bench`: timings with GPU timestamps; `--json` prints one object per run.
+use anyhow::Result;
+use persona_engine::bench::{bench_sort, bench_splat, BenchReport};
+use persona_engine::Device;
+
+#[derive(clap::Subcommand)]
+pub enum Which {
+    /// The forward render of a body-shaped cloud
+    Splat {
+        #[arg(long, default_value_t = 167_000)]
+        gaussians: usize,
+        #[arg(long, default_value_t = 512)]
+        width: u32,
+        #[arg(long, default_value_t = 512)]
+        height: u32,
+        /// Timed frames (after 3 warm-up frames)
+        #[arg(long, default_value_t = 20)]
+        frames: u32,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The radix sort on random keys
+    Sort {
+        #[arg(long, default_value_t = 10_000_000)]
+        keys: u32,
+        /// Key bits (32: full u32 keys)
+        #[arg(long, default_value_t = 32)]
+        bits: u32,
+        #[arg(long, default_value_t = 20)]
+        frames: u32,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn print(r: &BenchReport, json: bool) {
+    if json {
+        println!("{}", r.to_json());
+    } else {
+        print!("{}", r.to_table());
+    }
+}
+
+pub fn run(dev: &Device, w: &Which) -> Result<()> {
+    if !dev.info().timestamps {
+        anyhow::bail!("device {} has no compute timestamps; benchmarks need them", dev.info().name);
+    }
+    match *w {
+        Which::Splat { gaussians, width, height, frames, json } => {
+            anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
+            print(&bench_splat(dev, gaussians, width, height, frames, 3)?, json)
+        }
+        Which::Sort { keys, bits, frames, json } => {
+            anyhow::ensure!(frames > 0 && (1..=32).contains(&bits), "frames > 0 and bits in 1..=32");
+            let r = bench_sort(dev, keys, bits, frames)?;
+            print(&r, json);
+            if !json {
+                println!("  {:.1} million keys per second", keys as f64 / r.total_ms / 1e3);
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! `persona`: the command line of the engine. Arguments, progress, messages and exit codes
+//! live here; the algorithms live in `persona-engine`.
+mod bench;
+mod demo;
+mod splat;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use persona_engine::{Device, DeviceOptions};
+
+#[derive(Parser)]
+#[command(name = "persona", version, about = "Render, animate, train and benchmark PERSONA Gaussian avatars on Vulkan")]
+struct Cli {
+    /// Vulkan device: index or name substring (default: PERSONA_DEVICE, else the best device)
+    #[arg(long, global = true)]
+    device: Option<String>,
+    /// Turn the Khronos validation layer on (also PERSONA_VALIDATION=1)
+    #[arg(long, global = true)]
+    validation: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List Vulkan devices and what the engine would miss on each
+    Devices,
+    /// Render a scene file (fixture schema) to npz, PNG and EXR
+    Splat(splat::Args),
+    /// Benchmarks with GPU timestamps per stage
+    #[command(subcommand)]
+    Bench(bench::Which),
+    /// The built-in demo: renders the procedural body from an orbit, writes PNGs and a contact sheet
+    Demo(demo::Args),
+}
+
+fn open(cli: &Cli) -> Result<Device> {
+    Ok(Device::new(&DeviceOptions { device: cli.device.clone(), validation: cli.validation })?)
+}
+
+fn devices() -> Result<()> {
+    let list = persona_engine::device::list_devices()?;
+    if list.is_empty() {
+        println!("no Vulkan devices");
+    }
+    for d in list {
+        let i = &d.info;
+        println!("{}: {} ({}, Vulkan {})", d.index, i.name, i.kind, i.api_version);
+        println!(
+            "   subgroup size {}, workgroup memory {} KiB, max allocation {} MiB, timestamps {}",
+            i.subgroup_size,
+            i.max_shared_memory / 1024,
+            i.max_allocation >> 20,
+            if i.timestamps { "yes" } else { "no" }
+        );
+        if d.missing.is_empty() {
+            println!("   usable: bufferDeviceAddress, scalarBlockLayout, shaderInt64 present");
+        } else {
+            println!("   NOT usable, missing: {}", d.missing.join(", "));
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Devices => devices(),
+        Command::Splat(a) => open(&cli).and_then(|d| splat::run(&d, a)),
+        Command::Bench(w) => open(&cli).and_then(|d| bench::run(&d, w)),
+        Command::Demo(a) => open(&cli).and_then(|d| demo::run(&d, a)),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

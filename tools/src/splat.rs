@@ -1,0 +1,62 @@
+//! `persona splat`: render a scene file.
+use anyhow::{Context, Result};
+use persona_engine::io::image::{write_exr, write_png};
+use persona_engine::io::npz::{Array, Npz};
+use persona_engine::io::scene::SceneFile;
+use persona_engine::{Device, GpuGaussians, Renderer};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scene .npz (means, sigmas, colors, opacities, R, t, fx, fy, cx, cy, width, height, filter2d, compensation, background)
+    scene: PathBuf,
+    /// Output .npz with rgb [H,W,C], alpha [H,W], depth [H,W] (float32)
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the colour image as PNG
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Also write an OpenEXR with the colour, alpha (A) and depth (Z) channels
+    #[arg(long)]
+    exr: Option<PathBuf>,
+}
+
+pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    let scene = SceneFile::read(&a.scene)?;
+    let g = GpuGaussians::upload(dev, &scene.gaussians)?;
+    let mut r = Renderer::new(dev)?;
+    let t0 = std::time::Instant::now();
+    let stats = r.render(&g, &scene.camera, &scene.settings, false)?;
+    let img = r.images()?;
+    let (w, h, c) = (img.width, img.height, img.channels);
+    let mut out = Npz::new(&a.out.display().to_string());
+    out.insert("rgb", Array::from_f32(&[h as usize, w as usize, c], &img.features));
+    out.insert("alpha", Array::from_f32(&[h as usize, w as usize], &img.alpha));
+    out.insert("depth", Array::from_f32(&[h as usize, w as usize], &img.depth));
+    out.write(&a.out)?;
+    let rgb3 = rgb_of(&img.features, c);
+    if let Some(p) = &a.png {
+        write_png(p, w, h, &rgb3, None).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &a.exr {
+        let px = (w * h) as usize;
+        let ch: Vec<Vec<f32>> = (0..3).map(|k| (0..px).map(|i| rgb3[3 * i + k]).collect()).collect();
+        write_exr(p, w, h, &[("R", &ch[0]), ("G", &ch[1]), ("B", &ch[2]), ("A", &img.alpha), ("Z", &img.depth)])?;
+    }
+    eprintln!(
+        "{}: {} Gaussians, {}x{}, {} intersections, {:.1} ms -> {}",
+        a.scene.display(),
+        g.n,
+        w,
+        h,
+        stats.n_isects,
+        t0.elapsed().as_secs_f64() * 1e3,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// The first three channels as RGB (one channel is shown as grey).
+pub fn rgb_of(features: &[f32], c: usize) -> Vec<f32> {
+    features.chunks(c).flat_map(|p| if c >= 3 { [p[0], p[1], p[2]] } else { [p[0]; 3] }).collect()
+}
