@@ -58,3 +58,112 @@ pub fn max_abs_diff(a: &[f32], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     a.iter().zip(b).map(|(x, y)| { let d = (*x as f64 - y).abs(); if d.is_nan() { f64::INFINITY } else { d } }).fold(0.0, f64::max)
 }
+
+use persona_engine::{Camera, Gaussians, RenderSettings};
+
+/// Options for `random_scene`.
+#[derive(Clone, Copy)]
+pub struct SceneKind {
+    pub n: usize,
+    pub channels: usize,
+    pub width: u32,
+    pub height: u32,
+    /// Add Gaussians behind the camera, inside the near plane, huge, far off screen, sub-pixel.
+    pub edge_cases: bool,
+    /// Rotate the camera and move the principal point off centre.
+    pub rotated: bool,
+}
+
+fn rotation(rng: &mut Rng) -> [[f64; 3]; 3] {
+    // A random rotation from a random unit quaternion, kept small so the scene stays in view.
+    let (ax, ay, az) = (rng.range(-0.3, 0.3), rng.range(-0.3, 0.3), rng.range(-0.3, 0.3));
+    let (w, x, y, z) = {
+        let n = (1.0 + ax * ax + ay * ay + az * az).sqrt();
+        (1.0 / n, ax / n, ay / n, az / n)
+    };
+    [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ]
+}
+
+/// A random scene in front of a camera at distance 3, opacities below 0.98.
+pub fn random_scene(rng: &mut Rng, k: SceneKind) -> (Gaussians, Camera) {
+    let mut g = Gaussians { channels: k.channels, ..Default::default() };
+    let (w, h) = (k.width as f64, k.height as f64);
+    let f = 1.2 * w;
+    let cam = Camera {
+        rot: if k.rotated { rotation(rng) } else { [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] },
+        trans: [0.0, 0.0, 3.0],
+        fx: f,
+        fy: f * 1.03,
+        cx: if k.rotated { w * 0.41 } else { w / 2.0 },
+        cy: if k.rotated { h * 0.57 } else { h / 2.0 },
+        width: k.width,
+        height: k.height,
+    };
+    let mut push = |g: &mut Gaussians, m: [f64; 3], s: f64, o: f64, rng: &mut Rng| {
+        g.means.extend(m.map(|x| x as f32));
+        g.sigmas.push(s as f32);
+        g.opacities.push(o as f32);
+        for _ in 0..g.channels {
+            g.features.push(rng.f64() as f32);
+        }
+    };
+    for _ in 0..k.n {
+        let m = [rng.range(-1.4, 1.4), rng.range(-1.1, 1.1), rng.range(-1.0, 1.0)];
+        let s = (rng.range(-5.0, -2.5)).exp();
+        let o = rng.range(0.05, 0.97);
+        push(&mut g, m, s, o, rng);
+    }
+    if k.edge_cases {
+        push(&mut g, [0.0, 0.0, -3.5], 0.1, 0.9, rng); // behind the camera
+        push(&mut g, [0.1, 0.0, -2.995], 0.05, 0.9, rng); // inside the near plane
+        push(&mut g, [0.3, -0.2, 0.5], 1.5, 0.6, rng); // huge
+        push(&mut g, [40.0, 0.0, 0.0], 0.05, 0.9, rng); // far off screen
+        push(&mut g, [-30.0, 25.0, 1.0], 4.0, 0.9, rng); // off screen but huge: its tail reaches in
+        push(&mut g, [0.2, 0.1, 0.0], 0.0005, 0.9, rng); // sub-pixel
+        push(&mut g, [-0.4, 0.3, 0.2], 0.04, 0.5, rng); // an exact depth tie, identical colour
+        let last = g.features.len() - g.channels;
+        let c: Vec<f32> = g.features[last..].to_vec();
+        g.means.extend([-0.38f32, 0.31, 0.2]);
+        g.sigmas.push(0.04);
+        g.opacities.push(0.5);
+        g.features.extend(c);
+    }
+    (g, cam)
+}
+
+/// Random settings: PERSONA's filter, the classic one, or the 3D filter too.
+pub fn settings(variant: usize, channels: usize, rng: &mut Rng) -> RenderSettings {
+    let background = (0..channels).map(|_| rng.f64() as f32).collect();
+    match variant % 3 {
+        0 => RenderSettings { filter2d: 0.1, compensation: true, filter3d: 0.0, background },
+        1 => RenderSettings { filter2d: 0.3, compensation: false, filter3d: 0.0, background },
+        _ => RenderSettings { filter2d: 0.1, compensation: true, filter3d: 2e-5, background },
+    }
+}
+
+/// A valid scene file in the fixture schema.
+pub fn good_scene() -> persona_engine::io::npz::Npz {
+    let mut rng = Rng::new(1);
+    let (g, cam) = random_scene(&mut rng, SceneKind { n: 50, channels: 3, width: 32, height: 24, edge_cases: false, rotated: false });
+    let n = g.len();
+    let mut z = persona_engine::io::npz::Npz::new("scene");
+    z.insert("means", persona_engine::io::npz::Array::from_f32(&[n, 3], &g.means));
+    z.insert("sigmas", persona_engine::io::npz::Array::from_f32(&[n], &g.sigmas));
+    z.insert("colors", persona_engine::io::npz::Array::from_f32(&[n, 3], &g.features));
+    z.insert("opacities", persona_engine::io::npz::Array::from_f32(&[n], &g.opacities));
+    z.insert("R", persona_engine::io::npz::Array::from_f64(&[3, 3], &cam.rot.concat()));
+    z.insert("t", persona_engine::io::npz::Array::from_f64(&[3], &cam.trans));
+    for (k, v) in [("fx", cam.fx), ("fy", cam.fy), ("cx", cam.cx), ("cy", cam.cy), ("filter2d", 0.1)] {
+        z.insert(k, persona_engine::io::npz::Array::from_f64(&[], &[v]));
+    }
+    z.insert("width", persona_engine::io::npz::Array::from_i64(&[], &[cam.width as i64]));
+    z.insert("height", persona_engine::io::npz::Array::from_i64(&[], &[cam.height as i64]));
+    z.insert("compensation", persona_engine::io::npz::Array::from_i64(&[], &[1]));
+    z.insert("background", persona_engine::io::npz::Array::from_f32(&[3], &[0.0, 0.0, 0.0]));
+    z
+}
+

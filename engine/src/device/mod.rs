@@ -8,6 +8,8 @@ mod select;
 pub use buffer::Buffer;
 pub use recorder::{Recorder, StageTimes};
 pub use select::{list_devices, DeviceReport};
+/// The Vulkan bindings the engine is built on, for hosts that hand it their own device.
+pub use ash;
 
 use crate::{Error, Result};
 use ash::vk;

@@ -1,0 +1,95 @@
+//! Bad scene files give a clear error naming the file and the key, and what was expected.
+use persona_engine::io::npz::{Array, Dtype, Npz};
+use persona_engine::io::scene::SceneFile;
+use persona_engine::{Error, GpuGaussians, Renderer};
+use persona_tests::{assert_clean, device, good_scene};
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("persona-bad-input-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn expect_error(z: &Npz, name: &str, key: &str, words: &str) {
+    let p = tmp(name);
+    z.write(&p).unwrap();
+    let e = SceneFile::read(&p).expect_err(name).to_string();
+    assert!(e.contains(&p.display().to_string()), "{name}: the error names the file: {e}");
+    assert!(e.contains(key), "{name}: the error names {key}: {e}");
+    assert!(e.contains(words), "{name}: the error says {words:?}: {e}");
+}
+
+#[test]
+fn the_good_scene_reads_and_renders() {
+    let p = tmp("good.npz");
+    good_scene().write(&p).unwrap();
+    let s = SceneFile::read(&p).unwrap();
+    let dev = device();
+    let g = GpuGaussians::upload(&dev, &s.gaussians).unwrap();
+    Renderer::new(&dev).unwrap().render(&g, &s.camera, &s.settings, false).unwrap();
+    assert_clean(&dev);
+}
+
+#[test]
+fn bad_scenes_name_the_key() {
+    let base = good_scene();
+    let with = |key: &str, a: Array| {
+        let mut z = base.clone();
+        z.insert(key, a);
+        z
+    };
+    let n = 50;
+    expect_error(&with("means", Array::from_f32(&[n, 2], &vec![0.0; n * 2])), "shape.npz", "means", "expected shape [50,3]");
+    expect_error(&with("means", Array::from_i64(&[n, 3], &vec![0; n * 3])), "dtype.npz", "means", "expected float32 or float64");
+    let mut nan = vec![0.5f32; n * 3];
+    nan[7] = f32::NAN;
+    nan[9] = f32::INFINITY;
+    expect_error(&with("means", Array::from_f32(&[n, 3], &nan)), "nan.npz", "means", "2 NaN or infinite");
+    let mut sig = vec![0.01f32; n];
+    sig[3] = 0.0;
+    expect_error(&with("sigmas", Array::from_f32(&[n], &sig)), "sigma.npz", "sigmas", "sigma > 0");
+    expect_error(&with("opacities", Array::from_f32(&[n], &vec![1.5; n])), "opacity.npz", "opacities", "in [0, 1]");
+    expect_error(&with("R", Array::from_f64(&[3, 3], &[1.0, 0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])), "rot.npz", "R", "orthonormal");
+    expect_error(&with("R", Array::from_f64(&[3, 3], &[-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])), "mirror.npz", "R", "determinant 1");
+    expect_error(&with("width", Array::from_i64(&[], &[0])), "w0.npz", "width", "expected 1..=16384");
+    expect_error(&with("height", Array::from_i64(&[], &[100_000])), "hbig.npz", "height", "expected 1..=16384");
+    expect_error(&with("fx", Array::from_f64(&[], &[-3.0])), "fx.npz", "fx", "focal length > 0");
+    expect_error(&with("compensation", Array::from_i64(&[], &[2])), "comp.npz", "compensation", "0 or 1");
+    expect_error(&with("background", Array::from_f32(&[4], &[0.0; 4])), "bg.npz", "background", "expected shape [3]");
+    expect_error(&with("colors", Array::from_f32(&[n, 17], &vec![0.0; n * 17])), "c17.npz", "colors", "1..=16 channels");
+    let mut missing = base.clone();
+    missing.arrays.remove("opacities");
+    expect_error(&missing, "missing.npz", "opacities", "missing");
+    let raw = Array { dtype: Dtype::U8, shape: vec![n], data: vec![1; n] };
+    expect_error(&with("sigmas", raw), "u8.npz", "sigmas", "expected float32 or float64");
+}
+
+#[test]
+fn a_file_that_is_not_npz_is_an_error() {
+    let p = tmp("junk.npz");
+    std::fs::write(&p, b"not a zip").unwrap();
+    let e = SceneFile::read(&p).unwrap_err();
+    assert!(matches!(e, Error::File { .. }), "{e}");
+    assert!(e.to_string().contains("junk.npz"));
+    let e = SceneFile::read(Path::new("/nonexistent/scene.npz")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/scene.npz"));
+}
+
+#[test]
+fn an_image_beyond_the_device_is_an_error_not_a_crash() {
+    let dev = device();
+    let p = tmp("big.npz");
+    let mut z = good_scene();
+    z.insert("width", Array::from_i64(&[], &[16384]));
+    z.insert("height", Array::from_i64(&[], &[16384]));
+    z.insert("colors", Array::from_f32(&[50, 16], &vec![0.5; 50 * 16]));
+    z.insert("background", Array::from_f32(&[16], &[0.0; 16]));
+    z.write(&p).unwrap();
+    let s = SceneFile::read(&p).unwrap();
+    let g = GpuGaussians::upload(&dev, &s.gaussians).unwrap();
+    // 16384^2 pixels x 16 channels x 4 bytes = 16 GiB: beyond one allocation.
+    let e = Renderer::new(&dev).unwrap().render(&g, &s.camera, &s.settings, false).unwrap_err();
+    assert!(matches!(e, Error::Limit { .. }), "{e}");
+    assert_clean(&dev);
+}

@@ -1,0 +1,68 @@
+//! Invariants of the renderer: bitwise-equal repeated renders, the overflow path (a frame whose
+//! intersections pass the capacity is detected and rendered again, identical), empty scenes.
+use persona_engine::synth::{body_cloud, framing_camera};
+use persona_engine::{Gaussians, GpuGaussians, RenderSettings, Renderer};
+use persona_tests::{assert_clean, device, random_scene, Rng, SceneKind};
+
+#[test]
+fn two_renders_are_bitwise_equal() {
+    let dev = device();
+    let cloud = body_cloud(20_000, 3);
+    let cam = framing_camera(128, 160);
+    let s = RenderSettings::persona(3);
+    let g = GpuGaussians::upload(&dev, &cloud).unwrap();
+    let mut a = Renderer::new(&dev).unwrap();
+    a.render(&g, &cam, &s, false).unwrap();
+    let first = a.images().unwrap();
+    a.render(&g, &cam, &s, false).unwrap();
+    let second = a.images().unwrap();
+    let mut b = Renderer::new(&dev).unwrap();
+    b.render(&g, &cam, &s, false).unwrap();
+    let third = b.images().unwrap();
+    for other in [&second, &third] {
+        assert!(first.features.iter().zip(&other.features).all(|(x, y)| x.to_bits() == y.to_bits()), "features differ");
+        assert!(first.alpha.iter().zip(&other.alpha).all(|(x, y)| x.to_bits() == y.to_bits()), "alpha differs");
+        assert!(first.depth.iter().zip(&other.depth).all(|(x, y)| x.to_bits() == y.to_bits()), "depth differs");
+    }
+    assert!(first.alpha.iter().any(|&a| a > 0.5), "the body is in view");
+    assert_clean(&dev);
+}
+
+#[test]
+fn overflow_is_detected_and_the_frame_rendered_again() {
+    let dev = device();
+    let mut rng = Rng::new(5);
+    let (g, cam) = random_scene(&mut rng, SceneKind { n: 3000, channels: 3, width: 200, height: 150, edge_cases: true, rotated: false });
+    let s = RenderSettings::persona(3);
+    let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+    let mut roomy = Renderer::new(&dev).unwrap();
+    let want = roomy.render(&gpu, &cam, &s, false).unwrap();
+    assert_eq!(want.rerenders, 0);
+    let mut tight = Renderer::new(&dev).unwrap();
+    tight.set_initial_capacity(64);
+    let got = tight.render(&gpu, &cam, &s, false).unwrap();
+    assert!(got.rerenders >= 1, "a 64-entry capacity must overflow ({} intersections)", got.n_isects);
+    assert_eq!(got.n_isects, want.n_isects);
+    assert!(tight.capacity() >= got.n_isects);
+    let (a, b) = (roomy.images().unwrap(), tight.images().unwrap());
+    assert!(a.features.iter().zip(&b.features).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert_clean(&dev);
+}
+
+#[test]
+fn empty_and_invisible_scenes_show_the_background() {
+    let dev = device();
+    let cam = framing_camera(40, 30);
+    let s = RenderSettings { background: vec![0.25, 0.5, 0.75], ..RenderSettings::persona(3) };
+    let mut r = Renderer::new(&dev).unwrap();
+    let behind = Gaussians { means: vec![0.0, 0.9, 10.0], sigmas: vec![0.1], opacities: vec![1.0], features: vec![1.0, 0.0, 0.0], channels: 3 };
+    for g in [Gaussians { channels: 3, ..Default::default() }, behind] {
+        let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+        let st = r.render(&gpu, &cam, &s, false).unwrap();
+        assert_eq!(st.n_isects, 0);
+        let img = r.images().unwrap();
+        assert!(img.alpha.iter().all(|&a| a == 0.0) && img.depth.iter().all(|&d| d == 0.0));
+        assert!(img.features.chunks(3).all(|p| p == [0.25, 0.5, 0.75]));
+    }
+    assert_clean(&dev);
+}

@@ -1,0 +1,68 @@
+//! Random scenes, GPU against the f64 CPU reference: every channel count, the three filter
+//! settings, rotated cameras, and the edge cases (behind the camera, near plane, huge, off
+//! screen, sub-pixel, depth ties).
+use persona_engine::kernels::cpu::project::project_splat;
+use persona_engine::kernels::cpu::render::render_reference;
+use persona_engine::{GpuGaussians, Renderer};
+use persona_tests::{assert_clean, device, max_abs_diff, random_scene, settings, Rng, SceneKind};
+
+#[test]
+fn random_scenes_match_the_cpu_reference() {
+    let dev = device();
+    let mut renderer = Renderer::new(&dev).unwrap();
+    let mut rng = Rng::new(2024);
+    let mut case = 0;
+    for channels in [1usize, 3, 4, 7, 16] {
+        for (width, height) in [(64u32, 48u32), (97, 61)] {
+            for rotated in [false, true] {
+                let kind = SceneKind { n: 400, channels, width, height, edge_cases: true, rotated };
+                let (g, cam) = random_scene(&mut rng, kind);
+                let s = settings(case, channels, &mut rng);
+                case += 1;
+                let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+                let stats = renderer.render(&gpu, &cam, &s, false).unwrap();
+                let img = renderer.images().unwrap();
+                let r = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background);
+                let what = format!("case {case}: C={channels} {width}x{height} rotated={rotated} filter={:?}", (s.filter2d, s.compensation, s.filter3d));
+                assert_eq!(stats.n_isects as u64, r.n_isects, "{what}: intersections");
+                let e = [max_abs_diff(&img.features, &r.features), max_abs_diff(&img.alpha, &r.alpha), max_abs_diff(&img.depth, &r.depth)];
+                assert!(e[0] <= 1e-4 && e[1] <= 1e-4 && e[2] <= 4e-4, "{what}: |GPU - CPU| = {e:?}");
+                let (_, last) = renderer.saved_state().unwrap();
+                assert!(last == r.last, "{what}: consumed-list counts differ");
+            }
+        }
+    }
+    assert_clean(&dev);
+}
+
+#[test]
+fn projection_matches_its_cpu_twin() {
+    let dev = device();
+    let mut renderer = Renderer::new(&dev).unwrap();
+    let mut rng = Rng::new(77);
+    for variant in 0..3 {
+        let kind = SceneKind { n: 3000, channels: 3, width: 160, height: 120, edge_cases: true, rotated: variant == 1 };
+        let (g, cam) = random_scene(&mut rng, kind);
+        let s = settings(variant, 3, &mut rng);
+        let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+        renderer.render(&gpu, &cam, &s, false).unwrap();
+        let (splat, counts) = renderer.projection().unwrap();
+        let view = cam.view(&s);
+        for i in 0..g.len() {
+            let m = [g.means[3 * i] as f64, g.means[3 * i + 1] as f64, g.means[3 * i + 2] as f64];
+            let c = project_splat(&view, m, g.sigmas[i] as f64, g.opacities[i] as f64);
+            assert_eq!(counts[i], if c.visible { c.tile_count() } else { 0 }, "Gaussian {i}: tile count");
+            if !c.visible {
+                continue;
+            }
+            let want = [c.uv[0], c.uv[1], c.conic[0], c.conic[1], c.conic[2], c.opacity, c.z];
+            let got = &splat[8 * i..8 * i + 7];
+            for (k, (a, b)) in got.iter().zip(want).enumerate() {
+                // Pixel positions to a thousandth of a pixel; the rest relative (xy against the conic's diagonal).
+                let scale = match k { 0 | 1 => 10.0, 3 => want[2].abs().max(want[4].abs()), _ => b.abs() };
+                assert!(((*a as f64) - b).abs() <= 1e-4 * scale.max(1e-3), "Gaussian {i} value {k}: GPU {a} CPU {b}");
+            }
+        }
+    }
+    assert_clean(&dev);
+}
