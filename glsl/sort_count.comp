@@ -7,7 +7,7 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    U32Buf keys;     // [count] u32
+    UVec4Buf keys;   // [count] u32, read as uvec4 (buffers are whole 16-byte words)
     U32Buf state;    // [8] u32 from sort_setup: count at 0
     U32Buf hist;     // out [16, stride] u32
     uint stride;     // blocks the histogram has room for
@@ -24,11 +24,16 @@ void main() {
     if (t < BINS) sh_hist[t] = 0u;
     barrier();
 
-    // Order does not matter for counting: read coalesced.
+    // Order does not matter for counting: read coalesced, four keys a load (memory
+    // operations, not arithmetic, are what software Vulkan pays for).
     uvec4 c = uvec4(0u);
-    for (uint k = 0u; k < ITEMS; k++) {
-        uint i = block * BLOCK + k * WG + t;
-        if (i < count) packed_inc(c, (pc.keys.v[i] >> pc.shift) & (BINS - 1u));
+    for (uint k = 0u; k < ITEMS / 4u; k++) {
+        uint q = block * (BLOCK / 4u) + k * WG + t;
+        if (q * 4u >= count) break;
+        uvec4 key = pc.keys.v[q];
+        for (uint l = 0u; l < 4u; l++) {
+            if (q * 4u + l < count) packed_inc(c, (key[l] >> pc.shift) & (BINS - 1u));
+        }
     }
     for (uint d = 0u; d < BINS; d++) {
         uint n = packed_get(c, d);

@@ -9,8 +9,8 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    U32Buf keys_in;    // [count] u32
-    U32Buf vals_in;    // [count] u32
+    UVec4Buf keys_in;  // [count] u32, read as uvec4
+    UVec4Buf vals_in;  // [count] u32, read as uvec4
     U32Buf state;      // [8] u32 from sort_setup: count at 0
     U32Buf hist;       // [16, stride] u32, exclusive-scanned: global start of (digit, block)
     U32Buf keys_out;   // out [count] u32
@@ -31,12 +31,17 @@ void main() {
     uint t = gl_LocalInvocationID.x;
     uint first = block * BLOCK + t * ITEMS;
 
-    uint keys[ITEMS];
+    // The invocation's 16 keys and values as four uvec4 each.
+    uvec4 keys[4];
+    uvec4 vals[4];
     uvec4 c = uvec4(0u);
-    for (uint k = 0u; k < ITEMS; k++) {
-        uint i = first + k;
-        keys[k] = i < count ? pc.keys_in.v[i] : 0u;
-        if (i < count) packed_inc(c, (keys[k] >> pc.shift) & (BINS - 1u));
+    for (uint q = 0u; q < 4u; q++) {
+        bool any = first + 4u * q < count;
+        keys[q] = any ? pc.keys_in.v[first / 4u + q] : uvec4(0u);
+        vals[q] = any ? pc.vals_in.v[first / 4u + q] : uvec4(0u);
+        for (uint l = 0u; l < 4u; l++) {
+            if (first + 4u * q + l < count) packed_inc(c, (keys[q][l] >> pc.shift) & (BINS - 1u));
+        }
     }
     for (uint d = 0u; d < BINS; d++) sh_cnt[d * WG + t] = packed_get(c, d);
     barrier();
@@ -56,16 +61,21 @@ void main() {
         sh_base[t] = pc.hist.v[t * pc.stride + block] - local_start;
     }
     barrier();
+    // Turn every entry into the global position of the next key of its (digit, invocation):
+    // invocation t owns entries [16t, 16t + 16), all of digit t / 16.
+    uint add = sh_part[t] + sh_part2[t >> 4u] + sh_base[t >> 4u];
+    for (uint j = 0u; j < 16u; j++) sh_cnt[t * 16u + j] += add;
+    barrier();
 
-    uvec4 run = uvec4(0u);
+    // Entry (d, t) is read and bumped by invocation t alone: no race.
     for (uint k = 0u; k < ITEMS; k++) {
         uint i = first + k;
         if (i >= count) break;
-        uint d = (keys[k] >> pc.shift) & (BINS - 1u);
-        uint e = d * WG + t;
-        uint pos = sh_base[d] + sh_cnt[e] + sh_part[e >> 4u] + sh_part2[d] + packed_get(run, d);
-        packed_inc(run, d);
-        pc.keys_out.v[pos] = keys[k];
-        pc.vals_out.v[pos] = pc.vals_in.v[i];
+        uint key = keys[k >> 2u][k & 3u];
+        uint e = ((key >> pc.shift) & (BINS - 1u)) * WG + t;
+        uint pos = sh_cnt[e];
+        sh_cnt[e] = pos + 1u;
+        pc.keys_out.v[pos] = key;
+        pc.vals_out.v[pos] = vals[k >> 2u][k & 3u];
     }
 }

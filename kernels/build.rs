@@ -60,7 +60,8 @@ fn reflect(w: &[u32], path: &Path) -> (u32, [u32; 3]) {
         match op {
             16 if a[1] == 17 => local = [a[2], a[3], a[4]], // OpExecutionMode LocalSize
             21 | 22 => { sizes.insert(a[0], a[1] / 8); } // OpTypeInt / OpTypeFloat
-            23 => { let s = sizes[&a[1]] * a[2]; sizes.insert(a[0], s); } // OpTypeVector
+            20 => { sizes.insert(a[0], 4); } // OpTypeBool (never in push constants)
+            23 => { let s = sizes.get(&a[1]).copied().unwrap_or(0) * a[2]; sizes.insert(a[0], s); } // OpTypeVector
             30 => { structs.insert(a[0], a[1..].to_vec()); } // OpTypeStruct
             32 => { // OpTypePointer
                 ptr_to.insert(a[0], (a[1], a[2]));

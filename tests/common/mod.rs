@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 /// A device with the Khronos validation layer on. Tests end with `assert_clean`.
 pub fn device() -> Device {
-    Device::new(&DeviceOptions { device: None, validation: true }).expect("open a Vulkan device with validation")
+    let dev = Device::new(&DeviceOptions { device: None, validation: true }).expect("open a Vulkan device with validation");
+    assert!(dev.validation_enabled());
+    dev
 }
 
 /// Fails the test on any validation warning or error seen so far.

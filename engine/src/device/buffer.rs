@@ -30,7 +30,8 @@ impl Buffer {
         if max > 0 && size > max {
             return Err(Error::Limit { what: format!("buffer {name}"), size, limit: max });
         }
-        let size = size.max(16).next_multiple_of(4);
+        // Whole 16-byte words, so kernels may read the last partial uvec4 of a u32 array.
+        let size = size.max(16).next_multiple_of(16);
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST
