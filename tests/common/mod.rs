@@ -105,7 +105,7 @@ pub fn random_scene(rng: &mut Rng, k: SceneKind) -> (Gaussians, Camera) {
         width: k.width,
         height: k.height,
     };
-    let mut push = |g: &mut Gaussians, m: [f64; 3], s: f64, o: f64, rng: &mut Rng| {
+    let push = |g: &mut Gaussians, m: [f64; 3], s: f64, o: f64, rng: &mut Rng| {
         g.means.extend(m.map(|x| x as f32));
         g.sigmas.push(s as f32);
         g.opacities.push(o as f32);
@@ -169,3 +169,11 @@ pub fn good_scene() -> persona_engine::io::npz::Npz {
     z
 }
 
+
+/// `|a - b| / |b|` over a whole tensor (error norm relative to the reference's norm).
+pub fn rel_err_norm(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+    let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
+    if den == 0.0 { num } else { num / den }
+}

@@ -26,20 +26,20 @@ pub struct Rendered {
 }
 
 /// Renders `means` [N,3], `sigmas` [N], `opacities` [N], `features` [N,C].
-pub fn render_reference(
+pub fn render_reference<T: Copy + Into<f64>>(
     view: &View,
-    means: &[f32],
-    sigmas: &[f32],
-    opacities: &[f32],
-    features: &[f32],
+    means: &[T],
+    sigmas: &[T],
+    opacities: &[T],
+    features: &[T],
     channels: usize,
     background: &[f32],
 ) -> Rendered {
     let n = sigmas.len();
     let splats: Vec<Splat> = (0..n)
         .map(|i| {
-            let m = [means[3 * i] as f64, means[3 * i + 1] as f64, means[3 * i + 2] as f64];
-            project_splat(view, m, sigmas[i] as f64, opacities[i] as f64)
+            let m = [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()];
+            project_splat(view, m, sigmas[i].into(), opacities[i].into())
         })
         .collect();
     // Front to back by camera z; equal z: lower index first.
@@ -83,6 +83,73 @@ pub fn render_reference(
             out.transmittance[i] = p.transmittance;
             out.last[i] = p.last;
         }
+    }
+    out
+}
+
+/// Gradients of `sum(g_features * features) + sum(g_alpha * alpha) + sum(g_depth * depth)`.
+#[derive(Clone, Debug)]
+pub struct Gradients {
+    /// [N,3]
+    pub means: Vec<f64>,
+    /// [N]
+    pub sigmas: Vec<f64>,
+    /// [N] raw opacities (before compensation)
+    pub opacities: Vec<f64>,
+    /// [N,C]
+    pub features: Vec<f64>,
+}
+
+/// The f64 reference backward: the forward again, then `rasterize_pixel_bwd` for every pixel and
+/// `project_bwd` for every Gaussian.
+#[allow(clippy::too_many_arguments)]
+pub fn render_backward_reference<T: Copy + Into<f64>>(
+    view: &View,
+    means: &[T],
+    sigmas: &[T],
+    opacities: &[T],
+    features: &[T],
+    channels: usize,
+    background: &[f32],
+    g_features: &[f32],
+    g_alpha: &[f32],
+    g_depth: &[f32],
+) -> Gradients {
+    use super::project::project_bwd;
+    use super::rasterize::{rasterize_pixel_bwd, SplatGrad};
+    let n = sigmas.len();
+    let mean = |i: usize| [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()];
+    let splats: Vec<Splat> = (0..n).map(|i| project_splat(view, mean(i), sigmas[i].into(), opacities[i].into())).collect();
+    let mut order: Vec<u32> = (0..n as u32).filter(|&i| splats[i as usize].visible).collect();
+    order.sort_by(|&a, &b| splats[a as usize].z.total_cmp(&splats[b as usize].z).then(a.cmp(&b)));
+    let (tx, ty) = view.tiles();
+    let mut lists = vec![Vec::<u32>::new(); (tx * ty) as usize];
+    for &g in &order {
+        let r = splats[g as usize].rect;
+        for y in r[1]..r[3] {
+            for x in r[0]..r[2] {
+                lists[(y * tx + x) as usize].push(g);
+            }
+        }
+    }
+    let mut grads = vec![SplatGrad::zero(channels); n];
+    for py in 0..view.height {
+        for px in 0..view.width {
+            let list = &lists[((py / TILE) * tx + px / TILE) as usize];
+            let out = rasterize_pixel(px, py, list, &splats, features, channels, background);
+            let i = (py * view.width + px) as usize;
+            let gf: Vec<f64> = g_features[i * channels..(i + 1) * channels].iter().map(|&x| x as f64).collect();
+            rasterize_pixel_bwd(px, py, list, &splats, features, channels, background, &out, &gf, g_alpha[i] as f64, g_depth[i] as f64, &mut grads);
+        }
+    }
+    let mut out = Gradients { means: vec![0.0; 3 * n], sigmas: vec![0.0; n], opacities: vec![0.0; n], features: vec![0.0; n * channels] };
+    for i in 0..n {
+        let g = &grads[i];
+        let p = project_bwd(view, mean(i), sigmas[i].into(), opacities[i].into(), g.uv, g.conic, g.opacity, g.z);
+        out.means[3 * i..3 * i + 3].copy_from_slice(&p.mean);
+        out.sigmas[i] = p.sigma;
+        out.opacities[i] = p.opacity;
+        out.features[i * channels..(i + 1) * channels].copy_from_slice(&g.features);
     }
     out
 }
