@@ -1,7 +1,9 @@
 #version 460
 //! emit_isects: one invocation writes the (tile, Gaussian) intersections of the Gaussian at one
 //! depth rank, row by row over its tile box, from its scanned offset. Ranks are in depth order,
-//! so a stable sort by tile keeps each tile's list front to back (equal depths by index).
+//! so a stable sort by tile keeps each tile's list front to back (equal depths by index). The
+//! sort carries each intersection's emission index, which keeps a Gaussian's intersections
+//! findable (contiguous in emission order) for the deterministic backward.
 //! Intersections past the capacity are not written; the frame reports the overflow.
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
@@ -14,7 +16,8 @@ layout(push_constant, scalar) uniform Push {
     U32Buf isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
     UVec4Buf tile_rect;         // [N] uvec4 per Gaussian
     U32Buf isect_tiles;         // out [capacity] u32 tile id (the sort key)
-    U32Buf gaussian_from_isect; // out [capacity] u32
+    U32Buf emit_from_isect;     // out [capacity] u32 emission index (the sort value)
+    U32Buf gaussian_from_emit;  // out [capacity] u32
 } pc;
 
 void main() {
@@ -28,7 +31,8 @@ void main() {
         for (uint tx = rect.x; tx < rect.z; tx++) {
             if (at >= f.isect_capacity) return;
             pc.isect_tiles.v[at] = ty * f.tiles_x + tx;
-            pc.gaussian_from_isect.v[at] = g;
+            pc.emit_from_isect.v[at] = at;
+            pc.gaussian_from_emit.v[at] = g;
             at++;
         }
     }

@@ -17,11 +17,25 @@ fn main() {
     for entry in fs::read_dir(root.join("common")).unwrap() {
         println!("cargo:rerun-if-changed={}", entry.unwrap().path().display());
     }
+    // Extra builds of a kernel with a macro defined: (kernel, variant name, macro).
+    const VARIANTS: &[(&str, &str, &str)] = &[("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS")];
+    let mut builds: Vec<(PathBuf, String, Option<&str>)> = Vec::new();
     for path in names {
         println!("cargo:rerun-if-changed={}", path.display());
         let name = path.file_stem().unwrap().to_str().unwrap().to_string();
+        for (base, variant, define) in VARIANTS {
+            if *base == name {
+                builds.push((path.clone(), variant.to_string(), Some(*define)));
+            }
+        }
+        builds.push((path, name, None));
+    }
+    for (path, name, define) in builds {
         let src = fs::read_to_string(&path).unwrap();
         let mut opts = shaderc::CompileOptions::new().unwrap();
+        if let Some(d) = define {
+            opts.add_macro_definition(d, Some("1"));
+        }
         opts.set_target_env(shaderc::TargetEnv::Vulkan, shaderc::EnvVersion::Vulkan1_2 as u32);
         opts.set_optimization_level(shaderc::OptimizationLevel::Performance);
         let common = root.clone();

@@ -4,33 +4,9 @@ use persona_engine::io::npz::Dim;
 use persona_engine::io::scene::SceneFile;
 use persona_engine::kernels::cpu::render::{render_backward_reference, render_reference};
 use persona_engine::kernels::cpu::View;
-use persona_tests::{fixture, rel_err_norm, Rng};
+use persona_tests::{fixture, merge_ties, rel_err_norm, tie_groups, Rng};
 
 const CASES: &[&str] = &["tiny_64x48.npz", "classic_filter_96x80.npz", "edges_80x64.npz", "rotated_offcentre_120x90.npz", "dense_body_256x192.npz"];
-
-/// Gaussians with identical parameters at the same depth: the renderer orders them by index
-/// (conventions.md), gsplat's sort leaves their order open, so only their summed gradient is
-/// comparable. Returns, per Gaussian, the first index of its group.
-pub fn tie_groups(g: &persona_engine::Gaussians) -> Vec<usize> {
-    let key = |i: usize| {
-        let mut k: Vec<u32> = g.means[3 * i..3 * i + 3].iter().map(|x| x.to_bits()).collect();
-        k.extend([g.sigmas[i].to_bits(), g.opacities[i].to_bits()]);
-        k.extend(g.features[i * g.channels..(i + 1) * g.channels].iter().map(|x| x.to_bits()));
-        k
-    };
-    (0..g.len()).map(|i| (0..=i).find(|&j| key(j) == key(i)).unwrap()).collect()
-}
-
-/// Replaces every member's gradient by its group's sum.
-pub fn merge_ties(v: &[f64], width: usize, groups: &[usize]) -> Vec<f64> {
-    let mut sum = vec![0.0; v.len()];
-    for (i, &g) in groups.iter().enumerate() {
-        for k in 0..width {
-            sum[g * width + k] += v[i * width + k];
-        }
-    }
-    groups.iter().flat_map(|&g| sum[g * width..(g + 1) * width].to_vec()).collect()
-}
 
 #[test]
 fn cpu_backward_matches_the_fixtures() {

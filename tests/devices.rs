@@ -13,11 +13,11 @@ fn devices_are_listed_and_picked_by_index_or_name() {
     assert!(!list.is_empty());
     let usable = list.iter().find(|d| d.missing.is_empty()).expect("a usable device");
     for wanted in [usable.index.to_string(), usable.info.name[..4].to_lowercase()] {
-        let dev = Device::new(&DeviceOptions { device: Some(wanted.clone()), validation: true }).unwrap();
+        let dev = Device::new(&DeviceOptions { device: Some(wanted.clone()), validation: true, ..Default::default() }).unwrap();
         assert_eq!(dev.info().name, usable.info.name, "picked by {wanted:?}");
         assert_clean(&dev);
     }
-    let e = Device::new(&DeviceOptions { device: Some("no such gpu".into()), validation: true }).err().unwrap();
+    let e = Device::new(&DeviceOptions { device: Some("no such gpu".into()), validation: true, ..Default::default() }).err().unwrap();
     assert!(matches!(e, Error::DeviceNotFound { .. }), "{e}");
     assert!(e.to_string().contains(&usable.info.name), "the error lists the devices: {e}");
 }
@@ -84,6 +84,7 @@ fn runs_on_a_host_device_without_owning_it() {
                 device: device.handle(),
                 queue,
                 queue_family: family,
+                float_atomics: false,
             })
             .unwrap();
             let g = GpuGaussians::upload(&dev, &body_cloud(5000, 2)).unwrap();

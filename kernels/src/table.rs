@@ -41,6 +41,11 @@ kernel_table! {
     EMIT_ISECTS = EMIT_ISECTS, EmitIsectsPush;
     TILE_RANGES = TILE_RANGES, TileRangesPush;
     RASTERIZE_FWD = RASTERIZE_FWD, RasterizeFwdPush;
+    ISECT_GAUSSIANS = ISECT_GAUSSIANS, IsectGaussiansPush;
+    RASTERIZE_BWD = RASTERIZE_BWD, RasterizeBwdPush;
+    RASTERIZE_BWD_CAS = RASTERIZE_BWD_CAS, RasterizeBwdPush;
+    ACCUMULATE_ISECTS = ACCUMULATE_ISECTS, AccumulateIsectsPush;
+    PROJECT_BWD = PROJECT_BWD, ProjectBwdPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -149,7 +154,63 @@ pub struct EmitIsectsPush {
     pub isect_offsets: Addr,
     pub tile_rect: Addr,
     pub isect_tiles: Addr,
+    pub emit_from_isect: Addr,
+    pub gaussian_from_emit: Addr,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct IsectGaussiansPush {
+    pub emit_from_isect: Addr,
+    pub gaussian_from_emit: Addr,
+    pub state: Addr,
     pub gaussian_from_isect: Addr,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct RasterizeBwdPush {
+    pub frame: Addr,
+    pub tile_ranges: Addr,
+    pub gaussian_from_isect: Addr,
+    pub emit_from_isect: Addr,
+    pub splat2d: Addr,
+    pub features: Addr,
+    pub transmittance: Addr,
+    pub last: Addr,
+    pub v_out_features: Addr,
+    pub v_out_alpha: Addr,
+    pub v_out_depth: Addr,
+    pub v_splat: Addr,
+    pub v_isect: Addr,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct AccumulateIsectsPush {
+    pub gaussian_from_rank: Addr,
+    pub isect_offsets: Addr,
+    pub counts: Addr,
+    pub v_isect: Addr,
+    pub v_splat: Addr,
+    pub n: u32,
+    pub stride: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ProjectBwdPush {
+    pub frame: Addr,
+    pub means: Addr,
+    pub sigmas: Addr,
+    pub opacities: Addr,
+    pub v_splat: Addr,
+    pub v_means: Addr,
+    pub v_sigmas: Addr,
+    pub v_opacities: Addr,
+    pub v_features: Addr,
+    pub stride: u32,
+    pub _pad: u32,
 }
 
 #[repr(C)]
@@ -183,6 +244,10 @@ pub const SORT_RADIX_BITS: u32 = 4;
 pub const SCAN_BLOCK: u32 = 4096;
 /// Tile edge in pixels.
 pub const TILE: u32 = 16;
+/// Gradient values per splat in `v_splat`: uv, conic, opacity, z, one unused, then features.
+pub const fn splat_grad_stride(channels: u32) -> u32 {
+    8 + channels
+}
 /// Most feature channels per Gaussian.
 pub const MAX_CHANNELS: u32 = 16;
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 /// A device with the Khronos validation layer on. Tests end with `assert_clean`.
 pub fn device() -> Device {
-    let dev = Device::new(&DeviceOptions { device: None, validation: true }).expect("open a Vulkan device with validation");
+    let dev = Device::new(&DeviceOptions { validation: true, ..Default::default() }).expect("open a Vulkan device with validation");
     assert!(dev.validation_enabled());
     dev
 }
@@ -177,3 +177,28 @@ pub fn rel_err_norm(a: &[f64], b: &[f64]) -> f64 {
     let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
     if den == 0.0 { num } else { num / den }
 }
+
+/// Gaussians with identical parameters at the same depth: the renderer orders them by index
+/// (conventions.md), gsplat's sort leaves their order open, so only their summed gradient is
+/// comparable. Returns, per Gaussian, the first index of its group.
+pub fn tie_groups(g: &persona_engine::Gaussians) -> Vec<usize> {
+    let key = |i: usize| {
+        let mut k: Vec<u32> = g.means[3 * i..3 * i + 3].iter().map(|x| x.to_bits()).collect();
+        k.extend([g.sigmas[i].to_bits(), g.opacities[i].to_bits()]);
+        k.extend(g.features[i * g.channels..(i + 1) * g.channels].iter().map(|x| x.to_bits()));
+        k
+    };
+    (0..g.len()).map(|i| (0..=i).find(|&j| key(j) == key(i)).unwrap()).collect()
+}
+
+/// Replaces every member's gradient by its group's sum.
+pub fn merge_ties(v: &[f64], width: usize, groups: &[usize]) -> Vec<f64> {
+    let mut sum = vec![0.0; v.len()];
+    for (i, &g) in groups.iter().enumerate() {
+        for k in 0..width {
+            sum[g * width + k] += v[i * width + k];
+        }
+    }
+    groups.iter().flat_map(|&g| sum[g * width..(g + 1) * width].to_vec()).collect()
+}
+

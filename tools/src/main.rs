@@ -35,7 +35,7 @@ enum Command {
 }
 
 fn open(cli: &Cli) -> Result<Device> {
-    Ok(Device::new(&DeviceOptions { device: cli.device.clone(), validation: cli.validation })?)
+    Ok(Device::new(&DeviceOptions { device: cli.device.clone(), validation: cli.validation, ..Default::default() })?)
 }
 
 fn devices() -> Result<()> {

@@ -25,6 +25,9 @@ pub struct DeviceOptions {
     pub device: Option<String>,
     /// Turn the Khronos validation layer on (also with `PERSONA_VALIDATION=1`).
     pub validation: bool,
+    /// Do not use VK_EXT_shader_atomic_float even where present (the compare-and-swap
+    /// fallback runs instead; also with `PERSONA_NO_FLOAT_ATOMICS=1`).
+    pub no_float_atomics: bool,
 }
 
 /// Vulkan handles of a host application the engine runs inside, without owning them.
@@ -37,6 +40,8 @@ pub struct ExternalDevice {
     pub device: vk::Device,
     pub queue: vk::Queue,
     pub queue_family: u32,
+    /// Whether the host enabled VK_EXT_shader_atomic_float's `shaderBufferFloat32AtomicAdd`.
+    pub float_atomics: bool,
 }
 
 /// What the engine knows of the device it runs on.
@@ -51,6 +56,8 @@ pub struct DeviceInfo {
     pub max_shared_memory: u32,
     pub max_allocation: u64,
     pub subgroup_size: u32,
+    /// Float atomic add on buffers is enabled (VK_EXT_shader_atomic_float).
+    pub float_atomics: bool,
 }
 
 pub(crate) struct Shared {
@@ -105,11 +112,14 @@ impl Device {
             (None, std::ptr::null_mut())
         };
         let wanted = options.device.clone().or_else(|| std::env::var("PERSONA_DEVICE").ok());
+        let no_float_atomics = options.no_float_atomics
+            || std::env::var("PERSONA_NO_FLOAT_ATOMICS").is_ok_and(|v| v != "0" && !v.is_empty());
         let opened = select::pick(&instance, wanted.as_deref()).and_then(|physical| {
             let family = select::compute_queue_family(&instance, physical).ok_or(Error::NoDevice)?;
-            Ok((physical, family, create_device(&instance, physical, family)?))
+            let atomics = !no_float_atomics && select::has_float_atomics(&instance, physical);
+            Ok((physical, family, create_device(&instance, physical, family, atomics)?, atomics))
         });
-        let (physical, family, device) = match opened {
+        let (physical, family, device, float_atomics) = match opened {
             Ok(x) => x,
             Err(e) => {
                 destroy_messenger_and_instance(&instance, messenger.map(|m| (m.0, m.1, messages)));
@@ -119,6 +129,7 @@ impl Device {
         // SAFETY: the queue family was requested with one queue at device creation.
         let queue = unsafe { device.get_device_queue(family, 0) };
         let mut shared = Shared::build(entry, instance, physical, device, queue, family, validation, true)?;
+        shared.info.float_atomics = float_atomics;
         shared.messenger = messenger.map(|(loader, m)| (loader, m, messages));
         Ok(Device { shared: Arc::new(shared) })
     }
@@ -134,7 +145,8 @@ impl Device {
         }
         // SAFETY: as above.
         let device = unsafe { ash::Device::load(instance.fp_v1_0(), ext.device) };
-        let shared = Shared::build(ext.entry, instance, ext.physical_device, device, ext.queue, ext.queue_family, false, false)?;
+        let mut shared = Shared::build(ext.entry, instance, ext.physical_device, device, ext.queue, ext.queue_family, false, false)?;
+        shared.info.float_atomics = ext.float_atomics;
         Ok(Device { shared: Arc::new(shared) })
     }
 
@@ -319,19 +331,24 @@ fn destroy_messenger_and_instance(
     }
 }
 
-fn create_device(instance: &ash::Instance, physical: vk::PhysicalDevice, family: u32) -> Result<ash::Device> {
+fn create_device(instance: &ash::Instance, physical: vk::PhysicalDevice, family: u32, float_atomics: bool) -> Result<ash::Device> {
     let priorities = [1.0f32];
     let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
     let mut v12 = vk::PhysicalDeviceVulkan12Features::default()
         .buffer_device_address(true)
         .scalar_block_layout(true);
     let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);
-    let exts: Vec<*const i8> = REQUIRED_EXTENSIONS.iter().map(|e| e.as_ptr()).collect();
-    let info = vk::DeviceCreateInfo::default()
+    let mut exts: Vec<*const i8> = REQUIRED_EXTENSIONS.iter().map(|e| e.as_ptr()).collect();
+    let mut atomic = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default().shader_buffer_float32_atomic_add(true);
+    let mut info = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queues)
-        .enabled_extension_names(&exts)
         .enabled_features(&core)
         .push_next(&mut v12);
+    if float_atomics {
+        exts.push(ash::ext::shader_atomic_float::NAME.as_ptr());
+        info = info.push_next(&mut atomic);
+    }
+    let info = info.enabled_extension_names(&exts);
     // SAFETY: the physical device passed `select::check`, so these features exist.
     Ok(unsafe { instance.create_device(physical, &info, None)? })
 }

@@ -61,6 +61,7 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         max_shared_memory: p.limits.max_compute_shared_memory_size,
         max_allocation: maint3.max_memory_allocation_size,
         subgroup_size: subgroup.subgroup_size,
+        float_atomics: false,
     }
 }
 
@@ -68,6 +69,19 @@ pub(crate) fn compute_queue_family(instance: &ash::Instance, pd: vk::PhysicalDev
     // SAFETY: plain query.
     let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
     families.iter().position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE)).map(|i| i as u32)
+}
+
+/// Whether the device offers float atomic add on storage buffers.
+pub(crate) fn has_float_atomics(instance: &ash::Instance, pd: vk::PhysicalDevice) -> bool {
+    // SAFETY: plain queries; the chained struct outlives the call.
+    let exts = unsafe { instance.enumerate_device_extension_properties(pd) }.unwrap_or_default();
+    if !exts.iter().any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == ash::ext::shader_atomic_float::NAME)) {
+        return false;
+    }
+    let mut af = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default();
+    let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut af);
+    unsafe { instance.get_physical_device_features2(pd, &mut f2) };
+    af.shader_buffer_float32_atomic_add == vk::TRUE
 }
 
 /// Shared memory the largest kernel needs (rasterize_fwd with 16 channels).
@@ -94,6 +108,14 @@ pub(crate) fn check(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<
     }
     if core.shader_int64 != vk::TRUE {
         missing.push("shaderInt64".into());
+    }
+    let mut sg = vk::PhysicalDeviceSubgroupProperties::default();
+    let mut p2 = vk::PhysicalDeviceProperties2::default().push_next(&mut sg);
+    // SAFETY: plain query; the chained struct outlives the call.
+    unsafe { instance.get_physical_device_properties2(pd, &mut p2) };
+    let ops = vk::SubgroupFeatureFlags::BASIC | vk::SubgroupFeatureFlags::ARITHMETIC;
+    if !sg.supported_operations.contains(ops) || !sg.supported_stages.contains(vk::ShaderStageFlags::COMPUTE) {
+        missing.push("subgroup basic and arithmetic operations in compute shaders".into());
     }
     if compute_queue_family(instance, pd).is_none() {
         missing.push("a compute queue".into());

@@ -1,4 +1,5 @@
 //! Passes: GPU stages recorded from kernels. Each records into a `Recorder`; none submits
 //! inside a frame.
 pub mod render;
+pub mod render_bwd;
 pub mod sort;

@@ -6,7 +6,7 @@ use super::sort::{RadixSort, Scan, SortedIn};
 use crate::device::{Buffer, Device, Recorder, StageTimes};
 use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
-use persona_kernels::{self as k, EmitIsectsPush, FrameParams, GatherCountsPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
+use persona_kernels::{self as k, EmitIsectsPush, FrameParams, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
 
 /// Gaussians uploaded to the GPU.
 pub struct GpuGaussians {
@@ -56,43 +56,75 @@ pub struct FrameStats {
     pub stages: StageTimes,
 }
 
-struct PerGaussian {
-    n: u32,
+pub(crate) struct PerGaussian {
+    pub(crate) n: u32,
     n_buf: Buffer,
-    splat2d: Buffer,
+    pub(crate) splat2d: Buffer,
     tile_rect: Buffer,
-    tile_counts: Buffer,
+    pub(crate) tile_counts: Buffer,
     depth_keys: Buffer,
     depth_vals: Buffer,
-    counts_by_rank: Buffer,
+    /// Tile counts by depth rank, scanned in place into each rank's first emission index.
+    pub(crate) counts_by_rank: Buffer,
     offsets_scan: Scan,
     depth_sort: RadixSort,
+    pub(crate) depth_sorted_in: std::cell::Cell<SortedIn>,
 }
 
-struct PerIsect {
-    capacity: u32,
-    isect_tiles: Buffer,
-    gaussian_from_isect: Buffer,
-    tile_sort: RadixSort,
+impl PerGaussian {
+    pub(crate) fn gaussian_from_rank(&self) -> &Buffer {
+        match self.depth_sorted_in.get() {
+            SortedIn::Input => &self.depth_vals,
+            SortedIn::Scratch => self.depth_sort.vals_scratch(),
+        }
+    }
 }
 
-struct PerPixel {
-    key: (u32, u32, u32),
-    tile_ranges: Buffer,
-    features: Buffer,
-    alpha: Buffer,
-    depth: Buffer,
-    transmittance: Buffer,
-    last: Buffer,
+pub(crate) struct PerIsect {
+    pub(crate) capacity: u32,
+    pub(crate) isect_tiles: Buffer,
+    /// Emission index of each intersection: the tile sort's values.
+    pub(crate) emit_from_isect: Buffer,
+    pub(crate) gaussian_from_emit: Buffer,
+    /// Written from the sorted emission indices after the tile sort.
+    pub(crate) gaussian_from_isect: Buffer,
+    pub(crate) tile_sort: RadixSort,
+    /// Where the sorted tiles and emission indices are (the sort's input or its scratch).
+    pub(crate) sorted_in: std::cell::Cell<SortedIn>,
+}
+
+impl PerIsect {
+    pub(crate) fn sorted_emit(&self) -> &Buffer {
+        match self.sorted_in.get() {
+            SortedIn::Input => &self.emit_from_isect,
+            SortedIn::Scratch => self.tile_sort.vals_scratch(),
+        }
+    }
+    pub(crate) fn sorted_tiles(&self) -> &Buffer {
+        match self.sorted_in.get() {
+            SortedIn::Input => &self.isect_tiles,
+            SortedIn::Scratch => self.tile_sort.keys_scratch(),
+        }
+    }
+}
+
+pub(crate) struct PerPixel {
+    pub(crate) key: (u32, u32, u32),
+    pub(crate) tile_ranges: Buffer,
+    pub(crate) features: Buffer,
+    pub(crate) alpha: Buffer,
+    pub(crate) depth: Buffer,
+    pub(crate) transmittance: Buffer,
+    pub(crate) last: Buffer,
 }
 
 /// Renders Gaussians; keeps its buffers between frames and grows them as needed.
 pub struct Renderer {
-    dev: Device,
-    frame: Buffer,
-    gauss: Option<PerGaussian>,
-    isect: Option<PerIsect>,
-    pixel: Option<PerPixel>,
+    pub(crate) dev: Device,
+    pub(crate) frame: Buffer,
+    pub(crate) gauss: Option<PerGaussian>,
+    pub(crate) isect: Option<PerIsect>,
+    pub(crate) pixel: Option<PerPixel>,
     /// Set after the first render; a fixed capacity disables growth (for tests of overflow).
     min_capacity: u32,
 }
@@ -135,6 +167,7 @@ impl Renderer {
                 counts_by_rank: Buffer::new(dev, "counts_by_rank", n * 4)?,
                 offsets_scan: Scan::new(dev, "isect_offsets", g.n)?,
                 depth_sort: RadixSort::new(dev, "sort_depth", g.n)?,
+                depth_sorted_in: std::cell::Cell::new(SortedIn::Input),
             });
         }
         let key = (cam.width, cam.height, g.channels);
@@ -167,8 +200,11 @@ impl Renderer {
         self.isect = Some(PerIsect {
             capacity,
             isect_tiles: Buffer::new(dev, "isect_tiles", capacity as u64 * 4)?,
+            emit_from_isect: Buffer::new(dev, "emit_from_isect", capacity as u64 * 4)?,
+            gaussian_from_emit: Buffer::new(dev, "gaussian_from_emit", capacity as u64 * 4)?,
             gaussian_from_isect: Buffer::new(dev, "gaussian_from_isect", capacity as u64 * 4)?,
             tile_sort: RadixSort::new(dev, "sort_tiles", capacity)?,
+            sorted_in: std::cell::Cell::new(SortedIn::Input),
         });
         Ok(())
     }
@@ -203,7 +239,7 @@ impl Renderer {
         }
     }
 
-    fn record(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera) -> Result<()> {
+    pub(crate) fn record(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera) -> Result<()> {
         let (pg, pi, pp) = (self.gauss.as_ref().unwrap(), self.isect.as_ref().unwrap(), self.pixel.as_ref().unwrap());
         let n = g.n as u64;
 
@@ -222,11 +258,8 @@ impl Renderer {
         rec.dispatch_1d(&k::PROJECT_FWD, &project, n, 256)?;
 
         rec.stage("sort_depth");
-        let at = pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?;
-        let gaussian_from_rank = match at {
-            SortedIn::Input => &pg.depth_vals,
-            SortedIn::Scratch => pg.depth_sort.vals_scratch(),
-        };
+        pg.depth_sorted_in.set(pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?);
+        let gaussian_from_rank = pg.gaussian_from_rank();
 
         rec.stage("isect_offsets");
         let gather = GatherCountsPush {
@@ -246,20 +279,25 @@ impl Renderer {
             isect_offsets: pg.counts_by_rank.address(),
             tile_rect: pg.tile_rect.address(),
             isect_tiles: pi.isect_tiles.address(),
-            gaussian_from_isect: pi.gaussian_from_isect.address(),
+            emit_from_isect: pi.emit_from_isect.address(),
+            gaussian_from_emit: pi.gaussian_from_emit.address(),
         };
         rec.dispatch_1d(&k::EMIT_ISECTS, &emit, n, 256)?;
 
         rec.stage("sort_tiles");
         let tiles = cam.width.div_ceil(TILE) * cam.height.div_ceil(TILE);
         let bits = 32 - (tiles.max(2) - 1).leading_zeros();
-        let at = pi.tile_sort.record(rec, &pi.isect_tiles, &pi.gaussian_from_isect, pg.offsets_scan.total(), bits)?;
-        let (sorted_tiles, sorted_gaussians) = match at {
-            SortedIn::Input => (&pi.isect_tiles, &pi.gaussian_from_isect),
-            SortedIn::Scratch => (pi.tile_sort.keys_scratch(), pi.tile_sort.vals_scratch()),
-        };
+        pi.sorted_in.set(pi.tile_sort.record(rec, &pi.isect_tiles, &pi.emit_from_isect, pg.offsets_scan.total(), bits)?);
+        let sorted_tiles = pi.sorted_tiles();
 
         rec.stage("tile_ranges");
+        let gather = IsectGaussiansPush {
+            emit_from_isect: pi.sorted_emit().address(),
+            gaussian_from_emit: pi.gaussian_from_emit.address(),
+            state: pi.tile_sort.state().address(),
+            gaussian_from_isect: pi.gaussian_from_isect.address(),
+        };
+        rec.dispatch_indirect(&k::ISECT_GAUSSIANS, &gather, pi.tile_sort.state(), 8)?;
         rec.fill(&pp.tile_ranges, 0);
         let ranges = TileRangesPush {
             isect_tiles: sorted_tiles.address(),
@@ -272,7 +310,7 @@ impl Renderer {
         let raster = RasterizeFwdPush {
             frame: self.frame.address(),
             tile_ranges: pp.tile_ranges.address(),
-            gaussian_from_isect: sorted_gaussians.address(),
+            gaussian_from_isect: pi.gaussian_from_isect.address(),
             splat2d: pg.splat2d.address(),
             features: g.features.address(),
             out_features: pp.features.address(),

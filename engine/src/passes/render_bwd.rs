@@ -1,0 +1,174 @@
+//! The renderer's backward: from cotangents on the features, alpha and depth images to
+//! gradients on every Gaussian's mean, sigma, opacity and features. `rasterize_bwd` walks each
+//! tile back to front from what the forward saved; `project_bwd` goes through the projection.
+//! Default: float atomics after a subgroup reduction. Deterministic: per-intersection partial
+//! sums, then each Gaussian's in a fixed order (`accumulate_isects`): bitwise reproducible.
+use super::render::{GpuGaussians, Renderer};
+use crate::device::{Buffer, Device, Recorder};
+use crate::{Error, Result};
+use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdPush, TILE};
+
+/// Cotangents of one frame's images (what a loss writes).
+pub struct Cotangents {
+    pub width: u32,
+    pub height: u32,
+    pub channels: u32,
+    /// [H,W,C]
+    pub features: Buffer,
+    /// [H,W]
+    pub alpha: Buffer,
+    /// [H,W]
+    pub depth: Buffer,
+}
+
+impl Cotangents {
+    pub fn new(dev: &Device, width: u32, height: u32, channels: u32) -> Result<Cotangents> {
+        let px = width as u64 * height as u64;
+        Ok(Cotangents {
+            width,
+            height,
+            channels,
+            features: Buffer::new(dev, "v_out_features", px * channels as u64 * 4)?,
+            alpha: Buffer::new(dev, "v_out_alpha", px * 4)?,
+            depth: Buffer::new(dev, "v_out_depth", px * 4)?,
+        })
+    }
+
+    /// Uploads host cotangents: features [H,W,C], alpha [H,W], depth [H,W].
+    pub fn upload(dev: &Device, width: u32, height: u32, channels: u32, features: &[f32], alpha: &[f32], depth: &[f32]) -> Result<Cotangents> {
+        let c = Cotangents::new(dev, width, height, channels)?;
+        c.features.write(dev, 0, bytemuck::cast_slice(features))?;
+        c.alpha.write(dev, 0, bytemuck::cast_slice(alpha))?;
+        c.depth.write(dev, 0, bytemuck::cast_slice(depth))?;
+        Ok(c)
+    }
+}
+
+/// Per-Gaussian gradients on the GPU.
+pub struct GpuGradients {
+    pub n: u32,
+    pub channels: u32,
+    /// [N,3]
+    pub means: Buffer,
+    /// [N]
+    pub sigmas: Buffer,
+    /// [N] raw opacities
+    pub opacities: Buffer,
+    /// [N,C]
+    pub features: Buffer,
+    /// [N, 8 + C] splat-space gradients (uv, conic, opacity, z, -, features)
+    pub splat: Buffer,
+    /// [capacity, 8 + C] per intersection, deterministic mode only
+    isect: Option<(Buffer, u32)>,
+}
+
+impl GpuGradients {
+    pub fn new(dev: &Device, n: u32, channels: u32) -> Result<GpuGradients> {
+        let n64 = n as u64;
+        Ok(GpuGradients {
+            n,
+            channels,
+            means: Buffer::new(dev, "v_means", n64 * 12)?,
+            sigmas: Buffer::new(dev, "v_sigmas", n64 * 4)?,
+            opacities: Buffer::new(dev, "v_opacities", n64 * 4)?,
+            features: Buffer::new(dev, "v_features", n64 * channels as u64 * 4)?,
+            splat: Buffer::new(dev, "v_splat", n64 * splat_grad_stride(channels) as u64 * 4)?,
+            isect: None,
+        })
+    }
+
+    /// (means [N,3], sigmas [N], opacities [N], features [N,C]) on the host.
+    pub fn read(&self, dev: &Device) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>)> {
+        let n = self.n as usize;
+        Ok((
+            self.means.read_vec(dev, 3 * n)?,
+            self.sigmas.read_vec(dev, n)?,
+            self.opacities.read_vec(dev, n)?,
+            self.features.read_vec(dev, n * self.channels as usize)?,
+        ))
+    }
+}
+
+impl Renderer {
+    /// Records the backward of the last `render` of `g` (same Gaussians, same camera).
+    pub fn record_backward(&self, rec: &mut Recorder, g: &GpuGaussians, cot: &Cotangents, grads: &mut GpuGradients, deterministic: bool) -> Result<()> {
+        let (pg, pi, pp) = match (&self.gauss, &self.isect, &self.pixel) {
+            (Some(a), Some(b), Some(c)) if a.n == g.n => (a, b, c),
+            _ => return Err(Error::Invalid("backward needs a forward render of the same Gaussians first".into())),
+        };
+        let (w, h, c) = pp.key;
+        if (cot.width, cot.height, cot.channels) != (w, h, c) || (grads.n, grads.channels) != (g.n, g.channels) {
+            return Err(Error::Invalid(format!(
+                "backward sizes disagree: frame {w}x{h}x{c}, cotangents {}x{}x{}, gradients for {} Gaussians x {}",
+                cot.width, cot.height, cot.channels, grads.n, grads.channels
+            )));
+        }
+        let stride = splat_grad_stride(c);
+        if deterministic && grads.isect.as_ref().is_none_or(|(_, cap)| *cap < pi.capacity) {
+            let b = Buffer::new(&self.dev, "v_isect", pi.capacity as u64 * stride as u64 * 4)?;
+            grads.isect = Some((b, pi.capacity));
+        }
+        rec.stage("rasterize_bwd");
+        rec.fill(&grads.splat, 0);
+        if let Some((b, _)) = &grads.isect {
+            if deterministic {
+                rec.fill(b, 0);
+            }
+        }
+        let v_isect = grads.isect.as_ref().map_or(0, |(b, _)| b.address());
+        let push = RasterizeBwdPush {
+            frame: self.frame.address(),
+            tile_ranges: pp.tile_ranges.address(),
+            gaussian_from_isect: pi.gaussian_from_isect.address(),
+            emit_from_isect: pi.sorted_emit().address(),
+            splat2d: pg.splat2d.address(),
+            features: g.features.address(),
+            transmittance: pp.transmittance.address(),
+            last: pp.last.address(),
+            v_out_features: cot.features.address(),
+            v_out_alpha: cot.alpha.address(),
+            v_out_depth: cot.depth.address(),
+            v_splat: grads.splat.address(),
+            v_isect,
+        };
+        let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
+        rec.dispatch(kernel, &[c, deterministic as u32], &push, [w.div_ceil(TILE), h.div_ceil(TILE), 1])?;
+        if deterministic {
+            rec.stage("accumulate_isects");
+            let acc = AccumulateIsectsPush {
+                gaussian_from_rank: pg.gaussian_from_rank().address(),
+                isect_offsets: pg.counts_by_rank.address(),
+                counts: pg.tile_counts.address(),
+                v_isect,
+                v_splat: grads.splat.address(),
+                n: g.n,
+                stride,
+            };
+            rec.dispatch_1d(&k::ACCUMULATE_ISECTS, &acc, g.n as u64, 256)?;
+        }
+        rec.stage("project_bwd");
+        let pb = ProjectBwdPush {
+            frame: self.frame.address(),
+            means: g.means.address(),
+            sigmas: g.sigmas.address(),
+            opacities: g.opacities.address(),
+            v_splat: grads.splat.address(),
+            v_means: grads.means.address(),
+            v_sigmas: grads.sigmas.address(),
+            v_opacities: grads.opacities.address(),
+            v_features: grads.features.address(),
+            stride,
+            _pad: 0,
+        };
+        rec.dispatch_1d(&k::PROJECT_BWD, &pb, g.n as u64, 256)?;
+        Ok(())
+    }
+
+    /// Runs the backward of the last render and waits.
+    pub fn backward(&self, g: &GpuGaussians, cot: &Cotangents, grads: &mut GpuGradients, deterministic: bool) -> Result<()> {
+        let mut rec = self.dev.recorder()?;
+        self.record_backward(&mut rec, g, cot, grads, deterministic)?;
+        rec.submit()?;
+        Ok(())
+    }
+}

@@ -1,0 +1,171 @@
+#version 460
+//! rasterize_bwd: one workgroup takes one 16x16 tile, one invocation per pixel row. Batches of
+//! the tile's list are staged in shared memory back to front; each row walks its 16 pixels
+//! through every splat they blended, rebuilding transmittance from the final one (saved by
+//! rasterize_fwd), and sums the splat's gradient over the row (uv, conic, effective opacity,
+//! depth, features). Default: rows reduce within the subgroup, one float atomic per value.
+//! DETERMINISTIC: rows are summed in a fixed order in shared memory and written per
+//! intersection (emission index); accumulate_isects then sums each Gaussian's intersections
+//! in order, so the result is bitwise reproducible.
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#include "common/buffers.glsl"
+#include "common/frame.glsl"
+#include "common/atomic.glsl"
+
+layout(local_size_x = 16) in;
+
+layout(constant_id = 0) const uint CHANNELS = 3u;
+layout(constant_id = 1) const bool DETERMINISTIC = false;
+
+// Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
+const uint GRAD = 8u + CHANNELS;
+const uint BATCH = 16u;
+
+layout(push_constant, scalar) uniform Push {
+    FrameBuf frame;             // Frame
+    U32Buf tile_ranges;         // [tiles, 2] u32
+    U32Buf gaussian_from_isect; // [count] u32
+    U32Buf emit_from_isect;     // [count] u32
+    Vec4Buf splat2d;            // [N,2] vec4 from project_fwd
+    F32Buf features;            // [N,C] f32
+    F32Buf transmittance;       // [H,W] f32 final T from rasterize_fwd
+    U32Buf last;                // [H,W] u32 list entries consumed, from rasterize_fwd
+    F32Buf v_out_features;      // [H,W,C] f32 cotangent of the features image
+    F32Buf v_out_alpha;         // [H,W] f32
+    F32Buf v_out_depth;         // [H,W] f32
+    F32Buf v_splat;             // out [N, GRAD] f32 (atomic mode; zeroed before)
+    F32Buf v_isect;             // out [capacity, GRAD] f32 by emission index (deterministic mode)
+} pc;
+
+shared vec4 sh_a[BATCH];
+shared vec4 sh_b[BATCH];
+shared float sh_feat[BATCH * CHANNELS];
+shared uint sh_gauss[BATCH];
+shared uint sh_emit[BATCH];
+shared uint sh_max_last;
+shared float sh_rows[DETERMINISTIC ? 16u * BATCH * GRAD : 1u];
+
+void main() {
+    Frame f = pc.frame.f;
+    uvec2 tile = gl_WorkGroupID.xy;
+    uint row = gl_LocalInvocationID.x;
+    uint py = tile.y * TILE + row;
+    uint tile_id = tile.y * f.tiles_x + tile.x;
+    uint start = pc.tile_ranges.v[2u * tile_id];
+    uint end = pc.tile_ranges.v[2u * tile_id + 1u];
+
+    // Per pixel of this row: its state, walking back to front.
+    float T[16], T_final[16], g_alpha[16], g_depth[16], behind_z[16];
+    float g_feat[16 * CHANNELS], behind[16 * CHANNELS];
+    uint my_last[16];
+    uint row_max = 0u;
+    for (uint x = 0u; x < 16u; x++) {
+        uint px = tile.x * TILE + x;
+        bool inside = px < f.width && py < f.height;
+        uint p = py * f.width + px;
+        T_final[x] = inside ? pc.transmittance.v[p] : 1.0;
+        T[x] = T_final[x];
+        my_last[x] = inside ? pc.last.v[p] : 0u;
+        g_alpha[x] = inside ? pc.v_out_alpha.v[p] : 0.0;
+        g_depth[x] = inside ? pc.v_out_depth.v[p] : 0.0;
+        behind_z[x] = 0.0;
+        for (uint c = 0u; c < CHANNELS; c++) {
+            g_feat[x * CHANNELS + c] = inside ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
+            behind[x * CHANNELS + c] = 0.0;
+        }
+        row_max = max(row_max, my_last[x]);
+    }
+    if (row == 0u) sh_max_last = 0u;
+    barrier();
+    atomicMax(sh_max_last, row_max);
+    barrier();
+    uint stop = start + sh_max_last;
+
+    for (uint batch_end = stop; batch_end > start; ) {
+        uint batch_lo = batch_end - min(BATCH, batch_end - start);
+        barrier();
+        uint j_load = batch_lo + row;
+        if (j_load < batch_end) {
+            uint g = pc.gaussian_from_isect.v[j_load];
+            sh_gauss[row] = g;
+            sh_emit[row] = DETERMINISTIC ? pc.emit_from_isect.v[j_load] : 0u;
+            sh_a[row] = pc.splat2d.v[2u * g];
+            sh_b[row] = pc.splat2d.v[2u * g + 1u];
+            for (uint c = 0u; c < CHANNELS; c++) sh_feat[row * CHANNELS + c] = pc.features.v[g * CHANNELS + c];
+        }
+        barrier();
+        for (uint j = batch_end; j > batch_lo; ) {
+            j--;
+            uint jj = j - batch_lo;
+            uint pos = j - start;
+            vec4 a = sh_a[jj];
+            vec4 b = sh_b[jj];
+            float part[8];      // uv, conic, opacity, z, unused
+            float part_f[CHANNELS];
+            for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
+            for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
+            for (uint x = 0u; x < 16u; x++) {
+                if (pos >= my_last[x]) continue;
+                vec2 d = a.xy - vec2(float(tile.x * TILE + x) + 0.5, float(py) + 0.5);
+                float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
+                if (power > 0.0) continue;
+                float G = exp(power);
+                float raw = b.y * G;
+                float alpha = min(0.99, raw);
+                if (alpha < 1.0 / 255.0) continue;
+                float ra = 1.0 / (1.0 - alpha);
+                T[x] *= ra;
+                float w = alpha * T[x];
+                float v_alpha = 0.0;
+                for (uint c = 0u; c < CHANNELS; c++) {
+                    float fc = sh_feat[jj * CHANNELS + c];
+                    float gc = g_feat[x * CHANNELS + c];
+                    part_f[c] += w * gc;
+                    v_alpha += gc * (T[x] * fc - (behind[x * CHANNELS + c] + T_final[x] * f.background[c]) * ra);
+                    behind[x * CHANNELS + c] += w * fc;
+                }
+                v_alpha += g_alpha[x] * T_final[x] * ra;
+                v_alpha += g_depth[x] * (T[x] * b.z - behind_z[x] * ra);
+                part[6] += w * g_depth[x];
+                behind_z[x] += w * b.z;
+                if (raw < 0.99) {
+                    part[5] += v_alpha * G;
+                    float v_power = v_alpha * b.y * G;
+                    part[2] += v_power * -0.5 * d.x * d.x;
+                    part[3] += v_power * -d.x * d.y;
+                    part[4] += v_power * -0.5 * d.y * d.y;
+                    part[0] += v_power * -(a.z * d.x + a.w * d.y);
+                    part[1] += v_power * -(b.x * d.y + a.w * d.x);
+                }
+            }
+            if (DETERMINISTIC) {
+                uint at = (row * BATCH + jj) * GRAD;
+                for (uint k = 0u; k < 8u; k++) sh_rows[at + k] = part[k];
+                for (uint c = 0u; c < CHANNELS; c++) sh_rows[at + 8u + c] = part_f[c];
+            } else {
+                uint g = sh_gauss[jj];
+                for (uint k = 0u; k < 7u; k++) {
+                    float s = subgroupAdd(part[k]);
+                    if (subgroupElect() && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
+                }
+                for (uint c = 0u; c < CHANNELS; c++) {
+                    float s = subgroupAdd(part_f[c]);
+                    if (subgroupElect() && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
+                }
+            }
+        }
+        if (DETERMINISTIC) {
+            barrier();
+            // Rows summed in row order: the same bits on every run.
+            uint n = batch_end - batch_lo;
+            for (uint q = row; q < n * GRAD; q += 16u) {
+                uint jj = q / GRAD, k = q % GRAD;
+                float s = 0.0;
+                for (uint r = 0u; r < 16u; r++) s += sh_rows[(r * BATCH + jj) * GRAD + k];
+                pc.v_isect.v[sh_emit[jj] * GRAD + k] = s;
+            }
+        }
+        batch_end = batch_lo;
+    }
+}

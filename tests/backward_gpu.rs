@@ -1,0 +1,126 @@
+//! The GPU backward against the fixtures' gradients and the f64 CPU backward, with float
+//! atomics, with the compare-and-swap fallback, and in deterministic mode (bitwise repeatable).
+use persona_engine::io::npz::Dim;
+use persona_engine::io::scene::SceneFile;
+use persona_engine::kernels::cpu::render::render_backward_reference;
+use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
+use persona_engine::{Device, DeviceOptions, GpuGaussians, Renderer};
+use persona_tests::{assert_clean, device, fixture, merge_ties, random_scene, rel_err_norm, settings, tie_groups, Rng, SceneKind};
+
+const CASES: &[&str] = &["tiny_64x48.npz", "classic_filter_96x80.npz", "edges_80x64.npz", "rotated_offcentre_120x90.npz", "dense_body_256x192.npz"];
+
+fn to64(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| x as f64).collect()
+}
+
+fn check_fixtures(dev: &Device, deterministic: bool) {
+    let mut renderer = Renderer::new(dev).unwrap();
+    for case in CASES {
+        let Some(path) = fixture(&format!("splat/{case}")) else { return };
+        let s = SceneFile::read(&path).unwrap();
+        let (h, w, n) = (s.camera.height, s.camera.width, s.gaussians.len());
+        let z = &s.npz;
+        let (hu, wu) = (h as usize, w as usize);
+        let g_rgb = z.f32s("g_rgb", &[Dim::Exactly(hu), Dim::Exactly(wu), Dim::Exactly(3)]).unwrap();
+        let g_alpha = z.f32s("g_alpha", &[Dim::Exactly(hu), Dim::Exactly(wu)]).unwrap();
+        let g_depth = z.f32s("g_depth", &[Dim::Exactly(hu), Dim::Exactly(wu)]).unwrap();
+        let g = GpuGaussians::upload(dev, &s.gaussians).unwrap();
+        renderer.render(&g, &s.camera, &s.settings, false).unwrap();
+        let cot = Cotangents::upload(dev, w, h, 3, &g_rgb, &g_alpha, &g_depth).unwrap();
+        let mut grads = GpuGradients::new(dev, g.n, 3).unwrap();
+        renderer.backward(&g, &cot, &mut grads, deterministic).unwrap();
+        let (dm, ds, dop, dc) = grads.read(dev).unwrap();
+        let groups = tie_groups(&s.gaussians);
+        for (key, got, width) in [("d_means", &dm, 3), ("d_sigmas", &ds, 1), ("d_colors", &dc, 3), ("d_opacities", &dop, 1)] {
+            let shape = if width == 1 { vec![Dim::Exactly(n)] } else { vec![Dim::Exactly(n), Dim::Exactly(width)] };
+            let want = z.f64s(key, &shape).unwrap();
+            assert!(got.iter().all(|x| x.is_finite()), "{case} {key}: non-finite gradient");
+            let e = rel_err_norm(&merge_ties(&to64(got), width, &groups), &merge_ties(&want, width, &groups));
+            println!("{case} {key} (deterministic {deterministic}, float atomics {}): {e:.2e}", dev.info().float_atomics);
+            assert!(e <= 1e-3, "{case} {key}: relative error norm {e:.3e}");
+        }
+    }
+}
+
+#[test]
+fn gpu_backward_matches_the_fixtures_with_float_atomics() {
+    let dev = device();
+    check_fixtures(&dev, false);
+    assert_clean(&dev);
+}
+
+#[test]
+fn gpu_backward_matches_the_fixtures_with_the_cas_fallback() {
+    let dev = Device::new(&DeviceOptions { validation: true, no_float_atomics: true, ..Default::default() }).unwrap();
+    assert!(!dev.info().float_atomics);
+    check_fixtures(&dev, false);
+    assert_clean(&dev);
+}
+
+#[test]
+fn gpu_backward_matches_the_fixtures_in_deterministic_mode() {
+    let dev = device();
+    check_fixtures(&dev, true);
+    assert_clean(&dev);
+}
+
+#[test]
+fn gpu_backward_matches_the_cpu_on_random_scenes() {
+    let dev = device();
+    let mut renderer = Renderer::new(&dev).unwrap();
+    let mut rng = Rng::new(99);
+    let mut case = 0;
+    for channels in [1usize, 3, 16] {
+        for rotated in [false, true] {
+            let kind = SceneKind { n: 300, channels, width: 72, height: 56, edge_cases: true, rotated };
+            let (g, cam) = random_scene(&mut rng, kind);
+            let s = settings(case, channels, &mut rng);
+            case += 1;
+            let px = (cam.width * cam.height) as usize;
+            let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+            let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+            let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+            let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+            renderer.render(&gpu, &cam, &s, false).unwrap();
+            let cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
+            let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
+            let groups = tie_groups(&g);
+            for deterministic in [false, true] {
+                let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
+                renderer.backward(&gpu, &cot, &mut grads, deterministic).unwrap();
+                let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
+                for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
+                    let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
+                    assert!(e <= 1e-3, "case {case} C={channels} rotated={rotated} deterministic={deterministic} {name}: {e:.3e}");
+                }
+            }
+        }
+    }
+    assert_clean(&dev);
+}
+
+#[test]
+fn deterministic_gradients_are_bitwise_repeatable() {
+    let dev = device();
+    let cloud = persona_engine::synth::body_cloud(30_000, 4);
+    let cam = persona_engine::synth::framing_camera(96, 128);
+    let s = persona_engine::RenderSettings::persona(3);
+    let g = GpuGaussians::upload(&dev, &cloud).unwrap();
+    let px = (cam.width * cam.height) as usize;
+    let mut rng = Rng::new(1);
+    let gf: Vec<f32> = (0..px * 3).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let zeros = vec![0.0f32; px];
+    let cot = Cotangents::upload(&dev, cam.width, cam.height, 3, &gf, &zeros, &zeros).unwrap();
+    let mut runs = Vec::new();
+    for _ in 0..3 {
+        let mut r = Renderer::new(&dev).unwrap();
+        r.render(&g, &cam, &s, false).unwrap();
+        let mut grads = GpuGradients::new(&dev, g.n, 3).unwrap();
+        r.backward(&g, &cot, &mut grads, true).unwrap();
+        let (a, b, c, d) = grads.read(&dev).unwrap();
+        runs.push([a, b, c, d].concat().iter().map(|x| x.to_bits()).collect::<Vec<u32>>());
+    }
+    assert!(runs[0].iter().any(|&b| b != 0), "gradients are not all zero");
+    assert!(runs[1] == runs[0] && runs[2] == runs[0], "deterministic gradients differ between runs");
+    assert_clean(&dev);
+}
