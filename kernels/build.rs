@@ -90,9 +90,17 @@ fn reflect(w: &[u32], path: &Path) -> (u32, [u32; 3]) {
     }
     assert!(local[0] > 0, "{}: no LocalSize", path.display());
     let Some(ty) = push_ptr.and_then(|p| ptr_to.get(&p)).map(|&(_, t)| t) else { return (0, local) };
-    let members = &structs[&ty];
-    let size = members.iter().enumerate()
-        .map(|(m, t)| offsets[&(ty, m as u32)] + *sizes.get(t).unwrap_or_else(|| panic!("{}: push member {m} has an unsupported type", path.display())))
-        .max().unwrap_or(0);
+    fn size_of(t: u32, sizes: &HashMap<u32, u32>, structs: &HashMap<u32, Vec<u32>>, offsets: &HashMap<(u32, u32), u32>) -> Option<u32> {
+        if let Some(s) = sizes.get(&t) {
+            return Some(*s);
+        }
+        let members = structs.get(&t)?;
+        let mut end = 0;
+        for (m, mt) in members.iter().enumerate() {
+            end = end.max(offsets.get(&(t, m as u32))? + size_of(*mt, sizes, structs, offsets)?);
+        }
+        Some(end)
+    }
+    let size = size_of(ty, &sizes, &structs, &offsets).unwrap_or_else(|| panic!("{}: a push-constant member has an unsupported type", path.display()));
     (size, local)
 }

@@ -46,6 +46,12 @@ kernel_table! {
     RASTERIZE_BWD_CAS = RASTERIZE_BWD_CAS, RasterizeBwdPush;
     ACCUMULATE_ISECTS = ACCUMULATE_ISECTS, AccumulateIsectsPush;
     PROJECT_BWD = PROJECT_BWD, ProjectBwdPush;
+    L1_LOSS = L1_LOSS, L1LossPush;
+    SSIM_PREPARE = SSIM_PREPARE, SsimPreparePush;
+    BLUR = BLUR, BlurPush;
+    SSIM_MAP = SSIM_MAP, SsimMapPush;
+    SSIM_GRAD = SSIM_GRAD, SsimGradPush;
+    REDUCE_SUM = REDUCE_SUM, ReduceSumPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -234,6 +240,83 @@ pub struct RasterizeFwdPush {
     pub out_depth: Addr,
     pub out_transmittance: Addr,
     pub out_last: Addr,
+}
+
+/// K channels of an image: element (p, k) at `p * stride + offset + k` (`glsl/common/image.glsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ImageView {
+    pub stride: u32,
+    pub offset: u32,
+    pub channels: u32,
+    pub pixels: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct L1LossPush {
+    pub image: Addr,
+    pub target: Addr,
+    /// 0: no weight map
+    pub weight: Addr,
+    /// 0: no mask
+    pub mask: Addr,
+    pub v_image: Addr,
+    pub terms: Addr,
+    pub view: ImageView,
+    pub grad_scale: f32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SsimPreparePush {
+    pub image: Addr,
+    pub target: Addr,
+    pub planes: Addr,
+    pub view: ImageView,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct BlurPush {
+    pub src: Addr,
+    pub dst: Addr,
+    pub planes: u32,
+    pub width: u32,
+    pub height: u32,
+    pub axis: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SsimMapPush {
+    pub stats: Addr,
+    pub map: Addr,
+    pub partials: Addr,
+    pub pixels: u32,
+    pub channels: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SsimGradPush {
+    pub image: Addr,
+    pub target: Addr,
+    pub partials: Addr,
+    pub v_image: Addr,
+    pub view: ImageView,
+    pub grad_scale: f32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ReduceSumPush {
+    pub src: Addr,
+    pub dst: Addr,
+    pub n: u32,
+    pub scale: f32,
 }
 
 /// Keys a sort workgroup handles (`glsl/common/sort.glsl`).

@@ -338,6 +338,16 @@ impl Renderer {
         })
     }
 
+    /// Replaces the last frame's feature image [H,W,C] (to evaluate losses on given images).
+    pub fn overwrite_features(&self, features: &[f32]) -> Result<()> {
+        let pp = self.pixel.as_ref().ok_or_else(|| Error::Invalid("no frame rendered yet".into()))?;
+        let (w, h, c) = pp.key;
+        if features.len() != (w * h * c) as usize {
+            return Err(Error::Invalid(format!("{} values for a {w}x{h}x{c} frame", features.len())));
+        }
+        pp.features.write(&self.dev, 0, bytemuck::cast_slice(features))
+    }
+
     /// The last frame's projection: splat2d [N,8] f32 and tile counts [N] (tests compare them
     /// with `cpu::project`).
     pub fn projection(&self) -> Result<(Vec<f32>, Vec<u32>)> {

@@ -1,0 +1,203 @@
+//! Image losses on the GPU, forward and backward in one recording: each term reads some
+//! channels of a rendered image, adds its weighted gradient to the frame's cotangents, and
+//! leaves its (unweighted) value in `values()` for after the step. Terms: weighted, masked L1
+//! and 3DGS's SSIM (as the loss 1 - SSIM). Any term may read any rendered channel.
+use super::render::Renderer;
+use super::render_bwd::Cotangents;
+use crate::device::{Buffer, Device, Recorder};
+use crate::{Error, Result};
+use persona_kernels::{self as k, BlurPush, ImageView, L1LossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush};
+
+/// Which rendered image a term reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channels {
+    /// Feature channels `first .. first + count` (RGB is usually 0..3).
+    Features { first: u32, count: u32 },
+    Alpha,
+    Depth,
+}
+
+/// The kind of a loss term.
+pub enum LossKind {
+    /// mean of weight * mask * |x - y|; weight and mask are [H,W] buffers (None: ones).
+    L1 { weight: Option<Buffer>, mask: Option<Buffer> },
+    /// 1 - SSIM (11x11 Gaussian window, sigma 1.5, zero padding).
+    Ssim,
+}
+
+/// One weighted term: `weight * value` enters the total.
+pub struct LossTerm {
+    pub kind: LossKind,
+    pub channels: Channels,
+    /// [H,W,K] packed target.
+    pub target: Buffer,
+    pub weight: f32,
+}
+
+/// A weighted sum of loss terms over one image size.
+pub struct Loss {
+    dev: Device,
+    width: u32,
+    height: u32,
+    terms: Vec<LossTerm>,
+    /// [terms] unweighted values: L1 mean, and for SSIM terms the SSIM itself (loss is 1 - it).
+    values: Buffer,
+    elems: Buffer,
+    partial: Buffer,
+    planes: Buffer,
+    blurred: Buffer,
+}
+
+impl Loss {
+    pub fn new(dev: &Device, width: u32, height: u32, terms: Vec<LossTerm>) -> Result<Loss> {
+        let px = width as u64 * height as u64;
+        let kmax = terms.iter().map(|t| count(t.channels) as u64).max().unwrap_or(1);
+        for (i, t) in terms.iter().enumerate() {
+            let want = px * count(t.channels) as u64 * 4;
+            if t.target.size() < want {
+                return Err(Error::Invalid(format!("loss term {i}: target holds {} bytes, {want} expected ([H,W,K] f32)", t.target.size())));
+            }
+        }
+        Ok(Loss {
+            dev: dev.clone(),
+            width,
+            height,
+            values: Buffer::new(dev, "loss.values", terms.len().max(1) as u64 * 4)?,
+            elems: Buffer::new(dev, "loss.elems", px * kmax * 4)?,
+            // Two halves for the reduction's ping-pong, each room for the first level's sums.
+            partial: Buffer::new(dev, "loss.partial", 2 * ((px * kmax).div_ceil(4096) * 4).next_multiple_of(16))?,
+            planes: Buffer::new(dev, "loss.planes", px * kmax * 5 * 4)?,
+            blurred: Buffer::new(dev, "loss.blurred", px * kmax * 5 * 4)?,
+            terms,
+        })
+    }
+
+    pub fn terms(&self) -> &[LossTerm] {
+        &self.terms
+    }
+
+    /// Each term's unweighted value (SSIM terms: the SSIM), after the recording ran.
+    pub fn values(&self) -> Result<Vec<f32>> {
+        self.values.read_vec(&self.dev, self.terms.len())
+    }
+
+    /// The weighted total `sum_i w_i * loss_i` (SSIM terms count as 1 - SSIM).
+    pub fn total(&self) -> Result<f64> {
+        let v = self.values()?;
+        Ok(self.terms.iter().zip(&v).map(|(t, &x)| t.weight as f64 * if matches!(t.kind, LossKind::Ssim) { 1.0 - x as f64 } else { x as f64 }).sum())
+    }
+
+    /// Records every term on the renderer's last frame: zeroes `cot`, then adds each gradient.
+    pub fn record(&self, rec: &mut Recorder, r: &Renderer, cot: &Cotangents) -> Result<()> {
+        let pp = r.pixel.as_ref().ok_or_else(|| Error::Invalid("loss needs a rendered frame".into()))?;
+        let (w, h, c) = pp.key;
+        if (w, h) != (self.width, self.height) || (cot.width, cot.height, cot.channels) != (w, h, c) {
+            return Err(Error::Invalid(format!("loss for {}x{} on a {w}x{h} frame", self.width, self.height)));
+        }
+        rec.stage("loss");
+        rec.fill(&cot.features, 0);
+        rec.fill(&cot.alpha, 0);
+        rec.fill(&cot.depth, 0);
+        let px = w * h;
+        for (i, t) in self.terms.iter().enumerate() {
+            let (image, v_image, view) = match t.channels {
+                Channels::Features { first, count } => {
+                    if first + count > c || count == 0 {
+                        return Err(Error::Invalid(format!("loss term {i}: channels {first}..{} of {c}", first + count)));
+                    }
+                    (&pp.features, &cot.features, ImageView { stride: c, offset: first, channels: count, pixels: px })
+                }
+                Channels::Alpha => (&pp.alpha, &cot.alpha, ImageView { stride: 1, offset: 0, channels: 1, pixels: px }),
+                Channels::Depth => (&pp.depth, &cot.depth, ImageView { stride: 1, offset: 0, channels: 1, pixels: px }),
+            };
+            let n = px as u64 * view.channels as u64;
+            let scale = t.weight / n as f32;
+            match &t.kind {
+                LossKind::L1 { weight, mask } => {
+                    let push = L1LossPush {
+                        image: image.address(),
+                        target: t.target.address(),
+                        weight: weight.as_ref().map_or(0, |b| b.address()),
+                        mask: mask.as_ref().map_or(0, |b| b.address()),
+                        v_image: v_image.address(),
+                        terms: self.elems.address(),
+                        view,
+                        grad_scale: scale,
+                        _pad: 0,
+                    };
+                    rec.dispatch_1d(&k::L1_LOSS, &push, n, 256)?;
+                    self.reduce(rec, &self.elems, n as u32, i)?;
+                }
+                LossKind::Ssim => {
+                    let prep = SsimPreparePush { image: image.address(), target: t.target.address(), planes: self.planes.address(), view };
+                    rec.dispatch_1d(&k::SSIM_PREPARE, &prep, n, 256)?;
+                    self.blur(rec, 5 * view.channels)?;
+                    let map = SsimMapPush {
+                        stats: self.planes.address(),
+                        map: self.elems.address(),
+                        partials: self.blurred.address(),
+                        pixels: px,
+                        channels: view.channels,
+                    };
+                    rec.dispatch_1d(&k::SSIM_MAP, &map, n, 256)?;
+                    self.reduce(rec, &self.elems, n as u32, i)?;
+                    // Blur the partial derivatives (now in `blurred`) the same way.
+                    let copy = 3 * n * 4;
+                    rec.copy(&self.blurred, 0, &self.planes, 0, copy);
+                    self.blur(rec, 3 * view.channels)?;
+                    let grad = SsimGradPush {
+                        image: image.address(),
+                        target: t.target.address(),
+                        partials: self.planes.address(),
+                        v_image: v_image.address(),
+                        view,
+                        grad_scale: -scale,
+                        _pad: 0,
+                    };
+                    rec.dispatch_1d(&k::SSIM_GRAD, &grad, n, 256)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Blurs `planes` planes of `self.planes` in place (through `self.blurred`).
+    fn blur(&self, rec: &mut Recorder, planes: u32) -> Result<()> {
+        let n = planes as u64 * self.width as u64 * self.height as u64;
+        let along_x = BlurPush { src: self.planes.address(), dst: self.blurred.address(), planes, width: self.width, height: self.height, axis: 0 };
+        rec.dispatch_1d(&k::BLUR, &along_x, n, 256)?;
+        let along_y = BlurPush { src: self.blurred.address(), dst: self.planes.address(), planes, width: self.width, height: self.height, axis: 1 };
+        rec.dispatch_1d(&k::BLUR, &along_y, n, 256)?;
+        Ok(())
+    }
+
+    /// Mean of `src[0..n]` into `values[term]`, in a fixed order.
+    fn reduce(&self, rec: &mut Recorder, src: &Buffer, n: u32, term: usize) -> Result<()> {
+        let mut from = (src.address(), n);
+        let mut scale = 1.0 / n.max(1) as f32;
+        let half = self.partial.size() / 2;
+        let mut ping = 0u64;
+        loop {
+            let blocks = from.1.div_ceil(4096);
+            let last = blocks <= 1;
+            let dst = if last { self.values.address() + 4 * term as u64 } else { self.partial.address() + ping };
+            rec.dispatch_1d(&k::REDUCE_SUM, &ReduceSumPush { src: from.0, dst, n: from.1, scale }, from.1 as u64, 4096)?;
+            if last {
+                if n == 0 {
+                    return Err(Error::Invalid("loss over an empty image".into()));
+                }
+                return Ok(());
+            }
+            from = (dst, blocks);
+            scale = 1.0;
+            ping = if ping == 0 { half } else { 0 };
+        }
+    }
+}
+
+fn count(c: Channels) -> u32 {
+    match c {
+        Channels::Features { count, .. } => count,
+        Channels::Alpha | Channels::Depth => 1,
+    }
+}

@@ -1,0 +1,33 @@
+#version 460
+//! reduce_sum: one workgroup sums 4096 floats in a fixed order (16 per invocation, then a
+//! shared-memory tree) and writes scale times the sum: repeated, any length reduces to one
+//! value, the same bits every run.
+#include "common/buffers.glsl"
+
+layout(local_size_x = 256) in;
+
+layout(push_constant, scalar) uniform Push {
+    F32Buf src;    // [n] f32
+    F32Buf dst;    // out [ceil(n / 4096)] f32
+    uint n;
+    float scale;
+} pc;
+
+shared float sh[256];
+
+void main() {
+    uint block = flat_workgroup();
+    if (block * 4096u >= pc.n) return;
+    uint t = gl_LocalInvocationID.x;
+    float s = 0.0;
+    for (uint j = 0u; j < 16u; j++) {
+        uint i = block * 4096u + t * 16u + j;
+        if (i < pc.n) s += pc.src.v[i];
+    }
+    sh[t] = s;
+    for (uint half_ = 128u; half_ > 0u; half_ >>= 1u) {
+        barrier();
+        if (t < half_) sh[t] += sh[t + half_];
+    }
+    if (t == 0u) pc.dst.v[block] = sh[0] * pc.scale;
+}

@@ -1,0 +1,41 @@
+#version 460
+//! ssim_map: one invocation takes one (pixel, channel) of the blurred statistics, writes the
+//! SSIM map value (kept for the reduction) and the map's partial derivatives with respect to
+//! the blurred x, x^2 and x y, which blurred again give the gradient (ssim_grad).
+#include "common/buffers.glsl"
+
+layout(local_size_x = 256) in;
+
+layout(push_constant, scalar) uniform Push {
+    F32Buf stats;    // [K,5,H,W] f32 blurred x, y, x^2, y^2, x y
+    F32Buf map;      // out [K,H,W] f32
+    F32Buf partials; // out [K,3,H,W] f32 dm/dmu_x (total), dm/dE[x^2], dm/dE[xy]
+    uint pixels;
+    uint channels;
+} pc;
+
+const float C1 = 0.0001;
+const float C2 = 0.0009;
+
+void main() {
+    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    uint P = pc.pixels;
+    if (i >= P * pc.channels) return;
+    uint k = i / P, p = i % P;
+    uint b = k * 5u * P + p;
+    float ux = pc.stats.v[b], uy = pc.stats.v[b + P];
+    float sxx = pc.stats.v[b + 2u * P] - ux * ux;
+    float syy = pc.stats.v[b + 3u * P] - uy * uy;
+    float sxy = pc.stats.v[b + 4u * P] - ux * uy;
+    float A = 2.0 * ux * uy + C1, B = 2.0 * sxy + C2;
+    float Cd = ux * ux + uy * uy + C1, D = sxx + syy + C2;
+    float m = A * B / (Cd * D);
+    pc.map.v[i] = m;
+    float dm_dux = 2.0 * uy * B / (Cd * D) - m * 2.0 * ux / Cd;
+    float dm_dsxx = -m / D;
+    float dm_dsxy = 2.0 * A / (Cd * D);
+    uint o = k * 3u * P + p;
+    pc.partials.v[o] = dm_dux - 2.0 * ux * dm_dsxx - uy * dm_dsxy;
+    pc.partials.v[o + P] = dm_dsxx;
+    pc.partials.v[o + 2u * P] = dm_dsxy;
+}

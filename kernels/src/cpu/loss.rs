@@ -1,0 +1,114 @@
+//! CPU twins of the image losses (`l1_loss`, `ssim_*`), f64, on [H,W,C] images.
+//! SSIM is 3DGS's: per channel, 11x11 Gaussian window (sigma 1.5, normalised), zero padding
+//! ("same" size), C1 = 0.01^2, C2 = 0.03^2, mean over channels and pixels.
+
+pub const SSIM_RADIUS: usize = 5;
+pub const SSIM_C1: f64 = 0.01 * 0.01;
+pub const SSIM_C2: f64 = 0.03 * 0.03;
+
+/// The normalised 11-tap Gaussian (sigma 1.5); the 2D window is its outer product.
+pub fn ssim_window() -> [f64; 11] {
+    let mut w = [0.0; 11];
+    for (i, v) in w.iter_mut().enumerate() {
+        let d = i as f64 - SSIM_RADIUS as f64;
+        *v = (-d * d / (2.0 * 1.5 * 1.5)).exp();
+    }
+    let s: f64 = w.iter().sum();
+    w.map(|v| v / s)
+}
+
+/// Separable zero-padded blur of one [H,W] plane.
+pub fn blur(plane: &[f64], h: usize, w: usize) -> Vec<f64> {
+    let k = ssim_window();
+    let r = SSIM_RADIUS as isize;
+    let mut tmp = vec![0.0; h * w];
+    for y in 0..h {
+        for x in 0..w {
+            let mut s = 0.0;
+            for (t, kv) in k.iter().enumerate() {
+                let xx = x as isize + t as isize - r;
+                if xx >= 0 && (xx as usize) < w {
+                    s += kv * plane[y * w + xx as usize];
+                }
+            }
+            tmp[y * w + x] = s;
+        }
+    }
+    let mut out = vec![0.0; h * w];
+    for y in 0..h {
+        for x in 0..w {
+            let mut s = 0.0;
+            for (t, kv) in k.iter().enumerate() {
+                let yy = y as isize + t as isize - r;
+                if yy >= 0 && (yy as usize) < h {
+                    s += kv * tmp[yy as usize * w + x];
+                }
+            }
+            out[y * w + x] = s;
+        }
+    }
+    out
+}
+
+fn plane(img: &[f64], h: usize, w: usize, c: usize, ch: usize) -> Vec<f64> {
+    (0..h * w).map(|p| img[p * c + ch]).collect()
+}
+
+/// SSIM of `x` against `y` ([H,W,C]) and its gradient d SSIM / d x ([H,W,C]); also the map.
+pub fn ssim(x: &[f64], y: &[f64], h: usize, w: usize, c: usize) -> (f64, Vec<f64>, Vec<f64>) {
+    let n = (h * w * c) as f64;
+    let mut grad = vec![0.0; h * w * c];
+    let mut map = vec![0.0; h * w * c];
+    let mut total = 0.0;
+    for ch in 0..c {
+        let xp = plane(x, h, w, c, ch);
+        let yp = plane(y, h, w, c, ch);
+        let mx = blur(&xp, h, w);
+        let my = blur(&yp, h, w);
+        let exx = blur(&xp.iter().map(|v| v * v).collect::<Vec<_>>(), h, w);
+        let eyy = blur(&yp.iter().map(|v| v * v).collect::<Vec<_>>(), h, w);
+        let exy = blur(&xp.iter().zip(&yp).map(|(a, b)| a * b).collect::<Vec<_>>(), h, w);
+        let (mut d_mu, mut d_exx, mut d_exy) = (vec![0.0; h * w], vec![0.0; h * w], vec![0.0; h * w]);
+        for q in 0..h * w {
+            let (ux, uy) = (mx[q], my[q]);
+            let sxx = exx[q] - ux * ux;
+            let syy = eyy[q] - uy * uy;
+            let sxy = exy[q] - ux * uy;
+            let a = 2.0 * ux * uy + SSIM_C1;
+            let b = 2.0 * sxy + SSIM_C2;
+            let cden = ux * ux + uy * uy + SSIM_C1;
+            let dden = sxx + syy + SSIM_C2;
+            let m = a * b / (cden * dden);
+            map[q * c + ch] = m;
+            total += m;
+            // Partials of m with respect to ux, sxx, sxy, then to ux, Exx, Exy.
+            let dm_dux = (2.0 * uy * b) / (cden * dden) - m * 2.0 * ux / cden;
+            let dm_dsxx = -m / dden;
+            let dm_dsxy = 2.0 * a / (cden * dden);
+            d_mu[q] = dm_dux + dm_dsxx * (-2.0 * ux) + dm_dsxy * (-uy);
+            d_exx[q] = dm_dsxx;
+            d_exy[q] = dm_dsxy;
+        }
+        let (bmu, bxx, bxy) = (blur(&d_mu, h, w), blur(&d_exx, h, w), blur(&d_exy, h, w));
+        for p in 0..h * w {
+            grad[p * c + ch] = (bmu[p] + 2.0 * xp[p] * bxx[p] + yp[p] * bxy[p]) / n;
+        }
+    }
+    (total / n, grad, map)
+}
+
+/// Weighted, masked L1: mean over pixels and channels of `weight * mask * |x - y|`, and its
+/// gradient with respect to `x`. `weight` and `mask` are [H,W] (None: ones).
+pub fn l1(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f64]>, c: usize) -> (f64, Vec<f64>) {
+    let n = x.len() as f64;
+    let mut grad = vec![0.0; x.len()];
+    let mut total = 0.0;
+    for i in 0..x.len() {
+        let p = i / c;
+        let s = weight.map_or(1.0, |v| v[p]) * mask.map_or(1.0, |v| v[p]);
+        let d = x[i] - y[i];
+        total += s * d.abs();
+        grad[i] = s * if d > 0.0 { 1.0 } else if d < 0.0 { -1.0 } else { 0.0 } / n;
+    }
+    (total / n, grad)
+}

@@ -1,0 +1,151 @@
+//! Losses on the GPU against their CPU twins and `../shared/fixtures/ssim/` (PyTorch, float64):
+//! SSIM value, map and gradient; weighted, masked L1; a weighted sum on several channels.
+use persona_engine::io::npz::{Dim, Npz};
+use persona_engine::kernels::cpu::loss::{l1, ssim};
+use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
+use persona_engine::passes::render_bwd::Cotangents;
+use persona_engine::{Buffer, Device, GpuGaussians, Renderer};
+use persona_tests::{assert_clean, device, fixture, random_scene, rel_err_norm, settings, Rng, SceneKind};
+
+/// [C,H,W] to [H,W,C].
+fn hwc(v: &[f64], c: usize, h: usize, w: usize) -> Vec<f64> {
+    let mut o = vec![0.0; v.len()];
+    for k in 0..c {
+        for p in 0..h * w {
+            o[p * c + k] = v[k * h * w + p];
+        }
+    }
+    o
+}
+
+#[test]
+fn cpu_ssim_matches_the_fixtures() {
+    for case in ["ssim_3x32x48.npz", "ssim_3x100x70.npz"] {
+        let Some(path) = fixture(&format!("ssim/{case}")) else { return };
+        let z = Npz::read(&path).unwrap();
+        let shape = z.get("rendered", &[Dim::Exactly(3), Dim::Any, Dim::Any]).unwrap().shape.clone();
+        let (c, h, w) = (shape[0], shape[1], shape[2]);
+        let dims = [Dim::Exactly(c), Dim::Exactly(h), Dim::Exactly(w)];
+        let x = hwc(&z.f64s("rendered", &dims).unwrap(), c, h, w);
+        let y = hwc(&z.f64s("target", &dims).unwrap(), c, h, w);
+        let (s, grad, map) = ssim(&x, &y, h, w, c);
+        let want = z.scalar_f64("ssim").unwrap();
+        assert!((s - want).abs() < 1e-9, "{case}: ssim {s} vs {want}");
+        let em = rel_err_norm(&map, &hwc(&z.f64s("ssim_map", &dims).unwrap(), c, h, w));
+        assert!(em < 1e-6, "{case}: map {em:.3e}");
+        let e = rel_err_norm(&grad, &hwc(&z.f64s("d_rendered", &dims).unwrap(), c, h, w));
+        assert!(e < 1e-6, "{case}: gradient {e:.3e}");
+    }
+}
+
+/// The GPU SSIM on the fixtures' images, read from a frame whose features were overwritten.
+#[test]
+fn gpu_ssim_matches_the_fixtures() {
+    let dev = device();
+    for case in ["ssim_3x32x48.npz", "ssim_3x100x70.npz"] {
+        let Some(path) = fixture(&format!("ssim/{case}")) else { return };
+        let z = Npz::read(&path).unwrap();
+        let shape = z.get("rendered", &[Dim::Exactly(3), Dim::Any, Dim::Any]).unwrap().shape.clone();
+        let (c, h, w) = (shape[0], shape[1], shape[2]);
+        let dims = [Dim::Exactly(c), Dim::Exactly(h), Dim::Exactly(w)];
+        let x: Vec<f32> = hwc(&z.f64s("rendered", &dims).unwrap(), c, h, w).iter().map(|&v| v as f32).collect();
+        let y: Vec<f32> = hwc(&z.f64s("target", &dims).unwrap(), c, h, w).iter().map(|&v| v as f32).collect();
+        // An empty scene renders exactly its background; a frame of it is then overwritten with
+        // the fixture's image, which is what the loss reads.
+        let empty = persona_engine::Gaussians { channels: 3, ..Default::default() };
+        let g = GpuGaussians::upload(&dev, &empty).unwrap();
+        let cam = persona_engine::synth::framing_camera(w as u32, h as u32);
+        let mut r = Renderer::new(&dev).unwrap();
+        r.render(&g, &cam, &persona_engine::RenderSettings::persona(3), false).unwrap();
+        r.overwrite_features(&x).unwrap();
+        let loss = Loss::new(&dev, w as u32, h as u32, vec![LossTerm {
+            kind: LossKind::Ssim,
+            channels: Channels::Features { first: 0, count: 3 },
+            target: Buffer::from_slice(&dev, "t", &y).unwrap(),
+            weight: 1.0,
+        }]).unwrap();
+        let cot = Cotangents::new(&dev, w as u32, h as u32, 3).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        loss.record(&mut rec, &r, &cot).unwrap();
+        rec.submit().unwrap();
+        let got = loss.values().unwrap()[0] as f64;
+        let want = z.scalar_f64("ssim").unwrap();
+        assert!((got - want).abs() < 1e-5, "{case}: GPU ssim {got} vs {want}");
+        // The cotangent of 1 - SSIM is minus the SSIM gradient.
+        let g: Vec<f64> = cot.features.read_vec::<f32>(&dev, h * w * c).unwrap().iter().map(|&v| -(v as f64)).collect();
+        let e = rel_err_norm(&g, &hwc(&z.f64s("d_rendered", &dims).unwrap(), c, h, w));
+        assert!(e < 1e-4, "{case}: GPU gradient {e:.3e}");
+    }
+    assert_clean(&dev);
+}
+
+/// Renders a random 3-channel scene and returns the renderer (frame kept on the GPU).
+fn rendered(dev: &Device, rng: &mut Rng, w: u32, h: u32) -> (Renderer, persona_engine::Images) {
+    let (g, cam) = random_scene(rng, SceneKind { n: 500, channels: 3, width: w, height: h, edge_cases: false, rotated: false });
+    let s = settings(0, 3, rng);
+    let gpu = GpuGaussians::upload(dev, &g).unwrap();
+    let mut r = Renderer::new(dev).unwrap();
+    r.render(&gpu, &cam, &s, false).unwrap();
+    let img = r.images().unwrap();
+    (r, img)
+}
+
+#[test]
+fn gpu_losses_match_their_cpu_twins() {
+    let dev = device();
+    let mut rng = Rng::new(8);
+    for (w, h) in [(48u32, 32u32), (131, 77)] {
+        let (r, img) = rendered(&dev, &mut rng, w, h);
+        let px = (w * h) as usize;
+        let target: Vec<f32> = (0..px * 3).map(|_| rng.f64() as f32).collect();
+        let target_a: Vec<f32> = (0..px).map(|_| rng.f64() as f32).collect();
+        let weight: Vec<f32> = (0..px).map(|_| rng.range(0.0, 2.0) as f32).collect();
+        let mask: Vec<f32> = (0..px).map(|i| (i % 3 != 0) as u32 as f32).collect();
+        let buf = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
+        let terms = vec![
+            LossTerm { kind: LossKind::L1 { weight: Some(buf("w", &weight)), mask: Some(buf("m", &mask)) }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.8 },
+            LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.2 },
+            LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: buf("ta", &target_a), weight: 1.5 },
+            LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 1, count: 1 }, target: buf("t1", &target[..px]), weight: 0.5 },
+        ];
+        let loss = Loss::new(&dev, w, h, terms).unwrap();
+        let cot = Cotangents::new(&dev, w, h, 3).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        loss.record(&mut rec, &r, &cot).unwrap();
+        rec.submit().unwrap();
+        let values = loss.values().unwrap();
+
+        let x: Vec<f64> = img.features.iter().map(|&v| v as f64).collect();
+        let t64: Vec<f64> = target.iter().map(|&v| v as f64).collect();
+        let a64: Vec<f64> = img.alpha.iter().map(|&v| v as f64).collect();
+        let ta64: Vec<f64> = target_a.iter().map(|&v| v as f64).collect();
+        let w64: Vec<f64> = weight.iter().map(|&v| v as f64).collect();
+        let m64: Vec<f64> = mask.iter().map(|&v| v as f64).collect();
+        let (l1v, l1g) = l1(&x, &t64, Some(&w64), Some(&m64), 3);
+        let (sv, sg, _) = ssim(&x, &t64, h as usize, w as usize, 3);
+        let (lav, lag) = l1(&a64, &ta64, None, None, 1);
+        let x1: Vec<f64> = (0..px).map(|p| x[3 * p + 1]).collect();
+        let (s1v, s1g, _) = ssim(&x1, &t64[..px], h as usize, w as usize, 1);
+        for (i, want) in [l1v, sv, lav, s1v].into_iter().enumerate() {
+            assert!((values[i] as f64 - want).abs() < 2e-5 * want.abs().max(1.0), "term {i}: GPU {} CPU {want}", values[i]);
+        }
+        let mut want_f = vec![0.0; px * 3];
+        for i in 0..px * 3 {
+            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i];
+        }
+        for p in 0..px {
+            want_f[3 * p + 1] -= 0.5 * s1g[p];
+        }
+        let want_a: Vec<f64> = lag.iter().map(|g| 1.5 * g).collect();
+        let got_f: Vec<f64> = cot.features.read_vec::<f32>(&dev, px * 3).unwrap().iter().map(|&v| v as f64).collect();
+        let got_a: Vec<f64> = cot.alpha.read_vec::<f32>(&dev, px).unwrap().iter().map(|&v| v as f64).collect();
+        let got_d: Vec<f32> = cot.depth.read_vec(&dev, px).unwrap();
+        assert!(rel_err_norm(&got_f, &want_f) < 1e-4, "feature cotangent {:.3e}", rel_err_norm(&got_f, &want_f));
+        assert!(rel_err_norm(&got_a, &want_a) < 1e-5, "alpha cotangent");
+        assert!(got_d.iter().all(|&v| v == 0.0), "no term reads depth");
+        let total = loss.total().unwrap();
+        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v);
+        assert!((total - want_total).abs() < 1e-4, "total {total} vs {want_total}");
+    }
+    assert_clean(&dev);
+}
