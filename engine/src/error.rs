@@ -23,6 +23,8 @@ pub enum Error {
     Input { file: String, key: String, msg: String },
     #[error("{file}: {msg}")]
     File { file: String, msg: String },
+    #[error("{tensor}: {count} non-finite values (NaN or infinite) at step {step}; they were not applied")]
+    NonFinite { tensor: String, count: u64, step: u32 },
     #[error("{0}")]
     Invalid(String),
 }

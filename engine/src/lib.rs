@@ -6,6 +6,7 @@ pub mod io;
 pub mod passes;
 pub mod scene;
 pub mod synth;
+pub mod training;
 
 pub use device::{Buffer, Device, DeviceOptions, Recorder, StageTimes};
 pub use error::{Error, Result};

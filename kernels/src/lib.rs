@@ -4,6 +4,11 @@ pub mod cpu;
 mod table;
 pub use table::*;
 
+/// Bytes of a slice of plain values (for uploads).
+pub fn bytemuck_cast<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
+    bytemuck::cast_slice(v)
+}
+
 /// One compiled kernel, as `build.rs` reflected it.
 #[derive(Clone, Copy, Debug)]
 pub struct KernelSpirv {

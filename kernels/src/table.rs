@@ -52,6 +52,10 @@ kernel_table! {
     SSIM_MAP = SSIM_MAP, SsimMapPush;
     SSIM_GRAD = SSIM_GRAD, SsimGradPush;
     REDUCE_SUM = REDUCE_SUM, ReduceSumPush;
+    ADAM_STEP = ADAM_STEP, AdamStepPush;
+    COUNT_NONFINITE = COUNT_NONFINITE, CountNonfinitePush;
+    ACTIVATE_FWD = ACTIVATE_FWD, ActivateFwdPush;
+    ACTIVATE_BWD = ACTIVATE_BWD, ActivateBwdPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -317,6 +321,55 @@ pub struct ReduceSumPush {
     pub dst: Addr,
     pub n: u32,
     pub scale: f32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct AdamStepPush {
+    pub param: Addr,
+    pub grad: Addr,
+    pub m: Addr,
+    pub v: Addr,
+    pub bad: Addr,
+    pub n: u32,
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    /// 1 - beta1^t
+    pub bias1: f32,
+    /// 1 - beta2^t
+    pub bias2: f32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct CountNonfinitePush {
+    pub src: Addr,
+    pub count: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ActivateFwdPush {
+    pub raw: Addr,
+    pub out: Addr,
+    pub n: u32,
+    /// 0: exp, 1: sigmoid
+    pub mode: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ActivateBwdPush {
+    pub activated: Addr,
+    pub v_out: Addr,
+    pub v_raw: Addr,
+    pub n: u32,
+    pub mode: u32,
 }
 
 /// Keys a sort workgroup handles (`glsl/common/sort.glsl`).

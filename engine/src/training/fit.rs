@@ -1,0 +1,210 @@
+//! Fitting isotropic Gaussians to an image: raw parameters (means, log-sigmas, opacity and
+//! colour logits) in Adam groups, activated each step, rendered, scored by 0.8 L1 + 0.2
+//! (1 - SSIM), differentiated and stepped, all on the GPU.
+use super::adam::{Adam, GroupConfig, Schedule};
+use crate::device::{Buffer, Device, Recorder};
+use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
+use crate::passes::render::{GpuGaussians, Renderer};
+use crate::passes::render_bwd::{Cotangents, GpuGradients};
+use crate::scene::{Camera, Gaussians, RenderSettings};
+use crate::{Error, Result};
+use persona_kernels::{self as k, ActivateBwdPush, ActivateFwdPush};
+
+/// How to fit.
+#[derive(Clone, Debug)]
+pub struct FitConfig {
+    pub gaussians: usize,
+    pub steps: u32,
+    pub seed: u64,
+    /// Bitwise-reproducible gradients (slower).
+    pub deterministic: bool,
+    /// Learning rate of the means, in pixels per step.
+    pub lr_means_px: f64,
+    pub lr_log_sigmas: f64,
+    pub lr_opacities: f64,
+    pub lr_colors: f64,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        FitConfig { gaussians: 2000, steps: 300, seed: 1, deterministic: false, lr_means_px: 0.3, lr_log_sigmas: 0.02, lr_opacities: 0.05, lr_colors: 0.02 }
+    }
+}
+
+/// One step's outcome.
+#[derive(Clone, Copy, Debug)]
+pub struct StepReport {
+    pub step: u32,
+    pub loss: f64,
+    /// PSNR of the render this step evaluated (before its update), dB.
+    pub psnr: f64,
+}
+
+const EXP: u32 = 0;
+const SIGMOID: u32 = 1;
+
+pub struct Fitter {
+    dev: Device,
+    pub camera: Camera,
+    pub settings: RenderSettings,
+    target: Vec<f32>,
+    adam: Adam,
+    act: GpuGaussians,
+    renderer: Renderer,
+    grads: GpuGradients,
+    cot: Cotangents,
+    loss: Loss,
+    deterministic: bool,
+}
+
+fn logit(p: f64) -> f32 {
+    let p = p.clamp(0.02, 0.98);
+    (p / (1.0 - p)).ln() as f32
+}
+
+/// The camera a fit uses: identity pose, focal length the image's larger side.
+pub fn fit_camera(width: u32, height: u32) -> Camera {
+    let f = width.max(height) as f64;
+    Camera { rot: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], trans: [0.0; 3], fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0, width, height }
+}
+
+impl Fitter {
+    /// Starts a fit of `target` ([H,W,3] RGB in [0, 1]).
+    pub fn new(dev: &Device, target: &[f32], width: u32, height: u32, cfg: &FitConfig) -> Result<Fitter> {
+        if target.len() != (width * height * 3) as usize {
+            return Err(Error::Invalid(format!("target has {} values for {width}x{height} RGB", target.len())));
+        }
+        if let Some(v) = target.iter().find(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!("target has a non-finite value {v}")));
+        }
+        if cfg.gaussians == 0 || cfg.steps == 0 {
+            return Err(Error::Invalid("a fit needs at least one Gaussian and one step".into()));
+        }
+        let camera = fit_camera(width, height);
+        let settings = RenderSettings { filter2d: 0.1, compensation: true, filter3d: 0.0, background: vec![0.0; 3] };
+        // Gaussians spread over the image at depth about 2, coloured from the target.
+        let mut x = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = cfg.gaussians;
+        let f = camera.fx;
+        let spacing_px = ((width * height) as f64 / n as f64).sqrt();
+        let (mut means, mut log_sigmas, mut opacity_logits, mut color_logits) = (vec![], vec![], vec![], vec![]);
+        for _ in 0..n {
+            let (u, v) = (rnd() * width as f64, rnd() * height as f64);
+            let z = 2.0 + 0.2 * (rnd() - 0.5);
+            means.extend([((u - camera.cx) / f * z) as f32, ((v - camera.cy) / f * z) as f32, z as f32]);
+            log_sigmas.push((0.6 * spacing_px * z / f).ln() as f32);
+            opacity_logits.push(0.0);
+            let p = (v as u32).min(height - 1) * width + (u as u32).min(width - 1);
+            color_logits.extend((0..3).map(|c| logit(target[p as usize * 3 + c] as f64)));
+        }
+        let px_world = 2.0 / f;
+        let mut adam = Adam::new(
+            dev,
+            vec![
+                (GroupConfig::new("means", cfg.lr_means_px * px_world), means),
+                (GroupConfig::new("log_sigmas", cfg.lr_log_sigmas), log_sigmas),
+                (GroupConfig::new("opacity_logits", cfg.lr_opacities), opacity_logits),
+                (GroupConfig::new("color_logits", cfg.lr_colors), color_logits),
+            ],
+        )?;
+        adam.schedule = Some(Schedule { total_steps: cfg.steps, at_fraction: 0.75, factor: 0.1 });
+        let act = GpuGaussians {
+            n: n as u32,
+            channels: 3,
+            means: Buffer::new(dev, "fit.means", n as u64 * 12)?,
+            sigmas: Buffer::new(dev, "fit.sigmas", n as u64 * 4)?,
+            opacities: Buffer::new(dev, "fit.opacities", n as u64 * 4)?,
+            features: Buffer::new(dev, "fit.colors", n as u64 * 12)?,
+        };
+        let loss = Loss::new(
+            dev,
+            width,
+            height,
+            vec![
+                LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: Buffer::from_slice(dev, "fit.target", target)?, weight: 0.8 },
+                LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: Buffer::from_slice(dev, "fit.target", target)?, weight: 0.2 },
+            ],
+        )?;
+        Ok(Fitter {
+            dev: dev.clone(),
+            camera,
+            settings,
+            target: target.to_vec(),
+            grads: GpuGradients::new(dev, n as u32, 3)?,
+            cot: Cotangents::new(dev, width, height, 3)?,
+            renderer: Renderer::new(dev)?,
+            adam,
+            act,
+            loss,
+            deterministic: cfg.deterministic,
+        })
+    }
+
+    fn activate(&self, rec: &mut Recorder) -> Result<()> {
+        let a = &self.adam;
+        let n = self.act.n as u64;
+        rec.copy(&a.group("means").param, 0, &self.act.means, 0, n * 12);
+        for (group, out, mode, len) in [("log_sigmas", &self.act.sigmas, EXP, n), ("opacity_logits", &self.act.opacities, SIGMOID, n), ("color_logits", &self.act.features, SIGMOID, 3 * n)] {
+            let push = ActivateFwdPush { raw: a.group(group).param.address(), out: out.address(), n: len as u32, mode };
+            rec.dispatch_1d(&k::ACTIVATE_FWD, &push, len, 256)?;
+        }
+        Ok(())
+    }
+
+    /// One optimisation step.
+    pub fn step(&mut self) -> Result<StepReport> {
+        let mut rec = self.dev.recorder()?;
+        self.activate(&mut rec)?;
+        rec.submit()?;
+        self.renderer.render(&self.act, &self.camera, &self.settings, false)?;
+        let img = self.renderer.images()?;
+        let mse = img.features.iter().zip(&self.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / self.target.len() as f64;
+
+        let mut rec = self.dev.recorder()?;
+        self.loss.record(&mut rec, &self.renderer, &self.cot)?;
+        self.renderer.record_backward(&mut rec, &self.act, &self.cot, &mut self.grads, self.deterministic)?;
+        let n = self.act.n as u64;
+        let a = &self.adam;
+        rec.copy(&self.grads.means, 0, &a.group("means").grad, 0, n * 12);
+        for (group, act, v_act, mode, len) in [
+            ("log_sigmas", &self.act.sigmas, &self.grads.sigmas, EXP, n),
+            ("opacity_logits", &self.act.opacities, &self.grads.opacities, SIGMOID, n),
+            ("color_logits", &self.act.features, &self.grads.features, SIGMOID, 3 * n),
+        ] {
+            let push = ActivateBwdPush { activated: act.address(), v_out: v_act.address(), v_raw: a.group(group).grad.address(), n: len as u32, mode };
+            rec.dispatch_1d(&k::ACTIVATE_BWD, &push, len, 256)?;
+        }
+        self.adam.record_step(&mut rec)?;
+        rec.submit()?;
+        self.adam.check()?;
+        Ok(StepReport { step: self.adam.steps(), loss: self.loss.total()?, psnr: psnr(mse) })
+    }
+
+    /// The current Gaussians (activated) and the image they render now.
+    pub fn result(&mut self) -> Result<(Gaussians, Vec<f32>)> {
+        let mut rec = self.dev.recorder()?;
+        self.activate(&mut rec)?;
+        rec.submit()?;
+        self.renderer.render(&self.act, &self.camera, &self.settings, false)?;
+        let n = self.act.n as usize;
+        let g = Gaussians {
+            means: self.act.means.read_vec(&self.dev, 3 * n)?,
+            sigmas: self.act.sigmas.read_vec(&self.dev, n)?,
+            opacities: self.act.opacities.read_vec(&self.dev, n)?,
+            features: self.act.features.read_vec(&self.dev, 3 * n)?,
+            channels: 3,
+        };
+        Ok((g, self.renderer.images()?.features))
+    }
+}
+
+/// PSNR in dB of a mean squared error on [0, 1] values.
+pub fn psnr(mse: f64) -> f64 {
+    if mse <= 0.0 { f64::INFINITY } else { -10.0 * mse.log10() }
+}

@@ -1,0 +1,4 @@
+//! Training: the Adam optimiser with parameter groups and a step schedule, and image fitting.
+pub mod adam;
+pub mod fit;
+pub mod plot;

@@ -1,0 +1,38 @@
+#version 460
+//! adam_step: one invocation updates one parameter with Adam (bias-corrected moments). A
+//! non-finite gradient leaves its parameter and moments untouched and is counted, so NaN never
+//! spreads into the parameters and the host can name the tensor after the step.
+#include "common/buffers.glsl"
+
+layout(local_size_x = 256) in;
+
+layout(push_constant, scalar) uniform Push {
+    F32Buf param;     // [n] f32, updated in place
+    F32Buf grad;      // [n] f32
+    F32Buf m;         // [n] f32 first moment
+    F32Buf v;         // [n] f32 second moment
+    U32Buf bad;       // [1] u32 count of non-finite gradients, accumulated
+    uint n;
+    float lr;
+    float beta1;
+    float beta2;
+    float eps;
+    float bias1;      // 1 - beta1^t
+    float bias2;      // 1 - beta2^t
+    uint _pad;
+} pc;
+
+void main() {
+    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    if (i >= pc.n) return;
+    float g = pc.grad.v[i];
+    if (isnan(g) || isinf(g)) {
+        atomicAdd(pc.bad.v[0], 1u);
+        return;
+    }
+    float m = pc.beta1 * pc.m.v[i] + (1.0 - pc.beta1) * g;
+    float v = pc.beta2 * pc.v.v[i] + (1.0 - pc.beta2) * g * g;
+    pc.m.v[i] = m;
+    pc.v.v[i] = v;
+    pc.param.v[i] -= pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
+}
