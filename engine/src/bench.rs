@@ -113,6 +113,36 @@ pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, fram
     Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
 }
 
+/// One training step on the body-shaped cloud: activation, forward, L1 + SSIM loss, backward,
+/// Adam, against a target rendered from the same cloud with other colours.
+pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, deterministic: bool) -> Result<BenchReport> {
+    use crate::training::fit::{FitConfig, Fitter};
+    let cloud = body_cloud(gaussians, 1);
+    let cam = framing_camera(width, height);
+    let settings = RenderSettings::persona(3);
+    let mut shifted = cloud.clone();
+    for c in shifted.features.iter_mut() {
+        *c = 0.15 + 0.7 * *c;
+    }
+    let mut r = Renderer::new(dev)?;
+    r.render(&GpuGaussians::upload(dev, &shifted)?, &cam, &settings, false)?;
+    let target = r.images()?.features;
+    let cfg = FitConfig { gaussians, steps: frames + 2, deterministic, ..Default::default() };
+    let mut fit = Fitter::from_scene(dev, &cloud, cam, settings, &target, &cfg)?;
+    for _ in 0..2 {
+        fit.step()?;
+    }
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    for _ in 0..frames {
+        let t0 = std::time::Instant::now();
+        let (_, st) = fit.step_timed(true)?;
+        walls.push(t0.elapsed().as_secs_f64() * 1e3);
+        times.push(st);
+    }
+    Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
+}
+
 /// Sorts `keys` random 32-bit keys with values, `frames` times after one warm-up.
 pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<BenchReport> {
     let mut x = 0x2545_F491_4F6C_DD1Du64;

@@ -1,6 +1,6 @@
 //! `persona bench`: timings with GPU timestamps; `--json` prints one object per run.
 use anyhow::Result;
-use persona_engine::bench::{bench_sort, bench_splat, BenchReport};
+use persona_engine::bench::{bench_sort, bench_splat, bench_train_step, BenchReport};
 use persona_engine::Device;
 
 #[derive(clap::Subcommand)]
@@ -16,6 +16,22 @@ pub enum Which {
         /// Timed frames (after 3 warm-up frames)
         #[arg(long, default_value_t = 20)]
         frames: u32,
+        #[arg(long)]
+        json: bool,
+    },
+    /// One training step (forward, L1 + SSIM loss, backward, Adam) on the body-shaped cloud
+    TrainStep {
+        #[arg(long, default_value_t = 167_000)]
+        gaussians: usize,
+        #[arg(long, default_value_t = 512)]
+        width: u32,
+        #[arg(long, default_value_t = 512)]
+        height: u32,
+        #[arg(long, default_value_t = 10)]
+        frames: u32,
+        /// Deterministic gradients
+        #[arg(long)]
+        deterministic: bool,
         #[arg(long)]
         json: bool,
     },
@@ -49,6 +65,10 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
         Which::Splat { gaussians, width, height, frames, json } => {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_splat(dev, gaussians, width, height, frames, 3)?, json)
+        }
+        Which::TrainStep { gaussians, width, height, frames, deterministic, json } => {
+            anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
+            print(&bench_train_step(dev, gaussians, width, height, frames, deterministic)?, json)
         }
         Which::Sort { keys, bits, frames, json } => {
             anyhow::ensure!(frames > 0 && (1..=32).contains(&bits), "frames > 0 and bits in 1..=32");

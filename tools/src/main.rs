@@ -2,6 +2,7 @@
 //! live here; the algorithms live in `persona-engine`.
 mod bench;
 mod demo;
+mod fit;
 mod splat;
 
 use anyhow::Result;
@@ -30,6 +31,8 @@ enum Command {
     /// Benchmarks with GPU timestamps per stage
     #[command(subcommand)]
     Bench(bench::Which),
+    /// Fit isotropic Gaussians to an image (scene.npz, render.png and a PSNR plot)
+    Fit(fit::Args),
     /// The built-in demo: renders the procedural body from an orbit, writes PNGs and a contact sheet
     Demo(demo::Args),
 }
@@ -69,6 +72,7 @@ fn main() {
         Command::Splat(a) => open(&cli).and_then(|d| splat::run(&d, a)),
         Command::Bench(w) => open(&cli).and_then(|d| bench::run(&d, w)),
         Command::Demo(a) => open(&cli).and_then(|d| demo::run(&d, a)),
+        Command::Fit(a) => open(&cli).and_then(|d| fit::run(&d, a)),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

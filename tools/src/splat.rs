@@ -1,7 +1,8 @@
 //! `persona splat`: render a scene file.
 use anyhow::{Context, Result};
 use persona_engine::io::image::{write_exr, write_png};
-use persona_engine::io::npz::{Array, Npz};
+use persona_engine::io::npz::{Array, Dim, Npz};
+use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
 use persona_engine::io::scene::SceneFile;
 use persona_engine::{Device, GpuGaussians, Renderer};
 use std::path::PathBuf;
@@ -19,17 +20,47 @@ pub struct Args {
     /// Also write an OpenEXR with the colour, alpha (A) and depth (Z) channels
     #[arg(long)]
     exr: Option<PathBuf>,
+    /// Also differentiate: read cotangents g_rgb [H,W,C], g_alpha [H,W], g_depth [H,W] from the
+    /// scene file and write d_means, d_sigmas, d_colors, d_opacities
+    #[arg(long)]
+    grad: bool,
+    /// Bitwise-reproducible gradients (fixed-order sums instead of float atomics)
+    #[arg(long)]
+    deterministic: bool,
 }
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let scene = SceneFile::read(&a.scene)?;
+    let (w, h, c) = (scene.camera.width, scene.camera.height, scene.gaussians.channels);
+    // Cotangents are read (and checked) before anything runs, so bad input writes nothing.
+    let cotangents = if a.grad {
+        let z = &scene.npz;
+        let (hu, wu) = (h as usize, w as usize);
+        Some((
+            z.f32s("g_rgb", &[Dim::Exactly(hu), Dim::Exactly(wu), Dim::Exactly(c)])?,
+            z.f32s("g_alpha", &[Dim::Exactly(hu), Dim::Exactly(wu)])?,
+            z.f32s("g_depth", &[Dim::Exactly(hu), Dim::Exactly(wu)])?,
+        ))
+    } else {
+        None
+    };
     let g = GpuGaussians::upload(dev, &scene.gaussians)?;
     let mut r = Renderer::new(dev)?;
     let t0 = std::time::Instant::now();
     let stats = r.render(&g, &scene.camera, &scene.settings, false)?;
     let img = r.images()?;
-    let (w, h, c) = (img.width, img.height, img.channels);
     let mut out = Npz::new(&a.out.display().to_string());
+    if let Some((gf, ga, gd)) = &cotangents {
+        let cot = Cotangents::upload(dev, w, h, c as u32, gf, ga, gd)?;
+        let mut grads = GpuGradients::new(dev, g.n, c as u32)?;
+        r.backward(&g, &cot, &mut grads, a.deterministic)?;
+        let (dm, ds, dop, dc) = grads.read(dev)?;
+        let n = g.n as usize;
+        out.insert("d_means", Array::from_f32(&[n, 3], &dm));
+        out.insert("d_sigmas", Array::from_f32(&[n], &ds));
+        out.insert("d_colors", Array::from_f32(&[n, c], &dc));
+        out.insert("d_opacities", Array::from_f32(&[n], &dop));
+    }
     out.insert("rgb", Array::from_f32(&[h as usize, w as usize, c], &img.features));
     out.insert("alpha", Array::from_f32(&[h as usize, w as usize], &img.alpha));
     out.insert("depth", Array::from_f32(&[h as usize, w as usize], &img.depth));

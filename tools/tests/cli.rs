@@ -86,3 +86,49 @@ fn bench_prints_one_json_object() {
         assert!(s.contains(key), "{key} in {s}");
     }
 }
+
+#[test]
+fn splat_grad_writes_the_gradients() {
+    let d = dir("grad");
+    let mut z = good_scene();
+    let (h, w) = (24usize, 32usize);
+    z.insert("g_rgb", Array::from_f32(&[h, w, 3], &vec![0.5; h * w * 3]));
+    z.insert("g_alpha", Array::from_f32(&[h, w], &vec![-0.25; h * w]));
+    z.insert("g_depth", Array::from_f32(&[h, w], &vec![0.1; h * w]));
+    let scene = d.join("scene.npz");
+    z.write(&scene).unwrap();
+    for extra in [&[][..], &["--deterministic"][..]] {
+        let out = persona().args(["splat", scene.to_str().unwrap(), "--grad", "--out", d.join("o.npz").to_str().unwrap()]).args(extra).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let o = Npz::read(&d.join("o.npz")).unwrap();
+        for (k, shape) in [("d_means", vec![Dim::Exactly(50), Dim::Exactly(3)]), ("d_sigmas", vec![Dim::Exactly(50)]), ("d_colors", vec![Dim::Exactly(50), Dim::Exactly(3)]), ("d_opacities", vec![Dim::Exactly(50)])] {
+            let a = o.get(k, &shape).unwrap();
+            assert!(a.to_f64().iter().any(|v| *v != 0.0), "{k} is all zero");
+        }
+    }
+    // Missing cotangents: an error naming the key, nothing written.
+    let plain = d.join("plain.npz");
+    good_scene().write(&plain).unwrap();
+    let target = d.join("none.npz");
+    let out = persona().args(["splat", plain.to_str().unwrap(), "--grad", "--out", target.to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("g_rgb"));
+    assert!(!target.exists());
+}
+
+#[test]
+fn fit_writes_scene_render_and_plot() {
+    let d = dir("fit");
+    // A 40x30 target: two colour blocks.
+    let (w, h) = (40u32, 30u32);
+    let rgb: Vec<f32> = (0..w * h).flat_map(|i| if i % w < 20 { [0.9f32, 0.2, 0.1] } else { [0.1, 0.3, 0.8] }).collect();
+    persona_engine::io::image::write_png(&d.join("t.png"), w, h, &rgb, None).unwrap();
+    let out = persona().args(["fit", d.join("t.png").to_str().unwrap(), "--gaussians", "300", "--steps", "40", "--out", d.join("out").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("final PSNR"));
+    let scene = persona_engine::io::scene::SceneFile::read(&d.join("out/scene.npz")).unwrap();
+    assert_eq!(scene.gaussians.len(), 300);
+    for f in ["render.png", "psnr.png"] {
+        assert!(std::fs::read(d.join("out").join(f)).unwrap().starts_with(b"\x89PNG"), "{f}");
+    }
+}

@@ -23,6 +23,27 @@ fn size_key(npz: &Npz, key: &str) -> Result<u32> {
     Ok(v as u32)
 }
 
+/// A scene in the fixture schema, ready to write.
+pub fn scene_npz(file: &str, g: &Gaussians, cam: &Camera, s: &RenderSettings) -> Npz {
+    use super::npz::Array;
+    let n = g.len();
+    let mut z = Npz::new(file);
+    z.insert("means", Array::from_f32(&[n, 3], &g.means));
+    z.insert("sigmas", Array::from_f32(&[n], &g.sigmas));
+    z.insert("colors", Array::from_f32(&[n, g.channels], &g.features));
+    z.insert("opacities", Array::from_f32(&[n], &g.opacities));
+    z.insert("R", Array::from_f64(&[3, 3], &cam.rot.concat()));
+    z.insert("t", Array::from_f64(&[3], &cam.trans));
+    for (k, v) in [("fx", cam.fx), ("fy", cam.fy), ("cx", cam.cx), ("cy", cam.cy), ("filter2d", s.filter2d), ("filter3d", s.filter3d)] {
+        z.insert(k, Array::from_f64(&[], &[v]));
+    }
+    z.insert("width", Array::from_i64(&[], &[cam.width as i64]));
+    z.insert("height", Array::from_i64(&[], &[cam.height as i64]));
+    z.insert("compensation", Array::from_i64(&[], &[s.compensation as i64]));
+    z.insert("background", Array::from_f32(&[s.background.len()], &s.background));
+    z
+}
+
 impl SceneFile {
     pub fn read(path: &Path) -> Result<SceneFile> {
         let npz = Npz::read(path)?;

@@ -2,7 +2,7 @@
 //! colour logits) in Adam groups, activated each step, rendered, scored by 0.8 L1 + 0.2
 //! (1 - SSIM), differentiated and stepped, all on the GPU.
 use super::adam::{Adam, GroupConfig, Schedule};
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, StageTimes};
 use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use crate::passes::render::{GpuGaussians, Renderer};
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
@@ -81,7 +81,6 @@ impl Fitter {
             return Err(Error::Invalid("a fit needs at least one Gaussian and one step".into()));
         }
         let camera = fit_camera(width, height);
-        let settings = RenderSettings { filter2d: 0.1, compensation: true, filter3d: 0.0, background: vec![0.0; 3] };
         // Gaussians spread over the image at depth about 2, coloured from the target.
         let mut x = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
         let mut rnd = move || {
@@ -93,17 +92,37 @@ impl Fitter {
         let n = cfg.gaussians;
         let f = camera.fx;
         let spacing_px = ((width * height) as f64 / n as f64).sqrt();
-        let (mut means, mut log_sigmas, mut opacity_logits, mut color_logits) = (vec![], vec![], vec![], vec![]);
+        let mut g = Gaussians { channels: 3, ..Default::default() };
         for _ in 0..n {
             let (u, v) = (rnd() * width as f64, rnd() * height as f64);
             let z = 2.0 + 0.2 * (rnd() - 0.5);
-            means.extend([((u - camera.cx) / f * z) as f32, ((v - camera.cy) / f * z) as f32, z as f32]);
-            log_sigmas.push((0.6 * spacing_px * z / f).ln() as f32);
-            opacity_logits.push(0.0);
+            g.means.extend([((u - camera.cx) / f * z) as f32, ((v - camera.cy) / f * z) as f32, z as f32]);
+            g.sigmas.push((0.6 * spacing_px * z / f) as f32);
+            g.opacities.push(0.5);
             let p = (v as u32).min(height - 1) * width + (u as u32).min(width - 1);
-            color_logits.extend((0..3).map(|c| logit(target[p as usize * 3 + c] as f64)));
+            g.features.extend((0..3).map(|c| target[p as usize * 3 + c]));
         }
-        let px_world = 2.0 / f;
+        let settings = RenderSettings { filter2d: 0.1, compensation: true, filter3d: 0.0, background: vec![0.0; 3] };
+        Self::from_scene(dev, &g, camera, settings, target, cfg)
+    }
+
+    /// Starts a fit of `target` from given Gaussians (RGB features in [0, 1]) and camera.
+    pub fn from_scene(dev: &Device, g: &Gaussians, camera: Camera, settings: RenderSettings, target: &[f32], cfg: &FitConfig) -> Result<Fitter> {
+        let (width, height) = (camera.width, camera.height);
+        if target.len() != (width * height * 3) as usize || g.channels != 3 {
+            return Err(Error::Invalid(format!("target has {} values for {width}x{height} RGB", target.len())));
+        }
+        let n = g.len();
+        let means = g.means.clone();
+        let log_sigmas: Vec<f32> = g.sigmas.iter().map(|s| s.ln()).collect();
+        let opacity_logits: Vec<f32> = g.opacities.iter().map(|&o| logit(o as f64)).collect();
+        let color_logits: Vec<f32> = g.features.iter().map(|&c| logit(c as f64)).collect();
+        let f = camera.fx;
+        let r = &camera.rot;
+        let z_cam = |m: &[f32]| r[2][0] * m[0] as f64 + r[2][1] * m[1] as f64 + r[2][2] * m[2] as f64 + camera.trans[2];
+        let z_mid = if n > 0 { g.means.chunks(3).map(z_cam).sum::<f64>() / n as f64 } else { 1.0 };
+        // One pixel at the Gaussians' typical depth, in world units.
+        let px_world = z_mid.abs().max(1e-3) / f;
         let mut adam = Adam::new(
             dev,
             vec![
@@ -159,16 +178,26 @@ impl Fitter {
 
     /// One optimisation step.
     pub fn step(&mut self) -> Result<StepReport> {
-        let mut rec = self.dev.recorder()?;
+        Ok(self.step_timed(false)?.0)
+    }
+
+    /// One step, with GPU time per stage when `timed` (activation, the render's stages, loss,
+    /// backward stages, Adam).
+    pub fn step_timed(&mut self, timed: bool) -> Result<(StepReport, StageTimes)> {
+        let start = |dev: &Device| -> Result<Recorder> { if timed { dev.recorder()?.with_timestamps() } else { dev.recorder() } };
+        let mut rec = start(&self.dev)?;
+        rec.stage("activate");
         self.activate(&mut rec)?;
-        rec.submit()?;
-        self.renderer.render(&self.act, &self.camera, &self.settings, false)?;
+        let mut times = rec.submit()?;
+        let frame = self.renderer.render(&self.act, &self.camera, &self.settings, timed)?;
+        times.0.extend(frame.stages.0);
         let img = self.renderer.images()?;
         let mse = img.features.iter().zip(&self.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / self.target.len() as f64;
 
-        let mut rec = self.dev.recorder()?;
+        let mut rec = start(&self.dev)?;
         self.loss.record(&mut rec, &self.renderer, &self.cot)?;
         self.renderer.record_backward(&mut rec, &self.act, &self.cot, &mut self.grads, self.deterministic)?;
+        rec.stage("activate_bwd");
         let n = self.act.n as u64;
         let a = &self.adam;
         rec.copy(&self.grads.means, 0, &a.group("means").grad, 0, n * 12);
@@ -181,9 +210,9 @@ impl Fitter {
             rec.dispatch_1d(&k::ACTIVATE_BWD, &push, len, 256)?;
         }
         self.adam.record_step(&mut rec)?;
-        rec.submit()?;
+        times.0.extend(rec.submit()?.0);
         self.adam.check()?;
-        Ok(StepReport { step: self.adam.steps(), loss: self.loss.total()?, psnr: psnr(mse) })
+        Ok((StepReport { step: self.adam.steps(), loss: self.loss.total()?, psnr: psnr(mse) }, times))
     }
 
     /// The current Gaussians (activated) and the image they render now.
