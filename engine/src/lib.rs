@@ -1,5 +1,6 @@
 //! persona: a Vulkan compute engine that renders, animates and trains PERSONA Gaussian avatars.
 pub mod bench;
+pub mod body;
 pub mod device;
 pub mod error;
 pub mod io;

@@ -1,6 +1,7 @@
 //! `persona`: the command line of the engine. Arguments, progress, messages and exit codes
 //! live here; the algorithms live in `persona-engine`.
 mod bench;
+mod body;
 mod demo;
 mod fit;
 mod splat;
@@ -33,6 +34,8 @@ enum Command {
     Bench(bench::Which),
     /// Fit isotropic Gaussians to an image (scene.npz, render.png and a PSNR plot)
     Fit(fit::Args),
+    /// Pose a body model (SMPL-X layout): vertices and joints to npz
+    Body(body::Args),
     /// The built-in demo: renders the procedural body from an orbit, writes PNGs and a contact sheet
     Demo(demo::Args),
 }
@@ -69,6 +72,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Devices => devices(),
+        Command::Body(a) => body::run(a),
         Command::Splat(a) => open(&cli).and_then(|d| splat::run(&d, a)),
         Command::Bench(w) => open(&cli).and_then(|d| bench::run(&d, w)),
         Command::Demo(a) => open(&cli).and_then(|d| demo::run(&d, a)),

@@ -132,3 +132,24 @@ fn fit_writes_scene_render_and_plot() {
         assert!(std::fs::read(d.join("out").join(f)).unwrap().starts_with(b"\x89PNG"), "{f}");
     }
 }
+
+#[test]
+fn body_reproduces_the_smplx_fixture() {
+    let (Some(model), Some(pose)) = (fixture("smplx/model/smplx/SMPLX_NEUTRAL.npz"), fixture("smplx/pose1.npz")) else { return };
+    let d = dir("body");
+    for (flag, key) in [(None, "vertices"), (Some("--no-posedirs"), "vertices_no_posedirs")] {
+        let out = persona().args(["body", model.to_str().unwrap(), "--params", pose.to_str().unwrap(), "--out", d.join("o.npz").to_str().unwrap()]).args(flag).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let (got, want) = (Npz::read(&d.join("o.npz")).unwrap(), Npz::read(&pose).unwrap());
+        let e = got.arrays["vertices"].to_f64().iter().zip(want.arrays[key].to_f64()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(e < 1e-5, "{key}: {e}");
+    }
+    let bad = d.join("bad.npz");
+    let mut z = Npz::read(&pose).unwrap();
+    z.insert("full_pose", Array::from_f64(&[54, 3], &vec![0.0; 162]));
+    z.write(&bad).unwrap();
+    let out = persona().args(["body", model.to_str().unwrap(), "--params", bad.to_str().unwrap(), "--out", d.join("x.npz").to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("full_pose"));
+    assert!(!d.join("x.npz").exists());
+}
