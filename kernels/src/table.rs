@@ -56,6 +56,9 @@ kernel_table! {
     COUNT_NONFINITE = COUNT_NONFINITE, CountNonfinitePush;
     ACTIVATE_FWD = ACTIVATE_FWD, ActivateFwdPush;
     ACTIVATE_BWD = ACTIVATE_BWD, ActivateBwdPush;
+    LBS_FWD = LBS_FWD, LbsFwdPush;
+    LBS_BWD = LBS_BWD, LbsBwdPush;
+    LBS_BWD_TRANSFORMS = LBS_BWD_TRANSFORMS, LbsBwdTransformsPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -370,6 +373,45 @@ pub struct ActivateBwdPush {
     pub v_raw: Addr,
     pub n: u32,
     pub mode: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct LbsFwdPush {
+    pub means: Addr,
+    /// 0: no offsets
+    pub offsets: Addr,
+    pub joints: Addr,
+    pub weights: Addr,
+    pub transforms: Addr,
+    pub posed: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct LbsBwdPush {
+    pub v_posed: Addr,
+    pub joints: Addr,
+    pub weights: Addr,
+    pub transforms: Addr,
+    pub v_means: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct LbsBwdTransformsPush {
+    pub v_posed: Addr,
+    pub means: Addr,
+    pub offsets: Addr,
+    pub joints: Addr,
+    pub weights: Addr,
+    pub v_transforms: Addr,
+    pub n: u32,
+    pub _pad: u32,
 }
 
 /// Keys a sort workgroup handles (`glsl/common/sort.glsl`).

@@ -3,4 +3,5 @@
 pub mod loss;
 pub mod render;
 pub mod render_bwd;
+pub mod skin;
 pub mod sort;

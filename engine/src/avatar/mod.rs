@@ -1,0 +1,227 @@
+//! The PERSONA avatar: one Gaussian per vertex of the body mesh subdivided twice, skinning
+//! weights per Gaussian (the average of the 16 nearest template vertices' for the body, the
+//! model's own interpolated weights for hands and face), the dominant joint and 4-ring joint
+//! masks for the deformation network, log-scales from the 3 nearest neighbours, the canonical
+//! star pose (hips +-1/3 rad about z), and template positions kept for the triplane.
+pub mod knn;
+pub mod subdivide;
+pub mod texture;
+
+use crate::body::kinematics::{forward_kinematics, rodrigues, skinning_transforms, Rigid};
+use crate::body::procedural::{PART_BODY, PART_FACE, PART_HANDS};
+use crate::body::smplx::BodyModel;
+use crate::body::{NUM_BODY_JOINTS, NUM_JOINTS};
+use knn::Grid;
+use subdivide::Mesh;
+
+/// Skinning influences kept per Gaussian (renormalised).
+pub const INFLUENCES: usize = 8;
+
+#[derive(Clone, Debug)]
+pub struct Avatar {
+    pub n: usize,
+    /// [N,3] canonical (star pose) means.
+    pub canonical_means: Vec<f32>,
+    /// [N,3] rest template positions (triplane coordinates).
+    pub template_positions: Vec<f32>,
+    /// [N]
+    pub log_scales: Vec<f32>,
+    /// [N,3] RGB in [0, 1] (procedural texture).
+    pub colors: Vec<f32>,
+    /// [N, INFLUENCES] joint indices and weights.
+    pub skin_joints: Vec<u32>,
+    pub skin_weights: Vec<f32>,
+    /// [N] in 0..=21 (hands and face map to their body ancestor).
+    pub dominant_joint: Vec<u8>,
+    /// [N] PART_*
+    pub parts: Vec<u8>,
+    /// [F,3] subdivided triangles (for normals and Laplacians).
+    pub faces: Vec<u32>,
+    /// Rest joints of the shaped body.
+    pub rest_joints: Vec<[f64; 3]>,
+    pub parents: Vec<i32>,
+    /// Per-joint canonical skinning transforms (rest to star pose).
+    pub canonical: Vec<Rigid>,
+    /// [22,21]: row j marks body joints 1..=21 within 4 hops of joint j; row 0 all zero.
+    pub ring_mask: Vec<[u8; NUM_BODY_JOINTS]>,
+}
+
+/// The star pose: SMPL-X axis-angles with the hips turned +-1/3 rad about z.
+pub fn star_pose() -> Vec<f64> {
+    let mut p = vec![0.0; NUM_JOINTS * 3];
+    p[3 + 2] = 1.0 / 3.0; // left hip
+    p[6 + 2] = -1.0 / 3.0; // right hip
+    p
+}
+
+fn hops(parents: &[i32], a: usize, b: usize) -> usize {
+    let depth = |mut j: usize| {
+        let mut d = 0;
+        while parents[j] >= 0 {
+            j = parents[j] as usize;
+            d += 1;
+        }
+        d
+    };
+    let (mut x, mut y) = (a, b);
+    let (mut dx, mut dy) = (depth(x), depth(y));
+    let mut n = 0;
+    while dx > dy {
+        x = parents[x] as usize;
+        dx -= 1;
+        n += 1;
+    }
+    while dy > dx {
+        y = parents[y] as usize;
+        dy -= 1;
+        n += 1;
+    }
+    while x != y {
+        x = parents[x] as usize;
+        y = parents[y] as usize;
+        n += 2;
+    }
+    n
+}
+
+/// Row j: the body joints 1..=21 within 4 hops of joint j (row 0 zero, as PERSONA masks it).
+pub fn ring_masks(parents: &[i32]) -> Vec<[u8; NUM_BODY_JOINTS]> {
+    (0..=NUM_BODY_JOINTS)
+        .map(|j| {
+            let mut row = [0u8; NUM_BODY_JOINTS];
+            if j > 0 {
+                for k in 1..=NUM_BODY_JOINTS {
+                    row[k - 1] = (hops(parents, j, k) <= 4) as u8;
+                }
+            }
+            row
+        })
+        .collect()
+}
+
+/// Parts of a model without labels: by each vertex's dominant joint.
+pub fn parts_from_weights(m: &BodyModel) -> Vec<u8> {
+    (0..m.num_vertices())
+        .map(|v| {
+            let w = &m.weights[v * NUM_JOINTS..(v + 1) * NUM_JOINTS];
+            let j = (0..NUM_JOINTS).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
+            if j >= 25 || j == 20 || j == 21 { PART_HANDS } else if (22..25).contains(&j) { PART_FACE } else { PART_BODY }
+        })
+        .collect()
+}
+
+fn body_ancestor(parents: &[i32], mut j: usize) -> usize {
+    while j > NUM_BODY_JOINTS {
+        j = parents[j] as usize;
+    }
+    j
+}
+
+impl Avatar {
+    /// Builds the avatar of `model` with shape `betas` and vertex labels `parts`.
+    pub fn build(model: &BodyModel, parts: &[u8], betas: &[f64]) -> crate::Result<Avatar> {
+        let shaped = model.shaped(betas, &[])?;
+        let rest = model.regress_joints(&shaped);
+        let base = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec() };
+        let fine = base.subdivide().subdivide();
+        let n = fine.num_vertices();
+
+        // Skinning weights: body Gaussians average their 16 nearest template vertices.
+        let grid = Grid::new(&shaped, 0.02);
+        let mut dense = fine.weights.clone();
+        for i in 0..n {
+            if fine.parts[i] != PART_BODY {
+                continue;
+            }
+            let q = [fine.positions[3 * i], fine.positions[3 * i + 1], fine.positions[3 * i + 2]];
+            let nn = grid.nearest(q, 16, None);
+            let row = &mut dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
+            row.iter_mut().for_each(|w| *w = 0.0);
+            for &(_, v) in &nn {
+                for j in 0..NUM_JOINTS {
+                    row[j] += model.weights[v as usize * NUM_JOINTS + j] / nn.len() as f64;
+                }
+            }
+        }
+        let mut skin_joints = vec![0u32; n * INFLUENCES];
+        let mut skin_weights = vec![0.0f32; n * INFLUENCES];
+        let mut dominant_joint = vec![0u8; n];
+        for i in 0..n {
+            let row = &dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
+            let mut order: Vec<usize> = (0..NUM_JOINTS).collect();
+            order.sort_by(|&a, &b| row[b].total_cmp(&row[a]).then(a.cmp(&b)));
+            let total: f64 = order[..INFLUENCES].iter().map(|&j| row[j]).sum();
+            for (k, &j) in order[..INFLUENCES].iter().enumerate() {
+                skin_joints[i * INFLUENCES + k] = j as u32;
+                skin_weights[i * INFLUENCES + k] = (row[j] / total.max(1e-12)) as f32;
+            }
+            dominant_joint[i] = body_ancestor(&model.parents, order[0]) as u8;
+        }
+
+        // Canonical star pose.
+        let pose = star_pose();
+        let rots: Vec<_> = (0..NUM_JOINTS).map(|j| rodrigues([pose[3 * j], pose[3 * j + 1], pose[3 * j + 2]])).collect();
+        let canonical = skinning_transforms(&forward_kinematics(&rots, &rest, &model.parents), &rest);
+        let mut canonical_means = vec![0.0f32; 3 * n];
+        for i in 0..n {
+            let x = [fine.positions[3 * i], fine.positions[3 * i + 1], fine.positions[3 * i + 2]];
+            let mut p = [0.0; 3];
+            for k in 0..INFLUENCES {
+                let (j, w) = (skin_joints[i * INFLUENCES + k] as usize, skin_weights[i * INFLUENCES + k] as f64);
+                let y = canonical[j].apply(x);
+                for d in 0..3 {
+                    p[d] += w * y[d];
+                }
+            }
+            canonical_means[3 * i..3 * i + 3].copy_from_slice(&p.map(|v| v as f32));
+        }
+
+        // Log-scales: log of the RMS distance to the 3 nearest Gaussians.
+        let cm: Vec<f64> = canonical_means.iter().map(|&v| v as f64).collect();
+        let spacing = 0.005;
+        let g2 = Grid::new(&cm, spacing);
+        let log_scales = (0..n)
+            .map(|i| {
+                let nn = g2.nearest([cm[3 * i], cm[3 * i + 1], cm[3 * i + 2]], 3, Some(i as u32));
+                let ms = nn.iter().map(|d| d.0).sum::<f64>() / nn.len().max(1) as f64;
+                (ms.sqrt().max(1e-5).ln()) as f32
+            })
+            .collect();
+        let template_positions: Vec<f32> = fine.positions.iter().map(|&v| v as f32).collect();
+        let colors = texture::procedural_colors(&template_positions, &fine.parts);
+        Ok(Avatar {
+            n,
+            canonical_means,
+            template_positions,
+            log_scales,
+            colors,
+            skin_joints,
+            skin_weights,
+            dominant_joint,
+            parts: fine.parts,
+            faces: fine.faces,
+            rest_joints: rest,
+            parents: model.parents.clone(),
+            canonical,
+            ring_mask: ring_masks(&model.parents),
+        })
+    }
+
+    /// Per-joint transforms taking canonical means to the pose `full_pose` (55 x 3 axis-angle)
+    /// with translation `transl`: FK(pose) FK(canonical)^-1, then the translation.
+    pub fn frame_transforms(&self, full_pose: &[f64], transl: [f64; 3]) -> Vec<Rigid> {
+        let rots: Vec<_> = (0..NUM_JOINTS).map(|j| rodrigues([full_pose[3 * j], full_pose[3 * j + 1], full_pose[3 * j + 2]])).collect();
+        let target = skinning_transforms(&forward_kinematics(&rots, &self.rest_joints, &self.parents), &self.rest_joints);
+        target
+            .iter()
+            .zip(&self.canonical)
+            .map(|(t, c)| {
+                let mut a = t.compose(&c.inverse());
+                for k in 0..3 {
+                    a.t[k] += transl[k];
+                }
+                a
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,55 @@
+//! Midpoint subdivision (each triangle split in four at its edge midpoints, no smoothing),
+//! carrying per-vertex attributes by averaging the two ends of each split edge.
+use std::collections::HashMap;
+
+/// A triangle mesh with per-vertex skinning weights (dense, `joints` per vertex) and labels.
+#[derive(Clone, Debug)]
+pub struct Mesh {
+    /// [V,3]
+    pub positions: Vec<f64>,
+    /// [F,3]
+    pub faces: Vec<u32>,
+    /// [V, joints]
+    pub weights: Vec<f64>,
+    pub joints: usize,
+    /// [V]
+    pub parts: Vec<u8>,
+}
+
+impl Mesh {
+    pub fn num_vertices(&self) -> usize {
+        self.positions.len() / 3
+    }
+
+    /// One midpoint subdivision.
+    pub fn subdivide(&self) -> Mesh {
+        let j = self.joints;
+        let mut out = self.clone();
+        out.faces.clear();
+        let mut midpoint: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut mid = |a: u32, b: u32, out: &mut Mesh| -> u32 {
+            let key = (a.min(b), a.max(b));
+            if let Some(&m) = midpoint.get(&key) {
+                return m;
+            }
+            let m = out.num_vertices() as u32;
+            let (a, b) = (a as usize, b as usize);
+            for k in 0..3 {
+                out.positions.push(0.5 * (self.positions[3 * a + k] + self.positions[3 * b + k]));
+            }
+            for k in 0..j {
+                out.weights.push(0.5 * (self.weights[a * j + k] + self.weights[b * j + k]));
+            }
+            // A split edge between two parts belongs to the body.
+            out.parts.push(if self.parts[a] == self.parts[b] { self.parts[a] } else { 0 });
+            midpoint.insert(key, m);
+            m
+        };
+        for f in self.faces.chunks(3) {
+            let (a, b, c) = (f[0], f[1], f[2]);
+            let (ab, bc, ca) = (mid(a, b, &mut out), mid(b, c, &mut out), mid(c, a, &mut out));
+            out.faces.extend([a, ab, ca, ab, b, bc, ca, bc, c, ab, bc, ca]);
+        }
+        out
+    }
+}

@@ -1,0 +1,54 @@
+//! CPU twins of `lbs_fwd`, `lbs_bwd` and `lbs_bwd_transforms`, in f64.
+
+/// Influences per Gaussian.
+pub const INFLUENCES: usize = 8;
+
+/// Posed means [N,3] from canonical means (+ offsets) [N,3], influences [N,8] and transforms
+/// [J,12] (row-major 3x4).
+pub fn lbs_fwd(means: &[f64], offsets: Option<&[f64]>, joints: &[u32], weights: &[f64], transforms: &[f64]) -> Vec<f64> {
+    let n = means.len() / 3;
+    let mut out = vec![0.0; 3 * n];
+    for i in 0..n {
+        let x: [f64; 3] = [0, 1, 2].map(|k| means[3 * i + k] + offsets.map_or(0.0, |o| o[3 * i + k]));
+        for h in 0..INFLUENCES {
+            let (j, w) = (joints[i * INFLUENCES + h] as usize, weights[i * INFLUENCES + h]);
+            if w == 0.0 {
+                continue;
+            }
+            let a = &transforms[12 * j..12 * j + 12];
+            for r in 0..3 {
+                out[3 * i + r] += w * (a[4 * r] * x[0] + a[4 * r + 1] * x[1] + a[4 * r + 2] * x[2] + a[4 * r + 3]);
+            }
+        }
+    }
+    out
+}
+
+/// Gradients of `sum(v_posed * posed)`: with respect to the canonical means (= offsets) [N,3]
+/// and the transforms [J,12].
+pub fn lbs_bwd(means: &[f64], offsets: Option<&[f64]>, joints: &[u32], weights: &[f64], transforms: &[f64], v_posed: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let n = means.len() / 3;
+    let mut v_means = vec![0.0; 3 * n];
+    let mut v_t = vec![0.0; transforms.len()];
+    for i in 0..n {
+        let x: [f64; 3] = [0, 1, 2].map(|k| means[3 * i + k] + offsets.map_or(0.0, |o| o[3 * i + k]));
+        let g = &v_posed[3 * i..3 * i + 3];
+        for h in 0..INFLUENCES {
+            let (j, w) = (joints[i * INFLUENCES + h] as usize, weights[i * INFLUENCES + h]);
+            if w == 0.0 {
+                continue;
+            }
+            let a = &transforms[12 * j..12 * j + 12];
+            for c in 0..3 {
+                v_means[3 * i + c] += w * (a[c] * g[0] + a[4 + c] * g[1] + a[8 + c] * g[2]);
+            }
+            for r in 0..3 {
+                v_t[12 * j + 4 * r] += w * g[r] * x[0];
+                v_t[12 * j + 4 * r + 1] += w * g[r] * x[1];
+                v_t[12 * j + 4 * r + 2] += w * g[r] * x[2];
+                v_t[12 * j + 4 * r + 3] += w * g[r];
+            }
+        }
+    }
+    (v_means, v_t)
+}

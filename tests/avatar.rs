@@ -1,0 +1,155 @@
+//! The procedural body, the PERSONA avatar built from it, and skinning on the GPU against its
+//! CPU twin (and the twin's backward against finite differences).
+use persona_engine::avatar::{ring_masks, star_pose, Avatar};
+use persona_engine::body::procedural::{procedural_body, to_npz, PART_BODY};
+use persona_engine::body::smplx::{BodyModel, BodyParams};
+use persona_engine::body::smplx_parents;
+use persona_engine::io::npz::{Dim, Npz};
+use persona_engine::kernels::cpu::lbs::{lbs_bwd, lbs_fwd};
+use persona_engine::passes::skin::GpuAvatar;
+use persona_engine::Buffer;
+use persona_tests::{assert_clean, device, fixture, rel_err_norm, Rng};
+
+#[test]
+fn procedural_body_is_deterministic_closed_and_exports_as_smplx() {
+    let t0 = std::time::Instant::now();
+    let a = procedural_body();
+    println!("procedural body built in {:.3} s", t0.elapsed().as_secs_f64());
+    let b = procedural_body();
+    assert_eq!(a.model.v_template, b.model.v_template);
+    let m = &a.model;
+    let v = m.num_vertices();
+    assert!((8000..12000).contains(&v), "{v} vertices");
+    // Closed: every edge is shared by exactly two triangles.
+    let mut edges = std::collections::HashMap::new();
+    for f in m.faces.chunks(3) {
+        for (x, y) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            *edges.entry((x.min(y), x.max(y))).or_insert(0) += 1;
+        }
+    }
+    assert!(edges.values().all(|&c| c == 2), "the mesh is closed");
+    for i in 0..v {
+        let s: f64 = m.weights[i * 55..(i + 1) * 55].iter().sum();
+        assert!((s - 1.0).abs() < 1e-9, "weights of vertex {i} sum to {s}");
+    }
+    // The export reads back as a model with the same forward.
+    let dir = std::env::temp_dir().join(format!("persona-avatar-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("procedural.npz");
+    to_npz(&a, "procedural.npz").write(&path).unwrap();
+    let back = BodyModel::read(&path).unwrap();
+    let mut pose = vec![0.0; 165];
+    pose[18 * 3 + 1] = 0.8;
+    let p = BodyParams { full_pose: pose, betas: vec![0.5, -1.0], expression: vec![], transl: [0.1, 0.0, 0.2] };
+    let (x, y) = (m.forward(&p, true).unwrap(), back.forward(&p, true).unwrap());
+    assert!(x.vertices.iter().zip(&y.vertices).all(|(a, b)| (a - b).abs() < 1e-5));
+    // Height: betas[0] = 1 makes the body 10% taller.
+    let tall = m.forward(&BodyParams { full_pose: vec![0.0; 165], betas: vec![1.0], ..Default::default() }, false).unwrap();
+    let top = |v: &[f64]| v.chunks(3).map(|p| p[1]).fold(f64::MIN, f64::max);
+    assert!((top(&tall.vertices) / top(&m.v_template) - 1.1).abs() < 1e-9);
+}
+
+#[test]
+fn ring_masks_match_the_mlp_fixture() {
+    let Some(p) = fixture("mlp/small_n64_res8_c4.npz") else { return };
+    let z = Npz::read(&p).unwrap();
+    let want = z.get("ring_mask", &[Dim::Exactly(22), Dim::Exactly(21)]).unwrap().to_f64();
+    let got: Vec<f64> = ring_masks(&smplx_parents()).iter().flatten().map(|&x| x as f64).collect();
+    assert_eq!(got, want);
+}
+
+#[test]
+fn avatar_construction_follows_persona() {
+    let body = procedural_body();
+    let t0 = std::time::Instant::now();
+    let a = Avatar::build(&body.model, &body.parts, &[]).unwrap();
+    println!("avatar of {} Gaussians built in {:.2} s", a.n, t0.elapsed().as_secs_f64());
+    assert!((140_000..170_000).contains(&a.n), "{} Gaussians", a.n);
+    assert_eq!(a.faces.len() / 3, body.model.faces.len() / 3 * 16);
+    for i in 0..a.n {
+        let s: f32 = a.skin_weights[i * 8..(i + 1) * 8].iter().sum();
+        assert!((s - 1.0).abs() < 1e-5);
+        assert!(a.dominant_joint[i] <= 21);
+        assert!(a.log_scales[i].is_finite() && a.log_scales[i] < -3.0, "scale {}", a.log_scales[i]);
+    }
+    // Star pose: the feet are further apart in canonical space than in the template.
+    let spread = |v: &[f32]| {
+        let feet: Vec<&[f32]> = v.chunks(3).filter(|p| p[1] < 0.1).collect();
+        feet.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - feet.iter().map(|p| p[0]).fold(f32::MAX, f32::min)
+    };
+    let (canon, templ) = (spread(&a.canonical_means), spread(&a.template_positions));
+    assert!(canon > templ + 0.3, "legs apart: {canon} vs {templ}");
+    // Frame transforms of the star pose itself leave canonical means in place.
+    let t = a.frame_transforms(&star_pose(), [0.0; 3]);
+    for r in &t {
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((r.r[i][j] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+            assert!(r.t[i].abs() < 1e-12);
+        }
+    }
+    assert!(a.parts.iter().filter(|&&p| p == PART_BODY).count() > a.n / 2);
+}
+
+#[test]
+fn skinning_on_the_gpu_matches_its_twin() {
+    let dev = device();
+    let body = procedural_body();
+    let a = Avatar::build(&body.model, &body.parts, &[]).unwrap();
+    let mut rng = Rng::new(12);
+    let pose: Vec<f64> = (0..165).map(|_| rng.range(-0.4, 0.4)).collect();
+    let t = a.frame_transforms(&pose, [0.2, -0.1, 0.3]);
+    let ga = GpuAvatar::upload(&dev, &a).unwrap();
+    let offsets: Vec<f32> = (0..3 * a.n).map(|_| rng.range(-0.01, 0.01) as f32).collect();
+    ga.offsets.write(&dev, 0, persona_engine::kernels::bytemuck_cast(&offsets)).unwrap();
+    ga.set_transforms(&dev, &t).unwrap();
+    let v_posed: Vec<f32> = (0..3 * a.n).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let vp = Buffer::from_slice(&dev, "v_posed", &v_posed).unwrap();
+    let vm = Buffer::new(&dev, "v_means", a.n as u64 * 12).unwrap();
+    let vt = Buffer::new(&dev, "v_t", 55 * 12 * 4).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    ga.record_skin(&mut rec).unwrap();
+    ga.record_skin_bwd(&mut rec, &vp, &vm, &vt).unwrap();
+    rec.submit().unwrap();
+
+    let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+    let tf: Vec<f64> = t.iter().flat_map(|r| r.to_3x4()).map(|x| x as f64).collect();
+    let (m, o, w) = (f64s(&a.canonical_means), f64s(&offsets), f64s(&a.skin_weights));
+    let want = lbs_fwd(&m, Some(&o), &a.skin_joints, &w, &tf);
+    let got: Vec<f32> = ga.posed.means.read_vec(&dev, 3 * a.n).unwrap();
+    let e = got.iter().zip(&want).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
+    assert!(e < 1e-5, "posed means: {e:.3e}");
+    let (wm, wt) = lbs_bwd(&m, Some(&o), &a.skin_joints, &w, &tf, &f64s(&v_posed));
+    assert!(rel_err_norm(&f64s(&vm.read_vec::<f32>(&dev, 3 * a.n).unwrap()), &wm) < 1e-5);
+    assert!(rel_err_norm(&f64s(&vt.read_vec::<f32>(&dev, 660).unwrap()), &wt) < 1e-4, "transform gradient");
+    assert_clean(&dev);
+}
+
+#[test]
+fn lbs_twin_backward_matches_finite_differences() {
+    let mut rng = Rng::new(2);
+    let n = 40;
+    let means: Vec<f64> = (0..3 * n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let joints: Vec<u32> = (0..8 * n).map(|_| rng.u32() % 5).collect();
+    let weights: Vec<f64> = (0..8 * n).map(|_| rng.f64()).collect();
+    let transforms: Vec<f64> = (0..60).map(|_| rng.range(-1.0, 1.0)).collect();
+    let g: Vec<f64> = (0..3 * n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let loss = |m: &[f64], t: &[f64]| lbs_fwd(m, None, &joints, &weights, t).iter().zip(&g).map(|(a, b)| a * b).sum::<f64>();
+    let (vm, vt) = lbs_bwd(&means, None, &joints, &weights, &transforms, &g);
+    let eps = 1e-6;
+    let fd = |v: &mut Vec<f64>, i: usize, f: &dyn Fn(&[f64]) -> f64| {
+        v[i] += eps;
+        let up = f(v);
+        v[i] -= 2.0 * eps;
+        let down = f(v);
+        v[i] += eps;
+        (up - down) / (2.0 * eps)
+    };
+    let mut m = means.clone();
+    let num_m: Vec<f64> = (0..m.len()).map(|i| fd(&mut m, i, &|x| loss(x, &transforms))).collect();
+    let mut t = transforms.clone();
+    let num_t: Vec<f64> = (0..t.len()).map(|i| fd(&mut t, i, &|x| loss(&means, x))).collect();
+    assert!(rel_err_norm(&vm, &num_m) < 1e-8);
+    assert!(rel_err_norm(&vt, &num_t) < 1e-8);
+}
