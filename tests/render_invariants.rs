@@ -66,3 +66,14 @@ fn empty_and_invisible_scenes_show_the_background() {
     }
     assert_clean(&dev);
 }
+
+#[test]
+fn orbit_camera_at_angle_zero_is_the_framing_camera() {
+    let (a, b) = (persona_engine::synth::orbit_camera(64, 48, 0.0), framing_camera(64, 48));
+    for i in 0..3 {
+        assert!((a.trans[i] - b.trans[i]).abs() < 1e-12);
+        for j in 0..3 {
+            assert!((a.rot[i][j] - b.rot[i][j]).abs() < 1e-12);
+        }
+    }
+}

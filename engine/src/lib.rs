@@ -1,4 +1,5 @@
 //! persona: a Vulkan compute engine that renders, animates and trains PERSONA Gaussian avatars.
+pub mod animation;
 pub mod avatar;
 pub mod bench;
 pub mod body;

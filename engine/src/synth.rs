@@ -139,7 +139,8 @@ pub fn framing_camera(width: u32, height: u32) -> Camera {
 /// `framing_camera` turned by `angle` radians about the body's vertical axis.
 pub fn orbit_camera(width: u32, height: u32, angle: f64) -> Camera {
     let mut cam = framing_camera(width, height);
-    let dist = -cam.trans[2];
+    // framing_camera puts the camera at (0, 0.86, d): t = -R c = (0, 0.86, d).
+    let dist = cam.trans[2];
     let (s, c) = angle.sin_cos();
     // Camera centre on a circle around the body's axis, looking at it.
     let centre = [dist * s, 0.86, dist * c];

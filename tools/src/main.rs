@@ -1,5 +1,6 @@
 //! `persona`: the command line of the engine. Arguments, progress, messages and exit codes
 //! live here; the algorithms live in `persona-engine`.
+mod animate;
 mod bench;
 mod body;
 mod demo;
@@ -36,8 +37,10 @@ enum Command {
     Fit(fit::Args),
     /// Pose a body model (SMPL-X layout): vertices and joints to npz
     Body(body::Args),
-    /// The built-in demo: renders the procedural body from an orbit, writes PNGs and a contact sheet
+    /// The built-in demo: the procedural avatar dances; frame PNGs, a contact sheet, FPS
     Demo(demo::Args),
+    /// Play a motion on an avatar: frame PNGs and a contact sheet
+    Animate(animate::Args),
 }
 
 fn open(cli: &Cli) -> Result<Device> {
@@ -76,6 +79,7 @@ fn main() {
         Command::Splat(a) => open(&cli).and_then(|d| splat::run(&d, a)),
         Command::Bench(w) => open(&cli).and_then(|d| bench::run(&d, w)),
         Command::Demo(a) => open(&cli).and_then(|d| demo::run(&d, a)),
+        Command::Animate(a) => open(&cli).and_then(|d| animate::run(&d, a)),
         Command::Fit(a) => open(&cli).and_then(|d| fit::run(&d, a)),
     };
     if let Err(e) = result {

@@ -153,3 +153,20 @@ fn body_reproduces_the_smplx_fixture() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("full_pose"));
     assert!(!d.join("x.npz").exists());
 }
+
+#[test]
+fn demo_and_animate_write_frames_and_a_contact_sheet() {
+    let d = dir("demo");
+    let out = persona().args(["demo", "--frames", "3", "--width", "96", "--height", "96", "--out", d.join("demo").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("FPS"));
+    for f in ["frame_0000.png", "frame_0002.png", "contact_sheet.png"] {
+        assert!(d.join("demo").join(f).exists(), "{f}");
+    }
+    let out = persona().args(["animate", "--motion", "kick", "--frames", "2", "--width", "64", "--height", "64", "--camera", "orbit", "--out", d.join("kick").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(d.join("kick/frame_0001.png").exists());
+    let out = persona().args(["animate", "--motion", "no-such-motion", "--out", d.join("x").to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(!d.join("x").exists());
+}

@@ -211,6 +211,19 @@ impl Renderer {
 
     /// Renders `g` seen by `cam`; the images stay on the GPU until `images`.
     pub fn render(&mut self, g: &GpuGaussians, cam: &Camera, s: &RenderSettings, timed: bool) -> Result<FrameStats> {
+        self.render_after(g, cam, s, timed, &mut |_| Ok(()))
+    }
+
+    /// `render`, with `before` recording passes that produce `g` (skinning, deformation) into
+    /// the same command buffer; they are recorded again if the frame is rendered again.
+    pub fn render_after(
+        &mut self,
+        g: &GpuGaussians,
+        cam: &Camera,
+        s: &RenderSettings,
+        timed: bool,
+        before: &mut dyn FnMut(&mut Recorder) -> Result<()>,
+    ) -> Result<FrameStats> {
         cam.validate("camera")?;
         s.validate("render settings", g.channels as usize)?;
         let px = cam.width as u64 * cam.height as u64 * g.channels as u64 * 4;
@@ -226,6 +239,7 @@ impl Renderer {
             if timed {
                 rec = rec.with_timestamps()?;
             }
+            before(&mut rec)?;
             self.record(&mut rec, g, cam)?;
             let stages = rec.submit()?;
             let isect = self.isect.as_ref().unwrap();

@@ -1,0 +1,60 @@
+//! Motions and camera paths: PERSONA's per-frame SMPL-X json folders, AMASS-style npz
+//! (`poses` [T,156 or 165], `trans` [T,3], optional `betas`), built-in named motions, and
+//! fixed or orbiting cameras.
+pub mod builtin;
+pub mod files;
+pub mod player;
+
+use crate::body::NUM_JOINTS;
+
+/// One frame of a motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionFrame {
+    /// [55 x 3] axis-angle, SMPL-X order.
+    pub full_pose: Vec<f64>,
+    pub transl: [f64; 3],
+}
+
+/// A sequence of poses.
+#[derive(Clone, Debug)]
+pub struct Motion {
+    pub name: String,
+    pub fps: f64,
+    pub frames: Vec<MotionFrame>,
+    /// Shape coefficients when the source has them.
+    pub betas: Vec<f64>,
+}
+
+impl Motion {
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+}
+
+impl MotionFrame {
+    pub fn rest() -> Self {
+        MotionFrame { full_pose: vec![0.0; NUM_JOINTS * 3], transl: [0.0; 3] }
+    }
+}
+
+/// How the camera moves over a motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CameraPath {
+    Fixed,
+    /// One turn around the body over the motion.
+    Orbit,
+}
+
+impl std::str::FromStr for CameraPath {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fixed" => Ok(CameraPath::Fixed),
+            "orbit" => Ok(CameraPath::Orbit),
+            _ => Err(format!("unknown camera path {s:?}; expected fixed or orbit")),
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! `persona animate` (and the demo): play a motion on an avatar, write the frames as PNG and a
+//! contact sheet, report frames per second.
+use anyhow::{Context, Result};
+use persona_engine::animation::files::load_motion;
+use persona_engine::animation::player::Player;
+use persona_engine::animation::{CameraPath, Motion};
+use persona_engine::avatar::{parts_from_weights, Avatar};
+use persona_engine::body::procedural::procedural_body;
+use persona_engine::body::smplx::BodyModel;
+use persona_engine::io::image::write_png;
+use persona_engine::Device;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The avatar: `procedural` (built in)
+    #[arg(long, default_value = "procedural")]
+    avatar: String,
+    /// Build the avatar from this SMPL-X model file instead (.npz, SMPL-X layout)
+    #[arg(long)]
+    smplx: Option<PathBuf>,
+    /// A built-in motion (turntable, arm-raise, punch, kick, dance), a folder of PERSONA
+    /// smplx_params/{i}.json frames, or an AMASS-style .npz
+    #[arg(long)]
+    motion: String,
+    /// Frames of a built-in motion
+    #[arg(long, default_value_t = 48)]
+    frames: usize,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 512)]
+    width: u32,
+    #[arg(long, default_value_t = 512)]
+    height: u32,
+    /// Camera path: fixed or orbit
+    #[arg(long, default_value = "fixed")]
+    camera: CameraPath,
+}
+
+/// The avatar a user asked for.
+pub fn build_avatar(avatar: &str, smplx: Option<&Path>) -> Result<Avatar> {
+    if let Some(p) = smplx {
+        let model = BodyModel::read(p)?;
+        let parts = parts_from_weights(&model);
+        return Ok(Avatar::build(&model, &parts, &[])?);
+    }
+    anyhow::ensure!(avatar == "procedural", "avatar {avatar:?}: only the built-in `procedural` avatar (or --smplx FILE) is supported yet");
+    let body = procedural_body();
+    Ok(Avatar::build(&body.model, &body.parts, &[])?)
+}
+
+/// Renders every frame of `motion`, writes `frame_XXXX.png` and `contact_sheet.png` into `out`.
+pub fn play(dev: &Device, avatar: Avatar, motion: &Motion, out: &Path, width: u32, height: u32, camera: CameraPath) -> Result<()> {
+    anyhow::ensure!(width > 0 && height > 0 && !motion.is_empty(), "width, height and the motion's length must be positive");
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut player = Player::new(dev, avatar, [1.0, 1.0, 1.0])?;
+    let count = motion.len();
+    let cols = (count as f64).sqrt().ceil() as u32;
+    let rows = (count as u32).div_ceil(cols);
+    let scale = 4u32;
+    let (tw, th) = (width / scale, height / scale);
+    let mut sheet = vec![1.0f32; (cols * tw * rows * th * 3) as usize];
+    let (t0, mut render_s) = (std::time::Instant::now(), 0.0);
+    for (i, frame) in motion.frames.iter().enumerate() {
+        let cam = Player::camera(camera, width, height, i, count);
+        let t = std::time::Instant::now();
+        player.render(frame, &cam, false)?;
+        render_s += t.elapsed().as_secs_f64();
+        let img = player.images()?;
+        write_png(&out.join(format!("frame_{i:04}.png")), width, height, &img.features, None)?;
+        let (ox, oy) = ((i as u32 % cols) * tw, (i as u32 / cols) * th);
+        for y in 0..th {
+            for x in 0..tw {
+                for c in 0..3 {
+                    let mut acc = 0.0;
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            acc += img.features[(((y * scale + dy) * width + x * scale + dx) * 3 + c) as usize];
+                        }
+                    }
+                    sheet[(((oy + y) * cols * tw + ox + x) * 3 + c) as usize] = acc / (scale * scale) as f32;
+                }
+            }
+        }
+        eprint!("\rframe {}/{count}", i + 1);
+        let _ = std::io::stderr().flush();
+    }
+    eprintln!();
+    write_png(&out.join("contact_sheet.png"), cols * tw, rows * th, &sheet, None)?;
+    println!(
+        "{count} frames of {} ({} Gaussians) at {width}x{height} on {}: {:.2} FPS (skinning and render), {:.1} s in all; frames and contact_sheet.png in {}",
+        motion.name,
+        player.gpu.n,
+        dev.info().name,
+        count as f64 / render_s,
+        t0.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}
+
+pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    let motion = load_motion(&a.motion, a.frames)?;
+    let avatar = build_avatar(&a.avatar, a.smplx.as_deref())?;
+    play(dev, avatar, &motion, &a.out, a.width, a.height, a.camera)
+}
