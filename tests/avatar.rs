@@ -153,3 +153,56 @@ fn lbs_twin_backward_matches_finite_differences() {
     assert!(rel_err_norm(&vm, &num_m) < 1e-8);
     assert!(rel_err_norm(&vt, &num_t) < 1e-8);
 }
+
+#[test]
+fn posed_normals_on_the_gpu_match_their_twin() {
+    use persona_engine::kernels::cpu::normals::{normals_bwd, normals_fwd};
+    let dev = device();
+    let body = procedural_body();
+    let a = Avatar::build(&body.model, &body.parts, &[]).unwrap();
+    let ga = GpuAvatar::upload(&dev, &a).unwrap();
+    let mut rng = Rng::new(5);
+    let pose: Vec<f64> = (0..165).map(|_| rng.range(-0.3, 0.3)).collect();
+    ga.set_transforms(&dev, &a.frame_transforms(&pose, [0.0; 3])).unwrap();
+    let v_n: Vec<f32> = (0..3 * a.n).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let vn = Buffer::from_slice(&dev, "v_normals", &v_n).unwrap();
+    let vp = Buffer::from_slice(&dev, "v_posed", &vec![0.0f32; 3 * a.n]).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    ga.record_skin(&mut rec).unwrap();
+    ga.record_normals(&mut rec).unwrap();
+    ga.record_normals_bwd(&mut rec, &vn, &vp).unwrap();
+    rec.submit().unwrap();
+    let posed: Vec<f64> = ga.posed.means.read_vec::<f32>(&dev, 3 * a.n).unwrap().iter().map(|&x| x as f64).collect();
+    let (want, _) = normals_fwd(&posed, &a.faces);
+    let got: Vec<f32> = ga.normals.read_vec(&dev, 3 * a.n).unwrap();
+    let e = got.iter().zip(&want).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
+    assert!(e < 1e-3, "normals: {e:.3e}");
+    let wv = normals_bwd(&posed, &a.faces, &v_n.iter().map(|&x| x as f64).collect::<Vec<_>>());
+    let gv: Vec<f64> = vp.read_vec::<f32>(&dev, 3 * a.n).unwrap().iter().map(|&x| x as f64).collect();
+    assert!(rel_err_norm(&gv, &wv) < 1e-3, "normal backward {:.3e}", rel_err_norm(&gv, &wv));
+    assert_clean(&dev);
+}
+
+#[test]
+fn normals_twin_backward_matches_finite_differences() {
+    use persona_engine::kernels::cpu::normals::{normals_bwd, normals_fwd};
+    // An octahedron with jittered vertices.
+    let mut rng = Rng::new(6);
+    let mut pos = vec![1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, -1.0];
+    for p in pos.iter_mut() {
+        *p += rng.range(-0.2, 0.2);
+    }
+    let faces = [0u32, 2, 4, 2, 1, 4, 1, 3, 4, 3, 0, 4, 2, 0, 5, 1, 2, 5, 3, 1, 5, 0, 3, 5];
+    let g: Vec<f64> = (0..18).map(|_| rng.range(-1.0, 1.0)).collect();
+    let loss = |p: &[f64]| normals_fwd(p, &faces).0.iter().zip(&g).map(|(a, b)| a * b).sum::<f64>();
+    let analytic = normals_bwd(&pos, &faces, &g);
+    let numeric: Vec<f64> = (0..18)
+        .map(|i| {
+            let (mut up, mut down) = (pos.clone(), pos.clone());
+            up[i] += 1e-6;
+            down[i] -= 1e-6;
+            (loss(&up) - loss(&down)) / 2e-6
+        })
+        .collect();
+    assert!(rel_err_norm(&analytic, &numeric) < 1e-7);
+}

@@ -59,6 +59,9 @@ kernel_table! {
     LBS_FWD = LBS_FWD, LbsFwdPush;
     LBS_BWD = LBS_BWD, LbsBwdPush;
     LBS_BWD_TRANSFORMS = LBS_BWD_TRANSFORMS, LbsBwdTransformsPush;
+    NORMALS_FWD = NORMALS_FWD, NormalsFwdPush;
+    NORMALS_BWD_FACES = NORMALS_BWD_FACES, NormalsBwdFacesPush;
+    NORMALS_BWD_VERTS = NORMALS_BWD_VERTS, NormalsBwdVertsPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -410,6 +413,43 @@ pub struct LbsBwdTransformsPush {
     pub joints: Addr,
     pub weights: Addr,
     pub v_transforms: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct NormalsFwdPush {
+    pub positions: Addr,
+    pub faces: Addr,
+    pub adj_offsets: Addr,
+    pub adj_faces: Addr,
+    pub normals: Addr,
+    pub raw: Addr,
+    pub n: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct NormalsBwdFacesPush {
+    pub v_normals: Addr,
+    pub raw: Addr,
+    pub faces: Addr,
+    pub v_cross: Addr,
+    pub faces_count: u32,
+    pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct NormalsBwdVertsPush {
+    pub positions: Addr,
+    pub faces: Addr,
+    pub adj_offsets: Addr,
+    pub adj_faces: Addr,
+    pub v_cross: Addr,
+    pub v_positions: Addr,
     pub n: u32,
     pub _pad: u32,
 }

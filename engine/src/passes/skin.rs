@@ -1,13 +1,14 @@
 //! Skinning on the GPU: canonical means (plus offsets) to posed means through each Gaussian's
 //! eight joint influences (`lbs_fwd`), and back to the canonical means and the joint
-//! transforms (`lbs_bwd`, `lbs_bwd_transforms`).
+//! transforms (`lbs_bwd`, `lbs_bwd_transforms`); area-weighted normals of the posed surface
+//! (`normals_fwd`) and their backward.
 use super::render::GpuGaussians;
 use crate::avatar::Avatar;
 use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::{self as k, LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush};
+use persona_kernels::{self as k, LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -23,13 +24,51 @@ pub struct GpuAvatar {
     pub transforms: Buffer,
     /// Posed Gaussians (means written by `lbs_fwd`).
     pub posed: GpuGaussians,
+    /// [F,3] u32 subdivided triangles and the CSR of each vertex's incident triangles.
+    pub faces: Buffer,
+    pub faces_count: u32,
+    pub adj_offsets: Buffer,
+    pub adj_faces: Buffer,
+    /// [N,3] world-space unit normals of the posed surface (`normals_fwd`).
+    pub normals: Buffer,
+    normals_raw: Buffer,
+    v_cross: Buffer,
+}
+
+/// Each vertex's incident triangles, in triangle order: (offsets [N+1], faces).
+pub fn incident_faces(n: usize, faces: &[u32]) -> (Vec<u32>, Vec<u32>) {
+    let mut deg = vec![0u32; n + 1];
+    for &v in faces {
+        deg[v as usize + 1] += 1;
+    }
+    for i in 0..n {
+        deg[i + 1] += deg[i];
+    }
+    let mut at = deg.clone();
+    let mut adj = vec![0u32; faces.len()];
+    for (f, tri) in faces.chunks(3).enumerate() {
+        for &v in tri {
+            adj[at[v as usize] as usize] = f as u32;
+            at[v as usize] += 1;
+        }
+    }
+    (deg, adj)
 }
 
 impl GpuAvatar {
     pub fn upload(dev: &Device, a: &Avatar) -> Result<GpuAvatar> {
         let n = a.n;
         let sigmas: Vec<f32> = a.log_scales.iter().map(|s| s.exp()).collect();
+        let (offsets, adj) = incident_faces(n, &a.faces);
+        let faces_count = (a.faces.len() / 3) as u32;
         Ok(GpuAvatar {
+            faces: Buffer::from_slice(dev, "faces", &a.faces)?,
+            faces_count,
+            adj_offsets: Buffer::from_slice(dev, "adj_offsets", &offsets)?,
+            adj_faces: Buffer::from_slice(dev, "adj_faces", &adj)?,
+            normals: Buffer::new(dev, "normals", n as u64 * 12)?,
+            normals_raw: Buffer::new(dev, "normals_raw", n as u64 * 12)?,
+            v_cross: Buffer::new(dev, "v_cross", faces_count as u64 * 12)?,
             n: n as u32,
             canonical: Buffer::from_slice(dev, "canonical_means", &a.canonical_means)?,
             offsets: Buffer::from_slice(dev, "canonical_offsets", &vec![0.0f32; 3 * n])?,
@@ -67,6 +106,47 @@ impl GpuAvatar {
             _pad: 0,
         };
         rec.dispatch_1d(&k::LBS_FWD, &push, self.n as u64, 256)
+    }
+
+    /// Records `normals_fwd` on the posed means.
+    pub fn record_normals(&self, rec: &mut Recorder) -> Result<()> {
+        rec.stage("normals_fwd");
+        let push = NormalsFwdPush {
+            positions: self.posed.means.address(),
+            faces: self.faces.address(),
+            adj_offsets: self.adj_offsets.address(),
+            adj_faces: self.adj_faces.address(),
+            normals: self.normals.address(),
+            raw: self.normals_raw.address(),
+            n: self.n,
+            _pad: 0,
+        };
+        rec.dispatch_1d(&k::NORMALS_FWD, &push, self.n as u64, 256)
+    }
+
+    /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
+    pub fn record_normals_bwd(&self, rec: &mut Recorder, v_normals: &Buffer, v_posed: &Buffer) -> Result<()> {
+        rec.stage("normals_bwd");
+        let push = NormalsBwdFacesPush {
+            v_normals: v_normals.address(),
+            raw: self.normals_raw.address(),
+            faces: self.faces.address(),
+            v_cross: self.v_cross.address(),
+            faces_count: self.faces_count,
+            _pad: 0,
+        };
+        rec.dispatch_1d(&k::NORMALS_BWD_FACES, &push, self.faces_count as u64, 256)?;
+        let push = NormalsBwdVertsPush {
+            positions: self.posed.means.address(),
+            faces: self.faces.address(),
+            adj_offsets: self.adj_offsets.address(),
+            adj_faces: self.adj_faces.address(),
+            v_cross: self.v_cross.address(),
+            v_positions: v_posed.address(),
+            n: self.n,
+            _pad: 0,
+        };
+        rec.dispatch_1d(&k::NORMALS_BWD_VERTS, &push, self.n as u64, 256)
     }
 
     /// Records the backward: `v_posed` [N,3] to `v_means` [N,3] (canonical means and offsets)

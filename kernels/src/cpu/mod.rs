@@ -3,6 +3,7 @@
 pub mod adam;
 pub mod lbs;
 pub mod loss;
+pub mod normals;
 pub mod project;
 pub mod rasterize;
 pub mod render;
