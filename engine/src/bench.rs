@@ -143,6 +143,35 @@ pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32,
     Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
 }
 
+/// A whole avatar frame: forward kinematics (CPU, reported as the `fk` stage), skinning,
+/// normals and the render of the procedural avatar dancing, framed like `bench splat`.
+pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32) -> Result<BenchReport> {
+    use crate::animation::builtin::builtin;
+    use crate::animation::player::Player;
+    use crate::avatar::Avatar;
+    use crate::body::procedural::procedural_body;
+    let body = procedural_body();
+    let avatar = Avatar::build(&body.model, &body.parts, &[])?;
+    let n = avatar.n as u64;
+    let mut player = Player::new(dev, avatar, [1.0, 1.0, 1.0])?;
+    player.with_normals = true;
+    let motion = builtin("dance", (frames + 3) as usize).expect("dance");
+    let cam = framing_camera(width, height);
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    for (i, f) in motion.frames.iter().enumerate() {
+        let t0 = std::time::Instant::now();
+        let (stats, fk_ms) = player.render(f, &cam, i >= 3)?;
+        if i >= 3 {
+            walls.push(t0.elapsed().as_secs_f64() * 1e3);
+            let mut st = StageTimes(vec![("fk".into(), fk_ms)]);
+            st.0.extend(stats.stages.0);
+            times.push(st);
+        }
+    }
+    Ok(BenchReport::from_frames(dev, n, width, height, &times, walls))
+}
+
 /// Sorts `keys` random 32-bit keys with values, `frames` times after one warm-up.
 pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<BenchReport> {
     let mut x = 0x2545_F491_4F6C_DD1Du64;

@@ -65,7 +65,7 @@ pub fn play(dev: &Device, avatar: Avatar, motion: &Motion, out: &Path, width: u3
     for (i, frame) in motion.frames.iter().enumerate() {
         let cam = Player::camera(camera, width, height, i, count);
         let t = std::time::Instant::now();
-        player.render(frame, &cam, false)?;
+        player.render(frame, &cam, false).with_context(|| format!("{}: frame {i}", motion.name))?;
         render_s += t.elapsed().as_secs_f64();
         let img = player.images()?;
         write_png(&out.join(format!("frame_{i:04}.png")), width, height, &img.features, None)?;

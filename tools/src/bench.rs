@@ -1,6 +1,6 @@
 //! `persona bench`: timings with GPU timestamps; `--json` prints one object per run.
 use anyhow::Result;
-use persona_engine::bench::{bench_sort, bench_splat, bench_train_step, BenchReport};
+use persona_engine::bench::{bench_frame, bench_sort, bench_splat, bench_train_step, BenchReport};
 use persona_engine::Device;
 
 #[derive(clap::Subcommand)]
@@ -32,6 +32,18 @@ pub enum Which {
         /// Deterministic gradients
         #[arg(long)]
         deterministic: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A whole avatar frame: forward kinematics, skinning, normals and the render of the
+    /// procedural avatar (at 512x512 and 1024x576 unless a size is given)
+    Frame {
+        #[arg(long)]
+        width: Option<u32>,
+        #[arg(long)]
+        height: Option<u32>,
+        #[arg(long, default_value_t = 20)]
+        frames: u32,
         #[arg(long)]
         json: bool,
     },
@@ -69,6 +81,18 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
         Which::TrainStep { gaussians, width, height, frames, deterministic, json } => {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_train_step(dev, gaussians, width, height, frames, deterministic)?, json)
+        }
+        Which::Frame { width, height, frames, json } => {
+            anyhow::ensure!(frames > 0, "frames must be positive");
+            let sizes = match (width, height) {
+                (Some(w), Some(h)) => vec![(w, h)],
+                (None, None) => vec![(512, 512), (1024, 576)],
+                _ => anyhow::bail!("give both --width and --height, or neither"),
+            };
+            for (w, h) in sizes {
+                anyhow::ensure!(w > 0 && h > 0, "width and height must be positive");
+                print(&bench_frame(dev, w, h, frames)?, json);
+            }
         }
         Which::Sort { keys, bits, frames, json } => {
             anyhow::ensure!(frames > 0 && (1..=32).contains(&bits), "frames > 0 and bits in 1..=32");

@@ -170,3 +170,17 @@ fn demo_and_animate_write_frames_and_a_contact_sheet() {
     assert!(!out.status.success());
     assert!(!d.join("x").exists());
 }
+
+#[test]
+fn body_export_writes_a_model_that_animate_reads() {
+    let d = dir("export");
+    let model = d.join("procedural.npz");
+    let out = persona().args(["body", "export", "--out", model.to_str().unwrap(), "--height", "1.1"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let m = persona_engine::body::smplx::BodyModel::read(&model).unwrap();
+    let top = m.v_template.chunks(3).map(|p| p[1]).fold(f64::MIN, f64::max);
+    assert!(top > 1.8, "10% taller than 1.7 m: {top}");
+    let out = persona().args(["animate", "--smplx", model.to_str().unwrap(), "--motion", "arm-raise", "--frames", "2", "--width", "48", "--height", "48", "--out", d.join("a").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(d.join("a/contact_sheet.png").exists());
+}

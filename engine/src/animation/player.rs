@@ -14,6 +14,8 @@ pub struct Player {
     pub gpu: GpuAvatar,
     pub renderer: Renderer,
     pub settings: RenderSettings,
+    /// Also compute the posed surface's normals each frame (training renders them).
+    pub with_normals: bool,
 }
 
 impl Player {
@@ -21,7 +23,7 @@ impl Player {
         let gpu = GpuAvatar::upload(dev, &avatar)?;
         let mut settings = RenderSettings::persona(3);
         settings.background = background.to_vec();
-        Ok(Player { dev: dev.clone(), avatar, gpu, renderer: Renderer::new(dev)?, settings })
+        Ok(Player { dev: dev.clone(), avatar, gpu, renderer: Renderer::new(dev)?, settings, with_normals: false })
     }
 
     /// The camera of frame `i` of `count` on `path`.
@@ -36,12 +38,25 @@ impl Player {
     /// Poses and renders one frame. Returns the frame's stats and the CPU time of forward
     /// kinematics in ms.
     pub fn render(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool) -> Result<(FrameStats, f64)> {
+        if frame.full_pose.len() != crate::body::NUM_JOINTS * 3 {
+            return Err(crate::Error::Invalid(format!("a pose has {} values; expected 55 x 3", frame.full_pose.len())));
+        }
+        if let Some(x) = frame.full_pose.iter().chain(&frame.transl).find(|x| !x.is_finite()) {
+            return Err(crate::Error::Invalid(format!("a pose holds a non-finite value {x}")));
+        }
         let t0 = std::time::Instant::now();
         let transforms = self.avatar.frame_transforms(&frame.full_pose, frame.transl);
         let fk_ms = t0.elapsed().as_secs_f64() * 1e3;
         self.gpu.set_transforms(&self.dev, &transforms)?;
         let gpu = &self.gpu;
-        let stats = self.renderer.render_after(&gpu.posed, cam, &self.settings, timed, &mut |rec| gpu.record_skin(rec))?;
+        let with_normals = self.with_normals;
+        let stats = self.renderer.render_after(&gpu.posed, cam, &self.settings, timed, &mut |rec| {
+            gpu.record_skin(rec)?;
+            if with_normals {
+                gpu.record_normals(rec)?;
+            }
+            Ok(())
+        })?;
         Ok((stats, fk_ms))
     }
 
