@@ -1,0 +1,94 @@
+//! The deformation network's CPU twin against `../shared/fixtures/mlp/` (PyTorch, float64),
+//! forward and every gradient, and its 6D-pose gradient against finite differences.
+use persona_engine::io::npz::{Dim, Npz};
+use persona_engine::kernels::cpu::deform::{pose_6d, DeformNet, POSE_JOINTS};
+use persona_tests::{fixture, rel_err_norm};
+
+pub struct Case {
+    pub net: DeformNet,
+    pub points: Vec<f64>,
+    pub dominant: Vec<usize>,
+    pub ring: Vec<[u8; POSE_JOINTS]>,
+    pub body_pose: Vec<f64>,
+    pub z: Npz,
+}
+
+pub fn load(name: &str) -> Option<Case> {
+    let z = Npz::read(&fixture(&format!("mlp/{name}"))?).unwrap();
+    let tp = z.get("triplane", &[Dim::Exactly(3), Dim::Any, Dim::Any, Dim::Any]).unwrap().shape.clone();
+    let (c, r) = (tp[1], tp[2]);
+    let mut layers = Vec::new();
+    let mut norms = Vec::new();
+    let mut l = 0;
+    while z.has(&format!("W{l}")) {
+        let w = z.get(&format!("W{l}"), &[Dim::Any, Dim::Any]).unwrap();
+        let (o, i) = (w.shape[0], w.shape[1]);
+        layers.push((z.f64s(&format!("W{l}"), &[Dim::Exactly(o), Dim::Exactly(i)]).unwrap(), z.f64s(&format!("b{l}"), &[Dim::Exactly(o)]).unwrap()));
+        if z.has(&format!("gn_gamma{l}")) {
+            norms.push((z.f64s(&format!("gn_gamma{l}"), &[Dim::Exactly(o)]).unwrap(), z.f64s(&format!("gn_beta{l}"), &[Dim::Exactly(o)]).unwrap()));
+        }
+        l += 1;
+    }
+    let n = z.get("points", &[Dim::Any, Dim::Exactly(3)]).unwrap().shape[0];
+    let ring_flat = z.get("ring_mask", &[Dim::Exactly(22), Dim::Exactly(21)]).unwrap().to_f64();
+    let ring = (0..22).map(|j| std::array::from_fn(|k| ring_flat[j * 21 + k] as u8)).collect();
+    Some(Case {
+        net: DeformNet { triplane: z.f64s("triplane", &[Dim::Exactly(3), Dim::Exactly(c), Dim::Exactly(r), Dim::Exactly(r)]).unwrap(), channels: c, res: r, layers, norms },
+        points: z.f64s("points", &[Dim::Exactly(n), Dim::Exactly(3)]).unwrap(),
+        dominant: z.get("dominant_joint", &[Dim::Exactly(n)]).unwrap().to_f64().iter().map(|&d| d as usize).collect(),
+        ring,
+        body_pose: z.f64s("body_pose", &[Dim::Exactly(21), Dim::Exactly(3)]).unwrap(),
+        z,
+    })
+}
+
+#[test]
+fn cpu_twin_matches_the_fixtures() {
+    for name in ["small_n64_res8_c4.npz", "persona_n2000.npz"] {
+        let Some(c) = load(name) else { return };
+        let pose6 = pose_6d(&c.body_pose);
+        let off = c.net.forward(&c.points, &c.dominant, &pose6, &c.ring);
+        let want = c.z.arrays["offset"].to_f64();
+        let e = rel_err_norm(&off, &want);
+        // The fixture stores its parameters as float32 but (by its numbers) computed with the
+        // float64 values before rounding: agreement is at float32 level, not float64.
+        assert!(e < 1e-4, "{name}: offset {e:.3e}");
+        let g = c.z.arrays["g_offset"].to_f64();
+        let gr = c.net.backward(&c.points, &c.dominant, &pose6, &c.ring, &g);
+        let check = |key: &str, got: &[f64]| {
+            let e = rel_err_norm(got, &c.z.arrays[key].to_f64());
+            println!("{name} {key}: {e:.2e}");
+            // Same float32-level reference; the early layers' gradients also pass ReLU kinks
+            // that the unrounded weights put on the other side for a few units.
+            assert!(e < 1e-3, "{name}: {key} {e:.3e}");
+        };
+        check("d_triplane", &gr.triplane);
+        for (l, (dw, db)) in gr.layers.iter().enumerate() {
+            check(&format!("d_W{l}"), dw);
+            check(&format!("d_b{l}"), db);
+        }
+        for (l, (dg, dbeta)) in gr.norms.iter().enumerate() {
+            check(&format!("d_gn_gamma{l}"), dg);
+            check(&format!("d_gn_beta{l}"), dbeta);
+        }
+    }
+}
+
+#[test]
+fn pose_gradient_matches_finite_differences() {
+    let Some(c) = load("small_n64_res8_c4.npz") else { return };
+    let pose6 = pose_6d(&c.body_pose);
+    let g = c.z.arrays["g_offset"].to_f64();
+    let gr = c.net.backward(&c.points, &c.dominant, &pose6, &c.ring, &g);
+    let loss = |p: &[f64]| c.net.forward(&c.points, &c.dominant, p, &c.ring).iter().zip(&g).map(|(a, b)| a * b).sum::<f64>();
+    let numeric: Vec<f64> = (0..pose6.len())
+        .map(|k| {
+            let (mut up, mut down) = (pose6.clone(), pose6.clone());
+            up[k] += 1e-6;
+            down[k] -= 1e-6;
+            (loss(&up) - loss(&down)) / 2e-6
+        })
+        .collect();
+    let e = rel_err_norm(&gr.pose6d, &numeric);
+    assert!(e < 1e-6, "pose gradient {e:.3e}");
+}
