@@ -92,3 +92,35 @@ fn pose_gradient_matches_finite_differences() {
     let e = rel_err_norm(&gr.pose6d, &numeric);
     assert!(e < 1e-6, "pose gradient {e:.3e}");
 }
+
+#[test]
+fn gpu_fast_path_matches_the_plain_cpu_evaluation() {
+    use persona_engine::passes::deform::GpuDeformNet;
+    use persona_engine::Buffer;
+    let dev = persona_tests::device();
+    for name in ["small_n64_res8_c4.npz", "persona_n2000.npz"] {
+        let Some(c) = load(name) else { return };
+        let n = c.dominant.len();
+        let pose6 = pose_6d(&c.body_pose);
+        let want = c.net.forward(&c.points, &c.dominant, &pose6, &c.ring);
+        let g = GpuDeformNet::upload(&dev, &c.net, &c.ring).unwrap();
+        let pts: Vec<f32> = c.points.iter().map(|&x| x as f32).collect();
+        let points = Buffer::from_slice(&dev, "points", &pts).unwrap();
+        let dom: Vec<u32> = c.dominant.iter().map(|&d| d as u32).collect();
+        let dominant = Buffer::from_slice(&dev, "dominant", &dom).unwrap();
+        let h_tri = Buffer::new(&dev, "h_tri", (n * g.hidden as usize * 4) as u64).unwrap();
+        let offsets = Buffer::new(&dev, "offsets", (n * 12) as u64).unwrap();
+        g.set_pose(&dev, &pose6).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        g.record_triplane(&mut rec, &points, &h_tri, n as u32).unwrap();
+        g.record_frame(&mut rec, &h_tri, &dominant, &offsets, n as u32).unwrap();
+        rec.submit().unwrap();
+        let got: Vec<f64> = offsets.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| x as f64).collect();
+        let e = rel_err_norm(&got, &want);
+        println!("{name}: GPU fast path vs CPU {e:.2e}");
+        assert!(e < 1e-4, "{name}: {e:.3e}");
+        let fixture = c.z.arrays["offset"].to_f64();
+        assert!(rel_err_norm(&got, &fixture) < 1e-4, "{name}: GPU vs fixture");
+    }
+    persona_tests::assert_clean(&dev);
+}

@@ -62,6 +62,9 @@ kernel_table! {
     NORMALS_FWD = NORMALS_FWD, NormalsFwdPush;
     NORMALS_BWD_FACES = NORMALS_BWD_FACES, NormalsBwdFacesPush;
     NORMALS_BWD_VERTS = NORMALS_BWD_VERTS, NormalsBwdVertsPush;
+    DEFORM_TRIPLANE = DEFORM_TRIPLANE, DeformTriplanePush;
+    DEFORM_POSE = DEFORM_POSE, DeformPosePush;
+    DEFORM_MLP = DEFORM_MLP, DeformMlpPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -453,6 +456,48 @@ pub struct NormalsBwdVertsPush {
     pub n: u32,
     pub _pad: u32,
 }
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct DeformTriplanePush {
+    pub triplane: Addr,
+    pub points: Addr,
+    pub w0: Addr,
+    pub h_tri: Addr,
+    pub n: u32,
+    pub channels: u32,
+    pub res: u32,
+    pub hidden: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct DeformPosePush {
+    pub w0: Addr,
+    pub b0: Addr,
+    pub pose6d: Addr,
+    pub ring: Addr,
+    pub h_pose: Addr,
+    pub channels: u32,
+    pub hidden: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct DeformMlpPush {
+    pub h_tri: Addr,
+    pub h_pose: Addr,
+    pub dominant: Addr,
+    pub net: Addr,
+    pub offsets: Addr,
+    pub n: u32,
+    pub hidden: u32,
+    pub layers: u32,
+    pub _pad: u32,
+}
+
+/// Largest hidden width of the deformation network's GPU kernels.
+pub const DEFORM_MAX_HIDDEN: u32 = 128;
 
 /// Keys a sort workgroup handles (`glsl/common/sort.glsl`).
 pub const SORT_BLOCK: u32 = 4096;

@@ -1,5 +1,6 @@
 //! Passes: GPU stages recorded from kernels. Each records into a `Recorder`; none submits
 //! inside a frame.
+pub mod deform;
 pub mod loss;
 pub mod render;
 pub mod render_bwd;

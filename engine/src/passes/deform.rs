@@ -1,0 +1,137 @@
+//! The pose-driven deformation network on the GPU, fast path: the first layer splits into a
+//! triplane half computed once per avatar (`deform_triplane`) and a pose half that depends only
+//! on the dominant joint, 22 vectors a frame (`deform_pose`); the rest runs fused per Gaussian
+//! with weights staged in shared memory (`deform_mlp`).
+use crate::device::{Buffer, Device, Recorder};
+use crate::{Error, Result};
+use persona_kernels::cpu::deform::{DeformNet, GROUPS, POSE_JOINTS};
+use persona_kernels::{self as k, DeformMlpPush, DeformPosePush, DeformTriplanePush, DEFORM_MAX_HIDDEN};
+
+/// A network's parameters on the GPU.
+pub struct GpuDeformNet {
+    pub channels: u32,
+    pub res: u32,
+    pub hidden: u32,
+    pub layers: u32,
+    pub triplane: Buffer,
+    pub w0: Buffer,
+    pub b0: Buffer,
+    /// Everything after the first layer, packed (`glsl/common/deform.glsl`).
+    pub net: Buffer,
+    /// [22,21] u32
+    pub ring: Buffer,
+    /// [21,6] f32, written per frame
+    pub pose6d: Buffer,
+    /// [22,H] f32
+    pub h_pose: Buffer,
+}
+
+/// The packed layout of `glsl/common/deform.glsl`.
+pub fn pack(net: &DeformNet) -> Vec<f32> {
+    let l = net.norms.len();
+    let mut out = Vec::new();
+    for (g, b) in &net.norms {
+        out.extend(g.iter().map(|&x| x as f32));
+        out.extend(b.iter().map(|&x| x as f32));
+    }
+    for (w, b) in &net.layers[1..l] {
+        out.extend(w.iter().map(|&x| x as f32));
+        out.extend(b.iter().map(|&x| x as f32));
+    }
+    let (w, b) = &net.layers[l];
+    out.extend(w.iter().map(|&x| x as f32));
+    out.extend(b.iter().map(|&x| x as f32));
+    out
+}
+
+impl GpuDeformNet {
+    pub fn upload(dev: &Device, net: &DeformNet, ring: &[[u8; POSE_JOINTS]]) -> Result<GpuDeformNet> {
+        let hidden = net.layers[0].1.len();
+        let layers = net.norms.len();
+        let input = 3 * net.channels + 6 * POSE_JOINTS;
+        let shapes_ok = layers >= 1
+            && net.layers.len() == layers + 1
+            && hidden % GROUPS == 0
+            && hidden as u32 <= DEFORM_MAX_HIDDEN
+            && net.layers[0].0.len() == hidden * input
+            && net.layers[1..layers].iter().all(|(w, b)| w.len() == hidden * hidden && b.len() == hidden)
+            && net.layers[layers].0.len() == 3 * hidden
+            && net.layers[layers].1.len() == 3;
+        if !shapes_ok {
+            return Err(Error::Invalid(format!(
+                "deformation network: hidden layers must all be {hidden} wide (a multiple of {GROUPS}, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3"
+            )));
+        }
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let ring_u32: Vec<u32> = ring.iter().flatten().map(|&x| x as u32).collect();
+        Ok(GpuDeformNet {
+            channels: net.channels as u32,
+            res: net.res as u32,
+            hidden: hidden as u32,
+            layers: layers as u32,
+            triplane: Buffer::from_slice(dev, "deform.triplane", &f32s(&net.triplane))?,
+            w0: Buffer::from_slice(dev, "deform.w0", &f32s(&net.layers[0].0))?,
+            b0: Buffer::from_slice(dev, "deform.b0", &f32s(&net.layers[0].1))?,
+            net: Buffer::from_slice(dev, "deform.net", &pack(net))?,
+            ring: Buffer::from_slice(dev, "deform.ring", &ring_u32)?,
+            pose6d: Buffer::new(dev, "deform.pose6d", (6 * POSE_JOINTS * 4) as u64)?,
+            h_pose: Buffer::new(dev, "deform.h_pose", 22 * hidden as u64 * 4)?,
+        })
+    }
+
+    /// Records the pose-independent half of the first layer for `n` points [N,3] into `h_tri` [N,H].
+    pub fn record_triplane(&self, rec: &mut Recorder, points: &Buffer, h_tri: &Buffer, n: u32) -> Result<()> {
+        rec.stage("deform_triplane");
+        let push = DeformTriplanePush {
+            triplane: self.triplane.address(),
+            points: points.address(),
+            w0: self.w0.address(),
+            h_tri: h_tri.address(),
+            n,
+            channels: self.channels,
+            res: self.res,
+            hidden: self.hidden,
+        };
+        rec.dispatch_1d(&k::DEFORM_TRIPLANE, &push, n as u64, 64)
+    }
+
+    /// Writes the frame's 6D pose ([21,6], host to GPU before recording).
+    pub fn set_pose(&self, dev: &Device, pose6d: &[f64]) -> Result<()> {
+        let v: Vec<f32> = pose6d.iter().map(|&x| x as f32).collect();
+        self.pose6d.write(dev, 0, bytemuck::cast_slice(&v))
+    }
+
+    /// Records the per-frame network: offsets [N,3] from `h_tri` and the dominant joints [N] u32.
+    pub fn record_frame(&self, rec: &mut Recorder, h_tri: &Buffer, dominant: &Buffer, offsets: &Buffer, n: u32) -> Result<()> {
+        rec.stage("deform_mlp");
+        let pose = DeformPosePush {
+            w0: self.w0.address(),
+            b0: self.b0.address(),
+            pose6d: self.pose6d.address(),
+            ring: self.ring.address(),
+            h_pose: self.h_pose.address(),
+            channels: self.channels,
+            hidden: self.hidden,
+        };
+        rec.dispatch_1d(&k::DEFORM_POSE, &pose, 22 * self.hidden as u64, 64)?;
+        let mlp = DeformMlpPush {
+            h_tri: h_tri.address(),
+            h_pose: self.h_pose.address(),
+            dominant: dominant.address(),
+            net: self.net.address(),
+            offsets: offsets.address(),
+            n,
+            hidden: self.hidden,
+            layers: self.layers,
+            _pad: 0,
+        };
+        rec.dispatch_1d(&k::DEFORM_MLP, &mlp, n as u64, 64)
+    }
+
+    /// Floating-point operations of one frame for `n` Gaussians (multiply-adds count 2).
+    pub fn frame_flops(&self, n: u64) -> f64 {
+        let h = self.hidden as f64;
+        let per = (self.layers as f64 - 1.0) * 2.0 * h * h + 2.0 * 3.0 * h + 10.0 * h * self.layers as f64 + h;
+        per * n as f64 + 22.0 * h * 2.0 * 126.0
+    }
+}
