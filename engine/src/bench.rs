@@ -143,9 +143,41 @@ pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32,
     Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
 }
 
+/// The device's measured floating-point ceiling: `peak_fma` over enough invocations to fill
+/// it. Returns the report and GFLOP/s.
+pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
+    use persona_kernels::{PeakFmaPush, PEAK_FMA};
+    let invocations: u64 = 64 * 1024;
+    let iterations = 2048u32;
+    let out = Buffer::new(dev, "ceiling.out", invocations * 4)?;
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    for i in 0..=frames {
+        let mut rec = dev.recorder()?.with_timestamps()?;
+        rec.stage("peak_fma");
+        rec.dispatch_1d(&PEAK_FMA, &PeakFmaPush { out: out.address(), iterations, seed: 1.0 + i as f32 }, invocations, 64)?;
+        let t0 = std::time::Instant::now();
+        let st = rec.submit()?;
+        if i > 0 {
+            walls.push(t0.elapsed().as_secs_f64() * 1e3);
+            times.push(st);
+        }
+    }
+    let r = BenchReport::from_frames(dev, 0, 0, 0, &times, walls);
+    let flops = invocations as f64 * iterations as f64 * 64.0;
+    let gflops = flops / (r.total_ms * 1e-3) / 1e9;
+    Ok((r, gflops))
+}
+
 /// A whole avatar frame: forward kinematics (CPU, reported as the `fk` stage), skinning,
-/// normals and the render of the procedural avatar dancing, framed like `bench splat`.
+/// normals and the render of the procedural avatar dancing, framed like `bench splat`; with
+/// `deform`, the deformation network too. Returns the report and, with `deform`, the
+/// network's GFLOP/s.
 pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32) -> Result<BenchReport> {
+    Ok(bench_frame_with(dev, width, height, frames, false)?.0)
+}
+
+pub fn bench_frame_with(dev: &Device, width: u32, height: u32, frames: u32, deform: bool) -> Result<(BenchReport, Option<f64>)> {
     use crate::animation::builtin::builtin;
     use crate::animation::player::Player;
     use crate::avatar::Avatar;
@@ -153,7 +185,8 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32) -> Result
     let body = procedural_body();
     let avatar = Avatar::build(&body.model, &body.parts, &[])?;
     let n = avatar.n as u64;
-    let mut player = Player::new(dev, avatar, [1.0, 1.0, 1.0])?;
+    let learn = deform.then(|| avatar.initial_learnables(Default::default(), 1));
+    let mut player = Player::with_learnables(dev, avatar, learn.as_ref(), [1.0, 1.0, 1.0])?;
     player.with_normals = true;
     let motion = builtin("dance", (frames + 3) as usize).expect("dance");
     let cam = framing_camera(width, height);
@@ -169,7 +202,9 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32) -> Result
             times.push(st);
         }
     }
-    Ok(BenchReport::from_frames(dev, n, width, height, &times, walls))
+    let r = BenchReport::from_frames(dev, n, width, height, &times, walls);
+    let gflops = player.network().and_then(|net| r.stages_ms.iter().find(|(s, _)| s == "deform_mlp").map(|(_, ms)| net.frame_flops(n) / (ms * 1e-3) / 1e9));
+    Ok((r, gflops))
 }
 
 /// Sorts `keys` random 32-bit keys with values, `frames` times after one warm-up.

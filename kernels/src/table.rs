@@ -65,6 +65,7 @@ kernel_table! {
     DEFORM_TRIPLANE = DEFORM_TRIPLANE, DeformTriplanePush;
     DEFORM_POSE = DEFORM_POSE, DeformPosePush;
     DEFORM_MLP = DEFORM_MLP, DeformMlpPush;
+    PEAK_FMA = PEAK_FMA, PeakFmaPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -494,6 +495,14 @@ pub struct DeformMlpPush {
     pub hidden: u32,
     pub layers: u32,
     pub _pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct PeakFmaPush {
+    pub out: Addr,
+    pub iterations: u32,
+    pub seed: f32,
 }
 
 /// Largest hidden width of the deformation network's GPU kernels.

@@ -1,6 +1,6 @@
 //! `persona bench`: timings with GPU timestamps; `--json` prints one object per run.
 use anyhow::Result;
-use persona_engine::bench::{bench_frame, bench_sort, bench_splat, bench_train_step, BenchReport};
+use persona_engine::bench::{bench_ceiling, bench_frame_with, bench_sort, bench_splat, bench_train_step, BenchReport};
 use persona_engine::Device;
 
 #[derive(clap::Subcommand)]
@@ -38,11 +38,21 @@ pub enum Which {
     /// A whole avatar frame: forward kinematics, skinning, normals and the render of the
     /// procedural avatar (at 512x512 and 1024x576 unless a size is given)
     Frame {
+        /// Include the pose-driven deformation network (stage deform_mlp, with GFLOP/s)
+        #[arg(long)]
+        deform: bool,
         #[arg(long)]
         width: Option<u32>,
         #[arg(long)]
         height: Option<u32>,
         #[arg(long, default_value_t = 20)]
+        frames: u32,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The device's floating-point ceiling (a peak-FMA microbenchmark); JSON adds `gflops`
+    Ceiling {
+        #[arg(long, default_value_t = 10)]
         frames: u32,
         #[arg(long)]
         json: bool,
@@ -82,7 +92,18 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_train_step(dev, gaussians, width, height, frames, deterministic)?, json)
         }
-        Which::Frame { width, height, frames, json } => {
+        Which::Ceiling { frames, json } => {
+            anyhow::ensure!(frames > 0, "frames must be positive");
+            let (r, gflops) = bench_ceiling(dev, frames)?;
+            if json {
+                let j = r.to_json();
+                println!("{}, \"gflops\": {gflops:.2}}}", &j[..j.len() - 1]);
+            } else {
+                print!("{}", r.to_table());
+                println!("  {gflops:.1} GFLOP/s");
+            }
+        }
+        Which::Frame { deform, width, height, frames, json } => {
             anyhow::ensure!(frames > 0, "frames must be positive");
             let sizes = match (width, height) {
                 (Some(w), Some(h)) => vec![(w, h)],
@@ -91,7 +112,18 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
             };
             for (w, h) in sizes {
                 anyhow::ensure!(w > 0 && h > 0, "width and height must be positive");
-                print(&bench_frame(dev, w, h, frames)?, json);
+                let (r, gflops) = bench_frame_with(dev, w, h, frames, deform)?;
+                match (gflops, json) {
+                    (Some(g), true) => {
+                        let j = r.to_json();
+                        println!("{}, \"deform_gflops\": {g:.2}}}", &j[..j.len() - 1]);
+                    }
+                    (Some(g), false) => {
+                        print!("{}", r.to_table());
+                        println!("  deform_mlp: {g:.1} GFLOP/s");
+                    }
+                    (None, _) => print(&r, json),
+                }
             }
         }
         Which::Sort { keys, bits, frames, json } => {

@@ -1,7 +1,13 @@
 //! Plays a motion on an avatar: per frame, forward kinematics on the CPU (55 joints), then
 //! skinning and the render in one command buffer on the GPU.
 use super::{CameraPath, MotionFrame};
+use crate::avatar::file::Learnables;
+use crate::avatar::network::triplane_points;
 use crate::avatar::Avatar;
+use crate::body::procedural::PART_BODY;
+use crate::device::Buffer;
+use crate::passes::deform::GpuDeformNet;
+use persona_kernels::cpu::deform::pose_6d;
 use crate::passes::render::{FrameStats, Images, Renderer};
 use crate::passes::skin::GpuAvatar;
 use crate::scene::{Camera, RenderSettings};
@@ -16,14 +22,51 @@ pub struct Player {
     pub settings: RenderSettings,
     /// Also compute the posed surface's normals each frame (training renders them).
     pub with_normals: bool,
+    /// The deformation network and what it keeps per avatar (h_tri [N,H], dominant joints).
+    deform: Option<(GpuDeformNet, Buffer, Buffer)>,
 }
 
 impl Player {
     pub fn new(dev: &Device, avatar: Avatar, background: [f32; 3]) -> Result<Player> {
+        Self::with_learnables(dev, avatar, None, background)
+    }
+
+    /// A player for an avatar with learnt parameters: static offsets, scales and colours, and
+    /// the deformation network, whose offsets are applied before skinning every frame.
+    pub fn with_learnables(dev: &Device, mut avatar: Avatar, learn: Option<&Learnables>, background: [f32; 3]) -> Result<Player> {
+        if let Some(l) = learn {
+            for (m, o) in avatar.canonical_means.iter_mut().zip(&l.mean_offsets) {
+                *m += o;
+            }
+            avatar.log_scales = l.log_scales.clone();
+            avatar.colors = l.color_logits.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
+        }
         let gpu = GpuAvatar::upload(dev, &avatar)?;
+        let deform = match learn {
+            Some(l) => {
+                let ring = avatar.ring_mask.clone();
+                let net = GpuDeformNet::upload(dev, &l.net.to_net(), &ring)?;
+                let n = avatar.n as u32;
+                let points = Buffer::from_slice(dev, "triplane_points", &triplane_points(&avatar.template_positions))?;
+                let h_tri = Buffer::new(dev, "deform.h_tri", n as u64 * net.hidden as u64 * 4)?;
+                // Hands and face get no offset: their dominant joint reads as 0 for the network.
+                let dom: Vec<u32> = avatar.dominant_joint.iter().zip(&avatar.parts).map(|(&d, &p)| if p == PART_BODY { d as u32 } else { 0 }).collect();
+                let dominant = Buffer::from_slice(dev, "deform.dominant", &dom)?;
+                let mut rec = dev.recorder()?;
+                net.record_triplane(&mut rec, &points, &h_tri, n)?;
+                rec.submit()?;
+                Some((net, h_tri, dominant))
+            }
+            None => None,
+        };
         let mut settings = RenderSettings::persona(3);
         settings.background = background.to_vec();
-        Ok(Player { dev: dev.clone(), avatar, gpu, renderer: Renderer::new(dev)?, settings, with_normals: false })
+        Ok(Player { dev: dev.clone(), avatar, gpu, renderer: Renderer::new(dev)?, settings, with_normals: false, deform })
+    }
+
+    /// The deformation network, when this avatar has one.
+    pub fn network(&self) -> Option<&GpuDeformNet> {
+        self.deform.as_ref().map(|d| &d.0)
     }
 
     /// The camera of frame `i` of `count` on `path`.
@@ -48,9 +91,16 @@ impl Player {
         let transforms = self.avatar.frame_transforms(&frame.full_pose, frame.transl);
         let fk_ms = t0.elapsed().as_secs_f64() * 1e3;
         self.gpu.set_transforms(&self.dev, &transforms)?;
+        if let Some((net, _, _)) = &self.deform {
+            net.set_pose(&self.dev, &pose_6d(&frame.full_pose[3..66]))?;
+        }
         let gpu = &self.gpu;
         let with_normals = self.with_normals;
+        let deform = &self.deform;
         let stats = self.renderer.render_after(&gpu.posed, cam, &self.settings, timed, &mut |rec| {
+            if let Some((net, h_tri, dominant)) = deform {
+                net.record_frame(rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
+            }
             gpu.record_skin(rec)?;
             if with_normals {
                 gpu.record_normals(rec)?;

@@ -3,7 +3,9 @@
 //! model's own interpolated weights for hands and face), the dominant joint and 4-ring joint
 //! masks for the deformation network, log-scales from the 3 nearest neighbours, the canonical
 //! star pose (hips +-1/3 rad about z), and template positions kept for the triplane.
+pub mod file;
 pub mod knn;
+pub mod network;
 pub mod subdivide;
 pub mod texture;
 

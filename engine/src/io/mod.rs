@@ -2,6 +2,7 @@
 //! temporary file and a rename, so a failed run never leaves a partial file behind.
 pub mod image;
 pub mod npz;
+pub mod safetensors;
 pub mod scene;
 
 use crate::{Error, Result};

@@ -1,0 +1,199 @@
+//! The avatar file: one safetensors file with every learnable tensor (mean offsets, log-scales,
+//! colour logits, auxiliary colours, segmentation colours, triplane, network), the construction
+//! config, the body model's identity (procedural shape, or the SMPL-X file's name and hash) and
+//! a format version. The rest of the avatar is rebuilt from the body model on load, so a file
+//! stays small and cannot disagree with its body.
+use super::network::{init_network, DeformConfig};
+use super::Avatar;
+use crate::body::procedural::procedural_body;
+use crate::body::smplx::BodyModel;
+use crate::io::safetensors::SafeTensors;
+use crate::{Error, Result};
+use persona_kernels::cpu::deform::{DeformNet, POSE_JOINTS};
+use std::path::Path;
+
+pub const FORMAT: &str = "persona-avatar";
+pub const VERSION: &str = "1";
+
+/// Which body an avatar was built from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BodyIdentity {
+    /// The built-in body with these shape coefficients (height, build).
+    Procedural { betas: Vec<f64> },
+    /// A user's SMPL-X file: its name and FNV-1a 64 hash.
+    Smplx { name: String, hash: String },
+}
+
+/// Every learnable tensor of an avatar.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Learnables {
+    /// [N,3] static canonical mean offsets
+    pub mean_offsets: Vec<f32>,
+    /// [N]
+    pub log_scales: Vec<f32>,
+    /// [N,3] colours as logits (sigmoid)
+    pub color_logits: Vec<f32>,
+    /// [N,3] the second colour set, learnt from generated frames only
+    pub rgb_aux_logits: Vec<f32>,
+    /// [N,3] part-segmentation colours
+    pub seg_colors: Vec<f32>,
+    pub net: DeformNetF32,
+}
+
+/// The network's tensors in f32, as stored.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeformNetF32 {
+    pub config: DeformConfig,
+    pub triplane: Vec<f32>,
+    pub layers: Vec<(Vec<f32>, Vec<f32>)>,
+    pub norms: Vec<(Vec<f32>, Vec<f32>)>,
+}
+
+impl DeformNetF32 {
+    pub fn from_net(cfg: DeformConfig, n: &DeformNet) -> Self {
+        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        DeformNetF32 { config: cfg, triplane: f(&n.triplane), layers: n.layers.iter().map(|(w, b)| (f(w), f(b))).collect(), norms: n.norms.iter().map(|(g, b)| (f(g), f(b))).collect() }
+    }
+    pub fn to_net(&self) -> DeformNet {
+        let f = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        DeformNet {
+            triplane: f(&self.triplane),
+            channels: self.config.channels,
+            res: self.config.res,
+            layers: self.layers.iter().map(|(w, b)| (f(w), f(b))).collect(),
+            norms: self.norms.iter().map(|(g, b)| (f(g), f(b))).collect(),
+        }
+    }
+}
+
+fn logit(p: f32) -> f32 {
+    let p = p.clamp(1e-4, 1.0 - 1e-4);
+    (p / (1.0 - p)).ln()
+}
+
+/// Part-segmentation colours (body, hands, face).
+pub const SEG_COLORS: [[f32; 3]; 3] = [[0.2, 0.4, 0.9], [0.9, 0.3, 0.2], [0.2, 0.8, 0.3]];
+
+impl Avatar {
+    /// The learnables a new avatar starts from: no offsets, its initial scales, its texture,
+    /// a fresh network whose offsets are zero.
+    pub fn initial_learnables(&self, cfg: DeformConfig, seed: u64) -> Learnables {
+        let logits: Vec<f32> = self.colors.iter().map(|&c| logit(c)).collect();
+        Learnables {
+            mean_offsets: vec![0.0; 3 * self.n],
+            log_scales: self.log_scales.clone(),
+            color_logits: logits.clone(),
+            rgb_aux_logits: logits,
+            seg_colors: self.parts.iter().flat_map(|&p| SEG_COLORS[p as usize]).collect(),
+            net: DeformNetF32::from_net(cfg, &init_network(cfg, seed)),
+        }
+    }
+}
+
+/// FNV-1a 64 of a file's bytes, as hex.
+pub fn file_hash(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path.display().to_string(), e))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    Ok(format!("{h:016x}"))
+}
+
+fn identity_json(id: &BodyIdentity) -> String {
+    match id {
+        BodyIdentity::Procedural { betas } => serde_json::json!({ "kind": "procedural", "betas": betas }).to_string(),
+        BodyIdentity::Smplx { name, hash } => serde_json::json!({ "kind": "smplx", "file": name, "fnv1a64": hash }).to_string(),
+    }
+}
+
+/// Writes an avatar file atomically.
+pub fn save(path: &Path, id: &BodyIdentity, l: &Learnables) -> Result<()> {
+    let n = l.log_scales.len();
+    let c = l.net.config;
+    let mut st = SafeTensors::default();
+    st.insert("mean_offsets", &[n, 3], l.mean_offsets.clone());
+    st.insert("log_scales", &[n], l.log_scales.clone());
+    st.insert("color_logits", &[n, 3], l.color_logits.clone());
+    st.insert("rgb_aux_logits", &[n, 3], l.rgb_aux_logits.clone());
+    st.insert("seg_colors", &[n, 3], l.seg_colors.clone());
+    st.insert("triplane", &[3, c.channels, c.res, c.res], l.net.triplane.clone());
+    for (i, (w, b)) in l.net.layers.iter().enumerate() {
+        st.insert(&format!("W{i}"), &[b.len(), w.len() / b.len()], w.clone());
+        st.insert(&format!("b{i}"), &[b.len()], b.clone());
+    }
+    for (i, (g, b)) in l.net.norms.iter().enumerate() {
+        st.insert(&format!("gn_gamma{i}"), &[g.len()], g.clone());
+        st.insert(&format!("gn_beta{i}"), &[b.len()], b.clone());
+    }
+    st.metadata.insert("format".into(), FORMAT.into());
+    st.metadata.insert("version".into(), VERSION.into());
+    st.metadata.insert("gaussians".into(), n.to_string());
+    st.metadata.insert("body".into(), identity_json(id));
+    st.metadata.insert(
+        "config".into(),
+        serde_json::json!({ "subdivisions": 2, "influences": super::INFLUENCES, "triplane_channels": c.channels, "triplane_res": c.res, "hidden": c.hidden, "hidden_layers": c.hidden_layers }).to_string(),
+    );
+    st.write(path)
+}
+
+/// Reads an avatar file and rebuilds its avatar from the body it names (`smplx`: the user's
+/// SMPL-X file, which must be the one it was built from).
+pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, BodyIdentity)> {
+    let file = path.display().to_string();
+    let st = SafeTensors::read(path)?;
+    let meta = |k: &str| st.metadata.get(k).cloned().ok_or_else(|| Error::input(&file, format!("__metadata__.{k}"), "missing"));
+    if meta("format")? != FORMAT {
+        return Err(Error::input(&file, "__metadata__.format", format!("expected {FORMAT:?}")));
+    }
+    let version = meta("version")?;
+    if version != VERSION {
+        return Err(Error::input(&file, "__metadata__.version", format!("unknown version {version:?}; this engine reads version {VERSION}")));
+    }
+    let body: serde_json::Value = serde_json::from_str(&meta("body")?).map_err(|e| Error::input(&file, "__metadata__.body", e.to_string()))?;
+    let cfgv: serde_json::Value = serde_json::from_str(&meta("config")?).map_err(|e| Error::input(&file, "__metadata__.config", e.to_string()))?;
+    let num = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_u64()).map(|x| x as usize).ok_or_else(|| Error::input(&file, format!("__metadata__.config.{k}"), "missing or not a number"));
+    let cfg = DeformConfig { channels: num(&cfgv, "triplane_channels")?, res: num(&cfgv, "triplane_res")?, hidden: num(&cfgv, "hidden")?, hidden_layers: num(&cfgv, "hidden_layers")? };
+    let (avatar, id) = match body.get("kind").and_then(|k| k.as_str()) {
+        Some("procedural") => {
+            let betas: Vec<f64> = body.get("betas").and_then(|b| b.as_array()).map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+            let b = procedural_body();
+            (Avatar::build(&b.model, &b.parts, &betas)?, BodyIdentity::Procedural { betas })
+        }
+        Some("smplx") => {
+            let name = body.get("file").and_then(|x| x.as_str()).unwrap_or_default().to_string();
+            let hash = body.get("fnv1a64").and_then(|x| x.as_str()).unwrap_or_default().to_string();
+            let p = smplx.ok_or_else(|| Error::input(&file, "__metadata__.body", format!("built from the SMPL-X file {name:?}; pass it with --smplx")))?;
+            let got = file_hash(p)?;
+            if got != hash {
+                return Err(Error::input(&file, "__metadata__.body", format!("built from {name:?} with hash {hash}, but {} hashes to {got}", p.display())));
+            }
+            let model = BodyModel::read(p)?;
+            let parts = super::parts_from_weights(&model);
+            (Avatar::build(&model, &parts, &[])?, BodyIdentity::Smplx { name, hash })
+        }
+        _ => return Err(Error::input(&file, "__metadata__.body", "expected kind procedural or smplx")),
+    };
+    let n = avatar.n;
+    let t = |name: &str, shape: &[usize]| st.get(&file, name, shape).map(|d| d.to_vec());
+    let input = 3 * cfg.channels + 6 * POSE_JOINTS;
+    let mut layers = Vec::new();
+    let mut fan_in = input;
+    for i in 0..cfg.hidden_layers {
+        layers.push((t(&format!("W{i}"), &[cfg.hidden, fan_in])?, t(&format!("b{i}"), &[cfg.hidden])?));
+        fan_in = cfg.hidden;
+    }
+    let l = cfg.hidden_layers;
+    layers.push((t(&format!("W{l}"), &[3, cfg.hidden])?, t(&format!("b{l}"), &[3])?));
+    let norms = (0..cfg.hidden_layers).map(|i| Ok((t(&format!("gn_gamma{i}"), &[cfg.hidden])?, t(&format!("gn_beta{i}"), &[cfg.hidden])?))).collect::<Result<Vec<_>>>()?;
+    let learn = Learnables {
+        mean_offsets: t("mean_offsets", &[n, 3])?,
+        log_scales: t("log_scales", &[n])?,
+        color_logits: t("color_logits", &[n, 3])?,
+        rgb_aux_logits: t("rgb_aux_logits", &[n, 3])?,
+        seg_colors: t("seg_colors", &[n, 3])?,
+        net: DeformNetF32 { config: cfg, triplane: t("triplane", &[3, cfg.channels, cfg.res, cfg.res])?, layers, norms },
+    };
+    Ok((avatar, learn, id))
+}
