@@ -206,3 +206,46 @@ fn normals_twin_backward_matches_finite_differences() {
         .collect();
     assert!(rel_err_norm(&analytic, &numeric) < 1e-7);
 }
+
+#[test]
+fn avatar_files_round_trip_bitwise_and_reject_bad_files() {
+    use persona_engine::avatar::file::{load, save, BodyIdentity};
+    use persona_engine::avatar::network::DeformConfig;
+    use persona_engine::io::safetensors::SafeTensors;
+    let body = procedural_body();
+    let a = Avatar::build(&body.model, &body.parts, &[]).unwrap();
+    let cfg = DeformConfig { channels: 4, res: 8, hidden: 16, hidden_layers: 2 };
+    let mut learn = a.initial_learnables(cfg, 3);
+    learn.mean_offsets[5] = 0.125;
+    let dir = std::env::temp_dir().join(format!("persona-avatar-file-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("a.safetensors");
+    let id = BodyIdentity::Procedural { betas: vec![] };
+    save(&path, &id, &learn).unwrap();
+    let (b, back, id2) = load(&path, None).unwrap();
+    assert_eq!(b.n, a.n);
+    assert_eq!(id2, id);
+    assert!(back == learn, "every tensor round-trips bitwise");
+    // Bad files: a missing tensor, a wrong shape, an unknown version.
+    let st = SafeTensors::read(&path).unwrap();
+    let mut missing = st.clone();
+    missing.tensors.remove("log_scales");
+    missing.write(&dir.join("m.safetensors")).unwrap();
+    let e = load(&dir.join("m.safetensors"), None).unwrap_err().to_string();
+    assert!(e.contains("log_scales") && e.contains("missing"), "{e}");
+    let mut shape = st.clone();
+    shape.insert("W1", &[16, 15], vec![0.0; 240]);
+    shape.write(&dir.join("s.safetensors")).unwrap();
+    let e = load(&dir.join("s.safetensors"), None).unwrap_err().to_string();
+    assert!(e.contains("W1") && e.contains("[16, 16]"), "{e}");
+    let mut version = st.clone();
+    version.metadata.insert("version".into(), "99".into());
+    version.write(&dir.join("v.safetensors")).unwrap();
+    let e = load(&dir.join("v.safetensors"), None).unwrap_err().to_string();
+    assert!(e.contains("version") && e.contains("99"), "{e}");
+    std::fs::write(dir.join("junk.safetensors"), b"\xff\xff\xff\xff\xff\xff\xff\x7fjunk").unwrap();
+    assert!(load(&dir.join("junk.safetensors"), None).unwrap_err().to_string().contains("junk.safetensors"));
+    // Writing is atomic: no temporary file is left beside the outputs.
+    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();
+    assert!(leftovers.is_empty());
+}

@@ -185,7 +185,14 @@ pub fn bench_frame_with(dev: &Device, width: u32, height: u32, frames: u32, defo
     let body = procedural_body();
     let avatar = Avatar::build(&body.model, &body.parts, &[])?;
     let n = avatar.n as u64;
-    let learn = deform.then(|| avatar.initial_learnables(Default::default(), 1));
+    // A trained-looking network: the output layer is not zero (a new one's is, and is skipped).
+    let learn = deform.then(|| {
+        let mut l = avatar.initial_learnables(Default::default(), 1);
+        if let Some((w, _)) = l.net.layers.last_mut() {
+            w.iter_mut().enumerate().for_each(|(i, x)| *x = ((i * 7919) % 17) as f32 * 1e-3 - 8e-3);
+        }
+        l
+    });
     let mut player = Player::with_learnables(dev, avatar, learn.as_ref(), [1.0, 1.0, 1.0])?;
     player.with_normals = true;
     let motion = builtin("dance", (frames + 3) as usize).expect("dance");

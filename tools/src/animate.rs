@@ -4,6 +4,7 @@ use anyhow::{Context, Result};
 use persona_engine::animation::files::load_motion;
 use persona_engine::animation::player::Player;
 use persona_engine::animation::{CameraPath, Motion};
+use persona_engine::avatar::file::Learnables;
 use persona_engine::avatar::{parts_from_weights, Avatar};
 use persona_engine::body::procedural::procedural_body;
 use persona_engine::body::smplx::BodyModel;
@@ -14,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The avatar: `procedural` (built in)
+    /// The avatar: `procedural` (built in) or an avatar file (.safetensors, `persona avatar create`)
     #[arg(long, default_value = "procedural")]
     avatar: String,
     /// Build the avatar from this SMPL-X model file instead (.npz, SMPL-X layout)
@@ -45,16 +46,19 @@ pub fn build_avatar(avatar: &str, smplx: Option<&Path>) -> Result<Avatar> {
         let parts = parts_from_weights(&model);
         return Ok(Avatar::build(&model, &parts, &[])?);
     }
-    anyhow::ensure!(avatar == "procedural", "avatar {avatar:?}: only the built-in `procedural` avatar (or --smplx FILE) is supported yet");
+    anyhow::ensure!(avatar == "procedural", "avatar {avatar:?}: expected `procedural` or an avatar file (.safetensors)");
     let body = procedural_body();
     Ok(Avatar::build(&body.model, &body.parts, &[])?)
 }
 
 /// Renders every frame of `motion`, writes `frame_XXXX.png` and `contact_sheet.png` into `out`.
-pub fn play(dev: &Device, avatar: Avatar, motion: &Motion, out: &Path, width: u32, height: u32, camera: CameraPath) -> Result<()> {
+/// With learnables (an avatar file, or the built-in avatar's initial ones), the deformation
+/// network's offsets are applied before skinning.
+#[allow(clippy::too_many_arguments)]
+pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &Motion, out: &Path, width: u32, height: u32, camera: CameraPath) -> Result<()> {
     anyhow::ensure!(width > 0 && height > 0 && !motion.is_empty(), "width, height and the motion's length must be positive");
+    let mut player = Player::with_learnables(dev, avatar, learn, [1.0, 1.0, 1.0])?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut player = Player::new(dev, avatar, [1.0, 1.0, 1.0])?;
     let count = motion.len();
     let cols = (count as f64).sqrt().ceil() as u32;
     let rows = (count as u32).div_ceil(cols);
@@ -102,6 +106,11 @@ pub fn play(dev: &Device, avatar: Avatar, motion: &Motion, out: &Path, width: u3
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let motion = load_motion(&a.motion, a.frames)?;
+    if a.avatar.ends_with(".safetensors") {
+        let (avatar, learn, _) = persona_engine::avatar::file::load(Path::new(&a.avatar), a.smplx.as_deref())?;
+        return play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera);
+    }
     let avatar = build_avatar(&a.avatar, a.smplx.as_deref())?;
-    play(dev, avatar, &motion, &a.out, a.width, a.height, a.camera)
+    let learn = avatar.initial_learnables(Default::default(), 1);
+    play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera)
 }

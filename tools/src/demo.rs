@@ -27,5 +27,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let avatar = super::animate::build_avatar("procedural", None)?;
     eprintln!("procedural avatar: {} Gaussians, built in {:.2} s", avatar.n, t0.elapsed().as_secs_f64());
     let motion = builtin("dance", a.frames.max(1)).expect("built-in dance");
-    super::animate::play(dev, avatar, &motion, &a.out, a.width, a.height, a.camera)
+    // A new avatar's network: its offsets start at zero, and run in every frame.
+    let learn = avatar.initial_learnables(Default::default(), 1);
+    super::animate::play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera)
 }

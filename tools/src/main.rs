@@ -1,8 +1,10 @@
 //! `persona`: the command line of the engine. Arguments, progress, messages and exit codes
 //! live here; the algorithms live in `persona-engine`.
 mod animate;
+mod avatar;
 mod bench;
 mod body;
+mod deform;
 mod demo;
 mod fit;
 mod splat;
@@ -35,6 +37,11 @@ enum Command {
     Bench(bench::Which),
     /// Fit isotropic Gaussians to an image (scene.npz, render.png and a PSNR plot)
     Fit(fit::Args),
+    /// Create or inspect avatar files (safetensors)
+    #[command(subcommand)]
+    Avatar(avatar::Which),
+    /// Run the deformation network on a case in the fixture schema: offsets and gradients
+    Deform(deform::Args),
     /// Pose a body model (SMPL-X layout): vertices and joints to npz
     Body(body::Args),
     /// The built-in demo: the procedural avatar dances; frame PNGs, a contact sheet, FPS
@@ -76,6 +83,8 @@ fn main() {
     let result = match &cli.command {
         Command::Devices => devices(),
         Command::Body(a) => body::run(a),
+        Command::Avatar(w) => avatar::run(w),
+        Command::Deform(a) => open(&cli).and_then(|d| deform::run(&d, a)),
         Command::Splat(a) => open(&cli).and_then(|d| splat::run(&d, a)),
         Command::Bench(w) => open(&cli).and_then(|d| bench::run(&d, w)),
         Command::Demo(a) => open(&cli).and_then(|d| demo::run(&d, a)),

@@ -184,3 +184,31 @@ fn body_export_writes_a_model_that_animate_reads() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(d.join("a/contact_sheet.png").exists());
 }
+
+#[test]
+fn deform_reproduces_the_mlp_fixture() {
+    let Some(case) = fixture("mlp/small_n64_res8_c4.npz") else { return };
+    let d = dir("deform");
+    let out = persona().args(["deform", case.to_str().unwrap(), "--out", d.join("o.npz").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (got, want) = (Npz::read(&d.join("o.npz")).unwrap(), Npz::read(&case).unwrap());
+    for key in ["offset", "d_triplane", "d_W0", "d_b0", "d_W1", "d_W2", "d_gn_gamma0", "d_gn_beta1"] {
+        let (a, b) = (got.arrays[key].to_f64(), want.arrays[key].to_f64());
+        let num: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+        let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
+        assert!(num <= 1e-4 * den.max(1e-12), "{key}: {:.3e}", num / den);
+    }
+}
+
+#[test]
+fn avatar_create_then_animate_from_the_file() {
+    let d = dir("avfile");
+    let f = d.join("a.safetensors");
+    let out = persona().args(["avatar", "create", "--out", f.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = persona().args(["avatar", "info", f.to_str().unwrap()]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("Gaussians"));
+    let out = persona().args(["animate", "--avatar", f.to_str().unwrap(), "--motion", "turntable", "--frames", "2", "--width", "48", "--height", "48", "--out", d.join("o").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(d.join("o/frame_0001.png").exists());
+}

@@ -42,7 +42,10 @@ impl Player {
             avatar.colors = l.color_logits.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
         }
         let gpu = GpuAvatar::upload(dev, &avatar)?;
-        let deform = match learn {
+        // A network whose output layer is all zero gives zero offsets exactly (a new avatar's):
+        // then it is not run at all.
+        let live = |l: &&Learnables| l.net.layers.last().is_some_and(|(w, b)| w.iter().chain(b).any(|&x| x != 0.0));
+        let deform = match learn.filter(live) {
             Some(l) => {
                 let ring = avatar.ring_mask.clone();
                 let net = GpuDeformNet::upload(dev, &l.net.to_net(), &ring)?;
