@@ -49,23 +49,24 @@ fn main() {
             .compile_into_spirv(&src, shaderc::ShaderKind::Compute, path.to_str().unwrap(), "main", Some(&opts))
             .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let words = art.as_binary();
-        let (push, local) = reflect(words, &path);
+        let (push, local, uniforms) = reflect(words, &path);
         let spv = out.join(format!("{name}.spv"));
         fs::write(&spv, art.as_binary_u8()).unwrap();
         let id = name.to_uppercase();
-        writeln!(gen, "pub const {id}: KernelSpirv = KernelSpirv {{ name: {name:?}, spirv: include_bytes!({:?}), push_size: {push}, local_size: {local:?} }};", spv.display()).unwrap();
+        writeln!(gen, "pub const {id}: KernelSpirv = KernelSpirv {{ name: {name:?}, spirv: include_bytes!({:?}), push_size: {push}, local_size: {local:?}, uniform_buffers: {uniforms} }};", spv.display()).unwrap();
     }
     fs::write(out.join("kernels_gen.rs"), gen).unwrap();
 }
 
-/// Returns (push-constant block size in bytes, LocalSize).
-fn reflect(w: &[u32], path: &Path) -> (u32, [u32; 3]) {
+/// Returns (push-constant block size in bytes, LocalSize, uniform buffers).
+fn reflect(w: &[u32], path: &Path) -> (u32, [u32; 3], u32) {
     use std::collections::HashMap;
     let mut sizes: HashMap<u32, u32> = HashMap::new(); // type id -> byte size
     let mut structs: HashMap<u32, Vec<u32>> = HashMap::new();
     let mut ptr_to: HashMap<u32, (u32, u32)> = HashMap::new(); // pointer id -> (storage, pointee)
     let mut offsets: HashMap<(u32, u32), u32> = HashMap::new();
     let mut push_ptr = None;
+    let mut uniforms = 0u32;
     let mut local = [0u32; 3];
     let mut i = 5;
     while i < w.len() {
@@ -84,12 +85,13 @@ fn reflect(w: &[u32], path: &Path) -> (u32, [u32; 3]) {
             39 => { sizes.insert(a[0], 8); } // OpTypeForwardPointer
             72 if a[2] == 35 => { offsets.insert((a[0], a[1]), a[3]); } // OpMemberDecorate Offset
             59 if a[2] == 9 => push_ptr = Some(a[0]), // OpVariable PushConstant
+            59 if a[2] == 2 => uniforms += 1,        // OpVariable Uniform (a uniform buffer)
             _ => {}
         }
         i += n.max(1);
     }
     assert!(local[0] > 0, "{}: no LocalSize", path.display());
-    let Some(ty) = push_ptr.and_then(|p| ptr_to.get(&p)).map(|&(_, t)| t) else { return (0, local) };
+    let Some(ty) = push_ptr.and_then(|p| ptr_to.get(&p)).map(|&(_, t)| t) else { return (0, local, uniforms) };
     fn size_of(t: u32, sizes: &HashMap<u32, u32>, structs: &HashMap<u32, Vec<u32>>, offsets: &HashMap<(u32, u32), u32>) -> Option<u32> {
         if let Some(s) = sizes.get(&t) {
             return Some(*s);
@@ -102,5 +104,5 @@ fn reflect(w: &[u32], path: &Path) -> (u32, [u32; 3]) {
         Some(end)
     }
     let size = size_of(ty, &sizes, &structs, &offsets).unwrap_or_else(|| panic!("{}: a push-constant member has an unsupported type", path.display()));
-    (size, local)
+    (size, local, uniforms)
 }

@@ -71,8 +71,9 @@ fn runs_on_a_host_device_without_owning_it() {
         let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&prio)];
         let mut v12 = vk::PhysicalDeviceVulkan12Features::default().buffer_device_address(true).scalar_block_layout(true);
         let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);
+        let dev_exts = [ash::khr::push_descriptor::NAME.as_ptr()];
         let device = instance
-            .create_device(pd, &vk::DeviceCreateInfo::default().queue_create_infos(&queues).enabled_features(&core).push_next(&mut v12), None)
+            .create_device(pd, &vk::DeviceCreateInfo::default().queue_create_infos(&queues).enabled_features(&core).enabled_extension_names(&dev_exts).push_next(&mut v12), None)
             .unwrap();
         let queue = device.get_device_queue(family, 0);
 

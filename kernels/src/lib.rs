@@ -20,6 +20,8 @@ pub struct KernelSpirv {
     pub push_size: u32,
     /// Workgroup size.
     pub local_size: [u32; 3],
+    /// Uniform buffers at set 0, bindings 0.. (pushed with VK_KHR_push_descriptor).
+    pub uniform_buffers: u32,
 }
 
 mod gen {

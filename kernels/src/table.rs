@@ -489,13 +489,15 @@ pub struct DeformMlpPush {
     pub h_tri: Addr,
     pub h_pose: Addr,
     pub dominant: Addr,
-    pub net: Addr,
     pub offsets: Addr,
     pub n: u32,
-    pub hidden: u32,
-    pub layers: u32,
     pub _pad: u32,
 }
+
+/// Hidden layers `deform_mlp` takes (the first plus up to three more, one uniform buffer each).
+pub const DEFORM_MAX_LAYERS: u32 = 4;
+/// vec4 slots of `deform_mlp`'s `Misc` uniform buffer.
+pub const DEFORM_MISC_VEC4: u32 = 1600;
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]

@@ -32,7 +32,8 @@ pub struct DeviceOptions {
 
 /// Vulkan handles of a host application the engine runs inside, without owning them.
 /// The host must have created the device with Vulkan 1.2's `bufferDeviceAddress` and
-/// `scalarBlockLayout` and core `shaderInt64` enabled (`persona devices` lists them).
+/// `scalarBlockLayout`, core `shaderInt64` and the VK_KHR_push_descriptor extension enabled
+/// (`persona devices` lists them).
 pub struct ExternalDevice {
     pub entry: ash::Entry,
     pub instance: vk::Instance,
@@ -90,7 +91,7 @@ pub struct Device {
     pub(crate) shared: Arc<Shared>,
 }
 
-pub(crate) const REQUIRED_EXTENSIONS: &[&CStr] = &[];
+pub(crate) const REQUIRED_EXTENSIONS: &[&CStr] = &[ash::khr::push_descriptor::NAME];
 
 impl Device {
     /// Opens the best device, or the one `options`/`PERSONA_DEVICE` names.

@@ -8,6 +8,8 @@ use std::collections::HashMap;
 pub(crate) struct Pipeline {
     pub pipeline: vk::Pipeline,
     pub layout: vk::PipelineLayout,
+    /// Set 0 of uniform buffers, pushed at record time (null when the kernel has none).
+    pub set_layout: vk::DescriptorSetLayout,
 }
 
 #[derive(Default)]
@@ -28,7 +30,28 @@ impl Cache {
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .offset(0)
             .size(kernel.push_size)];
-        let li = vk::PipelineLayoutCreateInfo::default().push_constant_ranges(if kernel.push_size > 0 { &ranges } else { &[] });
+        let ubos = kernel.spirv.uniform_buffers;
+        let mut set_layout = vk::DescriptorSetLayout::null();
+        if ubos > 0 {
+            let bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..ubos)
+                .map(|b| {
+                    vk::DescriptorSetLayoutBinding::default()
+                        .binding(b)
+                        .descriptor_type(vk::DescriptorType::UNIFORM_BUFFER)
+                        .descriptor_count(1)
+                        .stage_flags(vk::ShaderStageFlags::COMPUTE)
+                })
+                .collect();
+            let ci = vk::DescriptorSetLayoutCreateInfo::default()
+                .flags(vk::DescriptorSetLayoutCreateFlags::PUSH_DESCRIPTOR_KHR)
+                .bindings(&bindings);
+            // SAFETY: valid create info; VK_KHR_push_descriptor is enabled on the device.
+            set_layout = unsafe { device.create_descriptor_set_layout(&ci, None)? };
+        }
+        let set_layouts = [set_layout];
+        let li = vk::PipelineLayoutCreateInfo::default()
+            .push_constant_ranges(if kernel.push_size > 0 { &ranges } else { &[] })
+            .set_layouts(if ubos > 0 { &set_layouts } else { &[] });
         // SAFETY: valid create info.
         let layout = unsafe { device.create_pipeline_layout(&li, None)? };
         let entries: Vec<vk::SpecializationMapEntry> = (0..spec.len() as u32)
@@ -47,7 +70,7 @@ impl Cache {
         // SAFETY: valid create info; module and layout are live.
         let pipeline = unsafe { device.create_compute_pipelines(vk::PipelineCache::null(), &ci, None) }
             .map_err(|(_, e)| e)?[0];
-        let p = Pipeline { pipeline, layout };
+        let p = Pipeline { pipeline, layout, set_layout };
         self.map.insert(key, (p, module));
         Ok(p)
     }
@@ -60,6 +83,9 @@ impl Cache {
             unsafe {
                 device.destroy_pipeline(p.pipeline, None);
                 device.destroy_pipeline_layout(p.layout, None);
+                if p.set_layout != vk::DescriptorSetLayout::null() {
+                    device.destroy_descriptor_set_layout(p.set_layout, None);
+                }
                 device.destroy_shader_module(m, None);
             }
         }

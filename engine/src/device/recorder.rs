@@ -105,6 +105,32 @@ impl Recorder {
         Some(q)
     }
 
+    /// Dispatches a kernel that reads uniform buffers (set 0, bindings in order): each is a
+    /// buffer and a byte range (at most 64 KiB, as `maxUniformBufferRange` allows everywhere).
+    pub fn dispatch_uniform<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P, uniforms: &[(&Buffer, u64, u64)], groups: [u32; 3]) -> Result<()> {
+        assert_eq!(uniforms.len() as u32, kernel.spirv.uniform_buffers, "uniform buffers of {}", kernel.name());
+        if groups.contains(&0) {
+            return Ok(());
+        }
+        self.bind(kernel, spec, push)?;
+        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = uniforms.iter().map(|(b, off, range)| [vk::DescriptorBufferInfo { buffer: b.raw(), offset: *off, range: *range }]).collect();
+        let writes: Vec<vk::WriteDescriptorSet> = infos
+            .iter()
+            .enumerate()
+            .map(|(i, info)| vk::WriteDescriptorSet::default().dst_binding(i as u32).descriptor_type(vk::DescriptorType::UNIFORM_BUFFER).buffer_info(info))
+            .collect();
+        let pd = ash::khr::push_descriptor::Device::new(&self.shared.instance, &self.shared.device);
+        // SAFETY: recording state; the layout's set 0 was created for push descriptors with
+        // these bindings, and the buffers outlive the submission (the caller holds them).
+        unsafe {
+            pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
+            self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
+        }
+        self.barrier();
+        Ok(())
+    }
+
     fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P) -> Result<()> {
         assert_eq!(std::mem::size_of::<P>() as u32, kernel.push_size, "push constants of {}", kernel.name());
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;

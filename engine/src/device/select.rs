@@ -117,6 +117,13 @@ pub(crate) fn check(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<
     if !sg.supported_operations.contains(ops) || !sg.supported_stages.contains(vk::ShaderStageFlags::COMPUTE) {
         missing.push("subgroup basic and arithmetic operations in compute shaders".into());
     }
+    // SAFETY: plain query.
+    let exts = unsafe { instance.enumerate_device_extension_properties(pd) }.unwrap_or_default();
+    for want in super::REQUIRED_EXTENSIONS {
+        if !exts.iter().any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == *want)) {
+            missing.push(want.to_string_lossy().into_owned());
+        }
+    }
     if compute_queue_family(instance, pd).is_none() {
         missing.push("a compute queue".into());
     }

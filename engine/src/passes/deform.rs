@@ -5,7 +5,7 @@
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::cpu::deform::{DeformNet, GROUPS, POSE_JOINTS};
-use persona_kernels::{self as k, DeformMlpPush, DeformPosePush, DeformTriplanePush, DEFORM_MAX_HIDDEN};
+use persona_kernels::{self as k, DeformMlpPush, DeformPosePush, DeformTriplanePush, DEFORM_MAX_HIDDEN, DEFORM_MAX_LAYERS, DEFORM_MISC_VEC4};
 
 /// A network's parameters on the GPU.
 pub struct GpuDeformNet {
@@ -16,8 +16,10 @@ pub struct GpuDeformNet {
     pub triplane: Buffer,
     pub w0: Buffer,
     pub b0: Buffer,
-    /// Everything after the first layer, packed (`glsl/common/deform.glsl`).
-    pub net: Buffer,
+    /// Hidden layers 1.. as 64 KiB uniform buffers (unused ones zero).
+    pub hidden_w: Vec<Buffer>,
+    /// GroupNorm parameters, hidden biases, the output layer (`deform_mlp`'s `Misc`).
+    pub misc: Buffer,
     /// [22,21] u32
     pub ring: Buffer,
     /// [21,6] f32, written per frame
@@ -26,21 +28,28 @@ pub struct GpuDeformNet {
     pub h_pose: Buffer,
 }
 
-/// The packed layout of `glsl/common/deform.glsl`.
-pub fn pack(net: &DeformNet) -> Vec<f32> {
+const UBO_BYTES: u64 = 65536;
+
+/// `deform_mlp`'s `Misc` block: per hidden layer gamma, beta, bias (layer 0's bias is in the
+/// pose half), then the output weights and bias (padded to a vec4).
+pub fn pack_misc(net: &DeformNet) -> Vec<f32> {
     let l = net.norms.len();
+    let h = net.layers[0].1.len();
     let mut out = Vec::new();
-    for (g, b) in &net.norms {
+    for (i, (g, b)) in net.norms.iter().enumerate() {
         out.extend(g.iter().map(|&x| x as f32));
         out.extend(b.iter().map(|&x| x as f32));
-    }
-    for (w, b) in &net.layers[1..l] {
-        out.extend(w.iter().map(|&x| x as f32));
-        out.extend(b.iter().map(|&x| x as f32));
+        if i == 0 {
+            out.extend(std::iter::repeat_n(0.0, h));
+        } else {
+            out.extend(net.layers[i].1.iter().map(|&x| x as f32));
+        }
     }
     let (w, b) = &net.layers[l];
     out.extend(w.iter().map(|&x| x as f32));
     out.extend(b.iter().map(|&x| x as f32));
+    out.push(0.0);
+    out.resize((DEFORM_MISC_VEC4 * 4) as usize, 0.0);
     out
 }
 
@@ -53,13 +62,14 @@ impl GpuDeformNet {
             && net.layers.len() == layers + 1
             && hidden % GROUPS == 0
             && hidden as u32 <= DEFORM_MAX_HIDDEN
+            && layers as u32 <= DEFORM_MAX_LAYERS
             && net.layers[0].0.len() == hidden * input
             && net.layers[1..layers].iter().all(|(w, b)| w.len() == hidden * hidden && b.len() == hidden)
             && net.layers[layers].0.len() == 3 * hidden
             && net.layers[layers].1.len() == 3;
         if !shapes_ok {
             return Err(Error::Invalid(format!(
-                "deformation network: hidden layers must all be {hidden} wide (a multiple of {GROUPS}, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3"
+                "deformation network: 1 to {DEFORM_MAX_LAYERS} hidden layers, all {hidden} wide (a multiple of {GROUPS}, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3"
             )));
         }
         let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
@@ -72,7 +82,14 @@ impl GpuDeformNet {
             triplane: Buffer::from_slice(dev, "deform.triplane", &f32s(&net.triplane))?,
             w0: Buffer::from_slice(dev, "deform.w0", &f32s(&net.layers[0].0))?,
             b0: Buffer::from_slice(dev, "deform.b0", &f32s(&net.layers[0].1))?,
-            net: Buffer::from_slice(dev, "deform.net", &pack(net))?,
+            hidden_w: (1..=3)
+                .map(|l| {
+                    let mut w = if l < layers { f32s(&net.layers[l].0) } else { Vec::new() };
+                    w.resize((UBO_BYTES / 4) as usize, 0.0);
+                    Buffer::from_slice(dev, &format!("deform.w{l}"), &w)
+                })
+                .collect::<Result<_>>()?,
+            misc: Buffer::from_slice(dev, "deform.misc", &pack_misc(net))?,
             ring: Buffer::from_slice(dev, "deform.ring", &ring_u32)?,
             pose6d: Buffer::new(dev, "deform.pose6d", (6 * POSE_JOINTS * 4) as u64)?,
             h_pose: Buffer::new(dev, "deform.h_pose", 22 * hidden as u64 * 4)?,
@@ -114,18 +131,13 @@ impl GpuDeformNet {
             hidden: self.hidden,
         };
         rec.dispatch_1d(&k::DEFORM_POSE, &pose, 22 * self.hidden as u64, 64)?;
-        let mlp = DeformMlpPush {
-            h_tri: h_tri.address(),
-            h_pose: self.h_pose.address(),
-            dominant: dominant.address(),
-            net: self.net.address(),
-            offsets: offsets.address(),
-            n,
-            hidden: self.hidden,
-            layers: self.layers,
-            _pad: 0,
-        };
-        rec.dispatch_1d(&k::DEFORM_MLP, &mlp, n as u64, 64)
+        let mlp = DeformMlpPush { h_tri: h_tri.address(), h_pose: self.h_pose.address(), dominant: dominant.address(), offsets: offsets.address(), n, _pad: 0 };
+        let w = &self.hidden_w;
+        let uniforms = [(&w[0], 0, UBO_BYTES), (&w[1], 0, UBO_BYTES), (&w[2], 0, UBO_BYTES), (&self.misc, 0, DEFORM_MISC_VEC4 as u64 * 16)];
+        let groups = (n as u64).div_ceil(64);
+        let x = groups.min(65535) as u32;
+        let y = if x == 0 { 0 } else { groups.div_ceil(x as u64) as u32 };
+        rec.dispatch_uniform(&k::DEFORM_MLP, &[self.hidden, self.layers], &mlp, &uniforms, [x, y, 1])
     }
 
     /// Floating-point operations of one frame for `n` Gaussians (multiply-adds count 2).
