@@ -43,22 +43,7 @@ pub fn transpose(a: &Mat3) -> Mat3 {
     [[a[0][0], a[1][0], a[2][0]], [a[0][1], a[1][1], a[2][1]], [a[0][2], a[1][2], a[2][2]]]
 }
 
-/// Axis-angle to rotation matrix (Rodrigues).
-pub fn rodrigues(v: [f64; 3]) -> Mat3 {
-    let angle = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if angle < 1e-12 {
-        // First order: I + [v]x.
-        return [[1.0, -v[2], v[1]], [v[2], 1.0, -v[0]], [-v[1], v[0], 1.0]];
-    }
-    let k = [v[0] / angle, v[1] / angle, v[2] / angle];
-    let (s, c) = angle.sin_cos();
-    let t = 1.0 - c;
-    [
-        [c + k[0] * k[0] * t, k[0] * k[1] * t - k[2] * s, k[0] * k[2] * t + k[1] * s],
-        [k[1] * k[0] * t + k[2] * s, c + k[1] * k[1] * t, k[1] * k[2] * t - k[0] * s],
-        [k[2] * k[0] * t - k[1] * s, k[2] * k[1] * t + k[0] * s, c + k[2] * k[2] * t],
-    ]
-}
+pub use persona_kernels::cpu::rotation::rodrigues;
 
 /// Forward kinematics: world transforms of every joint from local rotations and rest joint
 /// positions. Parents precede children (SMPL-X order).

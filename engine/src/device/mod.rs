@@ -64,10 +64,8 @@ pub struct DeviceInfo {
 pub(crate) struct Shared {
     pub entry: ash::Entry,
     pub instance: ash::Instance,
-    pub physical: vk::PhysicalDevice,
     pub device: ash::Device,
     pub queue: vk::Queue,
-    pub queue_family: u32,
     pub allocator: ManuallyDrop<Mutex<Allocator>>,
     pub debug_utils: Option<ash::ext::debug_utils::Device>,
     messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT, *mut Messages)>,
@@ -208,10 +206,8 @@ impl Shared {
         Ok(Shared {
             entry,
             instance,
-            physical,
             device,
             queue,
-            queue_family,
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
             debug_utils,
             messenger: None,

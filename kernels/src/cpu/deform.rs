@@ -35,19 +35,7 @@ pub fn pose_6d(body_pose: &[f64]) -> Vec<f64> {
     let mut out = Vec::with_capacity(POSE_JOINTS * 6);
     for j in 0..POSE_JOINTS {
         let v = [body_pose[3 * j], body_pose[3 * j + 1], body_pose[3 * j + 2]];
-        let angle = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let r = if angle < 1e-12 {
-            [[1.0, -v[2], v[1]], [v[2], 1.0, -v[0]], [-v[1], v[0], 1.0]]
-        } else {
-            let k = [v[0] / angle, v[1] / angle, v[2] / angle];
-            let (s, c) = angle.sin_cos();
-            let t = 1.0 - c;
-            [
-                [c + k[0] * k[0] * t, k[0] * k[1] * t - k[2] * s, k[0] * k[2] * t + k[1] * s],
-                [k[1] * k[0] * t + k[2] * s, c + k[1] * k[1] * t, k[1] * k[2] * t - k[0] * s],
-                [k[2] * k[0] * t - k[1] * s, k[2] * k[1] * t + k[0] * s, c + k[2] * k[2] * t],
-            ]
-        };
+        let r = super::rotation::rodrigues(v);
         out.extend([r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]);
     }
     out

@@ -1,6 +1,7 @@
 //! CPU twins of the kernels, in f64 where precision matters, written to read like the shaders.
 //! They are the references the GPU tests compare against.
 pub mod adam;
+pub mod rotation;
 pub mod deform;
 pub mod lbs;
 pub mod loss;

@@ -25,6 +25,24 @@ pub struct Rendered {
     pub n_isects: u64,
 }
 
+/// Each tile's list: the visible splats whose box touches it, front to back by camera z,
+/// equal z by lower index (what the GPU's depth sort, emission and stable tile sort give).
+pub fn tile_lists(view: &View, splats: &[Splat]) -> Vec<Vec<u32>> {
+    let mut order: Vec<u32> = (0..splats.len() as u32).filter(|&i| splats[i as usize].visible).collect();
+    order.sort_by(|&a, &b| splats[a as usize].z.total_cmp(&splats[b as usize].z).then(a.cmp(&b)));
+    let (tx, ty) = view.tiles();
+    let mut lists = vec![Vec::<u32>::new(); (tx * ty) as usize];
+    for &g in &order {
+        let r = splats[g as usize].rect;
+        for y in r[1]..r[3] {
+            for x in r[0]..r[2] {
+                lists[(y * tx + x) as usize].push(g);
+            }
+        }
+    }
+    lists
+}
+
 /// Renders `means` [N,3], `sigmas` [N], `opacities` [N], `features` [N,C].
 pub fn render_reference<T: Copy + Into<f64>>(
     view: &View,
@@ -42,22 +60,9 @@ pub fn render_reference<T: Copy + Into<f64>>(
             project_splat(view, m, sigmas[i].into(), opacities[i].into())
         })
         .collect();
-    // Front to back by camera z; equal z: lower index first.
-    let mut order: Vec<u32> = (0..n as u32).filter(|&i| splats[i as usize].visible).collect();
-    order.sort_by(|&a, &b| splats[a as usize].z.total_cmp(&splats[b as usize].z).then(a.cmp(&b)));
-
-    let (tx, ty) = view.tiles();
-    let mut lists = vec![Vec::<u32>::new(); (tx * ty) as usize];
-    let mut n_isects = 0u64;
-    for &g in &order {
-        let r = splats[g as usize].rect;
-        for y in r[1]..r[3] {
-            for x in r[0]..r[2] {
-                lists[(y * tx + x) as usize].push(g);
-                n_isects += 1;
-            }
-        }
-    }
+    let (tx, _) = view.tiles();
+    let lists = tile_lists(view, &splats);
+    let n_isects = lists.iter().map(|l| l.len() as u64).sum();
 
     let (w, h) = (view.width, view.height);
     let px_count = (w * h) as usize;
@@ -120,18 +125,8 @@ pub fn render_backward_reference<T: Copy + Into<f64>>(
     let n = sigmas.len();
     let mean = |i: usize| [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()];
     let splats: Vec<Splat> = (0..n).map(|i| project_splat(view, mean(i), sigmas[i].into(), opacities[i].into())).collect();
-    let mut order: Vec<u32> = (0..n as u32).filter(|&i| splats[i as usize].visible).collect();
-    order.sort_by(|&a, &b| splats[a as usize].z.total_cmp(&splats[b as usize].z).then(a.cmp(&b)));
-    let (tx, ty) = view.tiles();
-    let mut lists = vec![Vec::<u32>::new(); (tx * ty) as usize];
-    for &g in &order {
-        let r = splats[g as usize].rect;
-        for y in r[1]..r[3] {
-            for x in r[0]..r[2] {
-                lists[(y * tx + x) as usize].push(g);
-            }
-        }
-    }
+    let (tx, _) = view.tiles();
+    let lists = tile_lists(view, &splats);
     let mut grads = vec![SplatGrad::zero(channels); n];
     for py in 0..view.height {
         for px in 0..view.width {
