@@ -26,7 +26,9 @@ layout(push_constant, scalar) uniform Push {
 
 shared vec4 sh_a[256];                 // u, v, conic xx, conic xy
 shared vec4 sh_b[256];                 // conic yy, opacity, z, _
-shared float sh_feat[256 * CHANNELS];
+// Features as vec4s: fewer (and wider) shared-memory reads in the inner loop.
+const uint C4 = (CHANNELS + 3u) / 4u;
+shared vec4 sh_feat[256 * C4];
 shared uint sh_done;
 
 void main() {
@@ -41,8 +43,8 @@ void main() {
     uint end = pc.tile_ranges.v[2u * tile_id + 1u];
 
     float T = 1.0;
-    float acc[CHANNELS];
-    for (uint c = 0u; c < CHANNELS; c++) acc[c] = 0.0;
+    vec4 acc[C4];
+    for (uint c = 0u; c < C4; c++) acc[c] = vec4(0.0);
     float depth = 0.0;
     uint last = 0u;
     bool done = !inside;
@@ -60,7 +62,14 @@ void main() {
             uint g = pc.gaussian_from_isect.v[idx];
             sh_a[lid] = pc.splat2d.v[2u * g];
             sh_b[lid] = pc.splat2d.v[2u * g + 1u];
-            for (uint c = 0u; c < CHANNELS; c++) sh_feat[lid * CHANNELS + c] = pc.features.v[g * CHANNELS + c];
+            for (uint c4 = 0u; c4 < C4; c4++) {
+                vec4 f4 = vec4(0.0);
+                for (uint k = 0u; k < 4u; k++) {
+                    uint c = 4u * c4 + k;
+                    if (c < CHANNELS) f4[k] = pc.features.v[g * CHANNELS + c];
+                }
+                sh_feat[lid * C4 + c4] = f4;
+            }
         }
         barrier();
         if (done) continue;
@@ -80,7 +89,7 @@ void main() {
                 break;
             }
             float w = alpha * T;
-            for (uint c = 0u; c < CHANNELS; c++) acc[c] += w * sh_feat[j * CHANNELS + c];
+            for (uint c4 = 0u; c4 < C4; c4++) acc[c4] += w * sh_feat[j * C4 + c4];
             depth += w * b.z;
             T = next_T;
             last = batch + j - start + 1u;
@@ -89,7 +98,7 @@ void main() {
 
     if (!inside) return;
     uint p = pix.y * f.width + pix.x;
-    for (uint c = 0u; c < CHANNELS; c++) pc.out_features.v[p * CHANNELS + c] = acc[c] + T * f.background[c];
+    for (uint c = 0u; c < CHANNELS; c++) pc.out_features.v[p * CHANNELS + c] = acc[c / 4u][c % 4u] + T * f.background[c];
     pc.out_alpha.v[p] = 1.0 - T;
     pc.out_depth.v[p] = depth;
     pc.out_transmittance.v[p] = T;
