@@ -8,6 +8,7 @@
 //! intersection (emission index); accumulate_isects then sums each Gaussian's intersections
 //! in order, so the result is bitwise reproducible.
 #extension GL_KHR_shader_subgroup_basic : require
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
@@ -60,7 +61,7 @@ void main() {
     float g_feat[16 * CHANNELS], behind[16 * CHANNELS];
     uint my_last[16];
     uint row_max = 0u;
-    for (uint x = 0u; x < 16u; x++) {
+    [[unroll]] for (uint x = 0u; x < 16u; x++) {
         uint px = tile.x * TILE + x;
         bool inside = px < f.width && py < f.height;
         uint p = py * f.width + px;
@@ -105,7 +106,9 @@ void main() {
             float part_f[CHANNELS];
             for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
             for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
-            for (uint x = 0u; x < 16u; x++) {
+            // Unrolled: the row's per-pixel state stays in registers (indexing it with a loop
+            // variable would put it in scratch memory, a loop over lanes per access on lavapipe).
+            [[unroll]] for (uint x = 0u; x < 16u; x++) {
                 if (pos >= my_last[x]) continue;
                 vec2 d = a.xy - vec2(float(tile.x * TILE + x) + 0.5, float(py) + 0.5);
                 float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
@@ -118,7 +121,7 @@ void main() {
                 T[x] *= ra;
                 float w = alpha * T[x];
                 float v_alpha = 0.0;
-                for (uint c = 0u; c < CHANNELS; c++) {
+                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
                     float fc = sh_feat[jj * CHANNELS + c];
                     float gc = g_feat[x * CHANNELS + c];
                     part_f[c] += w * gc;
