@@ -22,6 +22,18 @@ impl Splat {
     }
 }
 
+/// The 1.3-field-of-view clamp of x/z and y/z (negative and positive sides), written for an
+/// off-centre principal point.
+pub fn fov_limits(v: &View) -> (f64, f64, f64, f64) {
+    let (w, h) = (v.width as f64, v.height as f64);
+    (
+        v.cx / v.fx + 0.3 * w / (2.0 * v.fx),
+        (w - v.cx) / v.fx + 0.3 * w / (2.0 * v.fx),
+        v.cy / v.fy + 0.3 * h / (2.0 * v.fy),
+        (h - v.cy) / v.fy + 0.3 * h / (2.0 * v.fy),
+    )
+}
+
 pub fn project_splat(v: &View, mean: [f64; 3], sigma: f64, opacity: f64) -> Splat {
     let mut s = Splat::default();
     let r = &v.rot;
@@ -38,11 +50,7 @@ pub fn project_splat(v: &View, mean: [f64; 3], sigma: f64, opacity: f64) -> Spla
         var = v3;
     }
 
-    let (w, h) = (v.width as f64, v.height as f64);
-    let lim_xn = v.cx / v.fx + 0.3 * w / (2.0 * v.fx);
-    let lim_xp = (w - v.cx) / v.fx + 0.3 * w / (2.0 * v.fx);
-    let lim_yn = v.cy / v.fy + 0.3 * h / (2.0 * v.fy);
-    let lim_yp = (h - v.cy) / v.fy + 0.3 * h / (2.0 * v.fy);
+    let (lim_xn, lim_xp, lim_yn, lim_yp) = fov_limits(v);
     let rz = 1.0 / p[2];
     let tx = p[2] * (p[0] * rz).clamp(-lim_xn, lim_xp);
     let ty = p[2] * (p[1] * rz).clamp(-lim_yn, lim_yp);
@@ -70,6 +78,7 @@ pub fn project_splat(v: &View, mean: [f64; 3], sigma: f64, opacity: f64) -> Spla
     let uv = [v.fx * p[0] * rz + v.cx, v.fy * p[1] * rz + v.cy];
     let slack = 0.01;
     let x0 = (uv[0] - ex - 0.5 - slack).ceil().max(0.0);
+    let (w, h) = (v.width as f64, v.height as f64);
     let x1 = (uv[0] + ex - 0.5 + slack).floor().min(w - 1.0);
     let y0 = (uv[1] - ey - 0.5 - slack).ceil().max(0.0);
     let y1 = (uv[1] + ey - 0.5 + slack).floor().min(h - 1.0);
@@ -111,11 +120,7 @@ pub fn project_bwd(v: &View, mean: [f64; 3], sigma: f64, opacity: f64, v_uv: [f6
         f3 = (var / (var + v.filter3d)).powf(1.5);
         var += v.filter3d;
     }
-    let (w, h) = (v.width as f64, v.height as f64);
-    let lim_xn = v.cx / v.fx + 0.3 * w / (2.0 * v.fx);
-    let lim_xp = (w - v.cx) / v.fx + 0.3 * w / (2.0 * v.fx);
-    let lim_yn = v.cy / v.fy + 0.3 * h / (2.0 * v.fy);
-    let lim_yp = (h - v.cy) / v.fy + 0.3 * h / (2.0 * v.fy);
+    let (lim_xn, lim_xp, lim_yn, lim_yp) = fov_limits(v);
     let rz = 1.0 / p[2];
     let (rx_raw, ry_raw) = (p[0] * rz, p[1] * rz);
     let rx = rx_raw.clamp(-lim_xn, lim_xp);

@@ -25,6 +25,13 @@ pub struct Rendered {
     pub n_isects: u64,
 }
 
+/// `project_splat` for every Gaussian.
+pub fn project_all<T: Copy + Into<f64>>(view: &View, means: &[T], sigmas: &[T], opacities: &[T]) -> Vec<Splat> {
+    (0..sigmas.len())
+        .map(|i| project_splat(view, [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()], sigmas[i].into(), opacities[i].into()))
+        .collect()
+}
+
 /// Each tile's list: the visible splats whose box touches it, front to back by camera z,
 /// equal z by lower index (what the GPU's depth sort, emission and stable tile sort give).
 pub fn tile_lists(view: &View, splats: &[Splat]) -> Vec<Vec<u32>> {
@@ -53,13 +60,7 @@ pub fn render_reference<T: Copy + Into<f64>>(
     channels: usize,
     background: &[f32],
 ) -> Rendered {
-    let n = sigmas.len();
-    let splats: Vec<Splat> = (0..n)
-        .map(|i| {
-            let m = [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()];
-            project_splat(view, m, sigmas[i].into(), opacities[i].into())
-        })
-        .collect();
+    let splats = project_all(view, means, sigmas, opacities);
     let (tx, _) = view.tiles();
     let lists = tile_lists(view, &splats);
     let n_isects = lists.iter().map(|l| l.len() as u64).sum();
@@ -124,7 +125,7 @@ pub fn render_backward_reference<T: Copy + Into<f64>>(
     use super::rasterize::{rasterize_pixel_bwd, SplatGrad};
     let n = sigmas.len();
     let mean = |i: usize| [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()];
-    let splats: Vec<Splat> = (0..n).map(|i| project_splat(view, mean(i), sigmas[i].into(), opacities[i].into())).collect();
+    let splats = project_all(view, means, sigmas, opacities);
     let (tx, _) = view.tiles();
     let lists = tile_lists(view, &splats);
     let mut grads = vec![SplatGrad::zero(channels); n];
