@@ -18,7 +18,7 @@ fn main() {
         println!("cargo:rerun-if-changed={}", entry.unwrap().path().display());
     }
     // Extra builds of a kernel with a macro defined: (kernel, variant name, macro).
-    const VARIANTS: &[(&str, &str, &str)] = &[("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS")];
+    const VARIANTS: &[(&str, &str, &str)] = &[("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"), ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS")];
     let mut builds: Vec<(PathBuf, String, Option<&str>)> = Vec::new();
     for path in names {
         println!("cargo:rerun-if-changed={}", path.display());

@@ -124,3 +124,77 @@ fn gpu_fast_path_matches_the_plain_cpu_evaluation() {
     }
     persona_tests::assert_clean(&dev);
 }
+
+/// The GPU backward of `net` on the case's points, as host tensors.
+fn gpu_backward(dev: &persona_engine::Device, c: &Case, net: &DeformNet) -> persona_engine::passes::deform::DeformGradsHost {
+    use persona_engine::passes::deform::GpuDeformNet;
+    use persona_engine::Buffer;
+    let n = c.dominant.len();
+    let pose6 = pose_6d(&c.body_pose);
+    let g_off: Vec<f32> = c.z.arrays["g_offset"].to_f64().iter().map(|&x| x as f32).collect();
+    let g = GpuDeformNet::upload(dev, net, &c.ring).unwrap();
+    let points = Buffer::from_slice(dev, "points", &c.points.iter().map(|&x| x as f32).collect::<Vec<f32>>()).unwrap();
+    let dominant = Buffer::from_slice(dev, "dominant", &c.dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
+    let go = Buffer::from_slice(dev, "g_offset", &g_off).unwrap();
+    g.set_pose(dev, &pose6).unwrap();
+    let grads = g.gradients(dev, n as u32).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    g.record_backward(&mut rec, &points, &dominant, &go, &grads, dev.info().float_atomics).unwrap();
+    rec.submit().unwrap();
+    g.read_gradients(dev, &grads).unwrap()
+}
+
+fn f64s(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| x as f64).collect()
+}
+
+#[test]
+fn gpu_backward_matches_the_cpu_twin_and_the_fixtures() {
+    let dev = persona_tests::device();
+    for name in ["small_n64_res8_c4.npz", "persona_n2000.npz"] {
+        let Some(c) = load(name) else { return };
+        let pose6 = pose_6d(&c.body_pose);
+        let want = c.net.backward(&c.points, &c.dominant, &pose6, &c.ring, &c.z.arrays["g_offset"].to_f64());
+        let got = gpu_backward(&dev, &c, &c.net);
+        let check = |what: &str, got: &[f32], want: &[f64], fixture: Option<&str>| {
+            let e = rel_err_norm(&f64s(got), want);
+            assert!(e < 1e-4, "{name} {what}: GPU vs CPU {e:.3e}");
+            if let Some(key) = fixture {
+                let ef = rel_err_norm(&f64s(got), &c.z.arrays[key].to_f64());
+                assert!(ef < 1e-3, "{name} {what}: GPU vs fixture {ef:.3e}");
+            }
+        };
+        check("triplane", &got.triplane, &want.triplane, Some("d_triplane"));
+        for (l, ((gw, gb), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
+            check(&format!("W{l}"), gw, ww, Some(&format!("d_W{l}")));
+            check(&format!("b{l}"), gb, wb, Some(&format!("d_b{l}")));
+        }
+        for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
+            check(&format!("gamma{l}"), gg, wg, Some(&format!("d_gn_gamma{l}")));
+            check(&format!("beta{l}"), gbt, wbt, Some(&format!("d_gn_beta{l}")));
+        }
+        check("pose6d", &got.pose6d, &want.pose6d, None);
+    }
+    persona_tests::assert_clean(&dev);
+}
+
+#[test]
+fn gpu_backward_at_every_size() {
+    use persona_engine::avatar::network::{init_network, DeformConfig};
+    let dev = persona_tests::device();
+    let Some(c) = load("small_n64_res8_c4.npz") else { return };
+    for (hidden, hidden_layers) in [(16usize, 1usize), (16, 3), (32, 2), (128, 2), (128, 4)] {
+        let mut net = init_network(DeformConfig { channels: 4, res: 8, hidden, hidden_layers }, 5);
+        // A non-zero output layer, or every gradient below it is zero.
+        let last = net.layers.len() - 1;
+        net.layers[last].0.iter_mut().enumerate().for_each(|(i, w)| *w = ((i % 7) as f64 - 3.0) * 0.1);
+        let want = net.backward(&c.points, &c.dominant, &pose_6d(&c.body_pose), &c.ring, &c.z.arrays["g_offset"].to_f64());
+        let got = gpu_backward(&dev, &c, &net);
+        for (l, ((gw, gb), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
+            assert!(rel_err_norm(&f64s(gw), ww) < 1e-4 && rel_err_norm(&f64s(gb), wb) < 1e-4, "H {hidden} L {hidden_layers}: layer {l}");
+        }
+        assert!(rel_err_norm(&f64s(&got.triplane), &want.triplane) < 1e-4, "H {hidden} L {hidden_layers}: triplane");
+        assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "H {hidden} L {hidden_layers}: pose");
+    }
+    persona_tests::assert_clean(&dev);
+}

@@ -66,6 +66,8 @@ kernel_table! {
     DEFORM_POSE = DEFORM_POSE, DeformPosePush;
     DEFORM_MLP = DEFORM_MLP, DeformMlpPush;
     PEAK_FMA = PEAK_FMA, PeakFmaPush;
+    DEFORM_BWD = DEFORM_BWD, DeformBwdPush;
+    DEFORM_BWD_CAS = DEFORM_BWD_CAS, DeformBwdPush;
 }
 
 /// Per-frame constants (`glsl/common/frame.glsl`, scalar layout).
@@ -506,6 +508,31 @@ pub struct PeakFmaPush {
     pub iterations: u32,
     pub seed: f32,
 }
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct DeformBwdPush {
+    pub triplane: Addr,
+    pub points: Addr,
+    pub dominant: Addr,
+    pub ring: Addr,
+    pub pose6d: Addr,
+    pub params: Addr,
+    pub g_offset: Addr,
+    pub d_params: Addr,
+    pub d_triplane: Addr,
+    pub d_pose6d: Addr,
+    pub scratch: Addr,
+    pub n: u32,
+    pub channels: u32,
+    pub res: u32,
+    pub hidden: u32,
+    pub layers: u32,
+    pub _pad: u32,
+}
+
+/// f32 values of `deform_bwd`'s working arrays per Gaussian.
+pub const DEFORM_BWD_SCRATCH: u32 = 2 * 222 + 2 * 4 * 128 + 16 + 3 * 128;
 
 /// Largest hidden width of the deformation network's GPU kernels.
 pub const DEFORM_MAX_HIDDEN: u32 = 128;

@@ -1,6 +1,6 @@
 //! `persona deform`: run the deformation network on a case in the fixture schema
-//! (`../shared/fixtures/mlp/README.md`): offsets on the GPU (fast path), gradients of
-//! `sum(g_offset * offset)` from the f64 twin.
+//! (`../shared/fixtures/mlp/README.md`): offsets on the GPU (fast path) and the gradients of
+//! `sum(g_offset * offset)` on the GPU (`deform_bwd`).
 use anyhow::Result;
 use persona_engine::io::npz::{Array, Dim, Npz};
 use persona_engine::kernels::cpu::deform::{pose_6d, DeformNet, POSE_JOINTS};
@@ -63,18 +63,22 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let mut out = Npz::new(&a.out.display().to_string());
     out.insert("offset", Array::from_f32(&[n, 3], &offsets.read_vec::<f32>(dev, 3 * n)?));
     if let Some(go) = g_offset {
-        let gr = net.backward(&points, &dominant, &pose6, &ring, &go);
-        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        out.insert("d_triplane", Array::from_f32(&[3, c, r, r], &f(&gr.triplane)));
-        for (i, (dw, db)) in gr.layers.iter().enumerate() {
-            out.insert(&format!("d_W{i}"), Array::from_f32(&[db.len(), dw.len() / db.len()], &f(dw)));
-            out.insert(&format!("d_b{i}"), Array::from_f32(&[db.len()], &f(db)));
+        let gob = Buffer::from_slice(dev, "g_offset", &go.iter().map(|&x| x as f32).collect::<Vec<f32>>())?;
+        let grads = g.gradients(dev, n as u32)?;
+        let mut rec = dev.recorder()?;
+        g.record_backward(&mut rec, &pb, &db, &gob, &grads, dev.info().float_atomics)?;
+        rec.submit()?;
+        let gr = g.read_gradients(dev, &grads)?;
+        out.insert("d_triplane", Array::from_f32(&[3, c, r, r], &gr.triplane));
+        for (i, (dw, dbias)) in gr.layers.iter().enumerate() {
+            out.insert(&format!("d_W{i}"), Array::from_f32(&[dbias.len(), dw.len() / dbias.len()], dw));
+            out.insert(&format!("d_b{i}"), Array::from_f32(&[dbias.len()], dbias));
         }
         for (i, (dg, dbeta)) in gr.norms.iter().enumerate() {
-            out.insert(&format!("d_gn_gamma{i}"), Array::from_f32(&[dg.len()], &f(dg)));
-            out.insert(&format!("d_gn_beta{i}"), Array::from_f32(&[dbeta.len()], &f(dbeta)));
+            out.insert(&format!("d_gn_gamma{i}"), Array::from_f32(&[dg.len()], dg));
+            out.insert(&format!("d_gn_beta{i}"), Array::from_f32(&[dbeta.len()], dbeta));
         }
-        out.insert("d_body_pose6d", Array::from_f32(&[21, 6], &f(&gr.pose6d)));
+        out.insert("d_body_pose6d", Array::from_f32(&[21, 6], &gr.pose6d));
     }
     out.write(&a.out)?;
     eprintln!("{}: {n} points -> {}", a.case.display(), a.out.display());

@@ -5,7 +5,7 @@
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::cpu::deform::{DeformNet, GROUPS, POSE_JOINTS};
-use persona_kernels::{self as k, DeformMlpPush, DeformPosePush, DeformTriplanePush, DEFORM_MAX_HIDDEN, DEFORM_MAX_LAYERS, DEFORM_MISC_VEC4};
+use persona_kernels::{self as k, DeformBwdPush, DeformMlpPush, DEFORM_BWD_SCRATCH, DeformPosePush, DeformTriplanePush, DEFORM_MAX_HIDDEN, DEFORM_MAX_LAYERS, DEFORM_MISC_VEC4};
 
 /// A network's parameters on the GPU.
 pub struct GpuDeformNet {
@@ -20,6 +20,8 @@ pub struct GpuDeformNet {
     pub hidden_w: Vec<Buffer>,
     /// GroupNorm parameters, hidden biases, the output layer (`deform_mlp`'s `Misc`).
     pub misc: Buffer,
+    /// Every parameter but the triplane, packed in `deform_bwd`'s order (`pack_params`).
+    pub params: Buffer,
     /// [22,21] u32
     pub ring: Buffer,
     /// [21,6] f32, written per frame
@@ -29,6 +31,37 @@ pub struct GpuDeformNet {
 }
 
 const UBO_BYTES: u64 = 65536;
+
+/// `deform_bwd`'s order: W0 b0, (W_l b_l) for the hidden layers, W_out b_out, then (gamma_l
+/// beta_l) for every hidden layer.
+pub fn pack_params(net: &DeformNet) -> Vec<f32> {
+    let mut out = Vec::new();
+    for (w, b) in &net.layers {
+        out.extend(w.iter().chain(b).map(|&x| x as f32));
+    }
+    for (g, b) in &net.norms {
+        out.extend(g.iter().chain(b).map(|&x| x as f32));
+    }
+    out
+}
+
+/// Gradients read back from `record_backward`, shaped like the network's tensors.
+#[derive(Clone, Debug)]
+pub struct DeformGradsHost {
+    pub triplane: Vec<f32>,
+    pub layers: Vec<(Vec<f32>, Vec<f32>)>,
+    pub norms: Vec<(Vec<f32>, Vec<f32>)>,
+    pub pose6d: Vec<f32>,
+}
+
+/// Gradient buffers of a network, and the backward's working memory for `n` Gaussians.
+pub struct GpuDeformGrads {
+    pub params: Buffer,
+    pub triplane: Buffer,
+    pub pose6d: Buffer,
+    scratch: Buffer,
+    n: u32,
+}
 
 /// `deform_mlp`'s `Misc` block: per hidden layer gamma, beta, bias (layer 0's bias is in the
 /// pose half), then the output weights and bias (padded to a vec4).
@@ -67,7 +100,7 @@ impl GpuDeformNet {
             && net.layers[1..layers].iter().all(|(w, b)| w.len() == hidden * hidden && b.len() == hidden)
             && net.layers[layers].0.len() == 3 * hidden
             && net.layers[layers].1.len() == 3;
-        if !shapes_ok {
+        if !shapes_ok || net.channels > 32 {
             return Err(Error::Invalid(format!(
                 "deformation network: 1 to {DEFORM_MAX_LAYERS} hidden layers, all {hidden} wide (a multiple of {GROUPS}, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3"
             )));
@@ -90,6 +123,7 @@ impl GpuDeformNet {
                 })
                 .collect::<Result<_>>()?,
             misc: Buffer::from_slice(dev, "deform.misc", &pack_misc(net))?,
+            params: Buffer::from_slice(dev, "deform.params", &pack_params(net))?,
             ring: Buffer::from_slice(dev, "deform.ring", &ring_u32)?,
             pose6d: Buffer::new(dev, "deform.pose6d", (6 * POSE_JOINTS * 4) as u64)?,
             h_pose: Buffer::new(dev, "deform.h_pose", 22 * hidden as u64 * 4)?,
@@ -138,6 +172,69 @@ impl GpuDeformNet {
         let x = groups.min(65535) as u32;
         let y = if x == 0 { 0 } else { groups.div_ceil(x as u64) as u32 };
         rec.dispatch_uniform(&k::DEFORM_MLP, &[self.hidden, self.layers], &mlp, &uniforms, [x, y, 1])
+    }
+
+    /// Gradient buffers sized for this network and `n` Gaussians.
+    pub fn gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
+        Ok(GpuDeformGrads {
+            params: Buffer::new(dev, "deform.d_params", self.params.size())?,
+            triplane: Buffer::new(dev, "deform.d_triplane", self.triplane.size())?,
+            pose6d: Buffer::new(dev, "deform.d_pose6d", (6 * POSE_JOINTS * 4) as u64)?,
+            scratch: Buffer::new(dev, "deform.bwd_scratch", n as u64 * DEFORM_BWD_SCRATCH as u64 * 4)?,
+            n,
+        })
+    }
+
+    /// Records the backward of `sum(g_offset * offset)` for the points and dominant joints
+    /// (the plain evaluation, atomics per parameter); the gradients are zeroed first.
+    pub fn record_backward(&self, rec: &mut Recorder, points: &Buffer, dominant: &Buffer, g_offset: &Buffer, grads: &GpuDeformGrads, float_atomics: bool) -> Result<()> {
+        rec.stage("deform_bwd");
+        rec.fill(&grads.params, 0);
+        rec.fill(&grads.triplane, 0);
+        rec.fill(&grads.pose6d, 0);
+        let push = DeformBwdPush {
+            triplane: self.triplane.address(),
+            points: points.address(),
+            dominant: dominant.address(),
+            ring: self.ring.address(),
+            pose6d: self.pose6d.address(),
+            params: self.params.address(),
+            g_offset: g_offset.address(),
+            d_params: grads.params.address(),
+            d_triplane: grads.triplane.address(),
+            d_pose6d: grads.pose6d.address(),
+            scratch: grads.scratch.address(),
+            n: grads.n,
+            channels: self.channels,
+            res: self.res,
+            hidden: self.hidden,
+            layers: self.layers,
+            _pad: 0,
+        };
+        let kernel = if float_atomics { &k::DEFORM_BWD } else { &k::DEFORM_BWD_CAS };
+        rec.dispatch_1d(kernel, &push, grads.n as u64, 64)
+    }
+
+    /// Reads gradients back into the network's shapes.
+    pub fn read_gradients(&self, dev: &Device, grads: &GpuDeformGrads) -> Result<DeformGradsHost> {
+        let (h, l) = (self.hidden as usize, self.layers as usize);
+        let input = 3 * self.channels as usize + 6 * POSE_JOINTS;
+        let flat: Vec<f32> = grads.params.read_vec(dev, (self.params.size() / 4) as usize)?;
+        let mut at = 0;
+        let mut take = |len: usize| {
+            let v = flat[at..at + len].to_vec();
+            at += len;
+            v
+        };
+        let mut layers = Vec::new();
+        for i in 0..=l {
+            let (rows, fan) = if i == l { (3, h) } else { (h, if i == 0 { input } else { h }) };
+            let w = take(rows * fan);
+            layers.push((w, take(rows)));
+        }
+        let norms = (0..l).map(|_| (take(h), take(h))).collect();
+        let tn = (3 * self.channels * self.res * self.res) as usize;
+        Ok(DeformGradsHost { triplane: grads.triplane.read_vec(dev, tn)?, layers, norms, pose6d: grads.pose6d.read_vec(dev, 6 * POSE_JOINTS)? })
     }
 
     /// Floating-point operations of one frame for `n` Gaussians (multiply-adds count 2).
