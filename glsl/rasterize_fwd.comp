@@ -22,6 +22,7 @@ layout(push_constant, scalar) uniform Push {
     F32Buf out_depth;           // out [H,W] f32
     F32Buf out_transmittance;   // out [H,W] f32 final T
     U32Buf out_last;            // out [H,W] u32 entries of the tile list consumed
+    U32Buf stats;               // [1] u32 longest tile list (atomic max; zeroed per frame)
 } pc;
 
 shared vec4 sh_a[256];                 // u, v, conic xx, conic xy
@@ -49,7 +50,12 @@ void main() {
     uint last = 0u;
     bool done = !inside;
 
-    if (lid == 0u) sh_done = 0u;
+    if (lid == 0u) {
+        sh_done = 0u;
+        // The host checks this after the frame: software Vulkan caps an invocation's loop
+        // iterations, which a long enough list would pass.
+        atomicMax(pc.stats.v[0], end - start);
+    }
     barrier();
     if (done) atomicAdd(sh_done, 1u);
 

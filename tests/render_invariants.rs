@@ -77,3 +77,38 @@ fn orbit_camera_at_angle_zero_is_the_framing_camera() {
         }
     }
 }
+
+#[test]
+fn long_tile_lists_render_or_fail_clearly() {
+    use persona_engine::kernels::cpu::render::render_reference;
+    use persona_tests::max_abs_diff;
+    let dev = device();
+    let cam = persona_engine::Camera { rot: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], trans: [0.0, 0.0, 2.0], fx: 16.0, fy: 16.0, cx: 8.0, cy: 8.0, width: 16, height: 16 };
+    let s = RenderSettings::persona(3);
+    let mut rng = Rng::new(21);
+    let scene = |n: usize, rng: &mut Rng| {
+        let mut g = Gaussians { channels: 3, ..Default::default() };
+        for _ in 0..n {
+            // About a pixel wide and faint (just above the 1/255 cut): all in the one tile, none
+            // saturates a pixel, so every pixel walks the whole list.
+            g.means.extend([rng.range(-0.8, 0.8) as f32, rng.range(-0.8, 0.8) as f32, rng.range(-0.05, 0.05) as f32]);
+            g.sigmas.push(0.125);
+            g.opacities.push(0.01);
+            g.features.extend([0.9f32, 0.5, 0.1]);
+        }
+        g
+    };
+    let g = scene(30_000, &mut rng);
+    let mut r = Renderer::new(&dev).unwrap();
+    let st = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false).unwrap();
+    assert!(st.n_isects > 29_000, "the list is long: {}", st.n_isects);
+    let img = r.images().unwrap();
+    let want = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, 3, &s.background);
+    assert!(max_abs_diff(&img.features, &want.features) < 1e-4, "a 30,000-entry list renders exactly");
+    if dev.info().kind == "CPU" {
+        let g = scene(70_000, &mut rng);
+        let e = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false).unwrap_err();
+        assert!(e.to_string().contains("65,535"), "{e}");
+    }
+    assert_clean(&dev);
+}

@@ -256,6 +256,7 @@ pub struct RasterizeFwdPush {
     pub out_depth: Addr,
     pub out_transmittance: Addr,
     pub out_last: Addr,
+    pub stats: Addr,
 }
 
 /// K channels of an image: element (p, k) at `p * stride + offset + k` (`glsl/common/image.glsl`).

@@ -8,6 +8,11 @@ use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
 use persona_kernels::{self as k, EmitIsectsPush, FrameParams, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
 
+/// Longest tile list a CPU Vulkan device (lavapipe) renders correctly: each pixel's loops run
+/// once per entry (plus once per 256-entry batch), and llvmpipe ends an invocation's loops after
+/// 65,535 iterations in all.
+pub const LAVAPIPE_MAX_LIST: u32 = 60_000;
+
 /// Gaussians uploaded to the GPU.
 pub struct GpuGaussians {
     pub n: u32,
@@ -122,6 +127,8 @@ pub(crate) struct PerPixel {
 pub struct Renderer {
     pub(crate) dev: Device,
     pub(crate) frame: Buffer,
+    /// [1] u32: the frame's longest tile list.
+    stats: Buffer,
     pub(crate) gauss: Option<PerGaussian>,
     pub(crate) isect: Option<PerIsect>,
     pub(crate) pixel: Option<PerPixel>,
@@ -134,6 +141,7 @@ impl Renderer {
         Ok(Renderer {
             dev: dev.clone(),
             frame: Buffer::new(dev, "frame", std::mem::size_of::<FrameParams>() as u64)?,
+            stats: Buffer::new(dev, "frame_stats", 16)?,
             gauss: None,
             isect: None,
             pixel: None,
@@ -245,6 +253,10 @@ impl Renderer {
             let isect = self.isect.as_ref().unwrap();
             let requested: u32 = isect.tile_sort.state().read_vec::<u32>(&self.dev, 2)?[1];
             if requested <= capacity {
+                let longest: u32 = self.stats.read_vec::<u32>(&self.dev, 1)?[0];
+                if self.dev.info().kind == "CPU" && longest > LAVAPIPE_MAX_LIST {
+                    return Err(Error::Limit { what: "a tile's list on a CPU Vulkan device (its loops stop after 65,535 iterations)".into(), size: longest as u64, limit: LAVAPIPE_MAX_LIST as u64 });
+                }
                 return Ok(FrameStats { n_isects: requested, rerenders, stages });
             }
             rerenders += 1;
@@ -321,6 +333,7 @@ impl Renderer {
         rec.dispatch_indirect(&k::TILE_RANGES, &ranges, pi.tile_sort.state(), 8)?;
 
         rec.stage("rasterize_fwd");
+        rec.fill(&self.stats, 0);
         let raster = RasterizeFwdPush {
             frame: self.frame.address(),
             tile_ranges: pp.tile_ranges.address(),
@@ -332,6 +345,7 @@ impl Renderer {
             out_depth: pp.depth.address(),
             out_transmittance: pp.transmittance.address(),
             out_last: pp.last.address(),
+            stats: self.stats.address(),
         };
         rec.dispatch(&k::RASTERIZE_FWD, &[g.channels], &raster, [cam.width.div_ceil(TILE), cam.height.div_ceil(TILE), 1])?;
         Ok(())
