@@ -18,16 +18,31 @@ fn hwc(v: &[f64], c: usize, h: usize, w: usize) -> Vec<f64> {
     o
 }
 
+/// One SSIM fixture with its images as [H,W,C].
+struct SsimCase {
+    z: Npz,
+    c: usize,
+    h: usize,
+    w: usize,
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+fn ssim_case(case: &str) -> Option<SsimCase> {
+    let z = Npz::read(&fixture(&format!("ssim/{case}"))?).unwrap();
+    let shape = z.get("rendered", &[Dim::Exactly(3), Dim::Any, Dim::Any]).unwrap().shape.clone();
+    let (c, h, w) = (shape[0], shape[1], shape[2]);
+    let dims = [Dim::Exactly(c), Dim::Exactly(h), Dim::Exactly(w)];
+    let x = hwc(&z.f64s("rendered", &dims).unwrap(), c, h, w);
+    let y = hwc(&z.f64s("target", &dims).unwrap(), c, h, w);
+    Some(SsimCase { z, c, h, w, x, y })
+}
+
 #[test]
 fn cpu_ssim_matches_the_fixtures() {
     for case in ["ssim_3x32x48.npz", "ssim_3x100x70.npz"] {
-        let Some(path) = fixture(&format!("ssim/{case}")) else { return };
-        let z = Npz::read(&path).unwrap();
-        let shape = z.get("rendered", &[Dim::Exactly(3), Dim::Any, Dim::Any]).unwrap().shape.clone();
-        let (c, h, w) = (shape[0], shape[1], shape[2]);
+        let Some(SsimCase { z, c, h, w, x, y }) = ssim_case(case) else { return };
         let dims = [Dim::Exactly(c), Dim::Exactly(h), Dim::Exactly(w)];
-        let x = hwc(&z.f64s("rendered", &dims).unwrap(), c, h, w);
-        let y = hwc(&z.f64s("target", &dims).unwrap(), c, h, w);
         let (s, grad, map) = ssim(&x, &y, h, w, c);
         let want = z.scalar_f64("ssim").unwrap();
         assert!((s - want).abs() < 1e-9, "{case}: ssim {s} vs {want}");
@@ -43,13 +58,10 @@ fn cpu_ssim_matches_the_fixtures() {
 fn gpu_ssim_matches_the_fixtures() {
     let dev = device();
     for case in ["ssim_3x32x48.npz", "ssim_3x100x70.npz"] {
-        let Some(path) = fixture(&format!("ssim/{case}")) else { return };
-        let z = Npz::read(&path).unwrap();
-        let shape = z.get("rendered", &[Dim::Exactly(3), Dim::Any, Dim::Any]).unwrap().shape.clone();
-        let (c, h, w) = (shape[0], shape[1], shape[2]);
+        let Some(SsimCase { z, c, h, w, x, y }) = ssim_case(case) else { return };
         let dims = [Dim::Exactly(c), Dim::Exactly(h), Dim::Exactly(w)];
-        let x: Vec<f32> = hwc(&z.f64s("rendered", &dims).unwrap(), c, h, w).iter().map(|&v| v as f32).collect();
-        let y: Vec<f32> = hwc(&z.f64s("target", &dims).unwrap(), c, h, w).iter().map(|&v| v as f32).collect();
+        let x: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        let y: Vec<f32> = y.iter().map(|&v| v as f32).collect();
         // An empty scene renders exactly its background; a frame of it is then overwritten with
         // the fixture's image, which is what the loss reads.
         let empty = persona_engine::Gaussians { channels: 3, ..Default::default() };

@@ -173,11 +173,7 @@ pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
 /// normals and the render of the procedural avatar dancing, framed like `bench splat`; with
 /// `deform`, the deformation network too. Returns the report and, with `deform`, the
 /// network's GFLOP/s.
-pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32) -> Result<BenchReport> {
-    Ok(bench_frame_with(dev, width, height, frames, false)?.0)
-}
-
-pub fn bench_frame_with(dev: &Device, width: u32, height: u32, frames: u32, deform: bool) -> Result<(BenchReport, Option<f64>)> {
+pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: bool) -> Result<(BenchReport, Option<f64>)> {
     use crate::animation::builtin::builtin;
     use crate::animation::player::Player;
     use crate::avatar::Avatar;

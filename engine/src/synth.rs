@@ -2,6 +2,7 @@
 //! humanoid (the benchmark's stand-in for a subdivided SMPL-X avatar) and a camera that frames
 //! it. Deterministic for a given seed.
 use crate::scene::{Camera, Gaussians};
+use persona_kernels::cpu::vec3::{cross, dot, normalize, sub};
 
 /// A capsule: segment `a`-`b` with radius `r`, and its colour.
 struct Capsule {
@@ -38,19 +39,6 @@ fn humanoid() -> Vec<Capsule> {
     parts
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-fn norm(a: [f64; 3]) -> [f64; 3] {
-    let l = dot(a, a).sqrt();
-    [a[0] / l, a[1] / l, a[2] / l]
-}
 
 fn inside(c: &Capsule, p: [f64; 3]) -> bool {
     let ab = sub(c.b, c.a);
@@ -96,8 +84,8 @@ pub fn body_cloud(n: usize, seed: u64) -> Gaussians {
         let c = &parts[k];
         let axis = sub(c.b, c.a);
         let len = dot(axis, axis).sqrt();
-        let w = if len > 1e-9 { norm(axis) } else { [0.0, 1.0, 0.0] };
-        let u = norm(cross(w, if w[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] }));
+        let w = if len > 1e-9 { normalize(axis) } else { [0.0, 1.0, 0.0] };
+        let u = normalize(cross(w, if w[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] }));
         let v = cross(w, u);
         let cyl = 2.0 * std::f64::consts::PI * c.r * len;
         let p = if rng.f64() * (cyl + 4.0 * std::f64::consts::PI * c.r * c.r) < cyl {
@@ -144,7 +132,7 @@ pub fn orbit_camera(width: u32, height: u32, angle: f64) -> Camera {
     let (s, c) = angle.sin_cos();
     // Camera centre on a circle around the body's axis, looking at it.
     let centre = [dist * s, 0.86, dist * c];
-    let fwd = norm([-centre[0], 0.0, -centre[2]]);
+    let fwd = normalize([-centre[0], 0.0, -centre[2]]);
     let down = [0.0, -1.0, 0.0];
     let right = cross(down, fwd);
     cam.rot = [right, down, fwd];

@@ -1,6 +1,6 @@
 //! `persona bench`: timings with GPU timestamps; `--json` prints one object per run.
 use anyhow::Result;
-use persona_engine::bench::{bench_ceiling, bench_frame_with, bench_sort, bench_splat, bench_train_step, BenchReport};
+use persona_engine::bench::{bench_ceiling, bench_frame, bench_sort, bench_splat, bench_train_step, BenchReport};
 use persona_engine::Device;
 
 #[derive(clap::Subcommand)]
@@ -112,7 +112,7 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
             };
             for (w, h) in sizes {
                 anyhow::ensure!(w > 0 && h > 0, "width and height must be positive");
-                let (r, gflops) = bench_frame_with(dev, w, h, frames, deform)?;
+                let (r, gflops) = bench_frame(dev, w, h, frames, deform)?;
                 match (gflops, json) {
                     (Some(g), true) => {
                         let j = r.to_json();

@@ -5,6 +5,7 @@
 //! deterministic and exported in the SMPL-X npz layout, so it stands in for a licensed model.
 use super::smplx::BodyModel;
 use super::{smplx_parents, NUM_JOINTS};
+use persona_kernels::cpu::vec3::{cross, normalize, sub};
 
 /// Part labels of vertices (and of the Gaussians made from them).
 pub const PART_BODY: u8 = 0;
@@ -90,16 +91,6 @@ fn lerp3(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-fn norm(a: [f64; 3]) -> [f64; 3] {
-    let l = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt().max(1e-12);
-    [a[0] / l, a[1] / l, a[2] / l]
-}
 
 struct Builder {
     verts: Vec<[f64; 3]>,
@@ -120,8 +111,8 @@ impl Builder {
         for (i, s) in stations.iter().enumerate() {
             let a = stations[i.saturating_sub(1)].c;
             let b = stations[(i + 1).min(n - 1)].c;
-            let t = norm(sub(b, a));
-            let u = norm(cross(up, t));
+            let t = normalize(sub(b, a));
+            let u = normalize(cross(up, t));
             let w = cross(t, u);
             ring_starts.push(self.verts.len());
             self.rings.push((self.verts.len(), m, s.c));

@@ -71,11 +71,9 @@ pub fn fit_camera(width: u32, height: u32) -> Camera {
 impl Fitter {
     /// Starts a fit of `target` ([H,W,3] RGB in [0, 1]).
     pub fn new(dev: &Device, target: &[f32], width: u32, height: u32, cfg: &FitConfig) -> Result<Fitter> {
+        // Colours are read from the target below, so its size is checked first.
         if target.len() != (width * height * 3) as usize {
             return Err(Error::Invalid(format!("target has {} values for {width}x{height} RGB", target.len())));
-        }
-        if let Some(v) = target.iter().find(|v| !v.is_finite()) {
-            return Err(Error::Invalid(format!("target has a non-finite value {v}")));
         }
         if cfg.gaussians == 0 || cfg.steps == 0 {
             return Err(Error::Invalid("a fit needs at least one Gaussian and one step".into()));
@@ -111,6 +109,9 @@ impl Fitter {
         let (width, height) = (camera.width, camera.height);
         if target.len() != (width * height * 3) as usize || g.channels != 3 {
             return Err(Error::Invalid(format!("target has {} values for {width}x{height} RGB", target.len())));
+        }
+        if let Some(v) = target.iter().find(|v| !v.is_finite()) {
+            return Err(Error::Invalid(format!("target has a non-finite value {v}")));
         }
         let n = g.len();
         let means = g.means.clone();

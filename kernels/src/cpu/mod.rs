@@ -10,6 +10,7 @@ pub mod project;
 pub mod rasterize;
 pub mod render;
 pub mod sort;
+pub mod vec3;
 
 /// Camera and filters in f64: what `FrameParams` holds in f32.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,13 +1,8 @@
 //! CPU twins of `normals_fwd` and its backward (`normals_bwd_faces`, `normals_bwd_verts`), f64.
+use super::vec3::{cross, sub};
 
 fn p(x: &[f64], i: usize) -> [f64; 3] {
     [x[3 * i], x[3 * i + 1], x[3 * i + 2]]
-}
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 /// Unit area-weighted vertex normals [N,3] and their unnormalised sums.
