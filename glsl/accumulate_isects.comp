@@ -6,10 +6,10 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    U32Buf gaussian_from_rank;  // [N] u32
-    U32Buf isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
-    U32Buf counts;              // [N] u32 tile counts per Gaussian
-    F32Buf v_isect;             // [capacity, stride] f32 by emission index
+    U32In  gaussian_from_rank;  // [N] u32
+    U32In  isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
+    U32In  counts;              // [N] u32 tile counts per Gaussian
+    F32In  v_isect;             // [capacity, stride] f32 by emission index
     F32Buf v_splat;             // out [N, stride] f32
     uint n;
     uint stride;

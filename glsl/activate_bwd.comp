@@ -6,8 +6,8 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf activated;  // [n] f32 from activate_fwd
-    F32Buf v_out;      // [n] f32 gradient on the activated value
+    F32In  activated;  // [n] f32 from activate_fwd
+    F32In  v_out;      // [n] f32 gradient on the activated value
     F32Buf v_raw;      // out [n] f32
     uint n;
     uint mode;         // 0: exp, 1: sigmoid

@@ -6,7 +6,7 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf raw;     // [n] f32
+    F32In  raw;     // [n] f32
     F32Buf out_;    // out [n] f32
     uint n;
     uint mode;      // 0: exp, 1: sigmoid

@@ -8,7 +8,7 @@ layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
     F32Buf param;     // [n] f32, updated in place
-    F32Buf grad;      // [n] f32
+    F32In  grad;      // [n] f32
     F32Buf m;         // [n] f32 first moment
     F32Buf v;         // [n] f32 second moment
     U32Buf bad;       // [1] u32 count of non-finite gradients, accumulated

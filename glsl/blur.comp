@@ -6,7 +6,7 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf src;      // [planes,H,W] f32
+    F32In  src;      // [planes,H,W] f32
     F32Buf dst;      // out [planes,H,W] f32
     uint planes;
     uint width;

@@ -6,7 +6,7 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf src;      // [n] f32
+    F32In  src;      // [n] f32
     U32Buf count;    // [1] u32, accumulated
     uint n;
     uint _pad;

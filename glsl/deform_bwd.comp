@@ -10,31 +10,30 @@
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 #include "common/atomic.glsl"
+#include "common/deform.glsl"
 
 layout(local_size_x = 64) in;
 
-const uint MAXH = 128u;
 const uint MAXIN = 3u * 32u + 126u;
-const uint MAXL = 4u;
 // Working arrays of one invocation, in a global buffer.
 const uint OFF_X0 = 0u;
 const uint OFF_XHAT = OFF_X0 + MAXIN;
-const uint OFF_Y = OFF_XHAT + MAXL * MAXH;
-const uint OFF_SIG = OFF_Y + MAXL * MAXH;
-const uint OFF_Z = OFF_SIG + MAXL * 4u;
-const uint OFF_DX = OFF_Z + MAXH;
-const uint OFF_DZ = OFF_DX + MAXH;
-const uint OFF_DPREV = OFF_DZ + MAXH;
+const uint OFF_Y = OFF_XHAT + MAX_LAYERS * MAX_HIDDEN;
+const uint OFF_SIG = OFF_Y + MAX_LAYERS * MAX_HIDDEN;
+const uint OFF_Z = OFF_SIG + MAX_LAYERS * 4u;
+const uint OFF_DX = OFF_Z + MAX_HIDDEN;
+const uint OFF_DZ = OFF_DX + MAX_HIDDEN;
+const uint OFF_DPREV = OFF_DZ + MAX_HIDDEN;
 const uint SCRATCH = OFF_DPREV + MAXIN;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf triplane;    // [3, C, R, R] f32
-    F32Buf points;      // [N,3] f32 normalised
-    U32Buf dominant;    // [N] u32 in 0..21
-    U32Buf ring;        // [22,21] u32
-    F32Buf pose6d;      // [21,6] f32
-    F32Buf params;      // packed W0 b0 (W_l b_l)... W_out b_out, then (gamma_l beta_l)...
-    F32Buf g_offset;    // [N,3] f32 cotangent
+    F32In  triplane;    // [3, C, R, R] f32
+    F32In  points;      // [N,3] f32 normalised
+    U32In  dominant;    // [N] u32 in 0..21
+    U32In  ring;        // [22,21] u32
+    F32In  pose6d;      // [21,6] f32
+    F32In  params;      // packed W0 b0 (W_l b_l)... W_out b_out, then (gamma_l beta_l)...
+    F32In  g_offset;    // [N,3] f32 cotangent
     F32Buf d_params;    // out, same layout, accumulated
     F32Buf d_triplane;  // out [3, C, R, R], accumulated
     F32Buf d_pose6d;    // out [21,6], accumulated
@@ -102,7 +101,7 @@ void main() {
             for (uint k0 = 0u; k0 < fan; k0 += 4u) {
                 [[unroll]] for (uint t = 0u; t < 4u; t++) {
                     uint k = k0 + t;
-                    if (k < fan) s += pc.params.v[w_at(l) + o * fan + k] * (l == 0u ? pc.scratch.v[sbase + OFF_X0 + (k)] : pc.scratch.v[sbase + OFF_Y + ((l - 1u) * MAXH + k)]);
+                    if (k < fan) s += pc.params.v[w_at(l) + o * fan + k] * (l == 0u ? pc.scratch.v[sbase + OFF_X0 + (k)] : pc.scratch.v[sbase + OFF_Y + ((l - 1u) * MAX_HIDDEN + k)]);
                 }
             }
             pc.scratch.v[sbase + OFF_Z + (o)] = s;
@@ -117,8 +116,8 @@ void main() {
             pc.scratch.v[sbase + OFF_SIG + (l * 4u + g)] = sqrt(var / float(per) + 1e-5);
             for (uint k = 0u; k < per; k++) {
                 uint o = g * per + k;
-                pc.scratch.v[sbase + OFF_XHAT + ((l) * MAXH + o)] = (pc.scratch.v[sbase + OFF_Z + (o)] - mean) / pc.scratch.v[sbase + OFF_SIG + (l * 4u + g)];
-                pc.scratch.v[sbase + OFF_Y + ((l) * MAXH + o)] = max(0.0, pc.params.v[gn_at(l) + o] * pc.scratch.v[sbase + OFF_XHAT + ((l) * MAXH + o)] + pc.params.v[gn_at(l) + H + o]);
+                pc.scratch.v[sbase + OFF_XHAT + ((l) * MAX_HIDDEN + o)] = (pc.scratch.v[sbase + OFF_Z + (o)] - mean) / pc.scratch.v[sbase + OFF_SIG + (l * 4u + g)];
+                pc.scratch.v[sbase + OFF_Y + ((l) * MAX_HIDDEN + o)] = max(0.0, pc.params.v[gn_at(l) + o] * pc.scratch.v[sbase + OFF_XHAT + ((l) * MAX_HIDDEN + o)] + pc.params.v[gn_at(l) + H + o]);
             }
         }
     }
@@ -130,7 +129,7 @@ void main() {
     for (uint c = 0u; c < 3u; c++) {
         atomic_add_f32(pc.d_params, b_at(L) + c, dy_out[c]);
         for (uint k = 0u; k < H; k++) {
-            atomic_add_f32(pc.d_params, w_at(L) + c * H + k, dy_out[c] * pc.scratch.v[sbase + OFF_Y + ((L - 1u) * MAXH + k)]);
+            atomic_add_f32(pc.d_params, w_at(L) + c * H + k, dy_out[c] * pc.scratch.v[sbase + OFF_Y + ((L - 1u) * MAX_HIDDEN + k)]);
             pc.scratch.v[sbase + OFF_DX + (k)] += pc.params.v[w_at(L) + c * H + k] * dy_out[c];
         }
     }
@@ -141,19 +140,19 @@ void main() {
             float m1 = 0.0, m2 = 0.0;
             for (uint k = 0u; k < per; k++) {
                 uint o = g * per + k;
-                float d = pc.scratch.v[sbase + OFF_Y + ((l) * MAXH + o)] > 0.0 ? pc.scratch.v[sbase + OFF_DX + (o)] : 0.0;
-                atomic_add_f32(pc.d_params, gn_at(l) + o, d * pc.scratch.v[sbase + OFF_XHAT + ((l) * MAXH + o)]);
+                float d = pc.scratch.v[sbase + OFF_Y + ((l) * MAX_HIDDEN + o)] > 0.0 ? pc.scratch.v[sbase + OFF_DX + (o)] : 0.0;
+                atomic_add_f32(pc.d_params, gn_at(l) + o, d * pc.scratch.v[sbase + OFF_XHAT + ((l) * MAX_HIDDEN + o)]);
                 atomic_add_f32(pc.d_params, gn_at(l) + H + o, d);
                 float dh = d * pc.params.v[gn_at(l) + o];
                 pc.scratch.v[sbase + OFF_DZ + (o)] = dh;
                 m1 += dh;
-                m2 += dh * pc.scratch.v[sbase + OFF_XHAT + ((l) * MAXH + o)];
+                m2 += dh * pc.scratch.v[sbase + OFF_XHAT + ((l) * MAX_HIDDEN + o)];
             }
             m1 /= float(per);
             m2 /= float(per);
             for (uint k = 0u; k < per; k++) {
                 uint o = g * per + k;
-                pc.scratch.v[sbase + OFF_DZ + (o)] = (pc.scratch.v[sbase + OFF_DZ + (o)] - m1 - pc.scratch.v[sbase + OFF_XHAT + ((l) * MAXH + o)] * m2) / pc.scratch.v[sbase + OFF_SIG + (l * 4u + g)];
+                pc.scratch.v[sbase + OFF_DZ + (o)] = (pc.scratch.v[sbase + OFF_DZ + (o)] - m1 - pc.scratch.v[sbase + OFF_XHAT + ((l) * MAX_HIDDEN + o)] * m2) / pc.scratch.v[sbase + OFF_SIG + (l * 4u + g)];
             }
         }
         uint fan = l == 0u ? IN : H;
@@ -164,7 +163,7 @@ void main() {
                 [[unroll]] for (uint t = 0u; t < 4u; t++) {
                     uint k = k0 + t;
                     if (k >= fan) continue;
-                    float xin = l == 0u ? pc.scratch.v[sbase + OFF_X0 + (k)] : pc.scratch.v[sbase + OFF_Y + ((l - 1u) * MAXH + k)];
+                    float xin = l == 0u ? pc.scratch.v[sbase + OFF_X0 + (k)] : pc.scratch.v[sbase + OFF_Y + ((l - 1u) * MAX_HIDDEN + k)];
                     atomic_add_f32(pc.d_params, w_at(l) + o * fan + k, pc.scratch.v[sbase + OFF_DZ + (o)] * xin);
                     pc.scratch.v[sbase + OFF_DPREV + (k)] += pc.params.v[w_at(l) + o * fan + k] * pc.scratch.v[sbase + OFF_DZ + (o)];
                 }

@@ -14,6 +14,7 @@ layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint HIDDEN = 128u;   // multiple of 4, at most 128
 layout(constant_id = 1) const uint LAYERS = 3u;     // hidden layers, 1..4
 const uint H4 = HIDDEN / 4u;
+const uint ITEMS_PER_GROUP = 64u; // one Gaussian per invocation
 
 // Hidden layers 1..3: W_l [H,H] row-major as vec4 (64 KiB at H = 128).
 layout(set = 0, binding = 0, std140) uniform W1 { vec4 w[4096]; } w1;
@@ -21,12 +22,13 @@ layout(set = 0, binding = 1, std140) uniform W2 { vec4 w[4096]; } w2;
 layout(set = 0, binding = 2, std140) uniform W3 { vec4 w[4096]; } w3;
 // The rest, as vec4s: per hidden layer l: gamma (H4), beta (H4), bias (H4, unused for l = 0);
 // then W_out (3 x H4) and b_out (one vec4).
-layout(set = 0, binding = 3, std140) uniform Misc { vec4 v[1600]; } misc;
+const uint MISC_VEC4 = 1600u;
+layout(set = 0, binding = 3, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf h_tri;      // [N, H] f32 from deform_triplane
-    F32Buf h_pose;     // [22, H] f32 from deform_pose
-    U32Buf dominant;   // [N] u32 dominant joint in 0..21
+    F32In  h_tri;      // [N, H] f32 from deform_triplane
+    F32In  h_pose;     // [22, H] f32 from deform_pose
+    U32In  dominant;   // [N] u32 dominant joint in 0..21
     F32Buf offsets;    // out [N,3] f32
     uint n;
     uint _pad;

@@ -7,10 +7,10 @@
 layout(local_size_x = 64) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf w0;         // [H, 3C + 126] f32
-    F32Buf b0;         // [H] f32
-    F32Buf pose6d;     // [21, 6] f32 first two rows of each body joint's rotation
-    U32Buf ring;       // [22, 21] u32 4-ring masks
+    F32In  w0;         // [H, 3C + 126] f32
+    F32In  b0;         // [H] f32
+    F32In  pose6d;     // [21, 6] f32 first two rows of each body joint's rotation
+    U32In  ring;       // [22, 21] u32 4-ring masks
     F32Buf h_pose;     // out [22, H] f32
     uint channels;
     uint hidden;

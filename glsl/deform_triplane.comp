@@ -9,9 +9,9 @@
 layout(local_size_x = 64) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf triplane;   // [3, C, R, R] f32
-    F32Buf points;     // [N,3] f32 normalised template positions
-    F32Buf w0;         // [H, 3C + 126] f32 first layer
+    F32In  triplane;   // [3, C, R, R] f32
+    F32In  points;     // [N,3] f32 normalised template positions
+    F32In  w0;         // [H, 3C + 126] f32 first layer
     F32Buf h_tri;      // out [N, H] f32
     uint n;
     uint channels;     // C

@@ -11,10 +11,10 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    FrameBuf frame;             // Frame
-    U32Buf gaussian_from_rank;  // [N] u32
-    U32Buf isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
-    UVec4Buf tile_rect;         // [N] uvec4 per Gaussian
+    FrameIn frame;             // Frame
+    U32In  gaussian_from_rank;  // [N] u32
+    U32In  isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
+    UVec4In  tile_rect;         // [N] uvec4 per Gaussian
     U32Buf isect_tiles;         // out [capacity] u32 tile id (the sort key)
     U32Buf emit_from_isect;     // out [capacity] u32 emission index (the sort value)
     U32Buf gaussian_from_emit;  // out [capacity] u32

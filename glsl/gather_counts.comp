@@ -6,8 +6,8 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    U32Buf tile_counts;            // [N] u32 per Gaussian
-    U32Buf gaussian_from_rank;     // [N] u32 depth-sorted Gaussian indices
+    U32In  tile_counts;            // [N] u32 per Gaussian
+    U32In  gaussian_from_rank;     // [N] u32 depth-sorted Gaussian indices
     U32Buf counts_by_rank;         // out [N] u32
     uint n;
     uint _pad;

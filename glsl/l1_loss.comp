@@ -8,10 +8,10 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf image;       // [H,W,stride] f32 rendered
-    F32Buf target;      // [H,W,K] f32
-    F32Buf weight;      // [H,W] f32 per-pixel weight, or 0 for ones
-    F32Buf mask;        // [H,W] f32 mask, or 0 for ones
+    F32In  image;       // [H,W,stride] f32 rendered
+    F32In  target;      // [H,W,K] f32
+    F32In  weight;      // [H,W] f32 per-pixel weight, or 0 for ones
+    F32In  mask;        // [H,W] f32 mask, or 0 for ones
     F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
     F32Buf terms;       // out [H*W*K] f32 per-element losses
     ImageView view;

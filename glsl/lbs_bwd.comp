@@ -7,10 +7,10 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf v_posed;      // [N,3] f32
-    UVec4Buf joints;     // [N,2] uvec4
-    Vec4Buf weights;     // [N,2] vec4
-    F32Buf transforms;   // [55,12] f32
+    F32In  v_posed;      // [N,3] f32
+    UVec4In  joints;     // [N,2] uvec4
+    Vec4In  weights;     // [N,2] vec4
+    F32In  transforms;   // [55,12] f32
     F32Buf v_means;      // out [N,3] f32
     uint n;
     uint _pad;

@@ -6,13 +6,14 @@
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+const uint ITEMS_PER_GROUP = 1u; // one workgroup per joint
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf v_posed;      // [N,3] f32
-    F32Buf means;        // [N,3] f32 canonical means
-    F32Buf offsets;      // [N,3] f32 or 0
-    UVec4Buf joints;     // [N,2] uvec4
-    Vec4Buf weights;     // [N,2] vec4
+    F32In  v_posed;      // [N,3] f32
+    F32In  means;        // [N,3] f32 canonical means
+    F32In  offsets;      // [N,3] f32 or 0
+    UVec4In  joints;     // [N,2] uvec4
+    Vec4In  weights;     // [N,2] vec4
     F32Buf v_transforms; // out [55,12] f32
     uint n;
     uint _pad;

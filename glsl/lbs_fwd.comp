@@ -7,11 +7,11 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf means;        // [N,3] f32 canonical means
-    F32Buf offsets;      // [N,3] f32 canonical offsets, or 0 for none
-    UVec4Buf joints;     // [N,2] uvec4 influence joints
-    Vec4Buf weights;     // [N,2] vec4 influence weights (sum 1)
-    F32Buf transforms;   // [55,12] f32 row-major 3x4 per joint
+    F32In  means;        // [N,3] f32 canonical means
+    F32In  offsets;      // [N,3] f32 canonical offsets, or 0 for none
+    UVec4In  joints;     // [N,2] uvec4 influence joints
+    Vec4In  weights;     // [N,2] vec4 influence weights (sum 1)
+    F32In  transforms;   // [55,12] f32 row-major 3x4 per joint
     F32Buf posed;        // out [N,3] f32
     uint n;
     uint _pad;

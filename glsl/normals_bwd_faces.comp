@@ -6,9 +6,9 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf v_normals;   // [N,3] f32 gradient on the unit normals
-    F32Buf raw;         // [N,3] f32 unnormalised sums from normals_fwd
-    U32Buf faces;       // [F,3] u32
+    F32In  v_normals;   // [N,3] f32 gradient on the unit normals
+    F32In  raw;         // [N,3] f32 unnormalised sums from normals_fwd
+    U32In  faces;       // [F,3] u32
     F32Buf v_cross;     // out [F,3] f32
     uint faces_count;
     uint _pad;

@@ -6,11 +6,11 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf positions;     // [N,3] f32
-    U32Buf faces;         // [F,3] u32
-    U32Buf adj_offsets;   // [N+1] u32
-    U32Buf adj_faces;     // [sum of degrees] u32
-    F32Buf v_cross;       // [F,3] f32 from normals_bwd_faces
+    F32In  positions;     // [N,3] f32
+    U32In  faces;         // [F,3] u32
+    U32In  adj_offsets;   // [N+1] u32
+    U32In  adj_faces;     // [sum of degrees] u32
+    F32In  v_cross;       // [F,3] f32 from normals_bwd_faces
     F32Buf v_positions;   // out [N,3] f32, added to
     uint n;
     uint _pad;

@@ -7,10 +7,10 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf positions;     // [N,3] f32 posed vertices
-    U32Buf faces;         // [F,3] u32
-    U32Buf adj_offsets;   // [N+1] u32 CSR of incident faces
-    U32Buf adj_faces;     // [sum of degrees] u32
+    F32In  positions;     // [N,3] f32 posed vertices
+    U32In  faces;         // [F,3] u32
+    U32In  adj_offsets;   // [N+1] u32 CSR of incident faces
+    U32In  adj_faces;     // [sum of degrees] u32
     F32Buf normals;       // out [N,3] f32 unit normals
     F32Buf raw;           // out [N,3] f32 unnormalised sums
     uint n;

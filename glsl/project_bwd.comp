@@ -10,11 +10,11 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    FrameBuf frame;        // Frame
-    F32Buf means;          // [N,3] f32
-    F32Buf sigmas;         // [N] f32
-    F32Buf opacities;      // [N] f32
-    F32Buf v_splat;        // [N, stride] f32 from rasterize_bwd / accumulate_isects
+    FrameIn frame;        // Frame
+    F32In  means;          // [N,3] f32
+    F32In  sigmas;         // [N] f32
+    F32In  opacities;      // [N] f32
+    F32In  v_splat;        // [N, stride] f32 from rasterize_bwd / accumulate_isects
     F32Buf v_means;        // out [N,3] f32
     F32Buf v_sigmas;       // out [N] f32
     F32Buf v_opacities;    // out [N] f32

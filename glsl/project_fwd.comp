@@ -10,10 +10,10 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    FrameBuf frame;       // Frame
-    F32Buf means;         // [N,3] f32 world-space centres
-    F32Buf sigmas;        // [N] f32 isotropic standard deviations
-    F32Buf opacities;     // [N] f32 opacities before compensation
+    FrameIn frame;       // Frame
+    F32In  means;         // [N,3] f32 world-space centres
+    F32In  sigmas;        // [N] f32 isotropic standard deviations
+    F32In  opacities;     // [N] f32 opacities before compensation
     Vec4Buf splat2d;      // out [N,2] vec4: (u, v, conic_xx, conic_xy), (conic_yy, opacity, z, 0)
     UVec4Buf tile_rect;   // out [N] uvec4: tile box (x0, y0, x1, y1), end exclusive
     U32Buf tile_counts;   // out [N] u32: tiles in the box (0: culled)

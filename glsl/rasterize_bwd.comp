@@ -15,6 +15,8 @@
 #include "common/atomic.glsl"
 
 layout(local_size_x = 16) in;
+const uint ITEMS_PER_GROUP = TILE;   // one workgroup per 16x16 tile of pixels
+const uint ITEMS_PER_GROUP_Y = TILE;
 
 layout(constant_id = 0) const uint CHANNELS = 3u;
 layout(constant_id = 1) const bool DETERMINISTIC = false;
@@ -24,17 +26,17 @@ const uint GRAD = 8u + CHANNELS;
 const uint BATCH = 16u;
 
 layout(push_constant, scalar) uniform Push {
-    FrameBuf frame;             // Frame
-    U32Buf tile_ranges;         // [tiles, 2] u32
-    U32Buf gaussian_from_isect; // [count] u32
-    U32Buf emit_from_isect;     // [count] u32
-    Vec4Buf splat2d;            // [N,2] vec4 from project_fwd
-    F32Buf features;            // [N,C] f32
-    F32Buf transmittance;       // [H,W] f32 final T from rasterize_fwd
-    U32Buf last;                // [H,W] u32 list entries consumed, from rasterize_fwd
-    F32Buf v_out_features;      // [H,W,C] f32 cotangent of the features image
-    F32Buf v_out_alpha;         // [H,W] f32
-    F32Buf v_out_depth;         // [H,W] f32
+    FrameIn frame;             // Frame
+    U32In  tile_ranges;         // [tiles, 2] u32
+    U32In  gaussian_from_isect; // [count] u32
+    U32In  emit_from_isect;     // [count] u32
+    Vec4In  splat2d;            // [N,2] vec4 from project_fwd
+    F32In  features;            // [N,C] f32
+    F32In  transmittance;       // [H,W] f32 final T from rasterize_fwd
+    U32In  last;                // [H,W] u32 list entries consumed, from rasterize_fwd
+    F32In  v_out_features;      // [H,W,C] f32 cotangent of the features image
+    F32In  v_out_alpha;         // [H,W] f32
+    F32In  v_out_depth;         // [H,W] f32
     F32Buf v_splat;             // out [N, GRAD] f32 (atomic mode; zeroed before)
     F32Buf v_isect;             // out [capacity, GRAD] f32 by emission index (deterministic mode)
 } pc;

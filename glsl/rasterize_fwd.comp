@@ -7,16 +7,18 @@
 #include "common/frame.glsl"
 
 layout(local_size_x = 16, local_size_y = 16) in;
+const uint ITEMS_PER_GROUP = TILE;   // one workgroup per 16x16 tile of pixels
+const uint ITEMS_PER_GROUP_Y = TILE;
 
 // Feature channels per Gaussian (1..16), fixed per pipeline so the loops unroll.
 layout(constant_id = 0) const uint CHANNELS = 3u;
 
 layout(push_constant, scalar) uniform Push {
-    FrameBuf frame;             // Frame
-    U32Buf tile_ranges;         // [tiles, 2] u32 start, end into the sorted intersections
-    U32Buf gaussian_from_isect; // [count] u32
-    Vec4Buf splat2d;            // [N,2] vec4 from project_fwd
-    F32Buf features;            // [N,C] f32
+    FrameIn frame;             // Frame
+    U32In  tile_ranges;         // [tiles, 2] u32 start, end into the sorted intersections
+    U32In  gaussian_from_isect; // [count] u32
+    Vec4In  splat2d;            // [N,2] vec4 from project_fwd
+    F32In  features;            // [N,C] f32
     F32Buf out_features;        // out [H,W,C] f32
     F32Buf out_alpha;           // out [H,W] f32
     F32Buf out_depth;           // out [H,W] f32

@@ -7,21 +7,22 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf src;    // [n] f32
+    F32In  src;    // [n] f32
     F32Buf dst;    // out [ceil(n / 4096)] f32
     uint n;
     float scale;
 } pc;
 
+const uint ITEMS_PER_GROUP = 4096u;
 shared float sh[256];
 
 void main() {
     uint block = flat_workgroup();
-    if (block * 4096u >= pc.n) return;
+    if (block * ITEMS_PER_GROUP >= pc.n) return;
     uint t = gl_LocalInvocationID.x;
     float s = 0.0;
     for (uint j = 0u; j < 16u; j++) {
-        uint i = block * 4096u + t * 16u + j;
+        uint i = block * ITEMS_PER_GROUP + t * 16u + j;
         if (i < pc.n) s += pc.src.v[i];
     }
     sh[t] = s;

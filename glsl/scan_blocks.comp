@@ -14,12 +14,13 @@ layout(push_constant, scalar) uniform Push {
 } pc;
 
 #include "common/block_scan.glsl"
+const uint ITEMS_PER_GROUP = SCAN_BLOCK;
 
 void main() {
     uint block = flat_workgroup();
-    if (block * 4096u >= pc.n) return;
+    if (block * ITEMS_PER_GROUP >= pc.n) return;
     uint t = gl_LocalInvocationID.x;
-    uint first = block * 4096u + t * 16u;
+    uint first = block * ITEMS_PER_GROUP + t * 16u;
 
     uint x[16];
     uint s = 0u;

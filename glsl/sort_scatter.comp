@@ -7,29 +7,30 @@
 #include "common/sort.glsl"
 
 layout(local_size_x = 256) in;
+const uint ITEMS_PER_GROUP = SORT_BLOCK;
 
 layout(push_constant, scalar) uniform Push {
-    UVec4Buf keys_in;  // [count] u32, read as uvec4
-    UVec4Buf vals_in;  // [count] u32, read as uvec4
-    U32Buf state;      // [8] u32 from sort_setup: count at 0
-    U32Buf hist;       // [16, stride] u32, exclusive-scanned: global start of (digit, block)
+    UVec4In  keys_in;  // [count] u32, read as uvec4
+    UVec4In  vals_in;  // [count] u32, read as uvec4
+    U32In  state;      // [8] u32 from sort_setup: count at 0
+    U32In  hist;       // [16, stride] u32, exclusive-scanned: global start of (digit, block)
     U32Buf keys_out;   // out [count] u32
     U32Buf vals_out;   // out [count] u32
     uint stride;
     uint shift;
 } pc;
 
-shared uint sh_cnt[BINS * WG];   // [digit, invocation], then its exclusive prefix
-shared uint sh_base[BINS];       // global start of the digit minus its block-local start
+shared uint sh_cnt[SORT_BINS * SORT_WG];   // [digit, invocation], then its exclusive prefix
+shared uint sh_base[SORT_BINS];       // global start of the digit minus its block-local start
 
 #include "common/block_scan.glsl"
 
 void main() {
     uint block = flat_workgroup();
     uint count = pc.state.v[0];
-    if (block * BLOCK >= count) return;
+    if (block * SORT_BLOCK >= count) return;
     uint t = gl_LocalInvocationID.x;
-    uint first = block * BLOCK + t * ITEMS;
+    uint first = block * SORT_BLOCK + t * SORT_ITEMS;
 
     // The invocation's 16 keys and values as four uvec4 each.
     uvec4 keys[4];
@@ -40,10 +41,10 @@ void main() {
         keys[q] = any ? pc.keys_in.v[first / 4u + q] : uvec4(0u);
         vals[q] = any ? pc.vals_in.v[first / 4u + q] : uvec4(0u);
         for (uint l = 0u; l < 4u; l++) {
-            if (first + 4u * q + l < count) packed_inc(c, (keys[q][l] >> pc.shift) & (BINS - 1u));
+            if (first + 4u * q + l < count) packed_inc(c, (keys[q][l] >> pc.shift) & (SORT_BINS - 1u));
         }
     }
-    for (uint d = 0u; d < BINS; d++) sh_cnt[d * WG + t] = packed_get(c, d);
+    for (uint d = 0u; d < SORT_BINS; d++) sh_cnt[d * SORT_WG + t] = packed_get(c, d);
     barrier();
 
     // Invocation t scans entries [16t, 16t + 16) of the digit-major table.
@@ -55,8 +56,8 @@ void main() {
     }
     block_scan(t, s);
 
-    if (t < BINS) {
-        uint e = t * WG;
+    if (t < SORT_BINS) {
+        uint e = t * SORT_WG;
         uint local_start = sh_cnt[e] + sh_part[e >> 4u] + sh_part2[t];
         sh_base[t] = pc.hist.v[t * pc.stride + block] - local_start;
     }
@@ -68,11 +69,11 @@ void main() {
     barrier();
 
     // Entry (d, t) is read and bumped by invocation t alone: no race.
-    for (uint k = 0u; k < ITEMS; k++) {
+    for (uint k = 0u; k < SORT_ITEMS; k++) {
         uint i = first + k;
         if (i >= count) break;
         uint key = keys[k >> 2u][k & 3u];
-        uint e = ((key >> pc.shift) & (BINS - 1u)) * WG + t;
+        uint e = ((key >> pc.shift) & (SORT_BINS - 1u)) * SORT_WG + t;
         uint pos = sh_cnt[e];
         sh_cnt[e] = pos + 1u;
         pc.keys_out.v[pos] = key;

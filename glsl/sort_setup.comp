@@ -8,7 +8,7 @@
 layout(local_size_x = 1) in;
 
 layout(push_constant, scalar) uniform Push {
-    U32Buf src;      // [1] u32 keys requested (may exceed capacity)
+    U32In  src;      // [1] u32 keys requested (may exceed capacity)
     U32Buf state;    // out [8] u32: count, requested, dispatch x, y, z, blocks, 0, 0
     uint capacity;
     uint _pad;
@@ -17,7 +17,7 @@ layout(push_constant, scalar) uniform Push {
 void main() {
     uint requested = pc.src.v[0];
     uint count = min(requested, pc.capacity);
-    uint blocks = (count + BLOCK - 1u) / BLOCK;
+    uint blocks = (count + SORT_BLOCK - 1u) / SORT_BLOCK;
     uint x = min(blocks, 65535u);
     uint y = x == 0u ? 1u : (blocks + x - 1u) / x;
     pc.state.v[0] = count;

@@ -7,9 +7,9 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf image;       // [H,W,stride] f32
-    F32Buf target;      // [H,W,K] f32
-    F32Buf partials;    // [K,3,H,W] f32 blurred
+    F32In  image;       // [H,W,stride] f32
+    F32In  target;      // [H,W,K] f32
+    F32In  partials;    // [K,3,H,W] f32 blurred
     F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
     ImageView view;
     float grad_scale;   // d loss / d SSIM divided by H W K (for w (1 - SSIM): -w / (H W K))

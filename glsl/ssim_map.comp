@@ -7,7 +7,7 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf stats;    // [K,5,H,W] f32 blurred x, y, x^2, y^2, x y
+    F32In  stats;    // [K,5,H,W] f32 blurred x, y, x^2, y^2, x y
     F32Buf map;      // out [K,H,W] f32
     F32Buf partials; // out [K,3,H,W] f32 dm/dmu_x (total), dm/dE[x^2], dm/dE[xy]
     uint pixels;

@@ -7,8 +7,8 @@
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
-    F32Buf image;    // [H,W,stride] f32
-    F32Buf target;   // [H,W,K] f32
+    F32In  image;    // [H,W,stride] f32
+    F32In  target;   // [H,W,K] f32
     F32Buf planes;   // out [K,5,H,W] f32
     ImageView view;
 } pc;

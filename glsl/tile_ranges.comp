@@ -4,16 +4,18 @@
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+// Dispatched with the sort's indirect arguments: one workgroup per 4096-key block.
+const uint ITEMS_PER_GROUP = 4096u;
 
 layout(push_constant, scalar) uniform Push {
-    U32Buf isect_tiles;   // [count] u32 sorted tile ids
-    U32Buf state;         // [8] u32 from sort_setup: count at 0
+    U32In  isect_tiles;   // [count] u32 sorted tile ids
+    U32In  state;         // [8] u32 from sort_setup: count at 0
     U32Buf tile_ranges;   // out [tiles, 2] u32 (zeroed before)
 } pc;
 
 void main() {
     uint count = pc.state.v[0];
-    uint base = flat_workgroup() * 4096u;
+    uint base = flat_workgroup() * ITEMS_PER_GROUP;
     for (uint k = 0u; k < 16u; k++) {
         uint i = base + k * 256u + gl_LocalInvocationID.x;
         if (i >= count) return;

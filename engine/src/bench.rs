@@ -146,7 +146,7 @@ pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32,
 /// The device's measured floating-point ceiling: `peak_fma` over enough invocations to fill
 /// it. Returns the report and GFLOP/s.
 pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
-    use persona_kernels::{PeakFmaPush, PEAK_FMA};
+    use persona_kernels::PeakFmaPush;
     let invocations: u64 = 64 * 1024;
     let iterations = 2048u32;
     let out = Buffer::new(dev, "ceiling.out", invocations * 4)?;
@@ -155,7 +155,7 @@ pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
     for i in 0..=frames {
         let mut rec = dev.recorder()?.with_timestamps()?;
         rec.stage("peak_fma");
-        rec.dispatch_1d(&PEAK_FMA, &PeakFmaPush { out: out.address(), iterations, seed: 1.0 + i as f32 }, invocations, 64)?;
+        rec.dispatch(&PeakFmaPush { out_: out.gpu(), iterations, seed: 1.0 + i as f32 }, invocations)?;
         let t0 = std::time::Instant::now();
         let st = rec.submit()?;
         if i > 0 {

@@ -2,7 +2,7 @@
 //! the checks that turn bad values into errors that name the key.
 use crate::{Error, Result};
 use persona_kernels::cpu::View;
-use persona_kernels::MAX_CHANNELS;
+use persona_kernels::consts::MAX_CHANNELS;
 
 /// Pinhole camera, OpenCV axes, world to camera `x_cam = R x + t`.
 #[derive(Clone, Debug, PartialEq)]

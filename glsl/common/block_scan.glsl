@@ -2,6 +2,7 @@
 // (16 per invocation, 16 invocations, one invocation): a handful of barriers, no subgroup ops.
 // After `block_scan`, the exclusive prefix of entry e is
 //   local[e] + sh_part[e / 16] + sh_part2[e / 256], and sh_total holds the sum.
+const uint SCAN_BLOCK = 4096u;
 shared uint sh_part[256];
 shared uint sh_part2[16];
 shared uint sh_total;

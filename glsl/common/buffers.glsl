@@ -10,6 +10,14 @@ layout(buffer_reference, scalar, buffer_reference_align = 4) buffer F32Buf { flo
 layout(buffer_reference, scalar, buffer_reference_align = 4) buffer U32Buf { uint v[]; };
 layout(buffer_reference, scalar, buffer_reference_align = 16) buffer Vec4Buf { vec4 v[]; };
 layout(buffer_reference, scalar, buffer_reference_align = 16) buffer UVec4Buf { uvec4 v[]; };
+// The same, read-only: a kernel's inputs. build.rs finds which members a kernel writes in its
+// SPIR-V (glslang does not refuse a store through a readonly reference), requires the others
+// to be declared with these types, and the host puts barriers only where a later dispatch
+// touches what an earlier one wrote.
+layout(buffer_reference, scalar, buffer_reference_align = 4) readonly buffer F32In { float v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 4) readonly buffer U32In { uint v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 16) readonly buffer Vec4In { vec4 v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 16) readonly buffer UVec4In { uvec4 v[]; };
 
 // Workgroups of a 1D launch may be spread over y when x would pass 65,535 (see `dispatch_1d`).
 uint flat_workgroup() {

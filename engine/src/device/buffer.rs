@@ -82,6 +82,17 @@ impl Buffer {
     pub fn address(&self) -> u64 {
         self.address
     }
+    /// This buffer as a kernel's buffer reference (the push struct's field type decides which).
+    pub fn gpu<R: persona_kernels::BufferRef>(&self) -> R {
+        R::from_address(self.address)
+    }
+
+    /// A buffer reference `offset` bytes into this buffer.
+    pub fn gpu_at<R: persona_kernels::BufferRef>(&self, offset: u64) -> R {
+        assert!(offset < self.size, "offset {offset} past the end of {}", self.name);
+        R::from_address(self.address + offset)
+    }
+
     pub fn size(&self) -> u64 {
         self.size
     }

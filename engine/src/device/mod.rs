@@ -6,7 +6,7 @@ mod recorder;
 mod select;
 
 pub use buffer::Buffer;
-pub use recorder::{Recorder, StageTimes};
+pub use recorder::{Items, Recorder, StageTimes};
 pub use select::{list_devices, DeviceReport};
 /// The Vulkan bindings the engine is built on, for hosts that hand it their own device.
 pub use ash;
@@ -68,6 +68,8 @@ pub(crate) struct Shared {
     pub queue: vk::Queue,
     pub allocator: ManuallyDrop<Mutex<Allocator>>,
     pub debug_utils: Option<ash::ext::debug_utils::Device>,
+    /// VK_KHR_push_descriptor's entry points, loaded once.
+    pub push_descriptor: ash::khr::push_descriptor::Device,
     messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT, *mut Messages)>,
     pub pipelines: Mutex<pipeline::Cache>,
     pub command_pool: Mutex<vk::CommandPool>,
@@ -203,7 +205,9 @@ impl Shared {
         let command_pool = unsafe { device.create_command_pool(&pool_info, None)? };
         let info = select::device_info(&instance, physical);
         let debug_utils = debug.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        let push_descriptor = ash::khr::push_descriptor::Device::new(&instance, &device);
         Ok(Shared {
+            push_descriptor,
             entry,
             instance,
             device,

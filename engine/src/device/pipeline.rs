@@ -14,23 +14,23 @@ pub(crate) struct Pipeline {
 
 #[derive(Default)]
 pub(crate) struct Cache {
-    map: HashMap<(&'static str, Vec<u32>), (Pipeline, vk::ShaderModule)>,
+    map: HashMap<(&'static str, Vec<(u32, u32)>), (Pipeline, vk::ShaderModule)>,
 }
 
 impl Cache {
-    pub fn get(&mut self, device: &ash::Device, kernel: &Kernel, spec: &[u32]) -> Result<Pipeline> {
+    pub fn get(&mut self, device: &ash::Device, kernel: &Kernel, spec: &[(u32, u32)]) -> Result<Pipeline> {
         let key = (kernel.name(), spec.to_vec());
         if let Some((p, _)) = self.map.get(&key) {
             return Ok(*p);
         }
-        let words = ash::util::read_spv(&mut std::io::Cursor::new(kernel.spirv.spirv)).expect("SPIR-V from build.rs");
+        let words = ash::util::read_spv(&mut std::io::Cursor::new(kernel.spirv)).expect("SPIR-V from build.rs");
         // SAFETY: valid SPIR-V produced by shaderc at build time.
         let module = unsafe { device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)? };
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .offset(0)
             .size(kernel.push_size)];
-        let ubos = kernel.spirv.uniform_buffers;
+        let ubos = kernel.uniform_buffers;
         let mut set_layout = vk::DescriptorSetLayout::null();
         if ubos > 0 {
             let bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..ubos)
@@ -55,9 +55,10 @@ impl Cache {
         // SAFETY: valid create info.
         let layout = unsafe { device.create_pipeline_layout(&li, None)? };
         let entries: Vec<vk::SpecializationMapEntry> = (0..spec.len() as u32)
-            .map(|i| vk::SpecializationMapEntry { constant_id: i, offset: i * 4, size: 4 })
+            .map(|i| vk::SpecializationMapEntry { constant_id: spec[i as usize].0, offset: i * 4, size: 4 })
             .collect();
-        let spec_bytes: &[u8] = bytemuck::cast_slice(spec);
+        let values: Vec<u32> = spec.iter().map(|s| s.1).collect();
+        let spec_bytes: &[u8] = bytemuck::cast_slice(&values);
         let spec_info = vk::SpecializationInfo::default().map_entries(&entries).data(spec_bytes);
         let mut stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)

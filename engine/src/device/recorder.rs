@@ -4,7 +4,7 @@
 use super::{c_name, Buffer, Device, Shared};
 use crate::Result;
 use ash::vk;
-use persona_kernels::Kernel;
+use persona_kernels::{Kernel, Push, Spec as _};
 use std::sync::Arc;
 
 /// Milliseconds per stage, in first-seen order (stages recorded twice are summed).
@@ -21,6 +21,51 @@ impl StageTimes {
 }
 
 const MAX_QUERIES: u32 = 512;
+
+/// How much work a dispatch covers: work items along x, or a 2D extent (pixels).
+#[derive(Clone, Copy, Debug)]
+pub enum Items {
+    X(u64),
+    XY(u32, u32),
+}
+
+impl From<u64> for Items {
+    fn from(n: u64) -> Items {
+        Items::X(n)
+    }
+}
+impl From<u32> for Items {
+    fn from(n: u32) -> Items {
+        Items::X(n as u64)
+    }
+}
+impl From<usize> for Items {
+    fn from(n: usize) -> Items {
+        Items::X(n as u64)
+    }
+}
+impl From<(u32, u32)> for Items {
+    fn from((w, h): (u32, u32)) -> Items {
+        Items::XY(w, h)
+    }
+}
+
+impl Items {
+    /// Workgroups for `kernel`: items over its items per workgroup; a 1D count past 65,535
+    /// groups spreads over y (kernels flatten it with `flat_workgroup`).
+    pub fn groups(self, kernel: &Kernel) -> [u32; 3] {
+        let [px, py] = kernel.items_per_group;
+        match self {
+            Items::X(n) => {
+                let groups = n.div_ceil(px as u64);
+                let x = groups.min(65535) as u32;
+                let y = if x == 0 { 0 } else { groups.div_ceil(x as u64) as u32 };
+                [x, y, 1]
+            }
+            Items::XY(w, h) => [w.div_ceil(px), h.div_ceil(py), 1],
+        }
+    }
+}
 
 pub struct Recorder {
     shared: Arc<Shared>,
@@ -105,22 +150,50 @@ impl Recorder {
         Some(q)
     }
 
-    /// Dispatches a kernel that reads uniform buffers (set 0, bindings in order): each is a
-    /// buffer and a byte range (at most 64 KiB, as `maxUniformBufferRange` allows everywhere).
-    pub fn dispatch_uniform<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P, uniforms: &[(&Buffer, u64, u64)], groups: [u32; 3]) -> Result<()> {
-        assert_eq!(uniforms.len() as u32, kernel.spirv.uniform_buffers, "uniform buffers of {}", kernel.name());
+    /// Dispatches `push`'s kernel over `items` work items (the kernel's items per workgroup,
+    /// from its SPIR-V, give the workgroups; past 65,535 they spread over y and kernels flatten
+    /// them with `flat_workgroup`).
+    pub fn dispatch<P: Push>(&mut self, push: &P, items: impl Into<Items>) -> Result<()> {
+        self.dispatch_kernel(&P::KERNEL, push, &P::Spec::default(), items)
+    }
+
+    /// `dispatch` with specialization constants.
+    pub fn dispatch_spec<P: Push>(&mut self, push: &P, spec: &P::Spec, items: impl Into<Items>) -> Result<()> {
+        self.dispatch_kernel(&P::KERNEL, push, spec, items)
+    }
+
+    /// `dispatch_spec` of a variant of `push`'s kernel (the same source built with a macro).
+    pub fn dispatch_kernel<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, items: impl Into<Items>) -> Result<()> {
+        let groups = items.into().groups(kernel);
         if groups.contains(&0) {
             return Ok(());
         }
-        self.bind(kernel, spec, push)?;
-        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;
+        self.bind(kernel, &spec.values(), push)?;
+        // SAFETY: recording state with a bound compute pipeline.
+        unsafe { self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]) };
+        self.barrier();
+        Ok(())
+    }
+
+    /// Dispatches a kernel that also reads uniform buffers (set 0, bindings in order): each is a
+    /// buffer and a byte range (at most 64 KiB, as `maxUniformBufferRange` allows everywhere).
+    pub fn dispatch_uniform<P: Push>(&mut self, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], items: impl Into<Items>) -> Result<()> {
+        let kernel = &P::KERNEL;
+        assert_eq!(uniforms.len() as u32, kernel.uniform_buffers, "uniform buffers of {}", kernel.name());
+        let groups = items.into().groups(kernel);
+        if groups.contains(&0) {
+            return Ok(());
+        }
+        let spec = spec.values();
+        self.bind(kernel, &spec, push)?;
+        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = uniforms.iter().map(|(b, off, range)| [vk::DescriptorBufferInfo { buffer: b.raw(), offset: *off, range: *range }]).collect();
         let writes: Vec<vk::WriteDescriptorSet> = infos
             .iter()
             .enumerate()
             .map(|(i, info)| vk::WriteDescriptorSet::default().dst_binding(i as u32).descriptor_type(vk::DescriptorType::UNIFORM_BUFFER).buffer_info(info))
             .collect();
-        let pd = ash::khr::push_descriptor::Device::new(&self.shared.instance, &self.shared.device);
+        let pd = &self.shared.push_descriptor;
         // SAFETY: recording state; the layout's set 0 was created for push descriptors with
         // these bindings, and the buffers outlive the submission (the caller holds them).
         unsafe {
@@ -131,44 +204,24 @@ impl Recorder {
         Ok(())
     }
 
-    fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P) -> Result<()> {
-        assert_eq!(std::mem::size_of::<P>() as u32, kernel.push_size, "push constants of {}", kernel.name());
+    fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[(u32, u32)], push: &P) -> Result<()> {
+        assert!(std::mem::size_of::<P>() as u32 >= kernel.push_size, "push constants of {}", kernel.name());
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;
         let d = &self.shared.device;
         // SAFETY: recording state; pipeline and layout are live for the device's lifetime.
         unsafe {
             d.cmd_bind_pipeline(self.cmd, vk::PipelineBindPoint::COMPUTE, p.pipeline);
             if kernel.push_size > 0 {
-                d.cmd_push_constants(self.cmd, p.layout, vk::ShaderStageFlags::COMPUTE, 0, bytemuck::bytes_of(push));
+                let bytes = &bytemuck::bytes_of(push)[..kernel.push_size as usize];
+                d.cmd_push_constants(self.cmd, p.layout, vk::ShaderStageFlags::COMPUTE, 0, bytes);
             }
         }
         Ok(())
     }
 
-    /// Dispatches `groups` workgroups.
-    pub fn dispatch<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[u32], push: &P, groups: [u32; 3]) -> Result<()> {
-        if groups.contains(&0) {
-            return Ok(());
-        }
-        self.bind(kernel, spec, push)?;
-        // SAFETY: recording state with a bound compute pipeline.
-        unsafe { self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]) };
-        self.barrier();
-        Ok(())
-    }
-
-    /// Dispatches enough workgroups for `items` work items of `per_group` each; beyond 65,535
-    /// groups they spread over y (kernels flatten with `flat_workgroup`).
-    pub fn dispatch_1d<P: bytemuck::Pod>(&mut self, kernel: &Kernel, push: &P, items: u64, per_group: u32) -> Result<()> {
-        let groups = items.div_ceil(per_group as u64);
-        let x = groups.min(65535) as u32;
-        let y = if x == 0 { 0 } else { groups.div_ceil(x as u64) as u32 };
-        self.dispatch(kernel, &[], push, [x, y, 1])
-    }
-
     /// Dispatches with workgroup counts a kernel wrote to `args` at `offset`.
-    pub fn dispatch_indirect<P: bytemuck::Pod>(&mut self, kernel: &Kernel, push: &P, args: &Buffer, offset: u64) -> Result<()> {
-        self.bind(kernel, &[], push)?;
+    pub fn dispatch_indirect<P: Push>(&mut self, push: &P, args: &Buffer, offset: u64) -> Result<()> {
+        self.bind(&P::KERNEL, &[], push)?;
         // SAFETY: recording state; `args` has INDIRECT_BUFFER usage and room for 3 u32.
         unsafe { self.shared.device.cmd_dispatch_indirect(self.cmd, args.raw(), offset) };
         self.barrier();

@@ -5,7 +5,8 @@
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::cpu::deform::{DeformNet, GROUPS, POSE_JOINTS};
-use persona_kernels::{self as k, DeformBwdPush, DeformMlpPush, DEFORM_BWD_SCRATCH, DeformPosePush, DeformTriplanePush, DEFORM_MAX_HIDDEN, DEFORM_MAX_LAYERS, DEFORM_MISC_VEC4};
+use persona_kernels::consts::{self, deform_mlp::MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
+use persona_kernels::{self as k, DeformBwdPush, DeformMlpPush, DeformMlpSpec, DeformPosePush, DeformTriplanePush, NoSpec};
 
 /// A network's parameters on the GPU.
 pub struct GpuDeformNet {
@@ -82,7 +83,7 @@ pub fn pack_misc(net: &DeformNet) -> Vec<f32> {
     out.extend(w.iter().map(|&x| x as f32));
     out.extend(b.iter().map(|&x| x as f32));
     out.push(0.0);
-    out.resize((DEFORM_MISC_VEC4 * 4) as usize, 0.0);
+    out.resize((MISC_VEC4 * 4) as usize, 0.0);
     out
 }
 
@@ -134,16 +135,16 @@ impl GpuDeformNet {
     pub fn record_triplane(&self, rec: &mut Recorder, points: &Buffer, h_tri: &Buffer, n: u32) -> Result<()> {
         rec.stage("deform_triplane");
         let push = DeformTriplanePush {
-            triplane: self.triplane.address(),
-            points: points.address(),
-            w0: self.w0.address(),
-            h_tri: h_tri.address(),
+            triplane: self.triplane.gpu(),
+            points: points.gpu(),
+            w0: self.w0.gpu(),
+            h_tri: h_tri.gpu(),
             n,
             channels: self.channels,
             res: self.res,
             hidden: self.hidden,
         };
-        rec.dispatch_1d(&k::DEFORM_TRIPLANE, &push, n as u64, 64)
+        rec.dispatch(&push, n as u64)
     }
 
     /// Writes the frame's 6D pose ([21,6], host to GPU before recording).
@@ -156,22 +157,19 @@ impl GpuDeformNet {
     pub fn record_frame(&self, rec: &mut Recorder, h_tri: &Buffer, dominant: &Buffer, offsets: &Buffer, n: u32) -> Result<()> {
         rec.stage("deform_mlp");
         let pose = DeformPosePush {
-            w0: self.w0.address(),
-            b0: self.b0.address(),
-            pose6d: self.pose6d.address(),
-            ring: self.ring.address(),
-            h_pose: self.h_pose.address(),
+            w0: self.w0.gpu(),
+            b0: self.b0.gpu(),
+            pose6d: self.pose6d.gpu(),
+            ring: self.ring.gpu(),
+            h_pose: self.h_pose.gpu(),
             channels: self.channels,
             hidden: self.hidden,
         };
-        rec.dispatch_1d(&k::DEFORM_POSE, &pose, 22 * self.hidden as u64, 64)?;
-        let mlp = DeformMlpPush { h_tri: h_tri.address(), h_pose: self.h_pose.address(), dominant: dominant.address(), offsets: offsets.address(), n, _pad: 0 };
+        rec.dispatch(&pose, 22 * self.hidden as u64)?;
+        let mlp = DeformMlpPush { h_tri: h_tri.gpu(), h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), offsets: offsets.gpu(), n, _pad: 0 };
         let w = &self.hidden_w;
-        let uniforms = [(&w[0], 0, UBO_BYTES), (&w[1], 0, UBO_BYTES), (&w[2], 0, UBO_BYTES), (&self.misc, 0, DEFORM_MISC_VEC4 as u64 * 16)];
-        let groups = (n as u64).div_ceil(64);
-        let x = groups.min(65535) as u32;
-        let y = if x == 0 { 0 } else { groups.div_ceil(x as u64) as u32 };
-        rec.dispatch_uniform(&k::DEFORM_MLP, &[self.hidden, self.layers], &mlp, &uniforms, [x, y, 1])
+        let uniforms = [(&w[0], 0, UBO_BYTES), (&w[1], 0, UBO_BYTES), (&w[2], 0, UBO_BYTES), (&self.misc, 0, MISC_VEC4 as u64 * 16)];
+        rec.dispatch_uniform(&mlp, &DeformMlpSpec { hidden: self.hidden, layers: self.layers }, &uniforms, n)
     }
 
     /// Gradient buffers sized for this network and `n` Gaussians.
@@ -180,7 +178,7 @@ impl GpuDeformNet {
             params: Buffer::new(dev, "deform.d_params", self.params.size())?,
             triplane: Buffer::new(dev, "deform.d_triplane", self.triplane.size())?,
             pose6d: Buffer::new(dev, "deform.d_pose6d", (6 * POSE_JOINTS * 4) as u64)?,
-            scratch: Buffer::new(dev, "deform.bwd_scratch", n as u64 * DEFORM_BWD_SCRATCH as u64 * 4)?,
+            scratch: Buffer::new(dev, "deform.bwd_scratch", n as u64 * consts::deform_bwd::SCRATCH as u64 * 4)?,
             n,
         })
     }
@@ -193,17 +191,17 @@ impl GpuDeformNet {
         rec.fill(&grads.triplane, 0);
         rec.fill(&grads.pose6d, 0);
         let push = DeformBwdPush {
-            triplane: self.triplane.address(),
-            points: points.address(),
-            dominant: dominant.address(),
-            ring: self.ring.address(),
-            pose6d: self.pose6d.address(),
-            params: self.params.address(),
-            g_offset: g_offset.address(),
-            d_params: grads.params.address(),
-            d_triplane: grads.triplane.address(),
-            d_pose6d: grads.pose6d.address(),
-            scratch: grads.scratch.address(),
+            triplane: self.triplane.gpu(),
+            points: points.gpu(),
+            dominant: dominant.gpu(),
+            ring: self.ring.gpu(),
+            pose6d: self.pose6d.gpu(),
+            params: self.params.gpu(),
+            g_offset: g_offset.gpu(),
+            d_params: grads.params.gpu(),
+            d_triplane: grads.triplane.gpu(),
+            d_pose6d: grads.pose6d.gpu(),
+            scratch: grads.scratch.gpu(),
             n: grads.n,
             channels: self.channels,
             res: self.res,
@@ -212,7 +210,7 @@ impl GpuDeformNet {
             _pad: 0,
         };
         let kernel = if float_atomics { &k::DEFORM_BWD } else { &k::DEFORM_BWD_CAS };
-        rec.dispatch_1d(kernel, &push, grads.n as u64, 64)
+        rec.dispatch_kernel(kernel, &push, &NoSpec, grads.n)
     }
 
     /// Reads gradients back into the network's shapes.

@@ -115,46 +115,46 @@ impl Loss {
             match &t.kind {
                 LossKind::L1 { weight, mask } => {
                     let push = L1LossPush {
-                        image: image.address(),
-                        target: t.target.address(),
-                        weight: weight.as_ref().map_or(0, |b| b.address()),
-                        mask: mask.as_ref().map_or(0, |b| b.address()),
-                        v_image: v_image.address(),
-                        terms: self.elems.address(),
+                        image: image.gpu(),
+                        target: t.target.gpu(),
+                        weight: weight.as_ref().map_or(Default::default(), |b| b.gpu()),
+                        mask: mask.as_ref().map_or(Default::default(), |b| b.gpu()),
+                        v_image: v_image.gpu(),
+                        terms: self.elems.gpu(),
                         view,
                         grad_scale: scale,
                         _pad: 0,
                     };
-                    rec.dispatch_1d(&k::L1_LOSS, &push, n, 256)?;
+                    rec.dispatch(&push, n)?;
                     self.reduce(rec, &self.elems, n as u32, i)?;
                 }
                 LossKind::Ssim => {
-                    let prep = SsimPreparePush { image: image.address(), target: t.target.address(), planes: self.planes.address(), view };
-                    rec.dispatch_1d(&k::SSIM_PREPARE, &prep, n, 256)?;
+                    let prep = SsimPreparePush { image: image.gpu(), target: t.target.gpu(), planes: self.planes.gpu(), view };
+                    rec.dispatch(&prep, n)?;
                     self.blur(rec, 5 * view.channels)?;
                     let map = SsimMapPush {
-                        stats: self.planes.address(),
-                        map: self.elems.address(),
-                        partials: self.blurred.address(),
+                        stats: self.planes.gpu(),
+                        map: self.elems.gpu(),
+                        partials: self.blurred.gpu(),
                         pixels: px,
                         channels: view.channels,
                     };
-                    rec.dispatch_1d(&k::SSIM_MAP, &map, n, 256)?;
+                    rec.dispatch(&map, n)?;
                     self.reduce(rec, &self.elems, n as u32, i)?;
                     // Blur the partial derivatives (now in `blurred`) the same way.
                     let copy = 3 * n * 4;
                     rec.copy(&self.blurred, 0, &self.planes, 0, copy);
                     self.blur(rec, 3 * view.channels)?;
                     let grad = SsimGradPush {
-                        image: image.address(),
-                        target: t.target.address(),
-                        partials: self.planes.address(),
-                        v_image: v_image.address(),
+                        image: image.gpu(),
+                        target: t.target.gpu(),
+                        partials: self.planes.gpu(),
+                        v_image: v_image.gpu(),
                         view,
                         grad_scale: -scale,
                         _pad: 0,
                     };
-                    rec.dispatch_1d(&k::SSIM_GRAD, &grad, n, 256)?;
+                    rec.dispatch(&grad, n)?;
                 }
             }
         }
@@ -164,31 +164,31 @@ impl Loss {
     /// Blurs `planes` planes of `self.planes` in place (through `self.blurred`).
     fn blur(&self, rec: &mut Recorder, planes: u32) -> Result<()> {
         let n = planes as u64 * self.width as u64 * self.height as u64;
-        let along_x = BlurPush { src: self.planes.address(), dst: self.blurred.address(), planes, width: self.width, height: self.height, axis: 0 };
-        rec.dispatch_1d(&k::BLUR, &along_x, n, 256)?;
-        let along_y = BlurPush { src: self.blurred.address(), dst: self.planes.address(), planes, width: self.width, height: self.height, axis: 1 };
-        rec.dispatch_1d(&k::BLUR, &along_y, n, 256)?;
+        let along_x = BlurPush { src: self.planes.gpu(), dst: self.blurred.gpu(), planes, width: self.width, height: self.height, axis: 0 };
+        rec.dispatch(&along_x, n)?;
+        let along_y = BlurPush { src: self.blurred.gpu(), dst: self.planes.gpu(), planes, width: self.width, height: self.height, axis: 1 };
+        rec.dispatch(&along_y, n)?;
         Ok(())
     }
 
     /// Mean of `src[0..n]` into `values[term]`, in a fixed order.
     fn reduce(&self, rec: &mut Recorder, src: &Buffer, n: u32, term: usize) -> Result<()> {
-        let mut from = (src.address(), n);
+        let mut from: (&Buffer, u64, u32) = (src, 0, n);
         let mut scale = 1.0 / n.max(1) as f32;
         let half = self.partial.size() / 2;
         let mut ping = 0u64;
         loop {
-            let blocks = from.1.div_ceil(4096);
+            let blocks = from.2.div_ceil(k::REDUCE_SUM.items_per_group[0]);
             let last = blocks <= 1;
-            let dst = if last { self.values.address() + 4 * term as u64 } else { self.partial.address() + ping };
-            rec.dispatch_1d(&k::REDUCE_SUM, &ReduceSumPush { src: from.0, dst, n: from.1, scale }, from.1 as u64, 4096)?;
+            let dst = if last { (&self.values, 4 * term as u64) } else { (&self.partial, ping) };
+            rec.dispatch(&ReduceSumPush { src: from.0.gpu_at(from.1), dst: dst.0.gpu_at(dst.1), n: from.2, scale }, from.2)?;
             if last {
                 if n == 0 {
                     return Err(Error::Invalid("loss over an empty image".into()));
                 }
                 return Ok(());
             }
-            from = (dst, blocks);
+            from = (dst.0, dst.1, blocks);
             scale = 1.0;
             ping = if ping == 0 { half } else { 0 };
         }

@@ -6,7 +6,7 @@ use super::sort::{RadixSort, Scan, SortedIn};
 use crate::device::{Buffer, Device, Recorder, StageTimes};
 use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
-use persona_kernels::{self as k, EmitIsectsPush, FrameParams, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
+use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
 
 /// Longest tile list a CPU Vulkan device (lavapipe) renders correctly: each pixel's loops run
 /// once per entry (plus once per 256-entry batch), and llvmpipe ends an invocation's loops after
@@ -271,17 +271,17 @@ impl Renderer {
 
         rec.stage("project_fwd");
         let project = ProjectFwdPush {
-            frame: self.frame.address(),
-            means: g.means.address(),
-            sigmas: g.sigmas.address(),
-            opacities: g.opacities.address(),
-            splat2d: pg.splat2d.address(),
-            tile_rect: pg.tile_rect.address(),
-            tile_counts: pg.tile_counts.address(),
-            depth_keys: pg.depth_keys.address(),
-            depth_vals: pg.depth_vals.address(),
+            frame: self.frame.gpu(),
+            means: g.means.gpu(),
+            sigmas: g.sigmas.gpu(),
+            opacities: g.opacities.gpu(),
+            splat2d: pg.splat2d.gpu(),
+            tile_rect: pg.tile_rect.gpu(),
+            tile_counts: pg.tile_counts.gpu(),
+            depth_keys: pg.depth_keys.gpu(),
+            depth_vals: pg.depth_vals.gpu(),
         };
-        rec.dispatch_1d(&k::PROJECT_FWD, &project, n, 256)?;
+        rec.dispatch(&project, n)?;
 
         rec.stage("sort_depth");
         pg.depth_sorted_in.set(pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?);
@@ -289,26 +289,26 @@ impl Renderer {
 
         rec.stage("isect_offsets");
         let gather = GatherCountsPush {
-            tile_counts: pg.tile_counts.address(),
-            gaussian_from_rank: gaussian_from_rank.address(),
-            counts_by_rank: pg.counts_by_rank.address(),
+            tile_counts: pg.tile_counts.gpu(),
+            gaussian_from_rank: gaussian_from_rank.gpu(),
+            counts_by_rank: pg.counts_by_rank.gpu(),
             n: g.n,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::GATHER_COUNTS, &gather, n, 256)?;
+        rec.dispatch(&gather, n)?;
         pg.offsets_scan.record(rec, &pg.counts_by_rank)?;
 
         rec.stage("emit_isects");
         let emit = EmitIsectsPush {
-            frame: self.frame.address(),
-            gaussian_from_rank: gaussian_from_rank.address(),
-            isect_offsets: pg.counts_by_rank.address(),
-            tile_rect: pg.tile_rect.address(),
-            isect_tiles: pi.isect_tiles.address(),
-            emit_from_isect: pi.emit_from_isect.address(),
-            gaussian_from_emit: pi.gaussian_from_emit.address(),
+            frame: self.frame.gpu(),
+            gaussian_from_rank: gaussian_from_rank.gpu(),
+            isect_offsets: pg.counts_by_rank.gpu(),
+            tile_rect: pg.tile_rect.gpu(),
+            isect_tiles: pi.isect_tiles.gpu(),
+            emit_from_isect: pi.emit_from_isect.gpu(),
+            gaussian_from_emit: pi.gaussian_from_emit.gpu(),
         };
-        rec.dispatch_1d(&k::EMIT_ISECTS, &emit, n, 256)?;
+        rec.dispatch(&emit, n)?;
 
         rec.stage("sort_tiles");
         let tiles = cam.width.div_ceil(TILE) * cam.height.div_ceil(TILE);
@@ -318,36 +318,36 @@ impl Renderer {
 
         rec.stage("tile_ranges");
         let gather = IsectGaussiansPush {
-            emit_from_isect: pi.sorted_emit().address(),
-            gaussian_from_emit: pi.gaussian_from_emit.address(),
-            state: pi.tile_sort.state().address(),
-            gaussian_from_isect: pi.gaussian_from_isect.address(),
+            emit_from_isect: pi.sorted_emit().gpu(),
+            gaussian_from_emit: pi.gaussian_from_emit.gpu(),
+            state: pi.tile_sort.state().gpu(),
+            gaussian_from_isect: pi.gaussian_from_isect.gpu(),
         };
-        rec.dispatch_indirect(&k::ISECT_GAUSSIANS, &gather, pi.tile_sort.state(), 8)?;
+        rec.dispatch_indirect(&gather, pi.tile_sort.state(), 8)?;
         rec.fill(&pp.tile_ranges, 0);
         let ranges = TileRangesPush {
-            isect_tiles: sorted_tiles.address(),
-            state: pi.tile_sort.state().address(),
-            tile_ranges: pp.tile_ranges.address(),
+            isect_tiles: sorted_tiles.gpu(),
+            state: pi.tile_sort.state().gpu(),
+            tile_ranges: pp.tile_ranges.gpu(),
         };
-        rec.dispatch_indirect(&k::TILE_RANGES, &ranges, pi.tile_sort.state(), 8)?;
+        rec.dispatch_indirect(&ranges, pi.tile_sort.state(), 8)?;
 
         rec.stage("rasterize_fwd");
         rec.fill(&self.stats, 0);
         let raster = RasterizeFwdPush {
-            frame: self.frame.address(),
-            tile_ranges: pp.tile_ranges.address(),
-            gaussian_from_isect: pi.gaussian_from_isect.address(),
-            splat2d: pg.splat2d.address(),
-            features: g.features.address(),
-            out_features: pp.features.address(),
-            out_alpha: pp.alpha.address(),
-            out_depth: pp.depth.address(),
-            out_transmittance: pp.transmittance.address(),
-            out_last: pp.last.address(),
-            stats: self.stats.address(),
+            frame: self.frame.gpu(),
+            tile_ranges: pp.tile_ranges.gpu(),
+            gaussian_from_isect: pi.gaussian_from_isect.gpu(),
+            splat2d: pg.splat2d.gpu(),
+            features: g.features.gpu(),
+            out_features: pp.features.gpu(),
+            out_alpha: pp.alpha.gpu(),
+            out_depth: pp.depth.gpu(),
+            out_transmittance: pp.transmittance.gpu(),
+            out_last: pp.last.gpu(),
+            stats: self.stats.gpu(),
         };
-        rec.dispatch(&k::RASTERIZE_FWD, &[g.channels], &raster, [cam.width.div_ceil(TILE), cam.height.div_ceil(TILE), 1])?;
+        rec.dispatch_spec(&raster, &RasterizeFwdSpec { channels: g.channels }, (cam.width, cam.height))?;
         Ok(())
     }
 

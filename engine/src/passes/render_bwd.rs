@@ -6,7 +6,7 @@
 use super::render::{GpuGaussians, Renderer};
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
-use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdPush, TILE};
+use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdPush, RasterizeBwdSpec};
 
 /// Cotangents of one frame's images (what a loss writes).
 pub struct Cotangents {
@@ -115,52 +115,52 @@ impl Renderer {
                 rec.fill(b, 0);
             }
         }
-        let v_isect = grads.isect.as_ref().map_or(0, |(b, _)| b.address());
+        let v_isect = grads.isect.as_ref().map(|(b, _)| b);
         let push = RasterizeBwdPush {
-            frame: self.frame.address(),
-            tile_ranges: pp.tile_ranges.address(),
-            gaussian_from_isect: pi.gaussian_from_isect.address(),
-            emit_from_isect: pi.sorted_emit().address(),
-            splat2d: pg.splat2d.address(),
-            features: g.features.address(),
-            transmittance: pp.transmittance.address(),
-            last: pp.last.address(),
-            v_out_features: cot.features.address(),
-            v_out_alpha: cot.alpha.address(),
-            v_out_depth: cot.depth.address(),
-            v_splat: grads.splat.address(),
-            v_isect,
+            frame: self.frame.gpu(),
+            tile_ranges: pp.tile_ranges.gpu(),
+            gaussian_from_isect: pi.gaussian_from_isect.gpu(),
+            emit_from_isect: pi.sorted_emit().gpu(),
+            splat2d: pg.splat2d.gpu(),
+            features: g.features.gpu(),
+            transmittance: pp.transmittance.gpu(),
+            last: pp.last.gpu(),
+            v_out_features: cot.features.gpu(),
+            v_out_alpha: cot.alpha.gpu(),
+            v_out_depth: cot.depth.gpu(),
+            v_splat: grads.splat.gpu(),
+            v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
         };
         let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
-        rec.dispatch(kernel, &[c, deterministic as u32], &push, [w.div_ceil(TILE), h.div_ceil(TILE), 1])?;
+        rec.dispatch_kernel(kernel, &push, &RasterizeBwdSpec { channels: c, deterministic }, (w, h))?;
         if deterministic {
             rec.stage("accumulate_isects");
             let acc = AccumulateIsectsPush {
-                gaussian_from_rank: pg.gaussian_from_rank().address(),
-                isect_offsets: pg.counts_by_rank.address(),
-                counts: pg.tile_counts.address(),
-                v_isect,
-                v_splat: grads.splat.address(),
+                gaussian_from_rank: pg.gaussian_from_rank().gpu(),
+                isect_offsets: pg.counts_by_rank.gpu(),
+                counts: pg.tile_counts.gpu(),
+                v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
+                v_splat: grads.splat.gpu(),
                 n: g.n,
                 stride,
             };
-            rec.dispatch_1d(&k::ACCUMULATE_ISECTS, &acc, g.n as u64, 256)?;
+            rec.dispatch(&acc, g.n as u64)?;
         }
         rec.stage("project_bwd");
         let pb = ProjectBwdPush {
-            frame: self.frame.address(),
-            means: g.means.address(),
-            sigmas: g.sigmas.address(),
-            opacities: g.opacities.address(),
-            v_splat: grads.splat.address(),
-            v_means: grads.means.address(),
-            v_sigmas: grads.sigmas.address(),
-            v_opacities: grads.opacities.address(),
-            v_features: grads.features.address(),
+            frame: self.frame.gpu(),
+            means: g.means.gpu(),
+            sigmas: g.sigmas.gpu(),
+            opacities: g.opacities.gpu(),
+            v_splat: grads.splat.gpu(),
+            v_means: grads.means.gpu(),
+            v_sigmas: grads.sigmas.gpu(),
+            v_opacities: grads.opacities.gpu(),
+            v_features: grads.features.gpu(),
             stride,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::PROJECT_BWD, &pb, g.n as u64, 256)?;
+        rec.dispatch(&pb, g.n as u64)?;
         Ok(())
     }
 

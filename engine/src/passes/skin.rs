@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::{self as k, LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
+use persona_kernels::{LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -96,57 +96,57 @@ impl GpuAvatar {
     pub fn record_skin(&self, rec: &mut Recorder) -> Result<()> {
         rec.stage("lbs_fwd");
         let push = LbsFwdPush {
-            means: self.canonical.address(),
-            offsets: self.offsets.address(),
-            joints: self.joints.address(),
-            weights: self.weights.address(),
-            transforms: self.transforms.address(),
-            posed: self.posed.means.address(),
+            means: self.canonical.gpu(),
+            offsets: self.offsets.gpu(),
+            joints: self.joints.gpu(),
+            weights: self.weights.gpu(),
+            transforms: self.transforms.gpu(),
+            posed: self.posed.means.gpu(),
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::LBS_FWD, &push, self.n as u64, 256)
+        rec.dispatch(&push, self.n as u64)
     }
 
     /// Records `normals_fwd` on the posed means.
     pub fn record_normals(&self, rec: &mut Recorder) -> Result<()> {
         rec.stage("normals_fwd");
         let push = NormalsFwdPush {
-            positions: self.posed.means.address(),
-            faces: self.faces.address(),
-            adj_offsets: self.adj_offsets.address(),
-            adj_faces: self.adj_faces.address(),
-            normals: self.normals.address(),
-            raw: self.normals_raw.address(),
+            positions: self.posed.means.gpu(),
+            faces: self.faces.gpu(),
+            adj_offsets: self.adj_offsets.gpu(),
+            adj_faces: self.adj_faces.gpu(),
+            normals: self.normals.gpu(),
+            raw: self.normals_raw.gpu(),
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::NORMALS_FWD, &push, self.n as u64, 256)
+        rec.dispatch(&push, self.n as u64)
     }
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
     pub fn record_normals_bwd(&self, rec: &mut Recorder, v_normals: &Buffer, v_posed: &Buffer) -> Result<()> {
         rec.stage("normals_bwd");
         let push = NormalsBwdFacesPush {
-            v_normals: v_normals.address(),
-            raw: self.normals_raw.address(),
-            faces: self.faces.address(),
-            v_cross: self.v_cross.address(),
+            v_normals: v_normals.gpu(),
+            raw: self.normals_raw.gpu(),
+            faces: self.faces.gpu(),
+            v_cross: self.v_cross.gpu(),
             faces_count: self.faces_count,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::NORMALS_BWD_FACES, &push, self.faces_count as u64, 256)?;
+        rec.dispatch(&push, self.faces_count as u64)?;
         let push = NormalsBwdVertsPush {
-            positions: self.posed.means.address(),
-            faces: self.faces.address(),
-            adj_offsets: self.adj_offsets.address(),
-            adj_faces: self.adj_faces.address(),
-            v_cross: self.v_cross.address(),
-            v_positions: v_posed.address(),
+            positions: self.posed.means.gpu(),
+            faces: self.faces.gpu(),
+            adj_offsets: self.adj_offsets.gpu(),
+            adj_faces: self.adj_faces.gpu(),
+            v_cross: self.v_cross.gpu(),
+            v_positions: v_posed.gpu(),
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::NORMALS_BWD_VERTS, &push, self.n as u64, 256)
+        rec.dispatch(&push, self.n as u64)
     }
 
     /// Records the backward: `v_posed` [N,3] to `v_means` [N,3] (canonical means and offsets)
@@ -154,25 +154,25 @@ impl GpuAvatar {
     pub fn record_skin_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, v_means: &Buffer, v_transforms: &Buffer) -> Result<()> {
         rec.stage("lbs_bwd");
         let push = LbsBwdPush {
-            v_posed: v_posed.address(),
-            joints: self.joints.address(),
-            weights: self.weights.address(),
-            transforms: self.transforms.address(),
-            v_means: v_means.address(),
+            v_posed: v_posed.gpu(),
+            joints: self.joints.gpu(),
+            weights: self.weights.gpu(),
+            transforms: self.transforms.gpu(),
+            v_means: v_means.gpu(),
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch_1d(&k::LBS_BWD, &push, self.n as u64, 256)?;
+        rec.dispatch(&push, self.n as u64)?;
         let push = LbsBwdTransformsPush {
-            v_posed: v_posed.address(),
-            means: self.canonical.address(),
-            offsets: self.offsets.address(),
-            joints: self.joints.address(),
-            weights: self.weights.address(),
-            v_transforms: v_transforms.address(),
+            v_posed: v_posed.gpu(),
+            means: self.canonical.gpu(),
+            offsets: self.offsets.gpu(),
+            joints: self.joints.gpu(),
+            weights: self.weights.gpu(),
+            v_transforms: v_transforms.gpu(),
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch(&k::LBS_BWD_TRANSFORMS, &[], &push, [NUM_JOINTS as u32, 1, 1])
+        rec.dispatch(&push, NUM_JOINTS)
     }
 }

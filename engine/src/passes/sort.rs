@@ -8,7 +8,8 @@
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
 use persona_kernels::cpu::sort::sort_passes;
-use persona_kernels::{self as k, ScanPush, SortCountPush, SortScatterPush, SortSetupPush, SCAN_BLOCK, SORT_BLOCK, SORT_RADIX_BITS};
+use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
+use persona_kernels::{ScanAddPush, ScanBlocksPush, SortCountPush, SortScatterPush, SortSetupPush};
 
 /// In-place exclusive scan of `n` u32 values, any length.
 pub struct Scan {
@@ -50,15 +51,15 @@ impl Scan {
             rec.fill(self.total(), 0);
             return Ok(());
         }
-        let mut chain = vec![(data.address(), self.n)];
-        chain.extend(self.levels.iter().map(|(b, n)| (b.address(), *n)));
+        let mut chain = vec![(data, self.n)];
+        chain.extend(self.levels.iter().map(|(b, n)| (b, *n)));
         for l in 0..self.levels.len() {
-            let push = ScanPush { data: chain[l].0, sums: chain[l + 1].0, n: chain[l].1, _pad: 0 };
-            rec.dispatch_1d(&k::SCAN_BLOCKS, &push, chain[l].1 as u64, SCAN_BLOCK)?;
+            let push = ScanBlocksPush { data: chain[l].0.gpu(), sums: chain[l + 1].0.gpu(), n: chain[l].1, _pad: 0 };
+            rec.dispatch(&push, chain[l].1)?;
         }
         for l in (0..self.levels.len().saturating_sub(1)).rev() {
-            let push = ScanPush { data: chain[l].0, sums: chain[l + 1].0, n: chain[l].1, _pad: 0 };
-            rec.dispatch_1d(&k::SCAN_ADD, &push, chain[l].1 as u64, SCAN_BLOCK)?;
+            let push = ScanAddPush { data: chain[l].0.gpu(), sums: chain[l + 1].0.gpu(), n: chain[l].1, _pad: 0 };
+            rec.dispatch(&push, chain[l].1)?;
         }
         Ok(())
     }
@@ -88,7 +89,7 @@ pub struct RadixSort {
 impl RadixSort {
     pub fn new(dev: &Device, name: &str, capacity: u32) -> Result<RadixSort> {
         let stride = capacity.div_ceil(SORT_BLOCK).max(1);
-        let bins = 1u32 << SORT_RADIX_BITS;
+        let bins = SORT_BINS;
         Ok(RadixSort {
             capacity,
             stride,
@@ -118,8 +119,8 @@ impl RadixSort {
     /// u32 at the start of `count_src` (clamped to the capacity; the requested count stays in
     /// `state()[1]` for overflow checks). Keys must be below `2^bits`.
     pub fn record(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<SortedIn> {
-        let setup = SortSetupPush { src: count_src.address(), state: self.state.address(), capacity: self.capacity, _pad: 0 };
-        rec.dispatch(&k::SORT_SETUP, &[], &setup, [1, 1, 1])?;
+        let setup = SortSetupPush { src: count_src.gpu(), state: self.state.gpu(), capacity: self.capacity, _pad: 0 };
+        rec.dispatch(&setup, 1u32)?;
         let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
         let passes = sort_passes(bits);
         for pass in 0..passes {
@@ -129,25 +130,25 @@ impl RadixSort {
             // entries must be zeroed again before every pass.
             rec.fill(&self.hist, 0);
             let count = SortCountPush {
-                keys: src.0.address(),
-                state: self.state.address(),
-                hist: self.hist.address(),
+                keys: src.0.gpu(),
+                state: self.state.gpu(),
+                hist: self.hist.gpu(),
                 stride: self.stride,
                 shift,
             };
-            rec.dispatch_indirect(&k::SORT_COUNT, &count, &self.state, 8)?;
+            rec.dispatch_indirect(&count, &self.state, 8)?;
             self.hist_scan.record(rec, &self.hist)?;
             let scatter = SortScatterPush {
-                keys_in: src.0.address(),
-                vals_in: src.1.address(),
-                state: self.state.address(),
-                hist: self.hist.address(),
-                keys_out: dst.0.address(),
-                vals_out: dst.1.address(),
+                keys_in: src.0.gpu(),
+                vals_in: src.1.gpu(),
+                state: self.state.gpu(),
+                hist: self.hist.gpu(),
+                keys_out: dst.0.gpu(),
+                vals_out: dst.1.gpu(),
                 stride: self.stride,
                 shift,
             };
-            rec.dispatch_indirect(&k::SORT_SCATTER, &scatter, &self.state, 8)?;
+            rec.dispatch_indirect(&scatter, &self.state, 8)?;
         }
         Ok(if passes % 2 == 0 { SortedIn::Input } else { SortedIn::Scratch })
     }

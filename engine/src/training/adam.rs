@@ -3,7 +3,7 @@
 //! on), and a count of non-finite gradients per group, reported by name after the step.
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
-use persona_kernels::{self as k, AdamStepPush};
+use persona_kernels::{AdamStepPush};
 
 /// Hyper-parameters of one group.
 #[derive(Clone, Debug)]
@@ -96,11 +96,11 @@ impl Adam {
         for (i, g) in self.groups.iter().enumerate() {
             let c = &g.config;
             let push = AdamStepPush {
-                param: g.param.address(),
-                grad: g.grad.address(),
-                m: g.m.address(),
-                v: g.v.address(),
-                bad: self.bad.address() + 4 * i as u64,
+                param: g.param.gpu(),
+                grad: g.grad.gpu(),
+                m: g.m.gpu(),
+                v: g.v.gpu(),
+                bad: self.bad.gpu_at(4 * i as u64),
                 n: g.n,
                 lr: (c.lr * scale) as f32,
                 beta1: c.beta1 as f32,
@@ -110,7 +110,7 @@ impl Adam {
                 bias2: (1.0 - c.beta2.powi(t as i32)) as f32,
                 _pad: 0,
             };
-            rec.dispatch_1d(&k::ADAM_STEP, &push, g.n as u64, 256)?;
+            rec.dispatch(&push, g.n as u64)?;
         }
         Ok(())
     }

@@ -8,7 +8,7 @@ use crate::passes::render::{GpuGaussians, Renderer};
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::scene::{Camera, Gaussians, RenderSettings};
 use crate::{Error, Result};
-use persona_kernels::{self as k, ActivateBwdPush, ActivateFwdPush};
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush};
 
 /// How to fit.
 #[derive(Clone, Debug)]
@@ -171,8 +171,8 @@ impl Fitter {
         let n = self.act.n as u64;
         rec.copy(&a.group("means").param, 0, &self.act.means, 0, n * 12);
         for (group, out, mode, len) in [("log_sigmas", &self.act.sigmas, EXP, n), ("opacity_logits", &self.act.opacities, SIGMOID, n), ("color_logits", &self.act.features, SIGMOID, 3 * n)] {
-            let push = ActivateFwdPush { raw: a.group(group).param.address(), out: out.address(), n: len as u32, mode };
-            rec.dispatch_1d(&k::ACTIVATE_FWD, &push, len, 256)?;
+            let push = ActivateFwdPush { raw: a.group(group).param.gpu(), out_: out.gpu(), n: len as u32, mode };
+            rec.dispatch(&push, len)?;
         }
         Ok(())
     }
@@ -207,8 +207,8 @@ impl Fitter {
             ("opacity_logits", &self.act.opacities, &self.grads.opacities, SIGMOID, n),
             ("color_logits", &self.act.features, &self.grads.features, SIGMOID, 3 * n),
         ] {
-            let push = ActivateBwdPush { activated: act.address(), v_out: v_act.address(), v_raw: a.group(group).grad.address(), n: len as u32, mode };
-            rec.dispatch_1d(&k::ACTIVATE_BWD, &push, len, 256)?;
+            let push = ActivateBwdPush { activated: act.gpu(), v_out: v_act.gpu(), v_raw: a.group(group).grad.gpu(), n: len as u32, mode };
+            rec.dispatch(&push, len)?;
         }
         self.adam.record_step(&mut rec)?;
         times.0.extend(rec.submit()?.0);

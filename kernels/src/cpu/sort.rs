@@ -1,6 +1,6 @@
 //! CPU twin of the radix sort (`sort_count`, `scan_blocks`, `sort_scatter`): 4-bit digits,
 //! stable, the same passes the GPU runs.
-use crate::SORT_RADIX_BITS;
+use crate::consts::SORT_RADIX_BITS;
 
 /// Passes needed for keys below `2^bits`.
 pub fn sort_passes(bits: u32) -> u32 {

@@ -1,0 +1,89 @@
+//! The `const uint NAME = EXPR;` declarations of the GLSL sources, evaluated, so that the Rust
+//! side reads TILE, the sort's block size or a kernel's items per workgroup from the one place
+//! they are written. Expressions: integer literals, earlier names, `+ - * /` and parentheses;
+//! a declaration that uses anything else (a specialization constant) is skipped.
+use std::collections::BTreeMap;
+
+pub fn parse(src: &str, known: &BTreeMap<String, u32>) -> BTreeMap<String, u32> {
+    let mut all = known.clone();
+    let mut own = BTreeMap::new();
+    for line in src.lines() {
+        let line = line.trim();
+        let Some(rest) = line.strip_prefix("const uint ").or_else(|| line.strip_prefix("const int ")) else { continue };
+        let Some((name, rest)) = rest.split_once('=') else { continue };
+        let Some((expr, _)) = rest.split_once(';') else { continue };
+        let name = name.trim();
+        if let Some(v) = eval(expr, &all) {
+            if let Some(old) = all.get(name) {
+                assert_eq!(*old, v, "const {name} has two values");
+            }
+            all.insert(name.to_string(), v);
+            own.insert(name.to_string(), v);
+        }
+    }
+    own
+}
+
+fn eval(expr: &str, names: &BTreeMap<String, u32>) -> Option<u32> {
+    let mut tokens = Vec::new();
+    let cs: Vec<char> = expr.chars().collect();
+    let mut i = 0;
+    while i < cs.len() {
+        let c = cs[i];
+        if c.is_whitespace() {
+            i += 1;
+        } else if c.is_ascii_alphanumeric() || c == '_' {
+            let s = i;
+            while i < cs.len() && (cs[i].is_ascii_alphanumeric() || cs[i] == '_') {
+                i += 1;
+            }
+            tokens.push(cs[s..i].iter().collect::<String>());
+        } else if "+-*/()".contains(c) {
+            tokens.push(c.to_string());
+            i += 1;
+        } else {
+            return None;
+        }
+    }
+    let mut p = 0;
+    let v = sum(&tokens, &mut p, names)?;
+    (p == tokens.len()).then_some(v)
+}
+
+fn sum(t: &[String], p: &mut usize, n: &BTreeMap<String, u32>) -> Option<u32> {
+    let mut v = product(t, p, n)?;
+    while *p < t.len() && (t[*p] == "+" || t[*p] == "-") {
+        let op = t[*p].clone();
+        *p += 1;
+        let r = product(t, p, n)?;
+        v = if op == "+" { v.checked_add(r)? } else { v.checked_sub(r)? };
+    }
+    Some(v)
+}
+
+fn product(t: &[String], p: &mut usize, n: &BTreeMap<String, u32>) -> Option<u32> {
+    let mut v = atom(t, p, n)?;
+    while *p < t.len() && (t[*p] == "*" || t[*p] == "/") {
+        let op = t[*p].clone();
+        *p += 1;
+        let r = atom(t, p, n)?;
+        v = if op == "*" { v.checked_mul(r)? } else { v.checked_div(r)? };
+    }
+    Some(v)
+}
+
+fn atom(t: &[String], p: &mut usize, n: &BTreeMap<String, u32>) -> Option<u32> {
+    let tok = t.get(*p)?.clone();
+    *p += 1;
+    if tok == "(" {
+        let v = sum(t, p, n)?;
+        (t.get(*p)? == ")").then_some(())?;
+        *p += 1;
+        return Some(v);
+    }
+    if tok.starts_with(|c: char| c.is_ascii_digit()) {
+        let digits = tok.trim_end_matches(['u', 'U']);
+        return digits.parse().ok();
+    }
+    n.get(&tok).copied()
+}
