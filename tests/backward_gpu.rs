@@ -25,10 +25,10 @@ fn check_fixtures(dev: &Device, deterministic: bool) {
         let g_alpha = z.f32s("g_alpha", &[Dim::Exactly(hu), Dim::Exactly(wu)]).unwrap();
         let g_depth = z.f32s("g_depth", &[Dim::Exactly(hu), Dim::Exactly(wu)]).unwrap();
         let g = GpuGaussians::upload(dev, &s.gaussians).unwrap();
-        renderer.render(&g, &s.camera, &s.settings, false).unwrap();
+        let fwd = renderer.render(&g, &s.camera, &s.settings, false).unwrap();
         let cot = Cotangents::upload(dev, w, h, 3, &g_rgb, &g_alpha, &g_depth).unwrap();
         let mut grads = GpuGradients::new(dev, g.n, 3).unwrap();
-        renderer.backward(&g, &cot, &mut grads, deterministic).unwrap();
+        renderer.backward(&fwd, &g, &cot, &mut grads, deterministic).unwrap();
         let (dm, ds, dop, dc) = grads.read(dev).unwrap();
         let groups = tie_groups(&s.gaussians);
         for (key, got, width) in [("d_means", &dm, 3), ("d_sigmas", &ds, 1), ("d_colors", &dc, 3), ("d_opacities", &dop, 1)] {
@@ -81,13 +81,13 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
             let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let gpu = GpuGaussians::upload(&dev, &g).unwrap();
-            renderer.render(&gpu, &cam, &s, false).unwrap();
+            let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
             let cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
             let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
             let groups = tie_groups(&g);
             for deterministic in [false, true] {
                 let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
-                renderer.backward(&gpu, &cot, &mut grads, deterministic).unwrap();
+                renderer.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
                 let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
                 for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
                     let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
@@ -114,9 +114,9 @@ fn deterministic_gradients_are_bitwise_repeatable() {
     let mut runs = Vec::new();
     for _ in 0..3 {
         let mut r = Renderer::new(&dev).unwrap();
-        r.render(&g, &cam, &s, false).unwrap();
+        let fwd = r.render(&g, &cam, &s, false).unwrap();
         let mut grads = GpuGradients::new(&dev, g.n, 3).unwrap();
-        r.backward(&g, &cot, &mut grads, true).unwrap();
+        r.backward(&fwd, &g, &cot, &mut grads, true).unwrap();
         let (a, b, c, d) = grads.read(&dev).unwrap();
         runs.push([a, b, c, d].concat().iter().map(|x| x.to_bits()).collect::<Vec<u32>>());
     }

@@ -90,8 +90,8 @@ fn runs_on_a_host_device_without_owning_it() {
             .unwrap();
             let g = GpuGaussians::upload(&dev, &body_cloud(5000, 2)).unwrap();
             let mut r = Renderer::new(&dev).unwrap();
-            r.render(&g, &framing_camera(64, 64), &RenderSettings::persona(3), false).unwrap();
-            assert!(r.images().unwrap().alpha.iter().any(|&a| a > 0.5));
+            let fwd = r.render(&g, &framing_camera(64, 64), &RenderSettings::persona(3), false).unwrap();
+            assert!(fwd.images().unwrap().alpha.iter().any(|&a| a > 0.5));
         }
         // The engine is gone; the host's device still works.
         device.device_wait_idle().unwrap();

@@ -22,8 +22,8 @@ fn hidden_target(dev: &persona_engine::Device, w: u32, h: u32) -> Vec<f32> {
     }
     let s = RenderSettings { filter2d: 0.1, compensation: true, filter3d: 0.0, background: vec![0.0; 3] };
     let mut r = Renderer::new(dev).unwrap();
-    r.render(&GpuGaussians::upload(dev, &g).unwrap(), &cam, &s, false).unwrap();
-    r.images().unwrap().features
+    let fwd = r.render(&GpuGaussians::upload(dev, &g).unwrap(), &cam, &s, false).unwrap();
+    fwd.images().unwrap().features
 }
 
 #[test]

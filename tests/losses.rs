@@ -4,7 +4,7 @@ use persona_engine::io::npz::{Dim, Npz};
 use persona_engine::kernels::cpu::loss::{l1, ssim};
 use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::render_bwd::Cotangents;
-use persona_engine::{Buffer, Device, GpuGaussians, Renderer};
+use persona_engine::{Buffer, Device, Forward, GpuGaussians, Renderer};
 use persona_tests::{assert_clean, device, fixture, random_scene, rel_err_norm, settings, Rng, SceneKind};
 
 /// [C,H,W] to [H,W,C].
@@ -68,7 +68,7 @@ fn gpu_ssim_matches_the_fixtures() {
         let g = GpuGaussians::upload(&dev, &empty).unwrap();
         let cam = persona_engine::synth::framing_camera(w as u32, h as u32);
         let mut r = Renderer::new(&dev).unwrap();
-        r.render(&g, &cam, &persona_engine::RenderSettings::persona(3), false).unwrap();
+        let r = r.render(&g, &cam, &persona_engine::RenderSettings::persona(3), false).unwrap();
         r.overwrite_features(&x).unwrap();
         let loss = Loss::new(&dev, w as u32, h as u32, vec![LossTerm {
             kind: LossKind::Ssim,
@@ -92,14 +92,14 @@ fn gpu_ssim_matches_the_fixtures() {
 }
 
 /// Renders a random 3-channel scene and returns the renderer (frame kept on the GPU).
-fn rendered(dev: &Device, rng: &mut Rng, w: u32, h: u32) -> (Renderer, persona_engine::Images) {
+fn rendered(dev: &Device, rng: &mut Rng, w: u32, h: u32) -> (Forward, persona_engine::Images) {
     let (g, cam) = random_scene(rng, SceneKind { n: 500, channels: 3, width: w, height: h, edge_cases: false, rotated: false });
     let s = settings(0, 3, rng);
     let gpu = GpuGaussians::upload(dev, &g).unwrap();
     let mut r = Renderer::new(dev).unwrap();
-    r.render(&gpu, &cam, &s, false).unwrap();
-    let img = r.images().unwrap();
-    (r, img)
+    let fwd = r.render(&gpu, &cam, &s, false).unwrap();
+    let img = fwd.images().unwrap();
+    (fwd, img)
 }
 
 #[test]

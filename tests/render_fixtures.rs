@@ -28,8 +28,8 @@ fn fixtures_match_on_gpu_and_cpu() {
 
         let g = GpuGaussians::upload(&dev, &s.gaussians).unwrap();
         if std::env::var("FRESH").is_ok() { renderer = Renderer::new(&dev).unwrap(); }
-        renderer.render(&g, &s.camera, &s.settings, false).unwrap();
-        let img = renderer.images().unwrap();
+        let fwd = renderer.render(&g, &s.camera, &s.settings, false).unwrap();
+        let img = fwd.images().unwrap();
         let e = [max_abs_diff(&img.features, &rgb), max_abs_diff(&img.alpha, &alpha), max_abs_diff(&img.depth, &depth)];
         println!("{case}: gpu max |diff| rgb {:.2e} alpha {:.2e} depth {:.2e}", e[0], e[1], e[2]);
         assert!(e.iter().all(|&x| x <= 1e-4), "{case}: GPU differs from the fixture: {e:?}");

@@ -12,13 +12,13 @@ fn two_renders_are_bitwise_equal() {
     let s = RenderSettings::persona(3);
     let g = GpuGaussians::upload(&dev, &cloud).unwrap();
     let mut a = Renderer::new(&dev).unwrap();
-    a.render(&g, &cam, &s, false).unwrap();
-    let first = a.images().unwrap();
-    a.render(&g, &cam, &s, false).unwrap();
-    let second = a.images().unwrap();
+    let fwd = a.render(&g, &cam, &s, false).unwrap();
+    let first = fwd.images().unwrap();
+    let fwd = a.render(&g, &cam, &s, false).unwrap();
+    let second = fwd.images().unwrap();
     let mut b = Renderer::new(&dev).unwrap();
-    b.render(&g, &cam, &s, false).unwrap();
-    let third = b.images().unwrap();
+    let fwd = b.render(&g, &cam, &s, false).unwrap();
+    let third = fwd.images().unwrap();
     for other in [&second, &third] {
         assert!(first.features.iter().zip(&other.features).all(|(x, y)| x.to_bits() == y.to_bits()), "features differ");
         assert!(first.alpha.iter().zip(&other.alpha).all(|(x, y)| x.to_bits() == y.to_bits()), "alpha differs");
@@ -37,14 +37,14 @@ fn overflow_is_detected_and_the_frame_rendered_again() {
     let gpu = GpuGaussians::upload(&dev, &g).unwrap();
     let mut roomy = Renderer::new(&dev).unwrap();
     let want = roomy.render(&gpu, &cam, &s, false).unwrap();
-    assert_eq!(want.rerenders, 0);
+    assert_eq!(want.stats.rerenders, 0);
     let mut tight = Renderer::new(&dev).unwrap();
     tight.set_initial_capacity(64);
     let got = tight.render(&gpu, &cam, &s, false).unwrap();
-    assert!(got.rerenders >= 1, "a 64-entry capacity must overflow ({} intersections)", got.n_isects);
-    assert_eq!(got.n_isects, want.n_isects);
-    assert!(tight.capacity() >= got.n_isects);
-    let (a, b) = (roomy.images().unwrap(), tight.images().unwrap());
+    assert!(got.stats.rerenders >= 1, "a 64-entry capacity must overflow ({} intersections)", got.stats.n_isects);
+    assert_eq!(got.stats.n_isects, want.stats.n_isects);
+    assert!(tight.capacity() >= got.stats.n_isects);
+    let (a, b) = (want.images().unwrap(), got.images().unwrap());
     assert!(a.features.iter().zip(&b.features).all(|(x, y)| x.to_bits() == y.to_bits()));
     assert_clean(&dev);
 }
@@ -59,8 +59,8 @@ fn empty_and_invisible_scenes_show_the_background() {
     for g in [Gaussians { channels: 3, ..Default::default() }, behind] {
         let gpu = GpuGaussians::upload(&dev, &g).unwrap();
         let st = r.render(&gpu, &cam, &s, false).unwrap();
-        assert_eq!(st.n_isects, 0);
-        let img = r.images().unwrap();
+        assert_eq!(st.stats.n_isects, 0);
+        let img = st.images().unwrap();
         assert!(img.alpha.iter().all(|&a| a == 0.0) && img.depth.iter().all(|&d| d == 0.0));
         assert!(img.features.chunks(3).all(|p| p == [0.25, 0.5, 0.75]));
     }
@@ -101,8 +101,8 @@ fn long_tile_lists_render_or_fail_clearly() {
     let g = scene(30_000, &mut rng);
     let mut r = Renderer::new(&dev).unwrap();
     let st = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false).unwrap();
-    assert!(st.n_isects > 29_000, "the list is long: {}", st.n_isects);
-    let img = r.images().unwrap();
+    assert!(st.stats.n_isects > 29_000, "the list is long: {}", st.stats.n_isects);
+    let img = st.images().unwrap();
     let want = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, 3, &s.background);
     assert!(max_abs_diff(&img.features, &want.features) < 1e-4, "a 30,000-entry list renders exactly");
     if dev.info().kind == "CPU" {

@@ -20,14 +20,14 @@ fn random_scenes_match_the_cpu_reference() {
                 let s = settings(case, channels, &mut rng);
                 case += 1;
                 let gpu = GpuGaussians::upload(&dev, &g).unwrap();
-                let stats = renderer.render(&gpu, &cam, &s, false).unwrap();
-                let img = renderer.images().unwrap();
+                let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
+                let img = fwd.images().unwrap();
                 let r = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background);
                 let what = format!("case {case}: C={channels} {width}x{height} rotated={rotated} filter={:?}", (s.filter2d, s.compensation, s.filter3d));
-                assert_eq!(stats.n_isects as u64, r.n_isects, "{what}: intersections");
+                assert_eq!(fwd.stats.n_isects as u64, r.n_isects, "{what}: intersections");
                 let e = [max_abs_diff(&img.features, &r.features), max_abs_diff(&img.alpha, &r.alpha), max_abs_diff(&img.depth, &r.depth)];
                 assert!(e[0] <= 1e-4 && e[1] <= 1e-4 && e[2] <= 4e-4, "{what}: |GPU - CPU| = {e:?}");
-                let (_, last) = renderer.saved_state().unwrap();
+                let (_, last) = fwd.saved_state().unwrap();
                 assert!(last == r.last, "{what}: consumed-list counts differ");
             }
         }
@@ -45,8 +45,7 @@ fn projection_matches_its_cpu_twin() {
         let (g, cam) = random_scene(&mut rng, kind);
         let s = settings(variant, 3, &mut rng);
         let gpu = GpuGaussians::upload(&dev, &g).unwrap();
-        renderer.render(&gpu, &cam, &s, false).unwrap();
-        let (splat, counts) = renderer.projection().unwrap();
+        let (splat, counts) = renderer.render(&gpu, &cam, &s, false).unwrap().projection().unwrap();
         let view = cam.view(&s);
         for i in 0..g.len() {
             let m = [g.means[3 * i] as f64, g.means[3 * i + 1] as f64, g.means[3 * i + 2] as f64];

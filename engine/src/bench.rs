@@ -108,7 +108,7 @@ pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, fram
         let t0 = std::time::Instant::now();
         let st = r.render(&g, &cam, &settings, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
-        times.push(st.stages);
+        times.push(st.stats.stages);
     }
     Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
 }
@@ -125,8 +125,7 @@ pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32,
         *c = 0.15 + 0.7 * *c;
     }
     let mut r = Renderer::new(dev)?;
-    r.render(&GpuGaussians::upload(dev, &shifted)?, &cam, &settings, false)?;
-    let target = r.images()?.features;
+    let target = r.render(&GpuGaussians::upload(dev, &shifted)?, &cam, &settings, false)?.images()?.features;
     let cfg = FitConfig { gaussians, steps: frames + 2, deterministic, ..Default::default() };
     let mut fit = Fitter::from_scene(dev, &cloud, cam, settings, &target, &cfg)?;
     for _ in 0..2 {
@@ -201,7 +200,7 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
         if i >= 3 {
             walls.push(t0.elapsed().as_secs_f64() * 1e3);
             let mut st = StageTimes(vec![("fk".into(), fk_ms)]);
-            st.0.extend(stats.stages.0);
+            st.0.extend(stats.stats.stages.0);
             times.push(st);
         }
     }

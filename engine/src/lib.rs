@@ -13,6 +13,6 @@ pub mod training;
 
 pub use device::{Buffer, Device, DeviceOptions, Recorder, StageTimes};
 pub use error::{Error, Result};
-pub use passes::render::{FrameStats, GpuGaussians, Images, Renderer};
+pub use passes::render::{Forward, FrameStats, GpuGaussians, Images, Renderer};
 pub use persona_kernels as kernels;
 pub use scene::{Camera, Gaussians, RenderSettings};

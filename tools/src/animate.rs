@@ -69,9 +69,9 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
     for (i, frame) in motion.frames.iter().enumerate() {
         let cam = Player::camera(camera, width, height, i, count);
         let t = std::time::Instant::now();
-        player.render(frame, &cam, false).with_context(|| format!("{}: frame {i}", motion.name))?;
+        let (fwd, _) = player.render(frame, &cam, false).with_context(|| format!("{}: frame {i}", motion.name))?;
         render_s += t.elapsed().as_secs_f64();
-        let img = player.images()?;
+        let img = fwd.images()?;
         write_png(&out.join(format!("frame_{i:04}.png")), width, height, &img.features, None)?;
         let (ox, oy) = ((i as u32 % cols) * tw, (i as u32 / cols) * th);
         for y in 0..th {

@@ -47,13 +47,13 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let g = GpuGaussians::upload(dev, &scene.gaussians)?;
     let mut r = Renderer::new(dev)?;
     let t0 = std::time::Instant::now();
-    let stats = r.render(&g, &scene.camera, &scene.settings, false)?;
-    let img = r.images()?;
+    let fwd = r.render(&g, &scene.camera, &scene.settings, false)?;
+    let img = fwd.images()?;
     let mut out = Npz::new(&a.out.display().to_string());
     if let Some((gf, ga, gd)) = &cotangents {
         let cot = Cotangents::upload(dev, w, h, c as u32, gf, ga, gd)?;
         let mut grads = GpuGradients::new(dev, g.n, c as u32)?;
-        r.backward(&g, &cot, &mut grads, a.deterministic)?;
+        r.backward(&fwd, &g, &cot, &mut grads, a.deterministic)?;
         let (dm, ds, dop, dc) = grads.read(dev)?;
         let n = g.n as usize;
         out.insert("d_means", Array::from_f32(&[n, 3], &dm));
@@ -80,7 +80,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         g.n,
         w,
         h,
-        stats.n_isects,
+        fwd.stats.n_isects,
         t0.elapsed().as_secs_f64() * 1e3,
         a.out.display()
     );

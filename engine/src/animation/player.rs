@@ -8,7 +8,7 @@ use crate::body::procedural::PART_BODY;
 use crate::device::Buffer;
 use crate::passes::deform::GpuDeformNet;
 use persona_kernels::cpu::deform::pose_6d;
-use crate::passes::render::{FrameStats, Images, Renderer};
+use crate::passes::render::{Forward, Renderer};
 use crate::passes::skin::GpuAvatar;
 use crate::scene::{Camera, RenderSettings};
 use crate::synth::orbit_camera;
@@ -83,7 +83,7 @@ impl Player {
 
     /// Poses and renders one frame. Returns the frame's stats and the CPU time of forward
     /// kinematics in ms.
-    pub fn render(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool) -> Result<(FrameStats, f64)> {
+    pub fn render(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool) -> Result<(Forward, f64)> {
         if frame.full_pose.len() != crate::body::NUM_JOINTS * 3 {
             return Err(crate::Error::Invalid(format!("a pose has {} values; expected 55 x 3", frame.full_pose.len())));
         }
@@ -111,9 +111,5 @@ impl Player {
             Ok(())
         })?;
         Ok((stats, fk_ms))
-    }
-
-    pub fn images(&self) -> Result<Images> {
-        self.renderer.images()
     }
 }

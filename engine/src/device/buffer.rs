@@ -8,8 +8,27 @@ use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
-/// A storage buffer owned by the engine; dropping it frees its memory.
-pub struct Buffer {
+/// A storage buffer owned by the engine. Cloning shares it (a recording holds clones of the
+/// buffers it uses until its fence); dropping the last clone frees its memory.
+#[derive(Clone)]
+pub struct Buffer(Arc<BufferInner>);
+
+impl std::ops::Deref for Buffer {
+    type Target = BufferInner;
+    fn deref(&self) -> &BufferInner {
+        &self.0
+    }
+}
+
+impl Buffer {
+    /// Whether two handles are the same buffer.
+    pub fn same(&self, other: &Buffer) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+/// The buffer itself, behind `Buffer`'s shared handle.
+pub struct BufferInner {
     shared: Arc<Shared>,
     raw: vk::Buffer,
     allocation: Option<Allocation>,
@@ -69,7 +88,7 @@ impl Buffer {
             // SAFETY: naming a live object.
             let _ = unsafe { du.set_debug_utils_object_name(&ni) };
         }
-        Ok(Buffer { shared, raw, allocation: Some(allocation), size, address, name: name.into() })
+        Ok(Buffer(Arc::new(BufferInner { shared, raw, allocation: Some(allocation), size, address, name: name.into() })))
     }
 
     /// A device buffer holding `data`.
@@ -79,6 +98,9 @@ impl Buffer {
         Ok(b)
     }
 
+}
+
+impl BufferInner {
     pub fn address(&self) -> u64 {
         self.address
     }
@@ -107,6 +129,9 @@ impl Buffer {
         self.allocation.as_ref().and_then(|a| a.mapped_ptr())
     }
 
+}
+
+impl Buffer {
     /// Writes `bytes` at `offset`. The GPU must not be using the buffer.
     pub fn write(&self, dev: &Device, offset: u64, bytes: &[u8]) -> Result<()> {
         assert!(offset + bytes.len() as u64 <= self.size, "write past the end of {}", self.name);
@@ -150,12 +175,13 @@ impl Buffer {
     }
 }
 
-impl Drop for Buffer {
+impl Drop for BufferInner {
     fn drop(&mut self) {
         if let Some(a) = self.allocation.take() {
             let _ = self.shared.allocator.lock().unwrap().free(a);
         }
-        // SAFETY: recorders wait for their submissions, so no GPU work uses the buffer.
+        // SAFETY: recordings hold a clone of every buffer they use until their fence, so no GPU
+        // work uses the buffer once the last clone is gone.
         unsafe { self.shared.device.destroy_buffer(self.raw, None) };
     }
 }

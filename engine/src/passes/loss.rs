@@ -2,7 +2,7 @@
 //! channels of a rendered image, adds its weighted gradient to the frame's cotangents, and
 //! leaves its (unweighted) value in `values()` for after the step. Terms: weighted, masked L1
 //! and 3DGS's SSIM (as the loss 1 - SSIM). Any term may read any rendered channel.
-use super::render::Renderer;
+use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
@@ -87,10 +87,9 @@ impl Loss {
         Ok(self.terms.iter().zip(&v).map(|(t, &x)| t.weight as f64 * if matches!(t.kind, LossKind::Ssim) { 1.0 - x as f64 } else { x as f64 }).sum())
     }
 
-    /// Records every term on the renderer's last frame: zeroes `cot`, then adds each gradient.
-    pub fn record(&self, rec: &mut Recorder, r: &Renderer, cot: &Cotangents) -> Result<()> {
-        let pp = r.pixel.as_ref().ok_or_else(|| Error::Invalid("loss needs a rendered frame".into()))?;
-        let (w, h, c) = pp.key;
+    /// Records every term on a forward render's images: zeroes `cot`, then adds each gradient.
+    pub fn record(&self, rec: &mut Recorder, pp: &Forward, cot: &Cotangents) -> Result<()> {
+        let (w, h, c) = (pp.width, pp.height, pp.channels);
         if (w, h) != (self.width, self.height) || (cot.width, cot.height, cot.channels) != (w, h, c) {
             return Err(Error::Invalid(format!("loss for {}x{} on a {w}x{h} frame", self.width, self.height)));
         }

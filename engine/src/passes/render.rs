@@ -2,7 +2,7 @@
 //! ranges, rasterization, recorded into one command buffer with no readback inside the frame.
 //! After the frame one u32 (the intersections requested) is read: when it passed the capacity
 //! the buffers grow and the frame is rendered again.
-use super::sort::{RadixSort, Scan, SortedIn};
+use super::sort::{RadixSort, Scan};
 use crate::device::{Buffer, Device, Recorder, StageTimes};
 use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
@@ -61,77 +61,140 @@ pub struct FrameStats {
     pub stages: StageTimes,
 }
 
-pub(crate) struct PerGaussian {
-    pub(crate) n: u32,
+/// What one forward render leaves for the losses and the backward (gsplat's saved tensors):
+/// the sorted intersections, the projection, and the per-pixel state, by handle. A later frame
+/// may reuse or replace the renderer's buffers; a `Forward` keeps the ones it names alive.
+#[derive(Clone)]
+pub struct Forward {
+    pub width: u32,
+    pub height: u32,
+    pub channels: u32,
+    /// Gaussians rendered.
+    pub n: u32,
+    /// Room for intersections this frame had.
+    pub capacity: u32,
+    /// `FrameParams` of the frame.
+    pub frame: Buffer,
+    /// [N,8] f32 projected splats.
+    pub splat2d: Buffer,
+    /// [N] u32 tiles each Gaussian touches.
+    pub tile_counts: Buffer,
+    /// [N] u32 Gaussians in depth order.
+    pub gaussian_from_rank: Buffer,
+    /// [N] u32 first intersection of each depth rank.
+    pub isect_offsets: Buffer,
+    /// [capacity] u32 emission index of each tile-sorted intersection.
+    pub emit_from_isect: Buffer,
+    /// [capacity] u32 Gaussian of each tile-sorted intersection.
+    pub gaussian_from_isect: Buffer,
+    /// The tile sort's state: intersections requested at 1.
+    pub isect_state: Buffer,
+    /// [tiles, 2] u32 each tile's intersection range.
+    pub tile_ranges: Buffer,
+    /// [H,W,C] f32
+    pub features: Buffer,
+    /// [H,W] f32
+    pub alpha: Buffer,
+    /// [H,W] f32
+    pub depth: Buffer,
+    /// [H,W] f32 final transmittance.
+    pub transmittance: Buffer,
+    /// [H,W] u32 intersections each pixel consumed.
+    pub last: Buffer,
+    /// [1] u32 the longest tile list.
+    pub longest: Buffer,
+    /// What rendering it took (filled in after its fence).
+    pub stats: FrameStats,
+    dev: Device,
+}
+
+impl std::fmt::Debug for Forward {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Forward {{ {}x{}x{}, {} Gaussians, {:?} }}", self.width, self.height, self.channels, self.n, self.stats)
+    }
+}
+
+impl Forward {
+    /// Reads the images back.
+    pub fn images(&self) -> Result<Images> {
+        let (w, h, c) = (self.width, self.height, self.channels);
+        let px = (w * h) as usize;
+        Ok(Images {
+            width: w,
+            height: h,
+            channels: c as usize,
+            features: self.features.read_vec(&self.dev, px * c as usize)?,
+            alpha: self.alpha.read_vec(&self.dev, px)?,
+            depth: self.depth.read_vec(&self.dev, px)?,
+        })
+    }
+
+    /// Replaces the feature image [H,W,C] (to evaluate losses on given images).
+    pub fn overwrite_features(&self, features: &[f32]) -> Result<()> {
+        let (w, h, c) = (self.width, self.height, self.channels);
+        if features.len() != (w * h * c) as usize {
+            return Err(Error::Invalid(format!("{} values for a {w}x{h}x{c} frame", features.len())));
+        }
+        self.features.write(&self.dev, 0, bytemuck::cast_slice(features))
+    }
+
+    /// The projection: splat2d [N,8] f32 and tile counts [N] (tests compare them with
+    /// `cpu::project`).
+    pub fn projection(&self) -> Result<(Vec<f32>, Vec<u32>)> {
+        Ok((self.splat2d.read_vec(&self.dev, self.n as usize * 8)?, self.tile_counts.read_vec(&self.dev, self.n as usize)?))
+    }
+
+    /// Final transmittance and consumed-list counts (what the backward starts from).
+    pub fn saved_state(&self) -> Result<(Vec<f32>, Vec<u32>)> {
+        let px = (self.width * self.height) as usize;
+        Ok((self.transmittance.read_vec(&self.dev, px)?, self.last.read_vec(&self.dev, px)?))
+    }
+}
+
+struct PerGaussian {
+    n: u32,
     n_buf: Buffer,
-    pub(crate) splat2d: Buffer,
+    splat2d: Buffer,
     tile_rect: Buffer,
-    pub(crate) tile_counts: Buffer,
+    tile_counts: Buffer,
     depth_keys: Buffer,
     depth_vals: Buffer,
     /// Tile counts by depth rank, scanned in place into each rank's first emission index.
-    pub(crate) counts_by_rank: Buffer,
+    counts_by_rank: Buffer,
     offsets_scan: Scan,
     depth_sort: RadixSort,
-    pub(crate) depth_sorted_in: std::cell::Cell<SortedIn>,
 }
 
-impl PerGaussian {
-    pub(crate) fn gaussian_from_rank(&self) -> &Buffer {
-        match self.depth_sorted_in.get() {
-            SortedIn::Input => &self.depth_vals,
-            SortedIn::Scratch => self.depth_sort.vals_scratch(),
-        }
-    }
-}
-
-pub(crate) struct PerIsect {
-    pub(crate) capacity: u32,
-    pub(crate) isect_tiles: Buffer,
+struct PerIsect {
+    capacity: u32,
+    isect_tiles: Buffer,
     /// Emission index of each intersection: the tile sort's values.
-    pub(crate) emit_from_isect: Buffer,
-    pub(crate) gaussian_from_emit: Buffer,
+    emit_from_isect: Buffer,
+    gaussian_from_emit: Buffer,
     /// Written from the sorted emission indices after the tile sort.
-    pub(crate) gaussian_from_isect: Buffer,
-    pub(crate) tile_sort: RadixSort,
-    /// Where the sorted tiles and emission indices are (the sort's input or its scratch).
-    pub(crate) sorted_in: std::cell::Cell<SortedIn>,
+    gaussian_from_isect: Buffer,
+    tile_sort: RadixSort,
 }
 
-impl PerIsect {
-    pub(crate) fn sorted_emit(&self) -> &Buffer {
-        match self.sorted_in.get() {
-            SortedIn::Input => &self.emit_from_isect,
-            SortedIn::Scratch => self.tile_sort.vals_scratch(),
-        }
-    }
-    pub(crate) fn sorted_tiles(&self) -> &Buffer {
-        match self.sorted_in.get() {
-            SortedIn::Input => &self.isect_tiles,
-            SortedIn::Scratch => self.tile_sort.keys_scratch(),
-        }
-    }
-}
-
-pub(crate) struct PerPixel {
-    pub(crate) key: (u32, u32, u32),
-    pub(crate) tile_ranges: Buffer,
-    pub(crate) features: Buffer,
-    pub(crate) alpha: Buffer,
-    pub(crate) depth: Buffer,
-    pub(crate) transmittance: Buffer,
-    pub(crate) last: Buffer,
+struct PerPixel {
+    key: (u32, u32, u32),
+    tile_ranges: Buffer,
+    features: Buffer,
+    alpha: Buffer,
+    depth: Buffer,
+    transmittance: Buffer,
+    last: Buffer,
 }
 
 /// Renders Gaussians; keeps its buffers between frames and grows them as needed.
 pub struct Renderer {
     pub(crate) dev: Device,
-    pub(crate) frame: Buffer,
+    frame: Buffer,
     /// [1] u32: the frame's longest tile list.
     stats: Buffer,
-    pub(crate) gauss: Option<PerGaussian>,
-    pub(crate) isect: Option<PerIsect>,
-    pub(crate) pixel: Option<PerPixel>,
+    gauss: Option<PerGaussian>,
+    isect: Option<PerIsect>,
+    pixel: Option<PerPixel>,
     /// Set after the first render; a fixed capacity disables growth (for tests of overflow).
     min_capacity: u32,
 }
@@ -175,7 +238,6 @@ impl Renderer {
                 counts_by_rank: Buffer::new(dev, "counts_by_rank", n * 4)?,
                 offsets_scan: Scan::new(dev, "isect_offsets", g.n)?,
                 depth_sort: RadixSort::new(dev, "sort_depth", g.n)?,
-                depth_sorted_in: std::cell::Cell::new(SortedIn::Input),
             });
         }
         let key = (cam.width, cam.height, g.channels);
@@ -212,13 +274,12 @@ impl Renderer {
             gaussian_from_emit: Buffer::new(dev, "gaussian_from_emit", capacity as u64 * 4)?,
             gaussian_from_isect: Buffer::new(dev, "gaussian_from_isect", capacity as u64 * 4)?,
             tile_sort: RadixSort::new(dev, "sort_tiles", capacity)?,
-            sorted_in: std::cell::Cell::new(SortedIn::Input),
         });
         Ok(())
     }
 
-    /// Renders `g` seen by `cam`; the images stay on the GPU until `images`.
-    pub fn render(&mut self, g: &GpuGaussians, cam: &Camera, s: &RenderSettings, timed: bool) -> Result<FrameStats> {
+    /// Renders `g` seen by `cam`; the images stay on the GPU until `Forward::images`.
+    pub fn render(&mut self, g: &GpuGaussians, cam: &Camera, s: &RenderSettings, timed: bool) -> Result<Forward> {
         self.render_after(g, cam, s, timed, &mut |_| Ok(()))
     }
 
@@ -231,7 +292,7 @@ impl Renderer {
         s: &RenderSettings,
         timed: bool,
         before: &mut dyn FnMut(&mut Recorder) -> Result<()>,
-    ) -> Result<FrameStats> {
+    ) -> Result<Forward> {
         cam.validate("camera")?;
         s.validate("render settings", g.channels as usize)?;
         let px = cam.width as u64 * cam.height as u64 * g.channels as u64 * 4;
@@ -248,16 +309,16 @@ impl Renderer {
                 rec = rec.with_timestamps()?;
             }
             before(&mut rec)?;
-            self.record(&mut rec, g, cam)?;
+            let mut fwd = self.record_forward(&mut rec, g, cam)?;
             let stages = rec.submit()?;
-            let isect = self.isect.as_ref().unwrap();
-            let requested: u32 = isect.tile_sort.state().read_vec::<u32>(&self.dev, 2)?[1];
+            let requested: u32 = fwd.isect_state.read_vec::<u32>(&self.dev, 2)?[1];
             if requested <= capacity {
-                let longest: u32 = self.stats.read_vec::<u32>(&self.dev, 1)?[0];
+                let longest: u32 = fwd.longest.read_vec::<u32>(&self.dev, 1)?[0];
                 if self.dev.info().kind == "CPU" && longest > LAVAPIPE_MAX_LIST {
                     return Err(Error::Limit { what: "a tile's list on a CPU Vulkan device (its loops stop after 65,535 iterations)".into(), size: longest as u64, limit: LAVAPIPE_MAX_LIST as u64 });
                 }
-                return Ok(FrameStats { n_isects: requested, rerenders, stages });
+                fwd.stats = FrameStats { n_isects: requested, rerenders, stages };
+                return Ok(fwd);
             }
             rerenders += 1;
             let grown = (requested as u64 + requested as u64 / 4).next_power_of_two().min(u32::MAX as u64) as u32;
@@ -265,7 +326,9 @@ impl Renderer {
         }
     }
 
-    pub(crate) fn record(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera) -> Result<()> {
+    /// Records the forward of `g` seen by `cam` (the frame parameters already written) and
+    /// returns what it leaves for losses and the backward.
+    pub fn record_forward(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera) -> Result<Forward> {
         let (pg, pi, pp) = (self.gauss.as_ref().unwrap(), self.isect.as_ref().unwrap(), self.pixel.as_ref().unwrap());
         let n = g.n as u64;
 
@@ -284,8 +347,8 @@ impl Renderer {
         rec.dispatch(&project, n)?;
 
         rec.stage("sort_depth");
-        pg.depth_sorted_in.set(pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?);
-        let gaussian_from_rank = pg.gaussian_from_rank();
+        let by_depth = pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?;
+        let gaussian_from_rank = &by_depth.vals;
 
         rec.stage("isect_offsets");
         let gather = GatherCountsPush {
@@ -313,24 +376,24 @@ impl Renderer {
         rec.stage("sort_tiles");
         let tiles = cam.width.div_ceil(TILE) * cam.height.div_ceil(TILE);
         let bits = 32 - (tiles.max(2) - 1).leading_zeros();
-        pi.sorted_in.set(pi.tile_sort.record(rec, &pi.isect_tiles, &pi.emit_from_isect, pg.offsets_scan.total(), bits)?);
-        let sorted_tiles = pi.sorted_tiles();
+        let by_tile = pi.tile_sort.record(rec, &pi.isect_tiles, &pi.emit_from_isect, pg.offsets_scan.total(), bits)?;
+        let sorted_tiles = &by_tile.keys;
 
         rec.stage("tile_ranges");
         let gather = IsectGaussiansPush {
-            emit_from_isect: pi.sorted_emit().gpu(),
+            emit_from_isect: by_tile.vals.gpu(),
             gaussian_from_emit: pi.gaussian_from_emit.gpu(),
-            state: pi.tile_sort.state().gpu(),
+            state: by_tile.state.gpu(),
             gaussian_from_isect: pi.gaussian_from_isect.gpu(),
         };
-        rec.dispatch_indirect(&gather, pi.tile_sort.state(), 8)?;
+        rec.dispatch_indirect(&gather, &by_tile.state, 8)?;
         rec.fill(&pp.tile_ranges, 0);
         let ranges = TileRangesPush {
             isect_tiles: sorted_tiles.gpu(),
-            state: pi.tile_sort.state().gpu(),
+            state: by_tile.state.gpu(),
             tile_ranges: pp.tile_ranges.gpu(),
         };
-        rec.dispatch_indirect(&ranges, pi.tile_sort.state(), 8)?;
+        rec.dispatch_indirect(&ranges, &by_tile.state, 8)?;
 
         rec.stage("rasterize_fwd");
         rec.fill(&self.stats, 0);
@@ -348,47 +411,32 @@ impl Renderer {
             stats: self.stats.gpu(),
         };
         rec.dispatch_spec(&raster, &RasterizeFwdSpec { channels: g.channels }, (cam.width, cam.height))?;
-        Ok(())
-    }
-
-    /// Reads the last frame's images back.
-    pub fn images(&self) -> Result<Images> {
-        let pp = self.pixel.as_ref().ok_or_else(|| Error::Invalid("no frame rendered yet".into()))?;
-        let (w, h, c) = pp.key;
-        let px = (w * h) as usize;
-        Ok(Images {
-            width: w,
-            height: h,
-            channels: c as usize,
-            features: pp.features.read_vec(&self.dev, px * c as usize)?,
-            alpha: pp.alpha.read_vec(&self.dev, px)?,
-            depth: pp.depth.read_vec(&self.dev, px)?,
+        Ok(Forward {
+            width: cam.width,
+            height: cam.height,
+            channels: g.channels,
+            n: g.n,
+            capacity: pi.capacity,
+            frame: self.frame.clone(),
+            splat2d: pg.splat2d.clone(),
+            tile_counts: pg.tile_counts.clone(),
+            gaussian_from_rank: by_depth.vals.clone(),
+            isect_offsets: pg.counts_by_rank.clone(),
+            emit_from_isect: by_tile.vals.clone(),
+            gaussian_from_isect: pi.gaussian_from_isect.clone(),
+            isect_state: by_tile.state.clone(),
+            tile_ranges: pp.tile_ranges.clone(),
+            features: pp.features.clone(),
+            alpha: pp.alpha.clone(),
+            depth: pp.depth.clone(),
+            transmittance: pp.transmittance.clone(),
+            last: pp.last.clone(),
+            longest: self.stats.clone(),
+            stats: FrameStats::default(),
+            dev: self.dev.clone(),
         })
     }
 
-    /// Replaces the last frame's feature image [H,W,C] (to evaluate losses on given images).
-    pub fn overwrite_features(&self, features: &[f32]) -> Result<()> {
-        let pp = self.pixel.as_ref().ok_or_else(|| Error::Invalid("no frame rendered yet".into()))?;
-        let (w, h, c) = pp.key;
-        if features.len() != (w * h * c) as usize {
-            return Err(Error::Invalid(format!("{} values for a {w}x{h}x{c} frame", features.len())));
-        }
-        pp.features.write(&self.dev, 0, bytemuck::cast_slice(features))
-    }
-
-    /// The last frame's projection: splat2d [N,8] f32 and tile counts [N] (tests compare them
-    /// with `cpu::project`).
-    pub fn projection(&self) -> Result<(Vec<f32>, Vec<u32>)> {
-        let pg = self.gauss.as_ref().ok_or_else(|| Error::Invalid("no frame rendered yet".into()))?;
-        Ok((pg.splat2d.read_vec(&self.dev, pg.n as usize * 8)?, pg.tile_counts.read_vec(&self.dev, pg.n as usize)?))
-    }
-
-    /// Final transmittance and consumed-list counts of the last frame (what a backward needs).
-    pub fn saved_state(&self) -> Result<(Vec<f32>, Vec<u32>)> {
-        let pp = self.pixel.as_ref().ok_or_else(|| Error::Invalid("no frame rendered yet".into()))?;
-        let px = (pp.key.0 * pp.key.1) as usize;
-        Ok((pp.transmittance.read_vec(&self.dev, px)?, pp.last.read_vec(&self.dev, px)?))
-    }
 }
 
 fn frame_params(g: &GpuGaussians, cam: &Camera, s: &RenderSettings, capacity: u32) -> FrameParams {

@@ -3,7 +3,7 @@
 //! tile back to front from what the forward saved; `project_bwd` goes through the projection.
 //! Default: float atomics after a subgroup reduction. Deterministic: per-intersection partial
 //! sums, then each Gaussian's in a fixed order (`accumulate_isects`): bitwise reproducible.
-use super::render::{GpuGaussians, Renderer};
+use super::render::{Forward, GpuGaussians, Renderer};
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdPush, RasterizeBwdSpec};
@@ -90,13 +90,12 @@ impl GpuGradients {
 }
 
 impl Renderer {
-    /// Records the backward of the last `render` of `g` (same Gaussians, same camera).
-    pub fn record_backward(&self, rec: &mut Recorder, g: &GpuGaussians, cot: &Cotangents, grads: &mut GpuGradients, deterministic: bool) -> Result<()> {
-        let (pg, pi, pp) = match (&self.gauss, &self.isect, &self.pixel) {
-            (Some(a), Some(b), Some(c)) if a.n == g.n => (a, b, c),
-            _ => return Err(Error::Invalid("backward needs a forward render of the same Gaussians first".into())),
-        };
-        let (w, h, c) = pp.key;
+    /// Records the backward of the forward render `fwd` of `g`.
+    pub fn record_backward(&self, rec: &mut Recorder, fwd: &Forward, g: &GpuGaussians, cot: &Cotangents, grads: &mut GpuGradients, deterministic: bool) -> Result<()> {
+        let (w, h, c) = (fwd.width, fwd.height, fwd.channels);
+        if fwd.n != g.n || fwd.channels != g.channels {
+            return Err(Error::Invalid(format!("backward of a render of {} Gaussians x {} applied to {} x {}", fwd.n, fwd.channels, g.n, g.channels)));
+        }
         if (cot.width, cot.height, cot.channels) != (w, h, c) || (grads.n, grads.channels) != (g.n, g.channels) {
             return Err(Error::Invalid(format!(
                 "backward sizes disagree: frame {w}x{h}x{c}, cotangents {}x{}x{}, gradients for {} Gaussians x {}",
@@ -104,9 +103,9 @@ impl Renderer {
             )));
         }
         let stride = splat_grad_stride(c);
-        if deterministic && grads.isect.as_ref().is_none_or(|(_, cap)| *cap < pi.capacity) {
-            let b = Buffer::new(&self.dev, "v_isect", pi.capacity as u64 * stride as u64 * 4)?;
-            grads.isect = Some((b, pi.capacity));
+        if deterministic && grads.isect.as_ref().is_none_or(|(_, cap)| *cap < fwd.capacity) {
+            let b = Buffer::new(&self.dev, "v_isect", fwd.capacity as u64 * stride as u64 * 4)?;
+            grads.isect = Some((b, fwd.capacity));
         }
         rec.stage("rasterize_bwd");
         rec.fill(&grads.splat, 0);
@@ -117,14 +116,14 @@ impl Renderer {
         }
         let v_isect = grads.isect.as_ref().map(|(b, _)| b);
         let push = RasterizeBwdPush {
-            frame: self.frame.gpu(),
-            tile_ranges: pp.tile_ranges.gpu(),
-            gaussian_from_isect: pi.gaussian_from_isect.gpu(),
-            emit_from_isect: pi.sorted_emit().gpu(),
-            splat2d: pg.splat2d.gpu(),
+            frame: fwd.frame.gpu(),
+            tile_ranges: fwd.tile_ranges.gpu(),
+            gaussian_from_isect: fwd.gaussian_from_isect.gpu(),
+            emit_from_isect: fwd.emit_from_isect.gpu(),
+            splat2d: fwd.splat2d.gpu(),
             features: g.features.gpu(),
-            transmittance: pp.transmittance.gpu(),
-            last: pp.last.gpu(),
+            transmittance: fwd.transmittance.gpu(),
+            last: fwd.last.gpu(),
             v_out_features: cot.features.gpu(),
             v_out_alpha: cot.alpha.gpu(),
             v_out_depth: cot.depth.gpu(),
@@ -136,9 +135,9 @@ impl Renderer {
         if deterministic {
             rec.stage("accumulate_isects");
             let acc = AccumulateIsectsPush {
-                gaussian_from_rank: pg.gaussian_from_rank().gpu(),
-                isect_offsets: pg.counts_by_rank.gpu(),
-                counts: pg.tile_counts.gpu(),
+                gaussian_from_rank: fwd.gaussian_from_rank.gpu(),
+                isect_offsets: fwd.isect_offsets.gpu(),
+                counts: fwd.tile_counts.gpu(),
                 v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
                 v_splat: grads.splat.gpu(),
                 n: g.n,
@@ -148,7 +147,7 @@ impl Renderer {
         }
         rec.stage("project_bwd");
         let pb = ProjectBwdPush {
-            frame: self.frame.gpu(),
+            frame: fwd.frame.gpu(),
             means: g.means.gpu(),
             sigmas: g.sigmas.gpu(),
             opacities: g.opacities.gpu(),
@@ -164,10 +163,10 @@ impl Renderer {
         Ok(())
     }
 
-    /// Runs the backward of the last render and waits.
-    pub fn backward(&self, g: &GpuGaussians, cot: &Cotangents, grads: &mut GpuGradients, deterministic: bool) -> Result<()> {
+    /// Runs the backward of the forward render `fwd` of `g` and waits.
+    pub fn backward(&self, fwd: &Forward, g: &GpuGaussians, cot: &Cotangents, grads: &mut GpuGradients, deterministic: bool) -> Result<()> {
         let mut rec = self.dev.recorder()?;
-        self.record_backward(&mut rec, g, cot, grads, deterministic)?;
+        self.record_backward(&mut rec, fwd, g, cot, grads, deterministic)?;
         rec.submit()?;
         Ok(())
     }

@@ -65,13 +65,15 @@ impl Scan {
     }
 }
 
-/// Where the sorted pairs are after `RadixSort::record`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SortedIn {
-    /// The buffers passed in.
-    Input,
-    /// The sort's own scratch buffers (`keys_scratch`, `vals_scratch`).
-    Scratch,
+/// What `RadixSort::record` sorted, and where the sorted pairs are (the buffers passed in or
+/// the sort's scratch, by the parity of its passes).
+#[derive(Clone)]
+pub struct Sorted {
+    pub keys: Buffer,
+    pub vals: Buffer,
+    /// [8] u32: sorted count (clamped to capacity) at 0, requested count at 1, the indirect
+    /// dispatch of its 4096-key blocks at 2..5.
+    pub state: Buffer,
 }
 
 /// A stable radix sort with room for `capacity` pairs.
@@ -104,12 +106,6 @@ impl RadixSort {
     pub fn capacity(&self) -> u32 {
         self.capacity
     }
-    pub fn keys_scratch(&self) -> &Buffer {
-        &self.keys_scratch
-    }
-    pub fn vals_scratch(&self) -> &Buffer {
-        &self.vals_scratch
-    }
     /// [8] u32: sorted count (clamped to capacity) at 0, requested count at 1.
     pub fn state(&self) -> &Buffer {
         &self.state
@@ -118,7 +114,7 @@ impl RadixSort {
     /// Records a stable sort of the first `count` pairs of `keys`/`vals`, where `count` is the
     /// u32 at the start of `count_src` (clamped to the capacity; the requested count stays in
     /// `state()[1]` for overflow checks). Keys must be below `2^bits`.
-    pub fn record(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<SortedIn> {
+    pub fn record(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<Sorted> {
         let setup = SortSetupPush { src: count_src.gpu(), state: self.state.gpu(), capacity: self.capacity, _pad: 0 };
         rec.dispatch(&setup, 1u32)?;
         let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
@@ -150,7 +146,8 @@ impl RadixSort {
             };
             rec.dispatch_indirect(&scatter, &self.state, 8)?;
         }
-        Ok(if passes % 2 == 0 { SortedIn::Input } else { SortedIn::Scratch })
+        let (keys, vals) = bufs[(passes % 2) as usize];
+        Ok(Sorted { keys: keys.clone(), vals: vals.clone(), state: self.state.clone() })
     }
 }
 
@@ -173,11 +170,7 @@ pub fn sort_pairs_with_capacity(dev: &Device, keys: &[u32], vals: &[u32], bits: 
     let nb = Buffer::from_slice(dev, "sort.count", &[n])?;
     let sort = RadixSort::new(dev, "sort", capacity)?;
     let mut rec = dev.recorder()?;
-    let at = sort.record(&mut rec, &kb, &vb, &nb, bits)?;
+    let sorted = sort.record(&mut rec, &kb, &vb, &nb, bits)?;
     rec.submit()?;
-    let (kb, vb) = match at {
-        SortedIn::Input => (&kb, &vb),
-        SortedIn::Scratch => (sort.keys_scratch(), sort.vals_scratch()),
-    };
-    Ok((kb.read_vec(dev, n as usize)?, vb.read_vec(dev, n as usize)?))
+    Ok((sorted.keys.read_vec(dev, n as usize)?, sorted.vals.read_vec(dev, n as usize)?))
 }

@@ -190,14 +190,14 @@ impl Fitter {
         rec.stage("activate");
         self.activate(&mut rec)?;
         let mut times = rec.submit()?;
-        let frame = self.renderer.render(&self.act, &self.camera, &self.settings, timed)?;
-        times.0.extend(frame.stages.0);
-        let img = self.renderer.images()?;
+        let fwd = self.renderer.render(&self.act, &self.camera, &self.settings, timed)?;
+        times.0.extend(fwd.stats.stages.0.iter().cloned());
+        let img = fwd.images()?;
         let mse = img.features.iter().zip(&self.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / self.target.len() as f64;
 
         let mut rec = start(&self.dev)?;
-        self.loss.record(&mut rec, &self.renderer, &self.cot)?;
-        self.renderer.record_backward(&mut rec, &self.act, &self.cot, &mut self.grads, self.deterministic)?;
+        self.loss.record(&mut rec, &fwd, &self.cot)?;
+        self.renderer.record_backward(&mut rec, &fwd, &self.act, &self.cot, &mut self.grads, self.deterministic)?;
         rec.stage("activate_bwd");
         let n = self.act.n as u64;
         let a = &self.adam;
@@ -221,7 +221,7 @@ impl Fitter {
         let mut rec = self.dev.recorder()?;
         self.activate(&mut rec)?;
         rec.submit()?;
-        self.renderer.render(&self.act, &self.camera, &self.settings, false)?;
+        let fwd = self.renderer.render(&self.act, &self.camera, &self.settings, false)?;
         let n = self.act.n as usize;
         let g = Gaussians {
             means: self.act.means.read_vec(&self.dev, 3 * n)?,
@@ -230,7 +230,7 @@ impl Fitter {
             features: self.act.features.read_vec(&self.dev, 3 * n)?,
             channels: 3,
         };
-        Ok((g, self.renderer.images()?.features))
+        Ok((g, fwd.images()?.features))
     }
 }
 
