@@ -1,6 +1,6 @@
 //! Benchmarks behind `persona bench`: GPU timestamps per stage, medians over frames after
 //! warm-up, one report shape for every subcommand.
-use crate::device::{Buffer, Device, StageTimes};
+use crate::device::{Buffer, Counts, Device, StageTimes};
 use crate::passes::render::{GpuGaussians, Renderer};
 use crate::passes::sort::RadixSort;
 use crate::scene::RenderSettings;
@@ -22,6 +22,10 @@ pub struct BenchReport {
     pub fps: f64,
     /// Median wall-clock milliseconds per frame, submission and wait included.
     pub wall_ms: f64,
+    /// Per timed frame (or step): fence waits, barriers, and recorded commands.
+    pub submits: f64,
+    pub barriers: f64,
+    pub commands: f64,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -34,10 +38,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 impl BenchReport {
-    fn from_frames(dev: &Device, gaussians: u64, width: u32, height: u32, frames: &[StageTimes], walls: Vec<f64>) -> BenchReport {
+    fn from_frames(dev: &Device, since: Counts, gaussians: u64, width: u32, height: u32, frames: &[StageTimes], walls: Vec<f64>) -> BenchReport {
         let names: Vec<String> = frames.first().map(|f| f.0.iter().map(|(n, _)| n.clone()).collect()).unwrap_or_default();
         let stages_ms = names.iter().map(|n| (n.clone(), median(frames.iter().map(|f| f.get(n).unwrap_or(0.0)).collect()))).collect();
         let total_ms = median(frames.iter().map(|f| f.total()).collect());
+        let now = dev.counts();
+        let per = frames.len().max(1) as f64;
         BenchReport {
             device: dev.info().name.clone(),
             gaussians,
@@ -48,6 +54,9 @@ impl BenchReport {
             total_ms,
             fps: if total_ms > 0.0 { 1000.0 / total_ms } else { 0.0 },
             wall_ms: median(walls),
+            submits: (now.submits - since.submits) as f64 / per,
+            barriers: (now.barriers - since.barriers) as f64 / per,
+            commands: (now.commands - since.commands) as f64 / per,
         }
     }
 
@@ -55,7 +64,7 @@ impl BenchReport {
     pub fn to_json(&self) -> String {
         let stages: Vec<String> = self.stages_ms.iter().map(|(n, t)| format!("{}: {t:.4}", json_str(n))).collect();
         format!(
-            "{{\"device\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}}}",
+            "{{\"device\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}, \"submits\": {:.2}, \"barriers\": {:.2}, \"commands\": {:.2}}}",
             json_str(&self.device),
             self.gaussians,
             self.width,
@@ -64,7 +73,10 @@ impl BenchReport {
             stages.join(", "),
             self.total_ms,
             self.fps,
-            self.wall_ms
+            self.wall_ms,
+            self.submits,
+            self.barriers,
+            self.commands
         )
     }
 
@@ -75,6 +87,7 @@ impl BenchReport {
             s += &format!("  {n:<16} {t:>9.3} ms\n");
         }
         s += &format!("  {:<16} {:>9.3} ms  ({:.1} FPS; wall clock {:.3} ms)\n", "total", self.total_ms, self.fps, self.wall_ms);
+        s += &format!("  per frame: {:.1} submits, {:.1} barriers, {:.1} commands\n", self.submits, self.barriers, self.commands);
         s
     }
 }
@@ -104,13 +117,14 @@ pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, fram
     }
     let mut times = Vec::new();
     let mut walls = Vec::new();
+    let c0 = dev.counts();
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
         let st = r.render(&g, &cam, &settings, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
         times.push(st.stats.stages);
     }
-    Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
+    Ok(BenchReport::from_frames(dev, c0, gaussians as u64, width, height, &times, walls))
 }
 
 /// One training step on the body-shaped cloud: activation, forward, L1 + SSIM loss, backward,
@@ -133,13 +147,14 @@ pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32,
     }
     let mut times = Vec::new();
     let mut walls = Vec::new();
+    let c0 = dev.counts();
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
         let (_, st) = fit.step_timed(true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
         times.push(st);
     }
-    Ok(BenchReport::from_frames(dev, gaussians as u64, width, height, &times, walls))
+    Ok(BenchReport::from_frames(dev, c0, gaussians as u64, width, height, &times, walls))
 }
 
 /// The device's measured floating-point ceiling: `peak_fma` over enough invocations to fill
@@ -151,7 +166,11 @@ pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
     let out = Buffer::new(dev, "ceiling.out", invocations * 4)?;
     let mut times = Vec::new();
     let mut walls = Vec::new();
+    let mut c0 = dev.counts();
     for i in 0..=frames {
+        if i == 1 {
+            c0 = dev.counts();
+        }
         let mut rec = dev.recorder()?.with_timestamps()?;
         rec.stage("peak_fma");
         rec.dispatch(&PeakFmaPush { out_: out.gpu(), iterations, seed: 1.0 + i as f32 }, invocations)?;
@@ -162,7 +181,7 @@ pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
             times.push(st);
         }
     }
-    let r = BenchReport::from_frames(dev, 0, 0, 0, &times, walls);
+    let r = BenchReport::from_frames(dev, c0, 0, 0, 0, &times, walls);
     let flops = invocations as f64 * iterations as f64 * 64.0;
     let gflops = flops / (r.total_ms * 1e-3) / 1e9;
     Ok((r, gflops))
@@ -194,7 +213,11 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
     let cam = framing_camera(width, height);
     let mut times = Vec::new();
     let mut walls = Vec::new();
+    let mut c0 = dev.counts();
     for (i, f) in motion.frames.iter().enumerate() {
+        if i == 3 {
+            c0 = dev.counts();
+        }
         let t0 = std::time::Instant::now();
         let (stats, fk_ms) = player.render(f, &cam, i >= 3)?;
         if i >= 3 {
@@ -204,7 +227,7 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
             times.push(st);
         }
     }
-    let r = BenchReport::from_frames(dev, n, width, height, &times, walls);
+    let r = BenchReport::from_frames(dev, c0, n, width, height, &times, walls);
     let gflops = player.network().and_then(|net| r.stages_ms.iter().find(|(s, _)| s == "deform_mlp").map(|(_, ms)| net.frame_flops(n) / (ms * 1e-3) / 1e9));
     Ok((r, gflops))
 }
@@ -228,7 +251,11 @@ pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<Ben
     let sort = RadixSort::new(dev, "sort", keys)?;
     let mut times = Vec::new();
     let mut walls = Vec::new();
+    let mut c0 = dev.counts();
     for i in 0..=frames {
+        if i == 1 {
+            c0 = dev.counts();
+        }
         let mut rec = dev.recorder()?.with_timestamps()?;
         rec.copy(&src, 0, &kb, 0, keys as u64 * 4);
         rec.stage("sort");
@@ -240,5 +267,5 @@ pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<Ben
             times.push(StageTimes(st.0.into_iter().filter(|(n, _)| n == "sort").collect()));
         }
     }
-    Ok(BenchReport::from_frames(dev, keys as u64, 0, 0, &times, walls))
+    Ok(BenchReport::from_frames(dev, c0, keys as u64, 0, 0, &times, walls))
 }

@@ -50,26 +50,31 @@ fn eval(expr: &str, names: &BTreeMap<String, u32>) -> Option<u32> {
     (p == tokens.len()).then_some(v)
 }
 
-fn sum(t: &[String], p: &mut usize, n: &BTreeMap<String, u32>) -> Option<u32> {
-    let mut v = product(t, p, n)?;
-    while *p < t.len() && (t[*p] == "+" || t[*p] == "-") {
+type Names = BTreeMap<String, u32>;
+
+/// One precedence level: `next (op next)*` with `op` from `ops`.
+fn binary(t: &[String], p: &mut usize, n: &Names, ops: [&str; 2], next: fn(&[String], &mut usize, &Names) -> Option<u32>) -> Option<u32> {
+    let mut v = next(t, p, n)?;
+    while *p < t.len() && ops.contains(&t[*p].as_str()) {
         let op = t[*p].clone();
         *p += 1;
-        let r = product(t, p, n)?;
-        v = if op == "+" { v.checked_add(r)? } else { v.checked_sub(r)? };
+        let r = next(t, p, n)?;
+        v = match op.as_str() {
+            "+" => v.checked_add(r)?,
+            "-" => v.checked_sub(r)?,
+            "*" => v.checked_mul(r)?,
+            _ => v.checked_div(r)?,
+        };
     }
     Some(v)
 }
 
-fn product(t: &[String], p: &mut usize, n: &BTreeMap<String, u32>) -> Option<u32> {
-    let mut v = atom(t, p, n)?;
-    while *p < t.len() && (t[*p] == "*" || t[*p] == "/") {
-        let op = t[*p].clone();
-        *p += 1;
-        let r = atom(t, p, n)?;
-        v = if op == "*" { v.checked_mul(r)? } else { v.checked_div(r)? };
-    }
-    Some(v)
+fn sum(t: &[String], p: &mut usize, n: &Names) -> Option<u32> {
+    binary(t, p, n, ["+", "-"], product)
+}
+
+fn product(t: &[String], p: &mut usize, n: &Names) -> Option<u32> {
+    binary(t, p, n, ["*", "/"], atom)
 }
 
 fn atom(t: &[String], p: &mut usize, n: &BTreeMap<String, u32>) -> Option<u32> {

@@ -27,6 +27,11 @@ pub struct Player {
 }
 
 impl Player {
+    /// The device the player renders on.
+    pub fn device(&self) -> &Device {
+        &self.dev
+    }
+
     pub fn new(dev: &Device, avatar: Avatar, background: [f32; 3]) -> Result<Player> {
         Self::with_learnables(dev, avatar, None, background)
     }
@@ -93,15 +98,14 @@ impl Player {
         let t0 = std::time::Instant::now();
         let transforms = self.avatar.frame_transforms(&frame.full_pose, frame.transl);
         let fk_ms = t0.elapsed().as_secs_f64() * 1e3;
-        self.gpu.set_transforms(&self.dev, &transforms)?;
-        if let Some((net, _, _)) = &self.deform {
-            net.set_pose(&self.dev, &pose_6d(&frame.full_pose[3..66]))?;
-        }
+        let pose6d = pose_6d(&frame.full_pose[3..66]);
         let gpu = &self.gpu;
         let with_normals = self.with_normals;
         let deform = &self.deform;
         let stats = self.renderer.render_after(&gpu.posed, cam, &self.settings, timed, &mut |rec| {
+            gpu.record_transforms(rec, &transforms);
             if let Some((net, h_tri, dominant)) = deform {
+                net.record_pose(rec, &pose6d);
                 net.record_frame(rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
             }
             gpu.record_skin(rec)?;

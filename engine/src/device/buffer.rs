@@ -21,6 +21,17 @@ impl std::ops::Deref for Buffer {
 }
 
 impl Buffer {
+    /// The live buffer whose memory holds device address `address` (push constants name
+    /// buffers by address; a recording finds them here to order and keep them).
+    pub(crate) fn at_address(shared: &Shared, address: u64) -> Option<Buffer> {
+        let map = shared.buffers.lock().unwrap();
+        let (_, (end, weak)) = map.range(..=address).next_back()?;
+        if address >= *end {
+            return None;
+        }
+        weak.upgrade().map(Buffer)
+    }
+
     /// Whether two handles are the same buffer.
     pub fn same(&self, other: &Buffer) -> bool {
         Arc::ptr_eq(&self.0, &other.0)
@@ -88,7 +99,9 @@ impl Buffer {
             // SAFETY: naming a live object.
             let _ = unsafe { du.set_debug_utils_object_name(&ni) };
         }
-        Ok(Buffer(Arc::new(BufferInner { shared, raw, allocation: Some(allocation), size, address, name: name.into() })))
+        let inner = Arc::new(BufferInner { shared: shared.clone(), raw, allocation: Some(allocation), size, address, name: name.into() });
+        shared.buffers.lock().unwrap().insert(address, (address + size, Arc::downgrade(&inner)));
+        Ok(Buffer(inner))
     }
 
     /// A device buffer holding `data`.
@@ -177,6 +190,7 @@ impl Buffer {
 
 impl Drop for BufferInner {
     fn drop(&mut self) {
+        self.shared.buffers.lock().unwrap().remove(&self.address);
         if let Some(a) = self.allocation.take() {
             let _ = self.shared.allocator.lock().unwrap().free(a);
         }

@@ -7,6 +7,7 @@ mod select;
 
 pub use buffer::Buffer;
 pub use recorder::{Items, Recorder, StageTimes};
+
 pub use select::{list_devices, DeviceReport};
 /// The Vulkan bindings the engine is built on, for hosts that hand it their own device.
 pub use ash;
@@ -61,6 +62,25 @@ pub struct DeviceInfo {
     pub float_atomics: bool,
 }
 
+/// Work counters of a device.
+#[derive(Default)]
+pub struct Counters {
+    pub submits: std::sync::atomic::AtomicU64,
+    pub barriers: std::sync::atomic::AtomicU64,
+    /// Dispatches, fills, copies and updates submitted (each had its own full barrier before
+    /// barriers came from declared access).
+    pub commands: std::sync::atomic::AtomicU64,
+}
+
+/// Counters of a device at one moment (`Device::counts`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Counts {
+    /// Fence waits (submissions the host waited on).
+    pub submits: u64,
+    pub barriers: u64,
+    pub commands: u64,
+}
+
 pub(crate) struct Shared {
     pub entry: ash::Entry,
     pub instance: ash::Instance,
@@ -68,6 +88,10 @@ pub(crate) struct Shared {
     pub queue: vk::Queue,
     pub allocator: ManuallyDrop<Mutex<Allocator>>,
     pub debug_utils: Option<ash::ext::debug_utils::Device>,
+    /// Live buffers by device address: start -> (end, buffer).
+    pub buffers: Mutex<std::collections::BTreeMap<u64, (u64, std::sync::Weak<buffer::BufferInner>)>>,
+    /// Fence waits and barriers recorded since the device opened (benchmarks report them).
+    pub counters: Counters,
     /// VK_KHR_push_descriptor's entry points, loaded once.
     pub push_descriptor: ash::khr::push_descriptor::Device,
     messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT, *mut Messages)>,
@@ -151,6 +175,13 @@ impl Device {
         Ok(Device { shared: Arc::new(shared) })
     }
 
+    /// Fence waits, barriers and commands since the device opened.
+    pub fn counts(&self) -> Counts {
+        use std::sync::atomic::Ordering::Relaxed;
+        let c = &self.shared.counters;
+        Counts { submits: c.submits.load(Relaxed), barriers: c.barriers.load(Relaxed), commands: c.commands.load(Relaxed) }
+    }
+
     pub fn info(&self) -> &DeviceInfo {
         &self.shared.info
     }
@@ -207,6 +238,8 @@ impl Shared {
         let debug_utils = debug.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
         let push_descriptor = ash::khr::push_descriptor::Device::new(&instance, &device);
         Ok(Shared {
+            buffers: Mutex::new(Default::default()),
+            counters: Counters::default(),
             push_descriptor,
             entry,
             instance,

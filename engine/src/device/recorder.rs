@@ -5,6 +5,7 @@ use super::{c_name, Buffer, Device, Shared};
 use crate::Result;
 use ash::vk;
 use persona_kernels::{Kernel, Push, Spec as _};
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
 /// Milliseconds per stage, in first-seen order (stages recorded twice are summed).
@@ -75,6 +76,13 @@ pub struct Recorder {
     stages: Vec<(String, u32)>,
     next_query: u32,
     label_open: bool,
+    /// Buffers (by start address) written / read since the last barrier.
+    written: HashSet<u64>,
+    read: HashSet<u64>,
+    /// Every buffer the recording uses, held until its fence.
+    keep: HashMap<u64, Buffer>,
+    barriers: u32,
+    commands: u32,
 }
 
 impl Device {
@@ -94,7 +102,7 @@ impl Device {
         let bi = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
         // SAFETY: a freshly allocated command buffer.
         unsafe { d.begin_command_buffer(cmd, &bi)? };
-        Ok(Recorder { shared, cmd, queries: None, stages: Vec::new(), next_query: 0, label_open: false })
+        Ok(Recorder { shared, cmd, queries: None, stages: Vec::new(), next_query: 0, label_open: false, written: HashSet::new(), read: HashSet::new(), keep: HashMap::new(), barriers: 0, commands: 0 })
     }
 }
 
@@ -168,10 +176,10 @@ impl Recorder {
         if groups.contains(&0) {
             return Ok(());
         }
+        self.order(&push_access(push, &[]));
         self.bind(kernel, &spec.values(), push)?;
         // SAFETY: recording state with a bound compute pipeline.
         unsafe { self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]) };
-        self.barrier();
         Ok(())
     }
 
@@ -185,6 +193,8 @@ impl Recorder {
             return Ok(());
         }
         let spec = spec.values();
+        let uniform_reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).collect();
+        self.order(&push_access(push, &uniform_reads));
         self.bind(kernel, &spec, push)?;
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = uniforms.iter().map(|(b, off, range)| [vk::DescriptorBufferInfo { buffer: b.raw(), offset: *off, range: *range }]).collect();
@@ -200,7 +210,6 @@ impl Recorder {
             pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
             self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
         }
-        self.barrier();
         Ok(())
     }
 
@@ -221,32 +230,91 @@ impl Recorder {
 
     /// Dispatches with workgroup counts a kernel wrote to `args` at `offset`.
     pub fn dispatch_indirect<P: Push>(&mut self, push: &P, args: &Buffer, offset: u64) -> Result<()> {
+        self.order(&push_access(push, &[args.address()]));
         self.bind(&P::KERNEL, &[], push)?;
         // SAFETY: recording state; `args` has INDIRECT_BUFFER usage and room for 3 u32.
         unsafe { self.shared.device.cmd_dispatch_indirect(self.cmd, args.raw(), offset) };
-        self.barrier();
         Ok(())
     }
 
     /// Fills `size` bytes (whole buffer with `vk::WHOLE_SIZE`) with a repeated u32.
     pub fn fill(&mut self, buf: &Buffer, value: u32) {
+        self.order(&[(buf.address(), true)]);
         // SAFETY: recording state; the buffer has TRANSFER_DST usage.
         unsafe { self.shared.device.cmd_fill_buffer(self.cmd, buf.raw(), 0, vk::WHOLE_SIZE, value) };
-        self.barrier();
+    }
+
+    /// Writes `bytes` (at most 65,536, a multiple of 4) into `buf` at `offset` inside the command
+    /// stream: per-frame constants need no staging submit and no host-visible memory.
+    pub fn update(&mut self, buf: &Buffer, offset: u64, bytes: &[u8]) {
+        assert!(bytes.len() <= 65536 && bytes.len() % 4 == 0 && offset % 4 == 0, "update of {} bytes", bytes.len());
+        assert!(offset + bytes.len() as u64 <= buf.size(), "update past the end of {}", buf.name());
+        if bytes.is_empty() {
+            return;
+        }
+        self.order(&[(buf.address(), true)]);
+        // SAFETY: recording state; the buffer has TRANSFER_DST usage; size and offset checked.
+        unsafe { self.shared.device.cmd_update_buffer(self.cmd, buf.raw(), offset, bytes) };
     }
 
     pub fn copy(&mut self, src: &Buffer, src_offset: u64, dst: &Buffer, dst_offset: u64, size: u64) {
         if size == 0 {
             return;
         }
+        self.order(&[(src.address(), false), (dst.address(), true)]);
         let region = [vk::BufferCopy { src_offset, dst_offset, size }];
         // SAFETY: recording state; both buffers have transfer usage; the caller keeps the ranges in bounds.
         unsafe { self.shared.device.cmd_copy_buffer(self.cmd, src.raw(), dst.raw(), &region) };
-        self.barrier();
+    }
+
+    /// Orders the next command after earlier ones from what it reads and writes (addresses
+    /// anywhere inside a buffer): a barrier only where it reads or writes a buffer written since
+    /// the last barrier, or writes one read since then. It also keeps each buffer alive until
+    /// the fence. An address of no live engine buffer is ordered after everything.
+    fn order(&mut self, access: &[(u64, bool)]) {
+        self.commands += 1;
+        let mut keys = Vec::with_capacity(access.len());
+        let mut hazard = false;
+        for &(address, writes) in access {
+            if address == 0 {
+                continue;
+            }
+            let key = match Buffer::at_address(&self.shared, address) {
+                Some(b) => {
+                    let key = b.address();
+                    self.keep.entry(key).or_insert(b);
+                    key
+                }
+                None => {
+                    hazard = true;
+                    address
+                }
+            };
+            hazard |= self.written.contains(&key) || (writes && self.read.contains(&key));
+            keys.push((key, writes));
+        }
+        if hazard {
+            self.barrier();
+            self.written.clear();
+            self.read.clear();
+        }
+        for (key, writes) in keys {
+            if writes {
+                self.written.insert(key);
+            } else {
+                self.read.insert(key);
+            }
+        }
+    }
+
+    /// Barriers this recording holds so far.
+    pub fn barriers(&self) -> u32 {
+        self.barriers
     }
 
     /// Makes every earlier write visible to every later read, indirect arguments included.
     fn barrier(&mut self) {
+        self.barriers += 1;
         let mb = [vk::MemoryBarrier::default()
             .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
             .dst_access_mask(
@@ -290,6 +358,10 @@ impl Recorder {
         };
         // SAFETY: the fence belongs to this device.
         let waited = result.and_then(|_| unsafe { d.wait_for_fences(&[fence], true, u64::MAX) });
+        use std::sync::atomic::Ordering::Relaxed;
+        self.shared.counters.submits.fetch_add(1, Relaxed);
+        self.shared.counters.barriers.fetch_add(self.barriers as u64, Relaxed);
+        self.shared.counters.commands.fetch_add(self.commands as u64, Relaxed);
         // SAFETY: the wait finished (or the submit failed), so the fence is not in use.
         unsafe { d.destroy_fence(fence, None) };
         waited?;
@@ -324,4 +396,12 @@ impl Drop for Recorder {
             d.free_command_buffers(*pool, &[self.cmd]);
         }
     }
+}
+
+/// (address, writes) of every buffer a dispatch touches: its push constants' buffer references
+/// with the access the shader declares, plus `reads` (uniform buffers, indirect arguments).
+fn push_access<P: Push>(push: &P, reads: &[u64]) -> Vec<(u64, bool)> {
+    let mut v: Vec<(u64, bool)> = reads.iter().map(|&a| (a, false)).collect();
+    push.buffers(&mut |a, w| v.push((a, w)));
+    v
 }

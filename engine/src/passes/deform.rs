@@ -147,6 +147,12 @@ impl GpuDeformNet {
         rec.dispatch(&push, n as u64)
     }
 
+    /// Records the upload of the frame's 6D pose ([21,6]) into the command stream.
+    pub fn record_pose(&self, rec: &mut Recorder, pose6d: &[f64]) {
+        let v: Vec<f32> = pose6d.iter().map(|&x| x as f32).collect();
+        rec.update(&self.pose6d, 0, bytemuck::cast_slice(&v));
+    }
+
     /// Writes the frame's 6D pose ([21,6], host to GPU before recording).
     pub fn set_pose(&self, dev: &Device, pose6d: &[f64]) -> Result<()> {
         let v: Vec<f32> = pose6d.iter().map(|&x| x as f32).collect();

@@ -303,11 +303,13 @@ impl Renderer {
         let mut rerenders = 0;
         loop {
             let capacity = self.capacity();
-            self.frame.write(&self.dev, 0, bytemuck::bytes_of(&frame_params(g, cam, s, capacity)))?;
             let mut rec = self.dev.recorder()?;
             if timed {
                 rec = rec.with_timestamps()?;
             }
+            // In the command stream: no staging submit where memory is not host-visible, and
+            // the previous frame's constants stay intact until its work is done.
+            rec.update(&self.frame, 0, bytemuck::bytes_of(&frame_params(g, cam, s, capacity)));
             before(&mut rec)?;
             let mut fwd = self.record_forward(&mut rec, g, cam)?;
             let stages = rec.submit()?;

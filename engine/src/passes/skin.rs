@@ -92,6 +92,12 @@ impl GpuAvatar {
         self.transforms.write(dev, 0, bytemuck::cast_slice(&flat))
     }
 
+    /// Records the upload of the frame's joint transforms into the command stream.
+    pub fn record_transforms(&self, rec: &mut Recorder, t: &[Rigid]) {
+        let flat: Vec<f32> = t.iter().flat_map(|r| r.to_3x4()).collect();
+        rec.update(&self.transforms, 0, bytemuck::cast_slice(&flat));
+    }
+
     /// Records `lbs_fwd`: canonical means + offsets to `posed.means`.
     pub fn record_skin(&self, rec: &mut Recorder) -> Result<()> {
         rec.stage("lbs_fwd");
