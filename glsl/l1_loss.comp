@@ -1,7 +1,7 @@
 #version 460
 //! l1_loss: one invocation takes one (pixel, channel) of a rendered image: its weighted, masked
-//! absolute error against the target (kept for the reduction) and the gradient of the term,
-//! added to the image's cotangent.
+//! absolute error against the target (or squared error, for L2 terms and PSNR) kept for the
+//! reduction, and the gradient of the term, added to the image's cotangent.
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
@@ -16,7 +16,7 @@ layout(push_constant, scalar) uniform Push {
     F32Buf terms;       // out [H*W*K] f32 per-element losses
     ImageView view;
     float grad_scale;   // term weight / (H W K)
-    uint _pad;
+    uint squared;       // 1: (x - y)^2 instead of |x - y|
 } pc;
 
 void main() {
@@ -29,6 +29,11 @@ void main() {
     if (uint64_t(pc.weight) != 0ul) s *= pc.weight.v[p];
     if (uint64_t(pc.mask) != 0ul) s *= pc.mask.v[p];
     float d = pc.image.v[at] - pc.target.v[i];
-    pc.terms.v[i] = s * abs(d);
-    pc.v_image.v[at] += pc.grad_scale * s * sign(d);
+    if (pc.squared != 0u) {
+        pc.terms.v[i] = s * d * d;
+        pc.v_image.v[at] += pc.grad_scale * s * 2.0 * d;
+    } else {
+        pc.terms.v[i] = s * abs(d);
+        pc.v_image.v[at] += pc.grad_scale * s * sign(d);
+    }
 }

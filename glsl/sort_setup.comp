@@ -9,7 +9,7 @@ layout(local_size_x = 1) in;
 
 layout(push_constant, scalar) uniform Push {
     U32In  src;      // [1] u32 keys requested (may exceed capacity)
-    U32Buf state;    // out [8] u32: count, requested, dispatch x, y, z, blocks, 0, 0
+    U32Buf state;    // out [8] u32: count, requested, dispatch x, y, z, blocks, overflowed, 0
     uint capacity;
     uint _pad;
 } pc;
@@ -26,4 +26,5 @@ void main() {
     pc.state.v[3] = y;
     pc.state.v[4] = 1u;
     pc.state.v[5] = blocks;
+    pc.state.v[6] = requested > pc.capacity ? 1u : 0u;
 }

@@ -4,7 +4,7 @@
 use persona_engine::kernels::cpu::adam::adam_step;
 use persona_engine::training::adam::{Adam, GroupConfig, Schedule};
 use persona_engine::training::fit::{fit_camera, FitConfig, Fitter};
-use persona_engine::{Error, Gaussians, GpuGaussians, RenderSettings, Renderer};
+use persona_engine::{Buffer, Error, Gaussians, GpuGaussians, RenderSettings, Renderer};
 use persona_tests::{assert_clean, device, Rng};
 
 /// A hidden scene of 120 Gaussians of 2 to 12 pixels, seen by the fit's camera.
@@ -64,8 +64,9 @@ fn adam_matches_its_cpu_twin_with_a_schedule() {
         let grad: Vec<f32> = (0..5000).map(|_| rng.range(-2.0, 2.0) as f32).collect();
         adam.group("p").grad.write(&dev, 0, persona_engine::kernels::bytemuck_cast(&grad)).unwrap();
         let mut rec = dev.recorder().unwrap();
-        adam.record_step(&mut rec).unwrap();
+        adam.record_step(&mut rec, None).unwrap();
         rec.submit().unwrap();
+        adam.finish_step();
         adam.check().unwrap();
         let lr = if t - 1 >= 2 { 0.001 } else { 0.01 };
         let g64: Vec<f64> = grad.iter().map(|&x| x as f64).collect();
@@ -88,7 +89,7 @@ fn non_finite_gradients_are_reported_and_not_applied() {
     grad[11] = f32::NEG_INFINITY;
     adam.group("opacity_logits").grad.write(&dev, 0, persona_engine::kernels::bytemuck_cast(&grad)).unwrap();
     let mut rec = dev.recorder().unwrap();
-    adam.record_step(&mut rec).unwrap();
+    adam.record_step(&mut rec, None).unwrap();
     rec.submit().unwrap();
     let e = adam.check().unwrap_err();
     assert!(matches!(e, Error::NonFinite { count: 3, .. }), "{e}");
@@ -97,5 +98,22 @@ fn non_finite_gradients_are_reported_and_not_applied() {
     assert!(got.iter().all(|x| x.is_finite()));
     assert_eq!(got[3], 0.5, "a NaN gradient leaves its parameter as it was");
     assert!(got[0] < 0.5, "finite gradients were applied");
+    assert_clean(&dev);
+}
+
+#[test]
+fn a_guarded_step_moves_nothing_when_its_sort_overflowed() {
+    let dev = device();
+    let init = vec![0.25f32; 300];
+    let mut adam = Adam::new(&dev, vec![(GroupConfig::new("p", 0.1), init.clone())]).unwrap();
+    adam.group("p").grad.write(&dev, 0, persona_engine::kernels::bytemuck_cast(&[1.0f32; 300])).unwrap();
+    for (overflowed, moved) in [(1u32, false), (0, true)] {
+        let guard = Buffer::from_slice(&dev, "guard", &[0u32, 0, 0, 0, 0, 0, overflowed, 0]).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        adam.record_step(&mut rec, Some(&guard)).unwrap();
+        rec.submit().unwrap();
+        let got: Vec<f32> = adam.group("p").param.read_vec(&dev, 300).unwrap();
+        assert_eq!(got.iter().any(|&x| x != 0.25), moved, "overflowed = {overflowed}");
+    }
     assert_clean(&dev);
 }

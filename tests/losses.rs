@@ -1,7 +1,7 @@
 //! Losses on the GPU against their CPU twins and `../shared/fixtures/ssim/` (PyTorch, float64):
 //! SSIM value, map and gradient; weighted, masked L1; a weighted sum on several channels.
 use persona_engine::io::npz::{Dim, Npz};
-use persona_engine::kernels::cpu::loss::{l1, ssim};
+use persona_engine::kernels::cpu::loss::{l1, l2, ssim};
 use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::render_bwd::Cotangents;
 use persona_engine::{Buffer, Device, Forward, GpuGaussians, Renderer};
@@ -119,6 +119,7 @@ fn gpu_losses_match_their_cpu_twins() {
             LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.2 },
             LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: buf("ta", &target_a), weight: 1.5 },
             LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 1, count: 1 }, target: buf("t1", &target[..px]), weight: 0.5 },
+            LossTerm { kind: LossKind::L2 { weight: Some(buf("w", &weight)), mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.3 },
         ];
         let loss = Loss::new(&dev, w, h, terms).unwrap();
         let cot = Cotangents::new(&dev, w, h, 3).unwrap();
@@ -138,12 +139,13 @@ fn gpu_losses_match_their_cpu_twins() {
         let (lav, lag) = l1(&a64, &ta64, None, None, 1);
         let x1: Vec<f64> = (0..px).map(|p| x[3 * p + 1]).collect();
         let (s1v, s1g, _) = ssim(&x1, &t64[..px], h as usize, w as usize, 1);
-        for (i, want) in [l1v, sv, lav, s1v].into_iter().enumerate() {
+        let (l2v, l2g) = l2(&x, &t64, Some(&w64), None, 3);
+        for (i, want) in [l1v, sv, lav, s1v, l2v].into_iter().enumerate() {
             assert!((values[i] as f64 - want).abs() < 2e-5 * want.abs().max(1.0), "term {i}: GPU {} CPU {want}", values[i]);
         }
         let mut want_f = vec![0.0; px * 3];
         for i in 0..px * 3 {
-            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i];
+            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i] + 0.3 * l2g[i];
         }
         for p in 0..px {
             want_f[3 * p + 1] -= 0.5 * s1g[p];
@@ -156,7 +158,7 @@ fn gpu_losses_match_their_cpu_twins() {
         assert!(rel_err_norm(&got_a, &want_a) < 1e-5, "alpha cotangent");
         assert!(got_d.iter().all(|&v| v == 0.0), "no term reads depth");
         let total = loss.total().unwrap();
-        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v);
+        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v) + 0.3 * l2v;
         assert!((total - want_total).abs() < 1e-4, "total {total} vs {want_total}");
     }
     assert_clean(&dev);

@@ -21,6 +21,8 @@ pub enum Channels {
 pub enum LossKind {
     /// mean of weight * mask * |x - y|; weight and mask are [H,W] buffers (None: ones).
     L1 { weight: Option<Buffer>, mask: Option<Buffer> },
+    /// mean of weight * mask * (x - y)^2 (with weight 0 in a loss: the MSE for PSNR).
+    L2 { weight: Option<Buffer>, mask: Option<Buffer> },
     /// 1 - SSIM (11x11 Gaussian window, sigma 1.5, zero padding).
     Ssim,
 }
@@ -112,7 +114,7 @@ impl Loss {
             let n = px as u64 * view.channels as u64;
             let scale = t.weight / n as f32;
             match &t.kind {
-                LossKind::L1 { weight, mask } => {
+                LossKind::L1 { weight, mask } | LossKind::L2 { weight, mask } => {
                     let push = L1LossPush {
                         image: image.gpu(),
                         target: t.target.gpu(),
@@ -122,7 +124,7 @@ impl Loss {
                         terms: self.elems.gpu(),
                         view,
                         grad_scale: scale,
-                        _pad: 0,
+                        squared: matches!(t.kind, LossKind::L2 { .. }) as u32,
                     };
                     rec.dispatch(&push, n)?;
                     self.reduce(rec, &self.elems, n as u32, i)?;

@@ -197,6 +197,8 @@ pub struct Renderer {
     pixel: Option<PerPixel>,
     /// Set after the first render; a fixed capacity disables growth (for tests of overflow).
     min_capacity: u32,
+    /// Times the current frame was recorded again after an overflow.
+    rerenders: u32,
 }
 
 impl Renderer {
@@ -209,6 +211,7 @@ impl Renderer {
             isect: None,
             pixel: None,
             min_capacity: 1 << 16,
+            rerenders: 0,
         })
     }
 
@@ -293,6 +296,24 @@ impl Renderer {
         timed: bool,
         before: &mut dyn FnMut(&mut Recorder) -> Result<()>,
     ) -> Result<Forward> {
+        loop {
+            let mut rec = self.dev.recorder()?;
+            if timed {
+                rec = rec.with_timestamps()?;
+            }
+            before(&mut rec)?;
+            let mut fwd = self.record_frame(&mut rec, g, cam, s)?;
+            let stages = rec.submit()?;
+            if self.finish(&mut fwd, stages)? {
+                return Ok(fwd);
+            }
+        }
+    }
+
+    /// Records a whole frame of `g` seen by `cam` into `rec`: its constants (inside the command
+    /// stream) and the forward. Once the recording's fence has passed, `finish` tells whether
+    /// the frame is complete or must be recorded again (with whatever used its output).
+    pub fn record_frame(&mut self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera, s: &RenderSettings) -> Result<Forward> {
         cam.validate("camera")?;
         s.validate("render settings", g.channels as usize)?;
         let px = cam.width as u64 * cam.height as u64 * g.channels as u64 * 4;
@@ -300,32 +321,29 @@ impl Renderer {
             return Err(Error::Limit { what: "image buffer".into(), size: px, limit: self.dev.info().max_allocation });
         }
         self.ensure(g, cam)?;
-        let mut rerenders = 0;
-        loop {
-            let capacity = self.capacity();
-            let mut rec = self.dev.recorder()?;
-            if timed {
-                rec = rec.with_timestamps()?;
-            }
-            // In the command stream: no staging submit where memory is not host-visible, and
-            // the previous frame's constants stay intact until its work is done.
-            rec.update(&self.frame, 0, bytemuck::bytes_of(&frame_params(g, cam, s, capacity)));
-            before(&mut rec)?;
-            let mut fwd = self.record_forward(&mut rec, g, cam)?;
-            let stages = rec.submit()?;
-            let requested: u32 = fwd.isect_state.read_vec::<u32>(&self.dev, 2)?[1];
-            if requested <= capacity {
-                let longest: u32 = fwd.longest.read_vec::<u32>(&self.dev, 1)?[0];
-                if self.dev.info().kind == "CPU" && longest > LAVAPIPE_MAX_LIST {
-                    return Err(Error::Limit { what: "a tile's list on a CPU Vulkan device (its loops stop after 65,535 iterations)".into(), size: longest as u64, limit: LAVAPIPE_MAX_LIST as u64 });
-                }
-                fwd.stats = FrameStats { n_isects: requested, rerenders, stages };
-                return Ok(fwd);
-            }
-            rerenders += 1;
+        // In the command stream: no staging submit where memory is not host-visible, and
+        // an earlier frame's constants stay intact until its work is done.
+        rec.update(&self.frame, 0, bytemuck::bytes_of(&frame_params(g, cam, s, self.capacity())));
+        self.record_forward(rec, g, cam)
+    }
+
+    /// After the fence of the recording that holds `fwd`: `true` when the frame is complete (its
+    /// stats filled in); `false` when its intersections overflowed: the buffers have grown and
+    /// the frame must be recorded again. Errors when a CPU device's loop limit was passed.
+    pub fn finish(&mut self, fwd: &mut Forward, stages: StageTimes) -> Result<bool> {
+        let requested: u32 = fwd.isect_state.read_vec::<u32>(&self.dev, 2)?[1];
+        if requested > fwd.capacity {
+            self.rerenders += 1;
             let grown = (requested as u64 + requested as u64 / 4).next_power_of_two().min(u32::MAX as u64) as u32;
-            self.grow(grown)?;
+            self.grow(grown.max(self.capacity()))?;
+            return Ok(false);
         }
+        let longest: u32 = fwd.longest.read_vec::<u32>(&self.dev, 1)?[0];
+        if self.dev.info().kind == "CPU" && longest > LAVAPIPE_MAX_LIST {
+            return Err(Error::Limit { what: "a tile's list on a CPU Vulkan device (its loops stop after 65,535 iterations)".into(), size: longest as u64, limit: LAVAPIPE_MAX_LIST as u64 });
+        }
+        fwd.stats = FrameStats { n_isects: requested, rerenders: std::mem::take(&mut self.rerenders), stages };
+        Ok(true)
     }
 
     /// Records the forward of `g` seen by `cam` (the frame parameters already written) and

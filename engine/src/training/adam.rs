@@ -3,7 +3,7 @@
 //! on), and a count of non-finite gradients per group, reported by name after the step.
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
-use persona_kernels::{AdamStepPush};
+use persona_kernels::AdamStepPush;
 
 /// Hyper-parameters of one group.
 #[derive(Clone, Debug)]
@@ -86,10 +86,11 @@ impl Adam {
         self.step
     }
 
-    /// Records one step of every group (gradients must be in place before it runs).
-    pub fn record_step(&mut self, rec: &mut Recorder) -> Result<()> {
-        self.step += 1;
-        let t = self.step;
+    /// Records one step of every group (gradients must be in place before it runs). With a
+    /// `guard` (a sort's state), the step moves nothing when that sort overflowed, so the
+    /// caller can record it again; `finish_step` counts it once it has run.
+    pub fn record_step(&mut self, rec: &mut Recorder, guard: Option<&Buffer>) -> Result<()> {
+        let t = self.step + 1;
         let scale = self.schedule.map_or(1.0, |s| s.scale(t - 1));
         rec.stage("adam_step");
         rec.fill(&self.bad, 0);
@@ -101,6 +102,7 @@ impl Adam {
                 m: g.m.gpu(),
                 v: g.v.gpu(),
                 bad: self.bad.gpu_at(4 * i as u64),
+                guard: guard.map_or(Default::default(), |b| b.gpu()),
                 n: g.n,
                 lr: (c.lr * scale) as f32,
                 beta1: c.beta1 as f32,
@@ -113,6 +115,11 @@ impl Adam {
             rec.dispatch(&push, g.n as u64)?;
         }
         Ok(())
+    }
+
+    /// Counts the step recorded last, once it ran (and was not voided by its guard).
+    pub fn finish_step(&mut self) {
+        self.step += 1;
     }
 
     /// After a step ran: an error naming the first group whose gradient had NaN or infinities

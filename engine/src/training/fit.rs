@@ -40,6 +40,8 @@ pub struct StepReport {
     pub psnr: f64,
 }
 
+/// The loss term that holds the MSE of the render (for PSNR).
+const MSE_TERM: usize = 2;
 const EXP: u32 = 0;
 const SIGMOID: u32 = 1;
 
@@ -47,7 +49,6 @@ pub struct Fitter {
     dev: Device,
     pub camera: Camera,
     pub settings: RenderSettings,
-    target: Vec<f32>,
     adam: Adam,
     act: GpuGaussians,
     renderer: Renderer,
@@ -142,20 +143,22 @@ impl Fitter {
             opacities: Buffer::new(dev, "fit.opacities", n as u64 * 4)?,
             features: Buffer::new(dev, "fit.colors", n as u64 * 12)?,
         };
+        let target_buf = Buffer::from_slice(dev, "fit.target", target)?;
         let loss = Loss::new(
             dev,
             width,
             height,
             vec![
-                LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: Buffer::from_slice(dev, "fit.target", target)?, weight: 0.8 },
-                LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: Buffer::from_slice(dev, "fit.target", target)?, weight: 0.2 },
+                LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.8 },
+                LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.2 },
+                // Weight 0: no gradient, only the MSE the PSNR is computed from, on the GPU.
+                LossTerm { kind: LossKind::L2 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.0 },
             ],
         )?;
         Ok(Fitter {
             dev: dev.clone(),
             camera,
             settings,
-            target: target.to_vec(),
             grads: GpuGradients::new(dev, n as u32, 3)?,
             cot: Cotangents::new(dev, width, height, 3)?,
             renderer: Renderer::new(dev)?,
@@ -183,36 +186,39 @@ impl Fitter {
     }
 
     /// One step, with GPU time per stage when `timed` (activation, the render's stages, loss,
-    /// backward stages, Adam).
+    /// backward stages, Adam). The whole step is one recording and one fence; the loss, the
+    /// PSNR, the overflow flag and the non-finite counts are read after it. When the frame's
+    /// intersections overflowed, Adam's guard voided the update and the step runs again with
+    /// grown buffers.
     pub fn step_timed(&mut self, timed: bool) -> Result<(StepReport, StageTimes)> {
-        let start = |dev: &Device| -> Result<Recorder> { if timed { dev.recorder()?.with_timestamps() } else { dev.recorder() } };
-        let mut rec = start(&self.dev)?;
-        rec.stage("activate");
-        self.activate(&mut rec)?;
-        let mut times = rec.submit()?;
-        let fwd = self.renderer.render(&self.act, &self.camera, &self.settings, timed)?;
-        times.0.extend(fwd.stats.stages.0.iter().cloned());
-        let img = fwd.images()?;
-        let mse = img.features.iter().zip(&self.target).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / self.target.len() as f64;
-
-        let mut rec = start(&self.dev)?;
-        self.loss.record(&mut rec, &fwd, &self.cot)?;
-        self.renderer.record_backward(&mut rec, &fwd, &self.act, &self.cot, &mut self.grads, self.deterministic)?;
-        rec.stage("activate_bwd");
-        let n = self.act.n as u64;
-        let a = &self.adam;
-        rec.copy(&self.grads.means, 0, &a.group("means").grad, 0, n * 12);
-        for (group, act, v_act, mode, len) in [
-            ("log_sigmas", &self.act.sigmas, &self.grads.sigmas, EXP, n),
-            ("opacity_logits", &self.act.opacities, &self.grads.opacities, SIGMOID, n),
-            ("color_logits", &self.act.features, &self.grads.features, SIGMOID, 3 * n),
-        ] {
-            let push = ActivateBwdPush { activated: act.gpu(), v_out: v_act.gpu(), v_raw: a.group(group).grad.gpu(), n: len as u32, mode };
-            rec.dispatch(&push, len)?;
-        }
-        self.adam.record_step(&mut rec)?;
-        times.0.extend(rec.submit()?.0);
+        let times = loop {
+            let mut rec = if timed { self.dev.recorder()?.with_timestamps()? } else { self.dev.recorder()? };
+            rec.stage("activate");
+            self.activate(&mut rec)?;
+            let mut fwd = self.renderer.record_frame(&mut rec, &self.act, &self.camera, &self.settings)?;
+            self.loss.record(&mut rec, &fwd, &self.cot)?;
+            self.renderer.record_backward(&mut rec, &fwd, &self.act, &self.cot, &mut self.grads, self.deterministic)?;
+            rec.stage("activate_bwd");
+            let n = self.act.n as u64;
+            let a = &self.adam;
+            rec.copy(&self.grads.means, 0, &a.group("means").grad, 0, n * 12);
+            for (group, act, v_act, mode, len) in [
+                ("log_sigmas", &self.act.sigmas, &self.grads.sigmas, EXP, n),
+                ("opacity_logits", &self.act.opacities, &self.grads.opacities, SIGMOID, n),
+                ("color_logits", &self.act.features, &self.grads.features, SIGMOID, 3 * n),
+            ] {
+                let push = ActivateBwdPush { activated: act.gpu(), v_out: v_act.gpu(), v_raw: a.group(group).grad.gpu(), n: len as u32, mode };
+                rec.dispatch(&push, len)?;
+            }
+            self.adam.record_step(&mut rec, Some(&fwd.isect_state))?;
+            let times = rec.submit()?;
+            if self.renderer.finish(&mut fwd, times.clone())? {
+                break times;
+            }
+        };
+        self.adam.finish_step();
         self.adam.check()?;
+        let mse = self.loss.values()?[MSE_TERM] as f64;
         Ok((StepReport { step: self.adam.steps(), loss: self.loss.total()?, psnr: psnr(mse) }, times))
     }
 

@@ -99,6 +99,21 @@ pub fn ssim(x: &[f64], y: &[f64], h: usize, w: usize, c: usize) -> (f64, Vec<f64
 
 /// Weighted, masked L1: mean over pixels and channels of `weight * mask * |x - y|`, and its
 /// gradient with respect to `x`. `weight` and `mask` are [H,W] (None: ones).
+/// Mean of weight * mask * (x - y)^2 and its gradient (what `l1_loss` computes with `squared`).
+pub fn l2(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f64]>, c: usize) -> (f64, Vec<f64>) {
+    let n = x.len() as f64;
+    let mut grad = vec![0.0; x.len()];
+    let mut total = 0.0;
+    for i in 0..x.len() {
+        let p = i / c;
+        let s = weight.map_or(1.0, |v| v[p]) * mask.map_or(1.0, |v| v[p]);
+        let d = x[i] - y[i];
+        total += s * d * d;
+        grad[i] = s * 2.0 * d / n;
+    }
+    (total / n, grad)
+}
+
 pub fn l1(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f64]>, c: usize) -> (f64, Vec<f64>) {
     let n = x.len() as f64;
     let mut grad = vec![0.0; x.len()];
