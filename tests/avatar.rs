@@ -84,7 +84,7 @@ fn avatar_construction_follows_persona() {
     for r in &t {
         for i in 0..3 {
             for j in 0..3 {
-                assert!((r.r[i][j] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+                assert!((r.r.row(i)[j] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
             }
             assert!(r.t[i].abs() < 1e-12);
         }

@@ -103,7 +103,7 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
 fn deterministic_gradients_are_bitwise_repeatable() {
     let dev = device();
     let cloud = persona_engine::synth::body_cloud(30_000, 4);
-    let cam = persona_engine::synth::framing_camera(96, 128);
+    let cam = persona_engine::Camera::framing(96, 128);
     let s = persona_engine::RenderSettings::persona(3);
     let g = GpuGaussians::upload(&dev, &cloud).unwrap();
     let px = (cam.width * cam.height) as usize;

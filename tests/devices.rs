@@ -2,7 +2,8 @@
 //! application's own Vulkan device without owning it.
 use persona_engine::device::ash::{self, vk};
 use persona_engine::device::{list_devices, ExternalDevice};
-use persona_engine::synth::{body_cloud, framing_camera};
+use persona_engine::synth::body_cloud;
+use persona_engine::Camera;
 use persona_engine::{Device, DeviceOptions, Error, GpuGaussians, RenderSettings, Renderer};
 use persona_tests::assert_clean;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -90,7 +91,7 @@ fn runs_on_a_host_device_without_owning_it() {
             .unwrap();
             let g = GpuGaussians::upload(&dev, &body_cloud(5000, 2)).unwrap();
             let mut r = Renderer::new(&dev).unwrap();
-            let fwd = r.render(&g, &framing_camera(64, 64), &RenderSettings::persona(3), false).unwrap();
+            let fwd = r.render(&g, &Camera::framing(64, 64), &RenderSettings::persona(3), false).unwrap();
             assert!(fwd.images().unwrap().alpha.iter().any(|&a| a > 0.5));
         }
         // The engine is gone; the host's device still works.

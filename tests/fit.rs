@@ -3,13 +3,13 @@
 //! against its CPU twin, and non-finite gradients reported by name.
 use persona_engine::kernels::cpu::adam::adam_step;
 use persona_engine::training::adam::{Adam, GroupConfig, Schedule};
-use persona_engine::training::fit::{fit_camera, FitConfig, Fitter};
-use persona_engine::{Buffer, Error, Gaussians, GpuGaussians, RenderSettings, Renderer};
+use persona_engine::training::fit::{FitConfig, Fitter};
+use persona_engine::{Buffer, Camera, Error, Gaussians, GpuGaussians, RenderSettings, Renderer};
 use persona_tests::{assert_clean, device, Rng};
 
 /// A hidden scene of 120 Gaussians of 2 to 12 pixels, seen by the fit's camera.
 fn hidden_target(dev: &persona_engine::Device, w: u32, h: u32) -> Vec<f32> {
-    let cam = fit_camera(w, h);
+    let cam = Camera::fit(w, h);
     let mut rng = Rng::new(31);
     let mut g = Gaussians { channels: 3, ..Default::default() };
     for _ in 0..120 {

@@ -66,7 +66,7 @@ fn gpu_ssim_matches_the_fixtures() {
         // the fixture's image, which is what the loss reads.
         let empty = persona_engine::Gaussians { channels: 3, ..Default::default() };
         let g = GpuGaussians::upload(&dev, &empty).unwrap();
-        let cam = persona_engine::synth::framing_camera(w as u32, h as u32);
+        let cam = persona_engine::Camera::framing(w as u32, h as u32);
         let mut r = Renderer::new(&dev).unwrap();
         let r = r.render(&g, &cam, &persona_engine::RenderSettings::persona(3), false).unwrap();
         r.overwrite_features(&x).unwrap();

@@ -1,6 +1,7 @@
 //! Invariants of the renderer: bitwise-equal repeated renders, the overflow path (a frame whose
 //! intersections pass the capacity is detected and rendered again, identical), empty scenes.
-use persona_engine::synth::{body_cloud, framing_camera};
+use persona_engine::synth::body_cloud;
+use persona_engine::Camera;
 use persona_engine::{Gaussians, GpuGaussians, RenderSettings, Renderer};
 use persona_tests::{assert_clean, device, random_scene, Rng, SceneKind};
 
@@ -8,7 +9,7 @@ use persona_tests::{assert_clean, device, random_scene, Rng, SceneKind};
 fn two_renders_are_bitwise_equal() {
     let dev = device();
     let cloud = body_cloud(20_000, 3);
-    let cam = framing_camera(128, 160);
+    let cam = Camera::framing(128, 160);
     let s = RenderSettings::persona(3);
     let g = GpuGaussians::upload(&dev, &cloud).unwrap();
     let mut a = Renderer::new(&dev).unwrap();
@@ -52,7 +53,7 @@ fn overflow_is_detected_and_the_frame_rendered_again() {
 #[test]
 fn empty_and_invisible_scenes_show_the_background() {
     let dev = device();
-    let cam = framing_camera(40, 30);
+    let cam = Camera::framing(40, 30);
     let s = RenderSettings { background: vec![0.25, 0.5, 0.75], ..RenderSettings::persona(3) };
     let mut r = Renderer::new(&dev).unwrap();
     let behind = Gaussians { means: vec![0.0, 0.9, 10.0], sigmas: vec![0.1], opacities: vec![1.0], features: vec![1.0, 0.0, 0.0], channels: 3 };
@@ -69,7 +70,7 @@ fn empty_and_invisible_scenes_show_the_background() {
 
 #[test]
 fn orbit_camera_at_angle_zero_is_the_framing_camera() {
-    let (a, b) = (persona_engine::synth::orbit_camera(64, 48, 0.0), framing_camera(64, 48));
+    let (a, b) = (Camera::orbit(64, 48, 0.0), Camera::framing(64, 48));
     for i in 0..3 {
         assert!((a.trans[i] - b.trans[i]).abs() < 1e-12);
         for j in 0..3 {

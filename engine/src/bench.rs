@@ -4,7 +4,8 @@ use crate::device::{Buffer, Counts, Device, StageTimes};
 use crate::passes::render::{GpuGaussians, Renderer};
 use crate::passes::sort::RadixSort;
 use crate::scene::RenderSettings;
-use crate::synth::{body_cloud, framing_camera};
+use crate::scene::Camera;
+use crate::synth::body_cloud;
 use crate::Result;
 
 /// What every `persona bench` subcommand reports.
@@ -108,7 +109,7 @@ fn json_str(s: &str) -> String {
 /// Renders the body-shaped cloud: `warmup` untimed frames, then `frames` timed ones.
 pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, warmup: u32) -> Result<BenchReport> {
     let cloud = body_cloud(gaussians, 1);
-    let cam = framing_camera(width, height);
+    let cam = Camera::framing(width, height);
     let settings = RenderSettings::persona(3);
     let g = GpuGaussians::upload(dev, &cloud)?;
     let mut r = Renderer::new(dev)?;
@@ -132,7 +133,7 @@ pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, fram
 pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, deterministic: bool) -> Result<BenchReport> {
     use crate::training::fit::{FitConfig, Fitter};
     let cloud = body_cloud(gaussians, 1);
-    let cam = framing_camera(width, height);
+    let cam = Camera::framing(width, height);
     let settings = RenderSettings::persona(3);
     let mut shifted = cloud.clone();
     for c in shifted.features.iter_mut() {
@@ -210,7 +211,7 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
     let mut player = Player::with_learnables(dev, avatar, learn.as_ref(), [1.0, 1.0, 1.0])?;
     player.with_normals = true;
     let motion = builtin("dance", (frames + 3) as usize).expect("dance");
-    let cam = framing_camera(width, height);
+    let cam = Camera::framing(width, height);
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let mut c0 = dev.counts();
@@ -234,13 +235,10 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
 
 /// Sorts `keys` random 32-bit keys with values, `frames` times after one warm-up.
 pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<BenchReport> {
-    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let mut rng = crate::math::Rng::new(0x2545_F491_4F6C_DD1D);
     let data: Vec<u32> = (0..keys)
         .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let v = (x >> 32) as u32;
+            let v = (rng.next_u64() >> 32) as u32;
             if bits >= 32 { v } else { v & ((1 << bits) - 1) }
         })
         .collect();

@@ -6,6 +6,7 @@ pub mod body;
 pub mod device;
 pub mod error;
 pub mod io;
+pub mod math;
 pub mod passes;
 pub mod scene;
 pub mod synth;

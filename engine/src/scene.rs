@@ -1,5 +1,6 @@
 //! Render inputs: the camera, the filters, and a set of isotropic Gaussians on the CPU, with
 //! the checks that turn bad values into errors that name the key.
+use crate::math::{DMat3, DVec3};
 use crate::{Error, Result};
 use persona_kernels::cpu::View;
 use persona_kernels::consts::MAX_CHANNELS;
@@ -43,6 +44,43 @@ pub const NEAR: f64 = 0.01;
 pub const MAX_IMAGE_EDGE: u32 = 16384;
 
 impl Camera {
+    /// A camera at `centre` (world) looking along `forward`, image y along `down`: OpenCV axes
+    /// with rows right, down, forward.
+    fn looking(width: u32, height: u32, f: f64, centre: DVec3, forward: DVec3, down: DVec3) -> Camera {
+        let fwd = forward.normalize();
+        let right = down.cross(fwd).normalize();
+        let down = fwd.cross(right);
+        let rot = DMat3::from_cols(right, down, fwd).transpose();
+        let trans = -(rot * centre);
+        let rows = [rot.row(0).to_array(), rot.row(1).to_array(), rot.row(2).to_array()];
+        Camera { rot: rows, trans: trans.to_array(), fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0, width, height }
+    }
+
+    /// A front camera whose image a 1.72 m body standing at the origin (world y up) fills to
+    /// about 90% of the height.
+    pub fn framing(width: u32, height: u32) -> Camera {
+        let f = 1.2 * height as f64;
+        let dist = f * 1.72 / (0.9 * height as f64);
+        Self::looking(width, height, f, DVec3::new(0.0, 0.86, dist), DVec3::NEG_Z, DVec3::NEG_Y)
+    }
+
+    /// `framing` turned by `angle` radians about the body's vertical axis, looking at it.
+    pub fn orbit(width: u32, height: u32, angle: f64) -> Camera {
+        let front = Self::framing(width, height);
+        let dist = front.trans[2];
+        let (s, c) = angle.sin_cos();
+        let centre = DVec3::new(dist * s, 0.86, dist * c);
+        let mut cam = Self::looking(width, height, front.fx, centre, DVec3::new(-centre.x, 0.0, -centre.z), DVec3::NEG_Y);
+        cam.fy = front.fy;
+        cam
+    }
+
+    /// The camera of a 2D image fit: identity pose, focal length the image's larger side.
+    pub fn fit(width: u32, height: u32) -> Camera {
+        let f = width.max(height) as f64;
+        Self::looking(width, height, f, DVec3::ZERO, DVec3::Z, DVec3::Y)
+    }
+
     pub fn view(&self, s: &RenderSettings) -> View {
         View {
             rot: self.rot,
@@ -174,5 +212,29 @@ impl Gaussians {
             return Err(Error::input(file, "opacities", format!("expected opacities in [0, 1], found {o} at index {i}")));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Camera;
+
+    #[test]
+    fn camera_builders_give_opencv_frames() {
+        let f = Camera::framing(64, 48);
+        assert_eq!(f.rot, [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]);
+        assert!((f.trans[1] - 0.86).abs() < 1e-12 && f.trans[2] > 0.0, "{:?}", f.trans);
+        let o = Camera::orbit(64, 48, 0.0);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((o.rot[i][j] - f.rot[i][j]).abs() < 1e-12);
+            }
+            assert!((o.trans[i] - f.trans[i]).abs() < 1e-12);
+        }
+        // A quarter turn puts the camera on +x, looking back at the body's axis.
+        let q = Camera::orbit(64, 48, std::f64::consts::FRAC_PI_2);
+        assert!((q.rot[2][0] + 1.0).abs() < 1e-12, "forward is -x: {:?}", q.rot[2]);
+        let fit = Camera::fit(40, 30);
+        assert_eq!((fit.rot, fit.trans, fit.fx, fit.cx, fit.cy), ([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], [0.0; 3], 40.0, 20.0, 15.0));
     }
 }

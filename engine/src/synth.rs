@@ -1,13 +1,13 @@
 //! Synthetic scenes made in code: a body-shaped cloud of Gaussians on the surface of a 1.7 m
 //! humanoid (the benchmark's stand-in for a subdivided SMPL-X avatar) and a camera that frames
 //! it. Deterministic for a given seed.
-use crate::scene::{Camera, Gaussians};
-use persona_kernels::cpu::vec3::{cross, dot, normalize, sub};
+use crate::math::{DVec3, Rng};
+use crate::scene::Gaussians;
 
 /// A capsule: segment `a`-`b` with radius `r`, and its colour.
 struct Capsule {
-    a: [f64; 3],
-    b: [f64; 3],
+    a: DVec3,
+    b: DVec3,
     r: f64,
     color: [f32; 3],
 }
@@ -19,7 +19,7 @@ const SHOES: [f32; 3] = [0.55, 0.22, 0.12];
 
 /// World: metres, y up, feet at y = 0, facing +z.
 fn humanoid() -> Vec<Capsule> {
-    let c = |a: [f64; 3], b: [f64; 3], r: f64, color| Capsule { a, b, r, color };
+    let c = |a: [f64; 3], b: [f64; 3], r: f64, color| Capsule { a: DVec3::from_array(a), b: DVec3::from_array(b), r, color };
     let mut parts = vec![
         c([-0.07, 0.98, 0.0], [-0.07, 1.33, 0.0], 0.13, SHIRT),
         c([0.07, 0.98, 0.0], [0.07, 1.33, 0.0], 0.13, SHIRT),
@@ -40,27 +40,15 @@ fn humanoid() -> Vec<Capsule> {
 }
 
 
-fn inside(c: &Capsule, p: [f64; 3]) -> bool {
-    let ab = sub(c.b, c.a);
-    let t = (dot(sub(p, c.a), ab) / dot(ab, ab).max(1e-12)).clamp(0.0, 1.0);
-    let q = [c.a[0] + ab[0] * t, c.a[1] + ab[1] * t, c.a[2] + ab[2] * t];
-    let d = sub(p, q);
-    dot(d, d) < c.r * c.r * 0.999
-}
-
-struct Rng(u64);
-impl Rng {
-    fn f64(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
+fn inside(c: &Capsule, p: DVec3) -> bool {
+    let ab = c.b - c.a;
+    let t = ((p - c.a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+    (p - (c.a + ab * t)).length_squared() < c.r * c.r * 0.999
 }
 
 /// Total surface area of the humanoid's parts (overlaps included), m^2.
 fn area(parts: &[Capsule]) -> Vec<f64> {
-    parts.iter().map(|c| 2.0 * std::f64::consts::PI * c.r * dot(sub(c.b, c.a), sub(c.b, c.a)).sqrt() + 4.0 * std::f64::consts::PI * c.r * c.r).collect()
+    parts.iter().map(|c| 2.0 * std::f64::consts::PI * c.r * (c.b - c.a).length() + 4.0 * std::f64::consts::PI * c.r * c.r).collect()
 }
 
 /// `n` Gaussians on the humanoid's visible surface: opacity 1, sigma the sample spacing (as
@@ -70,7 +58,7 @@ pub fn body_cloud(n: usize, seed: u64) -> Gaussians {
     let parts = humanoid();
     let areas = area(&parts);
     let total: f64 = areas.iter().sum();
-    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut rng = Rng::new(seed);
     let mut g = Gaussians { channels: 3, ..Default::default() };
     // Roughly a fifth of the capsule area hides inside other parts; the spacing uses what shows.
     let spacing = (total * 0.8 / n.max(1) as f64).sqrt();
@@ -82,29 +70,29 @@ pub fn body_cloud(n: usize, seed: u64) -> Gaussians {
             k += 1;
         }
         let c = &parts[k];
-        let axis = sub(c.b, c.a);
-        let len = dot(axis, axis).sqrt();
-        let w = if len > 1e-9 { normalize(axis) } else { [0.0, 1.0, 0.0] };
-        let u = normalize(cross(w, if w[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] }));
-        let v = cross(w, u);
+        let axis = c.b - c.a;
+        let len = axis.length();
+        let w = if len > 1e-9 { axis / len } else { DVec3::Y };
+        let u = w.cross(if w.x.abs() < 0.9 { DVec3::X } else { DVec3::Y }).normalize();
+        let v = w.cross(u);
         let cyl = 2.0 * std::f64::consts::PI * c.r * len;
         let p = if rng.f64() * (cyl + 4.0 * std::f64::consts::PI * c.r * c.r) < cyl {
             let (t, phi) = (rng.f64(), rng.f64() * std::f64::consts::TAU);
             let (cs, sn) = (phi.cos() * c.r, phi.sin() * c.r);
-            [0, 1, 2].map(|i| c.a[i] + axis[i] * t + u[i] * cs + v[i] * sn)
+            c.a + axis * t + u * cs + v * sn
         } else {
             let zz = rng.f64() * 2.0 - 1.0;
             let phi = rng.f64() * std::f64::consts::TAU;
             let s = (1.0 - zz * zz).sqrt();
-            let d = [s * phi.cos(), s * phi.sin(), zz];
-            let end = if dot(d, w) >= 0.0 { c.b } else { c.a };
-            [0, 1, 2].map(|i| end[i] + d[i] * c.r)
+            let d = DVec3::new(s * phi.cos(), s * phi.sin(), zz);
+            let end = if d.dot(w) >= 0.0 { c.b } else { c.a };
+            end + d * c.r
         };
         if parts.iter().enumerate().any(|(j, o)| j != k && inside(o, p)) {
             continue;
         }
-        let stripe = if ((p[1] * 40.0).floor() as i64).rem_euclid(2) == 0 { 1.0 } else { 0.8 };
-        g.means.extend(p.map(|x| x as f32));
+        let stripe = if ((p.y * 40.0).floor() as i64).rem_euclid(2) == 0 { 1.0 } else { 0.8 };
+        g.means.extend(p.to_array().map(|x| x as f32));
         g.sigmas.push(spacing as f32);
         g.opacities.push(1.0);
         g.features.extend(c.color.map(|x| x * stripe as f32));
@@ -112,30 +100,3 @@ pub fn body_cloud(n: usize, seed: u64) -> Gaussians {
     g
 }
 
-/// A front camera (OpenCV axes) whose image the 1.7 m body fills to about 90% of the height.
-pub fn framing_camera(width: u32, height: u32) -> Camera {
-    let f = 1.2 * height as f64;
-    let body = 1.72;
-    let dist = f * body / (0.9 * height as f64);
-    // World y up, camera y down: R = diag(1, -1, -1); the camera sits at (0, 0.86, dist).
-    let centre = [0.0, 0.86, dist];
-    let rot = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
-    let trans = [0, 1, 2].map(|i| -(rot[i][0] * centre[0] + rot[i][1] * centre[1] + rot[i][2] * centre[2]));
-    Camera { rot, trans, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0, width, height }
-}
-
-/// `framing_camera` turned by `angle` radians about the body's vertical axis.
-pub fn orbit_camera(width: u32, height: u32, angle: f64) -> Camera {
-    let mut cam = framing_camera(width, height);
-    // framing_camera puts the camera at (0, 0.86, d): t = -R c = (0, 0.86, d).
-    let dist = cam.trans[2];
-    let (s, c) = angle.sin_cos();
-    // Camera centre on a circle around the body's axis, looking at it.
-    let centre = [dist * s, 0.86, dist * c];
-    let fwd = normalize([-centre[0], 0.0, -centre[2]]);
-    let down = [0.0, -1.0, 0.0];
-    let right = cross(down, fwd);
-    cam.rot = [right, down, fwd];
-    cam.trans = [0, 1, 2].map(|i| -dot(cam.rot[i], centre));
-    cam
-}

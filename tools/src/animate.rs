@@ -66,10 +66,20 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
     let (tw, th) = (width / scale, height / scale);
     let mut sheet = vec![1.0f32; (cols * tw * rows * th * 3) as usize];
     let (t0, mut render_s) = (std::time::Instant::now(), 0.0);
-    for (i, frame) in motion.frames.iter().enumerate() {
+    // Two frames in flight: the next frame renders while this one is written to disk.
+    player.set_frames_in_flight(2);
+    let submit = |player: &mut Player, i: usize| {
         let cam = Player::camera(camera, width, height, i, count);
+        player.submit(&motion.frames[i], &cam, false).with_context(|| format!("{}: frame {i}", motion.name))
+    };
+    let t = std::time::Instant::now();
+    let mut pending = Some(submit(&mut player, 0)?);
+    render_s += t.elapsed().as_secs_f64();
+    for i in 0..count {
         let t = std::time::Instant::now();
-        let (fwd, _) = player.render(frame, &cam, false).with_context(|| format!("{}: frame {i}", motion.name))?;
+        let next = if i + 1 < count { Some(submit(&mut player, i + 1)?) } else { None };
+        let (fwd, _) = pending.take().unwrap().wait(&mut player).with_context(|| format!("{}: frame {i}", motion.name))?;
+        pending = next;
         render_s += t.elapsed().as_secs_f64();
         let img = fwd.images()?;
         write_png(&out.join(format!("frame_{i:04}.png")), width, height, &img.features, None)?;

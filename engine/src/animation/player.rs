@@ -5,13 +5,12 @@ use crate::avatar::file::Learnables;
 use crate::avatar::network::triplane_points;
 use crate::avatar::Avatar;
 use crate::body::procedural::PART_BODY;
-use crate::device::Buffer;
+use crate::device::{Buffer, InFlight};
 use crate::passes::deform::GpuDeformNet;
-use persona_kernels::cpu::deform::pose_6d;
+use crate::math::pose_6d;
 use crate::passes::render::{Forward, Renderer};
 use crate::passes::skin::GpuAvatar;
 use crate::scene::{Camera, RenderSettings};
-use crate::synth::orbit_camera;
 use crate::{Device, Result};
 
 pub struct Player {
@@ -83,12 +82,25 @@ impl Player {
             CameraPath::Fixed => 0.0,
             CameraPath::Orbit => i as f64 / count.max(1) as f64 * std::f64::consts::TAU,
         };
-        orbit_camera(width, height, angle)
+        Camera::orbit(width, height, angle)
     }
 
-    /// Poses and renders one frame. Returns the frame's stats and the CPU time of forward
-    /// kinematics in ms.
+    /// Poses and renders one frame and waits for it. Returns the frame and the CPU time of
+    /// forward kinematics in ms.
     pub fn render(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool) -> Result<(Forward, f64)> {
+        self.submit(frame, cam, timed)?.wait(self)
+    }
+
+    /// Keeps `n` frames' outputs so that `n` frames can be in flight (`submit` returns before
+    /// the GPU is done).
+    pub fn set_frames_in_flight(&mut self, n: usize) {
+        self.renderer.set_frames_in_flight(n);
+    }
+
+    /// Records one whole frame (joint transforms and pose uploaded inside the command stream,
+    /// network, skinning, normals, render) and submits it without waiting: the caller may record
+    /// the next frame while this one runs. `PendingFrame::wait` finishes it.
+    pub fn submit(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool) -> Result<PendingFrame> {
         if frame.full_pose.len() != crate::body::NUM_JOINTS * 3 {
             return Err(crate::Error::Invalid(format!("a pose has {} values; expected 55 x 3", frame.full_pose.len())));
         }
@@ -99,21 +111,41 @@ impl Player {
         let transforms = self.avatar.frame_transforms(&frame.full_pose, frame.transl);
         let fk_ms = t0.elapsed().as_secs_f64() * 1e3;
         let pose6d = pose_6d(&frame.full_pose[3..66]);
+        let mut rec = if timed { self.dev.recorder()?.with_timestamps()? } else { self.dev.recorder()? };
         let gpu = &self.gpu;
-        let with_normals = self.with_normals;
-        let deform = &self.deform;
-        let stats = self.renderer.render_after(&gpu.posed, cam, &self.settings, timed, &mut |rec| {
-            gpu.record_transforms(rec, &transforms);
-            if let Some((net, h_tri, dominant)) = deform {
-                net.record_pose(rec, &pose6d);
-                net.record_frame(rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
-            }
-            gpu.record_skin(rec)?;
-            if with_normals {
-                gpu.record_normals(rec)?;
-            }
-            Ok(())
-        })?;
-        Ok((stats, fk_ms))
+        gpu.record_transforms(&mut rec, &transforms);
+        if let Some((net, h_tri, dominant)) = &self.deform {
+            net.record_pose(&mut rec, &pose6d);
+            net.record_frame(&mut rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
+        }
+        gpu.record_skin(&mut rec)?;
+        if self.with_normals {
+            gpu.record_normals(&mut rec)?;
+        }
+        let fwd = self.renderer.record_frame(&mut rec, &gpu.posed, cam, &self.settings)?;
+        Ok(PendingFrame { work: rec.submit_async()?, fwd, frame: frame.clone(), cam: cam.clone(), timed, fk_ms })
+    }
+}
+
+/// A frame submitted by `Player::submit`.
+pub struct PendingFrame {
+    work: InFlight,
+    fwd: Forward,
+    frame: MotionFrame,
+    cam: Camera,
+    timed: bool,
+    fk_ms: f64,
+}
+
+impl PendingFrame {
+    /// Waits for the frame. When its intersections overflowed, the player's buffers have grown
+    /// and the frame is rendered again before this returns.
+    pub fn wait(self, player: &mut Player) -> Result<(Forward, f64)> {
+        let stages = self.work.wait()?;
+        let mut fwd = self.fwd;
+        if player.renderer.finish(&mut fwd, stages)? {
+            return Ok((fwd, self.fk_ms));
+        }
+        player.submit(&self.frame, &self.cam, self.timed)?.wait(player)
     }
 }

@@ -9,7 +9,8 @@ pub mod network;
 pub mod subdivide;
 pub mod texture;
 
-use crate::body::kinematics::{forward_kinematics, rodrigues, skinning_transforms, Rigid};
+use crate::body::kinematics::{forward_kinematics, joint_rotations, skinning_transforms, Rigid};
+use crate::math::DVec3;
 use crate::body::procedural::{PART_BODY, PART_FACE, PART_HANDS};
 use crate::body::smplx::BodyModel;
 use crate::body::{NUM_BODY_JOINTS, NUM_JOINTS};
@@ -162,11 +163,11 @@ impl Avatar {
 
         // Canonical star pose.
         let pose = star_pose();
-        let rots: Vec<_> = (0..NUM_JOINTS).map(|j| rodrigues([pose[3 * j], pose[3 * j + 1], pose[3 * j + 2]])).collect();
+        let rots = joint_rotations(&pose, NUM_JOINTS);
         let canonical = skinning_transforms(&forward_kinematics(&rots, &rest, &model.parents), &rest);
         let mut canonical_means = vec![0.0f32; 3 * n];
         for i in 0..n {
-            let x = [fine.positions[3 * i], fine.positions[3 * i + 1], fine.positions[3 * i + 2]];
+            let x = DVec3::new(fine.positions[3 * i], fine.positions[3 * i + 1], fine.positions[3 * i + 2]);
             let mut p = [0.0; 3];
             for k in 0..INFLUENCES {
                 let (j, w) = (skin_joints[i * INFLUENCES + k] as usize, skin_weights[i * INFLUENCES + k] as f64);
@@ -212,16 +213,14 @@ impl Avatar {
     /// Per-joint transforms taking canonical means to the pose `full_pose` (55 x 3 axis-angle)
     /// with translation `transl`: FK(pose) FK(canonical)^-1, then the translation.
     pub fn frame_transforms(&self, full_pose: &[f64], transl: [f64; 3]) -> Vec<Rigid> {
-        let rots: Vec<_> = (0..NUM_JOINTS).map(|j| rodrigues([full_pose[3 * j], full_pose[3 * j + 1], full_pose[3 * j + 2]])).collect();
+        let rots = joint_rotations(full_pose, NUM_JOINTS);
         let target = skinning_transforms(&forward_kinematics(&rots, &self.rest_joints, &self.parents), &self.rest_joints);
         target
             .iter()
             .zip(&self.canonical)
             .map(|(t, c)| {
                 let mut a = t.compose(&c.inverse());
-                for k in 0..3 {
-                    a.t[k] += transl[k];
-                }
+                a.t += DVec3::from_array(transl);
                 a
             })
             .collect()

@@ -2,6 +2,7 @@
 //! over a 2 m cube centred on the template's mean; 222-128-128-128-3), initialised so that a new
 //! avatar's offsets are zero (the output layer starts at zero) while every other parameter is
 //! random and trainable.
+use crate::math::Rng;
 use persona_kernels::cpu::deform::{DeformNet, POSE_JOINTS};
 
 /// Network sizes.
@@ -21,13 +22,8 @@ impl Default for DeformConfig {
 
 /// A freshly initialised network (deterministic for a seed).
 pub fn init_network(cfg: DeformConfig, seed: u64) -> DeformNet {
-    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut uniform = move |a: f64| {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        ((x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * a
-    };
+    let mut rng = Rng::new(seed);
+    let mut uniform = move |a: f64| rng.symmetric(a);
     let input = 3 * cfg.channels + 6 * POSE_JOINTS;
     let triplane = (0..3 * cfg.channels * cfg.res * cfg.res).map(|_| uniform(0.1)).collect();
     let mut layers = Vec::new();

@@ -5,7 +5,7 @@
 //! deterministic and exported in the SMPL-X npz layout, so it stands in for a licensed model.
 use super::smplx::BodyModel;
 use super::{smplx_parents, NUM_JOINTS};
-use persona_kernels::cpu::vec3::{cross, normalize, sub};
+use crate::math::DVec3;
 
 /// Part labels of vertices (and of the Gaussians made from them).
 pub const PART_BODY: u8 = 0;
@@ -111,15 +111,15 @@ impl Builder {
         for (i, s) in stations.iter().enumerate() {
             let a = stations[i.saturating_sub(1)].c;
             let b = stations[(i + 1).min(n - 1)].c;
-            let t = normalize(sub(b, a));
-            let u = normalize(cross(up, t));
-            let w = cross(t, u);
+            let t = (DVec3::from_array(b) - DVec3::from_array(a)).normalize();
+            let u = DVec3::from_array(up).cross(t).normalize();
+            let w = t.cross(u);
             ring_starts.push(self.verts.len());
             self.rings.push((self.verts.len(), m, s.c));
             for k in 0..m {
                 let phi = k as f64 / m as f64 * std::f64::consts::TAU;
                 let (cs, sn) = (phi.cos() * s.ru, phi.sin() * s.rw);
-                self.verts.push([0, 1, 2].map(|d| s.c[d] + u[d] * cs + w[d] * sn));
+                self.verts.push((DVec3::from_array(s.c) + u * cs + w * sn).to_array());
                 self.centres.push(s.c);
                 self.weights.push(s.joints);
                 self.parts.push(part);

@@ -1,7 +1,8 @@
 //! SMPL-X model files (`.npz`: `v_template`, `f`, `weights`, `J_regressor`, `kintree_table`,
 //! `shapedirs`, `posedirs`, `hands_mean{l,r}`, ...), every key's shape checked, and the body
 //! forward of the official `smplx` package's `lbs()`, in f64.
-use super::kinematics::{forward_kinematics, rodrigues, skinning_transforms, Rigid};
+use super::kinematics::{forward_kinematics, joint_rotations, skinning_transforms, Rigid};
+use crate::math::DVec3;
 use super::NUM_JOINTS;
 use crate::io::npz::{Dim, Npz};
 use crate::{Error, Result};
@@ -166,13 +167,13 @@ impl BodyModel {
         }
         let shaped = self.shaped(&p.betas, &p.expression)?;
         let rest = self.regress_joints(&shaped);
-        let rots: Vec<_> = (0..NUM_JOINTS).map(|j| rodrigues([p.full_pose[3 * j], p.full_pose[3 * j + 1], p.full_pose[3 * j + 2]])).collect();
+        let rots = joint_rotations(&p.full_pose, NUM_JOINTS);
         let mut posed = shaped.clone();
         if posedirs && !self.posedirs.is_empty() {
             let mut feat = Vec::with_capacity((NUM_JOINTS - 1) * 9);
             for r in &rots[1..] {
-                for (i, row) in r.iter().enumerate() {
-                    for (j, v) in row.iter().enumerate() {
+                for i in 0..3 {
+                    for (j, v) in r.row(i).to_array().iter().enumerate() {
                         feat.push(v - if i == j { 1.0 } else { 0.0 });
                     }
                 }
@@ -189,7 +190,7 @@ impl BodyModel {
         let mut vertices = vec![0.0; 3 * v];
         for i in 0..v {
             let w = &self.weights[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
-            let x = [posed[3 * i], posed[3 * i + 1], posed[3 * i + 2]];
+            let x = DVec3::new(posed[3 * i], posed[3 * i + 1], posed[3 * i + 2]);
             let mut out = [0.0; 3];
             for (j, wj) in w.iter().enumerate() {
                 if *wj != 0.0 {

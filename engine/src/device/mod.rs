@@ -6,7 +6,7 @@ mod recorder;
 mod select;
 
 pub use buffer::Buffer;
-pub use recorder::{Items, Recorder, StageTimes};
+pub use recorder::{InFlight, Items, Recorder, StageTimes};
 
 pub use select::{list_devices, DeviceReport};
 /// The Vulkan bindings the engine is built on, for hosts that hand it their own device.
@@ -70,6 +70,8 @@ pub struct Counters {
     /// Dispatches, fills, copies and updates submitted (each had its own full barrier before
     /// barriers came from declared access).
     pub commands: std::sync::atomic::AtomicU64,
+    /// Submissions not waited for yet.
+    pub in_flight: std::sync::atomic::AtomicU64,
 }
 
 /// Counters of a device at one moment (`Device::counts`).

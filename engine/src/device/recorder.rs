@@ -102,7 +102,13 @@ impl Device {
         let bi = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
         // SAFETY: a freshly allocated command buffer.
         unsafe { d.begin_command_buffer(cmd, &bi)? };
-        Ok(Recorder { shared, cmd, queries: None, stages: Vec::new(), next_query: 0, label_open: false, written: HashSet::new(), read: HashSet::new(), keep: HashMap::new(), barriers: 0, commands: 0 })
+        let mut rec = Recorder { shared, cmd, queries: None, stages: Vec::new(), next_query: 0, label_open: false, written: HashSet::new(), read: HashSet::new(), keep: HashMap::new(), barriers: 0, commands: 0 };
+        // With earlier work still running (frames in flight), this recording starts after it: one
+        // barrier orders it after everything submitted before on the queue.
+        if rec.shared.counters.in_flight.load(std::sync::atomic::Ordering::Relaxed) > 0 {
+            rec.barrier();
+        }
+        Ok(rec)
     }
 }
 
@@ -340,7 +346,14 @@ impl Recorder {
 
     /// Runs the recorded work, waits for it, and returns the stage times (empty without
     /// timestamps).
-    pub fn submit(mut self) -> Result<StageTimes> {
+    pub fn submit(self) -> Result<StageTimes> {
+        self.submit_async()?.wait()
+    }
+
+    /// Starts the recorded work and returns at once; the caller may record the next frame
+    /// while this one runs. The recording's buffers stay alive until `InFlight::wait` (or
+    /// its drop, which waits).
+    pub fn submit_async(mut self) -> Result<InFlight> {
         self.close_label();
         let end_q = self.stamp();
         let d = &self.shared.device;
@@ -356,23 +369,41 @@ impl Recorder {
             // SAFETY: the command buffer is complete; the fence is unsignalled.
             unsafe { d.queue_submit(self.shared.queue, &si, fence) }
         };
-        // SAFETY: the fence belongs to this device.
-        let waited = result.and_then(|_| unsafe { d.wait_for_fences(&[fence], true, u64::MAX) });
+        if let Err(e) = result {
+            // SAFETY: the submit failed, so the fence is not in use.
+            unsafe { d.destroy_fence(fence, None) };
+            return Err(e.into());
+        }
         use std::sync::atomic::Ordering::Relaxed;
-        self.shared.counters.submits.fetch_add(1, Relaxed);
+        self.shared.counters.in_flight.fetch_add(1, Relaxed);
         self.shared.counters.barriers.fetch_add(self.barriers as u64, Relaxed);
         self.shared.counters.commands.fetch_add(self.commands as u64, Relaxed);
-        // SAFETY: the wait finished (or the submit failed), so the fence is not in use.
-        unsafe { d.destroy_fence(fence, None) };
-        waited?;
+        Ok(InFlight { rec: Some(self), fence, end_q, waited: false })
+    }
+}
+
+/// A submitted recording: `wait` for its fence, then read what it wrote.
+pub struct InFlight {
+    rec: Option<Recorder>,
+    fence: vk::Fence,
+    end_q: Option<u32>,
+    waited: bool,
+}
+
+impl InFlight {
+    /// Waits for the work and returns its stage times (empty without timestamps).
+    pub fn wait(mut self) -> Result<StageTimes> {
+        self.wait_fence()?;
+        let rec = self.rec.as_ref().unwrap();
+        let d = &rec.shared.device;
         let mut times = StageTimes::default();
-        if let (Some(pool), Some(end)) = (self.queries, end_q) {
+        if let (Some(pool), Some(end)) = (rec.queries, self.end_q) {
             let mut raw = vec![0u64; end as usize + 1];
             // SAFETY: queries 0..=end were written in this submission, which finished.
             unsafe { d.get_query_pool_results(pool, 0, &mut raw, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)? };
-            let period = self.shared.info.timestamp_period_ns;
-            for (i, (name, q)) in self.stages.iter().enumerate() {
-                let next = self.stages.get(i + 1).map(|s| s.1).unwrap_or(end);
+            let period = rec.shared.info.timestamp_period_ns;
+            for (i, (name, q)) in rec.stages.iter().enumerate() {
+                let next = rec.stages.get(i + 1).map(|s| s.1).unwrap_or(end);
                 let ms = raw[next as usize].saturating_sub(raw[*q as usize]) as f64 * period / 1e6;
                 match times.0.iter_mut().find(|(n, _)| n == name) {
                     Some(e) => e.1 += ms,
@@ -382,12 +413,38 @@ impl Recorder {
         }
         Ok(times)
     }
+
+    fn wait_fence(&mut self) -> Result<()> {
+        if self.waited {
+            return Ok(());
+        }
+        self.waited = true;
+        let shared = &self.rec.as_ref().unwrap().shared;
+        let d = &shared.device;
+        // SAFETY: the fence belongs to this device and was submitted.
+        let waited = unsafe { d.wait_for_fences(&[self.fence], true, u64::MAX) };
+        use std::sync::atomic::Ordering::Relaxed;
+        shared.counters.in_flight.fetch_sub(1, Relaxed);
+        shared.counters.submits.fetch_add(1, Relaxed);
+        // SAFETY: the wait finished (or the device was lost), so the fence is not in use.
+        unsafe { d.destroy_fence(self.fence, None) };
+        Ok(waited?)
+    }
+}
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        // The command buffer and the buffers it uses are freed only once the GPU is done.
+        let _ = self.wait_fence();
+        self.rec.take();
+    }
 }
 
 impl Drop for Recorder {
     fn drop(&mut self) {
         let d = &self.shared.device;
-        // SAFETY: `submit` waited for the GPU, or the buffer was never submitted.
+        // SAFETY: an `InFlight` drops its recorder only after the fence; an unsubmitted buffer
+        // was never in use.
         unsafe {
             if let Some(q) = self.queries.take() {
                 d.destroy_query_pool(q, None);

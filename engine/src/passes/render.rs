@@ -176,8 +176,14 @@ struct PerIsect {
     tile_sort: RadixSort,
 }
 
+/// One frame slot's per-pixel outputs (one per frame in flight).
 struct PerPixel {
     key: (u32, u32, u32),
+    /// [1] u32 the frame's longest tile list.
+    longest: Buffer,
+    /// [8] u32 a copy of the tile sort's state (requested intersections at 1), with frames in
+    /// flight, whose sort state the next frame overwrites.
+    state: Buffer,
     tile_ranges: Buffer,
     features: Buffer,
     alpha: Buffer,
@@ -190,11 +196,12 @@ struct PerPixel {
 pub struct Renderer {
     pub(crate) dev: Device,
     frame: Buffer,
-    /// [1] u32: the frame's longest tile list.
-    stats: Buffer,
     gauss: Option<PerGaussian>,
     isect: Option<PerIsect>,
-    pixel: Option<PerPixel>,
+    /// Output sets, one per frame in flight; `slot` is the next frame's.
+    pixel: Vec<PerPixel>,
+    slot: usize,
+    in_flight: usize,
     /// Set after the first render; a fixed capacity disables growth (for tests of overflow).
     min_capacity: u32,
     /// Times the current frame was recorded again after an overflow.
@@ -206,10 +213,11 @@ impl Renderer {
         Ok(Renderer {
             dev: dev.clone(),
             frame: Buffer::new(dev, "frame", std::mem::size_of::<FrameParams>() as u64)?,
-            stats: Buffer::new(dev, "frame_stats", 16)?,
             gauss: None,
             isect: None,
-            pixel: None,
+            pixel: Vec::new(),
+            slot: 0,
+            in_flight: 1,
             min_capacity: 1 << 16,
             rerenders: 0,
         })
@@ -219,6 +227,14 @@ impl Renderer {
     pub fn set_initial_capacity(&mut self, capacity: u32) {
         self.min_capacity = capacity.max(1);
         self.isect = None;
+    }
+
+    /// Output sets kept so that `n` frames can be in flight: a frame's images, final
+    /// transmittance and counters stay intact until `n` frames later. Its intersection lists
+    /// and projection are shared and overwritten by the next frame, so a backward must run
+    /// before the next frame is recorded.
+    pub fn set_frames_in_flight(&mut self, n: usize) {
+        self.in_flight = n.max(1);
     }
 
     /// Intersections the buffers hold now.
@@ -244,11 +260,16 @@ impl Renderer {
             });
         }
         let key = (cam.width, cam.height, g.channels);
-        if self.pixel.as_ref().is_none_or(|p| p.key != key) {
+        if self.pixel.len() != self.in_flight || self.pixel.iter().any(|p| p.key != key) {
+            self.pixel.clear();
+        }
+        while self.pixel.len() < self.in_flight {
             let px = cam.width as u64 * cam.height as u64;
             let tiles = cam.width.div_ceil(TILE) as u64 * cam.height.div_ceil(TILE) as u64;
-            self.pixel = Some(PerPixel {
+            self.pixel.push(PerPixel {
                 key,
+                longest: Buffer::new(dev, "frame_longest_list", 16)?,
+                state: Buffer::new(dev, "frame_isect_state", 32)?,
                 tile_ranges: Buffer::new(dev, "tile_ranges", tiles * 8)?,
                 features: Buffer::new(dev, "out_features", px * g.channels as u64 * 4)?,
                 alpha: Buffer::new(dev, "out_alpha", px * 4)?,
@@ -321,6 +342,7 @@ impl Renderer {
             return Err(Error::Limit { what: "image buffer".into(), size: px, limit: self.dev.info().max_allocation });
         }
         self.ensure(g, cam)?;
+        self.slot = (self.slot + 1) % self.in_flight;
         // In the command stream: no staging submit where memory is not host-visible, and
         // an earlier frame's constants stay intact until its work is done.
         rec.update(&self.frame, 0, bytemuck::bytes_of(&frame_params(g, cam, s, self.capacity())));
@@ -349,7 +371,7 @@ impl Renderer {
     /// Records the forward of `g` seen by `cam` (the frame parameters already written) and
     /// returns what it leaves for losses and the backward.
     pub fn record_forward(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera) -> Result<Forward> {
-        let (pg, pi, pp) = (self.gauss.as_ref().unwrap(), self.isect.as_ref().unwrap(), self.pixel.as_ref().unwrap());
+        let (pg, pi, pp) = (self.gauss.as_ref().unwrap(), self.isect.as_ref().unwrap(), &self.pixel[self.slot % self.pixel.len()]);
         let n = g.n as u64;
 
         rec.stage("project_fwd");
@@ -416,7 +438,7 @@ impl Renderer {
         rec.dispatch_indirect(&ranges, &by_tile.state, 8)?;
 
         rec.stage("rasterize_fwd");
-        rec.fill(&self.stats, 0);
+        rec.fill(&pp.longest, 0);
         let raster = RasterizeFwdPush {
             frame: self.frame.gpu(),
             tile_ranges: pp.tile_ranges.gpu(),
@@ -428,9 +450,12 @@ impl Renderer {
             out_depth: pp.depth.gpu(),
             out_transmittance: pp.transmittance.gpu(),
             out_last: pp.last.gpu(),
-            stats: self.stats.gpu(),
+            stats: pp.longest.gpu(),
         };
         rec.dispatch_spec(&raster, &RasterizeFwdSpec { channels: g.channels }, (cam.width, cam.height))?;
+        if self.in_flight > 1 {
+            rec.copy(&by_tile.state, 0, &pp.state, 0, 32);
+        }
         Ok(Forward {
             width: cam.width,
             height: cam.height,
@@ -444,14 +469,14 @@ impl Renderer {
             isect_offsets: pg.counts_by_rank.clone(),
             emit_from_isect: by_tile.vals.clone(),
             gaussian_from_isect: pi.gaussian_from_isect.clone(),
-            isect_state: by_tile.state.clone(),
+            isect_state: if self.in_flight > 1 { pp.state.clone() } else { by_tile.state.clone() },
             tile_ranges: pp.tile_ranges.clone(),
             features: pp.features.clone(),
             alpha: pp.alpha.clone(),
             depth: pp.depth.clone(),
             transmittance: pp.transmittance.clone(),
             last: pp.last.clone(),
-            longest: self.stats.clone(),
+            longest: pp.longest.clone(),
             stats: FrameStats::default(),
             dev: self.dev.clone(),
         })

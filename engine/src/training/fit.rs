@@ -7,6 +7,7 @@ use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use crate::passes::render::{GpuGaussians, Renderer};
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::scene::{Camera, Gaussians, RenderSettings};
+use crate::math::Rng;
 use crate::{Error, Result};
 use persona_kernels::{ActivateBwdPush, ActivateFwdPush};
 
@@ -63,12 +64,6 @@ fn logit(p: f64) -> f32 {
     (p / (1.0 - p)).ln() as f32
 }
 
-/// The camera a fit uses: identity pose, focal length the image's larger side.
-pub fn fit_camera(width: u32, height: u32) -> Camera {
-    let f = width.max(height) as f64;
-    Camera { rot: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], trans: [0.0; 3], fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0, width, height }
-}
-
 impl Fitter {
     /// Starts a fit of `target` ([H,W,3] RGB in [0, 1]).
     pub fn new(dev: &Device, target: &[f32], width: u32, height: u32, cfg: &FitConfig) -> Result<Fitter> {
@@ -79,15 +74,10 @@ impl Fitter {
         if cfg.gaussians == 0 || cfg.steps == 0 {
             return Err(Error::Invalid("a fit needs at least one Gaussian and one step".into()));
         }
-        let camera = fit_camera(width, height);
+        let camera = Camera::fit(width, height);
         // Gaussians spread over the image at depth about 2, coloured from the target.
-        let mut x = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut rnd = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Rng::new(cfg.seed);
+        let mut rnd = move || rng.f64();
         let n = cfg.gaussians;
         let f = camera.fx;
         let spacing_px = ((width * height) as f64 / n as f64).sqrt();
