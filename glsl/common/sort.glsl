@@ -1,8 +1,9 @@
-// Constants of the portable radix sort: 4-bit digits, 256 invocations, 16 keys each.
-// Each invocation owns 16 consecutive keys, which keeps ranks stable with no subgroup
-// operation and no assumption on subgroup size.
-const uint SORT_RADIX_BITS = 4u;
-const uint SORT_BINS = 16u;
+// Constants of the portable radix sort: 8-bit digits, 256 invocations, 16 keys each (a block
+// of 4096 keys a workgroup). A block's keys are ranked by a stable local sort in shared memory
+// (two 4-bit passes over the digit), which needs no subgroup operation and no assumption on
+// subgroup size.
+const uint SORT_RADIX_BITS = 8u;
+const uint SORT_BINS = 256u;
 const uint SORT_WG = 256u;
 const uint SORT_ITEMS = 16u;
 const uint SORT_BLOCK = SORT_WG * SORT_ITEMS;

@@ -1,15 +1,15 @@
 //! The portable radix sort and the multi-level scan it stands on.
 //!
-//! Stable LSD radix sort of u32 key/value pairs, 4 bits a pass: `sort_count` (per-block digit
-//! histograms), a scan of the digit-major histogram, `sort_scatter` (stable ranks within each
-//! block). No subgroup operations, no inter-workgroup forward progress (no decoupled
-//! look-back): each pass is three dependent dispatches. The key count may come from the GPU
+//! Stable LSD radix sort of u32 key/value pairs, 8 bits a pass: `sort_count` (per-block digit
+//! histograms), `sort_scan` (one workgroup scans the digit-major histogram), `sort_scatter`
+//! (a stable local sort of each block in shared memory gives every key its rank). No subgroup
+//! operations, no inter-workgroup forward progress (no decoupled look-back): each pass is three
+//! dependent dispatches. The key count may come from the GPU
 //! (`sort_setup` turns it into indirect dispatches), so a frame never reads it back.
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::cpu::sort::sort_passes;
 use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
-use persona_kernels::{ScanAddPush, ScanBlocksPush, SortCountPush, SortScatterPush, SortSetupPush};
+use persona_kernels::{ScanAddPush, ScanBlocksPush, SortCountPush, SortScanPush, SortScatterPush, SortSetupPush};
 
 /// In-place exclusive scan of `n` u32 values, any length.
 pub struct Scan {
@@ -79,26 +79,22 @@ pub struct Sorted {
 /// A stable radix sort with room for `capacity` pairs.
 pub struct RadixSort {
     capacity: u32,
-    stride: u32,
     keys_scratch: Buffer,
     vals_scratch: Buffer,
+    /// [256, blocks] u32 digit-major histogram, scanned in place each pass.
     hist: Buffer,
-    hist_scan: Scan,
     /// [8] u32: count, requested count, indirect dispatch (x, y, z), blocks.
     state: Buffer,
 }
 
 impl RadixSort {
     pub fn new(dev: &Device, name: &str, capacity: u32) -> Result<RadixSort> {
-        let stride = capacity.div_ceil(SORT_BLOCK).max(1);
-        let bins = SORT_BINS;
+        let blocks = capacity.div_ceil(SORT_BLOCK).max(1);
         Ok(RadixSort {
             capacity,
-            stride,
             keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * 4)?,
             vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * 4)?,
-            hist: Buffer::new(dev, &format!("{name}.hist"), (bins * stride) as u64 * 4)?,
-            hist_scan: Scan::new(dev, name, bins * stride)?,
+            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS * blocks) as u64 * 4)?,
             state: Buffer::new(dev, &format!("{name}.state"), 32)?,
         })
     }
@@ -118,31 +114,28 @@ impl RadixSort {
         let setup = SortSetupPush { src: count_src.gpu(), state: self.state.gpu(), capacity: self.capacity, _pad: 0 };
         rec.dispatch(&setup, 1u32)?;
         let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
-        let passes = sort_passes(bits);
+        let passes = bits.div_ceil(SORT_RADIX_BITS).max(1);
         for pass in 0..passes {
             let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
             let shift = pass * SORT_RADIX_BITS;
-            // Blocks past the count are never written, and the scan runs in place: their
-            // entries must be zeroed again before every pass.
-            rec.fill(&self.hist, 0);
-            let count = SortCountPush {
-                keys: src.0.gpu(),
-                state: self.state.gpu(),
-                hist: self.hist.gpu(),
-                stride: self.stride,
-                shift,
-            };
+            // Three dependent dispatches: every block's digit counts, one workgroup's scan of
+            // the digit-major table (its length is the GPU's block count: no gaps to clear),
+            // the stable scatter.
+            let count = SortCountPush { keys: src.0.gpu(), state: self.state.gpu(), hist: self.hist.gpu(), shift, _pad: 0 };
             rec.dispatch_indirect(&count, &self.state, 8)?;
-            self.hist_scan.record(rec, &self.hist)?;
+            rec.dispatch(&SortScanPush { state: self.state.gpu(), hist: self.hist.gpu() }, 1u32)?;
             let scatter = SortScatterPush {
                 keys_in: src.0.gpu(),
                 vals_in: src.1.gpu(),
+                keys_at: src.0.gpu(),
+                vals_at: src.1.gpu(),
                 state: self.state.gpu(),
                 hist: self.hist.gpu(),
                 keys_out: dst.0.gpu(),
                 vals_out: dst.1.gpu(),
-                stride: self.stride,
                 shift,
+                // The last pass of a short key needs only its remaining bits.
+                bits: (bits - shift).min(SORT_RADIX_BITS),
             };
             rec.dispatch_indirect(&scatter, &self.state, 8)?;
         }

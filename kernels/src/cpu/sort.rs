@@ -1,6 +1,6 @@
-//! CPU twin of the radix sort (`sort_count`, `scan_blocks`, `sort_scatter`): 4-bit digits,
+//! CPU twin of the radix sort (`sort_count`, `sort_scan`, `sort_scatter`): 8-bit digits,
 //! stable, the same passes the GPU runs.
-use crate::consts::SORT_RADIX_BITS;
+use crate::consts::{SORT_BINS, SORT_RADIX_BITS};
 
 /// Passes needed for keys below `2^bits`.
 pub fn sort_passes(bits: u32) -> u32 {
@@ -15,9 +15,9 @@ pub fn radix_sort(keys: &mut Vec<u32>, vals: &mut Vec<u32>, bits: u32) {
     for pass in 0..sort_passes(bits) {
         let shift = pass * SORT_RADIX_BITS;
         // sort_count over the whole input, then the exclusive scan of the digit-major histogram.
-        let mut start = [0usize; 16];
+        let mut start = [0usize; SORT_BINS as usize];
         for &k in keys.iter() {
-            start[((k >> shift) & 15) as usize] += 1;
+            start[((k >> shift) & (SORT_BINS - 1)) as usize] += 1;
         }
         let mut s = 0;
         for c in start.iter_mut() {
@@ -27,7 +27,7 @@ pub fn radix_sort(keys: &mut Vec<u32>, vals: &mut Vec<u32>, bits: u32) {
         }
         // sort_scatter: equal digits keep their input order.
         for i in 0..n {
-            let d = ((keys[i] >> shift) & 15) as usize;
+            let d = ((keys[i] >> shift) & (SORT_BINS - 1)) as usize;
             keys_out[start[d]] = keys[i];
             vals_out[start[d]] = vals[i];
             start[d] += 1;
