@@ -3,7 +3,7 @@
 //! `sum(g_offset * offset)` on the GPU (`deform_bwd`).
 use anyhow::Result;
 use persona_engine::io::npz::{Array, Dim, Npz};
-use persona_engine::kernels::cpu::deform::{DeformNet, POSE_JOINTS};
+use persona_engine::kernels::net::{DeformNet, POSE_JOINTS};
 use persona_engine::math::pose_6d;
 use persona_engine::passes::deform::GpuDeformNet;
 use persona_engine::{Buffer, Device};

@@ -9,7 +9,7 @@ use crate::body::procedural::procedural_body;
 use crate::body::smplx::BodyModel;
 use crate::io::safetensors::SafeTensors;
 use crate::{Error, Result};
-use persona_kernels::cpu::deform::{DeformNet, POSE_JOINTS};
+use persona_kernels::net::{DeformNet, POSE_JOINTS};
 use std::path::Path;
 
 pub const FORMAT: &str = "persona-avatar";

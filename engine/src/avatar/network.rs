@@ -3,7 +3,7 @@
 //! avatar's offsets are zero (the output layer starts at zero) while every other parameter is
 //! random and trainable.
 use crate::math::Rng;
-use persona_kernels::cpu::deform::{DeformNet, POSE_JOINTS};
+use persona_kernels::net::{DeformNet, POSE_JOINTS};
 
 /// Network sizes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

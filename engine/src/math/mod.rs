@@ -16,7 +16,7 @@ pub fn axis_angle(v: [f64; 3]) -> DMat3 {
 }
 
 /// Joints of the network's pose input: SMPL-X's 21 body joints (1..21).
-pub const POSE_JOINTS: usize = 21;
+pub use persona_kernels::net::POSE_JOINTS;
 
 /// The network's pose input: the first two rows of each body joint's rotation ([21,3]
 /// axis-angle in, [21,6] out).

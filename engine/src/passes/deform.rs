@@ -4,7 +4,7 @@
 //! with weights staged in shared memory (`deform_mlp`).
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
-use persona_kernels::cpu::deform::{DeformNet, GROUPS, POSE_JOINTS};
+use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
 use persona_kernels::consts::{self, deform_mlp::MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
 use persona_kernels::{self as k, DeformBwdPush, DeformMlpPush, DeformMlpSpec, DeformPosePush, DeformTriplanePush, NoSpec};
 

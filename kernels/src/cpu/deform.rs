@@ -4,21 +4,8 @@
 //! affine, eps 1e-5) -> ReLU, a linear output divided by 100, zero where the dominant joint is
 //! 0 (hands and face use it that way too). Forward and backward to every parameter.
 
-pub const GROUPS: usize = 4;
+pub use crate::net::{DeformNet, GROUPS, POSE_JOINTS};
 pub const GN_EPS: f64 = 1e-5;
-pub const POSE_JOINTS: usize = 21;
-
-/// Network weights: `layers[i] = (W [out,in] row-major, b [out])`; `norms[i] = (gamma, beta)`
-/// for every hidden layer (all but the last).
-#[derive(Clone, Debug)]
-pub struct DeformNet {
-    /// [3, C, R, R]
-    pub triplane: Vec<f64>,
-    pub channels: usize,
-    pub res: usize,
-    pub layers: Vec<(Vec<f64>, Vec<f64>)>,
-    pub norms: Vec<(Vec<f64>, Vec<f64>)>,
-}
 
 /// Gradients, shaped like `DeformNet`'s tensors, plus the 6D pose.
 #[derive(Clone, Debug)]
