@@ -97,33 +97,30 @@ pub fn ssim(x: &[f64], y: &[f64], h: usize, w: usize, c: usize) -> (f64, Vec<f64
     (total / n, grad, map)
 }
 
-/// Weighted, masked L1: mean over pixels and channels of `weight * mask * |x - y|`, and its
+/// Weighted, masked L2: mean over pixels and channels of `weight * mask * (x - y)^2`, and its
 /// gradient with respect to `x`. `weight` and `mask` are [H,W] (None: ones).
-/// Mean of weight * mask * (x - y)^2 and its gradient (what `l1_loss` computes with `squared`).
+/// (What `l1_loss` computes with `squared`.)
 pub fn l2(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f64]>, c: usize) -> (f64, Vec<f64>) {
-    let n = x.len() as f64;
-    let mut grad = vec![0.0; x.len()];
-    let mut total = 0.0;
-    for i in 0..x.len() {
-        let p = i / c;
-        let s = weight.map_or(1.0, |v| v[p]) * mask.map_or(1.0, |v| v[p]);
-        let d = x[i] - y[i];
-        total += s * d * d;
-        grad[i] = s * 2.0 * d / n;
-    }
-    (total / n, grad)
+    weighted_error(x, y, weight, mask, c, |d| (d * d, 2.0 * d))
 }
 
+/// Weighted, masked L1, the same with `|x - y|` (`l1_loss`).
 pub fn l1(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f64]>, c: usize) -> (f64, Vec<f64>) {
+    weighted_error(x, y, weight, mask, c, |d| (d.abs(), if d > 0.0 { 1.0 } else if d < 0.0 { -1.0 } else { 0.0 }))
+}
+
+/// Mean over elements of s * e(x - y) with s the pixel's weight times mask, and its gradient;
+/// `e` gives the error and its derivative.
+fn weighted_error(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f64]>, c: usize, e: impl Fn(f64) -> (f64, f64)) -> (f64, Vec<f64>) {
     let n = x.len() as f64;
     let mut grad = vec![0.0; x.len()];
     let mut total = 0.0;
     for i in 0..x.len() {
         let p = i / c;
         let s = weight.map_or(1.0, |v| v[p]) * mask.map_or(1.0, |v| v[p]);
-        let d = x[i] - y[i];
-        total += s * d.abs();
-        grad[i] = s * if d > 0.0 { 1.0 } else if d < 0.0 { -1.0 } else { 0.0 } / n;
+        let (v, dv) = e(x[i] - y[i]);
+        total += s * v;
+        grad[i] = s * dv / n;
     }
     (total / n, grad)
 }
