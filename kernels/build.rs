@@ -16,7 +16,11 @@ mod gen;
 mod reflect;
 
 /// Extra builds of a kernel with a macro defined: (kernel, variant name, macro).
-const VARIANTS: &[(&str, &str, &str)] = &[("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"), ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS")];
+const VARIANTS: &[(&str, &str, &str)] = &[
+    ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
+    ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
+    ("write_image", "write_image_rgba16f", "RGBA16F"),
+];
 
 fn main() {
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());

@@ -35,6 +35,8 @@ pub struct Module {
     pub spec: Vec<SpecConst>,
     pub local_size: [u32; 3],
     pub uniform_buffers: u32,
+    /// Storage images at set 0 (after any uniform buffers).
+    pub storage_images: u32,
 }
 
 pub fn parse(w: &[u32]) -> Module {
@@ -48,7 +50,10 @@ pub fn parse(w: &[u32]) -> Module {
         spec: Vec::new(),
         local_size: [0; 3],
         uniform_buffers: 0,
+        storage_images: 0,
     };
+    let mut images: std::collections::HashSet<u32> = std::collections::HashSet::new();
+    let mut uniform_constants: Vec<u32> = Vec::new(); // pointer types of UniformConstant variables
     let mut constants: HashMap<u32, u32> = HashMap::new();
     let mut spec_ids: HashMap<u32, u32> = HashMap::new();
     let mut spec_vals: Vec<(u32, u32, bool)> = Vec::new(); // (result id, default, bool)
@@ -77,6 +82,8 @@ pub fn parse(w: &[u32]) -> Module {
             50 => spec_vals.push((a[1], a[2], false)),
             59 if a[2] == 9 => push_var = Some(a[0]),
             59 if a[2] == 2 => m.uniform_buffers += 1,
+            59 if a[2] == 0 => uniform_constants.push(a[0]),
+            25 => { images.insert(a[0]); } // OpTypeImage
             71 if a[1] == 1 => { spec_ids.insert(a[0], a[2]); }
             72 if a[2] == 35 => { m.offsets.insert((a[0], a[1]), a[3]); }
             72 if a[2] == 24 => { m.non_writable.insert((a[0], a[1]), true); }
@@ -84,6 +91,7 @@ pub fn parse(w: &[u32]) -> Module {
         }
         i += n.max(1);
     }
+    m.storage_images = uniform_constants.iter().filter(|t| pointers.get(t).is_some_and(|(_, p)| images.contains(p))).count() as u32;
     for (id, elem, len) in arrays {
         // A length from a specialization constant (a shared array) never reaches a push block.
         let ty = constants.get(&len).map_or(Ty::Other, |&len| Ty::Array { elem, len });

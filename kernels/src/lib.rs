@@ -30,6 +30,8 @@ pub struct Kernel {
     pub items_per_group: [u32; 2],
     /// Uniform buffers at set 0, bindings 0.. (pushed with VK_KHR_push_descriptor).
     pub uniform_buffers: u32,
+    /// Storage images at set 0, bindings after the uniform buffers (pushed too).
+    pub storage_images: u32,
 }
 
 impl Kernel {

@@ -5,7 +5,9 @@ use crate::avatar::file::Learnables;
 use crate::avatar::network::triplane_points;
 use crate::avatar::Avatar;
 use crate::body::procedural::PART_BODY;
-use crate::device::{Buffer, InFlight};
+use crate::device::{Buffer, InFlight, Recorder};
+use ash::vk;
+use persona_kernels::WriteImagePush;
 use crate::passes::deform::GpuDeformNet;
 use crate::math::pose_6d;
 use crate::passes::render::{Forward, Renderer};
@@ -101,6 +103,15 @@ impl Player {
     /// network, skinning, normals, render) and submits it without waiting: the caller may record
     /// the next frame while this one runs. `PendingFrame::wait` finishes it.
     pub fn submit(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool) -> Result<PendingFrame> {
+        self.submit_to(frame, cam, timed, None, &[], &[])
+    }
+
+    /// `submit`, also writing the frame into a host's storage image, after waiting for the
+    /// timeline semaphores `waits` on the GPU and signalling `signals` when done.
+    pub fn submit_to(&mut self, frame: &MotionFrame, cam: &Camera, timed: bool, target: Option<&ImageTarget>, waits: &[(vk::Semaphore, u64)], signals: &[(vk::Semaphore, u64)]) -> Result<PendingFrame> {
+        if let Some(t) = target {
+            t.check(cam)?;
+        }
         if frame.full_pose.len() != crate::body::NUM_JOINTS * 3 {
             return Err(crate::Error::Invalid(format!("a pose has {} values; expected 55 x 3", frame.full_pose.len())));
         }
@@ -123,7 +134,11 @@ impl Player {
             gpu.record_normals(&mut rec)?;
         }
         let fwd = self.renderer.record_frame(&mut rec, &gpu.posed, cam, &self.settings)?;
-        Ok(PendingFrame { work: rec.submit_async()?, fwd, frame: frame.clone(), cam: cam.clone(), timed, fk_ms })
+        if let Some(t) = target {
+            t.record_write(&mut rec, &fwd)?;
+        }
+        let redo = waits.is_empty() && signals.is_empty() && target.is_none();
+        Ok(PendingFrame { work: rec.submit_with(waits, signals)?, fwd, frame: frame.clone(), cam: cam.clone(), timed, fk_ms, redo })
     }
 }
 
@@ -135,17 +150,75 @@ pub struct PendingFrame {
     cam: Camera,
     timed: bool,
     fk_ms: f64,
+    /// Whether an overflowed frame may be rendered again at `wait` (not once it signalled a
+    /// host's semaphore or wrote a host's image).
+    redo: bool,
 }
 
 impl PendingFrame {
     /// Waits for the frame. When its intersections overflowed, the player's buffers have grown
     /// and the frame is rendered again before this returns.
     pub fn wait(self, player: &mut Player) -> Result<(Forward, f64)> {
+        let (redo, frame, cam, timed, fk_ms) = (self.redo, self.frame.clone(), self.cam.clone(), self.timed, self.fk_ms);
+        let (fwd, complete) = self.finish(player)?;
+        if complete || !redo {
+            return Ok((fwd, fk_ms));
+        }
+        player.submit(&frame, &cam, timed)?.wait(player)
+    }
+
+    /// Waits for the frame; `false` when its intersections overflowed (the frame is incomplete;
+    /// the player's buffers have grown for the next one).
+    pub fn finish(self, player: &mut Player) -> Result<(Forward, bool)> {
         let stages = self.work.wait()?;
         let mut fwd = self.fwd;
-        if player.renderer.finish(&mut fwd, stages)? {
-            return Ok((fwd, self.fk_ms));
+        let complete = player.renderer.finish(&mut fwd, stages)?;
+        Ok((fwd, complete))
+    }
+}
+
+/// A host's storage image a frame is written into (RGBA8 unorm or RGBA16 float, usage
+/// STORAGE, one mip level and layer, the frame's size). The host keeps it and its view alive
+/// until the frame's semaphore is signalled; `layout` is its layout before and after the frame.
+#[derive(Clone, Copy, Debug)]
+pub struct ImageTarget {
+    pub image: vk::Image,
+    pub view: vk::ImageView,
+    pub format: vk::Format,
+    pub layout: vk::ImageLayout,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl ImageTarget {
+    fn kernel(&self) -> Result<&'static persona_kernels::Kernel> {
+        match self.format {
+            vk::Format::R8G8B8A8_UNORM => Ok(&persona_kernels::WRITE_IMAGE),
+            vk::Format::R16G16B16A16_SFLOAT => Ok(&persona_kernels::WRITE_IMAGE_RGBA16F),
+            f => Err(crate::Error::Invalid(format!("image target: format {f:?}; expected R8G8B8A8_UNORM or R16G16B16A16_SFLOAT"))),
         }
-        player.submit(&self.frame, &self.cam, self.timed)?.wait(player)
+    }
+
+    fn check(&self, cam: &Camera) -> Result<()> {
+        self.kernel()?;
+        if (self.width, self.height) != (cam.width, cam.height) {
+            return Err(crate::Error::Invalid(format!("image target is {}x{}, the camera {}x{}", self.width, self.height, cam.width, cam.height)));
+        }
+        if self.image == vk::Image::null() || self.view == vk::ImageView::null() {
+            return Err(crate::Error::Invalid("image target: null image or view".into()));
+        }
+        Ok(())
+    }
+
+    /// Records the frame's RGBA into the image (its layout moved to GENERAL and back).
+    fn record_write(&self, rec: &mut Recorder, fwd: &Forward) -> Result<()> {
+        rec.stage("write_image");
+        let from = if self.layout == vk::ImageLayout::UNDEFINED { vk::ImageLayout::UNDEFINED } else { self.layout };
+        rec.image_layout(self.image, from, vk::ImageLayout::GENERAL);
+        let push = WriteImagePush { features: fwd.features.gpu(), alpha: fwd.alpha.gpu(), width: fwd.width, height: fwd.height, channels: fwd.channels, _pad: 0 };
+        rec.dispatch_images(self.kernel()?, &push, &[self.view], (fwd.width, fwd.height))?;
+        let back = if self.layout == vk::ImageLayout::UNDEFINED { vk::ImageLayout::GENERAL } else { self.layout };
+        rec.image_layout(self.image, vk::ImageLayout::GENERAL, back);
+        Ok(())
     }
 }

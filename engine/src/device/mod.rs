@@ -32,9 +32,9 @@ pub struct DeviceOptions {
 }
 
 /// Vulkan handles of a host application the engine runs inside, without owning them.
-/// The host must have created the device with Vulkan 1.2's `bufferDeviceAddress` and
-/// `scalarBlockLayout`, core `shaderInt64` and the VK_KHR_push_descriptor extension enabled
-/// (`persona devices` lists them).
+/// The host must have created the device with Vulkan 1.2's `bufferDeviceAddress`,
+/// `scalarBlockLayout` and `timelineSemaphore`, core `shaderInt64` and the
+/// VK_KHR_push_descriptor extension enabled (`persona devices` lists them).
 pub struct ExternalDevice {
     pub entry: ash::Entry,
     pub instance: vk::Instance,
@@ -118,6 +118,19 @@ pub struct Device {
 }
 
 pub(crate) const REQUIRED_EXTENSIONS: &[&CStr] = &[ash::khr::push_descriptor::NAME];
+
+/// Device extensions a host must enable for `Device::from_external`.
+pub fn required_device_extensions() -> &'static [&'static CStr] {
+    REQUIRED_EXTENSIONS
+}
+
+/// What a host's physical device lacks for the engine (empty: nothing). `instance` is the
+/// host's live instance, created from `entry`.
+pub fn missing_features(entry: &ash::Entry, instance: vk::Instance, physical: vk::PhysicalDevice) -> Vec<String> {
+    // SAFETY: the caller passes a live instance made from this entry's loader.
+    let instance = unsafe { ash::Instance::load(entry.static_fn(), instance) };
+    select::check(&instance, physical).err().unwrap_or_default()
+}
 
 impl Device {
     /// Opens the best device, or the one `options`/`PERSONA_DEVICE` names.
@@ -372,7 +385,9 @@ fn create_device(instance: &ash::Instance, physical: vk::PhysicalDevice, family:
     let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
     let mut v12 = vk::PhysicalDeviceVulkan12Features::default()
         .buffer_device_address(true)
-        .scalar_block_layout(true);
+        .scalar_block_layout(true)
+        // Core in Vulkan 1.2 and required there: hosts synchronise with the engine through it.
+        .timeline_semaphore(true);
     let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);
     let mut exts: Vec<*const i8> = REQUIRED_EXTENSIONS.iter().map(|e| e.as_ptr()).collect();
     let mut atomic = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default().shader_buffer_float32_atomic_add(true);

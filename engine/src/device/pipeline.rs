@@ -30,14 +30,15 @@ impl Cache {
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .offset(0)
             .size(kernel.push_size)];
-        let ubos = kernel.uniform_buffers;
+        let ubos = kernel.uniform_buffers + kernel.storage_images;
         let mut set_layout = vk::DescriptorSetLayout::null();
         if ubos > 0 {
             let bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..ubos)
                 .map(|b| {
+                    let ty = if b < kernel.uniform_buffers { vk::DescriptorType::UNIFORM_BUFFER } else { vk::DescriptorType::STORAGE_IMAGE };
                     vk::DescriptorSetLayoutBinding::default()
                         .binding(b)
-                        .descriptor_type(vk::DescriptorType::UNIFORM_BUFFER)
+                        .descriptor_type(ty)
                         .descriptor_count(1)
                         .stage_flags(vk::ShaderStageFlags::COMPUTE)
                 })

@@ -219,6 +219,65 @@ impl Recorder {
         Ok(())
     }
 
+    /// Dispatches a kernel that writes storage images (set 0, bindings in order): each a view
+    /// of an image in `vk::ImageLayout::GENERAL` that the caller keeps alive until the fence.
+    pub fn dispatch_images<P: Push>(&mut self, kernel: &Kernel, push: &P, views: &[vk::ImageView], items: impl Into<Items>) -> Result<()> {
+        assert_eq!(kernel.push_type, P::KERNEL.push_type, "{} takes other push constants", kernel.name());
+        assert_eq!(views.len() as u32, kernel.storage_images, "storage images of {}", kernel.name());
+        let groups = items.into().groups(kernel);
+        if groups.contains(&0) {
+            return Ok(());
+        }
+        // Images are outside the buffer tracking: order the dispatch after everything before.
+        self.order(&push_access(push, &[]));
+        self.barrier_all();
+        self.bind(kernel, &[], push)?;
+        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &[])?;
+        let infos: Vec<[vk::DescriptorImageInfo; 1]> = views.iter().map(|&v| [vk::DescriptorImageInfo { sampler: vk::Sampler::null(), image_view: v, image_layout: vk::ImageLayout::GENERAL }]).collect();
+        let writes: Vec<vk::WriteDescriptorSet> = infos
+            .iter()
+            .enumerate()
+            .map(|(i, info)| vk::WriteDescriptorSet::default().dst_binding(kernel.uniform_buffers + i as u32).descriptor_type(vk::DescriptorType::STORAGE_IMAGE).image_info(info))
+            .collect();
+        // SAFETY: recording state; set 0 of the layout was made for push descriptors with these
+        // bindings; the caller keeps the views alive until the fence.
+        unsafe {
+            self.shared.push_descriptor.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
+            self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
+        }
+        Ok(())
+    }
+
+    /// Moves a host's image between layouts (whole colour image), ordered after every earlier
+    /// command and before every later one.
+    pub fn image_layout(&mut self, image: vk::Image, from: vk::ImageLayout, to: vk::ImageLayout) {
+        if from == to {
+            return;
+        }
+        self.barriers += 1;
+        let range = vk::ImageSubresourceRange { aspect_mask: vk::ImageAspectFlags::COLOR, base_mip_level: 0, level_count: 1, base_array_layer: 0, layer_count: 1 };
+        let b = [vk::ImageMemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::MEMORY_READ | vk::AccessFlags::MEMORY_WRITE)
+            .dst_access_mask(vk::AccessFlags::MEMORY_READ | vk::AccessFlags::MEMORY_WRITE)
+            .old_layout(from)
+            .new_layout(to)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .image(image)
+            .subresource_range(range)];
+        // SAFETY: recording state; the host owns the image and names its current layout.
+        unsafe {
+            self.shared.device.cmd_pipeline_barrier(self.cmd, vk::PipelineStageFlags::ALL_COMMANDS, vk::PipelineStageFlags::ALL_COMMANDS, vk::DependencyFlags::empty(), &[], &[], &b)
+        };
+    }
+
+    /// A barrier ordering everything before it against everything after it.
+    fn barrier_all(&mut self) {
+        self.barrier();
+        self.written.clear();
+        self.read.clear();
+    }
+
     fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[(u32, u32)], push: &P) -> Result<()> {
         assert!(std::mem::size_of::<P>() as u32 >= kernel.push_size, "push constants of {}", kernel.name());
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;
@@ -353,7 +412,14 @@ impl Recorder {
     /// Starts the recorded work and returns at once; the caller may record the next frame
     /// while this one runs. The recording's buffers stay alive until `InFlight::wait` (or
     /// its drop, which waits).
-    pub fn submit_async(mut self) -> Result<InFlight> {
+    pub fn submit_async(self) -> Result<InFlight> {
+        self.submit_with(&[], &[])
+    }
+
+    /// `submit_async` that first waits for each timeline semaphore to reach its value and
+    /// signals each `(semaphore, value)` of `signals` when done (a host's synchronisation; the
+    /// host enabled `timelineSemaphore`).
+    pub fn submit_with(mut self, waits: &[(vk::Semaphore, u64)], signals: &[(vk::Semaphore, u64)]) -> Result<InFlight> {
         self.close_label();
         let end_q = self.stamp();
         let d = &self.shared.device;
@@ -362,7 +428,17 @@ impl Recorder {
         // SAFETY: valid create info.
         let fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None)? };
         let cmds = [self.cmd];
-        let si = [vk::SubmitInfo::default().command_buffers(&cmds)];
+        let wait_sems: Vec<vk::Semaphore> = waits.iter().map(|w| w.0).collect();
+        let wait_values: Vec<u64> = waits.iter().map(|w| w.1).collect();
+        let wait_stages = vec![vk::PipelineStageFlags::ALL_COMMANDS; waits.len()];
+        let signal_sems: Vec<vk::Semaphore> = signals.iter().map(|s| s.0).collect();
+        let signal_values: Vec<u64> = signals.iter().map(|s| s.1).collect();
+        let mut timeline = vk::TimelineSemaphoreSubmitInfo::default().wait_semaphore_values(&wait_values).signal_semaphore_values(&signal_values);
+        let mut submit = vk::SubmitInfo::default().command_buffers(&cmds).wait_semaphores(&wait_sems).wait_dst_stage_mask(&wait_stages).signal_semaphores(&signal_sems);
+        if !waits.is_empty() || !signals.is_empty() {
+            submit = submit.push_next(&mut timeline);
+        }
+        let si = [submit];
         let result = {
             // The pool lock also serialises queue access (queues are externally synchronised).
             let _pool = self.shared.command_pool.lock().unwrap();

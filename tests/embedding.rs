@@ -1,0 +1,186 @@
+//! Embedding as a game engine would, through the library API (the C ABI's test is
+//! `ci/c-example.sh`): the host's device, storage images and timeline semaphore; two frames in
+//! flight rendered into two images; the images equal what the engine renders into its buffers.
+use persona_engine::device::ash::{self, vk};
+use persona_engine::animation::builtin::builtin;
+use persona_engine::animation::player::{ImageTarget, Player};
+use persona_engine::avatar::Avatar;
+use persona_engine::body::procedural::procedural_body;
+use persona_engine::device::ExternalDevice;
+use persona_engine::{Camera, Device};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+static HOST_MESSAGES: AtomicUsize = AtomicUsize::new(0);
+
+unsafe extern "system" fn host_callback(
+    _s: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _t: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    _u: *mut std::ffi::c_void,
+) -> vk::Bool32 {
+    // SAFETY: the layer passes a valid callback struct.
+    let msg = unsafe { (*data).message_as_c_str() }.map(|m| m.to_string_lossy().into_owned()).unwrap_or_default();
+    eprintln!("host validation: {msg}");
+    HOST_MESSAGES.fetch_add(1, Ordering::SeqCst);
+    vk::FALSE
+}
+
+fn memory_type(instance: &ash::Instance, pd: vk::PhysicalDevice, bits: u32, want: vk::MemoryPropertyFlags) -> u32 {
+    // SAFETY: plain query.
+    let mp = unsafe { instance.get_physical_device_memory_properties(pd) };
+    (0..mp.memory_type_count).find(|&i| bits & (1 << i) != 0 && mp.memory_types[i as usize].property_flags.contains(want)).unwrap()
+}
+
+#[test]
+fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
+    let (w, h) = (96u32, 80u32);
+    // SAFETY (whole test): plain Vulkan set-up, use and tear-down in the order the spec
+    // requires, playing the host application.
+    unsafe {
+        let entry = ash::Entry::load().unwrap();
+        let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_2);
+        let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
+        let exts = [ash::ext::debug_utils::NAME.as_ptr()];
+        let instance = entry.create_instance(&vk::InstanceCreateInfo::default().application_info(&app).enabled_layer_names(&layers).enabled_extension_names(&exts), None).unwrap();
+        let du = ash::ext::debug_utils::Instance::new(&entry, &instance);
+        let messenger = du
+            .create_debug_utils_messenger(
+                &vk::DebugUtilsMessengerCreateInfoEXT::default()
+                    .message_severity(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
+                    .message_type(vk::DebugUtilsMessageTypeFlagsEXT::GENERAL | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION)
+                    .pfn_user_callback(Some(host_callback)),
+                None,
+            )
+            .unwrap();
+        let pd = instance.enumerate_physical_devices().unwrap()[0];
+        let family = instance.get_physical_device_queue_family_properties(pd).iter().position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE)).unwrap() as u32;
+        let prio = [1.0];
+        let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&prio)];
+        let mut v12 = vk::PhysicalDeviceVulkan12Features::default().buffer_device_address(true).scalar_block_layout(true).timeline_semaphore(true);
+        let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);
+        let dev_exts: Vec<*const i8> = persona_engine::device::required_device_extensions().iter().map(|e| e.as_ptr()).collect();
+        let device = instance
+            .create_device(pd, &vk::DeviceCreateInfo::default().queue_create_infos(&queues).enabled_features(&core).enabled_extension_names(&dev_exts).push_next(&mut v12), None)
+            .unwrap();
+        let queue = device.get_device_queue(family, 0);
+
+        // Two storage images, a readback buffer, a timeline semaphore.
+        let mut images = Vec::new();
+        for _ in 0..2 {
+            let image = device
+                .create_image(
+                    &vk::ImageCreateInfo::default()
+                        .image_type(vk::ImageType::TYPE_2D)
+                        .format(vk::Format::R8G8B8A8_UNORM)
+                        .extent(vk::Extent3D { width: w, height: h, depth: 1 })
+                        .mip_levels(1)
+                        .array_layers(1)
+                        .samples(vk::SampleCountFlags::TYPE_1)
+                        .tiling(vk::ImageTiling::OPTIMAL)
+                        .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC),
+                    None,
+                )
+                .unwrap();
+            let req = device.get_image_memory_requirements(image);
+            let mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(memory_type(&instance, pd, req.memory_type_bits, vk::MemoryPropertyFlags::DEVICE_LOCAL)), None).unwrap();
+            device.bind_image_memory(image, mem, 0).unwrap();
+            let range = vk::ImageSubresourceRange { aspect_mask: vk::ImageAspectFlags::COLOR, base_mip_level: 0, level_count: 1, base_array_layer: 0, layer_count: 1 };
+            let view = device.create_image_view(&vk::ImageViewCreateInfo::default().image(image).view_type(vk::ImageViewType::TYPE_2D).format(vk::Format::R8G8B8A8_UNORM).subresource_range(range), None).unwrap();
+            images.push((image, mem, view));
+        }
+        let bytes = (w * h * 4) as u64;
+        let readback = device.create_buffer(&vk::BufferCreateInfo::default().size(2 * bytes).usage(vk::BufferUsageFlags::TRANSFER_DST), None).unwrap();
+        let req = device.get_buffer_memory_requirements(readback);
+        let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
+        let readback_mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(memory_type(&instance, pd, req.memory_type_bits, host)), None).unwrap();
+        device.bind_buffer_memory(readback, readback_mem, 0).unwrap();
+        let mut ty = vk::SemaphoreTypeCreateInfo::default().semaphore_type(vk::SemaphoreType::TIMELINE);
+        let timeline = device.create_semaphore(&vk::SemaphoreCreateInfo::default().push_next(&mut ty), None).unwrap();
+
+        let want: Vec<Vec<f32>>;
+        {
+            let dev = Device::from_external(ExternalDevice {
+                entry: entry.clone(),
+                instance: instance.handle(),
+                physical_device: pd,
+                device: device.handle(),
+                queue,
+                queue_family: family,
+                float_atomics: false,
+            })
+            .unwrap();
+            let body = procedural_body();
+            let mut player = Player::new(&dev, Avatar::build(&body.model, &body.parts, &[]).unwrap(), [1.0, 1.0, 1.0]).unwrap();
+            player.set_frames_in_flight(2);
+            let motion = builtin("dance", 8).unwrap();
+            let cam = Camera::orbit(w, h, 0.4);
+            // What the frames are, rendered into the engine's buffers (this also sizes them).
+            want = [2usize, 6].iter().map(|&i| player.render(&motion.frames[i], &cam, false).unwrap().0.images().unwrap().features).collect();
+            // Both frames submitted before either is waited for: frame 2 waits on frame 1's value.
+            let mut pending = Vec::new();
+            for (k, &i) in [2usize, 6].iter().enumerate() {
+                let (image, _, view) = images[k];
+                let target = ImageTarget { image, view, format: vk::Format::R8G8B8A8_UNORM, layout: vk::ImageLayout::UNDEFINED, width: w, height: h };
+                let waits: Vec<(vk::Semaphore, u64)> = if k == 0 { vec![] } else { vec![(timeline, k as u64)] };
+                pending.push(player.submit_to(&motion.frames[i], &cam, false, Some(&target), &waits, &[(timeline, k as u64 + 1)]).unwrap());
+            }
+            // The host waits on the semaphore, never on the device.
+            let values = [2u64];
+            device.wait_semaphores(&vk::SemaphoreWaitInfo::default().semaphores(&[timeline]).values(&values), u64::MAX).unwrap();
+            for p in pending {
+                let (_, complete) = p.finish(&mut player).unwrap();
+                assert!(complete, "a sized frame does not overflow");
+            }
+            assert!(dev.validation_messages().is_empty());
+        }
+
+        // The host copies both images out after value 2.
+        let pool = device.create_command_pool(&vk::CommandPoolCreateInfo::default().queue_family_index(family), None).unwrap();
+        let cmd = device.allocate_command_buffers(&vk::CommandBufferAllocateInfo::default().command_pool(pool).command_buffer_count(1)).unwrap()[0];
+        device.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default()).unwrap();
+        for (k, (image, _, _)) in images.iter().enumerate() {
+            let region = vk::BufferImageCopy::default()
+                .buffer_offset(k as u64 * bytes)
+                .image_subresource(vk::ImageSubresourceLayers { aspect_mask: vk::ImageAspectFlags::COLOR, mip_level: 0, base_array_layer: 0, layer_count: 1 })
+                .image_extent(vk::Extent3D { width: w, height: h, depth: 1 });
+            device.cmd_copy_image_to_buffer(cmd, *image, vk::ImageLayout::GENERAL, readback, &[region]);
+        }
+        device.end_command_buffer(cmd).unwrap();
+        let (wait, signal) = ([2u64], [3u64]);
+        let mut tsi = vk::TimelineSemaphoreSubmitInfo::default().wait_semaphore_values(&wait).signal_semaphore_values(&signal);
+        let cmds = [cmd];
+        let sems = [timeline];
+        let stages = [vk::PipelineStageFlags::TRANSFER];
+        let si = vk::SubmitInfo::default().wait_semaphores(&sems).wait_dst_stage_mask(&stages).command_buffers(&cmds).signal_semaphores(&sems).push_next(&mut tsi);
+        device.queue_submit(queue, &[si], vk::Fence::null()).unwrap();
+        device.wait_semaphores(&vk::SemaphoreWaitInfo::default().semaphores(&sems).values(&signal), u64::MAX).unwrap();
+        let ptr = device.map_memory(readback_mem, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()).unwrap() as *const u8;
+        let got = std::slice::from_raw_parts(ptr, 2 * bytes as usize).to_vec();
+        device.unmap_memory(readback_mem);
+        for k in 0..2 {
+            let mut worst = 0i32;
+            for p in 0..(w * h) as usize {
+                for c in 0..3 {
+                    let e = (want[k][3 * p + c].clamp(0.0, 1.0) * 255.0).round() as i32;
+                    worst = worst.max((got[k * bytes as usize + 4 * p + c] as i32 - e).abs());
+                }
+            }
+            assert!(worst <= 1, "frame {k}: image differs from the engine's render by {worst}/255");
+        }
+        assert!(want[0] != want[1], "the two frames show different poses");
+
+        device.destroy_command_pool(pool, None);
+        device.destroy_semaphore(timeline, None);
+        device.destroy_buffer(readback, None);
+        device.free_memory(readback_mem, None);
+        for (image, mem, view) in images {
+            device.destroy_image_view(view, None);
+            device.destroy_image(image, None);
+            device.free_memory(mem, None);
+        }
+        device.destroy_device(None);
+        du.destroy_debug_utils_messenger(messenger, None);
+        instance.destroy_instance(None);
+    }
+    assert_eq!(HOST_MESSAGES.load(Ordering::SeqCst), 0, "validation messages on the host device");
+}
