@@ -109,19 +109,24 @@ fn json_str(s: &str) -> String {
 /// Renders the body-shaped cloud: `warmup` untimed frames, then `frames` timed ones.
 pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, warmup: u32) -> Result<BenchReport> {
     let cloud = body_cloud(gaussians, 1);
-    let cam = Camera::framing(width, height);
-    let settings = RenderSettings::persona(3);
-    let g = GpuGaussians::upload(dev, &cloud)?;
+    bench_scene(dev, &cloud, &Camera::framing(width, height), &RenderSettings::persona(3), frames, warmup)
+}
+
+/// Renders given Gaussians with a given camera (a peer renderer's scene): `warmup` untimed
+/// frames, then `frames` timed ones.
+pub fn bench_scene(dev: &Device, cloud: &crate::scene::Gaussians, cam: &Camera, settings: &RenderSettings, frames: u32, warmup: u32) -> Result<BenchReport> {
+    let (gaussians, width, height) = (cloud.len(), cam.width, cam.height);
+    let g = GpuGaussians::upload(dev, cloud)?;
     let mut r = Renderer::new(dev)?;
     for _ in 0..warmup {
-        r.render(&g, &cam, &settings, false)?;
+        r.render(&g, cam, settings, false)?;
     }
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let c0 = dev.counts();
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
-        let st = r.render(&g, &cam, &settings, true)?;
+        let st = r.render(&g, cam, settings, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
         times.push(st.stats.stages);
     }

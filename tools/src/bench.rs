@@ -7,6 +7,14 @@ use persona_engine::Device;
 pub enum Which {
     /// The forward render of a body-shaped cloud
     Splat {
+        /// Time this scene instead of the body-shaped cloud: an .npz in the fixture schema (its
+        /// camera and filters) or a 3DGS .ply (camera from --camera, else the framing camera
+        /// at --width x --height), so that the same scene can be timed in another renderer
+        #[arg(long)]
+        scene: Option<std::path::PathBuf>,
+        /// Camera JSON for a .ply scene (R, t, focal, princpt[, width, height])
+        #[arg(long)]
+        camera: Option<std::path::PathBuf>,
         #[arg(long, default_value_t = 167_000)]
         gaussians: usize,
         #[arg(long, default_value_t = 512)]
@@ -84,7 +92,12 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
         anyhow::bail!("device {} has no compute timestamps; benchmarks need them", dev.info().name);
     }
     match *w {
-        Which::Splat { gaussians, width, height, frames, json } => {
+        Which::Splat { scene: Some(ref path), ref camera, width, height, frames, json, .. } => {
+            anyhow::ensure!(frames > 0, "frames must be positive");
+            let (g, cam, settings) = crate::splat::read_scene(path, camera.as_deref(), width, height)?;
+            print(&persona_engine::bench::bench_scene(dev, &g, &cam, &settings, frames, 3)?, json)
+        }
+        Which::Splat { gaussians, width, height, frames, json, .. } => {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_splat(dev, gaussians, width, height, frames, 3)?, json)
         }

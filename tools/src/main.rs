@@ -7,6 +7,7 @@ mod body;
 mod deform;
 mod demo;
 mod fit;
+mod ply;
 mod splat;
 
 use anyhow::Result;
@@ -48,6 +49,8 @@ enum Command {
     Demo(demo::Args),
     /// Play a motion on an avatar: frame PNGs and a contact sheet
     Animate(animate::Args),
+    /// Write a posed avatar as a standard 3D Gaussian Splatting PLY file
+    ExportPly(ply::Args),
 }
 
 fn open(cli: &Cli) -> Result<Device> {
@@ -89,6 +92,7 @@ fn main() {
         Command::Bench(w) => open(&cli).and_then(|d| bench::run(&d, w)),
         Command::Demo(a) => open(&cli).and_then(|d| demo::run(&d, a)),
         Command::Animate(a) => open(&cli).and_then(|d| animate::run(&d, a)),
+        Command::ExportPly(a) => open(&cli).and_then(|d| ply::run(&d, a)),
         Command::Fit(a) => open(&cli).and_then(|d| fit::run(&d, a)),
     };
     if let Err(e) = result {

@@ -4,13 +4,23 @@ use persona_engine::io::image::{write_exr, write_png};
 use persona_engine::io::npz::{Array, Dim, Npz};
 use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
 use persona_engine::io::scene::SceneFile;
-use persona_engine::{Device, GpuGaussians, Renderer};
-use std::path::PathBuf;
+use persona_engine::{Camera, Device, Gaussians, GpuGaussians, RenderSettings, Renderer};
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scene .npz (means, sigmas, colors, opacities, R, t, fx, fy, cx, cy, width, height, filter2d, compensation, background)
+    /// Scene .npz (means, sigmas, colors, opacities, R, t, fx, fy, cx, cy, width, height,
+    /// filter2d, compensation, background), or a 3DGS .ply of isotropic Gaussians
     scene: PathBuf,
+    /// Camera JSON for a .ply scene (R, t, focal, princpt[, width, height]); without it, the
+    /// framing camera of a standing body
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Image size for a .ply scene when the camera gives none
+    #[arg(long, default_value_t = 512)]
+    width: u32,
+    #[arg(long, default_value_t = 512)]
+    height: u32,
     /// Output .npz with rgb [H,W,C], alpha [H,W], depth [H,W] (float32)
     #[arg(long)]
     out: PathBuf,
@@ -29,8 +39,30 @@ pub struct Args {
     deterministic: bool,
 }
 
+/// Gaussians, camera and filters of a scene file: an .npz in the fixture schema, or a 3DGS .ply
+/// with a camera from `camera` (or the framing camera) and PERSONA's filters on white.
+pub fn read_scene(path: &Path, camera: Option<&Path>, width: u32, height: u32) -> Result<(Gaussians, Camera, RenderSettings)> {
+    if path.extension().is_some_and(|e| e == "ply") {
+        let g = persona_engine::io::ply::read(path)?;
+        let cam = crate::ply::camera(camera, width, height)?;
+        let mut s = RenderSettings::persona(3);
+        s.background = vec![1.0; 3];
+        return Ok((g, cam, s));
+    }
+    anyhow::ensure!(camera.is_none(), "{}: --camera is for .ply scenes; an .npz scene holds its own", path.display());
+    let s = SceneFile::read(path)?;
+    Ok((s.gaussians, s.camera, s.settings))
+}
+
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
-    let scene = SceneFile::read(&a.scene)?;
+    let scene = if a.scene.extension().is_some_and(|e| e == "ply") {
+        anyhow::ensure!(!a.grad, "{}: --grad reads cotangents from an .npz scene", a.scene.display());
+        let (gaussians, camera, settings) = read_scene(&a.scene, a.camera.as_deref(), a.width, a.height)?;
+        SceneFile { gaussians, camera, settings, npz: Npz::new(&a.scene.display().to_string()) }
+    } else {
+        anyhow::ensure!(a.camera.is_none(), "{}: --camera is for .ply scenes; an .npz scene holds its own", a.scene.display());
+        SceneFile::read(&a.scene)?
+    };
     let (w, h, c) = (scene.camera.width, scene.camera.height, scene.gaussians.channels);
     // Cotangents are read (and checked) before anything runs, so bad input writes nothing.
     let cotangents = if a.grad {

@@ -212,3 +212,38 @@ fn avatar_create_then_animate_from_the_file() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(d.join("o/frame_0001.png").exists());
 }
+
+#[test]
+fn export_ply_then_splat_and_bench_the_ply() {
+    let d = dir("ply");
+    let ply = d.join("avatar.ply");
+    let run = |args: &[&str]| {
+        let out = persona().args(args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{args:?}: {stderr}");
+        assert!(!stderr.contains("validation"), "validation messages: {stderr}");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    run(&["export-ply", "--motion", "kick", "--frames", "8", "--frame", "3", "--out", ply.to_str().unwrap()]);
+    let g = persona_engine::io::ply::read(&ply).unwrap();
+    assert!(g.len() > 100_000 && g.sigmas.iter().all(|&s| s > 0.0) && g.features.iter().all(|c| (0.0..=1.0).contains(c)));
+    // A camera file in PERSONA's cam_params layout, with the image size.
+    let cam = d.join("cam.json");
+    std::fs::write(&cam, r#"{"R": [[1, 0, 0], [0, -1, 0], [0, 0, -1]], "t": [0, 0.86, 2.3], "focal": [80, 80], "princpt": [32, 40], "width": 64, "height": 80}"#).unwrap();
+    let out = d.join("out.npz");
+    run(&["splat", ply.to_str().unwrap(), "--camera", cam.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let z = Npz::read(&out).unwrap();
+    let alpha = z.f32s("alpha", &[Dim::Exactly(80), Dim::Exactly(64)]).unwrap();
+    assert!(alpha.iter().filter(|&&a| a > 0.5).count() > 200, "the avatar shows");
+    let json = run(&["bench", "splat", "--scene", ply.to_str().unwrap(), "--camera", cam.to_str().unwrap(), "--frames", "1", "--json"]);
+    assert!(json.contains("\"width\": 64") && json.contains("\"submits\": 1.00"), "{json}");
+    // An anisotropic PLY is refused with the reason.
+    let mut bytes = std::fs::read(&ply).unwrap();
+    let header = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    bytes[header + 11 * 4..header + 12 * 4].copy_from_slice(&0.5f32.to_le_bytes()); // scale_1 of vertex 0
+    let bad = d.join("aniso.ply");
+    std::fs::write(&bad, &bytes).unwrap();
+    let e = persona().args(["splat", bad.to_str().unwrap(), "--out", d.join("x.npz").to_str().unwrap()]).output().unwrap();
+    assert!(!e.status.success() && String::from_utf8_lossy(&e.stderr).contains("anisotropic"));
+    assert!(!d.join("x.npz").exists());
+}

@@ -1,7 +1,8 @@
-//! File formats: NumPy `.npy`/`.npz`, PNG and OpenEXR images. Every writer goes through a
+//! File formats: NumPy `.npy`/`.npz`, 3DGS PLY, PNG and OpenEXR images. Every writer goes through a
 //! temporary file and a rename, so a failed run never leaves a partial file behind.
 pub mod image;
 pub mod npz;
+pub mod ply;
 pub mod safetensors;
 pub mod scene;
 

@@ -34,6 +34,18 @@ impl GpuGaussians {
             features: Buffer::from_slice(dev, "features", &g.features)?,
         })
     }
+
+    /// The Gaussians back on the host (after the work that wrote them).
+    pub fn download(&self, dev: &Device) -> Result<Gaussians> {
+        let n = self.n as usize;
+        Ok(Gaussians {
+            means: self.means.read_vec(dev, 3 * n)?,
+            sigmas: self.sigmas.read_vec(dev, n)?,
+            opacities: self.opacities.read_vec(dev, n)?,
+            features: self.features.read_vec(dev, n * self.channels as usize)?,
+            channels: self.channels as usize,
+        })
+    }
 }
 
 /// The rendered images, row-major.
