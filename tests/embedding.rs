@@ -64,14 +64,15 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
             .unwrap();
         let queue = device.get_device_queue(family, 0);
 
-        // Two storage images, a readback buffer, a timeline semaphore.
+        // Two storage images (RGBA8 and RGBA16F), a readback buffer, a timeline semaphore.
+        let formats = [(vk::Format::R8G8B8A8_UNORM, 4u64), (vk::Format::R16G16B16A16_SFLOAT, 8)];
         let mut images = Vec::new();
-        for _ in 0..2 {
+        for (format, _) in formats {
             let image = device
                 .create_image(
                     &vk::ImageCreateInfo::default()
                         .image_type(vk::ImageType::TYPE_2D)
-                        .format(vk::Format::R8G8B8A8_UNORM)
+                        .format(format)
                         .extent(vk::Extent3D { width: w, height: h, depth: 1 })
                         .mip_levels(1)
                         .array_layers(1)
@@ -85,11 +86,12 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
             let mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(memory_type(&instance, pd, req.memory_type_bits, vk::MemoryPropertyFlags::DEVICE_LOCAL)), None).unwrap();
             device.bind_image_memory(image, mem, 0).unwrap();
             let range = vk::ImageSubresourceRange { aspect_mask: vk::ImageAspectFlags::COLOR, base_mip_level: 0, level_count: 1, base_array_layer: 0, layer_count: 1 };
-            let view = device.create_image_view(&vk::ImageViewCreateInfo::default().image(image).view_type(vk::ImageViewType::TYPE_2D).format(vk::Format::R8G8B8A8_UNORM).subresource_range(range), None).unwrap();
+            let view = device.create_image_view(&vk::ImageViewCreateInfo::default().image(image).view_type(vk::ImageViewType::TYPE_2D).format(format).subresource_range(range), None).unwrap();
             images.push((image, mem, view));
         }
-        let bytes = (w * h * 4) as u64;
-        let readback = device.create_buffer(&vk::BufferCreateInfo::default().size(2 * bytes).usage(vk::BufferUsageFlags::TRANSFER_DST), None).unwrap();
+        let px = (w * h) as u64;
+        let offsets = [0, px * formats[0].1];
+        let readback = device.create_buffer(&vk::BufferCreateInfo::default().size(px * (formats[0].1 + formats[1].1)).usage(vk::BufferUsageFlags::TRANSFER_DST), None).unwrap();
         let req = device.get_buffer_memory_requirements(readback);
         let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
         let readback_mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(memory_type(&instance, pd, req.memory_type_bits, host)), None).unwrap();
@@ -120,7 +122,7 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
             let mut pending = Vec::new();
             for (k, &i) in [2usize, 6].iter().enumerate() {
                 let (image, _, view) = images[k];
-                let target = ImageTarget { image, view, format: vk::Format::R8G8B8A8_UNORM, layout: vk::ImageLayout::UNDEFINED, width: w, height: h };
+                let target = ImageTarget { image, view, format: formats[k].0, layout: vk::ImageLayout::UNDEFINED, width: w, height: h };
                 let waits: Vec<(vk::Semaphore, u64)> = if k == 0 { vec![] } else { vec![(timeline, k as u64)] };
                 pending.push(player.submit_to(&motion.frames[i], &cam, false, Some(&target), &waits, &[(timeline, k as u64 + 1)]).unwrap());
             }
@@ -140,7 +142,7 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
         device.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default()).unwrap();
         for (k, (image, _, _)) in images.iter().enumerate() {
             let region = vk::BufferImageCopy::default()
-                .buffer_offset(k as u64 * bytes)
+                .buffer_offset(offsets[k])
                 .image_subresource(vk::ImageSubresourceLayers { aspect_mask: vk::ImageAspectFlags::COLOR, mip_level: 0, base_array_layer: 0, layer_count: 1 })
                 .image_extent(vk::Extent3D { width: w, height: h, depth: 1 });
             device.cmd_copy_image_to_buffer(cmd, *image, vk::ImageLayout::GENERAL, readback, &[region]);
@@ -155,18 +157,25 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
         device.queue_submit(queue, &[si], vk::Fence::null()).unwrap();
         device.wait_semaphores(&vk::SemaphoreWaitInfo::default().semaphores(&sems).values(&signal), u64::MAX).unwrap();
         let ptr = device.map_memory(readback_mem, 0, vk::WHOLE_SIZE, vk::MemoryMapFlags::empty()).unwrap() as *const u8;
-        let got = std::slice::from_raw_parts(ptr, 2 * bytes as usize).to_vec();
+        let got = std::slice::from_raw_parts(ptr, (px * (formats[0].1 + formats[1].1)) as usize).to_vec();
         device.unmap_memory(readback_mem);
-        for k in 0..2 {
-            let mut worst = 0i32;
-            for p in 0..(w * h) as usize {
-                for c in 0..3 {
-                    let e = (want[k][3 * p + c].clamp(0.0, 1.0) * 255.0).round() as i32;
-                    worst = worst.max((got[k * bytes as usize + 4 * p + c] as i32 - e).abs());
-                }
+        let half = |b: &[u8]| {
+            let h = u16::from_le_bytes([b[0], b[1]]) as u32;
+            let (e, m) = ((h >> 10) & 31, h & 1023);
+            let v = if e == 0 { m as f32 / 1024.0 * 2f32.powi(-14) } else { (1.0 + m as f32 / 1024.0) * 2f32.powi(e as i32 - 15) };
+            if h & 0x8000 != 0 { -v } else { v }
+        };
+        let (mut worst8, mut worst16) = (0i32, 0f32);
+        for p in 0..px as usize {
+            for c in 0..3 {
+                let e = want[0][3 * p + c].clamp(0.0, 1.0);
+                worst8 = worst8.max((got[4 * p + c] as i32 - (e * 255.0).round() as i32).abs());
+                let e = want[1][3 * p + c].clamp(0.0, 1.0);
+                worst16 = worst16.max((half(&got[offsets[1] as usize + 8 * p + 2 * c..]) - e).abs());
             }
-            assert!(worst <= 1, "frame {k}: image differs from the engine's render by {worst}/255");
         }
+        assert!(worst8 <= 1, "RGBA8 frame differs from the engine's render by {worst8}/255");
+        assert!(worst16 <= 1e-3, "RGBA16F frame differs from the engine's render by {worst16}");
         assert!(want[0] != want[1], "the two frames show different poses");
 
         device.destroy_command_pool(pool, None);
