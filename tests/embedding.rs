@@ -1,69 +1,22 @@
 //! Embedding as a game engine would, through the library API (the C ABI's test is
 //! `ci/c-example.sh`): the host's device, storage images and timeline semaphore; two frames in
 //! flight rendered into two images; the images equal what the engine renders into its buffers.
-use persona_engine::device::ash::{self, vk};
+use persona_engine::device::ash::vk;
 use persona_engine::animation::builtin::builtin;
 use persona_engine::animation::player::{ImageTarget, Player};
 use persona_engine::avatar::Avatar;
 use persona_engine::body::procedural::procedural_body;
-use persona_engine::device::ExternalDevice;
 use persona_engine::{Camera, Device};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-static HOST_MESSAGES: AtomicUsize = AtomicUsize::new(0);
-
-unsafe extern "system" fn host_callback(
-    _s: vk::DebugUtilsMessageSeverityFlagsEXT,
-    _t: vk::DebugUtilsMessageTypeFlagsEXT,
-    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
-    _u: *mut std::ffi::c_void,
-) -> vk::Bool32 {
-    // SAFETY: the layer passes a valid callback struct.
-    let msg = unsafe { (*data).message_as_c_str() }.map(|m| m.to_string_lossy().into_owned()).unwrap_or_default();
-    eprintln!("host validation: {msg}");
-    HOST_MESSAGES.fetch_add(1, Ordering::SeqCst);
-    vk::FALSE
-}
-
-fn memory_type(instance: &ash::Instance, pd: vk::PhysicalDevice, bits: u32, want: vk::MemoryPropertyFlags) -> u32 {
-    // SAFETY: plain query.
-    let mp = unsafe { instance.get_physical_device_memory_properties(pd) };
-    (0..mp.memory_type_count).find(|&i| bits & (1 << i) != 0 && mp.memory_types[i as usize].property_flags.contains(want)).unwrap()
-}
+use persona_tests::host::HostVulkan;
 
 #[test]
 fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
     let (w, h) = (96u32, 80u32);
+    let host = HostVulkan::new();
     // SAFETY (whole test): plain Vulkan set-up, use and tear-down in the order the spec
     // requires, playing the host application.
     unsafe {
-        let entry = ash::Entry::load().unwrap();
-        let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_2);
-        let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
-        let exts = [ash::ext::debug_utils::NAME.as_ptr()];
-        let instance = entry.create_instance(&vk::InstanceCreateInfo::default().application_info(&app).enabled_layer_names(&layers).enabled_extension_names(&exts), None).unwrap();
-        let du = ash::ext::debug_utils::Instance::new(&entry, &instance);
-        let messenger = du
-            .create_debug_utils_messenger(
-                &vk::DebugUtilsMessengerCreateInfoEXT::default()
-                    .message_severity(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
-                    .message_type(vk::DebugUtilsMessageTypeFlagsEXT::GENERAL | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION)
-                    .pfn_user_callback(Some(host_callback)),
-                None,
-            )
-            .unwrap();
-        let pd = instance.enumerate_physical_devices().unwrap()[0];
-        let family = instance.get_physical_device_queue_family_properties(pd).iter().position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE)).unwrap() as u32;
-        let prio = [1.0];
-        let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&prio)];
-        let mut v12 = vk::PhysicalDeviceVulkan12Features::default().buffer_device_address(true).scalar_block_layout(true).timeline_semaphore(true);
-        let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);
-        let dev_exts: Vec<*const i8> = persona_engine::device::required_device_extensions().iter().map(|e| e.as_ptr()).collect();
-        let device = instance
-            .create_device(pd, &vk::DeviceCreateInfo::default().queue_create_infos(&queues).enabled_features(&core).enabled_extension_names(&dev_exts).push_next(&mut v12), None)
-            .unwrap();
-        let queue = device.get_device_queue(family, 0);
-
+        let (device, queue, family) = (&host.device, host.queue, host.family);
         // Two storage images (RGBA8 and RGBA16F), a readback buffer, a timeline semaphore.
         let formats = [(vk::Format::R8G8B8A8_UNORM, 4u64), (vk::Format::R16G16B16A16_SFLOAT, 8)];
         let mut images = Vec::new();
@@ -83,7 +36,7 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
                 )
                 .unwrap();
             let req = device.get_image_memory_requirements(image);
-            let mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(memory_type(&instance, pd, req.memory_type_bits, vk::MemoryPropertyFlags::DEVICE_LOCAL)), None).unwrap();
+            let mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(host.memory_type(req.memory_type_bits, vk::MemoryPropertyFlags::DEVICE_LOCAL)), None).unwrap();
             device.bind_image_memory(image, mem, 0).unwrap();
             let range = vk::ImageSubresourceRange { aspect_mask: vk::ImageAspectFlags::COLOR, base_mip_level: 0, level_count: 1, base_array_layer: 0, layer_count: 1 };
             let view = device.create_image_view(&vk::ImageViewCreateInfo::default().image(image).view_type(vk::ImageViewType::TYPE_2D).format(format).subresource_range(range), None).unwrap();
@@ -93,24 +46,15 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
         let offsets = [0, px * formats[0].1];
         let readback = device.create_buffer(&vk::BufferCreateInfo::default().size(px * (formats[0].1 + formats[1].1)).usage(vk::BufferUsageFlags::TRANSFER_DST), None).unwrap();
         let req = device.get_buffer_memory_requirements(readback);
-        let host = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
-        let readback_mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(memory_type(&instance, pd, req.memory_type_bits, host)), None).unwrap();
+        let visible = vk::MemoryPropertyFlags::HOST_VISIBLE | vk::MemoryPropertyFlags::HOST_COHERENT;
+        let readback_mem = device.allocate_memory(&vk::MemoryAllocateInfo::default().allocation_size(req.size).memory_type_index(host.memory_type(req.memory_type_bits, visible)), None).unwrap();
         device.bind_buffer_memory(readback, readback_mem, 0).unwrap();
         let mut ty = vk::SemaphoreTypeCreateInfo::default().semaphore_type(vk::SemaphoreType::TIMELINE);
         let timeline = device.create_semaphore(&vk::SemaphoreCreateInfo::default().push_next(&mut ty), None).unwrap();
 
         let want: Vec<Vec<f32>>;
         {
-            let dev = Device::from_external(ExternalDevice {
-                entry: entry.clone(),
-                instance: instance.handle(),
-                physical_device: pd,
-                device: device.handle(),
-                queue,
-                queue_family: family,
-                float_atomics: false,
-            })
-            .unwrap();
+            let dev = Device::from_external(host.external()).unwrap();
             let body = procedural_body();
             let mut player = Player::new(&dev, Avatar::build(&body.model, &body.parts, &[]).unwrap(), [1.0, 1.0, 1.0]).unwrap();
             player.set_frames_in_flight(2);
@@ -122,7 +66,7 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
             let mut pending = Vec::new();
             for (k, &i) in [2usize, 6].iter().enumerate() {
                 let (image, _, view) = images[k];
-                let target = ImageTarget { image, view, format: formats[k].0, layout: vk::ImageLayout::UNDEFINED, width: w, height: h };
+                let target = ImageTarget { image, view, format: formats[k].0, layout: vk::ImageLayout::UNDEFINED, final_layout: vk::ImageLayout::TRANSFER_SRC_OPTIMAL, width: w, height: h };
                 let waits: Vec<(vk::Semaphore, u64)> = if k == 0 { vec![] } else { vec![(timeline, k as u64)] };
                 pending.push(player.submit_to(&motion.frames[i], &cam, false, Some(&target), &waits, &[(timeline, k as u64 + 1)]).unwrap());
             }
@@ -145,7 +89,7 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
                 .buffer_offset(offsets[k])
                 .image_subresource(vk::ImageSubresourceLayers { aspect_mask: vk::ImageAspectFlags::COLOR, mip_level: 0, base_array_layer: 0, layer_count: 1 })
                 .image_extent(vk::Extent3D { width: w, height: h, depth: 1 });
-            device.cmd_copy_image_to_buffer(cmd, *image, vk::ImageLayout::GENERAL, readback, &[region]);
+            device.cmd_copy_image_to_buffer(cmd, *image, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, readback, &[region]);
         }
         device.end_command_buffer(cmd).unwrap();
         let (wait, signal) = ([2u64], [3u64]);
@@ -187,9 +131,6 @@ fn two_frames_in_flight_render_into_host_images_with_a_timeline_semaphore() {
             device.destroy_image(image, None);
             device.free_memory(mem, None);
         }
-        device.destroy_device(None);
-        du.destroy_debug_utils_messenger(messenger, None);
-        instance.destroy_instance(None);
     }
-    assert_eq!(HOST_MESSAGES.load(Ordering::SeqCst), 0, "validation messages on the host device");
+    assert_eq!(host.destroy(), 0, "validation messages on the host device");
 }

@@ -80,9 +80,13 @@ typedef struct {
    */
   uint32_t format;
   /**
-   * Its layout before the frame, and after it (UNDEFINED: left in GENERAL).
+   * Its layout before the frame (VK_IMAGE_LAYOUT_UNDEFINED: its contents do not matter).
    */
   uint32_t layout;
+  /**
+   * The layout to leave it in (UNDEFINED: `layout`, or GENERAL when that is UNDEFINED).
+   */
+  uint32_t final_layout;
   uint32_t width;
   uint32_t height;
 } PersonaImageTarget;

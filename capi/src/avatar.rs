@@ -50,8 +50,10 @@ pub struct PersonaImageTarget {
     pub view: VkImageView,
     /// VK_FORMAT_R8G8B8A8_UNORM or VK_FORMAT_R16G16B16A16_SFLOAT, with STORAGE usage.
     pub format: u32,
-    /// Its layout before the frame, and after it (UNDEFINED: left in GENERAL).
+    /// Its layout before the frame (VK_IMAGE_LAYOUT_UNDEFINED: its contents do not matter).
     pub layout: u32,
+    /// The layout to leave it in (UNDEFINED: `layout`, or GENERAL when that is UNDEFINED).
+    pub final_layout: u32,
     pub width: u32,
     pub height: u32,
 }
@@ -294,6 +296,7 @@ pub extern "C" fn persona_render_to_image(avatar: *mut PersonaAvatar, target: *c
             view: vk::ImageView::from_raw(t.view),
             format: vk::Format::from_raw(t.format as i32),
             layout: vk::ImageLayout::from_raw(t.layout as i32),
+            final_layout: vk::ImageLayout::from_raw(t.final_layout as i32),
             width: t.width,
             height: t.height,
         };

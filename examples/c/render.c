@@ -199,12 +199,13 @@ int main(int argc, char **argv) {
     PersonaCamera cam;
     CHECK_P(persona_camera_orbit(W, H, 0.6f, &cam));
     CHECK_P(persona_avatar_set_camera(avatar, &cam));
-    PersonaImageTarget target = {image, view, VK_FORMAT_R8G8B8A8_UNORM, VK_IMAGE_LAYOUT_UNDEFINED, W, H};
+    /* The image starts undefined and is left ready for the host's copy. */
+    PersonaImageTarget target = {image, view, VK_FORMAT_R8G8B8A8_UNORM, VK_IMAGE_LAYOUT_UNDEFINED, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, W, H};
     for (uint64_t f = 1; f <= 2; f++) {
         CHECK_P(persona_avatar_set_motion_frame(avatar, "dance", (uint32_t)(4 * f), 36));
         PersonaSync sync = {f > 1 ? timeline : VK_NULL_HANDLE, f - 1, timeline, f};
         CHECK_P(persona_render_to_image(avatar, &target, &sync));
-        target.layout = VK_IMAGE_LAYOUT_GENERAL; /* where the first frame left it */
+        target.layout = VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL; /* where the first frame left it */
     }
 
     /* The host's own work after persona's: copy the image, waiting on the GPU for value 2. */
@@ -217,7 +218,7 @@ int main(int argc, char **argv) {
     VkCommandBufferBeginInfo cbi = {VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO, NULL, VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT};
     CHECK_VK(vkBeginCommandBuffer(cmd, &cbi));
     VkBufferImageCopy region = {0, 0, 0, {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1}, {0, 0, 0}, {W, H, 1}};
-    vkCmdCopyImageToBuffer(cmd, image, VK_IMAGE_LAYOUT_GENERAL, readback, 1, &region);
+    vkCmdCopyImageToBuffer(cmd, image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, readback, 1, &region);
     CHECK_VK(vkEndCommandBuffer(cmd));
     uint64_t wait_value = 2, signal_value = 3;
     VkTimelineSemaphoreSubmitInfo tsi = {VK_STRUCTURE_TYPE_TIMELINE_SEMAPHORE_SUBMIT_INFO, NULL, 1, &wait_value, 1, &signal_value};

@@ -1,4 +1,5 @@
 //! Helpers shared by the integration tests: a validated device, fixtures, a seeded RNG.
+pub mod host;
 use persona_engine::{Device, DeviceOptions};
 use std::path::PathBuf;
 

@@ -13,14 +13,34 @@ use persona_engine::Device;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// Which avatar a command plays.
 #[derive(clap::Args)]
-pub struct Args {
+pub struct AvatarChoice {
     /// The avatar: `procedural` (built in) or an avatar file (.safetensors, `persona avatar create`)
     #[arg(long, default_value = "procedural")]
     avatar: String,
     /// Build the avatar from this SMPL-X model file instead (.npz, SMPL-X layout)
     #[arg(long)]
     smplx: Option<PathBuf>,
+}
+
+impl AvatarChoice {
+    /// The avatar and its learnables (a new avatar's initial ones).
+    pub fn load(&self) -> Result<(Avatar, Learnables)> {
+        if self.avatar.ends_with(".safetensors") {
+            let (avatar, learn, _) = persona_engine::avatar::file::load(Path::new(&self.avatar), self.smplx.as_deref())?;
+            return Ok((avatar, learn));
+        }
+        let avatar = build_avatar(&self.avatar, self.smplx.as_deref())?;
+        let learn = avatar.initial_learnables(Default::default(), 1);
+        Ok((avatar, learn))
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    avatar: AvatarChoice,
     /// A built-in motion (turntable, arm-raise, punch, kick, dance), a folder of PERSONA
     /// smplx_params/{i}.json frames, or an AMASS-style .npz
     #[arg(long)]
@@ -116,11 +136,6 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let motion = load_motion(&a.motion, a.frames)?;
-    if a.avatar.ends_with(".safetensors") {
-        let (avatar, learn, _) = persona_engine::avatar::file::load(Path::new(&a.avatar), a.smplx.as_deref())?;
-        return play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera);
-    }
-    let avatar = build_avatar(&a.avatar, a.smplx.as_deref())?;
-    let learn = avatar.initial_learnables(Default::default(), 1);
+    let (avatar, learn) = a.avatar.load()?;
     play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera)
 }

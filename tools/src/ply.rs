@@ -9,12 +9,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The avatar: `procedural` (built in) or an avatar file (.safetensors)
-    #[arg(long, default_value = "procedural")]
-    avatar: String,
-    /// Build the avatar from this SMPL-X model file instead (.npz, SMPL-X layout)
-    #[arg(long)]
-    smplx: Option<PathBuf>,
+    #[command(flatten)]
+    avatar: crate::animate::AvatarChoice,
     /// Pose it with a frame of this motion (a built-in, a PERSONA folder or an AMASS .npz);
     /// without one, the rest pose
     #[arg(long)]
@@ -39,14 +35,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         }
         None => persona_engine::animation::MotionFrame { full_pose: vec![0.0; 165], transl: [0.0; 3] },
     };
-    let (avatar, learn) = if a.avatar.ends_with(".safetensors") {
-        let (avatar, learn, _) = persona_engine::avatar::file::load(Path::new(&a.avatar), a.smplx.as_deref())?;
-        (avatar, learn)
-    } else {
-        let avatar = crate::animate::build_avatar(&a.avatar, a.smplx.as_deref())?;
-        let learn = avatar.initial_learnables(Default::default(), 1);
-        (avatar, learn)
-    };
+    let (avatar, learn) = a.avatar.load()?;
     let mut player = Player::with_learnables(dev, avatar, Some(&learn), [1.0, 1.0, 1.0])?;
     player.with_normals = true;
     // Posing runs in the frame's recording; a small render carries it.

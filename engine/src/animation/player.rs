@@ -179,13 +179,16 @@ impl PendingFrame {
 
 /// A host's storage image a frame is written into (RGBA8 unorm or RGBA16 float, usage
 /// STORAGE, one mip level and layer, the frame's size). The host keeps it and its view alive
-/// until the frame's semaphore is signalled; `layout` is its layout before and after the frame.
+/// until the frame's semaphore is signalled. `layout` is its layout before the frame (UNDEFINED:
+/// its contents do not matter) and `final_layout` the one to leave it in (UNDEFINED: `layout`,
+/// or GENERAL when that is UNDEFINED too).
 #[derive(Clone, Copy, Debug)]
 pub struct ImageTarget {
     pub image: vk::Image,
     pub view: vk::ImageView,
     pub format: vk::Format,
     pub layout: vk::ImageLayout,
+    pub final_layout: vk::ImageLayout,
     pub width: u32,
     pub height: u32,
 }
@@ -213,11 +216,14 @@ impl ImageTarget {
     /// Records the frame's RGBA into the image (its layout moved to GENERAL and back).
     fn record_write(&self, rec: &mut Recorder, fwd: &Forward) -> Result<()> {
         rec.stage("write_image");
-        let from = if self.layout == vk::ImageLayout::UNDEFINED { vk::ImageLayout::UNDEFINED } else { self.layout };
-        rec.image_layout(self.image, from, vk::ImageLayout::GENERAL);
+        rec.image_layout(self.image, self.layout, vk::ImageLayout::GENERAL);
         let push = WriteImagePush { features: fwd.features.gpu(), alpha: fwd.alpha.gpu(), width: fwd.width, height: fwd.height, channels: fwd.channels, _pad: 0 };
         rec.dispatch_images(self.kernel()?, &push, &[self.view], (fwd.width, fwd.height))?;
-        let back = if self.layout == vk::ImageLayout::UNDEFINED { vk::ImageLayout::GENERAL } else { self.layout };
+        let back = match (self.final_layout, self.layout) {
+            (vk::ImageLayout::UNDEFINED, vk::ImageLayout::UNDEFINED) => vk::ImageLayout::GENERAL,
+            (vk::ImageLayout::UNDEFINED, before) => before,
+            (after, _) => after,
+        };
         rec.image_layout(self.image, vk::ImageLayout::GENERAL, back);
         Ok(())
     }
