@@ -93,3 +93,52 @@ fn an_image_beyond_the_device_is_an_error_not_a_crash() {
     assert!(matches!(e, Error::Limit { .. }), "{e}");
     assert_clean(&dev);
 }
+
+/// `path` with raw `.npy` entries appended (as other tools write them).
+fn with_entries(path: &Path, entries: &[(&str, Vec<u8>)]) {
+    let f = std::fs::OpenOptions::new().read(true).write(true).open(path).unwrap();
+    let mut z = zip::ZipWriter::new_append(f).unwrap();
+    for (name, bytes) in entries {
+        z.start_file(*name, zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated)).unwrap();
+        std::io::Write::write_all(&mut z, bytes).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+fn npy(descr: &str, shape: &str, data: &[u8]) -> Vec<u8> {
+    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    out.extend(data);
+    out
+}
+
+#[test]
+fn real_files_with_strings_and_pickles_are_read_and_bombs_refused() {
+    // AMASS files carry `gender` (a string array); the official SMPL-X npz holds pickled
+    // objects (`joint2num`). Unused, they are skipped (never unpickled); asked for, they are a
+    // clear error.
+    let p = tmp("extra.npz");
+    good_scene().write(&p).unwrap();
+    let pickle = b"\x80\x02}q\x00X\x06\x00\x00\x00pelvisq\x01K\x00s.".to_vec();
+    with_entries(&p, &[("gender.npy", npy("<U6", "()", &[b'f', 0, 0, 0, b'e', 0, 0, 0, b'm', 0, 0, 0, b'a', 0, 0, 0, b'l', 0, 0, 0, b'e', 0, 0, 0])), ("joint2num.npy", npy("|O", "()", &pickle))]);
+    let scene = SceneFile::read(&p).unwrap();
+    let e = scene.npz.get("gender", &[]).unwrap_err().to_string();
+    assert!(e.contains("gender") && e.contains("string"), "{e}");
+    let e = scene.npz.get("joint2num", &[]).unwrap_err().to_string();
+    assert!(e.contains("joint2num") && e.contains("never unpickled"), "{e}");
+
+    // A tiny entry that declares a huge array is refused before anything is allocated.
+    for (shape, words) in [("(100000000000,)", "PERSONA_MAX_ARRAY_BYTES"), ("(300000000,)", "truncated"), ("(4611686018427387904, 4)", "overflows")] {
+        let p = tmp("bomb.npz");
+        good_scene().write(&p).unwrap();
+        with_entries(&p, &[("unused.npy", npy("<f4", shape, &[0u8; 16]))]);
+        let e = SceneFile::read(&p).unwrap_err().to_string();
+        assert!(e.contains("unused") && e.contains(words), "{shape}: {e}");
+    }
+}

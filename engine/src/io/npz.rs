@@ -136,6 +136,16 @@ impl Array {
 pub struct Npz {
     pub file: String,
     pub arrays: BTreeMap<String, Array>,
+    /// Entries not read, with why: strings and pickled Python objects (AMASS's `gender`, the
+    /// SMPL-X file's `joint2num`), which are never unpickled, and malformed arrays. Asking for
+    /// one is an error that says why; files with such extra entries load.
+    pub skipped: BTreeMap<String, String>,
+}
+
+/// Largest array a file may declare, in bytes (`PERSONA_MAX_ARRAY_BYTES` raises it): a small
+/// file cannot make the engine allocate more.
+pub fn max_array_bytes() -> u64 {
+    std::env::var("PERSONA_MAX_ARRAY_BYTES").ok().and_then(|v| v.parse().ok()).unwrap_or(4 << 30)
 }
 
 /// How a dimension must look.
@@ -150,21 +160,52 @@ impl Npz {
         let file = path.display().to_string();
         let f = std::fs::File::open(path).map_err(|e| Error::file(&file, e))?;
         let mut zip = zip::ZipArchive::new(f).map_err(|e| Error::file(&file, format!("not an npz (zip) archive: {e}")))?;
-        let mut arrays = BTreeMap::new();
+        let (mut arrays, mut skipped) = (BTreeMap::new(), BTreeMap::new());
         for i in 0..zip.len() {
             let mut entry = zip.by_index(i).map_err(|e| Error::file(&file, e))?;
             let name = entry.name().to_string();
             let Some(key) = name.strip_suffix(".npy") else { continue };
-            let mut bytes = Vec::new();
-            entry.read_to_end(&mut bytes).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
-            let a = parse_npy(&bytes).map_err(|m| Error::input(&file, key, m))?;
-            arrays.insert(key.to_string(), a);
+            let declared = entry.size();
+            // The header first: an entry of another dtype is skipped before its data is read.
+            let mut head = Vec::new();
+            (&mut entry).take(12).read_to_end(&mut head).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
+            let hlen = match head.get(6) {
+                Some(1) if head.len() >= 10 => (u16::from_le_bytes([head[8], head[9]]) as u64).saturating_sub(2),
+                Some(2 | 3) if head.len() >= 12 => u32::from_le_bytes([head[8], head[9], head[10], head[11]]) as u64,
+                _ => 0,
+            };
+            if hlen > 1 << 20 {
+                skipped.insert(key.to_string(), format!("its .npy header declares {hlen} bytes"));
+                continue;
+            }
+            (&mut entry).take(hlen).read_to_end(&mut head).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
+            let (dtype, shape, start) = match parse_header(&head) {
+                Ok(h) => h,
+                Err(why) => {
+                    skipped.insert(key.to_string(), why);
+                    continue;
+                }
+            };
+            let want = shape.iter().try_fold(dtype.size() as u64, |a, &d| a.checked_mul(d as u64)).ok_or_else(|| Error::input(&file, key, format!("shape {shape:?} overflows")))?;
+            let limit = max_array_bytes();
+            if want > limit {
+                return Err(Error::input(&file, key, format!("declares {want} bytes, beyond the limit of {limit} (set PERSONA_MAX_ARRAY_BYTES to raise it)")));
+            }
+            if want + start as u64 > declared {
+                return Err(Error::input(&file, key, format!("truncated: shape {shape:?} {} needs {want} bytes; the entry holds {}", dtype.name(), declared.saturating_sub(start as u64))));
+            }
+            let mut data = Vec::with_capacity(want as usize);
+            (&mut entry).take(want).read_to_end(&mut data).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
+            if (data.len() as u64) < want {
+                return Err(Error::input(&file, key, format!("truncated: {} bytes of data for shape {shape:?} {}", data.len(), dtype.name())));
+            }
+            arrays.insert(key.to_string(), Array { dtype, shape, data });
         }
-        Ok(Npz { file, arrays })
+        Ok(Npz { file, arrays, skipped })
     }
 
     pub fn new(file: &str) -> Npz {
-        Npz { file: file.into(), arrays: BTreeMap::new() }
+        Npz { file: file.into(), arrays: BTreeMap::new(), skipped: BTreeMap::new() }
     }
 
     pub fn insert(&mut self, key: &str, a: Array) {
@@ -177,6 +218,9 @@ impl Npz {
 
     /// The array under `key`, checked against `shape`; Any dims are returned resolved.
     pub fn get(&self, key: &str, shape: &[Dim]) -> Result<&Array> {
+        if let Some(why) = self.skipped.get(key) {
+            return Err(Error::input(&self.file, key, format!("not read: {why}")));
+        }
         let a = self.arrays.get(key).ok_or_else(|| {
             Error::input(&self.file, key, format!("missing; the file has {}", self.arrays.keys().cloned().collect::<Vec<_>>().join(", ")))
         })?;
@@ -261,7 +305,8 @@ impl Npz {
     }
 }
 
-fn parse_npy(b: &[u8]) -> std::result::Result<Array, String> {
+/// The dtype, shape and data offset of a .npy entry from its first bytes (magic and header).
+fn parse_header(b: &[u8]) -> std::result::Result<(Dtype, Vec<usize>, usize), String> {
     if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
         return Err("not a .npy array".into());
     }
@@ -281,7 +326,11 @@ fn parse_npy(b: &[u8]) -> std::result::Result<Array, String> {
         Some(header[i + name.len() + 2..].trim_start().trim_start_matches(':').trim_start())
     };
     let descr = field("descr").and_then(|s| s.strip_prefix('\'')).and_then(|s| s.split('\'').next()).ok_or("no dtype in .npy header")?;
-    let dtype = Dtype::parse(descr).ok_or_else(|| format!("unsupported dtype {descr:?} (expected little-endian float, int, uint or bool)"))?;
+    let dtype = Dtype::parse(descr).ok_or_else(|| match descr {
+        "|O" => "an array of Python objects (pickled; never unpickled)".to_string(),
+        d if d.contains('U') || d.contains('S') => format!("a string array ({d:?})"),
+        d => format!("unsupported dtype {d:?} (expected little-endian float, int, uint or bool)"),
+    })?;
     if field("fortran_order").is_some_and(|s| s.starts_with("True")) {
         return Err("Fortran-order arrays are not supported".into());
     }
@@ -292,11 +341,5 @@ fn parse_npy(b: &[u8]) -> std::result::Result<Array, String> {
         .filter(|s| !s.is_empty())
         .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s:?}")))
         .collect::<std::result::Result<_, _>>()?;
-    let n: usize = shape.iter().product();
-    let data = &b[start + hlen..];
-    let want = n.checked_mul(dtype.size()).ok_or("shape too large")?;
-    if data.len() < want {
-        return Err(format!("truncated: {} bytes of data for shape {shape:?} {}", data.len(), dtype.name()));
-    }
-    Ok(Array { dtype, shape, data: data[..want].to_vec() })
+    Ok((dtype, shape, start + hlen))
 }
