@@ -243,6 +243,16 @@ fn avatar_files_round_trip_bitwise_and_reject_bad_files() {
     version.write(&dir.join("v.safetensors")).unwrap();
     let e = load(&dir.join("v.safetensors"), None).unwrap_err().to_string();
     assert!(e.contains("version") && e.contains("99"), "{e}");
+    for (tensor, len) in [("mean_offsets", 3 * a.n), ("log_scales", a.n), ("color_logits", 3 * a.n), ("triplane", 3 * 4 * 8 * 8)] {
+        let mut nan = st.clone();
+        let mut v = nan.tensors[tensor].1.clone();
+        v[len / 2] = if tensor == "log_scales" { f32::INFINITY } else { f32::NAN };
+        let shape = nan.tensors[tensor].0.clone();
+        nan.insert(tensor, &shape, v);
+        nan.write(&dir.join("nan.safetensors")).unwrap();
+        let e = load(&dir.join("nan.safetensors"), None).unwrap_err().to_string();
+        assert!(e.contains(tensor) && e.contains("1 NaN or infinite"), "{tensor}: {e}");
+    }
     std::fs::write(dir.join("junk.safetensors"), b"\xff\xff\xff\xff\xff\xff\xff\x7fjunk").unwrap();
     assert!(load(&dir.join("junk.safetensors"), None).unwrap_err().to_string().contains("junk.safetensors"));
     // Writing is atomic: no temporary file is left beside the outputs.

@@ -176,7 +176,15 @@ pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, Bo
         _ => return Err(Error::input(&file, "__metadata__.body", "expected kind procedural or smplx")),
     };
     let n = avatar.n;
-    let t = |name: &str, shape: &[usize]| st.get(&file, name, shape).map(|d| d.to_vec());
+    // Every tensor is checked, so NaN or infinities fail the load instead of rendering blank.
+    let t = |name: &str, shape: &[usize]| {
+        let d = st.get(&file, name, shape)?;
+        let bad = d.iter().filter(|v| !v.is_finite()).count();
+        if bad > 0 {
+            return Err(Error::input(&file, name, format!("expected finite values, found {bad} NaN or infinite")));
+        }
+        Ok(d.to_vec())
+    };
     let input = 3 * cfg.channels + 6 * POSE_JOINTS;
     let mut layers = Vec::new();
     let mut fan_in = input;
