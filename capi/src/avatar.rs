@@ -84,9 +84,8 @@ fn to_camera(c: &PersonaCamera) -> Camera {
 }
 
 fn from_camera(c: &Camera) -> PersonaCamera {
-    let r = c.rot;
     PersonaCamera {
-        rotation: [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]].map(|v| v as f32),
+        rotation: c.rotation_row_major().map(|v| v as f32),
         translation: c.trans.map(|v| v as f32),
         fx: c.fx as f32,
         fy: c.fy as f32,

@@ -81,6 +81,12 @@ impl Camera {
         Self::looking(width, height, f, DVec3::ZERO, DVec3::Z, DVec3::Y)
     }
 
+    /// The world-to-camera rotation as 9 values, row by row (what kernels and the C ABI take).
+    pub fn rotation_row_major(&self) -> [f64; 9] {
+        let r = self.rot;
+        [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]]
+    }
+
     pub fn view(&self, s: &RenderSettings) -> View {
         View {
             rot: self.rot,

@@ -31,11 +31,6 @@ impl Buffer {
         }
         weak.upgrade().map(Buffer)
     }
-
-    /// Whether two handles are the same buffer.
-    pub fn same(&self, other: &Buffer) -> bool {
-        Arc::ptr_eq(&self.0, &other.0)
-    }
 }
 
 /// The buffer itself, behind `Buffer`'s shared handle.

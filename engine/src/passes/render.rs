@@ -314,27 +314,15 @@ impl Renderer {
         Ok(())
     }
 
-    /// Renders `g` seen by `cam`; the images stay on the GPU until `Forward::images`.
+    /// Renders `g` seen by `cam` in one recording (again, with grown buffers, when its
+    /// intersections overflowed); the images stay on the GPU until `Forward::images`. Drivers
+    /// that add passes to the frame's recording use `record_frame` and `finish` themselves.
     pub fn render(&mut self, g: &GpuGaussians, cam: &Camera, s: &RenderSettings, timed: bool) -> Result<Forward> {
-        self.render_after(g, cam, s, timed, &mut |_| Ok(()))
-    }
-
-    /// `render`, with `before` recording passes that produce `g` (skinning, deformation) into
-    /// the same command buffer; they are recorded again if the frame is rendered again.
-    pub fn render_after(
-        &mut self,
-        g: &GpuGaussians,
-        cam: &Camera,
-        s: &RenderSettings,
-        timed: bool,
-        before: &mut dyn FnMut(&mut Recorder) -> Result<()>,
-    ) -> Result<Forward> {
         loop {
             let mut rec = self.dev.recorder()?;
             if timed {
                 rec = rec.with_timestamps()?;
             }
-            before(&mut rec)?;
             let mut fwd = self.record_frame(&mut rec, g, cam, s)?;
             let stages = rec.submit()?;
             if self.finish(&mut fwd, stages)? {
@@ -499,9 +487,8 @@ impl Renderer {
 fn frame_params(g: &GpuGaussians, cam: &Camera, s: &RenderSettings, capacity: u32) -> FrameParams {
     let mut background = [0.0f32; 16];
     background[..s.background.len()].copy_from_slice(&s.background);
-    let r = cam.rot;
     FrameParams {
-        rot: [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2]].map(|v| v as f32),
+        rot: cam.rotation_row_major().map(|v| v as f32),
         trans: cam.trans.map(|v| v as f32),
         fx: cam.fx as f32,
         fy: cam.fy as f32,

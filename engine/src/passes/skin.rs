@@ -88,14 +88,12 @@ impl GpuAvatar {
 
     /// Writes the frame's joint transforms (host to GPU before recording; no readback).
     pub fn set_transforms(&self, dev: &Device, t: &[Rigid]) -> Result<()> {
-        let flat: Vec<f32> = t.iter().flat_map(|r| r.to_3x4()).collect();
-        self.transforms.write(dev, 0, bytemuck::cast_slice(&flat))
+        self.transforms.write(dev, 0, bytemuck::cast_slice(&flat_3x4(t)))
     }
 
     /// Records the upload of the frame's joint transforms into the command stream.
     pub fn record_transforms(&self, rec: &mut Recorder, t: &[Rigid]) {
-        let flat: Vec<f32> = t.iter().flat_map(|r| r.to_3x4()).collect();
-        rec.update(&self.transforms, 0, bytemuck::cast_slice(&flat));
+        rec.update(&self.transforms, 0, bytemuck::cast_slice(&flat_3x4(t)));
     }
 
     /// Records `lbs_fwd`: canonical means + offsets to `posed.means`.
@@ -181,4 +179,9 @@ impl GpuAvatar {
         };
         rec.dispatch(&push, NUM_JOINTS)
     }
+}
+
+/// [J,12] row-major [R | t] of each joint, as `lbs_fwd` reads them.
+fn flat_3x4(t: &[Rigid]) -> Vec<f32> {
+    t.iter().flat_map(|r| r.to_3x4()).collect()
 }
