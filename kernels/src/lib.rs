@@ -3,6 +3,7 @@
 //! access, specialization constants, workgroup sizes, the GLSL constants), and the CPU twin of
 //! each kernel (`cpu`).
 pub mod cpu;
+pub mod lpips;
 pub mod net;
 mod table;
 pub use table::*;

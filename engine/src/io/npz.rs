@@ -140,6 +140,8 @@ pub struct Npz {
     /// SMPL-X file's `joint2num`), which are never unpickled, and malformed arrays. Asking for
     /// one is an error that says why; files with such extra entries load.
     pub skipped: BTreeMap<String, String>,
+    /// Scalar unicode strings (`np.str_`, dtype `<U{n}`), such as a fixture's `net`.
+    pub strings: BTreeMap<String, String>,
 }
 
 /// Largest array a file may declare, in bytes (`PERSONA_MAX_ARRAY_BYTES` raises it): a small
@@ -160,7 +162,7 @@ impl Npz {
         let file = path.display().to_string();
         let f = std::fs::File::open(path).map_err(|e| Error::file(&file, e))?;
         let mut zip = zip::ZipArchive::new(f).map_err(|e| Error::file(&file, format!("not an npz (zip) archive: {e}")))?;
-        let (mut arrays, mut skipped) = (BTreeMap::new(), BTreeMap::new());
+        let (mut arrays, mut skipped, mut strings) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
         for i in 0..zip.len() {
             let mut entry = zip.by_index(i).map_err(|e| Error::file(&file, e))?;
             let name = entry.name().to_string();
@@ -179,6 +181,20 @@ impl Npz {
                 continue;
             }
             (&mut entry).take(hlen).read_to_end(&mut head).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
+            if let Some(chars) = scalar_string_header(&head) {
+                let mut data = Vec::new();
+                (&mut entry).take(chars as u64 * 4).read_to_end(&mut data).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
+                let text: Option<String> = data.chunks_exact(4).map(|c| char::from_u32(u32::from_le_bytes([c[0], c[1], c[2], c[3]]))).collect();
+                match text {
+                    Some(t) if data.len() == chars * 4 => {
+                        strings.insert(key.to_string(), t.trim_end_matches('\0').to_string());
+                    }
+                    _ => {
+                        skipped.insert(key.to_string(), "a malformed unicode string".into());
+                    }
+                }
+                continue;
+            }
             let (dtype, shape, start) = match parse_header(&head) {
                 Ok(h) => h,
                 Err(why) => {
@@ -201,15 +217,24 @@ impl Npz {
             }
             arrays.insert(key.to_string(), Array { dtype, shape, data });
         }
-        Ok(Npz { file, arrays, skipped })
+        Ok(Npz { file, arrays, skipped, strings })
     }
 
     pub fn new(file: &str) -> Npz {
-        Npz { file: file.into(), arrays: BTreeMap::new(), skipped: BTreeMap::new() }
+        Npz { file: file.into(), arrays: BTreeMap::new(), skipped: BTreeMap::new(), strings: BTreeMap::new() }
     }
 
     pub fn insert(&mut self, key: &str, a: Array) {
         self.arrays.insert(key.into(), a);
+    }
+
+    /// The scalar string under `key`.
+    pub fn string(&self, key: &str) -> Result<&str> {
+        if let Some(s) = self.strings.get(key) {
+            return Ok(s);
+        }
+        let found = if self.arrays.contains_key(key) { "a numeric array" } else { "missing" };
+        Err(Error::input(&self.file, key, format!("expected a string, found {found}")))
     }
 
     pub fn has(&self, key: &str) -> bool {
@@ -303,6 +328,22 @@ impl Npz {
             Ok(())
         })
     }
+}
+
+/// The length in characters when the entry is a scalar or one-element unicode string of at
+/// most 1024 characters.
+fn scalar_string_header(b: &[u8]) -> Option<usize> {
+    let start = match b.get(6)? {
+        1 => 10,
+        2 | 3 => 12,
+        _ => return None,
+    };
+    let hlen = b.len().checked_sub(start)?;
+    let header = std::str::from_utf8(&b[start..start + hlen]).ok()?;
+    let descr = header.split("'descr':").nth(1)?.trim_start().strip_prefix('\'')?.split('\'').next()?;
+    let chars: usize = descr.strip_prefix("<U")?.parse().ok()?;
+    let shape = header.split("'shape':").nth(1)?.trim_start().strip_prefix('(')?.split(')').next()?.replace(' ', "");
+    (chars <= 1024 && (shape.is_empty() || shape == "1,") && !header.contains("'fortran_order': True")).then_some(chars)
 }
 
 /// The dtype, shape and data offset of a .npy entry from its first bytes (magic and header).

@@ -174,25 +174,31 @@ impl Loss {
 
     /// Mean of `src[0..n]` into `values[term]`, in a fixed order.
     fn reduce(&self, rec: &mut Recorder, src: &Buffer, n: u32, term: usize) -> Result<()> {
-        let mut from: (&Buffer, u64, u32) = (src, 0, n);
-        let mut scale = 1.0 / n.max(1) as f32;
-        let half = self.partial.size() / 2;
-        let mut ping = 0u64;
-        loop {
-            let blocks = from.2.div_ceil(k::REDUCE_SUM.items_per_group[0]);
-            let last = blocks <= 1;
-            let dst = if last { (&self.values, 4 * term as u64) } else { (&self.partial, ping) };
-            rec.dispatch(&ReduceSumPush { src: from.0.gpu_at(from.1), dst: dst.0.gpu_at(dst.1), n: from.2, scale }, from.2)?;
-            if last {
-                if n == 0 {
-                    return Err(Error::Invalid("loss over an empty image".into()));
-                }
-                return Ok(());
-            }
-            from = (dst.0, dst.1, blocks);
-            scale = 1.0;
-            ping = if ping == 0 { half } else { 0 };
+        if n == 0 {
+            return Err(Error::Invalid("loss over an empty image".into()));
         }
+        record_sum(rec, src, n, 1.0 / n as f32, &self.partial, &self.values, 4 * term as u64)
+    }
+}
+
+/// Records `scale * sum(src[0..n])` into `dst` at byte `dst_offset`, in a fixed order (the same
+/// bits every run); `partial` holds two halves of at least `ceil(n / 4096)` floats.
+pub fn record_sum(rec: &mut Recorder, src: &Buffer, n: u32, scale: f32, partial: &Buffer, dst: &Buffer, dst_offset: u64) -> Result<()> {
+    let mut from: (&Buffer, u64, u32) = (src, 0, n);
+    let mut scale = scale;
+    let half = partial.size() / 2;
+    let mut ping = 0u64;
+    loop {
+        let blocks = from.2.div_ceil(k::REDUCE_SUM.items_per_group[0]);
+        let last = blocks <= 1;
+        let to = if last { (dst, dst_offset) } else { (partial, ping) };
+        rec.dispatch(&ReduceSumPush { src: from.0.gpu_at(from.1), dst: to.0.gpu_at(to.1), n: from.2, scale }, from.2.max(1))?;
+        if last {
+            return Ok(());
+        }
+        from = (to.0, to.1, blocks);
+        scale = 1.0;
+        ping = if ping == 0 { half } else { 0 };
     }
 }
 

@@ -2,6 +2,8 @@
 //! inside a frame.
 pub mod deform;
 pub mod loss;
+pub mod lpips;
+mod lpips_weights;
 pub mod render;
 pub mod render_bwd;
 pub mod skin;

@@ -5,6 +5,7 @@ pub mod rotation;
 pub mod deform;
 pub mod lbs;
 pub mod loss;
+pub mod lpips;
 pub mod normals;
 pub mod project;
 pub mod rasterize;

@@ -1,0 +1,56 @@
+#version 460
+//! lpips_head: one invocation takes one pixel of one tapped layer: it unit-normalises the two
+//! images' feature vectors over channels (u = f / (|f| + 1e-10)), applies the linear head to
+//! the squared difference and divides by the layer's pixel count (its share of the spatial
+//! mean), and writes grad_scale times the gradient of that share with respect to image 0's
+//! features, times the ReLU mask when nothing downstream applies it (the deepest tap).
+#include "common/buffers.glsl"
+
+layout(local_size_x = 64) in;
+
+layout(push_constant, scalar) uniform Push {
+    F32In  feat;       // [2, C, P] f32 ReLU outputs of image 0 (rendered) and 1 (target)
+    F32In  lin;        // [C] f32 the linear head's weights
+    F32Buf terms;      // out [P] f32 this pixel's share of the distance
+    F32Buf grad;       // out [C, P] f32 grad_scale * d share / d feat[0]
+    uint channels;
+    uint pixels;
+    float grad_scale;
+    uint mask;         // 1: zero the gradient where feat[0] <= 0
+    uint want_grad;    // 0: the distance only
+    uint _pad;
+} pc;
+
+const float EPS = 1e-10;
+
+void main() {
+    uint p = flat_workgroup() * 64u + gl_LocalInvocationID.x;
+    if (p >= pc.pixels) return;
+    uint C = pc.channels, P = pc.pixels, other = C * P;
+    float s0 = 0.0, s1 = 0.0;
+    for (uint c = 0u; c < C; c++) {
+        float a = pc.feat.v[c * P + p], b = pc.feat.v[other + c * P + p];
+        s0 += a * a;
+        s1 += b * b;
+    }
+    float r0 = sqrt(s0), n0 = 1.0 / (r0 + EPS), n1 = 1.0 / (sqrt(s1) + EPS);
+    float inv_p = 1.0 / float(P);
+    // d share / d u_c = 2 w_c (u_c - v_c) / P; dot = sum_c (d share / d u_c) f0_c.
+    float value = 0.0, dot_ = 0.0;
+    for (uint c = 0u; c < C; c++) {
+        float a = pc.feat.v[c * P + p], d = a * n0 - pc.feat.v[other + c * P + p] * n1;
+        float w = pc.lin.v[c];
+        value += w * d * d;
+        dot_ += 2.0 * w * d * inv_p * a;
+    }
+    pc.terms.v[p] = value * inv_p;
+    if (pc.want_grad == 0u) return;
+    // d u_c / d f_j = delta_cj n0 - f_c f_j / (r0 (r0 + eps)^2).
+    float k = r0 > 0.0 ? dot_ * n0 * n0 / r0 : 0.0;
+    for (uint c = 0u; c < C; c++) {
+        float a = pc.feat.v[c * P + p], d = a * n0 - pc.feat.v[other + c * P + p] * n1;
+        float g = 2.0 * pc.lin.v[c] * d * inv_p * n0 - a * k;
+        if (pc.mask != 0u && !(a > 0.0)) g = 0.0;
+        pc.grad.v[c * P + p] = pc.grad_scale * g;
+    }
+}
