@@ -1,5 +1,6 @@
 #version 460
-//! conv_bwd: one workgroup computes a 32-channel x 64-pixel tile of the gradient of a
+//! conv_bwd: one workgroup computes a 128-channel (32 in conv_bwd_narrow) x 64-pixel tile of
+//! the gradient of a
 //! convolution's input (image 0 of the batch only: the rendered image), d_in = W^T * col(g),
 //! where g is d loss / d (pre-ReLU output) and col gathers, for each input pixel, the output
 //! positions whose window covered it (stride a power of two, zero padding). The same implicit
@@ -12,7 +13,11 @@
 layout(local_size_x = 64) in;
 
 const uint ITEMS_PER_GROUP = 64u;   // input pixels per workgroup
-const uint ITEMS_PER_GROUP_Y = 32u; // input channels per workgroup
+#ifdef GEMM_NARROW
+const uint ITEMS_PER_GROUP_Y = 32u;
+#else
+const uint ITEMS_PER_GROUP_Y = 128u;
+#endif // input channels per workgroup
 
 layout(push_constant, scalar) uniform Push {
     F32In  grad_out;   // [Cout, Ho, Wo] f32 d loss / d pre-ReLU output
@@ -71,15 +76,14 @@ void main() {
     px = int(col % pc.width) + int(pc.pad);
     gemm_tile(pc.cout * pc.ksize * pc.ksize, m0);
 
-    uint tr = t % 8u, tc = t / 8u;
     [[unroll]] for (uint j = 0u; j < 8u; j++) {
-        uint c = n0 + 8u * tc + j;
+        uint c = n0 + gemm_col0() + j;
         if (c >= hw) break;
-        [[unroll]] for (uint q = 0u; q < 4u; q++) {
-            uint ci = m0 + 4u * tr + q;
+        [[unroll]] for (uint q = 0u; q < 4u * GEMM_QUADS; q++) {
+            uint ci = m0 + gemm_row0() + q;
             if (ci >= pc.cin) continue;
             uint at = ci * hw + c;
-            float v = gemm_acc[j][q];
+            float v = gemm_value(j, q);
             if (pc.accumulate != 0u) v += pc.grad_in.v[at];
             if (pc.mask != 0u && !(pc.act.v[at] > 0.0)) v = 0.0;
             pc.grad_in.v[at] = v;

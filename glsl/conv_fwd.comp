@@ -1,16 +1,21 @@
 #version 460
-//! conv_fwd: one workgroup computes a 32-channel x 64-pixel tile of a convolution followed by
+//! conv_fwd: one workgroup computes a 128-channel (32 in conv_fwd_narrow) x 64-pixel tile of a
+//! convolution followed by
 //! ReLU, out = max(0, bias + W * im2col(in)), for every image of a batch: the implicit GEMM of
 //! `common/gemm_tile.glsl` with A = the weights [Cout, Cin*k*k] and B gathered from the input
 //! with stride and zero padding. Each invocation stages one output pixel's column and finishes
-//! 4 channels x 8 pixels. Used by LPIPS's VGG16 and AlexNet backbones.
+//! 16 (narrow: 4) channels x 8 pixels. Used by LPIPS's VGG16 and AlexNet backbones.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
 
 const uint ITEMS_PER_GROUP = 64u;   // output pixels (of all images) per workgroup
-const uint ITEMS_PER_GROUP_Y = 32u; // output channels per workgroup
+#ifdef GEMM_NARROW
+const uint ITEMS_PER_GROUP_Y = 32u;
+#else
+const uint ITEMS_PER_GROUP_Y = 128u;
+#endif // output channels per workgroup
 
 layout(push_constant, scalar) uniform Push {
     F32In  input_;     // [B, Cin, H, W] f32
@@ -69,14 +74,13 @@ void main() {
     ix0 = int((r % pc.out_w) * pc.stride) - int(pc.pad);
     gemm_tile(pc.cin * pc.ksize * pc.ksize, m0);
 
-    uint tr = t % 8u, tc = t / 8u;
     [[unroll]] for (uint j = 0u; j < 8u; j++) {
-        uint c = n0 + 8u * tc + j;
+        uint c = n0 + gemm_col0() + j;
         if (c >= cols) break;
         uint cb = c / hw, cr = c % hw;
-        [[unroll]] for (uint q = 0u; q < 4u; q++) {
-            uint co = m0 + 4u * tr + q;
-            if (co < pc.cout) pc.output_.v[(cb * pc.cout + co) * hw + cr] = max(0.0, gemm_acc[j][q] + pc.bias.v[co]);
+        [[unroll]] for (uint q = 0u; q < 4u * GEMM_QUADS; q++) {
+            uint co = m0 + gemm_row0() + q;
+            if (co < pc.cout) pc.output_.v[(cb * pc.cout + co) * hw + cr] = max(0.0, gemm_value(j, q) + pc.bias.v[co]);
         }
     }
 }

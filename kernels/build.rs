@@ -20,6 +20,8 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("write_image", "write_image_rgba16f", "RGBA16F"),
+    ("conv_fwd", "conv_fwd_narrow", "GEMM_NARROW"),
+    ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),
 ];
 
 fn main() {
@@ -35,7 +37,7 @@ fn main() {
     let mut shared_consts = BTreeMap::new();
     for p in &common {
         println!("cargo:rerun-if-changed={}", p.display());
-        let found = consts::parse(&fs::read_to_string(p).unwrap(), &shared_consts);
+        let found = consts::parse(&fs::read_to_string(p).unwrap(), &shared_consts, None);
         shared_consts.extend(found);
     }
 
@@ -89,7 +91,8 @@ fn main() {
         let spv = out.join(format!("{name}.spv"));
         fs::write(&spv, shipped.as_binary_u8()).unwrap();
 
-        let own = consts::parse(&src, &shared_consts);
+        let defines: Vec<&str> = variant.map(|(_, d)| d).into_iter().collect();
+        let own = consts::parse(&src, &shared_consts, Some(&defines));
         let items = (own.get("ITEMS_PER_GROUP").copied(), own.get("ITEMS_PER_GROUP_Y").copied());
         let (entry, layout) = gen::kernel(&module, &name, variant.map(|v| v.0), spv.to_str().unwrap(), items, &mut shared);
         match variant {

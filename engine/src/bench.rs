@@ -272,3 +272,36 @@ pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<Ben
     }
     Ok(BenchReport::from_frames(dev, c0, keys as u64, 0, 0, &times, walls))
 }
+
+/// LPIPS forward (both images) and backward (to the rendered image) at `width x height`:
+/// the report and the nominal GFLOP of the convolutions forward and backward (2 per
+/// multiply-add), so a stage's time can be held against `bench ceiling`.
+pub fn bench_lpips(dev: &Device, weights: &crate::passes::lpips::LpipsWeights, width: u32, height: u32, frames: u32) -> Result<(BenchReport, f64, f64)> {
+    use crate::kernels::ImageView;
+    let lp = crate::passes::lpips::Lpips::new(dev, weights, width, height)?;
+    let px = (width * height) as usize;
+    let mut rng = crate::math::Rng::new(3);
+    let a: Vec<f32> = (0..3 * px).map(|_| rng.f64() as f32).collect();
+    let b: Vec<f32> = a.iter().map(|&x| (x + 0.2 * rng.symmetric(1.0) as f32).clamp(0.0, 1.0)).collect();
+    let (img, target) = (Buffer::from_slice(dev, "bench.a", &a)?, Buffer::from_slice(dev, "bench.b", &b)?);
+    let v = Buffer::new(dev, "bench.v_a", 3 * px as u64 * 4)?;
+    let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: width * height };
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    let mut c0 = dev.counts();
+    for i in 0..=frames {
+        if i == 1 {
+            c0 = dev.counts();
+        }
+        let mut rec = dev.recorder()?.with_timestamps()?;
+        lp.record(&mut rec, &img, view, &target, Some((&v, 1.0)))?;
+        let t0 = std::time::Instant::now();
+        let st = rec.submit()?;
+        if i > 0 {
+            walls.push(t0.elapsed().as_secs_f64() * 1e3);
+            times.push(st);
+        }
+    }
+    let (fwd, bwd) = lp.macs();
+    Ok((BenchReport::from_frames(dev, c0, 0, width, height, &times, walls), 2.0 * fwd as f64 / 1e9, 2.0 * bwd as f64 / 1e9))
+}

@@ -2,13 +2,36 @@
 //! side reads TILE, the sort's block size or a kernel's items per workgroup from the one place
 //! they are written. Expressions: integer literals, earlier names, `+ - * /` and parentheses;
 //! a declaration that uses anything else (a specialization constant) is skipped.
+//! `#ifdef` / `#ifndef` / `#else` / `#endif` are followed for the given macros; with `None`
+//! (the shared constants, which every variant includes) declarations under a condition are
+//! not exported at all.
 use std::collections::BTreeMap;
 
-pub fn parse(src: &str, known: &BTreeMap<String, u32>) -> BTreeMap<String, u32> {
+pub fn parse(src: &str, known: &BTreeMap<String, u32>, defines: Option<&[&str]>) -> BTreeMap<String, u32> {
     let mut all = known.clone();
     let mut own = BTreeMap::new();
+    // One entry per open conditional: whether its current branch is taken.
+    let mut taken: Vec<bool> = Vec::new();
     for line in src.lines() {
         let line = line.trim();
+        if let Some(m) = line.strip_prefix("#ifdef ").or_else(|| line.strip_prefix("#ifndef ")) {
+            let on = defines.is_some_and(|d| d.contains(&m.trim()));
+            taken.push(if line.starts_with("#ifdef") { on } else { !on });
+            continue;
+        }
+        if line.starts_with("#else") {
+            if let Some(t) = taken.last_mut() {
+                *t = !*t;
+            }
+            continue;
+        }
+        if line.starts_with("#endif") {
+            taken.pop();
+            continue;
+        }
+        if !taken.is_empty() && (defines.is_none() || taken.iter().any(|t| !t)) {
+            continue;
+        }
         let Some(rest) = line.strip_prefix("const uint ").or_else(|| line.strip_prefix("const int ")) else { continue };
         let Some((name, rest)) = rest.split_once('=') else { continue };
         let Some((expr, _)) = rest.split_once(';') else { continue };

@@ -65,6 +65,25 @@ pub enum Which {
         #[arg(long)]
         json: bool,
     },
+    /// LPIPS forward (both images) and backward (to the rendered one), with GFLOP/s of the
+    /// convolutions and their share of the device's ceiling (measured in the same run)
+    Lpips {
+        /// alex or vgg
+        #[arg(long, default_value = "vgg")]
+        net: String,
+        #[arg(long, default_value_t = 512)]
+        width: u32,
+        #[arg(long, default_value_t = 512)]
+        height: u32,
+        #[arg(long, default_value_t = 3)]
+        frames: u32,
+        /// Converted weights; without the file, random weights of the same shape (the timing
+        /// does not depend on the values)
+        #[arg(long)]
+        weights: Option<std::path::PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// The radix sort on random keys
     Sort {
         #[arg(long, default_value_t = 10_000_000)]
@@ -137,6 +156,38 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
                     }
                     (None, _) => print(&r, json),
                 }
+            }
+        }
+        Which::Lpips { ref net, width, height, frames, ref weights, json } => {
+            anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
+            let net = persona_engine::kernels::lpips::LpipsNet::parse(net).ok_or_else(|| anyhow::anyhow!("--net: expected alex or vgg, found {net:?}"))?;
+            use persona_engine::passes::lpips::LpipsWeights;
+            let wt = match weights {
+                Some(p) => LpipsWeights::load(Some(p), net)?,
+                None if LpipsWeights::default_path().exists() => LpipsWeights::load(None, net)?,
+                None => {
+                    eprintln!("note: no LPIPS weights at {}; timing random weights of the same shape", LpipsWeights::default_path().display());
+                    LpipsWeights::random(net, 1)
+                }
+            };
+            let (r, fwd_gflop, bwd_gflop) = persona_engine::bench::bench_lpips(dev, &wt, width, height, frames)?;
+            let (_, ceiling) = bench_ceiling(dev, 5)?;
+            let ms = |n: &str| r.stages_ms.iter().find(|(s, _)| s == n).map_or(0.0, |(_, t)| *t);
+            let rate = |gflop: f64, ms: f64| if ms > 0.0 { gflop / (ms * 1e-3) } else { 0.0 };
+            let (f, b) = (rate(fwd_gflop, ms("conv_fwd")), rate(bwd_gflop, ms("conv_bwd")));
+            let all = rate(fwd_gflop + bwd_gflop, r.total_ms);
+            if json {
+                let j = r.to_json();
+                println!(
+                    "{}, \"net\": \"{}\", \"fwd_gflop\": {fwd_gflop:.3}, \"bwd_gflop\": {bwd_gflop:.3}, \"conv_fwd_gflops\": {f:.3}, \"conv_bwd_gflops\": {b:.3}, \"total_gflops\": {all:.3}, \"ceiling_gflops\": {ceiling:.3}, \"share_of_ceiling\": {:.4}}}",
+                    &j[..j.len() - 1],
+                    net.name(),
+                    all / ceiling
+                );
+            } else {
+                print!("{}", r.to_table());
+                println!("  conv_fwd {fwd_gflop:.1} GFLOP at {f:.2} GFLOP/s, conv_bwd {bwd_gflop:.1} GFLOP at {b:.2} GFLOP/s");
+                println!("  whole LPIPS {all:.2} GFLOP/s = {:.1}% of the ceiling ({ceiling:.1} GFLOP/s, same run; target 50%)", 100.0 * all / ceiling);
             }
         }
         Which::Sort { keys, bits, frames, json } => {

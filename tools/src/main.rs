@@ -7,6 +7,7 @@ mod body;
 mod deform;
 mod demo;
 mod fit;
+mod lpips;
 mod ply;
 mod splat;
 
@@ -51,6 +52,8 @@ enum Command {
     Animate(animate::Args),
     /// Write a posed avatar as a standard 3D Gaussian Splatting PLY file
     ExportPly(ply::Args),
+    /// LPIPS distance (AlexNet or VGG16) between two images, with its gradient
+    Lpips(lpips::Args),
 }
 
 fn open(cli: &Cli) -> Result<Device> {
@@ -94,6 +97,7 @@ fn main() {
         Command::Animate(a) => open(&cli).and_then(|d| animate::run(&d, a)),
         Command::ExportPly(a) => open(&cli).and_then(|d| ply::run(&d, a)),
         Command::Fit(a) => open(&cli).and_then(|d| fit::run(&d, a)),
+        Command::Lpips(a) => open(&cli).and_then(|d| lpips::run(&d, a)),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -8,7 +8,7 @@ use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::lpips::{Layer, LpipsNet};
 use persona_kernels::{
-    ConvBwdPush, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
+    self as k, ConvBwdPush, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
 };
 
 pub use super::lpips_weights::LpipsWeights;
@@ -54,6 +54,12 @@ pub struct Lpips {
     partial: Buffer,
     /// [1] f32 the distance, after the recording ran.
     value: Buffer,
+}
+
+/// The wide tile (128 rows) for products of more than 64 rows, else the narrow one (32): a
+/// 64-row product on the wide tile would leave half of it idle.
+fn conv_kernel<'a>(rows: u32, wide: &'a Kernel, narrow: &'a Kernel) -> &'a Kernel {
+    if rows > 64 { wide } else { narrow }
 }
 
 fn conv_groups_ok(cols: u64, what: &str) -> Result<()> {
@@ -163,6 +169,23 @@ impl Lpips {
         (fwd, fwd / 2)
     }
 
+    /// LPIPS(a, b) for two [H,W,3] images in [0,1] in one recording, and d/da when asked.
+    pub fn compute(&self, a: &[f32], b: &[f32], grad: bool) -> Result<(f32, Option<Vec<f32>>)> {
+        let n = 3 * self.width as usize * self.height as usize;
+        if a.len() != n || b.len() != n {
+            return Err(Error::Invalid(format!("LPIPS for {}x{}: images of {} and {} values, {n} expected", self.width, self.height, a.len(), b.len())));
+        }
+        let dev = &self.dev;
+        let (img, target) = (Buffer::from_slice(dev, "lpips.a", a)?, Buffer::from_slice(dev, "lpips.b", b)?);
+        let v = if grad { Some(Buffer::from_slice(dev, "lpips.v_a", &vec![0f32; n])?) } else { None };
+        let mut rec = dev.recorder()?;
+        let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: self.width * self.height };
+        self.record(&mut rec, &img, view, &target, v.as_ref().map(|v| (v, 1.0)))?;
+        rec.submit()?;
+        let g = v.map(|v| v.read_vec::<f32>(dev, n)).transpose()?;
+        Ok((self.value()?, g))
+    }
+
     /// Records LPIPS(image at `view`, target [H,W,3]); with `grad = Some((v_image, weight))`
     /// also adds weight * d LPIPS / d image into `v_image` (the image's layout).
     pub fn record(&self, rec: &mut Recorder, image: &Buffer, view: ImageView, target: &Buffer, grad: Option<(&Buffer, f32)>) -> Result<()> {
@@ -173,7 +196,7 @@ impl Lpips {
         if target.size() < px as u64 * 12 {
             return Err(Error::Invalid(format!("LPIPS target holds {} bytes, {} expected ([H,W,3] f32)", target.size(), px as u64 * 12)));
         }
-        rec.stage("lpips_fwd");
+        rec.stage("lpips_input");
         rec.dispatch(&LpipsInputFwdPush { image: image.gpu(), target: target.gpu(), batch: self.input.gpu(), view }, px)?;
         let (want_grad, weight) = grad.map_or((false, 0.0), |(_, w)| (true, w));
         let mut x = &self.input;
@@ -190,12 +213,14 @@ impl Lpips {
                         input_: x.gpu(), weight: g.weight.gpu(), bias: g.bias.gpu(), output_: out.gpu(),
                         batch: 2, cin: ci, cout: co, height: h, width: w, out_h: ho, out_w: wo, ksize: c.ksize, stride: c.stride, pad: c.pad,
                     };
-                    rec.dispatch(&push, (2 * ho * wo, co))?;
+                    rec.stage("conv_fwd");
+                    rec.dispatch_kernel(conv_kernel(co, &k::CONV_FWD, &k::CONV_FWD_NARROW), &push, &Default::default(), (2 * ho * wo, co))?;
                     x = out;
                 }
                 Layer::Pool { ksize, stride } => {
                     let out = l.out.as_ref().unwrap();
                     let push = MaxpoolFwdPush { input_: x.gpu(), output_: out.gpu(), planes: 2 * ci, height: h, width: w, out_h: ho, out_w: wo, ksize, stride, _pad: 0 };
+                    rec.stage("maxpool_fwd");
                     rec.dispatch(&push, 2 * co as u64 * ho as u64 * wo as u64)?;
                     x = out;
                 }
@@ -206,14 +231,15 @@ impl Lpips {
                         feat: x.gpu(), lin: self.lins[l.tap].gpu(), terms: self.terms.gpu_at(tap_offset * 4), grad: grad.gpu(),
                         channels: ci, pixels: p, grad_scale: weight, mask: (li + 1 == n) as u32, want_grad: want_grad as u32, _pad: 0,
                     };
+                    rec.stage("lpips_head");
                     rec.dispatch(&push, p)?;
                     tap_offset += p as u64;
                 }
             }
         }
+        rec.stage("lpips_sum");
         record_sum(rec, &self.terms, tap_offset as u32, 1.0, &self.partial, &self.value, 0)?;
         let Some((v_image, _)) = grad else { return Ok(()) };
-        rec.stage("lpips_bwd");
         // The gradient of layer li's output is the gradient of the next non-tap layer's input.
         let grad_of_output = |li: usize| -> &Buffer {
             let j = if li + 1 < n && self.layers[li + 1].layer == Layer::Tap { li + 2 } else { li + 1 };
@@ -234,18 +260,21 @@ impl Lpips {
                         cin: ci, cout: co, height: h, width: w, out_h: ho, out_w: wo, ksize: c.ksize, stride: c.stride, pad: c.pad,
                         accumulate: after_tap as u32, mask: relu_input as u32, _pad: 0,
                     };
-                    rec.dispatch(&push, (h * w, ci))?;
+                    rec.stage("conv_bwd");
+                    rec.dispatch_kernel(conv_kernel(ci, &k::CONV_BWD, &k::CONV_BWD_NARROW), &push, &Default::default(), (h * w, ci))?;
                 }
                 Layer::Pool { ksize, stride } => {
                     let push = MaxpoolBwdPush {
                         input_: input.gpu(), grad_out: grad_of_output(li).gpu(), grad_in: grad_in.gpu(),
                         planes: ci, height: h, width: w, out_h: ho, out_w: wo, ksize, stride, accumulate: after_tap as u32,
                     };
+                    rec.stage("maxpool_bwd");
                     rec.dispatch(&push, ci as u64 * h as u64 * w as u64)?;
                 }
                 Layer::Tap => {}
             }
         }
+        rec.stage("lpips_input_bwd");
         let push = LpipsInputBwdPush { grad_batch: self.layers[0].grad_in.as_ref().unwrap().gpu(), v_image: v_image.gpu(), view };
         rec.dispatch(&push, px)?;
         Ok(())
