@@ -2,6 +2,7 @@
 pub mod animation;
 pub mod avatar;
 pub mod bench;
+pub mod data;
 pub mod body;
 pub mod device;
 pub mod error;

@@ -64,6 +64,15 @@ impl Camera {
         Self::looking(width, height, f, DVec3::new(0.0, 0.86, dist), DVec3::NEG_Z, DVec3::NEG_Y)
     }
 
+    /// A camera of focal length `f` px on a circle about the standing body's vertical axis
+    /// (`angle` radians from the front), far enough for the body to fill about 90% of the height.
+    pub fn orbit_focal(width: u32, height: u32, angle: f64, f: f64) -> Camera {
+        let dist = f * 1.72 / (0.9 * height as f64);
+        let (s, c) = angle.sin_cos();
+        let centre = DVec3::new(dist * s, 0.86, dist * c);
+        Self::looking(width, height, f, centre, DVec3::new(-centre.x, 0.0, -centre.z), DVec3::NEG_Y)
+    }
+
     /// `framing` turned by `angle` radians about the body's vertical axis, looking at it.
     pub fn orbit(width: u32, height: u32, angle: f64) -> Camera {
         let front = Self::framing(width, height);

@@ -3,6 +3,7 @@
 mod animate;
 mod avatar;
 mod bench;
+mod data;
 mod body;
 mod deform;
 mod demo;
@@ -52,6 +53,13 @@ enum Command {
     Animate(animate::Args),
     /// Write a posed avatar as a standard 3D Gaussian Splatting PLY file
     ExportPly(ply::Args),
+    /// Training data in the release's subject layout
+    #[command(subcommand)]
+    Data(data::Which),
+    /// Write a synthetic subject (with its ground-truth avatar) in the release's layout
+    Synth(data::SynthArgs),
+    /// Score an avatar on a subject's test split: PSNR, SSIM, LPIPS, mask IoU, depth, normals
+    Eval(data::EvalArgs),
     /// LPIPS distance (AlexNet or VGG16) between two images, with its gradient
     Lpips(lpips::Args),
 }
@@ -97,6 +105,9 @@ fn main() {
         Command::Animate(a) => open(&cli).and_then(|d| animate::run(&d, a)),
         Command::ExportPly(a) => open(&cli).and_then(|d| ply::run(&d, a)),
         Command::Fit(a) => open(&cli).and_then(|d| fit::run(&d, a)),
+        Command::Data(w) => data::check(w),
+        Command::Synth(a) => open(&cli).and_then(|d| data::synth(&d, a)),
+        Command::Eval(a) => open(&cli).and_then(|d| data::eval(&d, a)),
         Command::Lpips(a) => open(&cli).and_then(|d| lpips::run(&d, a)),
     };
     if let Err(e) = result {

@@ -5,7 +5,7 @@ use crate::io::npz::{Dim, Npz};
 use crate::{Error, Result};
 use std::path::Path;
 
-fn floats(file: &str, v: &serde_json::Value, key: &str, want: usize) -> Result<Vec<f64>> {
+pub(crate) fn floats(file: &str, v: &serde_json::Value, key: &str, want: usize) -> Result<Vec<f64>> {
     let x = v.get(key).ok_or_else(|| Error::input(file, key, "missing"))?;
     let mut out = Vec::new();
     fn walk(x: &serde_json::Value, out: &mut Vec<f64>) -> bool {

@@ -110,6 +110,11 @@ fn identity_json(id: &BodyIdentity) -> String {
 
 /// Writes an avatar file atomically.
 pub fn save(path: &Path, id: &BodyIdentity, l: &Learnables) -> Result<()> {
+    save_with(path, id, l, 2)
+}
+
+/// `save` for an avatar built with `subdivisions` (recorded in the config, rebuilt on load).
+pub fn save_with(path: &Path, id: &BodyIdentity, l: &Learnables, subdivisions: u32) -> Result<()> {
     let n = l.log_scales.len();
     let c = l.net.config;
     let mut st = SafeTensors::default();
@@ -133,7 +138,7 @@ pub fn save(path: &Path, id: &BodyIdentity, l: &Learnables) -> Result<()> {
     st.metadata.insert("body".into(), identity_json(id));
     st.metadata.insert(
         "config".into(),
-        serde_json::json!({ "subdivisions": 2, "influences": super::INFLUENCES, "triplane_channels": c.channels, "triplane_res": c.res, "hidden": c.hidden, "hidden_layers": c.hidden_layers }).to_string(),
+        serde_json::json!({ "subdivisions": subdivisions, "influences": super::INFLUENCES, "triplane_channels": c.channels, "triplane_res": c.res, "hidden": c.hidden, "hidden_layers": c.hidden_layers }).to_string(),
     );
     st.write(path)
 }
@@ -154,12 +159,17 @@ pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, Bo
     let body: serde_json::Value = serde_json::from_str(&meta("body")?).map_err(|e| Error::input(&file, "__metadata__.body", e.to_string()))?;
     let cfgv: serde_json::Value = serde_json::from_str(&meta("config")?).map_err(|e| Error::input(&file, "__metadata__.config", e.to_string()))?;
     let num = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_u64()).map(|x| x as usize).ok_or_else(|| Error::input(&file, format!("__metadata__.config.{k}"), "missing or not a number"));
+    // Files from before the field existed were all built with two subdivisions.
+    let subdivisions = match cfgv.get("subdivisions") {
+        None => 2,
+        Some(v) => v.as_u64().filter(|&s| s <= 3).ok_or_else(|| Error::input(&file, "__metadata__.config.subdivisions", "expected 0 to 3"))? as u32,
+    };
     let cfg = DeformConfig { channels: num(&cfgv, "triplane_channels")?, res: num(&cfgv, "triplane_res")?, hidden: num(&cfgv, "hidden")?, hidden_layers: num(&cfgv, "hidden_layers")? };
     let (avatar, id) = match body.get("kind").and_then(|k| k.as_str()) {
         Some("procedural") => {
             let betas: Vec<f64> = body.get("betas").and_then(|b| b.as_array()).map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
             let b = procedural_body();
-            (Avatar::build(&b.model, &b.parts, &betas)?, BodyIdentity::Procedural { betas })
+            (Avatar::build_with(&b.model, &b.parts, &betas, subdivisions)?, BodyIdentity::Procedural { betas })
         }
         Some("smplx") => {
             let name = body.get("file").and_then(|x| x.as_str()).unwrap_or_default().to_string();
@@ -171,7 +181,7 @@ pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, Bo
             }
             let model = BodyModel::read(p)?;
             let parts = super::parts_from_weights(&model);
-            (Avatar::build(&model, &parts, &[])?, BodyIdentity::Smplx { name, hash })
+            (Avatar::build_with(&model, &parts, &[], subdivisions)?, BodyIdentity::Smplx { name, hash })
         }
         _ => return Err(Error::input(&file, "__metadata__.body", "expected kind procedural or smplx")),
     };

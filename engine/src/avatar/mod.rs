@@ -47,6 +47,8 @@ pub struct Avatar {
     pub canonical: Vec<Rigid>,
     /// [22,21]: row j marks body joints 1..=21 within 4 hops of joint j; row 0 all zero.
     pub ring_mask: Vec<[u8; NUM_BODY_JOINTS]>,
+    /// Times the body mesh was subdivided (PERSONA: 2; synthetic test subjects use fewer).
+    pub subdivisions: u32,
 }
 
 /// The star pose: SMPL-X axis-angles with the hips turned +-1/3 rad about z.
@@ -121,12 +123,23 @@ fn body_ancestor(parents: &[i32], mut j: usize) -> usize {
 }
 
 impl Avatar {
-    /// Builds the avatar of `model` with shape `betas` and vertex labels `parts`.
+    /// Builds the avatar of `model` with shape `betas` and vertex labels `parts`, on the mesh
+    /// subdivided twice (PERSONA's).
     pub fn build(model: &BodyModel, parts: &[u8], betas: &[f64]) -> crate::Result<Avatar> {
+        Self::build_with(model, parts, betas, 2)
+    }
+
+    /// `build` with the mesh subdivided `subdivisions` times (0 to 3).
+    pub fn build_with(model: &BodyModel, parts: &[u8], betas: &[f64], subdivisions: u32) -> crate::Result<Avatar> {
+        if subdivisions > 3 {
+            return Err(crate::Error::Invalid(format!("{subdivisions} subdivisions; at most 3")));
+        }
         let shaped = model.shaped(betas, &[])?;
         let rest = model.regress_joints(&shaped);
-        let base = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec() };
-        let fine = base.subdivide().subdivide();
+        let mut fine = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec() };
+        for _ in 0..subdivisions {
+            fine = fine.subdivide();
+        }
         let n = fine.num_vertices();
 
         // Skinning weights: body Gaussians average their 16 nearest template vertices.
@@ -207,6 +220,7 @@ impl Avatar {
             parents: model.parents.clone(),
             canonical,
             ring_mask: ring_masks(&model.parents),
+            subdivisions,
         })
     }
 

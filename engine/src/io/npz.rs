@@ -88,6 +88,10 @@ impl Array {
         assert_eq!(shape.iter().product::<usize>(), v.len());
         Array { dtype: Dtype::F64, shape: shape.to_vec(), data: bytemuck::cast_slice(v).to_vec() }
     }
+    pub fn from_bool(shape: &[usize], v: &[bool]) -> Array {
+        assert_eq!(shape.iter().product::<usize>(), v.len());
+        Array { dtype: Dtype::Bool, shape: shape.to_vec(), data: v.iter().map(|&b| b as u8).collect() }
+    }
     pub fn from_i64(shape: &[usize], v: &[i64]) -> Array {
         assert_eq!(shape.iter().product::<usize>(), v.len());
         Array { dtype: Dtype::I64, shape: shape.to_vec(), data: bytemuck::cast_slice(v).to_vec() }
@@ -111,7 +115,7 @@ impl Array {
             .collect()
     }
 
-    fn to_npy(&self) -> Vec<u8> {
+    pub fn to_npy(&self) -> Vec<u8> {
         let shape = match self.shape.len() {
             0 => "()".to_string(),
             1 => format!("({},)", self.shape[0]),
@@ -383,4 +387,22 @@ fn parse_header(b: &[u8]) -> std::result::Result<(Dtype, Vec<usize>, usize), Str
         .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape {shape_s:?}")))
         .collect::<std::result::Result<_, _>>()?;
     Ok((dtype, shape, start + hlen))
+}
+
+/// One `.npy` file (the subject layout's depth, normal and mask maps).
+pub fn read_npy(path: &Path) -> Result<Array> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| Error::file(&file, e))?;
+    let (dtype, shape, start) = parse_header(&bytes).map_err(|why| Error::file(&file, why))?;
+    let want = shape.iter().try_fold(dtype.size() as u64, |a, &d| a.checked_mul(d as u64)).ok_or_else(|| Error::file(&file, format!("shape {shape:?} overflows")))?;
+    if want > max_array_bytes() {
+        return Err(Error::file(&file, format!("declares {want} bytes, beyond the limit (PERSONA_MAX_ARRAY_BYTES)")));
+    }
+    let data = bytes.get(start..start + want as usize).ok_or_else(|| Error::file(&file, format!("truncated: shape {shape:?} {} needs {want} bytes", dtype.name())))?;
+    Ok(Array { dtype, shape, data: data.to_vec() })
+}
+
+/// Writes one `.npy` file atomically.
+pub fn write_npy(path: &Path, a: &Array) -> Result<()> {
+    super::write_atomic(path, |f| f.write_all(&a.to_npy()))
 }

@@ -15,6 +15,12 @@ pub fn axis_angle(v: [f64; 3]) -> DMat3 {
     DMat3::from_quat(DQuat::from_axis_angle(v / angle, angle))
 }
 
+/// The axis-angle vector of a rotation matrix (angle in [0, pi]).
+pub fn matrix_axis_angle(m: DMat3) -> [f64; 3] {
+    let (axis, angle) = glam::DQuat::from_mat3(&m).normalize().to_axis_angle();
+    (axis * angle).to_array()
+}
+
 /// Joints of the network's pose input: SMPL-X's 21 body joints (1..21).
 pub use persona_kernels::net::POSE_JOINTS;
 

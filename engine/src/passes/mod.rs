@@ -3,7 +3,7 @@
 pub mod deform;
 pub mod loss;
 pub mod lpips;
-mod lpips_weights;
+pub mod lpips_weights;
 pub mod render;
 pub mod render_bwd;
 pub mod skin;
