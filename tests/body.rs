@@ -51,3 +51,18 @@ fn bad_model_files_name_the_key() {
     let e = model.forward(&BodyParams { full_pose: nan, ..Default::default() }, true).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
 }
+
+/// The procedural body winds its triangles counter-clockwise seen from outside (as SMPL-X
+/// does), so surface normals point out: its signed volume is a body's, positive.
+#[test]
+fn procedural_body_faces_wind_outward() {
+    let b = persona_engine::body::procedural::procedural_body();
+    let v = &b.model.v_template;
+    let p = |i: u32| [v[3 * i as usize], v[3 * i as usize + 1], v[3 * i as usize + 2]];
+    let mut vol = 0.0;
+    for f in b.model.faces.chunks(3) {
+        let (a, b, c) = (p(f[0]), p(f[1]), p(f[2]));
+        vol += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0;
+    }
+    assert!(vol > 0.03 && vol < 0.15, "signed volume {vol} m^3");
+}

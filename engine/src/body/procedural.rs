@@ -130,8 +130,9 @@ impl Builder {
             for k in 0..m {
                 let k1 = (k + 1) % m;
                 let (a, b, c, d) = ((r0 + k) as u32, (r0 + k1) as u32, (r1 + k) as u32, (r1 + k1) as u32);
-                self.faces.push([a, c, b]);
-                self.faces.push([b, c, d]);
+                // Counter-clockwise seen from outside (SMPL-X's winding): normals point out.
+                self.faces.push([a, b, c]);
+                self.faces.push([b, d, c]);
             }
         }
         // Caps: a centre vertex at each end.
@@ -144,7 +145,7 @@ impl Builder {
             self.parts.push(part);
             for k in 0..m {
                 let (a, b) = ((ring + k) as u32, (ring + (k + 1) % m) as u32);
-                self.faces.push(if flip { [centre, a, b] } else { [centre, b, a] });
+                self.faces.push(if flip { [centre, b, a] } else { [centre, a, b] });
             }
         }
         ring_starts

@@ -1,0 +1,164 @@
+//! The subject layout: a `tiny` synthetic subject round-trips through the reader, its ground
+//! truth scores near-perfectly on its own test split, and damaged copies fail with errors that
+//! name the file and the frame.
+use persona_engine::avatar::file::load;
+use persona_engine::data::eval::evaluate;
+use persona_engine::data::subject::{open_split, Subject, SPLITS};
+use persona_engine::data::synth::{write_subject, SynthSize};
+use persona_engine::io::npz::{write_npy, Array};
+use persona_tests::{assert_clean, device};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// One tiny subject for the whole test binary.
+fn subject() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("subject");
+        let _ = std::fs::remove_dir_all(&dir);
+        let dev = device();
+        write_subject(&dev, &dir, SynthSize::Tiny, 3, &mut |_, _, _| {}).unwrap();
+        assert_clean(&dev);
+        dir
+    })
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let q = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &q);
+        } else {
+            std::fs::copy(&p, &q).unwrap();
+        }
+    }
+}
+
+/// A fresh copy of the subject to damage.
+fn damaged(tag: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("subject-{tag}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    copy_dir(subject(), &dir);
+    dir
+}
+
+#[test]
+fn tiny_subject_round_trips_through_the_reader() {
+    let s = Subject::open(subject()).unwrap();
+    let counts: Vec<usize> = SPLITS.iter().map(|n| s.split(n).frames.len()).collect();
+    assert_eq!(counts, vec![1, 12, 12, 4]);
+    assert_eq!(s.identity.shape.len(), 100);
+    assert_eq!(s.identity.joint_offset.len(), 55);
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    assert!(s.split("captured").maps.albedo);
+    for name in SPLITS {
+        let sp = s.split(name);
+        assert!(sp.maps.depth && sp.maps.normal && sp.maps.seg, "{name}");
+        let f = sp.load(0).unwrap();
+        let px = (sp.frames[0].width * sp.frames[0].height) as usize;
+        assert_eq!(f.rgb.len(), 3 * px);
+        let fg = f.mask.iter().filter(|&&m| m > 0.5).count();
+        assert!(fg > px / 20 && fg < px / 2, "{name}: {fg} of {px} pixels in the mask");
+        assert!(f.mask.iter().all(|&m| m == 0.0 || m == 1.0));
+        let (depth, dmask) = f.depth.unwrap();
+        assert!((0..px).filter(|&p| dmask[p] > 0.5).all(|p| depth[p] > 0.5 && depth[p] < 10.0), "{name}: depths");
+        let (normal, nmask) = f.normal.unwrap();
+        for p in (0..px).filter(|&p| nmask[p] > 0.5) {
+            let l = (normal[3 * p].powi(2) + normal[3 * p + 1].powi(2) + normal[3 * p + 2].powi(2)).sqrt();
+            assert!((l - 1.0).abs() < 1e-3, "{name}: normal length {l}");
+        }
+        // The release's normals face the camera with z towards it (y and z negated).
+        let facing = (0..px).filter(|&p| nmask[p] > 0.5 && normal[3 * p + 2] > 0.0).count();
+        assert!(facing * 10 > fg * 7, "{name}: {facing} of {fg} normals face the camera");
+    }
+    // A camera-space pose: the root translation puts the body in front of the camera.
+    let cap = &s.split("captured").frames[0];
+    assert!(cap.smplx.pose.transl[2] > 1.0, "{:?}", cap.smplx.pose.transl);
+}
+
+#[test]
+fn ground_truth_scores_near_perfectly_on_its_test_split() {
+    let dev = device();
+    let (avatar, learn, _) = load(&subject().join("ground_truth.safetensors"), None).unwrap();
+    let (split, _) = open_split(&subject().join("test")).unwrap();
+    let r = evaluate(&dev, avatar, &learn, &split, None, None).unwrap();
+    let m = r.mean();
+    assert!(m.psnr >= 40.0, "PSNR {:.2}", m.psnr);
+    assert!(m.iou >= 0.99, "IoU {:.4}", m.iou);
+    assert!(m.ssim > 0.99, "SSIM {:.4}", m.ssim);
+    assert!(m.depth_l1.unwrap() < 1e-3 && m.normal_deg.unwrap() < 1.0, "{m:?}");
+    assert_clean(&dev);
+}
+
+/// The error of opening `dir`, as text.
+fn open_err(dir: &Path) -> String {
+    Subject::open(dir).map(|_| ()).unwrap_err().to_string()
+}
+
+#[test]
+fn missing_split_is_named() {
+    let d = damaged("split");
+    std::fs::remove_dir_all(d.join("generated_1")).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("generated_1") && e.contains("missing split"), "{e}");
+}
+
+#[test]
+fn missing_mask_names_file_and_frame() {
+    let d = damaged("mask");
+    std::fs::remove_file(d.join("generated_0/masks/3.png")).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("generated_0/masks/3.png") && e.contains("frame 3"), "{e}");
+}
+
+#[test]
+fn depth_of_the_wrong_shape_names_file_and_frame() {
+    let d = damaged("depth");
+    write_npy(&d.join("captured/depths/0.npy"), &Array::from_f32(&[10, 12], &[1.0; 120])).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("captured/depths/0.npy") && e.contains("frame 0") && e.contains("[128, 128]"), "{e}");
+}
+
+#[test]
+fn nan_in_a_pose_names_file_and_frame() {
+    let d = damaged("nan");
+    let p = d.join("test/smplx_optimized/smplx_params/2.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["body_pose"][4][1] = serde_json::Value::String("NaN".into());
+    std::fs::write(&p, v.to_string()).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("smplx_params/2.json") && e.contains("frame 2") && e.contains("body_pose"), "{e}");
+    // A literal NaN, as Python's json writes it, is no JSON at all.
+    std::fs::write(&p, text.replacen("0.", "NaN, 0.", 1)).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("smplx_params/2.json") && e.contains("frame 2"), "{e}");
+}
+
+#[test]
+fn camera_with_a_non_rotation_is_named() {
+    let d = damaged("rot");
+    let p = d.join("generated_1/cam_params/5.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    v["R"][0][0] = serde_json::json!(v["R"][0][0].as_f64().unwrap() * 2.0);
+    std::fs::write(&p, v.to_string()).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("cam_params/5.json") && e.contains("frame 5") && e.contains("rotation"), "{e}");
+}
+
+#[test]
+fn mismatched_frame_indices_are_named() {
+    let d = damaged("idx");
+    let list = d.join("generated_0/frame_idx_list.txt");
+    let text = std::fs::read_to_string(&list).unwrap();
+    std::fs::write(&list, text.replace("\n7\n", "\n70\n")).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("frame_idx_list.txt") && e.contains("70") && e.contains('7'), "{e}");
+    // A frame without its SMPL-X file.
+    std::fs::write(&list, &text).unwrap();
+    std::fs::remove_file(d.join("generated_0/smplx_optimized/smplx_params/9.json")).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("smplx_params/9.json") && e.contains("frame 9"), "{e}");
+}
