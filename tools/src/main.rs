@@ -11,6 +11,7 @@ mod fit;
 mod lpips;
 mod ply;
 mod splat;
+mod train;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -58,6 +59,8 @@ enum Command {
     Data(data::Which),
     /// Write a synthetic subject (with its ground-truth avatar) in the release's layout
     Synth(data::SynthArgs),
+    /// Train an avatar on a subject: an avatar file, a PSNR plot and held-out scores
+    Train(train::Args),
     /// Score an avatar on a subject's test split: PSNR, SSIM, LPIPS, mask IoU, depth, normals
     Eval(data::EvalArgs),
     /// LPIPS distance (AlexNet or VGG16) between two images, with its gradient
@@ -107,6 +110,7 @@ fn main() {
         Command::Fit(a) => open(&cli).and_then(|d| fit::run(&d, a)),
         Command::Data(w) => data::check(w),
         Command::Synth(a) => open(&cli).and_then(|d| data::synth(&d, a)),
+        Command::Train(a) => open(&cli).and_then(|d| train::run(&d, a)),
         Command::Eval(a) => open(&cli).and_then(|d| data::eval(&d, a)),
         Command::Lpips(a) => open(&cli).and_then(|d| lpips::run(&d, a)),
     };

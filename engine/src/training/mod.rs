@@ -1,4 +1,5 @@
 //! Training: the Adam optimiser with parameter groups and a step schedule, and image fitting.
 pub mod adam;
+pub mod avatar;
 pub mod fit;
 pub mod plot;

@@ -1,0 +1,81 @@
+//! Avatar training on a `tiny` synthetic subject: held-out PSNR rises by at least 5 dB over
+//! the untrained avatar (a quality threshold, not a time), a step is one fence, and
+//! deterministic mode repeats bit for bit.
+use persona_engine::avatar::Avatar;
+use persona_engine::body::procedural::procedural_body;
+use persona_engine::data::eval::evaluate;
+use persona_engine::data::subject::Subject;
+use persona_engine::data::synth::{write_subject, SynthSize};
+use persona_engine::training::avatar::{schedule, AvatarTrainer, TrainConfig};
+use persona_engine::Device;
+use persona_tests::{assert_clean, device};
+use std::path::PathBuf;
+
+fn tiny_subject(dev: &Device) -> Subject {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-subject");
+    let _ = std::fs::remove_dir_all(&dir);
+    write_subject(dev, &dir, SynthSize::Tiny, 5, &mut |_, _, _| {}).unwrap();
+    Subject::open(&dir).unwrap()
+}
+
+fn avatar() -> Avatar {
+    let b = procedural_body();
+    Avatar::build_with(&b.model, &b.parts, &[], 0).unwrap()
+}
+
+/// Trains `steps` steps; returns the trainer.
+fn train(dev: &Device, s: &Subject, cfg: &TrainConfig) -> AvatarTrainer {
+    let a = avatar();
+    let learn = a.initial_learnables(Default::default(), 1);
+    let order = schedule(s, cfg);
+    let mut t = AvatarTrainer::new(dev, a, learn, cfg, order.len() as u32).unwrap();
+    let mut frames = std::collections::HashMap::new();
+    for &(si, fi) in &order {
+        let split = &s.splits[si];
+        let d = frames.entry((si, fi)).or_insert_with(|| split.load(fi).unwrap());
+        let before = dev.counts().submits;
+        t.step(&split.frames[fi], &d.rgb, &d.mask, false).unwrap();
+        // One recording and one fence per step (a second only if the intersections overflowed,
+        // which the first steps of a new renderer may do).
+        assert!(dev.counts().submits - before <= 2);
+    }
+    t
+}
+
+#[test]
+fn tiny_subject_trains_and_held_out_psnr_rises() {
+    let dev = device();
+    let s = tiny_subject(&dev);
+    let cfg = TrainConfig { steps: Some(120), ..Default::default() };
+    let a = avatar();
+    let before = evaluate(&dev, a.clone(), &a.initial_learnables(Default::default(), 1), s.split("test"), None, None).unwrap().mean();
+    let t = train(&dev, &s, &cfg);
+    let after = evaluate(&dev, a, &t.learnables().unwrap(), s.split("test"), None, None).unwrap().mean();
+    assert!(after.psnr >= before.psnr + 5.0, "held-out PSNR {:.2} -> {:.2} dB", before.psnr, after.psnr);
+    assert!(after.iou > before.iou, "mask IoU {:.4} -> {:.4}", before.iou, after.iou);
+
+    // Deterministic mode: two runs of the same steps give the same bits.
+    let cfg = TrainConfig { steps: Some(6), deterministic: true, ..Default::default() };
+    let (x, y) = (train(&dev, &s, &cfg).learnables().unwrap(), train(&dev, &s, &cfg).learnables().unwrap());
+    assert!(x.mean_offsets.iter().zip(&y.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(x.color_logits.iter().zip(&y.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert!(x.log_scales.iter().zip(&y.log_scales).all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert_clean(&dev);
+}
+
+#[test]
+fn balanced_sampling_draws_the_photo_as_often_as_the_generated_frames() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-schedule");
+    let _ = std::fs::remove_dir_all(&dir);
+    let dev = device();
+    write_subject(&dev, &dir, SynthSize::Tiny, 6, &mut |_, _, _| {}).unwrap();
+    let s = Subject::open(&dir).unwrap();
+    let photo = s.splits.iter().position(|x| x.name == "captured").unwrap();
+    let order = schedule(&s, &TrainConfig { epochs: 2, ..Default::default() });
+    let photos = order.iter().filter(|(si, _)| *si == photo).count();
+    assert_eq!(order.len(), 2 * 48);
+    assert_eq!(photos, order.len() / 2);
+    let plain = schedule(&s, &TrainConfig { epochs: 1, balance: false, ..Default::default() });
+    assert_eq!(plain.len(), 25);
+    assert_eq!(plain.iter().filter(|(si, _)| *si == photo).count(), 1);
+}

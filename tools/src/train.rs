@@ -1,0 +1,135 @@
+//! `persona train`: an avatar from a subject (the release's layout or `persona synth`).
+use anyhow::{Context, Result};
+use persona_engine::avatar::file::{file_hash, save_with, BodyIdentity};
+use persona_engine::avatar::Avatar;
+use persona_engine::body::procedural::procedural_body;
+use persona_engine::body::smplx::BodyModel;
+use persona_engine::data::eval::evaluate;
+use persona_engine::data::subject::{FrameData, Subject};
+use persona_engine::io::image::write_png;
+use persona_engine::training::avatar::{schedule, AvatarTrainer, TrainConfig};
+use persona_engine::training::plot::psnr_plot;
+use persona_engine::Device;
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Subject folder (captured, generated_0, generated_1, test)
+    subject: PathBuf,
+    /// The avatar file to write (checkpoints go to the same file, atomically)
+    #[arg(long)]
+    out: PathBuf,
+    /// A user's SMPL-X model file (default: the procedural body)
+    #[arg(long)]
+    smplx: Option<PathBuf>,
+    /// Steps (default: --epochs passes over the balanced frame list; 0 writes the initial avatar)
+    #[arg(long)]
+    steps: Option<u32>,
+    #[arg(long, default_value_t = 5)]
+    epochs: u32,
+    /// Times the body mesh is subdivided (PERSONA: 2)
+    #[arg(long, default_value_t = 2)]
+    subdivisions: u32,
+    /// Draw each frame once per epoch instead of the photo as often as all generated frames
+    #[arg(long)]
+    no_balance: bool,
+    /// Bitwise-reproducible gradients
+    #[arg(long)]
+    deterministic: bool,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write a checkpoint every this many steps
+    #[arg(long, default_value_t = 500)]
+    checkpoint_every: u32,
+}
+
+fn sibling(out: &Path, suffix: &str) -> PathBuf {
+    let stem = out.file_stem().and_then(|s| s.to_str()).unwrap_or("avatar");
+    out.with_file_name(format!("{stem}{suffix}"))
+}
+
+pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    let subject = Subject::open(&a.subject)?;
+    for w in &subject.warnings {
+        eprintln!("warning: {w}");
+    }
+    let (avatar, id) = match &a.smplx {
+        Some(p) => {
+            let model = BodyModel::read(p)?;
+            let parts = persona_engine::avatar::parts_from_weights(&model);
+            let id = BodyIdentity::Smplx { name: p.file_name().and_then(|s| s.to_str()).unwrap_or_default().to_string(), hash: file_hash(p)? };
+            (Avatar::build_with(&model, &parts, &[], a.subdivisions)?, id)
+        }
+        None => {
+            let b = procedural_body();
+            (Avatar::build_with(&b.model, &b.parts, &[], a.subdivisions)?, BodyIdentity::Procedural { betas: vec![] })
+        }
+    };
+    let learn = avatar.initial_learnables(Default::default(), a.seed);
+    let cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, ..Default::default() };
+    let order = schedule(&subject, &cfg);
+    let total = order.len() as u32;
+    println!("{} Gaussians, {} steps on {} frames", avatar.n, total, subject.splits.iter().map(|s| s.frames.len()).sum::<usize>());
+    let save = |l: &persona_engine::avatar::file::Learnables| save_with(&a.out, &id, l, a.subdivisions).with_context(|| format!("writing {}", a.out.display()));
+    if total == 0 {
+        save(&learn)?;
+        println!("wrote the initial avatar to {}", a.out.display());
+        return Ok(());
+    }
+    let mut trainer = AvatarTrainer::new(dev, avatar.clone(), learn, &cfg, total)?;
+    // Frames are read once and kept while they fit in 2 GiB.
+    let mut cache: HashMap<(usize, usize), FrameData> = HashMap::new();
+    let mut cached_bytes = 0usize;
+    let (mut psnrs, mut last_good) = (Vec::new(), None);
+    let t0 = std::time::Instant::now();
+    for (s, &(si, fi)) in order.iter().enumerate() {
+        let split = &subject.splits[si];
+        let data = match cache.get(&(si, fi)) {
+            Some(d) => d.clone(),
+            None => {
+                let d = split.load(fi)?;
+                let bytes = 16 * d.mask.len();
+                if cached_bytes + bytes < 2 << 30 {
+                    cached_bytes += bytes;
+                    cache.insert((si, fi), d.clone());
+                }
+                d
+            }
+        };
+        let r = match trainer.step(&split.frames[fi], &data.rgb, &data.mask, false) {
+            Ok((r, _)) => r,
+            Err(e) => {
+                let kept = if last_good.is_some() { format!("; the checkpoint of step {} in {} is kept", last_good.unwrap(), a.out.display()) } else { String::new() };
+                return Err(anyhow::anyhow!("step {}: {e}{kept}", s + 1));
+            }
+        };
+        psnrs.push(r.psnr);
+        let done = s as u32 + 1;
+        if done % 5 == 0 || done == total {
+            let rate = done as f64 / t0.elapsed().as_secs_f64();
+            let eta = (total - done) as f64 / rate.max(1e-9);
+            let bar = (done as usize * 30) / total as usize;
+            eprint!("\r[{}{}] {done}/{total} loss {:.4} PSNR {:.2} dB {rate:.1} it/s ETA {eta:.0} s ", "#".repeat(bar), " ".repeat(30 - bar), r.loss, r.psnr);
+            let _ = std::io::stderr().flush();
+        }
+        if done % a.checkpoint_every == 0 && done < total {
+            save(&trainer.learnables()?)?;
+            last_good = Some(done);
+        }
+    }
+    eprintln!();
+    let learned = trainer.learnables()?;
+    save(&learned)?;
+    let plot = sibling(&a.out, ".psnr.png");
+    write_png(&plot, 640, 320, &psnr_plot(&psnrs, 640, 320), None)?;
+    println!("wrote {} and {} ({:.1} s)", a.out.display(), plot.display(), t0.elapsed().as_secs_f64());
+    let eval_dir = sibling(&a.out, ".eval");
+    let lpips = persona_engine::passes::lpips::LpipsWeights::load(None, persona_engine::kernels::lpips::LpipsNet::Alex).ok();
+    let report = evaluate(dev, avatar, &learned, subject.split("test"), Some(&eval_dir), lpips.as_ref())?;
+    persona_engine::io::write_atomic(&eval_dir.join("eval.json"), |f| f.write_all(report.to_json().as_bytes()))?;
+    let m = report.mean();
+    println!("held-out (test split): PSNR {:.2} dB, SSIM {:.4}, mask IoU {:.4}; renders in {}", m.psnr, m.ssim, m.iou, eval_dir.join("frames").display());
+    Ok(())
+}
