@@ -6,17 +6,24 @@
 //! positions whose window covered it (stride a power of two, zero padding). The same implicit
 //! GEMM as conv_fwd (`common/gemm_tile.glsl`). Optionally adds what is already in d_in (a
 //! loss tapped this ReLU output too) and multiplies by the ReLU mask of the forward input, so
-//! d_in is ready for the layer before.
+//! d_in is ready for the layer before. conv_bwd_direct (CONV_DIRECT) does the same without a
+//! tile, one invocation per input element visiting only the taps whose window covered it: for
+//! a first layer (3 input channels), where a tile's rows would be mostly idle and a strided
+//! layer's gathered columns mostly zero.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
 
 const uint ITEMS_PER_GROUP = 64u;   // input pixels per workgroup
+#ifdef CONV_DIRECT
+const uint ITEMS_PER_GROUP_Y = 1u;
+#else
 #ifdef GEMM_NARROW
 const uint ITEMS_PER_GROUP_Y = 32u;
 #else
 const uint ITEMS_PER_GROUP_Y = 128u;
+#endif
 #endif // input channels per workgroup
 
 layout(push_constant, scalar) uniform Push {
@@ -66,6 +73,34 @@ void stage_b(uint k0) {
     }
 }
 
+// The gradient value for input element `at`: accumulated and masked as the kernel's options say.
+void store(uint at, float v) {
+    if (pc.accumulate != 0u) v += pc.grad_in.v[at];
+    if (pc.mask != 0u && !(pc.act.v[at] > 0.0)) v = 0.0;
+    pc.grad_in.v[at] = v;
+}
+
+#ifdef CONV_DIRECT
+void main() {
+    uint hw = pc.height * pc.width;
+    uint q = gl_WorkGroupID.x * 64u + gl_LocalInvocationID.x, ci = gl_WorkGroupID.y;
+    if (q >= hw || ci >= pc.cin) return;
+    int y = int(q / pc.width + pc.pad), x = int(q % pc.width + pc.pad), s = int(pc.stride), k = int(pc.ksize);
+    float acc = 0.0;
+    for (int ky = y % s; ky < k; ky += s) {
+        int oy = (y - ky) / s;
+        if (oy < 0 || oy >= int(pc.out_h)) continue;
+        for (int kx = x % s; kx < k; kx += s) {
+            int ox = (x - kx) / s;
+            if (ox < 0 || ox >= int(pc.out_w)) continue;
+            for (uint co = 0u; co < pc.cout; co++) {
+                acc += pc.weight_t.v[((co * pc.ksize + uint(ky)) * pc.ksize + uint(kx)) * pc.cin + ci] * pc.grad_out.v[(co * pc.out_h + uint(oy)) * pc.out_w + uint(ox)];
+            }
+        }
+    }
+    store(ci * hw + q, acc);
+}
+#else
 void main() {
     uint hw = pc.height * pc.width;
     uint n0 = gl_WorkGroupID.x * GEMM_N, m0 = gl_WorkGroupID.y * GEMM_M;
@@ -82,11 +117,8 @@ void main() {
         [[unroll]] for (uint q = 0u; q < 4u * GEMM_QUADS; q++) {
             uint ci = m0 + gemm_row0() + q;
             if (ci >= pc.cin) continue;
-            uint at = ci * hw + c;
-            float v = gemm_value(j, q);
-            if (pc.accumulate != 0u) v += pc.grad_in.v[at];
-            if (pc.mask != 0u && !(pc.act.v[at] > 0.0)) v = 0.0;
-            pc.grad_in.v[at] = v;
+            store(ci * hw + c, gemm_value(j, q));
         }
     }
 }
+#endif

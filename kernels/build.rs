@@ -22,6 +22,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("write_image", "write_image_rgba16f", "RGBA16F"),
     ("conv_fwd", "conv_fwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),
+    ("conv_bwd", "conv_bwd_direct", "CONV_DIRECT"),
 ];
 
 fn main() {

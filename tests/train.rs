@@ -23,14 +23,15 @@ fn avatar() -> Avatar {
     Avatar::build_with(&b.model, &b.parts, &[], 0).unwrap()
 }
 
-/// Trains `steps` steps; returns the trainer.
-fn train(dev: &Device, s: &Subject, cfg: &TrainConfig) -> AvatarTrainer {
+/// Trains `cfg`'s steps (from `from` on: a resumed run), stopping after `until` steps.
+fn train_part(dev: &Device, s: &Subject, cfg: &TrainConfig, resume: Option<&std::path::Path>, until: usize) -> AvatarTrainer {
     let a = avatar();
     let learn = a.initial_learnables(Default::default(), 1);
     let order = schedule(s, cfg);
-    let mut t = AvatarTrainer::new(dev, a, learn, cfg, order.len() as u32).unwrap();
+    let mut t = AvatarTrainer::new(dev, a, learn, cfg, order.len() as u32, None).unwrap();
+    let from = resume.map_or(0, |p| t.resume(p, order.len() as u32).unwrap() as usize);
     let mut frames = std::collections::HashMap::new();
-    for &(si, fi) in &order {
+    for &(si, fi) in &order[from..until] {
         let split = &s.splits[si];
         let d = frames.entry((si, fi)).or_insert_with(|| split.load(fi).unwrap());
         let before = dev.counts().submits;
@@ -40,6 +41,10 @@ fn train(dev: &Device, s: &Subject, cfg: &TrainConfig) -> AvatarTrainer {
         assert!(dev.counts().submits - before <= 2);
     }
     t
+}
+
+fn train(dev: &Device, s: &Subject, cfg: &TrainConfig) -> AvatarTrainer {
+    train_part(dev, s, cfg, None, schedule(s, cfg).len())
 }
 
 #[test]
@@ -60,6 +65,18 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     assert!(x.mean_offsets.iter().zip(&y.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()));
     assert!(x.color_logits.iter().zip(&y.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()));
     assert!(x.log_scales.iter().zip(&y.log_scales).all(|(a, b)| a.to_bits() == b.to_bits()));
+
+    // Resume: three steps, a checkpoint, three more from it equal six in one go.
+    let state = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-state.safetensors");
+    train_part(&dev, &s, &cfg, None, 3).save_state(&state, 6).unwrap();
+    let z = train_part(&dev, &s, &cfg, Some(&state), 6).learnables().unwrap();
+    assert!(x.mean_offsets.iter().zip(&z.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed mean offsets differ");
+    assert!(x.color_logits.iter().zip(&z.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed colours differ");
+    // A checkpoint of another run is refused, naming the setting.
+    let other = TrainConfig { steps: Some(7), ..cfg.clone() };
+    let mut t = AvatarTrainer::new(&dev, avatar(), avatar().initial_learnables(Default::default(), 1), &other, 7, None).unwrap();
+    let e = t.resume(&state, 7).unwrap_err().to_string();
+    assert!(e.contains("total_steps"), "{e}");
     assert_clean(&dev);
 }
 

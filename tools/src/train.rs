@@ -40,9 +40,19 @@ pub struct Args {
     deterministic: bool,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Write a checkpoint every this many steps
+    /// Write a checkpoint every this many steps (the avatar file and OUT's `.state.safetensors`)
     #[arg(long, default_value_t = 500)]
     checkpoint_every: u32,
+    /// Continue from the last checkpoint (bit for bit with --deterministic)
+    #[arg(long)]
+    resume: bool,
+    /// A JSON file overriding settings (epochs, steps, seed, deterministic, balance, lr_mean_offsets,
+    /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight)
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Train without LPIPS-VGG (on by default when its weights are installed; costly on lavapipe)
+    #[arg(long)]
+    no_lpips: bool,
 }
 
 fn sibling(out: &Path, suffix: &str) -> PathBuf {
@@ -68,7 +78,24 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         }
     };
     let learn = avatar.initial_learnables(Default::default(), a.seed);
-    let cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, ..Default::default() };
+    let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, ..Default::default() };
+    if let Some(c) = &a.config {
+        cfg.apply_json(c)?;
+    }
+    let lpips = if a.no_lpips || cfg.lpips_weight == 0.0 {
+        None
+    } else {
+        match persona_engine::passes::lpips::LpipsWeights::load(None, persona_engine::kernels::lpips::LpipsNet::Vgg) {
+            Ok(w) => {
+                eprintln!("note: LPIPS-VGG is in the image loss (the release's); on software Vulkan it dominates each step (--no-lpips turns it off)");
+                Some(w)
+            }
+            Err(e) => {
+                eprintln!("note: training with LPIPS off: {e}");
+                None
+            }
+        }
+    };
     let order = schedule(&subject, &cfg);
     let total = order.len() as u32;
     println!("{} Gaussians, {} steps on {} frames", avatar.n, total, subject.splits.iter().map(|s| s.frames.len()).sum::<usize>());
@@ -78,13 +105,21 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         println!("wrote the initial avatar to {}", a.out.display());
         return Ok(());
     }
-    let mut trainer = AvatarTrainer::new(dev, avatar.clone(), learn, &cfg, total)?;
+    let mut trainer = AvatarTrainer::new(dev, avatar.clone(), learn, &cfg, total, lpips)?;
+    let state = sibling(&a.out, ".state.safetensors");
+    let start = if a.resume {
+        let s = trainer.resume(&state, total)?;
+        println!("resuming at step {s} of {total} from {}", state.display());
+        s as usize
+    } else {
+        0
+    };
     // Frames are read once and kept while they fit in 2 GiB.
     let mut cache: HashMap<(usize, usize), FrameData> = HashMap::new();
     let mut cached_bytes = 0usize;
     let (mut psnrs, mut last_good) = (Vec::new(), None);
     let t0 = std::time::Instant::now();
-    for (s, &(si, fi)) in order.iter().enumerate() {
+    for (s, &(si, fi)) in order.iter().enumerate().skip(start) {
         let split = &subject.splits[si];
         let data = match cache.get(&(si, fi)) {
             Some(d) => d.clone(),
@@ -108,19 +143,21 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         psnrs.push(r.psnr);
         let done = s as u32 + 1;
         if done % 5 == 0 || done == total {
-            let rate = done as f64 / t0.elapsed().as_secs_f64();
+            let rate = (done as usize - start) as f64 / t0.elapsed().as_secs_f64();
             let eta = (total - done) as f64 / rate.max(1e-9);
             let bar = (done as usize * 30) / total as usize;
             eprint!("\r[{}{}] {done}/{total} loss {:.4} PSNR {:.2} dB {rate:.1} it/s ETA {eta:.0} s ", "#".repeat(bar), " ".repeat(30 - bar), r.loss, r.psnr);
             let _ = std::io::stderr().flush();
         }
-        if done % a.checkpoint_every == 0 && done < total {
+        if done % a.checkpoint_every.max(1) == 0 && done < total {
+            trainer.save_state(&state, total)?;
             save(&trainer.learnables()?)?;
             last_good = Some(done);
         }
     }
     eprintln!();
     let learned = trainer.learnables()?;
+    trainer.save_state(&state, total)?;
     save(&learned)?;
     let plot = sibling(&a.out, ".psnr.png");
     write_png(&plot, 640, 320, &psnr_plot(&psnrs, 640, 320), None)?;

@@ -261,7 +261,9 @@ impl Lpips {
                         accumulate: after_tap as u32, mask: relu_input as u32, _pad: 0,
                     };
                     rec.stage("conv_bwd");
-                    rec.dispatch_kernel(conv_kernel(ci, &k::CONV_BWD, &k::CONV_BWD_NARROW), &push, &Default::default(), (h * w, ci))?;
+                    // The first layer (3 channels) without a tile; the others on the tile.
+                    let kernel = if ci <= 4 { &k::CONV_BWD_DIRECT } else { conv_kernel(ci, &k::CONV_BWD, &k::CONV_BWD_NARROW) };
+                    rec.dispatch_kernel(kernel, &push, &Default::default(), (h * w, ci))?;
                 }
                 Layer::Pool { ksize, stride } => {
                     let push = MaxpoolBwdPush {

@@ -117,6 +117,32 @@ impl Adam {
         Ok(())
     }
 
+    /// Every group's (name, values, first moment, second moment), for a checkpoint.
+    pub fn state(&self) -> Result<Vec<(String, Vec<f32>, Vec<f32>, Vec<f32>)>> {
+        self.groups
+            .iter()
+            .map(|g| {
+                let n = g.n as usize;
+                Ok((g.config.name.clone(), g.param.read_vec(&self.dev, n)?, g.m.read_vec(&self.dev, n)?, g.v.read_vec(&self.dev, n)?))
+            })
+            .collect()
+    }
+
+    /// Continues from a checkpoint: `step` steps taken, each group's values and moments.
+    pub fn restore(&mut self, step: u32, state: &[(String, Vec<f32>, Vec<f32>, Vec<f32>)]) -> Result<()> {
+        for g in &self.groups {
+            let (_, p, m, v) = state.iter().find(|s| s.0 == g.config.name).ok_or_else(|| Error::Invalid(format!("checkpoint has no group {}", g.config.name)))?;
+            if [p.len(), m.len(), v.len()] != [g.n as usize; 3] {
+                return Err(Error::Invalid(format!("checkpoint group {} holds {} values, {} expected", g.config.name, p.len(), g.n)));
+            }
+            g.param.write(&self.dev, 0, bytemuck::cast_slice(p))?;
+            g.m.write(&self.dev, 0, bytemuck::cast_slice(m))?;
+            g.v.write(&self.dev, 0, bytemuck::cast_slice(v))?;
+        }
+        self.step = step;
+        Ok(())
+    }
+
     /// Counts the step recorded last, once it ran (and was not voided by its guard).
     pub fn finish_step(&mut self) {
         self.step += 1;
