@@ -1,6 +1,7 @@
 //! Avatar training on a `tiny` synthetic subject: held-out PSNR rises by at least 5 dB over
 //! the untrained avatar (a quality threshold, not a time), a step is one fence, and
 //! deterministic mode repeats bit for bit.
+use persona_engine::avatar::network::DeformConfig;
 use persona_engine::avatar::Avatar;
 use persona_engine::body::procedural::procedural_body;
 use persona_engine::data::eval::evaluate;
@@ -11,11 +12,15 @@ use persona_engine::Device;
 use persona_tests::{assert_clean, device};
 use std::path::PathBuf;
 
-fn tiny_subject(dev: &Device) -> Subject {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-subject");
+fn tiny_subject_at(dev: &Device, name: &str, seed: u64) -> Subject {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&dir);
-    write_subject(dev, &dir, SynthSize::Tiny, 5, &mut |_, _, _| {}).unwrap();
+    write_subject(dev, &dir, SynthSize::Tiny, seed, &mut |_, _, _| {}).unwrap();
     Subject::open(&dir).unwrap()
+}
+
+fn tiny_subject(dev: &Device) -> Subject {
+    tiny_subject_at(dev, "train-subject", 5)
 }
 
 fn avatar() -> Avatar {
@@ -23,10 +28,15 @@ fn avatar() -> Avatar {
     Avatar::build_with(&b.model, &b.parts, &[], 0).unwrap()
 }
 
+/// A deformation network small enough for its plain backward to run a few steps in CI.
+fn small_net() -> DeformConfig {
+    DeformConfig { channels: 4, res: 16, hidden: 16, hidden_layers: 1 }
+}
+
 /// Trains `cfg`'s steps (from `from` on: a resumed run), stopping after `until` steps.
 fn train_part(dev: &Device, s: &Subject, cfg: &TrainConfig, resume: Option<&std::path::Path>, until: usize) -> AvatarTrainer {
     let a = avatar();
-    let learn = a.initial_learnables(Default::default(), 1);
+    let learn = a.initial_learnables(if cfg.deform { small_net() } else { Default::default() }, 1);
     let order = schedule(s, cfg);
     let mut t = AvatarTrainer::new(dev, a, learn, cfg, order.len() as u32, None).unwrap();
     let from = resume.map_or(0, |p| t.resume(p, order.len() as u32).unwrap() as usize);
@@ -51,7 +61,9 @@ fn train(dev: &Device, s: &Subject, cfg: &TrainConfig) -> AvatarTrainer {
 fn tiny_subject_trains_and_held_out_psnr_rises() {
     let dev = device();
     let s = tiny_subject(&dev);
-    let cfg = TrainConfig { steps: Some(120), ..Default::default() };
+    // The base render only: the network's backward (one atomic per parameter and Gaussian)
+    // is far too slow on lavapipe for 120 steps; `refined_render_trains_the_network` covers it.
+    let cfg = TrainConfig { steps: Some(120), deform: false, ..Default::default() };
     let a = avatar();
     let before = evaluate(&dev, a.clone(), &a.initial_learnables(Default::default(), 1), s.split("test"), None, None).unwrap().mean();
     let t = train(&dev, &s, &cfg);
@@ -60,7 +72,7 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     assert!(after.iou > before.iou, "mask IoU {:.4} -> {:.4}", before.iou, after.iou);
 
     // Deterministic mode: two runs of the same steps give the same bits.
-    let cfg = TrainConfig { steps: Some(6), deterministic: true, ..Default::default() };
+    let cfg = TrainConfig { steps: Some(6), deterministic: true, deform: false, ..Default::default() };
     let (x, y) = (train(&dev, &s, &cfg).learnables().unwrap(), train(&dev, &s, &cfg).learnables().unwrap());
     assert!(x.mean_offsets.iter().zip(&y.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()));
     assert!(x.color_logits.iter().zip(&y.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()));
@@ -80,6 +92,23 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     assert_clean(&dev);
 }
 
+/// The refined render: a few steps move the network (its output layer starts at zero, so the
+/// first offsets are zero) as well as the static learnables, and keep every value finite.
+#[test]
+fn refined_render_trains_the_network() {
+    let dev = device();
+    let s = tiny_subject_at(&dev, "train-refined", 7);
+    let cfg = TrainConfig { steps: Some(3), deform: true, ..Default::default() };
+    let t = train(&dev, &s, &cfg);
+    let l = t.learnables().unwrap();
+    let (w_out, b_out) = l.net.layers.last().unwrap();
+    assert!(w_out.iter().chain(b_out).any(|&x| x != 0.0), "the output layer did not move");
+    assert!(l.net.triplane.iter().chain(&l.mean_offsets).chain(&l.color_logits).all(|x| x.is_finite()));
+    let init = avatar().initial_learnables(small_net(), 1);
+    assert!(l.net.triplane != init.net.triplane, "the triplane did not move");
+    assert_clean(&dev);
+}
+
 #[test]
 fn balanced_sampling_draws_the_photo_as_often_as_the_generated_frames() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-schedule");
@@ -95,4 +124,32 @@ fn balanced_sampling_draws_the_photo_as_often_as_the_generated_frames() {
     let plain = schedule(&s, &TrainConfig { epochs: 1, balance: false, ..Default::default() });
     assert_eq!(plain.len(), 25);
     assert_eq!(plain.iter().filter(|(si, _)| *si == photo).count(), 1);
+}
+
+/// After an optimiser moves the packed parameters, `record_sync_from_params` puts every value
+/// back where the fast path reads it: zeroed fast-path buffers come back byte for byte.
+#[test]
+fn network_sync_restores_the_fast_path_layouts() {
+    use persona_engine::passes::deform::GpuDeformNet;
+    let dev = device();
+    let a = avatar();
+    let mut learn = a.initial_learnables(Default::default(), 3);
+    for (i, (w, b)) in learn.net.layers.iter_mut().enumerate() {
+        w.iter_mut().enumerate().for_each(|(j, x)| *x += ((i * 31 + j) % 7) as f32 * 1e-3);
+        b.iter_mut().enumerate().for_each(|(j, x)| *x = ((i + j) % 5) as f32 * 0.1);
+    }
+    let net = GpuDeformNet::upload(&dev, &learn.net.to_net(), &a.ring_mask).unwrap();
+    let mut bufs = vec![net.w0.clone(), net.b0.clone(), net.misc.clone()];
+    bufs.extend(net.hidden_w.iter().cloned());
+    let before: Vec<Vec<u8>> = bufs.iter().map(|b| b.read(&dev, 0, b.size()).unwrap()).collect();
+    let mut rec = dev.recorder().unwrap();
+    for b in &bufs {
+        rec.fill(b, 0);
+    }
+    net.record_sync_from_params(&mut rec);
+    rec.submit().unwrap();
+    for (i, b) in bufs.iter().enumerate() {
+        assert!(b.read(&dev, 0, b.size()).unwrap() == before[i], "buffer {} differs after the sync", b.name());
+    }
+    assert_clean(&dev);
 }

@@ -47,9 +47,13 @@ pub struct Args {
     #[arg(long)]
     resume: bool,
     /// A JSON file overriding settings (epochs, steps, seed, deterministic, balance, lr_mean_offsets,
-    /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight)
+    /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network)
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Add the paper's refined render through the pose-driven deformation network (image weight
+    /// 0.1); its backward is slow for now (about 13 s a step on lavapipe for a tiny subject)
+    #[arg(long)]
+    deform: bool,
     /// Train without LPIPS-VGG (on by default when its weights are installed; costly on lavapipe)
     #[arg(long)]
     no_lpips: bool,
@@ -78,7 +82,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         }
     };
     let learn = avatar.initial_learnables(Default::default(), a.seed);
-    let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, ..Default::default() };
+    let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: a.deform, ..Default::default() };
     if let Some(c) = &a.config {
         cfg.apply_json(c)?;
     }

@@ -250,6 +250,9 @@ impl Npz {
         if let Some(why) = self.skipped.get(key) {
             return Err(Error::input(&self.file, key, format!("not read: {why}")));
         }
+        if let Some(text) = self.strings.get(key) {
+            return Err(Error::input(&self.file, key, format!("is a string ({text:?}), not a numeric array")));
+        }
         let a = self.arrays.get(key).ok_or_else(|| {
             Error::input(&self.file, key, format!("missing; the file has {}", self.arrays.keys().cloned().collect::<Vec<_>>().join(", ")))
         })?;

@@ -131,6 +131,38 @@ impl GpuDeformNet {
         })
     }
 
+    /// Records copies from `params` (the packed parameters, `deform_bwd`'s order) into the fast
+    /// path's buffers (`w0`, `b0`, the hidden layers' uniform buffers, `misc`): after an
+    /// optimiser stepped `params`, the forward sees the new values.
+    pub fn record_sync_from_params(&self, rec: &mut Recorder) {
+        let (h, l) = (self.hidden as u64, self.layers as u64);
+        let input = 3 * self.channels as u64 + 6 * POSE_JOINTS as u64;
+        let mut at = 0u64;
+        let mut layer_at = Vec::new();
+        for i in 0..=l {
+            let (rows, fan) = if i == l { (3, h) } else { (h, if i == 0 { input } else { h }) };
+            layer_at.push((at, rows * fan, rows));
+            at += rows * fan + rows;
+        }
+        let norms_at = at;
+        let f = 4u64;
+        let (w0_at, w0_len, _) = layer_at[0];
+        rec.copy(&self.params, w0_at * f, &self.w0, 0, w0_len * f);
+        rec.copy(&self.params, (w0_at + w0_len) * f, &self.b0, 0, h * f);
+        for i in 1..l {
+            let (w_at, w_len, rows) = layer_at[i as usize];
+            rec.copy(&self.params, w_at * f, &self.hidden_w[i as usize - 1], 0, w_len * f);
+            // The hidden biases live in `misc` after each layer's gamma and beta.
+            rec.copy(&self.params, (w_at + w_len) * f, &self.misc, (3 * h * i + 2 * h) * f, rows * f);
+        }
+        for i in 0..l {
+            // gamma_i, beta_i are adjacent in both layouts.
+            rec.copy(&self.params, (norms_at + 2 * h * i) * f, &self.misc, 3 * h * i * f, 2 * h * f);
+        }
+        let (out_at, out_len, _) = layer_at[l as usize];
+        rec.copy(&self.params, out_at * f, &self.misc, 3 * h * l * f, (out_len + 3) * f);
+    }
+
     /// Records the pose-independent half of the first layer for `n` points [N,3] into `h_tri` [N,H].
     pub fn record_triplane(&self, rec: &mut Recorder, points: &Buffer, h_tri: &Buffer, n: u32) -> Result<()> {
         rec.stage("deform_triplane");

@@ -4,9 +4,12 @@
 //! (0.8 L1 + 0.2 (1 - SSIM), + LPIPS-VGG when its weights are given) and the mask loss (L1 on alpha) against the frame, the render's
 //! backward, the skinning's backward to the mean offsets (`lbs_bwd`), the activations'
 //! backward and Adam with the release's groups, eps 1e-15 and learning rates / 10 at 75%.
+//! With `deform` a second, refined render adds the pose-driven network's offsets
+//! (from the frame's 6D body pose) to the mean offsets, with image weight 0.1 and the same mask
+//! weight; its gradients reach the mean offsets, log-scales and colours too, and the network
+//! and its triplane through `deform_bwd` (the geometry-weighted optimisation).
 //! Frames are drawn with balanced sampling: the photo as often as all generated frames.
-//! What this step does not do yet (the paper's refined render through the network, pose
-//! refinement, depth, normal and segmentation losses, Laplacians, seams, face and hand
+//! What this step does not do yet (pose refinement, depth, normal and segmentation losses, Laplacians, seams, face and hand
 //! terms) is listed in the README's Training section.
 use super::adam::{Adam, GroupConfig, Schedule};
 use super::fit::psnr;
@@ -23,7 +26,12 @@ use crate::passes::skin::GpuAvatar;
 use crate::scene::RenderSettings;
 use crate::{Error, Result};
 use crate::passes::lpips::{Lpips, LpipsWeights};
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, ImageView};
+use crate::avatar::network::triplane_points;
+use crate::body::procedural::PART_BODY;
+use crate::math::pose_6d;
+use crate::passes::deform::{pack_params, GpuDeformGrads, GpuDeformNet};
+use crate::passes::render::GpuGaussians;
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush};
 use std::collections::HashMap;
 
 const EXP: u32 = 0;
@@ -48,11 +56,19 @@ pub struct TrainConfig {
     /// LPIPS-VGG's weight in the image loss (the release: 1); used when the trainer is given
     /// LPIPS weights.
     pub lpips_weight: f32,
+    /// The refined render through the pose-driven deformation network (the paper's second
+    /// render, image weight `refined_image_weight`, mask weight as the base's). Off by default
+    /// for now: the network's backward (`deform_bwd`) is the plain per-Gaussian evaluation with
+    /// one atomic add per parameter, about 13 s a step on lavapipe for the tiny subject's 9,540
+    /// Gaussians (0.35 s without it).
+    pub deform: bool,
+    pub refined_image_weight: f32,
+    pub lr_network: f64,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3 }
     }
 }
 
@@ -82,7 +98,10 @@ impl TrainConfig {
                 "image_weight" => self.image_weight = num()? as f32,
                 "mask_weight" => self.mask_weight = num()? as f32,
                 "lpips_weight" => self.lpips_weight = num()? as f32,
-                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight)")),
+                "deform" => self.deform = flag()?,
+                "refined_image_weight" => self.refined_image_weight = num()? as f32,
+                "lr_network" => self.lr_network = num()?,
+                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network)")),
             }
         }
         Ok(())
@@ -120,6 +139,9 @@ pub fn schedule(subject: &Subject, cfg: &TrainConfig) -> Vec<(usize, usize)> {
 
 struct PerSize {
     loss: Loss,
+    /// The refined render's terms (image weights scaled by `refined_image_weight`).
+    loss_ref: Loss,
+    cot_ref: Cotangents,
     lpips: Option<Lpips>,
     rgb: Buffer,
     mask: Buffer,
@@ -140,6 +162,27 @@ pub struct AvatarTrainer {
     learn: Learnables,
     cfg: TrainConfig,
     lpips: Option<LpipsWeights>,
+    refined: Option<Refined>,
+}
+
+/// The refined render: the network's offsets on top of the mean offsets, its own render and
+/// gradients; the network's parameters are Adam's ("network": packed in `deform_bwd`'s order,
+/// "triplane"), copied into the forward's layouts each step.
+struct Refined {
+    net: GpuDeformNet,
+    grads: GpuDeformGrads,
+    points: Buffer,
+    dominant: Buffer,
+    h_tri: Buffer,
+    /// [N,3] network offsets, then mean offsets + network offsets.
+    net_offsets: Buffer,
+    offsets: Buffer,
+    /// The refined posed Gaussians (sigmas and colours shared with the base render).
+    posed: GpuGaussians,
+    renderer: Renderer,
+    render_grads: GpuGradients,
+    /// [N,3] d loss / d (refined canonical offsets).
+    d_offsets: Buffer,
 }
 
 impl AvatarTrainer {
@@ -147,16 +190,45 @@ impl AvatarTrainer {
     /// With `lpips` (VGG weights), LPIPS-VGG joins the image loss at `cfg.lpips_weight`.
     pub fn new(dev: &Device, avatar: Avatar, learn: Learnables, cfg: &TrainConfig, total_steps: u32, lpips: Option<LpipsWeights>) -> Result<AvatarTrainer> {
         let n = avatar.n;
-        let mut adam = Adam::new(
-            dev,
-            vec![
-                (GroupConfig::new("mean_offsets", cfg.lr_mean_offsets), learn.mean_offsets.clone()),
-                (GroupConfig::new("log_scales", cfg.lr_log_scales), learn.log_scales.clone()),
-                (GroupConfig::new("color_logits", cfg.lr_colors), learn.color_logits.clone()),
-            ],
-        )?;
+        let net = learn.net.to_net();
+        let mut groups = vec![
+            (GroupConfig::new("mean_offsets", cfg.lr_mean_offsets), learn.mean_offsets.clone()),
+            (GroupConfig::new("log_scales", cfg.lr_log_scales), learn.log_scales.clone()),
+            (GroupConfig::new("color_logits", cfg.lr_colors), learn.color_logits.clone()),
+        ];
+        if cfg.deform {
+            groups.push((GroupConfig::new("network", cfg.lr_network), pack_params(&net)));
+            groups.push((GroupConfig::new("triplane", cfg.lr_network), learn.net.triplane.clone()));
+        }
+        let mut adam = Adam::new(dev, groups)?;
         adam.schedule = Some(Schedule { total_steps: total_steps.max(1), at_fraction: 0.75, factor: 0.1 });
         let gpu = GpuAvatar::upload(dev, &avatar)?;
+        let refined = if cfg.deform {
+            let mut gnet = GpuDeformNet::upload(dev, &net, &avatar.ring_mask)?;
+            gnet.params = adam.group("network").param.clone();
+            gnet.triplane = adam.group("triplane").param.clone();
+            let mut grads = gnet.gradients(dev, n as u32)?;
+            grads.params = adam.group("network").grad.clone();
+            grads.triplane = adam.group("triplane").grad.clone();
+            // Hands and face get no offset: their dominant joint reads as 0 for the network.
+            let dom: Vec<u32> = avatar.dominant_joint.iter().zip(&avatar.parts).map(|(&d, &p)| if p == PART_BODY { d as u32 } else { 0 }).collect();
+            let posed_means = Buffer::new(dev, "refined.posed_means", n as u64 * 12)?;
+            Some(Refined {
+                points: Buffer::from_slice(dev, "refined.points", &triplane_points(&avatar.template_positions))?,
+                dominant: Buffer::from_slice(dev, "refined.dominant", &dom)?,
+                h_tri: Buffer::new(dev, "refined.h_tri", n as u64 * gnet.hidden as u64 * 4)?,
+                net_offsets: Buffer::new(dev, "refined.net_offsets", n as u64 * 12)?,
+                offsets: Buffer::new(dev, "refined.offsets", n as u64 * 12)?,
+                posed: GpuGaussians { n: n as u32, channels: 3, means: posed_means, sigmas: gpu.posed.sigmas.clone(), opacities: gpu.posed.opacities.clone(), features: gpu.posed.features.clone() },
+                renderer: Renderer::new(dev)?,
+                render_grads: GpuGradients::new(dev, n as u32, 3)?,
+                d_offsets: Buffer::new(dev, "refined.d_offsets", n as u64 * 12)?,
+                net: gnet,
+                grads,
+            })
+        } else {
+            None
+        };
         let mut settings = RenderSettings::persona(3);
         settings.background = vec![1.0; 3];
         Ok(AvatarTrainer {
@@ -173,6 +245,7 @@ impl AvatarTrainer {
             learn,
             cfg: cfg.clone(),
             lpips,
+            refined,
         })
     }
 
@@ -187,23 +260,21 @@ impl AvatarTrainer {
             let rgb = Buffer::new(dev, "train.target_rgb", px * 12)?;
             let mask = Buffer::new(dev, "train.target_mask", px * 4)?;
             let rgb_term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight };
-            let iw = self.cfg.image_weight;
-            let loss = Loss::new(
-                dev,
-                w,
-                h,
+            let terms = |iw: f32| {
                 vec![
                     rgb_term(LossKind::L1 { weight: None, mask: None }, 0.8 * iw),
                     rgb_term(LossKind::Ssim, 0.2 * iw),
                     LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: mask.clone(), weight: self.cfg.mask_weight },
                     rgb_term(LossKind::L2 { weight: None, mask: None }, 0.0),
-                ],
-            )?;
+                ]
+            };
+            let loss = Loss::new(dev, w, h, terms(self.cfg.image_weight))?;
+            let loss_ref = Loss::new(dev, w, h, terms(self.cfg.image_weight * self.cfg.refined_image_weight))?;
             let lpips = match &self.lpips {
                 Some(wt) if self.cfg.lpips_weight != 0.0 && wt.net.sizes(h, w).is_some() => Some(Lpips::new(dev, wt, w, h)?),
                 _ => None,
             };
-            self.sizes.insert((w, h), PerSize { loss, lpips, rgb, mask, cot: Cotangents::new(dev, w, h, 3)? });
+            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: Cotangents::new(dev, w, h, 3)?, lpips, rgb, mask, cot: Cotangents::new(dev, w, h, 3)? });
         }
         Ok(())
     }
@@ -213,6 +284,7 @@ impl AvatarTrainer {
         let (w, h) = (frame.width, frame.height);
         let cam = render_camera(&frame.camera);
         let transforms = self.avatar.frame_transforms(&frame.smplx.pose.full_pose, frame.smplx.pose.transl);
+        let pose6d = pose_6d(&frame.smplx.pose.full_pose[3..66]);
         {
             self.per_size(w, h)?;
             let ps = &self.sizes[&(w, h)];
@@ -221,8 +293,8 @@ impl AvatarTrainer {
         }
         let n = self.gpu.n as u64;
         let times = loop {
-            let ps = &self.sizes[&(w, h)];
             let (gpu, a) = (&self.gpu, &self.adam);
+            let ps = &self.sizes[&(w, h)];
             let mut rec = if timed { self.dev.recorder()?.with_timestamps()? } else { self.dev.recorder()? };
             rec.stage("activate");
             gpu.record_transforms(&mut rec, &transforms);
@@ -239,13 +311,51 @@ impl AvatarTrainer {
             }
             self.renderer.record_backward(&mut rec, &fwd, &gpu.posed, &ps.cot, &mut self.grads, self.deterministic)?;
             gpu.record_skin_bwd(&mut rec, &self.grads.means, &a.group("mean_offsets").grad, &self.v_transforms)?;
+            let mut fwd_ref = None;
+            if let Some(r) = &mut self.refined {
+                let nn = n as u32;
+                rec.stage("deform");
+                r.net.record_sync_from_params(&mut rec);
+                r.net.record_triplane(&mut rec, &r.points, &r.h_tri, nn)?;
+                r.net.record_pose(&mut rec, &pose6d);
+                r.net.record_frame(&mut rec, &r.h_tri, &r.dominant, &r.net_offsets, nn)?;
+                rec.dispatch(&AddVectorsPush { a: a.group("mean_offsets").param.gpu(), b: r.net_offsets.gpu(), out_: r.offsets.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
+                rec.stage("lbs_fwd");
+                let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: r.offsets.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: r.posed.means.gpu(), n: nn, _pad: 0 };
+                rec.dispatch(&push, n)?;
+                let f = r.renderer.record_frame(&mut rec, &r.posed, &cam, &self.settings)?;
+                ps.loss_ref.record(&mut rec, &f, &ps.cot_ref)?;
+                if let Some(lp) = &ps.lpips {
+                    let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: w * h };
+                    let wt = self.cfg.lpips_weight * self.cfg.image_weight * self.cfg.refined_image_weight;
+                    lp.record(&mut rec, &f.features, view, &ps.rgb, Some((&ps.cot_ref.features, wt)))?;
+                }
+                r.renderer.record_backward(&mut rec, &f, &r.posed, &ps.cot_ref, &mut r.render_grads, self.deterministic)?;
+                rec.stage("lbs_bwd");
+                let push = LbsBwdPush { v_posed: r.render_grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: r.d_offsets.gpu(), n: nn, _pad: 0 };
+                rec.dispatch(&push, n)?;
+                r.net.record_backward(&mut rec, &r.points, &r.dominant, &r.d_offsets, &r.grads, self.dev.info().float_atomics)?;
+                // The two renders' gradients meet in the shared parameters.
+                rec.stage("sum_grads");
+                let mo = &a.group("mean_offsets").grad;
+                rec.dispatch(&AddVectorsPush { a: mo.gpu(), b: r.d_offsets.gpu(), out_: mo.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
+                for (x, y, len) in [(&self.grads.sigmas, &r.render_grads.sigmas, n), (&self.grads.features, &r.render_grads.features, 3 * n)] {
+                    rec.dispatch(&AddVectorsPush { a: x.gpu(), b: y.gpu(), out_: x.gpu(), n: len as u32, _pad: 0 }, len)?;
+                }
+                fwd_ref = Some(f);
+            }
             rec.stage("activate_bwd");
             for (group, act, v_act, mode, len) in [("log_scales", &gpu.posed.sigmas, &self.grads.sigmas, EXP, n), ("color_logits", &gpu.posed.features, &self.grads.features, SIGMOID, 3 * n)] {
                 rec.dispatch(&ActivateBwdPush { activated: act.gpu(), v_out: v_act.gpu(), v_raw: a.group(group).grad.gpu(), n: len as u32, mode }, len)?;
             }
-            self.adam.record_step(&mut rec, Some(&fwd.isect_state))?;
+            self.adam.record_step_guarded(&mut rec, Some(&fwd.isect_state), fwd_ref.as_ref().map(|f| &f.isect_state))?;
             let times = rec.submit()?;
-            if self.renderer.finish(&mut fwd, times.clone())? {
+            let base_done = self.renderer.finish(&mut fwd, times.clone())?;
+            let refined_done = match (&mut self.refined, fwd_ref) {
+                (Some(r), Some(mut f)) => r.renderer.finish(&mut f, times.clone())?,
+                _ => true,
+            };
+            if base_done && refined_done {
                 break times;
             }
         };
@@ -312,6 +422,26 @@ impl AvatarTrainer {
         l.mean_offsets = self.adam.group("mean_offsets").param.read_vec(&self.dev, 3 * n)?;
         l.log_scales = self.adam.group("log_scales").param.read_vec(&self.dev, n)?;
         l.color_logits = self.adam.group("color_logits").param.read_vec(&self.dev, 3 * n)?;
+        if self.refined.is_some() {
+            let g = self.adam.group("network");
+            let flat: Vec<f32> = g.param.read_vec(&self.dev, g.n as usize)?;
+            let mut at = 0;
+            let mut take = |len: usize| {
+                let v = flat[at..at + len].to_vec();
+                at += len;
+                v
+            };
+            for (w, b) in l.net.layers.iter_mut() {
+                *w = take(w.len());
+                *b = take(b.len());
+            }
+            for (gm, bt) in l.net.norms.iter_mut() {
+                *gm = take(gm.len());
+                *bt = take(bt.len());
+            }
+            let t = self.adam.group("triplane");
+            l.net.triplane = t.param.read_vec(&self.dev, t.n as usize)?;
+        }
         Ok(l)
     }
 }
