@@ -163,13 +163,9 @@ pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32,
     Ok(BenchReport::from_frames(dev, c0, gaussians as u64, width, height, &times, walls))
 }
 
-/// The device's measured floating-point ceiling: `peak_fma` over enough invocations to fill
-/// it. Returns the report and GFLOP/s.
-pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
-    use persona_kernels::PeakFmaPush;
-    let invocations: u64 = 64 * 1024;
-    let iterations = 2048u32;
-    let out = Buffer::new(dev, "ceiling.out", invocations * 4)?;
+/// One untimed recording, then `frames` timed ones, each filled by `record(rec, index)` and
+/// submitted alone; the report of the timed ones.
+fn timed_recordings(dev: &Device, frames: u32, width: u32, height: u32, mut record: impl FnMut(&mut crate::device::Recorder, u32) -> Result<()>) -> Result<BenchReport> {
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let mut c0 = dev.counts();
@@ -178,8 +174,7 @@ pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
             c0 = dev.counts();
         }
         let mut rec = dev.recorder()?.with_timestamps()?;
-        rec.stage("peak_fma");
-        rec.dispatch(&PeakFmaPush { out_: out.gpu(), iterations, seed: 1.0 + i as f32 }, invocations)?;
+        record(&mut rec, i)?;
         let t0 = std::time::Instant::now();
         let st = rec.submit()?;
         if i > 0 {
@@ -187,7 +182,20 @@ pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
             times.push(st);
         }
     }
-    let r = BenchReport::from_frames(dev, c0, 0, 0, 0, &times, walls);
+    Ok(BenchReport::from_frames(dev, c0, 0, width, height, &times, walls))
+}
+
+/// The device's measured floating-point ceiling: `peak_fma` over enough invocations to fill
+/// it. Returns the report and GFLOP/s.
+pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
+    use persona_kernels::PeakFmaPush;
+    let invocations: u64 = 64 * 1024;
+    let iterations = 2048u32;
+    let out = Buffer::new(dev, "ceiling.out", invocations * 4)?;
+    let r = timed_recordings(dev, frames, 0, 0, |rec, i| {
+        rec.stage("peak_fma");
+        rec.dispatch(&PeakFmaPush { out_: out.gpu(), iterations, seed: 1.0 + i as f32 }, invocations)
+    })?;
     let flops = invocations as f64 * iterations as f64 * 64.0;
     let gflops = flops / (r.total_ms * 1e-3) / 1e9;
     Ok((r, gflops))
@@ -286,22 +294,7 @@ pub fn bench_lpips(dev: &Device, weights: &crate::passes::lpips::LpipsWeights, w
     let (img, target) = (Buffer::from_slice(dev, "bench.a", &a)?, Buffer::from_slice(dev, "bench.b", &b)?);
     let v = Buffer::new(dev, "bench.v_a", 3 * px as u64 * 4)?;
     let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: width * height };
-    let mut times = Vec::new();
-    let mut walls = Vec::new();
-    let mut c0 = dev.counts();
-    for i in 0..=frames {
-        if i == 1 {
-            c0 = dev.counts();
-        }
-        let mut rec = dev.recorder()?.with_timestamps()?;
-        lp.record(&mut rec, &img, view, &target, Some((&v, 1.0)))?;
-        let t0 = std::time::Instant::now();
-        let st = rec.submit()?;
-        if i > 0 {
-            walls.push(t0.elapsed().as_secs_f64() * 1e3);
-            times.push(st);
-        }
-    }
+    let r = timed_recordings(dev, frames, width, height, |rec, _| lp.record(rec, &img, view, &target, Some((&v, 1.0))))?;
     let (fwd, bwd) = lp.macs();
-    Ok((BenchReport::from_frames(dev, c0, 0, width, height, &times, walls), 2.0 * fwd as f64 / 1e9, 2.0 * bwd as f64 / 1e9))
+    Ok((r, 2.0 * fwd as f64 / 1e9, 2.0 * bwd as f64 / 1e9))
 }
