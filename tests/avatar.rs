@@ -259,3 +259,38 @@ fn avatar_files_round_trip_bitwise_and_reject_bad_files() {
     let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();
     assert!(leftovers.is_empty());
 }
+
+/// A subject's identity (shape coefficients, template vertex offsets, rest-joint offsets)
+/// shapes the avatar, is saved with it and applied again on load; coefficients beyond the
+/// model's must be zero.
+#[test]
+fn identity_is_applied_saved_and_rebuilt() {
+    use persona_engine::avatar::file::{load, save_avatar, BodyIdentity};
+    use persona_engine::avatar::BodyShape;
+    let body = procedural_body();
+    let plain = Avatar::build_with(&body.model, &body.parts, &[], 0).unwrap();
+    let v = body.model.num_vertices();
+    let mut betas = vec![0.0; 100];
+    betas[0] = 0.5;
+    let shape = BodyShape {
+        betas: betas.clone(),
+        vertex_offsets: (0..3 * v).map(|i| if i % 3 == 2 { 0.01 } else { 0.0 }).collect(),
+        joint_offsets: (0..55).map(|j| [0.0, if j == 15 { 0.02 } else { 0.0 }, 0.0]).collect(),
+    };
+    let a = Avatar::build_shaped(&body.model, &body.parts, &shape, 0).unwrap();
+    assert!(a.canonical_means != plain.canonical_means);
+    let no_joints = Avatar::build_shaped(&body.model, &body.parts, &BodyShape { joint_offsets: vec![], ..shape.clone() }, 0).unwrap();
+    let head = a.rest_joints[15][1] - no_joints.rest_joints[15][1];
+    assert!((head - 0.02).abs() < 1e-9 && a.rest_joints[12] == no_joints.rest_joints[12], "the head joint moved {head}");
+    let dir = std::env::temp_dir().join(format!("persona-identity-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("a.safetensors");
+    save_avatar(&path, &BodyIdentity::Procedural { betas: vec![] }, &a.initial_learnables(Default::default(), 1), &a).unwrap();
+    let (b, _, _) = load(&path, None).unwrap();
+    let worst = a.canonical_means.iter().zip(&b.canonical_means).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "rebuilt canonical means differ by {worst}");
+    betas[99] = 1.0;
+    let e = Avatar::build_shaped(&body.model, &body.parts, &BodyShape { betas, ..Default::default() }, 0).unwrap_err().to_string();
+    assert!(e.contains("coefficient 99"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -298,3 +298,43 @@ pub fn bench_lpips(dev: &Device, weights: &crate::passes::lpips::LpipsWeights, w
     let (fwd, bwd) = lp.macs();
     Ok((r, 2.0 * fwd as f64 / 1e9, 2.0 * bwd as f64 / 1e9))
 }
+
+/// One avatar training step (`training::avatar`) on the procedural avatar (about 152,000
+/// Gaussians) at `width x height`: the base render, with `deform` the refined render through
+/// the network too, image and mask losses (no LPIPS), backward, Adam. The target is the same
+/// avatar with other colours, posed from the dance.
+pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, deform: bool) -> Result<BenchReport> {
+    use crate::animation::builtin::builtin;
+    use crate::avatar::Avatar;
+    use crate::body::procedural::procedural_body;
+    use crate::data::maps::{render_camera, MapRenderer};
+    use crate::data::subject::FrameInfo;
+    use crate::data::{SmplxFrame, EXPRESSIONS};
+    use crate::training::avatar::{AvatarTrainer, TrainConfig};
+    let body = procedural_body();
+    let avatar = Avatar::build(&body.model, &body.parts, &[])?;
+    let n = avatar.n as u64;
+    let learn = avatar.initial_learnables(Default::default(), 1);
+    let mut target = learn.clone();
+    target.color_logits.iter_mut().enumerate().for_each(|(i, x)| *x = 0.5 * *x + ((i % 3) as f32 - 1.0));
+    let cam = Camera::framing(width, height);
+    let world = builtin("dance", 8).expect("dance").frames[3].clone();
+    let pose = crate::data::synth::to_camera_space(&world, &cam, avatar.rest_joints[0]);
+    let maps = MapRenderer::new(dev, avatar.clone(), Some(&target), [1.0, 1.0, 1.0])?.render(&pose, &render_camera(&cam))?;
+    let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose, expr: vec![0.0; EXPRESSIONS] } };
+    let cfg = TrainConfig { deform, steps: Some(frames + 2), ..Default::default() };
+    let mut t = AvatarTrainer::new(dev, avatar, learn, &cfg, frames + 2, None)?;
+    for _ in 0..2 {
+        t.step(&frame, &maps.rgb, &maps.alpha, false)?;
+    }
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    let c0 = dev.counts();
+    for _ in 0..frames {
+        let t0 = std::time::Instant::now();
+        let (_, st) = t.step(&frame, &maps.rgb, &maps.alpha, true)?;
+        walls.push(t0.elapsed().as_secs_f64() * 1e3);
+        times.push(st);
+    }
+    Ok(BenchReport::from_frames(dev, c0, n, width, height, &times, walls))
+}

@@ -27,8 +27,14 @@ pub enum Which {
         #[arg(long)]
         json: bool,
     },
-    /// One training step (forward, L1 + SSIM loss, backward, Adam) on the body-shaped cloud
+    /// One training step (forward, L1 + SSIM loss, backward, Adam) on the body-shaped cloud;
+    /// with --avatar, an avatar training step on the procedural avatar (skinning and its
+    /// backward, image and mask losses; --deform adds the refined render through the network)
     TrainStep {
+        #[arg(long)]
+        avatar: bool,
+        #[arg(long)]
+        deform: bool,
         #[arg(long, default_value_t = 167_000)]
         gaussians: usize,
         #[arg(long, default_value_t = 512)]
@@ -120,7 +126,11 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_splat(dev, gaussians, width, height, frames, 3)?, json)
         }
-        Which::TrainStep { gaussians, width, height, frames, deterministic, json } => {
+        Which::TrainStep { avatar: true, deform, width, height, frames, json, .. } => {
+            anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
+            print(&persona_engine::bench::bench_avatar_step(dev, width, height, frames, deform)?, json)
+        }
+        Which::TrainStep { gaussians, width, height, frames, deterministic, json, .. } => {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_train_step(dev, gaussians, width, height, frames, deterministic)?, json)
         }

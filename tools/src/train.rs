@@ -1,7 +1,7 @@
 //! `persona train`: an avatar from a subject (the release's layout or `persona synth`).
 use anyhow::{Context, Result};
-use persona_engine::avatar::file::{file_hash, save_with, BodyIdentity};
-use persona_engine::avatar::Avatar;
+use persona_engine::avatar::file::{file_hash, save_avatar, BodyIdentity};
+use persona_engine::avatar::{Avatar, BodyShape};
 use persona_engine::body::procedural::procedural_body;
 use persona_engine::body::smplx::BodyModel;
 use persona_engine::data::eval::evaluate;
@@ -69,18 +69,29 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     for w in &subject.warnings {
         eprintln!("warning: {w}");
     }
-    let (avatar, id) = match &a.smplx {
+    let (model, parts, id) = match &a.smplx {
         Some(p) => {
             let model = BodyModel::read(p)?;
             let parts = persona_engine::avatar::parts_from_weights(&model);
             let id = BodyIdentity::Smplx { name: p.file_name().and_then(|s| s.to_str()).unwrap_or_default().to_string(), hash: file_hash(p)? };
-            (Avatar::build_with(&model, &parts, &[], a.subdivisions)?, id)
+            (model, parts, id)
         }
         None => {
             let b = procedural_body();
-            (Avatar::build_with(&b.model, &b.parts, &[], a.subdivisions)?, BodyIdentity::Procedural { betas: vec![] })
+            (b.model, b.parts, BodyIdentity::Procedural { betas: vec![] })
         }
     };
+    // The subject's identity: shape coefficients, joint offsets, and the face offsets when
+    // they are per vertex of this model.
+    let ident = &subject.identity;
+    let vertex_offsets = if ident.face_offset.is_empty() || ident.face_offset.len() == 3 * model.num_vertices() {
+        ident.face_offset.clone()
+    } else {
+        eprintln!("warning: face_offset.json has {} vertices, the body model {}; face offsets are not applied", ident.face_offset.len() / 3, model.num_vertices());
+        Vec::new()
+    };
+    let shape = BodyShape { betas: ident.shape.clone(), vertex_offsets, joint_offsets: ident.joint_offset.clone() };
+    let avatar = Avatar::build_shaped(&model, &parts, &shape, a.subdivisions)?;
     let learn = avatar.initial_learnables(Default::default(), a.seed);
     let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: a.deform, ..Default::default() };
     if let Some(c) = &a.config {
@@ -103,7 +114,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let order = schedule(&subject, &cfg);
     let total = order.len() as u32;
     println!("{} Gaussians, {} steps on {} frames", avatar.n, total, subject.splits.iter().map(|s| s.frames.len()).sum::<usize>());
-    let save = |l: &persona_engine::avatar::file::Learnables| save_with(&a.out, &id, l, a.subdivisions).with_context(|| format!("writing {}", a.out.display()));
+    let save = |l: &persona_engine::avatar::file::Learnables| save_avatar(&a.out, &id, l, &avatar).with_context(|| format!("writing {}", a.out.display()));
     if total == 0 {
         save(&learn)?;
         println!("wrote the initial avatar to {}", a.out.display());

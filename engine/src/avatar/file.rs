@@ -115,6 +115,16 @@ pub fn save(path: &Path, id: &BodyIdentity, l: &Learnables) -> Result<()> {
 
 /// `save` for an avatar built with `subdivisions` (recorded in the config, rebuilt on load).
 pub fn save_with(path: &Path, id: &BodyIdentity, l: &Learnables, subdivisions: u32) -> Result<()> {
+    save_shaped(path, id, l, subdivisions, &super::BodyShape::default())
+}
+
+/// `save` for `avatar` as built: its subdivisions and identity (shape coefficients, vertex and
+/// joint offsets, stored as `identity_*` tensors) are applied again on load.
+pub fn save_avatar(path: &Path, id: &BodyIdentity, l: &Learnables, avatar: &Avatar) -> Result<()> {
+    save_shaped(path, id, l, avatar.subdivisions, &avatar.shape)
+}
+
+fn save_shaped(path: &Path, id: &BodyIdentity, l: &Learnables, subdivisions: u32, shape: &super::BodyShape) -> Result<()> {
     let n = l.log_scales.len();
     let c = l.net.config;
     let mut st = SafeTensors::default();
@@ -123,6 +133,16 @@ pub fn save_with(path: &Path, id: &BodyIdentity, l: &Learnables, subdivisions: u
     st.insert("color_logits", &[n, 3], l.color_logits.clone());
     st.insert("rgb_aux_logits", &[n, 3], l.rgb_aux_logits.clone());
     st.insert("seg_colors", &[n, 3], l.seg_colors.clone());
+    let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    if !shape.betas.is_empty() {
+        st.insert("identity_betas", &[shape.betas.len()], f(&shape.betas));
+    }
+    if !shape.vertex_offsets.is_empty() {
+        st.insert("identity_vertex_offsets", &[shape.vertex_offsets.len() / 3, 3], f(&shape.vertex_offsets));
+    }
+    if !shape.joint_offsets.is_empty() {
+        st.insert("identity_joint_offsets", &[shape.joint_offsets.len(), 3], shape.joint_offsets.iter().flatten().map(|&x| x as f32).collect());
+    }
     st.insert("triplane", &[3, c.channels, c.res, c.res], l.net.triplane.clone());
     for (i, (w, b)) in l.net.layers.iter().enumerate() {
         st.insert(&format!("W{i}"), &[b.len(), w.len() / b.len()], w.clone());
@@ -165,11 +185,23 @@ pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, Bo
         Some(v) => v.as_u64().filter(|&s| s <= 3).ok_or_else(|| Error::input(&file, "__metadata__.config.subdivisions", "expected 0 to 3"))? as u32,
     };
     let cfg = DeformConfig { channels: num(&cfgv, "triplane_channels")?, res: num(&cfgv, "triplane_res")?, hidden: num(&cfgv, "hidden")?, hidden_layers: num(&cfgv, "hidden_layers")? };
+    // The identity's tensors, when the avatar was built with one.
+    let ident = |name: &str| -> Result<Vec<f64>> {
+        match st.tensors.get(name) {
+            None => Ok(Vec::new()),
+            Some((_, d)) if d.iter().all(|v| v.is_finite()) => Ok(d.iter().map(|&x| x as f64).collect()),
+            Some(_) => Err(Error::input(&file, name, "expected finite values")),
+        }
+    };
+    let mut shape = super::BodyShape { betas: ident("identity_betas")?, vertex_offsets: ident("identity_vertex_offsets")?, joint_offsets: ident("identity_joint_offsets")?.chunks(3).map(|c| [c[0], c[1], c[2]]).collect() };
     let (avatar, id) = match body.get("kind").and_then(|k| k.as_str()) {
         Some("procedural") => {
             let betas: Vec<f64> = body.get("betas").and_then(|b| b.as_array()).map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
             let b = procedural_body();
-            (Avatar::build_with(&b.model, &b.parts, &betas, subdivisions)?, BodyIdentity::Procedural { betas })
+            if shape.betas.is_empty() {
+                shape.betas = betas.clone();
+            }
+            (Avatar::build_shaped(&b.model, &b.parts, &shape, subdivisions)?, BodyIdentity::Procedural { betas })
         }
         Some("smplx") => {
             let name = body.get("file").and_then(|x| x.as_str()).unwrap_or_default().to_string();
@@ -181,7 +213,7 @@ pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, Bo
             }
             let model = BodyModel::read(p)?;
             let parts = super::parts_from_weights(&model);
-            (Avatar::build_with(&model, &parts, &[], subdivisions)?, BodyIdentity::Smplx { name, hash })
+            (Avatar::build_shaped(&model, &parts, &shape, subdivisions)?, BodyIdentity::Smplx { name, hash })
         }
         _ => return Err(Error::input(&file, "__metadata__.body", "expected kind procedural or smplx")),
     };

@@ -20,6 +20,15 @@ use subdivide::Mesh;
 /// Skinning influences kept per Gaussian (renormalised).
 pub const INFLUENCES: usize = 8;
 
+/// A body's identity beyond the model: shape coefficients, template vertex offsets [V*3] and
+/// rest-joint offsets [55] (empty: none).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BodyShape {
+    pub betas: Vec<f64>,
+    pub vertex_offsets: Vec<f64>,
+    pub joint_offsets: Vec<[f64; 3]>,
+}
+
 #[derive(Clone, Debug)]
 pub struct Avatar {
     pub n: usize,
@@ -49,6 +58,8 @@ pub struct Avatar {
     pub ring_mask: Vec<[u8; NUM_BODY_JOINTS]>,
     /// Times the body mesh was subdivided (PERSONA: 2; synthetic test subjects use fewer).
     pub subdivisions: u32,
+    /// The identity it was built with (saved with the avatar, applied again on load).
+    pub shape: BodyShape,
 }
 
 /// The star pose: SMPL-X axis-angles with the hips turned +-1/3 rad about z.
@@ -131,11 +142,36 @@ impl Avatar {
 
     /// `build` with the mesh subdivided `subdivisions` times (0 to 3).
     pub fn build_with(model: &BodyModel, parts: &[u8], betas: &[f64], subdivisions: u32) -> crate::Result<Avatar> {
+        Self::build_shaped(model, parts, &BodyShape { betas: betas.to_vec(), ..Default::default() }, subdivisions)
+    }
+
+    /// `build_with` for a subject's identity: shape coefficients (trailing ones beyond the
+    /// model's count must be zero), per-vertex offsets of the template (the release's face
+    /// offsets) and per-joint offsets of the rest joints.
+    pub fn build_shaped(model: &BodyModel, parts: &[u8], shape: &BodyShape, subdivisions: u32) -> crate::Result<Avatar> {
         if subdivisions > 3 {
             return Err(crate::Error::Invalid(format!("{subdivisions} subdivisions; at most 3")));
         }
-        let shaped = model.shaped(betas, &[])?;
-        let rest = model.regress_joints(&shaped);
+        let keep = shape.betas.len().min(model.num_shape);
+        if let Some(i) = shape.betas[keep..].iter().position(|&b| b != 0.0) {
+            return Err(crate::Error::Invalid(format!("shape coefficient {} is {} but the body model has {} shape components", keep + i, shape.betas[keep + i], model.num_shape)));
+        }
+        let mut shaped = model.shaped(&shape.betas[..keep], &[])?;
+        if !shape.vertex_offsets.is_empty() {
+            if shape.vertex_offsets.len() != shaped.len() {
+                return Err(crate::Error::Invalid(format!("{} vertex offsets for a model of {} vertices", shape.vertex_offsets.len() / 3, shaped.len() / 3)));
+            }
+            shaped.iter_mut().zip(&shape.vertex_offsets).for_each(|(v, o)| *v += o);
+        }
+        let mut rest = model.regress_joints(&shaped);
+        if !shape.joint_offsets.is_empty() {
+            if shape.joint_offsets.len() != rest.len() {
+                return Err(crate::Error::Invalid(format!("{} joint offsets for {} joints", shape.joint_offsets.len(), rest.len())));
+            }
+            for (j, o) in rest.iter_mut().zip(&shape.joint_offsets) {
+                (0..3).for_each(|k| j[k] += o[k]);
+            }
+        }
         let mut fine = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec() };
         for _ in 0..subdivisions {
             fine = fine.subdivide();
@@ -221,6 +257,7 @@ impl Avatar {
             canonical,
             ring_mask: ring_masks(&model.parents),
             subdivisions,
+            shape: shape.clone(),
         })
     }
 

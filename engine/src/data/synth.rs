@@ -112,7 +112,7 @@ fn pose(rng: &mut Rng, motions: &[&str], noise: f64) -> MotionFrame {
 
 /// The world-space pose `f` seen from `cam`, in camera space (the layout's convention): the
 /// root rotation becomes R R_root and the translation R (J0 + trans) + t - J0 (J0 the pelvis).
-fn to_camera_space(f: &MotionFrame, cam: &Camera, pelvis: [f64; 3]) -> MotionFrame {
+pub fn to_camera_space(f: &MotionFrame, cam: &Camera, pelvis: [f64; 3]) -> MotionFrame {
     let r = DMat3::from_cols_array_2d(&cam.rot).transpose();
     let root = axis_angle([f.full_pose[0], f.full_pose[1], f.full_pose[2]]);
     let aa = matrix_axis_angle(r * root);

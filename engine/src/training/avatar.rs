@@ -155,7 +155,6 @@ pub struct AvatarTrainer {
     adam: Adam,
     renderer: Renderer,
     grads: GpuGradients,
-    v_transforms: Buffer,
     settings: RenderSettings,
     sizes: HashMap<(u32, u32), PerSize>,
     deterministic: bool,
@@ -234,7 +233,6 @@ impl AvatarTrainer {
         Ok(AvatarTrainer {
             dev: dev.clone(),
             grads: GpuGradients::new(dev, n as u32, 3)?,
-            v_transforms: Buffer::new(dev, "train.v_transforms", (crate::body::NUM_JOINTS * 12 * 4) as u64)?,
             renderer: Renderer::new(dev)?,
             avatar,
             gpu,
@@ -310,10 +308,14 @@ impl AvatarTrainer {
                 lp.record(&mut rec, &fwd.features, view, &ps.rgb, Some((&ps.cot.features, self.cfg.lpips_weight * self.cfg.image_weight)))?;
             }
             self.renderer.record_backward(&mut rec, &fwd, &gpu.posed, &ps.cot, &mut self.grads, self.deterministic)?;
-            gpu.record_skin_bwd(&mut rec, &self.grads.means, &a.group("mean_offsets").grad, &self.v_transforms)?;
+            // To the mean offsets only: no pose is refined yet, so the joint transforms'
+            // gradient (`lbs_bwd_transforms`, a reduction over every Gaussian) is not needed.
+            rec.stage("lbs_bwd");
+            let nn = n as u32;
+            let push = LbsBwdPush { v_posed: self.grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: a.group("mean_offsets").grad.gpu(), n: nn, _pad: 0 };
+            rec.dispatch(&push, n)?;
             let mut fwd_ref = None;
             if let Some(r) = &mut self.refined {
-                let nn = n as u32;
                 rec.stage("deform");
                 r.net.record_sync_from_params(&mut rec);
                 r.net.record_triplane(&mut rec, &r.points, &r.h_tri, nn)?;
