@@ -162,3 +162,23 @@ fn mismatched_frame_indices_are_named() {
     let e = open_err(&d);
     assert!(e.contains("smplx_params/9.json") && e.contains("frame 9"), "{e}");
 }
+
+/// A split's SMPL-X folder plays as a motion with the split's own cameras (`animate --camera
+/// motion`): the same poses and cameras the reader indexes.
+#[test]
+fn a_split_plays_as_a_motion_with_its_cameras() {
+    let s = Subject::open(subject()).unwrap();
+    let test = s.split("test");
+    let m = persona_engine::animation::files::read_persona_folder(&test.dir.join("smplx_optimized/smplx_params")).unwrap();
+    let cams = m.cameras.as_ref().expect("cam_params beside the folder");
+    assert_eq!(cams.len(), test.frames.len());
+    for (i, f) in test.frames.iter().enumerate() {
+        assert_eq!(m.frames[i], f.smplx.pose);
+        assert_eq!((cams[i].rot, cams[i].trans, cams[i].fx, cams[i].cx), (f.camera.rot, f.camera.trans, f.camera.fx, f.camera.cx));
+    }
+    // A folder without cameras beside it has none.
+    let d = damaged("nocams");
+    std::fs::remove_dir_all(d.join("test/cam_params")).unwrap();
+    let m = persona_engine::animation::files::read_persona_folder(&d.join("test/smplx_optimized/smplx_params")).unwrap();
+    assert!(m.cameras.is_none());
+}

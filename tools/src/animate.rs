@@ -54,7 +54,8 @@ pub struct Args {
     width: u32,
     #[arg(long, default_value_t = 512)]
     height: u32,
-    /// Camera path: fixed or orbit
+    /// Camera path: fixed, orbit, or motion (a PERSONA folder's own cam_params, whose
+    /// camera-space poses are rendered with the frames' intrinsics at --width x --height)
     #[arg(long, default_value = "fixed")]
     camera: CameraPath,
 }
@@ -77,6 +78,9 @@ pub fn build_avatar(avatar: &str, smplx: Option<&Path>) -> Result<Avatar> {
 #[allow(clippy::too_many_arguments)]
 pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &Motion, out: &Path, width: u32, height: u32, camera: CameraPath) -> Result<()> {
     anyhow::ensure!(width > 0 && height > 0 && !motion.is_empty(), "width, height and the motion's length must be positive");
+    if camera == CameraPath::Motion && motion.cameras.is_none() {
+        anyhow::bail!("{}: --camera motion needs the motion's cameras (cam_params/{{i}}.json beside smplx_optimized/ in a PERSONA folder)", motion.name);
+    }
     let mut player = Player::with_learnables(dev, avatar, learn, [1.0, 1.0, 1.0])?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let count = motion.len();
@@ -89,7 +93,10 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
     // Two frames in flight: the next frame renders while this one is written to disk.
     player.set_frames_in_flight(2);
     let submit = |player: &mut Player, i: usize| {
-        let cam = Player::camera(camera, width, height, i, count);
+        let cam = match (&motion.cameras, camera) {
+            (Some(cams), CameraPath::Motion) => persona_engine::data::maps::render_camera(&persona_engine::scene::Camera { width, height, ..cams[i].clone() }),
+            _ => Player::camera(camera, width, height, i, count),
+        };
         player.submit(&motion.frames[i], &cam, false).with_context(|| format!("{}: frame {i}", motion.name))
     };
     let t = std::time::Instant::now();

@@ -77,5 +77,5 @@ pub fn builtin(name: &str, frames: usize) -> Option<Motion> {
             m
         })
         .collect();
-    Some(Motion { name: name.into(), fps: 30.0, frames: out, betas: vec![] })
+    Some(Motion { name: name.into(), fps: 30.0, frames: out, betas: vec![], cameras: None })
 }

@@ -75,7 +75,15 @@ pub fn read_persona_folder(dir: &Path) -> Result<Motion> {
         return Err(Error::file(&name, "no {i}.json frames in this folder"));
     }
     let frames = ids.iter().map(|i| read_persona_frame(&dir.join(format!("{i}.json")))).collect::<Result<Vec<_>>>()?;
-    Ok(Motion { name, fps: 30.0, frames, betas: vec![] })
+    // The split's cameras, two folders up (SPLIT/cam_params beside SPLIT/smplx_optimized):
+    // all of them or none. Their size comes from the caller (the files have none).
+    let cams = dir.join("../../cam_params");
+    let cameras = if ids.iter().all(|i| cams.join(format!("{i}.json")).exists()) {
+        Some(ids.iter().map(|i| crate::data::read_camera(&cams.join(format!("{i}.json")), 1, 1)).collect::<Result<Vec<_>>>()?)
+    } else {
+        None
+    };
+    Ok(Motion { name, fps: 30.0, frames, betas: vec![], cameras })
 }
 
 /// AMASS-style npz: `poses` [T,165] (SMPL-X) or [T,156] (SMPL-H: body, then hands), `trans`
@@ -106,7 +114,7 @@ pub fn read_amass(path: &Path) -> Result<Motion> {
         .collect();
     let fps = if z.has("mocap_framerate") { z.scalar_f64("mocap_framerate")? } else { 30.0 };
     let betas = if z.has("betas") { z.f64s("betas", &[Dim::Any])? } else { vec![] };
-    Ok(Motion { name: f, fps, frames, betas })
+    Ok(Motion { name: f, fps, frames, betas, cameras: None })
 }
 
 /// A motion by name (built-in) or path (folder of PERSONA json frames, or an AMASS npz).

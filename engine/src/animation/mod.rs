@@ -23,6 +23,9 @@ pub struct Motion {
     pub frames: Vec<MotionFrame>,
     /// Shape coefficients when the source has them.
     pub betas: Vec<f64>,
+    /// One camera per frame when the source has them (a PERSONA split's `cam_params/`; its
+    /// poses are then in camera space: render with `data::maps::render_camera`).
+    pub cameras: Option<Vec<crate::scene::Camera>>,
 }
 
 impl Motion {
@@ -46,6 +49,8 @@ pub enum CameraPath {
     Fixed,
     /// One turn around the body over the motion.
     Orbit,
+    /// The motion's own cameras (`cam_params/{i}.json` beside a PERSONA folder).
+    Motion,
 }
 
 impl std::str::FromStr for CameraPath {
@@ -54,7 +59,8 @@ impl std::str::FromStr for CameraPath {
         match s {
             "fixed" => Ok(CameraPath::Fixed),
             "orbit" => Ok(CameraPath::Orbit),
-            _ => Err(format!("unknown camera path {s:?}; expected fixed or orbit")),
+            "motion" => Ok(CameraPath::Motion),
+            _ => Err(format!("unknown camera path {s:?}; expected fixed, orbit or motion")),
         }
     }
 }

@@ -83,6 +83,8 @@ impl Player {
         let angle = match path {
             CameraPath::Fixed => 0.0,
             CameraPath::Orbit => i as f64 / count.max(1) as f64 * std::f64::consts::TAU,
+            // The motion's own cameras are the caller's (`Motion::cameras`); fixed otherwise.
+            CameraPath::Motion => 0.0,
         };
         Camera::orbit(width, height, angle)
     }
