@@ -51,22 +51,8 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
 /// [cx, cy], as PERSONA's cam_params, and optionally `width`, `height`) or, without one, the
 /// framing camera of a standing body; `width`/`height` from the flags when the file has none.
 pub fn camera(json: Option<&Path>, width: u32, height: u32) -> Result<Camera> {
-    let Some(p) = json else { return Ok(Camera::framing(width, height)) };
-    let name = p.display().to_string();
-    let text = std::fs::read_to_string(p).with_context(|| format!("{name}: reading the camera"))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{name}: not JSON"))?;
-    let nums = |key: &str, n: usize| -> Result<Vec<f64>> {
-        let flat: Vec<f64> = match &v[key] {
-            serde_json::Value::Array(a) => a.iter().flat_map(|x| if let Some(r) = x.as_array() { r.iter().map(|y| y.as_f64()).collect::<Vec<_>>() } else { vec![x.as_f64()] }).collect::<Option<Vec<f64>>>().with_context(|| format!("{name}: {key}: expected numbers"))?,
-            serde_json::Value::Null => anyhow::bail!("{name}: {key}: missing"),
-            _ => anyhow::bail!("{name}: {key}: expected an array"),
-        };
-        anyhow::ensure!(flat.len() == n, "{name}: {key}: expected {n} numbers, found {}", flat.len());
-        Ok(flat)
-    };
-    let (r, t, f, c) = (nums("R", 9)?, nums("t", 3)?, nums("focal", 2)?, nums("princpt", 2)?);
-    let size = |key: &str, flag: u32| v[key].as_u64().map_or(Ok(flag), |x| u32::try_from(x).with_context(|| format!("{name}: {key}")));
-    let cam = Camera { rot: [[r[0], r[1], r[2]], [r[3], r[4], r[5]], [r[6], r[7], r[8]]], trans: [t[0], t[1], t[2]], fx: f[0], fy: f[1], cx: c[0], cy: c[1], width: size("width", width)?, height: size("height", height)? };
-    cam.validate(&name)?;
-    Ok(cam)
+    match json {
+        Some(p) => Ok(persona_engine::data::read_camera(p, width, height)?),
+        None => Ok(Camera::framing(width, height)),
+    }
 }

@@ -129,23 +129,25 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     } else {
         0
     };
-    // Frames are read once and kept while they fit in 2 GiB.
     let mut cache: HashMap<(usize, usize), FrameData> = HashMap::new();
     let mut cached_bytes = 0usize;
     let (mut psnrs, mut last_good) = (Vec::new(), None);
     let t0 = std::time::Instant::now();
     for (s, &(si, fi)) in order.iter().enumerate().skip(start) {
         let split = &subject.splits[si];
-        let data = match cache.get(&(si, fi)) {
-            Some(d) => d.clone(),
-            None => {
-                let d = split.load(fi)?;
-                let bytes = 16 * d.mask.len();
-                if cached_bytes + bytes < 2 << 30 {
-                    cached_bytes += bytes;
-                    cache.insert((si, fi), d.clone());
-                }
-                d
+        // Frames are read once and kept while they fit in 2 GiB; the rest are read per step.
+        let loaded;
+        let data = if let Some(d) = cache.get(&(si, fi)) {
+            d
+        } else {
+            let d = split.load(fi)?;
+            let bytes = 16 * d.mask.len();
+            if cached_bytes + bytes < 2 << 30 {
+                cached_bytes += bytes;
+                cache.entry((si, fi)).or_insert(d)
+            } else {
+                loaded = d;
+                &loaded
             }
         };
         let r = match trainer.step(&split.frames[fi], &data.rgb, &data.mask, false) {

@@ -5,9 +5,9 @@ use crate::io::npz::{Dim, Npz};
 use crate::{Error, Result};
 use std::path::Path;
 
-pub(crate) fn floats(file: &str, v: &serde_json::Value, key: &str, want: usize) -> Result<Vec<f64>> {
-    let x = v.get(key).ok_or_else(|| Error::input(file, key, "missing"))?;
-    let mut out = Vec::new();
+/// Every number of a value (a number or nested lists of them), or None if it holds anything
+/// else.
+pub(crate) fn numbers(x: &serde_json::Value) -> Option<Vec<f64>> {
     fn walk(x: &serde_json::Value, out: &mut Vec<f64>) -> bool {
         match x {
             serde_json::Value::Number(n) => {
@@ -18,9 +18,13 @@ pub(crate) fn floats(file: &str, v: &serde_json::Value, key: &str, want: usize) 
             _ => false,
         }
     }
-    if !walk(x, &mut out) {
-        return Err(Error::input(file, key, "expected numbers (nested lists)"));
-    }
+    let mut out = Vec::new();
+    walk(x, &mut out).then_some(out)
+}
+
+pub(crate) fn floats(file: &str, v: &serde_json::Value, key: &str, want: usize) -> Result<Vec<f64>> {
+    let x = v.get(key).ok_or_else(|| Error::input(file, key, "missing"))?;
+    let out = numbers(x).ok_or_else(|| Error::input(file, key, "expected numbers (nested lists)"))?;
     if out.len() != want {
         return Err(Error::input(file, key, format!("expected {want} numbers, found {}", out.len())));
     }

@@ -257,17 +257,7 @@ fn read_identity(root: &Path, warnings: &mut Vec<String>) -> Result<Identity> {
             Some(k) if v.get(k).is_some() => v[k].clone(),
             _ => v,
         };
-        let mut out = Vec::new();
-        fn walk(x: &serde_json::Value, out: &mut Vec<f64>) -> bool {
-            match x {
-                serde_json::Value::Number(n) => n.as_f64().map(|f| out.push(f)).is_some(),
-                serde_json::Value::Array(a) => a.iter().all(|e| walk(e, out)),
-                _ => false,
-            }
-        }
-        if !walk(&v, &mut out) {
-            return Err(Error::file(&file, "expected numbers (nested lists)"));
-        }
+        let out = crate::animation::files::numbers(&v).ok_or_else(|| Error::file(&file, "expected numbers (nested lists)"))?;
         if let Some(x) = out.iter().find(|x| !x.is_finite()) {
             return Err(Error::file(&file, format!("expected finite values, found {x}")));
         }
