@@ -153,7 +153,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         let r = match trainer.step(&split.frames[fi], &data.rgb, &data.mask, false) {
             Ok((r, _)) => r,
             Err(e) => {
-                let kept = if last_good.is_some() { format!("; the checkpoint of step {} in {} is kept", last_good.unwrap(), a.out.display()) } else { String::new() };
+                let kept = last_good.map_or(String::new(), |s| format!("; the checkpoint of step {s} in {} is kept", a.out.display()));
                 return Err(anyhow::anyhow!("step {}: {e}{kept}", s + 1));
             }
         };
