@@ -294,3 +294,62 @@ fn identity_is_applied_saved_and_rebuilt() {
     assert!(e.contains("coefficient 99"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn expression_moves_the_face_as_the_model_does() {
+    use persona_engine::avatar::BodyShape;
+    use persona_engine::animation::player::Player;
+    use persona_engine::animation::MotionFrame;
+    use persona_engine::kernels::cpu::lbs::expr_fwd;
+    let body = procedural_body();
+    let a = Avatar::build_with(&body.model, &body.parts, &[], 1).unwrap();
+    let ex = &a.expression;
+    assert_eq!(ex.count, 10);
+    assert!(!ex.index.is_empty());
+    let mut rng = Rng::new(7);
+    let expr: Vec<f64> = (0..50).map(|e| if e < 10 { rng.range(-1.5, 1.5) } else { 0.0 }).collect();
+    // The same face built with the expression as template offsets.
+    let rest = body.model.shaped(&[], &expr[..10]).unwrap();
+    let offsets: Vec<f64> = rest.iter().zip(&body.model.v_template).map(|(x, t)| x - t).collect();
+    let b = Avatar::build_shaped(&body.model, &body.parts, &BodyShape { vertex_offsets: offsets, ..Default::default() }, 1).unwrap();
+    let got = ex.offsets(a.n, &expr).unwrap();
+    let mut worst = 0.0f64;
+    let mut moved = 0.0f64;
+    for &i in &ex.index {
+        let i = i as usize;
+        if a.parts[i] == PART_BODY {
+            continue; // body Gaussians' weights come from neighbours that the offsets move
+        }
+        for k in 0..3 {
+            let want = (b.canonical_means[3 * i + k] - a.canonical_means[3 * i + k]) as f64;
+            worst = worst.max((got[3 * i + k] - want).abs());
+            moved = moved.max(want.abs());
+        }
+    }
+    assert!(moved > 0.005, "the expression moves the face by {moved}");
+    assert!(worst < 2e-6, "expression offsets differ from the model's by {worst:.3e}");
+    let mut bad = expr.clone();
+    bad[12] = 0.5;
+    assert!(ex.offsets(a.n, &bad).unwrap_err().to_string().contains("coefficient 12"));
+
+    // On the GPU (`expr_fwd` against its twin) through a player's frame: offsets added on zero.
+    let dev = device();
+    let mut p = Player::new(&dev, a.clone(), [1.0; 3]).unwrap();
+    let mut frame = MotionFrame::rest();
+    frame.expression = expr.clone();
+    let cam = persona_engine::scene::Camera::orbit(64, 64, 0.0);
+    p.render(&frame, &cam, false).unwrap();
+    let gpu: Vec<f32> = p.gpu.offsets.read_vec(&dev, 3 * a.n).unwrap();
+    let dirs: Vec<f64> = ex.dirs.iter().map(|&d| d as f64).collect();
+    let mut want = vec![0.0; 3 * a.n];
+    expr_fwd(&expr[..10], &ex.index, &dirs, &mut want);
+    let e = gpu.iter().zip(&want).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max);
+    assert!(e < 1e-6, "expr_fwd: {e:.3e}");
+    // Twice: the offsets do not accumulate over frames.
+    p.render(&frame, &cam, false).unwrap();
+    let again: Vec<f32> = p.gpu.offsets.read_vec(&dev, 3 * a.n).unwrap();
+    assert_eq!(gpu, again);
+    frame.expression = bad;
+    assert!(p.render(&frame, &cam, false).is_err());
+    assert_clean(&dev);
+}

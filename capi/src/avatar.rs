@@ -115,7 +115,7 @@ fn new_avatar(ctx: *mut PersonaContext, out: *mut *mut PersonaAvatar, make: impl
     let mut player = make(ctx)?;
     player.set_frames_in_flight(IN_FLIGHT + 1);
     let camera = Camera::framing(512, 512);
-    let frame = MotionFrame { full_pose: vec![0.0; 165], transl: [0.0; 3] };
+    let frame = MotionFrame::rest();
     // SAFETY: `out` is a valid pointer to write.
     unsafe { *out = Box::into_raw(Box::new(PersonaAvatar { player, frame, camera, pending: VecDeque::new(), overflowed: 0, sized_for: None })) };
     Ok(())
@@ -205,7 +205,7 @@ pub extern "C" fn persona_avatar_set_pose(avatar: *mut PersonaAvatar, full_pose:
         if let Some(x) = pose.iter().chain(t).find(|x| !x.is_finite()) {
             return Err(invalid(format!("the pose holds a non-finite value {x}")));
         }
-        a.frame = MotionFrame { full_pose: pose.iter().map(|&v| v as f64).collect(), transl: [t[0] as f64, t[1] as f64, t[2] as f64] };
+        a.frame = MotionFrame { full_pose: pose.iter().map(|&v| v as f64).collect(), transl: [t[0] as f64, t[1] as f64, t[2] as f64], expression: Vec::new() };
         Ok(())
     })
 }

@@ -309,7 +309,7 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     use crate::body::procedural::procedural_body;
     use crate::data::maps::{render_camera, MapRenderer};
     use crate::data::subject::FrameInfo;
-    use crate::data::{SmplxFrame, EXPRESSIONS};
+    use crate::data::SmplxFrame;
     use crate::training::avatar::{AvatarTrainer, TrainConfig};
     let body = procedural_body();
     let avatar = Avatar::build(&body.model, &body.parts, &[])?;
@@ -321,7 +321,7 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     let world = builtin("dance", 8).expect("dance").frames[3].clone();
     let pose = crate::data::synth::to_camera_space(&world, &cam, avatar.rest_joints[0]);
     let maps = MapRenderer::new(dev, avatar.clone(), Some(&target), [1.0, 1.0, 1.0])?.render(&pose, &render_camera(&cam))?;
-    let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose, expr: vec![0.0; EXPRESSIONS] } };
+    let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose } };
     let cfg = TrainConfig { deform, steps: Some(frames + 2), ..Default::default() };
     let mut t = AvatarTrainer::new(dev, avatar, learn, &cfg, frames + 2, None)?;
     for _ in 0..2 {

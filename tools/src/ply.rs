@@ -33,7 +33,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
             let motion = load_motion(m, a.frames)?;
             motion.frames.get(a.frame).cloned().with_context(|| format!("{m}: frame {}: the motion has {} frames", a.frame, motion.len()))?
         }
-        None => persona_engine::animation::MotionFrame { full_pose: vec![0.0; 165], transl: [0.0; 3] },
+        None => persona_engine::animation::MotionFrame::rest(),
     };
     let (avatar, learn) = a.avatar.load()?;
     let mut player = Player::with_learnables(dev, avatar, Some(&learn), [1.0, 1.0, 1.0])?;

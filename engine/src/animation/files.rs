@@ -49,7 +49,8 @@ pub fn read_persona_frame(path: &Path) -> Result<MotionFrame> {
     p.extend(floats(&file, &v, "lhand_pose", 45)?);
     p.extend(floats(&file, &v, "rhand_pose", 45)?);
     let t = floats(&file, &v, "trans", 3)?;
-    Ok(MotionFrame { full_pose: p, transl: [t[0], t[1], t[2]] })
+    let expression = if v.get("expr").is_some() { floats(&file, &v, "expr", crate::body::EXPRESSIONS)? } else { Vec::new() };
+    Ok(MotionFrame { full_pose: p, transl: [t[0], t[1], t[2]], expression })
 }
 
 /// A folder of `{i}.json` frames (PERSONA's `smplx_optimized/smplx_params/`), in the order of
@@ -113,7 +114,7 @@ pub fn read_amass(path: &Path) -> Result<Motion> {
                 p[..66].copy_from_slice(&row[..66]);
                 p[75..].copy_from_slice(&row[66..]);
             }
-            MotionFrame { full_pose: p, transl: [trans[3 * i], trans[3 * i + 1], trans[3 * i + 2]] }
+            MotionFrame { full_pose: p, transl: [trans[3 * i], trans[3 * i + 1], trans[3 * i + 2]], expression: Vec::new() }
         })
         .collect();
     let fps = if z.has("mocap_framerate") { z.scalar_f64("mocap_framerate")? } else { 30.0 };

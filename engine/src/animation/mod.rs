@@ -13,6 +13,8 @@ pub struct MotionFrame {
     /// [55 x 3] axis-angle, SMPL-X order.
     pub full_pose: Vec<f64>,
     pub transl: [f64; 3],
+    /// Expression coefficients (PERSONA's `expr`, 50); empty: neutral.
+    pub expression: Vec<f64>,
 }
 
 /// A sequence of poses.
@@ -39,7 +41,7 @@ impl Motion {
 
 impl MotionFrame {
     pub fn rest() -> Self {
-        MotionFrame { full_pose: vec![0.0; NUM_JOINTS * 3], transl: [0.0; 3] }
+        MotionFrame { full_pose: vec![0.0; NUM_JOINTS * 3], transl: [0.0; 3], expression: Vec::new() }
     }
 }
 

@@ -130,7 +130,11 @@ impl Player {
         if let Some((net, h_tri, dominant)) = &self.deform {
             net.record_pose(&mut rec, &pose6d);
             net.record_frame(&mut rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
+        } else if gpu.has_expression() {
+            // Without a network nothing else writes the offsets: the expression adds onto zero.
+            rec.fill(&gpu.offsets, 0);
         }
+        gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &frame.expression)?;
         gpu.record_skin(&mut rec)?;
         if self.with_normals {
             gpu.record_normals(&mut rec)?;

@@ -29,6 +29,44 @@ pub struct BodyShape {
     pub joint_offsets: Vec<[f64; 3]>,
 }
 
+/// The body model's expression directions on the Gaussians that have any, in canonical space
+/// (rest-space directions through each Gaussian's blended canonical rotation, so that an
+/// offset added before skinning moves it as the expression moves the model's surface).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExpressionBasis {
+    /// Coefficients used (the model's, at most `EXPRESSIONS`).
+    pub count: usize,
+    /// [M] Gaussians with a non-zero direction.
+    pub index: Vec<u32>,
+    /// [M,3,count]
+    pub dirs: Vec<f32>,
+}
+
+impl ExpressionBasis {
+    /// The canonical offsets [N,3] of expression `expr` (coefficients beyond `count` must be
+    /// zero, as a model without them cannot show them).
+    pub fn offsets(&self, n: usize, expr: &[f64]) -> crate::Result<Vec<f64>> {
+        let c = self.coefficients(expr)?;
+        let dirs: Vec<f64> = self.dirs.iter().map(|&d| d as f64).collect();
+        let mut out = vec![0.0; 3 * n];
+        persona_kernels::cpu::lbs::expr_fwd(&c, &self.index, &dirs, &mut out);
+        Ok(out)
+    }
+
+    /// `expr` cut or padded to `count` values, checked.
+    pub fn coefficients(&self, expr: &[f64]) -> crate::Result<Vec<f64>> {
+        if let Some(x) = expr.iter().find(|x| !x.is_finite()) {
+            return Err(crate::Error::Invalid(format!("an expression coefficient is {x}")));
+        }
+        if let Some(i) = expr.iter().skip(self.count).position(|&x| x != 0.0) {
+            return Err(crate::Error::Invalid(format!("expression coefficient {} is {} but the body model has {} expression components", self.count + i, expr[self.count + i], self.count)));
+        }
+        let mut c = expr.iter().take(self.count).copied().collect::<Vec<_>>();
+        c.resize(self.count, 0.0);
+        Ok(c)
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Avatar {
     pub n: usize,
@@ -60,6 +98,8 @@ pub struct Avatar {
     pub subdivisions: u32,
     /// The identity it was built with (saved with the avatar, applied again on load).
     pub shape: BodyShape,
+    /// Expression directions (empty for a model without any).
+    pub expression: ExpressionBasis,
 }
 
 /// The star pose: SMPL-X axis-angles with the hips turned +-1/3 rad about z.
@@ -133,6 +173,35 @@ fn body_ancestor(parents: &[i32], mut j: usize) -> usize {
     j
 }
 
+/// The model's first `EXPRESSIONS` expression directions carried to the subdivided mesh and
+/// turned into canonical space.
+fn expression_basis(model: &BodyModel, fine: &Mesh, canonical: &[Rigid], joints: &[u32], weights: &[f32]) -> ExpressionBasis {
+    let count = model.num_expression.min(crate::body::EXPRESSIONS);
+    let s = model.num_shape + model.num_expression;
+    let base = (0..model.num_vertices())
+        .map(|v| {
+            let d: Vec<f32> = (0..3).flat_map(|k| (0..count).map(move |e| (v, k, e))).map(|(v, k, e)| model.shapedirs[(3 * v + k) * s + model.num_shape + e] as f32).collect();
+            d.iter().any(|&x| x != 0.0).then_some(d)
+        })
+        .collect();
+    let mut out = ExpressionBasis { count, ..Default::default() };
+    for (i, d) in fine.carry_sparse(base, 3 * count).into_iter().enumerate() {
+        let Some(d) = d else { continue };
+        let mut lin = crate::math::DMat3::ZERO;
+        for k in 0..INFLUENCES {
+            lin += canonical[joints[i * INFLUENCES + k] as usize].r * weights[i * INFLUENCES + k] as f64;
+        }
+        out.index.push(i as u32);
+        let mut rotated = vec![0.0f32; 3 * count];
+        for e in 0..count {
+            let v = lin * DVec3::new(d[e] as f64, d[count + e] as f64, d[2 * count + e] as f64);
+            (0..3).for_each(|k| rotated[k * count + e] = v[k] as f32);
+        }
+        out.dirs.extend(rotated);
+    }
+    out
+}
+
 impl Avatar {
     /// Builds the avatar of `model` with shape `betas` and vertex labels `parts`, on the mesh
     /// subdivided twice (PERSONA's).
@@ -172,7 +241,7 @@ impl Avatar {
                 (0..3).for_each(|k| j[k] += o[k]);
             }
         }
-        let mut fine = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec() };
+        let mut fine = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec(), midpoints: Vec::new() };
         for _ in 0..subdivisions {
             fine = fine.subdivide();
         }
@@ -239,6 +308,7 @@ impl Avatar {
                 (ms.sqrt().max(1e-5).ln()) as f32
             })
             .collect();
+        let expression = expression_basis(model, &fine, &canonical, &skin_joints, &skin_weights);
         let template_positions: Vec<f32> = fine.positions.iter().map(|&v| v as f32).collect();
         let colors = texture::procedural_colors(&template_positions, &fine.parts);
         Ok(Avatar {
@@ -258,6 +328,7 @@ impl Avatar {
             ring_mask: ring_masks(&model.parents),
             subdivisions,
             shape: shape.clone(),
+            expression,
         })
     }
 

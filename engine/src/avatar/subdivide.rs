@@ -14,6 +14,9 @@ pub struct Mesh {
     pub joints: usize,
     /// [V]
     pub parts: Vec<u8>,
+    /// For each vertex a subdivision added, the two ends of the edge it splits (earlier
+    /// vertices, so any per-vertex attribute can be carried afterwards in index order).
+    pub midpoints: Vec<(u32, u32)>,
 }
 
 impl Mesh {
@@ -42,6 +45,7 @@ impl Mesh {
             }
             // A split edge between two parts belongs to the body.
             out.parts.push(if self.parts[a] == self.parts[b] { self.parts[a] } else { 0 });
+            out.midpoints.push((a as u32, b as u32));
             midpoint.insert(key, m);
             m
         };
@@ -49,6 +53,30 @@ impl Mesh {
             let (a, b, c) = (f[0], f[1], f[2]);
             let (ab, bc, ca) = (mid(a, b, &mut out), mid(b, c, &mut out), mid(c, a, &mut out));
             out.faces.extend([a, ab, ca, ab, b, bc, ca, bc, c, ab, bc, ca]);
+        }
+        out
+    }
+
+    /// Vertices the subdivisions started from.
+    pub fn base_vertices(&self) -> usize {
+        self.num_vertices() - self.midpoints.len()
+    }
+
+    /// Carries a sparse per-vertex attribute of the base mesh (`dim` values per vertex, `None`
+    /// for all zero) to every vertex, as the positions were: midpoints average their edge's ends.
+    pub fn carry_sparse(&self, base: Vec<Option<Vec<f32>>>, dim: usize) -> Vec<Option<Vec<f32>>> {
+        let mut out = base;
+        debug_assert_eq!(out.len(), self.base_vertices());
+        for &(a, b) in &self.midpoints {
+            let v = match (&out[a as usize], &out[b as usize]) {
+                (None, None) => None,
+                (x, y) => {
+                    let zero = vec![0.0; dim];
+                    let (x, y) = (x.as_ref().unwrap_or(&zero), y.as_ref().unwrap_or(&zero));
+                    Some(x.iter().zip(y).map(|(p, q)| 0.5 * (p + q)).collect())
+                }
+            };
+            out.push(v);
         }
         out
     }

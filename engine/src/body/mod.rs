@@ -9,6 +9,9 @@ pub const NUM_JOINTS: usize = 55;
 /// Body joints 1..=21 drive the deformation network.
 pub const NUM_BODY_JOINTS: usize = 21;
 
+/// Expression coefficients a frame carries (the release fits 50 of SMPL-X's 100).
+pub const EXPRESSIONS: usize = 50;
+
 /// SMPL-X joint names, in order.
 pub const JOINT_NAMES: [&str; NUM_JOINTS] = [
     "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle", "right_ankle", "spine3",

@@ -276,13 +276,20 @@ fn into_model(b: Builder, j: &[[f64; 3]; NUM_JOINTS]) -> ProceduralBody {
             j_regressor[jt * v + start + k] = 1.0 / m as f64;
         }
     }
-    // Blend shapes: 10 shape components (height, build, then zeros) and 10 expression ones.
+    // Blend shapes: 10 shape components (height, build, then zeros) and 10 expression ones
+    // on the face (smooth bumps at the mouth, cheeks and brows; see `expression_field`).
     let s = 20;
     let mut shapedirs = vec![0.0; v * 3 * s];
     for i in 0..v {
         for k in 0..3 {
             shapedirs[(i * 3 + k) * s] = 0.1 * b.verts[i][k];
             shapedirs[(i * 3 + k) * s + 1] = 0.1 * (b.verts[i][k] - b.centres[i][k]);
+        }
+        if b.parts[i] == PART_FACE {
+            for e in 0..10 {
+                let d = expression_field(e, b.verts[i]);
+                (0..3).for_each(|k| shapedirs[(i * 3 + k) * s + 10 + e] = d[k]);
+            }
         }
     }
     let model = BodyModel {
@@ -300,6 +307,32 @@ fn into_model(b: Builder, j: &[[f64; 3]; NUM_JOINTS]) -> ProceduralBody {
         hands_mean_right: vec![0.0; 45],
     };
     ProceduralBody { model, parts: b.parts }
+}
+
+/// Expression direction `e` (0..10) at a face point `p`, in metres per unit coefficient: jaw
+/// open, smile, brow raise, cheek puff, pucker, then one-sided smiles and brows and a nose
+/// wrinkle. Each is a sum of Gaussian bumps on the front of the head.
+fn expression_field(e: usize, p: [f64; 3]) -> [f64; 3] {
+    let bump = |c: [f64; 3], r: f64, dir: [f64; 3]| {
+        let d2: f64 = (0..3).map(|k| (p[k] - c[k]).powi(2)).sum();
+        let w = 0.008 * (-d2 / (2.0 * r * r)).exp();
+        dir.map(|x| w * x)
+    };
+    let add = |a: [f64; 3], b: [f64; 3]| [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+    let smile = |s: f64| bump([0.028 * s, 1.525, 0.085], 0.012, [0.5 * s, 0.8, 0.0]);
+    let brow = |s: f64| bump([0.032 * s, 1.63, 0.085], 0.015, [0.0, 1.0, 0.0]);
+    match e {
+        0 => bump([0.0, 1.505, 0.09], 0.025, [0.0, -1.0, 0.0]),
+        1 => add(smile(1.0), smile(-1.0)),
+        2 => add(brow(1.0), brow(-1.0)),
+        3 => add(bump([0.045, 1.55, 0.07], 0.02, [0.5, 0.0, 0.8]), bump([-0.045, 1.55, 0.07], 0.02, [-0.5, 0.0, 0.8])),
+        4 => bump([0.0, 1.525, 0.095], 0.012, [0.0, 0.0, 1.0]),
+        5 => smile(1.0),
+        6 => smile(-1.0),
+        7 => brow(1.0),
+        8 => brow(-1.0),
+        _ => bump([0.0, 1.57, 0.095], 0.01, [0.0, 1.0, 0.3]),
+    }
 }
 
 /// The model in the SMPL-X npz layout (`persona body export`).

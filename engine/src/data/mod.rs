@@ -57,22 +57,19 @@ fn check_rotation(file: &str, r: &[[f64; 3]; 3]) -> Result<()> {
     Ok(())
 }
 
-/// One frame's SMPL-X parameters (camera space): the pose and translation, and `expr` (50;
-/// zeros when the file has none).
+/// One frame's SMPL-X parameters (camera space): the pose, translation and `expr` (50;
+/// zeros when the file has none) in `pose.expression`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SmplxFrame {
     pub pose: MotionFrame,
-    pub expr: Vec<f64>,
 }
 
-pub const EXPRESSIONS: usize = 50;
+pub use crate::body::EXPRESSIONS;
 
 pub fn read_smplx(path: &Path) -> Result<SmplxFrame> {
-    let pose = crate::animation::files::read_persona_frame(path)?;
-    let file = path.display().to_string();
-    let v = json(path)?;
-    let expr = if v.get("expr").is_some() { floats(&file, &v, "expr", EXPRESSIONS)? } else { vec![0.0; EXPRESSIONS] };
-    Ok(SmplxFrame { pose, expr })
+    let mut pose = crate::animation::files::read_persona_frame(path)?;
+    pose.expression.resize(EXPRESSIONS, 0.0);
+    Ok(SmplxFrame { pose })
 }
 
 pub fn write_smplx(path: &Path, f: &SmplxFrame) -> Result<()> {
@@ -80,7 +77,7 @@ pub fn write_smplx(path: &Path, f: &SmplxFrame) -> Result<()> {
     let rows = |a: usize, n: usize| (0..n).map(|j| [p[3 * (a + j)], p[3 * (a + j) + 1], p[3 * (a + j) + 2]]).collect::<Vec<_>>();
     let v = serde_json::json!({
         "root_pose": rows(0, 1)[0], "body_pose": rows(1, 21), "jaw_pose": rows(22, 1)[0], "leye_pose": rows(23, 1)[0],
-        "reye_pose": rows(24, 1)[0], "lhand_pose": rows(25, 15), "rhand_pose": rows(40, 15), "expr": f.expr, "trans": f.pose.transl,
+        "reye_pose": rows(24, 1)[0], "lhand_pose": rows(25, 15), "rhand_pose": rows(40, 15), "expr": (0..EXPRESSIONS).map(|i| f.pose.expression.get(i).copied().unwrap_or(0.0)).collect::<Vec<_>>(), "trans": f.pose.transl,
     });
     crate::io::write_atomic(path, |w| std::io::Write::write_all(w, v.to_string().as_bytes()))
 }

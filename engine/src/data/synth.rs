@@ -233,17 +233,19 @@ pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progr
             }
             for id in 0..count {
                 progress(split, id, count);
-                let (world, angle) = match split {
+                let (mut world, angle) = match split {
                     "captured" => (builtin("arm-raise", 8).expect("built-in").frames[0].clone(), 0.0),
                     // Novel poses: a motion the clips never show.
                     "test" => (pose(&mut rng, &["kick"], 0.15), rng.symmetric(1.2)),
                     _ => (pose(&mut rng, &["dance", "punch", "arm-raise", "turntable"], 0.25), rng.symmetric(std::f64::consts::PI)),
                 };
+                // Expressions on the body's 10 components (the file holds 50).
+                world.expression = (0..EXPRESSIONS).map(|e| if e < 10 { rng.symmetric(1.5) } else { 0.0 }).collect();
                 let cam = Camera::orbit_focal(w, h, angle, f);
                 let pose = to_camera_space(&world, &cam, pelvis);
                 let m = maps.render(&pose, &render_camera(&cam))?;
                 let rgb = if split.starts_with("generated") { degrade(&m, &mut rng) } else { m.rgb.clone() };
-                let smplx = SmplxFrame { pose, expr: vec![0.0; EXPRESSIONS] };
+                let smplx = SmplxFrame { pose };
                 write_frame(&dir, id, &m, &rgb, &cam, &smplx, split == "captured")?;
                 if split == "test" {
                     write_json(&dir.join(format!("images/{id}_bbox_orig.json")), serde_json::json!([0, 0, w, h]))?;

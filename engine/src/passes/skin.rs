@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::{LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
+use persona_kernels::{ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -33,6 +33,19 @@ pub struct GpuAvatar {
     pub normals: Buffer,
     normals_raw: Buffer,
     v_cross: Buffer,
+    /// The expression basis (none when the body model has no expression directions).
+    expression: Option<GpuExpression>,
+}
+
+/// `ExpressionBasis` on the GPU and the frame's coefficients.
+struct GpuExpression {
+    /// [E] f32, written inside each recording
+    coefficients: Buffer,
+    /// [M] u32, [M,3,E] f32
+    index: Buffer,
+    dirs: Buffer,
+    m: u32,
+    basis_count: usize,
 }
 
 /// Each vertex's incident triangles, in triangle order: (offsets [N+1], faces).
@@ -61,7 +74,20 @@ impl GpuAvatar {
         let sigmas: Vec<f32> = a.log_scales.iter().map(|s| s.exp()).collect();
         let (offsets, adj) = incident_faces(n, &a.faces);
         let faces_count = (a.faces.len() / 3) as u32;
+        let ex = &a.expression;
+        let expression = if ex.index.is_empty() || ex.count == 0 {
+            None
+        } else {
+            Some(GpuExpression {
+                coefficients: Buffer::new(dev, "expression", ex.count as u64 * 4)?,
+                index: Buffer::from_slice(dev, "expression_index", &ex.index)?,
+                dirs: Buffer::from_slice(dev, "expression_dirs", &ex.dirs)?,
+                m: ex.index.len() as u32,
+                basis_count: ex.count,
+            })
+        };
         Ok(GpuAvatar {
+            expression,
             faces: Buffer::from_slice(dev, "faces", &a.faces)?,
             faces_count,
             adj_offsets: Buffer::from_slice(dev, "adj_offsets", &offsets)?,
@@ -94,6 +120,26 @@ impl GpuAvatar {
     /// Records the upload of the frame's joint transforms into the command stream.
     pub fn record_transforms(&self, rec: &mut Recorder, t: &[Rigid]) {
         rec.update(&self.transforms, 0, bytemuck::cast_slice(&flat_3x4(t)));
+    }
+
+    /// Whether the avatar's body model has expression directions (`record_expression` then
+    /// moves Gaussians).
+    pub fn has_expression(&self) -> bool {
+        self.expression.is_some()
+    }
+
+    /// Records `expr_fwd`: the frame's expression `coefficients` (checked against the basis;
+    /// empty: neutral) added into the canonical offsets `offsets` [N,3]. Nothing for an avatar
+    /// without an expression basis (then non-zero coefficients are an error).
+    pub fn record_expression(&self, rec: &mut Recorder, basis: &crate::avatar::ExpressionBasis, offsets: &Buffer, coefficients: &[f64]) -> Result<()> {
+        let c = basis.coefficients(coefficients)?;
+        let Some(ex) = &self.expression else { return Ok(()) };
+        debug_assert_eq!(ex.basis_count, c.len());
+        rec.stage("expr_fwd");
+        let c32: Vec<f32> = c.iter().map(|&x| x as f32).collect();
+        rec.update(&ex.coefficients, 0, bytemuck::cast_slice(&c32));
+        let push = ExprFwdPush { expr: ex.coefficients.gpu(), index: ex.index.gpu(), dirs: ex.dirs.gpu(), offsets: offsets.gpu(), m: ex.m, e: c.len() as u32 };
+        rec.dispatch(&push, ex.m as u64)
     }
 
     /// Records `lbs_fwd`: canonical means + offsets to `posed.means`.

@@ -297,6 +297,7 @@ impl AvatarTrainer {
             rec.stage("activate");
             gpu.record_transforms(&mut rec, &transforms);
             rec.copy(&a.group("mean_offsets").param, 0, &gpu.offsets, 0, n * 12);
+            gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &frame.smplx.pose.expression)?;
             for (group, out, mode, len) in [("log_scales", &gpu.posed.sigmas, EXP, n), ("color_logits", &gpu.posed.features, SIGMOID, 3 * n)] {
                 rec.dispatch(&ActivateFwdPush { raw: a.group(group).param.gpu(), out_: out.gpu(), n: len as u32, mode }, len)?;
             }
@@ -321,7 +322,8 @@ impl AvatarTrainer {
                 r.net.record_triplane(&mut rec, &r.points, &r.h_tri, nn)?;
                 r.net.record_pose(&mut rec, &pose6d);
                 r.net.record_frame(&mut rec, &r.h_tri, &r.dominant, &r.net_offsets, nn)?;
-                rec.dispatch(&AddVectorsPush { a: a.group("mean_offsets").param.gpu(), b: r.net_offsets.gpu(), out_: r.offsets.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
+                // The base render's offsets (mean offsets and the expression) plus the network's.
+                rec.dispatch(&AddVectorsPush { a: gpu.offsets.gpu(), b: r.net_offsets.gpu(), out_: r.offsets.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
                 rec.stage("lbs_fwd");
                 let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: r.offsets.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: r.posed.means.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;

@@ -52,3 +52,15 @@ pub fn lbs_bwd(means: &[f64], offsets: Option<&[f64]>, joints: &[u32], weights: 
     }
     (v_means, v_t)
 }
+
+/// `expr_fwd`: adds each expressive Gaussian's expression offset `dirs[m] . expr` ([M,3,E]
+/// directions, `index` [M] into the Gaussians) into the canonical offsets [N,3].
+pub fn expr_fwd(expr: &[f64], index: &[u32], dirs: &[f64], offsets: &mut [f64]) {
+    let e = expr.len();
+    for (m, &i) in index.iter().enumerate() {
+        for k in 0..3 {
+            let row = &dirs[(3 * m + k) * e..(3 * m + k + 1) * e];
+            offsets[3 * i as usize + k] += row.iter().zip(expr).map(|(d, c)| d * c).sum::<f64>();
+        }
+    }
+}
