@@ -353,3 +353,36 @@ fn expression_moves_the_face_as_the_model_does() {
     assert!(p.render(&frame, &cam, false).is_err());
     assert_clean(&dev);
 }
+
+#[test]
+fn pose_backward_matches_finite_differences() {
+    use persona_engine::animation::MotionFrame;
+    use persona_engine::body::pose::{PoseParams, POSE_VALUES};
+    let body = procedural_body();
+    let a = Avatar::build_with(&body.model, &body.parts, &[], 0).unwrap();
+    let mut rng = Rng::new(31);
+    let frame = MotionFrame { full_pose: (0..165).map(|_| rng.range(-0.5, 0.5)).collect(), transl: [0.1, -0.2, 2.0], expression: vec![] };
+    let mut p = PoseParams::from_frame(&frame);
+    // Off the rotation manifold: 6D rows of any length and angle.
+    for v in &mut p.values[..330] {
+        *v += rng.range(-0.2, 0.2);
+    }
+    let g: Vec<f64> = (0..660).map(|_| rng.range(-1.0, 1.0)).collect();
+    let loss = |p: &PoseParams| p.transforms(&a).iter().flat_map(|r| r.to_3x4_f64()).zip(&g).map(|(x, y)| x * y).sum::<f64>();
+    let got = p.backward(&a, &g);
+    assert_eq!(got.len(), POSE_VALUES);
+    let h = 1e-6;
+    let mut worst = 0.0f64;
+    for i in 0..POSE_VALUES {
+        let (mut up, mut dn) = (p.clone(), p.clone());
+        up.values[i] += h;
+        dn.values[i] -= h;
+        let fd = (loss(&up) - loss(&dn)) / (2.0 * h);
+        worst = worst.max((fd - got[i]).abs() / (1.0 + fd.abs()));
+    }
+    assert!(worst < 1e-6, "pose gradient vs central differences: {worst:.3e}");
+    // The round trip through axis-angles keeps the pose.
+    let back = PoseParams::from_frame(&PoseParams::from_frame(&frame).to_frame(&frame));
+    let e = back.values.iter().zip(&PoseParams::from_frame(&frame).values).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(e < 1e-9, "{e}");
+}

@@ -83,7 +83,7 @@ fn ground_truth_scores_near_perfectly_on_its_test_split() {
     let dev = device();
     let (avatar, learn, _) = load(&subject().join("ground_truth.safetensors"), None).unwrap();
     let (split, _) = open_split(&subject().join("test")).unwrap();
-    let r = evaluate(&dev, avatar, &learn, &split, None, None).unwrap();
+    let r = evaluate(&dev, avatar, &learn, &split, None, None, None).unwrap();
     let m = r.mean();
     assert!(m.psnr >= 40.0, "PSNR {:.2}", m.psnr);
     assert!(m.iou >= 0.99, "IoU {:.4}", m.iou);
@@ -181,4 +181,31 @@ fn a_split_plays_as_a_motion_with_its_cameras() {
     std::fs::remove_dir_all(d.join("test/cam_params")).unwrap();
     let m = persona_engine::animation::files::read_persona_folder(&d.join("test/smplx_optimized/smplx_params")).unwrap();
     assert!(m.cameras.is_none());
+}
+
+#[test]
+fn fit_poses_recovers_a_perturbed_test_pose() {
+    use persona_engine::training::pose_fit::PoseFitConfig;
+    let dev = device();
+    let (avatar, learn, _) = load(&subject().join("ground_truth.safetensors"), None).unwrap();
+    let (mut split, _) = open_split(&subject().join("test")).unwrap();
+    split.frames.truncate(1);
+    // The recorded poses, off by a few degrees on the root and body and 1.5 cm in depth.
+    let mut rng = persona_engine::math::Rng::new(5);
+    for f in &mut split.frames {
+        for v in &mut f.smplx.pose.full_pose[..66] {
+            *v += rng.symmetric(0.06);
+        }
+        f.smplx.pose.transl[0] += 0.015;
+    }
+    let plain = evaluate(&dev, avatar.clone(), &learn, &split, None, None, None).unwrap();
+    let fitted = evaluate(&dev, avatar, &learn, &split, None, None, Some(PoseFitConfig { steps: 30, lr: 4e-3 })).unwrap();
+    for (a, b) in plain.frames.iter().zip(&fitted.frames) {
+        let (before, after) = b.pose_fit.unwrap();
+        eprintln!("frame {}: PSNR {:.2} -> {:.2} dB, IoU {:.4} -> {:.4}, fit loss {before:.4} -> {after:.4}", a.id, a.psnr, b.psnr, a.iou, b.iou);
+        assert!(after < 0.7 * before, "the fit lowers its loss: {before} -> {after}");
+        assert!(b.psnr > a.psnr + 2.0 && b.iou > a.iou, "the refit pose scores better");
+    }
+    assert!(fitted.to_json().contains("pose_fit_loss"));
+    assert_clean(&dev);
 }

@@ -65,9 +65,9 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     // is far too slow on lavapipe for 120 steps; `refined_render_trains_the_network` covers it.
     let cfg = TrainConfig { steps: Some(120), deform: false, ..Default::default() };
     let a = avatar();
-    let before = evaluate(&dev, a.clone(), &a.initial_learnables(Default::default(), 1), s.split("test"), None, None).unwrap().mean();
+    let before = evaluate(&dev, a.clone(), &a.initial_learnables(Default::default(), 1), s.split("test"), None, None, None).unwrap().mean();
     let t = train(&dev, &s, &cfg);
-    let after = evaluate(&dev, a, &t.learnables().unwrap(), s.split("test"), None, None).unwrap().mean();
+    let after = evaluate(&dev, a, &t.learnables().unwrap(), s.split("test"), None, None, None).unwrap().mean();
     assert!(after.psnr >= before.psnr + 5.0, "held-out PSNR {:.2} -> {:.2} dB", before.psnr, after.psnr);
     assert!(after.iou > before.iou, "mask IoU {:.4} -> {:.4}", before.iou, after.iou);
 

@@ -1,5 +1,6 @@
 //! `persona data check`, `persona synth` and `persona eval`: training data in the release's
 //! subject layout.
+use persona_engine::training::pose_fit::PoseFitConfig;
 use anyhow::Result;
 use persona_engine::avatar::file::load;
 use persona_engine::data::eval::evaluate;
@@ -46,6 +47,16 @@ pub struct EvalArgs {
     /// LPIPS weights (default: PERSONA_LPIPS_WEIGHTS, else ~/.cache/persona/lpips.safetensors)
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// Refit each frame's SMPL-X pose with the avatar frozen before scoring it (the release's
+    /// protocol)
+    #[arg(long)]
+    fit_poses: bool,
+    /// Adam steps per frame for --fit-poses
+    #[arg(long, default_value_t = PoseFitConfig::default().steps)]
+    fit_steps: u32,
+    /// Adam's learning rate for --fit-poses (hands: a tenth)
+    #[arg(long, default_value_t = PoseFitConfig::default().lr)]
+    fit_lr: f64,
 }
 
 pub fn check(w: &Which) -> Result<()> {
@@ -79,7 +90,7 @@ pub fn eval(dev: &Device, a: &EvalArgs) -> Result<()> {
             None
         }
     };
-    let report = evaluate(dev, avatar, &learn, &split, Some(&a.out), weights.as_ref())?;
+    let report = evaluate(dev, avatar, &learn, &split, Some(&a.out), weights.as_ref(), a.fit_poses.then_some(PoseFitConfig { steps: a.fit_steps, lr: a.fit_lr }))?;
     persona_engine::io::write_atomic(&a.out.join("eval.json"), |f| f.write_all(report.to_json().as_bytes()))?;
     print!("{}", report.table());
     for n in &report.notes {

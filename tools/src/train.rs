@@ -181,7 +181,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     println!("wrote {} and {} ({:.1} s)", a.out.display(), plot.display(), t0.elapsed().as_secs_f64());
     let eval_dir = sibling(&a.out, ".eval");
     let lpips = persona_engine::passes::lpips::LpipsWeights::load(None, persona_engine::kernels::lpips::LpipsNet::Alex).ok();
-    let report = evaluate(dev, avatar, &learned, subject.split("test"), Some(&eval_dir), lpips.as_ref())?;
+    let report = evaluate(dev, avatar, &learned, subject.split("test"), Some(&eval_dir), lpips.as_ref(), None)?;
     persona_engine::io::write_atomic(&eval_dir.join("eval.json"), |f| f.write_all(report.to_json().as_bytes()))?;
     let m = report.mean();
     println!("held-out (test split): PSNR {:.2} dB, SSIM {:.4}, mask IoU {:.4}; renders in {}", m.psnr, m.ssim, m.iou, eval_dir.join("frames").display());

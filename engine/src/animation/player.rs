@@ -114,6 +114,20 @@ impl Player {
         if let Some(t) = target {
             t.check(cam)?;
         }
+        let mut rec = if timed { self.dev.recorder()?.with_timestamps()? } else { self.dev.recorder()? };
+        let (fwd, fk_ms) = self.record_frame(&mut rec, frame, cam)?;
+        if let Some(t) = target {
+            t.record_write(&mut rec, &fwd)?;
+        }
+        let redo = waits.is_empty() && signals.is_empty() && target.is_none();
+        Ok(PendingFrame { work: rec.submit_with(waits, signals)?, fwd, frame: frame.clone(), cam: cam.clone(), timed, fk_ms, redo })
+    }
+
+    /// Records one frame into `rec` (joint transforms and pose uploaded inside the command
+    /// stream, network, expression, skinning, normals, render); the caller may record more
+    /// (losses, a backward) before submitting. Returns the forward and the CPU time of forward
+    /// kinematics in ms.
+    pub fn record_frame(&mut self, rec: &mut Recorder, frame: &MotionFrame, cam: &Camera) -> Result<(Forward, f64)> {
         if frame.full_pose.len() != crate::body::NUM_JOINTS * 3 {
             return Err(crate::Error::Invalid(format!("a pose has {} values; expected 55 x 3", frame.full_pose.len())));
         }
@@ -124,27 +138,22 @@ impl Player {
         let transforms = self.avatar.frame_transforms(&frame.full_pose, frame.transl);
         let fk_ms = t0.elapsed().as_secs_f64() * 1e3;
         let pose6d = pose_6d(&frame.full_pose[3..66]);
-        let mut rec = if timed { self.dev.recorder()?.with_timestamps()? } else { self.dev.recorder()? };
         let gpu = &self.gpu;
-        gpu.record_transforms(&mut rec, &transforms);
+        gpu.record_transforms(rec, &transforms);
         if let Some((net, h_tri, dominant)) = &self.deform {
-            net.record_pose(&mut rec, &pose6d);
-            net.record_frame(&mut rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
+            net.record_pose(rec, &pose6d);
+            net.record_frame(rec, h_tri, dominant, &gpu.offsets, gpu.n)?;
         } else if gpu.has_expression() {
             // Without a network nothing else writes the offsets: the expression adds onto zero.
             rec.fill(&gpu.offsets, 0);
         }
-        gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &frame.expression)?;
-        gpu.record_skin(&mut rec)?;
+        gpu.record_expression(rec, &self.avatar.expression, &gpu.offsets, &frame.expression)?;
+        gpu.record_skin(rec)?;
         if self.with_normals {
-            gpu.record_normals(&mut rec)?;
+            gpu.record_normals(rec)?;
         }
-        let fwd = self.renderer.record_frame(&mut rec, &gpu.posed, cam, &self.settings)?;
-        if let Some(t) = target {
-            t.record_write(&mut rec, &fwd)?;
-        }
-        let redo = waits.is_empty() && signals.is_empty() && target.is_none();
-        Ok(PendingFrame { work: rec.submit_with(waits, signals)?, fwd, frame: frame.clone(), cam: cam.clone(), timed, fk_ms, redo })
+        let fwd = self.renderer.record_frame(rec, &gpu.posed, cam, &self.settings)?;
+        Ok((fwd, fk_ms))
     }
 }
 

@@ -335,8 +335,13 @@ impl Avatar {
     /// Per-joint transforms taking canonical means to the pose `full_pose` (55 x 3 axis-angle)
     /// with translation `transl`: FK(pose) FK(canonical)^-1, then the translation.
     pub fn frame_transforms(&self, full_pose: &[f64], transl: [f64; 3]) -> Vec<Rigid> {
-        let rots = joint_rotations(full_pose, NUM_JOINTS);
-        let target = skinning_transforms(&forward_kinematics(&rots, &self.rest_joints, &self.parents), &self.rest_joints);
+        self.transforms_from_rotations(&joint_rotations(full_pose, NUM_JOINTS), transl)
+    }
+
+    /// `frame_transforms` from each joint's local rotation (`body::pose::transforms_bwd` is its
+    /// backward).
+    pub fn transforms_from_rotations(&self, rots: &[crate::math::DMat3], transl: [f64; 3]) -> Vec<Rigid> {
+        let target = skinning_transforms(&forward_kinematics(rots, &self.rest_joints, &self.parents), &self.rest_joints);
         target
             .iter()
             .zip(&self.canonical)

@@ -21,6 +21,16 @@ impl Rigid {
         let rt = self.r.transpose();
         Rigid { r: rt, t: -(rt * self.t) }
     }
+    /// Row-major 3x4 [R | t] in f64.
+    pub fn to_3x4_f64(&self) -> [f64; 12] {
+        let mut o = [0.0; 12];
+        for i in 0..3 {
+            let row = self.r.row(i);
+            o[4 * i..4 * i + 4].copy_from_slice(&[row.x, row.y, row.z, self.t[i]]);
+        }
+        o
+    }
+
     /// Row-major 3x4 [R | t] as f32 (what the GPU reads).
     pub fn to_3x4(&self) -> [f32; 12] {
         let mut o = [0.0f32; 12];

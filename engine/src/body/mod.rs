@@ -1,6 +1,7 @@
 //! Body models: SMPL-X files (loaded and checked), the body forward (blend shapes, joint
 //! regression, forward kinematics, linear blend skinning), the joint tree.
 pub mod kinematics;
+pub mod pose;
 pub mod procedural;
 pub mod smplx;
 

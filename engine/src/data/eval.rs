@@ -12,6 +12,7 @@ use crate::kernels::ImageView;
 use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use crate::passes::lpips::{Lpips, LpipsWeights};
 use crate::passes::render_bwd::Cotangents;
+use crate::training::pose_fit::{PoseFitConfig, PoseFitter};
 use crate::{Device, Result};
 use std::collections::HashMap;
 use std::path::Path;
@@ -26,6 +27,8 @@ pub struct FrameScore {
     pub iou: f64,
     pub depth_l1: Option<f64>,
     pub normal_deg: Option<f64>,
+    /// With a pose refit: the fitting loss before and after.
+    pub pose_fit: Option<(f64, f64)>,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -52,11 +55,18 @@ impl EvalReport {
             iou: mean(f.iter().map(|s| Some(s.iou))).unwrap_or(0.0),
             depth_l1: mean(f.iter().map(|s| s.depth_l1)),
             normal_deg: mean(f.iter().map(|s| s.normal_deg)),
+            pose_fit: None,
         }
     }
 
     pub fn to_json(&self) -> String {
-        let one = |s: &FrameScore| serde_json::json!({ "id": s.id, "psnr": s.psnr, "ssim": s.ssim, "lpips_alex": s.lpips, "mask_iou": s.iou, "depth_l1": s.depth_l1, "normal_angle_deg": s.normal_deg });
+        let one = |s: &FrameScore| {
+            let mut v = serde_json::json!({ "id": s.id, "psnr": s.psnr, "ssim": s.ssim, "lpips_alex": s.lpips, "mask_iou": s.iou, "depth_l1": s.depth_l1, "normal_angle_deg": s.normal_deg });
+            if let Some((a, b)) = s.pose_fit {
+                v["pose_fit_loss"] = serde_json::json!({ "before": a, "after": b });
+            }
+            v
+        };
         let mut m = one(&self.mean());
         m.as_object_mut().unwrap().remove("id");
         serde_json::json!({ "frames": self.frames.iter().map(one).collect::<Vec<_>>(), "mean": m, "notes": self.notes }).to_string()
@@ -75,9 +85,12 @@ impl EvalReport {
 }
 
 /// Scores `avatar` with `learn` on every frame of `split`; with `out`, writes a side-by-side
-/// PNG per frame (render, target, error heat map) into `out/frames/`.
-pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split, out: Option<&Path>, lpips: Option<&LpipsWeights>) -> Result<EvalReport> {
+/// PNG per frame (render, target, error heat map) into `out/frames/`. With `fit_poses`, each
+/// frame's pose is first refitted with the avatar frozen (the release's protocol).
+pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split, out: Option<&Path>, lpips: Option<&LpipsWeights>, fit_poses: Option<PoseFitConfig>) -> Result<EvalReport> {
+    let n = avatar.n as u32;
     let mut maps = MapRenderer::new(dev, avatar, Some(learn), [1.0, 1.0, 1.0])?;
+    let mut fitter = fit_poses.map(|c| PoseFitter::new(dev, n, c)).transpose()?;
     let mut report = EvalReport::default();
     if lpips.is_none() {
         report.notes.push(format!("LPIPS left out: no weights ({})", crate::passes::lpips_weights::HOW_TO_GET));
@@ -99,7 +112,12 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
         let (w, h) = (info.width, info.height);
         let px = (w * h) as usize;
         let cam = render_camera(&info.camera);
-        let (fwd, m) = maps.render_forward(&info.smplx.pose, &cam)?;
+        let fit = match &mut fitter {
+            Some(f) => Some(f.fit(&mut maps.player, &info.smplx.pose, &cam, &data.rgb, &data.mask)?),
+            None => None,
+        };
+        let pose = fit.as_ref().map_or(&info.smplx.pose, |f| &f.frame);
+        let (fwd, m) = maps.render_forward(pose, &cam)?;
         if !per_size.contains_key(&(w, h)) {
             let target = Buffer::new(dev, "eval.target", px as u64 * 12)?;
             let term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: target.clone(), weight };
@@ -120,7 +138,7 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
         rec.submit()?;
         let v = loss.values()?;
         let mse = v[0] as f64;
-        let mut s = FrameScore { id: info.id, psnr: if mse > 0.0 { -10.0 * mse.log10() } else { 100.0 }, ssim: v[1] as f64, lpips: lp.as_ref().map(|l| l.value()).transpose()?.map(|x| x as f64), ..Default::default() };
+        let mut s = FrameScore { id: info.id, psnr: if mse > 0.0 { -10.0 * mse.log10() } else { 100.0 }, ssim: v[1] as f64, lpips: lp.as_ref().map(|l| l.value()).transpose()?.map(|x| x as f64), pose_fit: fit.as_ref().map(|f| (f.loss_before, f.loss_after)), ..Default::default() };
         let rm: Vec<bool> = m.alpha.iter().map(|&a| a >= 0.5).collect();
         let tm: Vec<bool> = data.mask.iter().map(|&a| a >= 0.5).collect();
         let inter = rm.iter().zip(&tm).filter(|(a, b)| **a && **b).count();

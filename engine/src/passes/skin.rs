@@ -213,10 +213,18 @@ impl GpuAvatar {
             _pad: 0,
         };
         rec.dispatch(&push, self.n as u64)?;
+        self.record_transforms_bwd(rec, v_posed, &self.offsets, v_transforms)
+    }
+
+    /// Records `lbs_bwd_transforms` alone: `v_posed` [N,3] of Gaussians skinned from the
+    /// canonical means plus `offsets` to the joint transforms' gradient `v_transforms` [55,12]
+    /// (overwritten), which `body::pose` carries to the pose.
+    pub fn record_transforms_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, offsets: &Buffer, v_transforms: &Buffer) -> Result<()> {
+        rec.stage("lbs_bwd_transforms");
         let push = LbsBwdTransformsPush {
             v_posed: v_posed.gpu(),
             means: self.canonical.gpu(),
-            offsets: self.offsets.gpu(),
+            offsets: offsets.gpu(),
             joints: self.joints.gpu(),
             weights: self.weights.gpu(),
             v_transforms: v_transforms.gpu(),

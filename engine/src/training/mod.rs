@@ -3,3 +3,4 @@ pub mod adam;
 pub mod avatar;
 pub mod fit;
 pub mod plot;
+pub mod pose_fit;
