@@ -45,7 +45,7 @@ fn train_part(dev: &Device, s: &Subject, cfg: &TrainConfig, resume: Option<&std:
         let split = &s.splits[si];
         let d = frames.entry((si, fi)).or_insert_with(|| split.load(fi).unwrap());
         let before = dev.counts().submits;
-        t.step(&split.frames[fi], &d.rgb, &d.mask, false).unwrap();
+        t.step(&split.name, &split.frames[fi], &d.rgb, &d.mask, false).unwrap();
         // One recording and one fence per step (a second only if the intersections overflowed,
         // which the first steps of a new renderer may do).
         assert!(dev.counts().submits - before <= 2);
@@ -73,7 +73,8 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
 
     // Deterministic mode: two runs of the same steps give the same bits.
     let cfg = TrainConfig { steps: Some(6), deterministic: true, deform: false, ..Default::default() };
-    let (x, y) = (train(&dev, &s, &cfg).learnables().unwrap(), train(&dev, &s, &cfg).learnables().unwrap());
+    let (tx, ty) = (train(&dev, &s, &cfg), train(&dev, &s, &cfg));
+    let (x, y) = (tx.learnables().unwrap(), ty.learnables().unwrap());
     assert!(x.mean_offsets.iter().zip(&y.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()));
     assert!(x.color_logits.iter().zip(&y.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()));
     assert!(x.log_scales.iter().zip(&y.log_scales).all(|(a, b)| a.to_bits() == b.to_bits()));
@@ -84,6 +85,21 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     let z = train_part(&dev, &s, &cfg, Some(&state), 6).learnables().unwrap();
     assert!(x.mean_offsets.iter().zip(&z.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed mean offsets differ");
     assert!(x.color_logits.iter().zip(&z.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed colours differ");
+    // The refined poses: moved from the recorded ones, and resumed bit for bit.
+    let zt = train_part(&dev, &s, &cfg, Some(&state), 6);
+    let (first, fi) = s.splits.iter().enumerate().find_map(|(si, sp)| (sp.name != "test").then_some((si, 0))).unwrap();
+    let recorded = &s.splits[first].frames[fi].smplx.pose;
+    let mut moved = 0;
+    for sp in s.splits.iter().filter(|sp| sp.name != "test") {
+        for f in &sp.frames {
+            if let Some(p) = tx.pose(&sp.name, f.id) {
+                let q = zt.pose(&sp.name, f.id).expect("the resumed run knows every pose");
+                assert!(p.full_pose.iter().chain(&p.transl).zip(q.full_pose.iter().chain(&q.transl)).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed pose of {}/{} differs", sp.name, f.id);
+                moved += (p.full_pose.iter().zip(&f.smplx.pose.full_pose).any(|(a, b)| (a - b).abs() > 1e-6)) as usize;
+            }
+        }
+    }
+    assert!(moved > 0 && recorded.full_pose.iter().all(|x| x.is_finite()), "no pose was refined");
     // A checkpoint of another run is refused, naming the setting.
     let other = TrainConfig { steps: Some(7), ..cfg.clone() };
     let mut t = AvatarTrainer::new(&dev, avatar(), avatar().initial_learnables(Default::default(), 1), &other, 7, None).unwrap();

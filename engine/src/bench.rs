@@ -325,14 +325,14 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     let cfg = TrainConfig { deform, steps: Some(frames + 2), ..Default::default() };
     let mut t = AvatarTrainer::new(dev, avatar, learn, &cfg, frames + 2, None)?;
     for _ in 0..2 {
-        t.step(&frame, &maps.rgb, &maps.alpha, false)?;
+        t.step("captured", &frame, &maps.rgb, &maps.alpha, false)?;
     }
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let c0 = dev.counts();
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
-        let (_, st) = t.step(&frame, &maps.rgb, &maps.alpha, true)?;
+        let (_, st) = t.step("captured", &frame, &maps.rgb, &maps.alpha, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
         times.push(st);
     }

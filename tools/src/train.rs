@@ -150,7 +150,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
                 &loaded
             }
         };
-        let r = match trainer.step(&split.frames[fi], &data.rgb, &data.mask, false) {
+        let r = match trainer.step(&split.name, &split.frames[fi], &data.rgb, &data.mask, false) {
             Ok((r, _)) => r,
             Err(e) => {
                 let kept = last_good.map_or(String::new(), |s| format!("; the checkpoint of step {s} in {} is kept", a.out.display()));

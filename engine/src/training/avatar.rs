@@ -32,7 +32,8 @@ use crate::math::pose_6d;
 use crate::passes::deform::{pack_params, GpuDeformGrads, GpuDeformNet};
 use crate::passes::render::GpuGaussians;
 use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush};
-use std::collections::HashMap;
+use crate::body::pose::{PoseOptimizer, PoseParams, POSE_VALUES};
+use std::collections::{BTreeMap, HashMap};
 
 const EXP: u32 = 0;
 const SIGMOID: u32 = 1;
@@ -64,11 +65,17 @@ pub struct TrainConfig {
     pub deform: bool,
     pub refined_image_weight: f32,
     pub lr_network: f64,
+    /// Refine each training frame's SMPL-X pose (6D rotations and translation) with the avatar
+    /// (the release does): the joint transforms' gradient (`lbs_bwd_transforms`) goes through
+    /// the forward-kinematics backward to the frame's pose, Adam on the CPU after the fence.
+    pub refine_poses: bool,
+    pub lr_pose: f64,
+    pub lr_hands: f64,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4 }
     }
 }
 
@@ -101,7 +108,10 @@ impl TrainConfig {
                 "deform" => self.deform = flag()?,
                 "refined_image_weight" => self.refined_image_weight = num()? as f32,
                 "lr_network" => self.lr_network = num()?,
-                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network)")),
+                "refine_poses" => self.refine_poses = flag()?,
+                "lr_pose" => self.lr_pose = num()?,
+                "lr_hands" => self.lr_hands = num()?,
+                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands)")),
             }
         }
         Ok(())
@@ -162,6 +172,11 @@ pub struct AvatarTrainer {
     cfg: TrainConfig,
     lpips: Option<LpipsWeights>,
     refined: Option<Refined>,
+    /// Each training frame's refined pose and its optimiser, by `split/id`.
+    poses: BTreeMap<String, PoseOptimizer>,
+    /// [55,12] the joint transforms' gradient from the base and the refined render.
+    v_transforms: Buffer,
+    v_transforms_ref: Buffer,
 }
 
 /// The refined render: the network's offsets on top of the mean offsets, its own render and
@@ -244,6 +259,9 @@ impl AvatarTrainer {
             cfg: cfg.clone(),
             lpips,
             refined,
+            poses: BTreeMap::new(),
+            v_transforms: Buffer::new(dev, "train.v_transforms", 55 * 12 * 4)?,
+            v_transforms_ref: Buffer::new(dev, "train.v_transforms_refined", 55 * 12 * 4)?,
         })
     }
 
@@ -277,12 +295,24 @@ impl AvatarTrainer {
         Ok(())
     }
 
-    /// One step on one frame (its pixels `rgb` [H,W,3] and `mask` [H,W]).
-    pub fn step(&mut self, frame: &FrameInfo, rgb: &[f32], mask: &[f32], timed: bool) -> Result<(TrainStep, StageTimes)> {
+    /// The refined pose of frame `id` of `split` (None before its first step).
+    pub fn pose(&self, split: &str, id: u64) -> Option<crate::animation::MotionFrame> {
+        self.poses.get(&format!("{split}/{id}")).map(|p| p.pose.to_frame(&crate::animation::MotionFrame::rest()))
+    }
+
+    /// One step on one frame of split `split` (its pixels `rgb` [H,W,3] and `mask` [H,W]).
+    pub fn step(&mut self, split: &str, frame: &FrameInfo, rgb: &[f32], mask: &[f32], timed: bool) -> Result<(TrainStep, StageTimes)> {
         let (w, h) = (frame.width, frame.height);
         let cam = render_camera(&frame.camera);
-        let transforms = self.avatar.frame_transforms(&frame.smplx.pose.full_pose, frame.smplx.pose.transl);
-        let pose6d = pose_6d(&frame.smplx.pose.full_pose[3..66]);
+        let key = format!("{split}/{}", frame.id);
+        let cfg = &self.cfg;
+        let pose = self.poses.entry(key.clone()).or_insert_with(|| PoseOptimizer::new(PoseParams::from_frame(&frame.smplx.pose), cfg.lr_pose, cfg.lr_hands));
+        let (transforms, full_pose) = if self.cfg.refine_poses {
+            (pose.pose.transforms(&self.avatar), pose.pose.to_frame(&frame.smplx.pose).full_pose)
+        } else {
+            (self.avatar.frame_transforms(&frame.smplx.pose.full_pose, frame.smplx.pose.transl), frame.smplx.pose.full_pose.clone())
+        };
+        let pose6d = pose_6d(&full_pose[3..66]);
         {
             self.per_size(w, h)?;
             let ps = &self.sizes[&(w, h)];
@@ -315,6 +345,9 @@ impl AvatarTrainer {
             let nn = n as u32;
             let push = LbsBwdPush { v_posed: self.grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: a.group("mean_offsets").grad.gpu(), n: nn, _pad: 0 };
             rec.dispatch(&push, n)?;
+            if self.cfg.refine_poses {
+                gpu.record_transforms_bwd(&mut rec, &self.grads.means, &gpu.offsets, &self.v_transforms)?;
+            }
             let mut fwd_ref = None;
             if let Some(r) = &mut self.refined {
                 rec.stage("deform");
@@ -338,6 +371,9 @@ impl AvatarTrainer {
                 rec.stage("lbs_bwd");
                 let push = LbsBwdPush { v_posed: r.render_grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: r.d_offsets.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;
+                if self.cfg.refine_poses {
+                    gpu.record_transforms_bwd(&mut rec, &r.render_grads.means, &r.offsets, &self.v_transforms_ref)?;
+                }
                 r.net.record_backward(&mut rec, &r.points, &r.dominant, &r.d_offsets, &r.grads, self.dev.info().float_atomics)?;
                 // The two renders' gradients meet in the shared parameters.
                 rec.stage("sum_grads");
@@ -365,6 +401,21 @@ impl AvatarTrainer {
         };
         self.adam.finish_step();
         self.adam.check()?;
+        if self.cfg.refine_poses {
+            let mut v: Vec<f64> = self.v_transforms.read_vec::<f32>(&self.dev, 660)?.iter().map(|&x| x as f64).collect();
+            if self.refined.is_some() {
+                let r: Vec<f32> = self.v_transforms_ref.read_vec(&self.dev, 660)?;
+                v.iter_mut().zip(&r).for_each(|(a, b)| *a += *b as f64);
+            }
+            let pose = self.poses.get_mut(&key).expect("inserted above");
+            let g = pose.pose.backward(&self.avatar, &v);
+            let bad = g.iter().filter(|x| !x.is_finite()).count();
+            if bad > 0 {
+                return Err(Error::NonFinite { tensor: format!("pose of {key}"), count: bad as u64, step: self.adam.steps() });
+            }
+            let scale = self.adam.schedule.as_ref().map_or(1.0, |s| s.scale(self.adam.steps().saturating_sub(1)));
+            pose.step(&g, scale);
+        }
         let ps = &self.sizes[&(w, h)];
         let v = ps.loss.values()?;
         if let Some(bad) = v.iter().position(|x| !x.is_finite()) {
@@ -389,6 +440,14 @@ impl AvatarTrainer {
         st.metadata.insert("step".into(), self.adam.steps().to_string());
         st.metadata.insert("total_steps".into(), total_steps.to_string());
         st.metadata.insert("seed".into(), self.cfg.seed.to_string());
+        // The refined poses in f64, exactly: each value's bits in hex.
+        let hex = |v: &[f64]| v.iter().map(|x| format!("{:016x}", x.to_bits())).collect::<Vec<_>>();
+        let poses: serde_json::Map<String, serde_json::Value> = self
+            .poses
+            .iter()
+            .map(|(k, p)| (k.clone(), serde_json::json!({ "values": hex(&p.pose.values), "m": hex(&p.m), "v": hex(&p.v), "steps": p.steps })))
+            .collect();
+        st.metadata.insert("poses".into(), serde_json::Value::Object(poses).to_string());
         st.write(path)
     }
 
@@ -416,6 +475,22 @@ impl AvatarTrainer {
             state.push((name.clone(), get("param")?, get("m")?, get("v")?));
         }
         self.adam.restore(step, &state)?;
+        self.poses.clear();
+        if let Some(text) = st.metadata.get("poses") {
+            let bad = |k: &str| Error::input(&file, format!("__metadata__.poses.{k}"), format!("expected {POSE_VALUES} hex f64 values and a step count"));
+            let v: serde_json::Value = serde_json::from_str(text).map_err(|_| bad(""))?;
+            for (k, p) in v.as_object().ok_or_else(|| bad(""))? {
+                let vals = |f: &str| -> Result<Vec<f64>> {
+                    let a = p.get(f).and_then(|a| a.as_array()).filter(|a| a.len() == POSE_VALUES).ok_or_else(|| bad(k))?;
+                    a.iter().map(|x| x.as_str().and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits).ok_or_else(|| bad(k))).collect()
+                };
+                let mut o = PoseOptimizer::new(PoseParams { values: vals("values")? }, self.cfg.lr_pose, self.cfg.lr_hands);
+                o.m = vals("m")?;
+                o.v = vals("v")?;
+                o.steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
+                self.poses.insert(k.clone(), o);
+            }
+        }
         Ok(step)
     }
 
