@@ -209,3 +209,42 @@ fn fit_poses_recovers_a_perturbed_test_pose() {
     assert!(fitted.to_json().contains("pose_fit_loss"));
     assert_clean(&dev);
 }
+
+#[test]
+fn uv_images_give_the_initial_colours() {
+    use persona_engine::body::procedural::{procedural_body, to_npz};
+    use persona_engine::body::smplx::BodyModel;
+    let s = Subject::open(subject()).unwrap();
+    let uv = s.uv.as_ref().expect("the synthetic subject has UV images");
+    assert!(uv.mask.is_some() && uv.seg.is_some());
+    assert!(s.summary().contains("UV images"));
+    let (gt, gl, _) = load(&subject().join("ground_truth.safetensors"), None).unwrap();
+    let mut learn = gt.initial_learnables(Default::default(), 1);
+    let before = learn.color_logits.clone();
+    let line = uv.initialise(&gt, &mut learn);
+    assert!(line.contains("initial colours of"), "{line}");
+    let sig = |x: f32| 1.0 / (1.0 + (-x).exp());
+    let err = |l: &[f32]| l.iter().zip(&gl.color_logits).map(|(a, b)| (sig(*a) - sig(*b)).abs()).sum::<f32>() / l.len() as f32;
+    let (e0, e1) = (err(&before), err(&learn.color_logits));
+    assert!(e1 < 0.02 && e1 < 0.5 * e0, "mean colour error {e0:.4} (procedural) -> {e1:.4} (UV images)");
+    let seg_err = learn.seg_colors.iter().zip(&gl.seg_colors).filter(|(a, b)| (*a - *b).abs() > 0.1).count();
+    assert!(seg_err * 50 < learn.seg_colors.len(), "{seg_err} segmentation values off");
+
+    // The body's texture layout survives the SMPL-X npz layout; a bad corner index is named.
+    let body = procedural_body();
+    let mut z = to_npz(&body, "body.npz");
+    let m = BodyModel::from_npz(&z).unwrap();
+    assert_eq!((m.vt.len(), m.ft.len()), (body.model.vt.len(), body.model.ft.len()));
+    let mut ft = z.get("ft", &[persona_engine::io::npz::Dim::Any, persona_engine::io::npz::Dim::Exactly(3)]).unwrap().to_f64();
+    ft[7] = 1e7;
+    z.insert("ft", Array::from_f64(&[ft.len() / 3, 3], &ft));
+    let e = BodyModel::from_npz(&z).unwrap_err().to_string();
+    assert!(e.contains("ft") && e.contains("texture coordinate"), "{e}");
+
+    // A mask of another size than the texture is an error naming it.
+    let d = damaged("uv-mask");
+    let mask = d.join("captured/smplx_optimized/smplx_texture_mask.png");
+    persona_engine::io::image::write_png(&mask, 8, 8, &vec![1.0; 3 * 64], None).unwrap();
+    let e = open_err(&d);
+    assert!(e.contains("smplx_texture_mask.png") && e.contains("8x8"), "{e}");
+}

@@ -92,7 +92,10 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     };
     let shape = BodyShape { betas: ident.shape.clone(), vertex_offsets, joint_offsets: ident.joint_offset.clone() };
     let avatar = Avatar::build_shaped(&model, &parts, &shape, a.subdivisions)?;
-    let learn = avatar.initial_learnables(Default::default(), a.seed);
+    let mut learn = avatar.initial_learnables(Default::default(), a.seed);
+    if let Some(uv) = &subject.uv {
+        println!("{}", uv.initialise(&avatar, &mut learn));
+    }
     let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: a.deform, ..Default::default() };
     if let Some(c) = &a.config {
         cfg.apply_json(c)?;

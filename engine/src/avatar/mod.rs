@@ -15,7 +15,7 @@ use crate::body::procedural::{PART_BODY, PART_FACE, PART_HANDS};
 use crate::body::smplx::BodyModel;
 use crate::body::{NUM_BODY_JOINTS, NUM_JOINTS};
 use knn::Grid;
-use subdivide::Mesh;
+use subdivide::{Mesh, UvMesh};
 
 /// Skinning influences kept per Gaussian (renormalised).
 pub const INFLUENCES: usize = 8;
@@ -100,6 +100,9 @@ pub struct Avatar {
     pub shape: BodyShape,
     /// Expression directions (empty for a model without any).
     pub expression: ExpressionBasis,
+    /// The subdivided mesh's texture layout (faces parallel to `faces`), when the body model
+    /// has one.
+    pub uv: Option<UvMesh>,
 }
 
 /// The star pose: SMPL-X axis-angles with the hips turned +-1/3 rad about z.
@@ -242,8 +245,10 @@ impl Avatar {
             }
         }
         let mut fine = Mesh { positions: shaped.clone(), faces: model.faces.clone(), weights: model.weights.clone(), joints: NUM_JOINTS, parts: parts.to_vec(), midpoints: Vec::new() };
+        let mut uv = (!model.ft.is_empty()).then(|| UvMesh { coords: model.vt.clone(), faces: model.ft.clone() });
         for _ in 0..subdivisions {
             fine = fine.subdivide();
+            uv = uv.map(|u| u.subdivide());
         }
         let n = fine.num_vertices();
 
@@ -329,7 +334,13 @@ impl Avatar {
             subdivisions,
             shape: shape.clone(),
             expression,
+            uv,
         })
+    }
+
+    /// [N,2] each Gaussian's texture coordinates (None: the body model has no UVs).
+    pub fn gaussian_uvs(&self) -> Option<Vec<f32>> {
+        self.uv.as_ref().map(|u| u.per_vertex(&self.faces, self.n))
     }
 
     /// Per-joint transforms taking canonical means to the pose `full_pose` (55 x 3 axis-angle)

@@ -81,3 +81,52 @@ impl Mesh {
         out
     }
 }
+
+/// A mesh's texture layout: coordinates [T,2] and the triangles' corners in them [F,3],
+/// parallel to the mesh's faces (seams have several coordinates per vertex).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UvMesh {
+    pub coords: Vec<f64>,
+    pub faces: Vec<u32>,
+}
+
+impl UvMesh {
+    /// One midpoint subdivision in `Mesh::subdivide`'s face order, so that the faces stay
+    /// parallel.
+    pub fn subdivide(&self) -> UvMesh {
+        let mut out = UvMesh { coords: self.coords.clone(), faces: Vec::with_capacity(4 * self.faces.len()) };
+        let mut midpoint: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut mid = |a: u32, b: u32, out: &mut UvMesh| -> u32 {
+            *midpoint.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                let m = (out.coords.len() / 2) as u32;
+                let (a, b) = (a as usize, b as usize);
+                for k in 0..2 {
+                    out.coords.push(0.5 * (self.coords[2 * a + k] + self.coords[2 * b + k]));
+                }
+                m
+            })
+        };
+        for f in self.faces.chunks(3) {
+            let (a, b, c) = (f[0], f[1], f[2]);
+            let (ab, bc, ca) = (mid(a, b, &mut out), mid(b, c, &mut out), mid(c, a, &mut out));
+            out.faces.extend([a, ab, ca, ab, b, bc, ca, bc, c, ab, bc, ca]);
+        }
+        out
+    }
+
+    /// [N,2] per vertex of a mesh with triangles `faces`: the coordinates of the first corner
+    /// that uses it (a vertex on a seam takes one side's; a vertex no triangle uses gets 0).
+    pub fn per_vertex(&self, faces: &[u32], n: usize) -> Vec<f32> {
+        let mut out = vec![0.0f32; 2 * n];
+        let mut seen = vec![false; n];
+        for (&v, &t) in faces.iter().zip(&self.faces) {
+            let v = v as usize;
+            if !seen[v] {
+                seen[v] = true;
+                out[2 * v] = self.coords[2 * t as usize] as f32;
+                out[2 * v + 1] = self.coords[2 * t as usize + 1] as f32;
+            }
+        }
+        out
+    }
+}

@@ -101,6 +101,12 @@ struct Builder {
     faces: Vec<[u32; 3]>,
     /// Per station added: (first vertex, ring size) for joint regression.
     rings: Vec<(usize, usize, [f64; 3])>,
+    /// Texture coordinates inside each tube's own chart ([0,1]^2), the chart, and the
+    /// triangles' corners in them (parallel to `faces`).
+    vt: Vec<[f64; 2]>,
+    vt_chart: Vec<u32>,
+    ft: Vec<[u32; 3]>,
+    charts: u32,
 }
 
 impl Builder {
@@ -125,6 +131,18 @@ impl Builder {
                 self.parts.push(part);
             }
         }
+        // The tube's chart: ring i at v = (i + 1) / (n + 1) (the caps take the edges), column
+        // k at u = k / m, the seam column doubled so that no triangle wraps.
+        let chart = self.charts;
+        self.charts += 1;
+        let vt0 = self.vt.len();
+        for i in 0..n {
+            for k in 0..=m {
+                self.vt.push([k as f64 / m as f64, (i + 1) as f64 / (n + 1) as f64]);
+                self.vt_chart.push(chart);
+            }
+        }
+        let uv = |i: usize, k: usize| (vt0 + i * (m + 1) + k) as u32;
         for i in 0..n - 1 {
             let (r0, r1) = (ring_starts[i], ring_starts[i + 1]);
             for k in 0..m {
@@ -133,6 +151,8 @@ impl Builder {
                 // Counter-clockwise seen from outside (SMPL-X's winding): normals point out.
                 self.faces.push([a, b, c]);
                 self.faces.push([b, d, c]);
+                self.ft.push([uv(i, k), uv(i, k + 1), uv(i + 1, k)]);
+                self.ft.push([uv(i, k + 1), uv(i + 1, k + 1), uv(i + 1, k)]);
             }
         }
         // Caps: a centre vertex at each end.
@@ -146,6 +166,12 @@ impl Builder {
             for k in 0..m {
                 let (a, b) = ((ring + k) as u32, (ring + (k + 1) % m) as u32);
                 self.faces.push(if flip { [centre, b, a] } else { [centre, a, b] });
+                // Each cap triangle has its own centre texel on the chart's edge row.
+                let c = self.vt.len() as u32;
+                self.vt.push([(k as f64 + 0.5) / m as f64, if flip { 0.0 } else { 1.0 }]);
+                self.vt_chart.push(chart);
+                let (ua, ub) = (uv(end, k), uv(end, k + 1));
+                self.ft.push(if flip { [c, ub, ua] } else { [c, ua, ub] });
             }
         }
         ring_starts
@@ -168,7 +194,7 @@ fn limb(a: [f64; 3], b: [f64; 3], r0: (f64, f64), r1: (f64, f64), ja: usize, jb:
 /// shapes (betas = [(height - 1) / 0.1, (build - 1) / 0.1]).
 pub fn procedural_body() -> ProceduralBody {
     let j = rest_joints();
-    let mut b = Builder { verts: vec![], centres: vec![], weights: vec![], parts: vec![], faces: vec![], rings: vec![] };
+    let mut b = Builder { verts: vec![], centres: vec![], weights: vec![], parts: vec![], faces: vec![], rings: vec![], vt: vec![], vt_chart: vec![], ft: vec![], charts: 0 };
     let up_y = [0.0, 1.0, 0.0];
     let fwd = [0.0, 0.0, 1.0];
 
@@ -292,8 +318,22 @@ fn into_model(b: Builder, j: &[[f64; 3]; NUM_JOINTS]) -> ProceduralBody {
             }
         }
     }
+    // The atlas: tube charts in a square grid, each inset by 2% of its cell.
+    let grid = (b.charts as f64).sqrt().ceil() as u32;
+    let cell = 1.0 / grid as f64;
+    let vt: Vec<f64> = b
+        .vt
+        .iter()
+        .zip(&b.vt_chart)
+        .flat_map(|(t, &c)| {
+            let (cx, cy) = ((c % grid) as f64, (c / grid) as f64);
+            [(cx + 0.02 + 0.96 * t[0]) * cell, (cy + 0.02 + 0.96 * t[1]) * cell]
+        })
+        .collect();
     let model = BodyModel {
         name: "procedural".into(),
+        vt,
+        ft: b.ft.iter().flatten().copied().collect(),
         v_template: b.verts.iter().flatten().copied().collect(),
         faces: b.faces.iter().flatten().copied().collect(),
         weights,
@@ -355,6 +395,8 @@ pub fn to_npz(body: &ProceduralBody, file: &str) -> crate::io::npz::Npz {
         let eye: Vec<f64> = (0..45 * 45).map(|i| if i / 45 == i % 45 { 1.0 } else { 0.0 }).collect();
         z.insert(&format!("hands_components{side}"), Array::from_f64(&[45, 45], &eye));
     }
+    z.insert("vt", Array::from_f64(&[m.vt.len() / 2, 2], &m.vt));
+    z.insert("ft", Array::from_i64(&[m.ft.len() / 3, 3], &m.ft.iter().map(|&i| i as i64).collect::<Vec<_>>()));
     z.insert("part_labels", Array { dtype: crate::io::npz::Dtype::U8, shape: vec![v], data: body.parts.clone() });
     z
 }

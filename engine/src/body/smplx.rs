@@ -31,6 +31,10 @@ pub struct BodyModel {
     pub posedirs: Vec<f64>,
     pub hands_mean_left: Vec<f64>,
     pub hands_mean_right: Vec<f64>,
+    /// [T,2] texture coordinates (v up: texel row (1 - v) H) and [F,3] the triangles' corners
+    /// in them (`vt`, `ft` of SMPL-X files); both empty when the file has none.
+    pub vt: Vec<f64>,
+    pub ft: Vec<u32>,
 }
 
 /// Pose and shape of one body.
@@ -94,8 +98,24 @@ impl BodyModel {
         let (num_shape, num_expression) = if s >= 400 { (300, s - 300) } else if s == 20 { (10, 10) } else { (s, 0) };
         let posedirs = if z.has("posedirs") { z.f64s("posedirs", &[Dim::Exactly(v), Dim::Exactly(3), Dim::Exactly((NUM_JOINTS - 1) * 9)])? } else { Vec::new() };
         let hands = |key: &str| -> Result<Vec<f64>> { if z.has(key) { z.f64s(key, &[Dim::Exactly(45)]) } else { Ok(vec![0.0; 45]) } };
+        let (vt, ft) = if z.has("vt") && z.has("ft") {
+            let t = z.get("vt", &[Dim::Any, Dim::Exactly(2)])?.shape[0];
+            let vt = z.f64s("vt", &[Dim::Exactly(t), Dim::Exactly(2)])?;
+            let ft = z.get("ft", &[Dim::Exactly(fa.shape[0]), Dim::Exactly(3)])?.to_f64();
+            if let Some(bad) = ft.iter().find(|&&i| i < 0.0 || i >= t as f64 || i.fract() != 0.0) {
+                return Err(Error::input(file, "ft", format!("expected texture coordinate indices in 0..{t}, found {bad}")));
+            }
+            if let Some(bad) = vt.iter().find(|x| !x.is_finite()) {
+                return Err(Error::input(file, "vt", format!("expected finite texture coordinates, found {bad}")));
+            }
+            (vt, ft.iter().map(|&i| i as u32).collect())
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let m = BodyModel {
             name: file.clone(),
+            vt,
+            ft,
             v_template,
             faces,
             weights,

@@ -5,6 +5,7 @@ pub mod eval;
 pub mod maps;
 pub mod subject;
 pub mod synth;
+pub mod uv;
 
 use crate::animation::files::floats;
 use crate::animation::MotionFrame;

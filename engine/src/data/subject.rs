@@ -59,6 +59,8 @@ pub struct Subject {
     pub root: PathBuf,
     pub splits: Vec<Split>,
     pub identity: Identity,
+    /// The UV images for the initial colours, when the subject has them.
+    pub uv: Option<super::uv::UvImages>,
     /// Missing optional files and what they disable.
     pub warnings: Vec<String>,
 }
@@ -305,11 +307,12 @@ impl Subject {
         let mut warnings = Vec::new();
         let splits = SPLITS.iter().map(|s| Split::open(root, s, &mut warnings)).collect::<Result<Vec<_>>>()?;
         let identity = read_identity(root, &mut warnings)?;
+        let uv = super::uv::UvImages::find(root, &mut warnings)?;
         let test = root.join("test");
         if !test.join("img_shape_orig.json").exists() {
             warnings.push(format!("{}: no img_shape_orig.json; evaluation renders at the stored size", test.display()));
         }
-        Ok(Subject { root: root.to_path_buf(), splits, identity, warnings })
+        Ok(Subject { root: root.to_path_buf(), splits, identity, uv, warnings })
     }
 
     pub fn split(&self, name: &str) -> &Split {
@@ -330,6 +333,10 @@ impl Subject {
         }
         let id = &self.identity;
         s += &format!("  identity: {} shape parameters, {} joint offsets, {} face offsets\n", id.shape.len(), id.joint_offset.len(), id.face_offset.len() / 3);
+        if let Some(uv) = &self.uv {
+            let has = |b: bool| if b { "yes" } else { "no" };
+            s += &format!("  UV images: {} ({}x{}; mask {}, segmentation {})\n", uv.dir.display(), uv.texture.width, uv.texture.height, has(uv.mask.is_some()), has(uv.seg.is_some()));
+        }
         for w in &self.warnings {
             s += &format!("  warning: {w}\n");
         }

@@ -12,6 +12,7 @@ use super::{write_camera, write_smplx, SmplxFrame, EXPRESSIONS};
 use crate::animation::builtin::builtin;
 use crate::animation::MotionFrame;
 use crate::avatar::file::{save_with, BodyIdentity, Learnables};
+use crate::avatar::texture::bake_texture;
 use crate::avatar::Avatar;
 use crate::body::procedural::{procedural_body, PART_BODY};
 use crate::io::image::write_png;
@@ -51,14 +52,16 @@ struct Plan {
     still: (u32, u32, f64),
     clip_frames: usize,
     test_frames: usize,
+    /// Edge of the UV images.
+    texture: u32,
 }
 
 impl SynthSize {
     fn plan(self) -> Plan {
         match self {
-            SynthSize::Tiny => Plan { subdivisions: 0, generated: (128, 128, 154.0), still: (128, 128, 154.0), clip_frames: 12, test_frames: 4 },
-            SynthSize::Small => Plan { subdivisions: 1, generated: (256, 256, 307.0), still: (256, 256, 307.0), clip_frames: 40, test_frames: 8 },
-            SynthSize::Full => Plan { subdivisions: 2, generated: (576, 1024, 2000.0), still: (1024, 1024, 2000.0), clip_frames: 300, test_frames: 20 },
+            SynthSize::Tiny => Plan { subdivisions: 0, generated: (128, 128, 154.0), still: (128, 128, 154.0), clip_frames: 12, test_frames: 4, texture: 256 },
+            SynthSize::Small => Plan { subdivisions: 1, generated: (256, 256, 307.0), still: (256, 256, 307.0), clip_frames: 40, test_frames: 8, texture: 512 },
+            SynthSize::Full => Plan { subdivisions: 2, generated: (576, 1024, 2000.0), still: (1024, 1024, 2000.0), clip_frames: 300, test_frames: 20, texture: 1024 },
         }
     }
 }
@@ -264,6 +267,20 @@ pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progr
         write_json(&id_dir.join("shape_param.json"), serde_json::json!(vec![0.0; 100]))?;
         write_json(&id_dir.join("joint_offset.json"), serde_json::json!(vec![[0.0; 3]; 55]))?;
         write_json(&id_dir.join("face_offset.json"), serde_json::json!(vec![[0.0; 3]; body.model.num_vertices()]))?;
+        // The UV images (the release's inpainted texture, its mask and the segmentation), baked
+        // from the ground truth's colours, in captured/ and generated_0/.
+        let uv = avatar.uv.as_ref().expect("the procedural body has texture coordinates");
+        let colors: Vec<f32> = learn.color_logits.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
+        let size = plan.texture;
+        let (tex, covered) = bake_texture(&avatar.faces, uv, &colors, size, false, 4);
+        let (seg, _) = bake_texture(&avatar.faces, uv, &learn.seg_colors, size, true, 4);
+        for split in ["captured", "generated_0"] {
+            let d = tmp.join(split).join("smplx_optimized");
+            write_png(&d.join("smplx_texture_inpaint.png"), size, size, &tex.rgb, None)?;
+            write_png(&d.join("smplx_seg_inpaint.png"), size, size, &seg.rgb, None)?;
+            let m3: Vec<f32> = covered.iter().flat_map(|&m| [m; 3]).collect();
+            write_png(&d.join("smplx_texture_mask.png"), size, size, &m3, None)?;
+        }
         save_with(&tmp.join("ground_truth.safetensors"), &BodyIdentity::Procedural { betas: vec![] }, &learn, plan.subdivisions)?;
         Ok(total)
     })();
