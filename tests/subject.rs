@@ -248,3 +248,30 @@ fn uv_images_give_the_initial_colours() {
     let e = open_err(&d);
     assert!(e.contains("smplx_texture_mask.png") && e.contains("8x8"), "{e}");
 }
+
+#[test]
+fn face_patches_and_original_placement_are_read() {
+    let s = Subject::open(subject()).unwrap();
+    let cap = s.split("captured");
+    assert!(cap.maps.face, "{:?}", s.warnings);
+    let d = cap.load(0).unwrap();
+    let face = d.face.expect("the photo has a face patch");
+    assert_eq!((face.width, face.height), (256, 256));
+    let fc = face.camera(&cap.frames[0].camera);
+    assert!(fc.fx > cap.frames[0].camera.fx * 4.0, "a close-up: {} vs {}", fc.fx, cap.frames[0].camera.fx);
+
+    // A box of the wrong shape is an error naming the file and frame.
+    let dmg = damaged("face-bbox");
+    std::fs::write(dmg.join("captured/face_patches/bbox/0.json"), "[1, 2, -3, 4]").unwrap();
+    let e = open_err(&dmg);
+    assert!(e.contains("bbox/0.json") && e.contains("frame 0"), "{e}");
+
+    // Test frames are crops of a larger original: scored pasted back at the original size.
+    let dmg = damaged("bbox-orig");
+    std::fs::write(dmg.join("test/images/0_bbox_orig.json"), "[16, 8, 120, 128]").unwrap();
+    let dev = device();
+    let (avatar, learn, _) = load(&subject().join("ground_truth.safetensors"), None).unwrap();
+    let (split, _) = open_split(&dmg.join("test")).unwrap();
+    let e = evaluate(&dev, avatar, &learn, &split, None, None, None).unwrap_err().to_string();
+    assert!(e.contains("0_bbox_orig.json") && e.contains("inside the 160x144 original"), "{e}");
+}

@@ -1,7 +1,10 @@
-//! The release's evaluation protocol on a subject's test split: render each frame with the
-//! avatar frozen, on white, at the frame's size, and score it against the frame: PSNR, SSIM
-//! and LPIPS-AlexNet over the image (on the GPU, in one recording with the render's outputs),
-//! mask IoU, depth L1 after aligning the depths' offset, and the normals' angle error.
+//! The release's evaluation protocol on a subject's test split: optionally refit each frame's
+//! pose with the avatar frozen, render it on white, paste render and target back into white
+//! images of the original size (`images/img_shape_orig.json`, each frame's
+//! `images/{i}_bbox_orig.json`), make the pixels outside the target's mask white in both (as
+//! the release's evaluation scripts do), and score: PSNR and SSIM (f64, on the CPU) and
+//! LPIPS-AlexNet (on the GPU) over that image, mask IoU, depth L1 after aligning the depths'
+//! offset, and the normals' angle error over the crop.
 use super::maps::{render_camera, MapRenderer};
 use super::subject::Split;
 use crate::avatar::file::Learnables;
@@ -9,9 +12,7 @@ use crate::avatar::Avatar;
 use crate::device::Buffer;
 use crate::io::image::write_png;
 use crate::kernels::ImageView;
-use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use crate::passes::lpips::{Lpips, LpipsWeights};
-use crate::passes::render_bwd::Cotangents;
 use crate::training::pose_fit::{PoseFitConfig, PoseFitter};
 use crate::{Device, Result};
 use std::collections::HashMap;
@@ -84,6 +85,49 @@ impl EvalReport {
     }
 }
 
+/// Where a test crop sits in its original image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Placement {
+    width: u32,
+    height: u32,
+    x: u32,
+    y: u32,
+}
+
+fn read_ints(path: &Path, n: usize) -> Result<Vec<u32>> {
+    let file = path.display().to_string();
+    let v = super::json(path)?;
+    let a = v.as_array().filter(|a| a.len() == n).ok_or_else(|| crate::Error::file(&file, format!("expected a list of {n} non-negative integers")))?;
+    a.iter().map(|x| x.as_f64().filter(|f| *f >= 0.0 && f.fract() == 0.0 && *f < 1e6).map(|f| f as u32).ok_or_else(|| crate::Error::file(&file, format!("expected a list of {n} non-negative integers, found {x}")))).collect()
+}
+
+/// The original image size [h, w] (`images/img_shape_orig.json`, where the release keeps it,
+/// or `img_shape_orig.json` beside `images/`), None when neither exists.
+fn original_shape(split: &Split) -> Result<Option<(u32, u32)>> {
+    for p in [split.dir.join("images/img_shape_orig.json"), split.dir.join("img_shape_orig.json")] {
+        if p.exists() {
+            let v = read_ints(&p, 2)?;
+            return Ok(Some((v[1], v[0])));
+        }
+    }
+    Ok(None)
+}
+
+/// A frame's place in the original image (`images/{i}_bbox_orig.json`, [x, y, w, h], the
+/// crop's own size, inside the original).
+fn placement(split: &Split, info: &super::subject::FrameInfo, (width, height): (u32, u32)) -> Result<Placement> {
+    let path = split.dir.join(format!("images/{}_bbox_orig.json", info.id));
+    let file = path.display().to_string();
+    if !path.exists() {
+        return Err(crate::Error::file(&file, format!("missing: frame {} needs its place in the {width}x{height} original (img_shape_orig.json)", info.id)));
+    }
+    let b = read_ints(&path, 4)?;
+    if (b[2], b[3]) != (info.width, info.height) || b[0] + b[2] > width || b[1] + b[3] > height {
+        return Err(crate::Error::file(&file, format!("[x, y, w, h] = {b:?}: expected the frame's {}x{} inside the {width}x{height} original", info.width, info.height)));
+    }
+    Ok(Placement { width, height, x: b[0], y: b[1] })
+}
+
 /// Scores `avatar` with `learn` on every frame of `split`; with `out`, writes a side-by-side
 /// PNG per frame (render, target, error heat map) into `out/frames/`. With `fit_poses`, each
 /// frame's pose is first refitted with the avatar frozen (the release's protocol).
@@ -95,15 +139,11 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
     if lpips.is_none() {
         report.notes.push(format!("LPIPS left out: no weights ({})", crate::passes::lpips_weights::HOW_TO_GET));
     }
-    let shape_file = split.dir.join("img_shape_orig.json");
-    if let Ok(text) = std::fs::read_to_string(&shape_file) {
-        if let Ok(v) = serde_json::from_str::<Vec<u64>>(&text) {
-            if split.frames.iter().any(|f| v != [f.height as u64, f.width as u64]) {
-                report.notes.push(format!("{}: frames were cropped from {v:?}; scored at the stored crop size", shape_file.display()));
-            }
-        }
+    let orig_shape = original_shape(split)?;
+    if orig_shape.is_none() {
+        report.notes.push(format!("{}: no img_shape_orig.json; frames are scored at their stored size", split.dir.display()));
     }
-    let mut per_size: HashMap<(u32, u32), (Loss, Buffer, Cotangents, Option<Lpips>)> = HashMap::new();
+    let mut per_size: HashMap<(u32, u32), (Buffer, Buffer, Option<Lpips>)> = HashMap::new();
     if let Some(dir) = out {
         std::fs::create_dir_all(dir.join("frames")).map_err(|e| crate::Error::file(dir.display().to_string(), e))?;
     }
@@ -117,28 +157,51 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
             None => None,
         };
         let pose = fit.as_ref().map_or(&info.smplx.pose, |f| &f.frame);
-        let (fwd, m) = maps.render_forward(pose, &cam)?;
-        if !per_size.contains_key(&(w, h)) {
-            let target = Buffer::new(dev, "eval.target", px as u64 * 12)?;
-            let term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: target.clone(), weight };
-            let loss = Loss::new(dev, w, h, vec![term(LossKind::L2 { weight: None, mask: None }, 0.0), term(LossKind::Ssim, 0.0)])?;
+        let (_, m) = maps.render_forward(pose, &cam)?;
+        // The release's scoring: render and target pasted into white images of the original
+        // size at the crop's place, pixels outside the target's mask white in both.
+        let place = match orig_shape {
+            Some(shape) => Some(placement(split, info, shape)?),
+            None => None,
+        };
+        let (cw, ch) = place.map_or((w, h), |p| (p.width, p.height));
+        let (x0, y0) = place.map_or((0, 0), |p| (p.x, p.y));
+        let paste = |img: &[f32], c: usize, fill: f32| {
+            let mut out = vec![fill; ch as usize * cw as usize * c];
+            for y in 0..h as usize {
+                let row = ((y + y0 as usize) * cw as usize + x0 as usize) * c;
+                out[row..row + w as usize * c].copy_from_slice(&img[y * w as usize * c..(y + 1) * w as usize * c]);
+            }
+            out
+        };
+        let mask_c = paste(&data.mask, 1, 1.0);
+        let composite = |img: &[f32]| -> Vec<f32> { paste(img, 3, 1.0).iter().enumerate().map(|(k, &v)| v * mask_c[k / 3] + 1.0 - mask_c[k / 3]).collect() };
+        let (render_c, target_c) = (composite(&m.rgb), composite(&data.rgb));
+        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        let (rx, tx) = (f64s(&render_c), f64s(&target_c));
+        let mse = rx.iter().zip(&tx).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / rx.len() as f64;
+        let ssim = persona_kernels::cpu::loss::ssim(&rx, &tx, ch as usize, cw as usize, 3).0;
+        if !per_size.contains_key(&(cw, ch)) {
+            let cpx = (cw * ch) as u64;
             let lp = match lpips {
-                Some(wt) if wt.net.sizes(h, w).is_some() => Some(Lpips::new(dev, wt, w, h)?),
+                Some(wt) if wt.net.sizes(ch, cw).is_some() => Some(Lpips::new(dev, wt, cw, ch)?),
                 _ => None,
             };
-            per_size.insert((w, h), (loss, target, Cotangents::new(dev, w, h, fwd.channels)?, lp));
+            per_size.insert((cw, ch), (Buffer::new(dev, "eval.render", cpx * 12)?, Buffer::new(dev, "eval.target", cpx * 12)?, lp));
         }
-        let (loss, target, cot, lp) = &per_size[&(w, h)];
-        target.write(dev, 0, bytemuck::cast_slice(&data.rgb))?;
-        let mut rec = dev.recorder()?;
-        loss.record(&mut rec, &fwd, cot)?;
-        if let Some(lp) = lp {
-            lp.record(&mut rec, &fwd.features, ImageView { stride: fwd.channels, offset: 0, channels: 3, pixels: w * h }, target, None)?;
-        }
-        rec.submit()?;
-        let v = loss.values()?;
-        let mse = v[0] as f64;
-        let mut s = FrameScore { id: info.id, psnr: if mse > 0.0 { -10.0 * mse.log10() } else { 100.0 }, ssim: v[1] as f64, lpips: lp.as_ref().map(|l| l.value()).transpose()?.map(|x| x as f64), pose_fit: fit.as_ref().map(|f| (f.loss_before, f.loss_after)), ..Default::default() };
+        let (render_buf, target_buf, lp) = &per_size[&(cw, ch)];
+        let lpips_value = match lp {
+            Some(lp) => {
+                render_buf.write(dev, 0, bytemuck::cast_slice(&render_c))?;
+                target_buf.write(dev, 0, bytemuck::cast_slice(&target_c))?;
+                let mut rec = dev.recorder()?;
+                lp.record(&mut rec, render_buf, ImageView { stride: 3, offset: 0, channels: 3, pixels: cw * ch }, target_buf, None)?;
+                rec.submit()?;
+                Some(lp.value()? as f64)
+            }
+            None => None,
+        };
+        let mut s = FrameScore { id: info.id, psnr: if mse > 0.0 { -10.0 * mse.log10() } else { 100.0 }, ssim, lpips: lpips_value, pose_fit: fit.as_ref().map(|f| (f.loss_before, f.loss_after)), ..Default::default() };
         let rm: Vec<bool> = m.alpha.iter().map(|&a| a >= 0.5).collect();
         let tm: Vec<bool> = data.mask.iter().map(|&a| a >= 0.5).collect();
         let inter = rm.iter().zip(&tm).filter(|(a, b)| **a && **b).count();

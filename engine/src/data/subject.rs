@@ -23,6 +23,8 @@ pub struct Maps {
     pub normal: bool,
     pub seg: bool,
     pub albedo: bool,
+    /// Face patches (`captured/face_patches/{images/{i}.png, bbox/{i}.json}`).
+    pub face: bool,
 }
 
 /// One indexed frame.
@@ -76,6 +78,39 @@ pub struct FrameData {
     pub normal: Option<(Vec<f32>, Vec<f32>)>,
     pub seg: Option<(Vec<f32>, Vec<f32>)>,
     pub albedo: Option<Vec<f32>>,
+    pub face: Option<FacePatch>,
+}
+
+/// A close-up of the face: its pixels [H,W,3] and the box [x, y, w, h] it shows of the frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FacePatch {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<f32>,
+    pub bbox: [f64; 4],
+}
+
+impl FacePatch {
+    /// The camera that sees the patch: the frame's, its intrinsics mapped from the box to the
+    /// patch (the release's `cam_param_face`).
+    pub fn camera(&self, frame: &crate::scene::Camera) -> crate::scene::Camera {
+        face_camera(frame, self.bbox, self.width, self.height)
+    }
+}
+
+/// `frame` seen through the box `bbox` [x, y, w, h] resampled to `width` x `height`.
+pub fn face_camera(frame: &crate::scene::Camera, bbox: [f64; 4], width: u32, height: u32) -> crate::scene::Camera {
+    let (sx, sy) = (width as f64 / bbox[2], height as f64 / bbox[3]);
+    crate::scene::Camera { fx: frame.fx * sx, fy: frame.fy * sy, cx: (frame.cx - bbox[0]) * sx, cy: (frame.cy - bbox[1]) * sy, width, height, ..frame.clone() }
+}
+
+/// A face patch's box file: four finite numbers [x, y, w, h] with w, h > 0.
+pub fn read_face_bbox(path: &Path) -> Result<[f64; 4]> {
+    let file = path.display().to_string();
+    let v = super::json(path)?;
+    let n = crate::animation::files::numbers(&v).filter(|n| n.len() == 4 && n.iter().all(|x| x.is_finite()) && n[2] > 0.0 && n[3] > 0.0);
+    let n = n.ok_or_else(|| Error::file(&file, "expected [x, y, w, h]: four finite numbers, w and h positive"))?;
+    Ok([n[0], n[1], n[2], n[3]])
 }
 
 fn frame_err(path: &Path, id: u64, msg: impl std::fmt::Display) -> Error {
@@ -135,7 +170,7 @@ impl Split {
             }
         }
         let has = |sub: &str| dir.join(sub).is_dir();
-        let mut maps = Maps { depth: has("depths"), normal: has("normals"), seg: has("segs"), albedo: name == "captured" && has("image_intrinsics") };
+        let mut maps = Maps { depth: has("depths"), normal: has("normals"), seg: has("segs"), albedo: name == "captured" && has("image_intrinsics"), face: name == "captured" && has("face_patches") };
         for (on, what, disables) in [(maps.depth, "depths/", "the depth loss"), (maps.normal, "normals/", "the normal loss"), (maps.seg, "segs/", "the segmentation loss")] {
             if !on {
                 warnings.push(format!("{}: no {what}; {disables} is off for this split", dir.display()));
@@ -143,6 +178,9 @@ impl Split {
         }
         if name == "captured" && !maps.albedo {
             warnings.push(format!("{}: no image_intrinsics/; the albedo target is off", dir.display()));
+        }
+        if name == "captured" && !maps.face {
+            warnings.push(format!("{}: no face_patches/; the face patch terms are off", dir.display()));
         }
         let mut frames = Vec::new();
         for &id in &ids {
@@ -198,6 +236,15 @@ impl Split {
                     maps.albedo = false;
                 }
             }
+            if maps.face {
+                let (img, bbox) = (dir.join(format!("face_patches/images/{id}.png")), dir.join(format!("face_patches/bbox/{id}.json")));
+                if !img.exists() || !bbox.exists() {
+                    warnings.push(format!("{}: frame {id} has no face patch (images/{id}.png and bbox/{id}.json); the face patch terms are off", dir.join("face_patches").display()));
+                    maps.face = false;
+                } else {
+                    read_face_bbox(&bbox).map_err(|e| Error::Invalid(format!("frame {id}: {e}")))?;
+                }
+            }
             frames.push(FrameInfo { id, width, height, camera, smplx });
         }
         Ok(Split { name: name.to_string(), dir, frames, maps })
@@ -226,7 +273,14 @@ impl Split {
         let normal = if self.maps.normal { Some((npy(p(format!("normals/{id}.npy")), 3 * px)?, npy(p(format!("normals/{id}_mask.npy")), px)?)) } else { None };
         let seg = if self.maps.seg { Some((read_image(&p(format!("segs/{id}.png")), f)?, npy(p(format!("segs/{id}.npy")), px)?)) } else { None };
         let albedo = if self.maps.albedo { Some(read_image(&p(format!("image_intrinsics/{id}_albedo.png")), f)?) } else { None };
-        Ok(FrameData { rgb, mask, depth, normal, seg, albedo })
+        let face = if self.maps.face {
+            let path = p(format!("face_patches/images/{id}.png"));
+            let (width, height, rgb) = crate::io::image::read_rgb(&path).map_err(|e| frame_err(&path, id, e))?;
+            Some(FacePatch { width, height, rgb, bbox: read_face_bbox(&p(format!("face_patches/bbox/{id}.json")))? })
+        } else {
+            None
+        };
+        Ok(FrameData { rgb, mask, depth, normal, seg, albedo, face })
     }
 }
 
@@ -309,7 +363,7 @@ impl Subject {
         let identity = read_identity(root, &mut warnings)?;
         let uv = super::uv::UvImages::find(root, &mut warnings)?;
         let test = root.join("test");
-        if !test.join("img_shape_orig.json").exists() {
+        if !test.join("images/img_shape_orig.json").exists() && !test.join("img_shape_orig.json").exists() {
             warnings.push(format!("{}: no img_shape_orig.json; evaluation renders at the stored size", test.display()));
         }
         Ok(Subject { root: root.to_path_buf(), splits, identity, uv, warnings })
@@ -328,7 +382,7 @@ impl Subject {
             sizes.dedup();
             let sizes: Vec<String> = sizes.iter().map(|(w, h)| format!("{w}x{h}")).collect();
             let m = sp.maps;
-            let maps: Vec<&str> = [(m.depth, "depth"), (m.normal, "normal"), (m.seg, "seg"), (m.albedo, "albedo")].iter().filter(|x| x.0).map(|x| x.1).collect();
+            let maps: Vec<&str> = [(m.depth, "depth"), (m.normal, "normal"), (m.seg, "seg"), (m.albedo, "albedo"), (m.face, "face patches")].iter().filter(|x| x.0).map(|x| x.1).collect();
             s += &format!("  {:<12} {:>4} frames  {}  maps: {}\n", sp.name, sp.frames.len(), sizes.join(", "), if maps.is_empty() { "none".into() } else { maps.join(", ") });
         }
         let id = &self.identity;

@@ -202,6 +202,27 @@ fn write_frame(dir: &Path, id: usize, m: &FrameMaps, rgb: &[f32], cam: &Camera, 
     write_smplx(&dir.join(format!("smplx_optimized/smplx_params/{id}.json")), smplx)
 }
 
+/// The test frames' margin (x, y) in their original images.
+const TEST_MARGIN: (u32, u32) = (16, 8);
+/// Face patches' size (the release's `face_patch_shape`).
+const FACE_PATCH: u32 = 256;
+
+/// The photo's face patch: a square box around the projected head joint, rendered through
+/// the box's camera (a sharp close-up, as the release crops from the photo).
+fn write_face_patch(dir: &Path, id: usize, maps: &mut MapRenderer, pose: &MotionFrame, cam: &Camera) -> Result<()> {
+    let t = maps.player.avatar.frame_transforms(&pose.full_pose, pose.transl);
+    let head = DVec3::from_array(maps.player.avatar.rest_joints[15]);
+    let canon = maps.player.avatar.canonical[15].apply(head);
+    let p = t[15].apply(canon);
+    let side = cam.fx * 0.26 / p.z.max(1e-3);
+    let (u, v) = (cam.fx * p.x / p.z + cam.cx, cam.fy * p.y / p.z + cam.cy);
+    let bbox = [u - side / 2.0, v - 0.69 * side, side, side];
+    let face_cam = super::subject::face_camera(cam, bbox, FACE_PATCH, FACE_PATCH);
+    let m = maps.render(pose, &render_camera(&face_cam))?;
+    write_png(&dir.join(format!("face_patches/images/{id}.png")), FACE_PATCH, FACE_PATCH, &m.rgb, None)?;
+    write_json(&dir.join(format!("face_patches/bbox/{id}.json")), serde_json::json!(bbox))
+}
+
 /// Writes a synthetic subject to `out` (which must not exist yet); returns its frame count.
 pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progress: &mut dyn FnMut(&str, usize, usize)) -> Result<usize> {
     let name = out.display().to_string();
@@ -232,7 +253,9 @@ pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progr
                 _ => (plan.clip_frames, plan.generated),
             };
             if split == "captured" {
-                std::fs::create_dir_all(dir.join("image_intrinsics")).map_err(|e| Error::file(dir.display().to_string(), e))?;
+                for sub in ["image_intrinsics", "face_patches/images", "face_patches/bbox"] {
+                    std::fs::create_dir_all(dir.join(sub)).map_err(|e| Error::file(dir.display().to_string(), e))?;
+                }
             }
             for id in 0..count {
                 progress(split, id, count);
@@ -244,14 +267,26 @@ pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progr
                 };
                 // Expressions on the body's 10 components (the file holds 50).
                 world.expression = (0..EXPRESSIONS).map(|e| if e < 10 { rng.symmetric(1.5) } else { 0.0 }).collect();
-                let cam = Camera::orbit_focal(w, h, angle, f);
+                let cam = if split == "test" {
+                    // A crop of a larger original: TEST_MARGIN more on each axis, the crop at
+                    // half that (the intrinsics move with the crop; the extrinsics do not).
+                    let (mx, my) = TEST_MARGIN;
+                    let mut c = Camera::orbit_focal(w + 2 * mx, h + 2 * my, angle, f);
+                    (c.cx, c.cy, c.width, c.height) = (c.cx - mx as f64, c.cy - my as f64, w, h);
+                    c
+                } else {
+                    Camera::orbit_focal(w, h, angle, f)
+                };
                 let pose = to_camera_space(&world, &cam, pelvis);
                 let m = maps.render(&pose, &render_camera(&cam))?;
+                if split == "captured" {
+                    write_face_patch(&dir, id, &mut maps, &pose, &cam)?;
+                }
                 let rgb = if split.starts_with("generated") { degrade(&m, &mut rng) } else { m.rgb.clone() };
                 let smplx = SmplxFrame { pose };
                 write_frame(&dir, id, &m, &rgb, &cam, &smplx, split == "captured")?;
                 if split == "test" {
-                    write_json(&dir.join(format!("images/{id}_bbox_orig.json")), serde_json::json!([0, 0, w, h]))?;
+                    write_json(&dir.join(format!("images/{id}_bbox_orig.json")), serde_json::json!([TEST_MARGIN.0, TEST_MARGIN.1, w, h]))?;
                 }
                 total += 1;
             }
@@ -260,7 +295,7 @@ pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progr
                 crate::io::write_atomic(&dir.join("frame_idx_list.txt"), |f| std::io::Write::write_all(f, list.as_bytes()))?;
             }
             if split == "test" {
-                write_json(&dir.join("img_shape_orig.json"), serde_json::json!([h, w]))?;
+                write_json(&dir.join("images/img_shape_orig.json"), serde_json::json!([h + 2 * TEST_MARGIN.1, w + 2 * TEST_MARGIN.0]))?;
             }
         }
         let id_dir = tmp.join("captured/smplx_optimized");
