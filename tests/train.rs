@@ -45,7 +45,7 @@ fn train_part(dev: &Device, s: &Subject, cfg: &TrainConfig, resume: Option<&std:
         let split = &s.splits[si];
         let d = frames.entry((si, fi)).or_insert_with(|| split.load(fi).unwrap());
         let before = dev.counts().submits;
-        t.step(&split.name, &split.frames[fi], &d.rgb, &d.mask, false).unwrap();
+        t.step(&split.name, &split.frames[fi], d, false).unwrap();
         // One recording and one fence per step (a second only if the intersections overflowed,
         // which the first steps of a new renderer may do).
         assert!(dev.counts().submits - before <= 2);
@@ -70,6 +70,10 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     let after = evaluate(&dev, a, &t.learnables().unwrap(), s.split("test"), None, None, None).unwrap().mean();
     assert!(after.psnr >= before.psnr + 5.0, "held-out PSNR {:.2} -> {:.2} dB", before.psnr, after.psnr);
     assert!(after.iou > before.iou, "mask IoU {:.4} -> {:.4}", before.iou, after.iou);
+    // The geometry losses (on by default) shape the surface: the normals' error falls.
+    let (nb, na) = (before.normal_deg.unwrap(), after.normal_deg.unwrap());
+    eprintln!("held-out PSNR {:.2} -> {:.2} dB, normal error {nb:.2} -> {na:.2} degrees", before.psnr, after.psnr);
+    assert!(na < nb, "normal angle error {nb:.2} -> {na:.2} degrees");
 
     // Deterministic mode: two runs of the same steps give the same bits.
     let cfg = TrainConfig { steps: Some(6), deterministic: true, deform: false, ..Default::default() };

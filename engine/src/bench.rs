@@ -300,8 +300,9 @@ pub fn bench_lpips(dev: &Device, weights: &crate::passes::lpips::LpipsWeights, w
 }
 
 /// One avatar training step (`training::avatar`) on the procedural avatar (about 152,000
-/// Gaussians) at `width x height`: the base render, with `deform` the refined render through
-/// the network too, image and mask losses (no LPIPS), backward, Adam. The target is the same
+/// Gaussians) at `width x height`: the base render (colour, normal, segmentation, depth), with
+/// `deform` the refined render through the network too, every loss but LPIPS (image, mask,
+/// depth, normal, segmentation), backward, pose refinement, Adam. The target is the same
 /// avatar with other colours, posed from the dance.
 pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, deform: bool) -> Result<BenchReport> {
     use crate::animation::builtin::builtin;
@@ -322,17 +323,18 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     let pose = crate::data::synth::to_camera_space(&world, &cam, avatar.rest_joints[0]);
     let maps = MapRenderer::new(dev, avatar.clone(), Some(&target), [1.0, 1.0, 1.0])?.render(&pose, &render_camera(&cam))?;
     let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose } };
+    let data = maps.frame_data(&maps.rgb);
     let cfg = TrainConfig { deform, steps: Some(frames + 2), ..Default::default() };
     let mut t = AvatarTrainer::new(dev, avatar, learn, &cfg, frames + 2, None)?;
     for _ in 0..2 {
-        t.step("captured", &frame, &maps.rgb, &maps.alpha, false)?;
+        t.step("generated_0", &frame, &data, false)?;
     }
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let c0 = dev.counts();
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
-        let (_, st) = t.step("captured", &frame, &maps.rgb, &maps.alpha, true)?;
+        let (_, st) = t.step("generated_0", &frame, &data, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
         times.push(st);
     }

@@ -144,7 +144,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
             d
         } else {
             let d = split.load(fi)?;
-            let bytes = 16 * d.mask.len();
+            let bytes = 64 * d.mask.len();
             if cached_bytes + bytes < 2 << 30 {
                 cached_bytes += bytes;
                 cache.entry((si, fi)).or_insert(d)
@@ -153,7 +153,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
                 &loaded
             }
         };
-        let r = match trainer.step(&split.name, &split.frames[fi], &data.rgb, &data.mask, false) {
+        let r = match trainer.step(&split.name, &split.frames[fi], data, false) {
             Ok((r, _)) => r,
             Err(e) => {
                 let kept = last_good.map_or(String::new(), |s| format!("; the checkpoint of step {s} in {} is kept", a.out.display()));

@@ -25,6 +25,19 @@ pub struct FrameMaps {
     pub seg: Vec<f32>,
 }
 
+impl FrameMaps {
+    /// The frame as a subject's files would hold it (`synth` writes these): colours `rgb`,
+    /// the mask alpha >= 0.5, and depth, normals (y and z negated) and segmentation inside it.
+    pub fn frame_data(&self, rgb: &[f32]) -> super::subject::FrameData {
+        let mask: Vec<f32> = self.alpha.iter().map(|&a| (a >= 0.5) as u8 as f32).collect();
+        let inside = |k: usize| mask[k / 3] > 0.5;
+        let depth = self.depth.iter().zip(&mask).map(|(&d, &m)| d * m).collect();
+        let normal = self.normal.iter().enumerate().map(|(k, &v)| if !inside(k) { 0.0 } else if k % 3 == 0 { v } else { -v }).collect();
+        let seg = self.seg.iter().enumerate().map(|(k, &v)| if inside(k) { v } else { 0.0 }).collect();
+        super::subject::FrameData { rgb: rgb.to_vec(), depth: Some((depth, mask.clone())), normal: Some((normal, mask.clone())), seg: Some((seg, mask.clone())), mask, albedo: None, face: None }
+    }
+}
+
 pub struct MapRenderer {
     dev: Device,
     pub player: Player,

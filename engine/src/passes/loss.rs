@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, ImageView, L1LossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush};
+use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -25,6 +25,12 @@ pub enum LossKind {
     L2 { weight: Option<Buffer>, mask: Option<Buffer> },
     /// 1 - SSIM (11x11 Gaussian window, sigma 1.5, zero padding).
     Ssim,
+    /// The release's NormalLoss on three channels of normals splatted on -1 against a [H,W,3]
+    /// target in [0,1]: mean of (|u - w| + 1 - u . w) where both cover the pixel.
+    Normal,
+    /// The release's DepthLoss (scale-invariant log on min-max normalised depths) on one
+    /// channel against a [H,W] target (0: invalid).
+    DepthSilog,
 }
 
 /// One weighted term: `weight * value` enters the total.
@@ -78,6 +84,11 @@ impl Loss {
         &self.terms
     }
 
+    /// Changes term `i`'s weight for the next recording (a frame's geometry weight).
+    pub fn set_weight(&mut self, i: usize, weight: f32) {
+        self.terms[i].weight = weight;
+    }
+
     /// Each term's unweighted value (SSIM terms: the SSIM), after the recording ran.
     pub fn values(&self) -> Result<Vec<f32>> {
         self.values.read_vec(&self.dev, self.terms.len())
@@ -128,6 +139,26 @@ impl Loss {
                     };
                     rec.dispatch(&push, n)?;
                     self.reduce(rec, &self.elems, n as u32, i)?;
+                }
+                LossKind::Normal => {
+                    if view.channels != 3 {
+                        return Err(Error::Invalid(format!("loss term {i}: the normal loss takes 3 channels, given {}", view.channels)));
+                    }
+                    let push = NormalLossPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), terms: self.elems.gpu(), view, grad_scale: scale, _pad: 0 };
+                    rec.dispatch(&push, px as u64)?;
+                    self.reduce(rec, &self.elems, n as u32, i)?;
+                }
+                LossKind::DepthSilog => {
+                    if view.channels != 1 {
+                        return Err(Error::Invalid(format!("loss term {i}: the depth loss takes 1 channel, given {}", view.channels)));
+                    }
+                    // One workgroup walks the image three times in strides of 256: keep each
+                    // invocation's loop under lavapipe's 65,535 iterations.
+                    if px.div_ceil(256) * 3 > 60_000 {
+                        return Err(Error::Invalid(format!("loss term {i}: the depth loss takes at most 5 million pixels, given {px}")));
+                    }
+                    let push = DepthSilogPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), value: self.values.gpu_at(4 * i as u64), view, weight: t.weight, _pad: 0 };
+                    rec.dispatch(&push, 1u64)?;
                 }
                 LossKind::Ssim => {
                     let prep = SsimPreparePush { image: image.gpu(), target: t.target.gpu(), planes: self.planes.gpu(), view };

@@ -16,7 +16,7 @@ use super::fit::psnr;
 use crate::avatar::file::Learnables;
 use crate::avatar::Avatar;
 use crate::data::maps::render_camera;
-use crate::data::subject::{FrameInfo, Subject};
+use crate::data::subject::{FrameData, FrameInfo, Subject};
 use crate::device::{Buffer, Device, StageTimes};
 use crate::math::Rng;
 use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
@@ -31,14 +31,20 @@ use crate::body::procedural::PART_BODY;
 use crate::math::pose_6d;
 use crate::passes::deform::{pack_params, GpuDeformGrads, GpuDeformNet};
 use crate::passes::render::GpuGaussians;
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush};
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams, POSE_VALUES};
 use std::collections::{BTreeMap, HashMap};
 
 const EXP: u32 = 0;
 const SIGMOID: u32 = 1;
-/// Loss terms: image L1, 1 - SSIM, mask L1, and a zero-weight MSE for PSNR.
+/// Loss terms: image L1, 1 - SSIM, mask L1, a zero-weight MSE for PSNR, then (with geometry)
+/// depth, normal and segmentation.
 const MSE_TERM: usize = 3;
+const DEPTH_TERM: usize = 4;
+const NORMAL_TERM: usize = 5;
+const SEG_TERM: usize = 6;
+/// Channels of the training render with geometry: colour, normal, segmentation, depth.
+const GEO_CHANNELS: u32 = 10;
 
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
@@ -71,11 +77,19 @@ pub struct TrainConfig {
     pub refine_poses: bool,
     pub lr_pose: f64,
     pub lr_hands: f64,
+    /// The geometry losses on the base render (the release's GeoLoss: depth x 0.01, normal,
+    /// segmentation), weighted 1 on generated frames and `geometry_photo_weight` on the photo,
+    /// from the frame's maps where it has them. The render then carries ten channels (colour,
+    /// normal, segmentation, depth) and the segmentation colours are learnt.
+    pub geometry: bool,
+    pub depth_weight: f32,
+    pub geometry_photo_weight: f32,
+    pub lr_seg: f64,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2 }
     }
 }
 
@@ -111,7 +125,11 @@ impl TrainConfig {
                 "refine_poses" => self.refine_poses = flag()?,
                 "lr_pose" => self.lr_pose = num()?,
                 "lr_hands" => self.lr_hands = num()?,
-                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands)")),
+                "geometry" => self.geometry = flag()?,
+                "depth_weight" => self.depth_weight = num()? as f32,
+                "geometry_photo_weight" => self.geometry_photo_weight = num()? as f32,
+                "lr_seg" => self.lr_seg = num()?,
+                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg)")),
             }
         }
         Ok(())
@@ -156,6 +174,12 @@ struct PerSize {
     rgb: Buffer,
     mask: Buffer,
     cot: Cotangents,
+    /// Geometry targets: normals [H,W,3] in [0,1], segmentation [H,W,3] and its foreground
+    /// [H,W], depth [H,W] (0: invalid).
+    normal: Buffer,
+    seg: Buffer,
+    seg_fg: Buffer,
+    depth: Buffer,
 }
 
 pub struct AvatarTrainer {
@@ -177,6 +201,10 @@ pub struct AvatarTrainer {
     /// [55,12] the joint transforms' gradient from the base and the refined render.
     v_transforms: Buffer,
     v_transforms_ref: Buffer,
+    /// Feature channels of the render (3, or GEO_CHANNELS with geometry).
+    channels: u32,
+    /// [N,3] d loss / d normals (geometry).
+    v_normals: Buffer,
 }
 
 /// The refined render: the network's offsets on top of the mean offsets, its own render and
@@ -210,13 +238,22 @@ impl AvatarTrainer {
             (GroupConfig::new("log_scales", cfg.lr_log_scales), learn.log_scales.clone()),
             (GroupConfig::new("color_logits", cfg.lr_colors), learn.color_logits.clone()),
         ];
+        if cfg.geometry {
+            let logit = |p: f32| (p.clamp(1e-3, 1.0 - 1e-3) / (1.0 - p.clamp(1e-3, 1.0 - 1e-3))).ln();
+            groups.push((GroupConfig::new("seg_logits", cfg.lr_seg), learn.seg_colors.iter().map(|&c| logit(c)).collect()));
+        }
         if cfg.deform {
             groups.push((GroupConfig::new("network", cfg.lr_network), pack_params(&net)));
             groups.push((GroupConfig::new("triplane", cfg.lr_network), learn.net.triplane.clone()));
         }
         let mut adam = Adam::new(dev, groups)?;
         adam.schedule = Some(Schedule { total_steps: total_steps.max(1), at_fraction: 0.75, factor: 0.1 });
-        let gpu = GpuAvatar::upload(dev, &avatar)?;
+        let mut gpu = GpuAvatar::upload(dev, &avatar)?;
+        let channels = if cfg.geometry { GEO_CHANNELS } else { 3 };
+        if cfg.geometry {
+            gpu.posed.features = Buffer::new(dev, "train.features", n as u64 * channels as u64 * 4)?;
+            gpu.posed.channels = channels;
+        }
         let refined = if cfg.deform {
             let mut gnet = GpuDeformNet::upload(dev, &net, &avatar.ring_mask)?;
             gnet.params = adam.group("network").param.clone();
@@ -233,9 +270,9 @@ impl AvatarTrainer {
                 h_tri: Buffer::new(dev, "refined.h_tri", n as u64 * gnet.hidden as u64 * 4)?,
                 net_offsets: Buffer::new(dev, "refined.net_offsets", n as u64 * 12)?,
                 offsets: Buffer::new(dev, "refined.offsets", n as u64 * 12)?,
-                posed: GpuGaussians { n: n as u32, channels: 3, means: posed_means, sigmas: gpu.posed.sigmas.clone(), opacities: gpu.posed.opacities.clone(), features: gpu.posed.features.clone() },
+                posed: GpuGaussians { n: n as u32, channels, means: posed_means, sigmas: gpu.posed.sigmas.clone(), opacities: gpu.posed.opacities.clone(), features: gpu.posed.features.clone() },
                 renderer: Renderer::new(dev)?,
-                render_grads: GpuGradients::new(dev, n as u32, 3)?,
+                render_grads: GpuGradients::new(dev, n as u32, channels)?,
                 d_offsets: Buffer::new(dev, "refined.d_offsets", n as u64 * 12)?,
                 net: gnet,
                 grads,
@@ -243,11 +280,15 @@ impl AvatarTrainer {
         } else {
             None
         };
-        let mut settings = RenderSettings::persona(3);
-        settings.background = vec![1.0; 3];
+        let mut settings = RenderSettings::persona(channels as usize);
+        // White behind the colours, -1 behind the normals (the release's), 0 behind the
+        // segmentation and the depth.
+        settings.background = if cfg.geometry { vec![1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0] } else { vec![1.0; 3] };
         Ok(AvatarTrainer {
             dev: dev.clone(),
-            grads: GpuGradients::new(dev, n as u32, 3)?,
+            channels,
+            v_normals: Buffer::new(dev, "train.v_normals", n as u64 * 12)?,
+            grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
             gpu,
@@ -276,6 +317,10 @@ impl AvatarTrainer {
             let rgb = Buffer::new(dev, "train.target_rgb", px * 12)?;
             let mask = Buffer::new(dev, "train.target_mask", px * 4)?;
             let rgb_term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight };
+            let normal = Buffer::new(dev, "train.target_normal", px * 12)?;
+            let seg = Buffer::new(dev, "train.target_seg", px * 12)?;
+            let seg_fg = Buffer::new(dev, "train.target_seg_fg", px * 4)?;
+            let depth = Buffer::new(dev, "train.target_depth", px * 4)?;
             let terms = |iw: f32| {
                 vec![
                     rgb_term(LossKind::L1 { weight: None, mask: None }, 0.8 * iw),
@@ -284,13 +329,21 @@ impl AvatarTrainer {
                     rgb_term(LossKind::L2 { weight: None, mask: None }, 0.0),
                 ]
             };
-            let loss = Loss::new(dev, w, h, terms(self.cfg.image_weight))?;
+            let mut base_terms = terms(self.cfg.image_weight);
+            if self.cfg.geometry {
+                // Weights are set per frame (its split and which maps it has).
+                base_terms.push(LossTerm { kind: LossKind::DepthSilog, channels: Channels::Features { first: 9, count: 1 }, target: depth.clone(), weight: 0.0 });
+                base_terms.push(LossTerm { kind: LossKind::Normal, channels: Channels::Features { first: 3, count: 3 }, target: normal.clone(), weight: 0.0 });
+                base_terms.push(LossTerm { kind: LossKind::L1 { weight: None, mask: Some(seg_fg.clone()) }, channels: Channels::Features { first: 6, count: 3 }, target: seg.clone(), weight: 0.0 });
+            }
+            let loss = Loss::new(dev, w, h, base_terms)?;
             let loss_ref = Loss::new(dev, w, h, terms(self.cfg.image_weight * self.cfg.refined_image_weight))?;
             let lpips = match &self.lpips {
                 Some(wt) if self.cfg.lpips_weight != 0.0 && wt.net.sizes(h, w).is_some() => Some(Lpips::new(dev, wt, w, h)?),
                 _ => None,
             };
-            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: Cotangents::new(dev, w, h, 3)?, lpips, rgb, mask, cot: Cotangents::new(dev, w, h, 3)? });
+            let c = self.channels;
+            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: Cotangents::new(dev, w, h, c)?, lpips, rgb, mask, cot: Cotangents::new(dev, w, h, c)?, normal, seg, seg_fg, depth });
         }
         Ok(())
     }
@@ -300,8 +353,46 @@ impl AvatarTrainer {
         self.poses.get(&format!("{split}/{id}")).map(|p| p.pose.to_frame(&crate::animation::MotionFrame::rest()))
     }
 
-    /// One step on one frame of split `split` (its pixels `rgb` [H,W,3] and `mask` [H,W]).
-    pub fn step(&mut self, split: &str, frame: &FrameInfo, rgb: &[f32], mask: &[f32], timed: bool) -> Result<(TrainStep, StageTimes)> {
+    /// Writes the frame's targets and sets its geometry terms' weights: 1 on generated
+    /// frames, `geometry_photo_weight` on the photo, 0 for a map the frame lacks.
+    fn write_targets(&mut self, split: &str, frame: &FrameInfo, data: &FrameData) -> Result<()> {
+        let (w, h) = (frame.width, frame.height);
+        self.per_size(w, h)?;
+        let px = (w * h) as usize;
+        if data.rgb.len() != 3 * px || data.mask.len() != px {
+            return Err(Error::Invalid(format!("frame {}: {} colour and {} mask values for {w}x{h}", frame.id, data.rgb.len(), data.mask.len())));
+        }
+        let (dev, cfg) = (&self.dev, &self.cfg);
+        let ps = self.sizes.get_mut(&(w, h)).expect("made above");
+        ps.rgb.write(dev, 0, bytemuck::cast_slice(&data.rgb))?;
+        ps.mask.write(dev, 0, bytemuck::cast_slice(&data.mask))?;
+        if !cfg.geometry {
+            return Ok(());
+        }
+        let geo = if split.starts_with("generated") { 1.0 } else { cfg.geometry_photo_weight };
+        if let Some((depth, valid)) = &data.depth {
+            let t: Vec<f32> = depth.iter().zip(valid).map(|(d, v)| if *v > 0.5 && d.is_finite() { *d } else { 0.0 }).collect();
+            ps.depth.write(dev, 0, bytemuck::cast_slice(&t))?;
+        }
+        if let Some((normal, valid)) = &data.normal {
+            let t: Vec<f32> = (0..3 * px).map(|k| if valid[k / 3] > 0.5 { (normal[k] + 1.0) / 2.0 } else { 0.0 }).collect();
+            ps.normal.write(dev, 0, bytemuck::cast_slice(&t))?;
+        }
+        if let Some((seg, valid)) = &data.seg {
+            let t: Vec<f32> = (0..3 * px).map(|k| if valid[k / 3] > 0.5 { seg[k] } else { 0.0 }).collect();
+            let fg: Vec<f32> = (0..px).map(|p| t[3 * p..3 * p + 3].iter().any(|&x| x != 0.0) as u8 as f32).collect();
+            ps.seg.write(dev, 0, bytemuck::cast_slice(&t))?;
+            ps.seg_fg.write(dev, 0, bytemuck::cast_slice(&fg))?;
+        }
+        let on = |b: bool| if b { geo } else { 0.0 };
+        ps.loss.set_weight(DEPTH_TERM, on(data.depth.is_some()) * cfg.depth_weight);
+        ps.loss.set_weight(NORMAL_TERM, on(data.normal.is_some()));
+        ps.loss.set_weight(SEG_TERM, on(data.seg.is_some()));
+        Ok(())
+    }
+
+    /// One step on one frame of split `split` (its pixels and maps, `data`).
+    pub fn step(&mut self, split: &str, frame: &FrameInfo, data: &FrameData, timed: bool) -> Result<(TrainStep, StageTimes)> {
         let (w, h) = (frame.width, frame.height);
         let cam = render_camera(&frame.camera);
         let key = format!("{split}/{}", frame.id);
@@ -313,13 +404,11 @@ impl AvatarTrainer {
             (self.avatar.frame_transforms(&frame.smplx.pose.full_pose, frame.smplx.pose.transl), frame.smplx.pose.full_pose.clone())
         };
         let pose6d = pose_6d(&full_pose[3..66]);
-        {
-            self.per_size(w, h)?;
-            let ps = &self.sizes[&(w, h)];
-            ps.rgb.write(&self.dev, 0, bytemuck::cast_slice(rgb))?;
-            ps.mask.write(&self.dev, 0, bytemuck::cast_slice(mask))?;
-        }
+        self.write_targets(split, frame, data)?;
         let n = self.gpu.n as u64;
+        let nn = n as u32;
+        let c = self.channels;
+        let geometry = self.cfg.geometry;
         let times = loop {
             let (gpu, a) = (&self.gpu, &self.adam);
             let ps = &self.sizes[&(w, h)];
@@ -328,26 +417,24 @@ impl AvatarTrainer {
             gpu.record_transforms(&mut rec, &transforms);
             rec.copy(&a.group("mean_offsets").param, 0, &gpu.offsets, 0, n * 12);
             gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &frame.smplx.pose.expression)?;
-            for (group, out, mode, len) in [("log_scales", &gpu.posed.sigmas, EXP, n), ("color_logits", &gpu.posed.features, SIGMOID, 3 * n)] {
-                rec.dispatch(&ActivateFwdPush { raw: a.group(group).param.gpu(), out_: out.gpu(), n: len as u32, mode }, len)?;
+            rec.dispatch(&ActivateFwdPush { raw: a.group("log_scales").param.gpu(), out_: gpu.posed.sigmas.gpu(), n: nn, mode: EXP }, n)?;
+            if !geometry {
+                rec.dispatch(&ActivateFwdPush { raw: a.group("color_logits").param.gpu(), out_: gpu.posed.features.gpu(), n: 3 * nn, mode: SIGMOID }, 3 * n)?;
             }
             gpu.record_skin(&mut rec)?;
+            if geometry {
+                gpu.record_normals(&mut rec)?;
+                rec.stage("pack_features");
+                let push = PackFeaturesPush { color_logits: a.group("color_logits").param.gpu(), seg_logits: a.group("seg_logits").param.gpu(), normals: gpu.normals.gpu(), means: gpu.posed.means.gpu(), features: gpu.posed.features.gpu(), n: nn, _pad: 0 };
+                rec.dispatch(&push, n)?;
+            }
             let mut fwd = self.renderer.record_frame(&mut rec, &gpu.posed, &cam, &self.settings)?;
             ps.loss.record(&mut rec, &fwd, &ps.cot)?;
+            let view = ImageView { stride: c, offset: 0, channels: 3, pixels: w * h };
             if let Some(lp) = &ps.lpips {
-                let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: w * h };
                 lp.record(&mut rec, &fwd.features, view, &ps.rgb, Some((&ps.cot.features, self.cfg.lpips_weight * self.cfg.image_weight)))?;
             }
             self.renderer.record_backward(&mut rec, &fwd, &gpu.posed, &ps.cot, &mut self.grads, self.deterministic)?;
-            // To the mean offsets only: no pose is refined yet, so the joint transforms'
-            // gradient (`lbs_bwd_transforms`, a reduction over every Gaussian) is not needed.
-            rec.stage("lbs_bwd");
-            let nn = n as u32;
-            let push = LbsBwdPush { v_posed: self.grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: a.group("mean_offsets").grad.gpu(), n: nn, _pad: 0 };
-            rec.dispatch(&push, n)?;
-            if self.cfg.refine_poses {
-                gpu.record_transforms_bwd(&mut rec, &self.grads.means, &gpu.offsets, &self.v_transforms)?;
-            }
             let mut fwd_ref = None;
             if let Some(r) = &mut self.refined {
                 rec.stage("deform");
@@ -360,10 +447,11 @@ impl AvatarTrainer {
                 rec.stage("lbs_fwd");
                 let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: r.offsets.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: r.posed.means.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;
+                // The refined render shares the base's packed features: only its colours are
+                // scored (image and mask terms), so the geometry channels' cotangents stay 0.
                 let f = r.renderer.record_frame(&mut rec, &r.posed, &cam, &self.settings)?;
                 ps.loss_ref.record(&mut rec, &f, &ps.cot_ref)?;
                 if let Some(lp) = &ps.lpips {
-                    let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: w * h };
                     let wt = self.cfg.lpips_weight * self.cfg.image_weight * self.cfg.refined_image_weight;
                     lp.record(&mut rec, &f.features, view, &ps.rgb, Some((&ps.cot_ref.features, wt)))?;
                 }
@@ -377,16 +465,42 @@ impl AvatarTrainer {
                 r.net.record_backward(&mut rec, &r.points, &r.dominant, &r.d_offsets, &r.grads, self.dev.info().float_atomics)?;
                 // The two renders' gradients meet in the shared parameters.
                 rec.stage("sum_grads");
-                let mo = &a.group("mean_offsets").grad;
-                rec.dispatch(&AddVectorsPush { a: mo.gpu(), b: r.d_offsets.gpu(), out_: mo.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
-                for (x, y, len) in [(&self.grads.sigmas, &r.render_grads.sigmas, n), (&self.grads.features, &r.render_grads.features, 3 * n)] {
+                for (x, y, len) in [(&self.grads.sigmas, &r.render_grads.sigmas, n), (&self.grads.features, &r.render_grads.features, c as u64 * n)] {
                     rec.dispatch(&AddVectorsPush { a: x.gpu(), b: y.gpu(), out_: x.gpu(), n: len as u32, _pad: 0 }, len)?;
                 }
                 fwd_ref = Some(f);
             }
             rec.stage("activate_bwd");
-            for (group, act, v_act, mode, len) in [("log_scales", &gpu.posed.sigmas, &self.grads.sigmas, EXP, n), ("color_logits", &gpu.posed.features, &self.grads.features, SIGMOID, 3 * n)] {
-                rec.dispatch(&ActivateBwdPush { activated: act.gpu(), v_out: v_act.gpu(), v_raw: a.group(group).grad.gpu(), n: len as u32, mode }, len)?;
+            if geometry {
+                // The packed features back to colours, segmentation, normals and depth; the
+                // normals' and depths' parts join the posed means' gradient.
+                let push = UnpackFeaturesBwdPush {
+                    features: gpu.posed.features.gpu(),
+                    v_features: self.grads.features.gpu(),
+                    v_color: a.group("color_logits").grad.gpu(),
+                    v_seg: a.group("seg_logits").grad.gpu(),
+                    v_normals: self.v_normals.gpu(),
+                    v_means: self.grads.means.gpu(),
+                    n: nn,
+                    _pad: 0,
+                };
+                rec.dispatch(&push, n)?;
+                gpu.record_normals_bwd(&mut rec, &self.v_normals, &self.grads.means)?;
+            } else {
+                rec.dispatch(&ActivateBwdPush { activated: gpu.posed.features.gpu(), v_out: self.grads.features.gpu(), v_raw: a.group("color_logits").grad.gpu(), n: 3 * nn, mode: SIGMOID }, 3 * n)?;
+            }
+            rec.dispatch(&ActivateBwdPush { activated: gpu.posed.sigmas.gpu(), v_out: self.grads.sigmas.gpu(), v_raw: a.group("log_scales").grad.gpu(), n: nn, mode: EXP }, n)?;
+            // To the mean offsets; the joint transforms' gradient (`lbs_bwd_transforms`, a
+            // reduction over every Gaussian) only when poses are refined.
+            rec.stage("lbs_bwd");
+            let push = LbsBwdPush { v_posed: self.grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: a.group("mean_offsets").grad.gpu(), n: nn, _pad: 0 };
+            rec.dispatch(&push, n)?;
+            if self.cfg.refine_poses {
+                gpu.record_transforms_bwd(&mut rec, &self.grads.means, &gpu.offsets, &self.v_transforms)?;
+            }
+            if let Some(r) = &self.refined {
+                let mo = &a.group("mean_offsets").grad;
+                rec.dispatch(&AddVectorsPush { a: mo.gpu(), b: r.d_offsets.gpu(), out_: mo.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
             }
             self.adam.record_step_guarded(&mut rec, Some(&fwd.isect_state), fwd_ref.as_ref().map(|f| &f.isect_state))?;
             let times = rec.submit()?;
@@ -426,6 +540,17 @@ impl AvatarTrainer {
             None => 0.0,
         };
         Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips, psnr: psnr(v[MSE_TERM] as f64) }, times))
+    }
+
+    /// The last step's unweighted geometry terms (depth, normal, segmentation), with geometry.
+    pub fn geometry_losses(&self, w: u32, h: u32) -> Result<Option<[f32; 3]>> {
+        match self.sizes.get(&(w, h)) {
+            Some(ps) if self.cfg.geometry => {
+                let v = ps.loss.values()?;
+                Ok(Some([v[DEPTH_TERM], v[NORMAL_TERM], v[SEG_TERM]]))
+            }
+            _ => Ok(None),
+        }
     }
 
     /// Writes the optimiser's state (values, moments, step) to `path` atomically, for `resume`.
@@ -501,6 +626,10 @@ impl AvatarTrainer {
         l.mean_offsets = self.adam.group("mean_offsets").param.read_vec(&self.dev, 3 * n)?;
         l.log_scales = self.adam.group("log_scales").param.read_vec(&self.dev, n)?;
         l.color_logits = self.adam.group("color_logits").param.read_vec(&self.dev, 3 * n)?;
+        if self.cfg.geometry {
+            let seg: Vec<f32> = self.adam.group("seg_logits").param.read_vec(&self.dev, 3 * n)?;
+            l.seg_colors = seg.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
+        }
         if self.refined.is_some() {
             let g = self.adam.group("network");
             let flat: Vec<f32> = g.param.read_vec(&self.dev, g.n as usize)?;

@@ -124,3 +124,70 @@ fn weighted_error(x: &[f64], y: &[f64], weight: Option<&[f64]>, mask: Option<&[f
     }
     (total / n, grad)
 }
+
+/// `normal_loss` (the release's NormalLoss) on the raw splatted normals `u` [H,W,3] (background
+/// -1) against `target` [H,W,3] in [0,1] ((normal + 1) / 2 * valid): the loss and d loss / d u.
+pub fn normal_loss(u: &[f64], target: &[f64]) -> (f64, Vec<f64>) {
+    let px = u.len() / 3;
+    let n = (3 * px) as f64;
+    let mut loss = 0.0;
+    let mut grad = vec![0.0; 3 * px];
+    for p in 0..px {
+        let (a, t) = (&u[3 * p..3 * p + 3], &target[3 * p..3 * p + 3]);
+        if a.iter().all(|&x| x == -1.0) || t.iter().all(|&x| x == 0.0) {
+            continue;
+        }
+        let w: Vec<f64> = t.iter().map(|x| 2.0 * x - 1.0).collect();
+        let dot: f64 = (0..3).map(|c| a[c] * w[c]).sum();
+        for c in 0..3 {
+            let d = a[c] - w[c];
+            loss += d.abs() + 1.0 - dot;
+            let sign = if d > 0.0 { 1.0 } else if d < 0.0 { -1.0 } else { 0.0 };
+            grad[3 * p + c] = (sign - 3.0 * w[c]) / n;
+        }
+    }
+    (loss / n, grad)
+}
+
+/// `depth_silog` (the release's DepthLoss): scale-invariant log error of min-max normalised
+/// depths over the pixels where both are positive; the loss and d loss / d depth.
+pub fn depth_silog(depth: &[f64], target: &[f64]) -> (f64, Vec<f64>) {
+    let px = depth.len();
+    let mut grad = vec![0.0; px];
+    let s1: Vec<usize> = (0..px).filter(|&p| depth[p] > 0.0 && target[p] > 0.0).collect();
+    if s1.is_empty() {
+        return (0.0, grad);
+    }
+    let first = |better: &dyn Fn(f64, f64) -> bool| s1.iter().copied().fold(s1[0], |b, p| if better(depth[p], depth[b]) { p } else { b });
+    let (imin, imax) = (first(&|a, b| a < b), first(&|a, b| a > b));
+    let (omin, omax) = (depth[imin], depth[imax]);
+    let tmin = s1.iter().map(|&p| target[p]).fold(f64::MAX, f64::min);
+    let tmax = s1.iter().map(|&p| target[p]).fold(f64::MIN, f64::max);
+    let (dout, dtgt) = (omax - omin + 1e-4, tmax - tmin + 1e-4);
+    let s2: Vec<(usize, f64, f64)> = s1
+        .iter()
+        .map(|&p| (p, (depth[p] - omin) / dout, (target[p] - tmin) / dtgt))
+        .filter(|&(_, no, nt)| no > 0.0 && nt > 0.0)
+        .map(|(p, no, nt)| (p, no, nt.ln() - no.ln()))
+        .collect();
+    if s2.is_empty() {
+        return (0.0, grad);
+    }
+    let n2 = s2.len() as f64;
+    let mean = s2.iter().map(|x| x.2).sum::<f64>() / n2;
+    let mean2 = s2.iter().map(|x| x.2 * x.2).sum::<f64>() / n2;
+    let loss = (mean2 - 0.5 * mean * mean).max(0.0).sqrt();
+    if loss <= 1e-12 {
+        return (loss, grad);
+    }
+    let (mut to_min, mut to_max) = (0.0, 0.0);
+    for &(p, no, g) in &s2 {
+        let gno = -((g - 0.5 * mean) / (loss * n2)) / no;
+        grad[p] += gno / dout;
+        to_min += gno * (no - 1.0) / dout;
+        to_max -= gno * no / dout;
+    }
+    grad[imin] += to_min;
+    grad[imax] += to_max;
+    (loss, grad)
+}

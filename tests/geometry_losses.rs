@@ -1,0 +1,175 @@
+//! The geometry losses (the release's DepthLoss, NormalLoss, SegLoss) against
+//! `../shared/fixtures/losses/` (float64 references of the release's code): the CPU twins to
+//! 1e-9, the GPU kernels on the fixtures' images (read from a ten-channel frame, as training
+//! packs them: rgb, normal, segmentation, depth) to float32 tolerances.
+use persona_engine::io::npz::{Dim, Npz};
+use persona_engine::kernels::cpu::loss::{depth_silog, l1, normal_loss};
+use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
+use persona_engine::passes::render_bwd::Cotangents;
+use persona_engine::{Buffer, GpuGaussians, Renderer};
+use persona_tests::{assert_clean, device, fixture, rel_err_norm};
+
+/// [C,H,W] to [H,W,C].
+fn hwc(v: &[f64], c: usize, px: usize) -> Vec<f64> {
+    let mut o = vec![0.0; v.len()];
+    for k in 0..c {
+        for p in 0..px {
+            o[p * c + k] = v[k * px + p];
+        }
+    }
+    o
+}
+
+struct Case {
+    h: usize,
+    w: usize,
+    depth: Npz,
+    normal: Npz,
+    seg: Npz,
+}
+
+fn case(size: &str) -> Option<Case> {
+    let read = |kind: &str| Some(Npz::read(&fixture(&format!("losses/{kind}_{size}.npz"))?).unwrap());
+    let depth = read("depth")?;
+    let shape = depth.get("depth_out", &[Dim::Exactly(1), Dim::Any, Dim::Any]).unwrap().shape.clone();
+    Some(Case { h: shape[1], w: shape[2], depth, normal: read("normal")?, seg: read("seg")? })
+}
+
+fn get(z: &Npz, key: &str, c: usize, px: usize) -> Vec<f64> {
+    hwc(&z.f64s(key, &[Dim::Exactly(c), Dim::Any, Dim::Any]).unwrap(), c, px)
+}
+
+#[test]
+fn cpu_geometry_losses_match_the_fixtures() {
+    for size in ["24x32", "64x48"] {
+        let Some(c) = case(size) else { return };
+        let px = c.h * c.w;
+        let (d, want) = (&c.depth, c.depth.scalar_f64("loss").unwrap());
+        let (loss, grad) = depth_silog(&get(d, "depth_out_f64", 1, px), &get(d, "depth_tgt_f64", 1, px));
+        assert!((loss - want).abs() < 1e-9, "{size}: depth {loss} vs {want}");
+        assert!(rel_err_norm(&grad, &get(d, "d_depth_out", 1, px)) < 1e-8, "{size}: depth gradient");
+        // The normal loss on raw splats u = 2 normal_out - 1 (background -1).
+        let n = &c.normal;
+        let u: Vec<f64> = get(n, "normal_out_f64", 3, px).iter().map(|x| 2.0 * x - 1.0).collect();
+        let (loss, grad) = normal_loss(&u, &get(n, "normal_tgt_f64", 3, px));
+        let want = n.scalar_f64("loss").unwrap();
+        assert!((loss - want).abs() < 1e-9, "{size}: normal {loss} vs {want}");
+        let g: Vec<f64> = grad.iter().map(|x| 2.0 * x).collect();
+        assert!(rel_err_norm(&g, &get(n, "d_normal_out", 3, px)) < 1e-8, "{size}: normal gradient");
+        // SegLoss is the masked L1 with the target's foreground as the mask.
+        let s = &c.seg;
+        let tgt = get(s, "seg_tgt_f64", 3, px);
+        let fg: Vec<f64> = (0..px).map(|p| tgt[3 * p..3 * p + 3].iter().any(|&x| x != 0.0) as u8 as f64).collect();
+        let (loss, grad) = l1(&get(s, "seg_out_f64", 3, px), &tgt, None, Some(&fg), 3);
+        let want = s.scalar_f64("loss").unwrap();
+        assert!((loss - want).abs() < 1e-9, "{size}: seg {loss} vs {want}");
+        assert!(rel_err_norm(&grad, &get(s, "d_seg_out", 3, px)) < 1e-8, "{size}: seg gradient");
+    }
+}
+
+#[test]
+fn gpu_geometry_losses_match_the_fixtures() {
+    let dev = device();
+    for size in ["24x32", "64x48"] {
+        let Some(c) = case(size) else { return };
+        let (h, w) = (c.h, c.w);
+        let px = h * w;
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        // The frame's ten channels: rgb (unused), normal splats, segmentation, depth.
+        let normal_u: Vec<f64> = get(&c.normal, "normal_out", 3, px).iter().map(|x| 2.0 * x - 1.0).collect();
+        let seg = get(&c.seg, "seg_out", 3, px);
+        let depth = get(&c.depth, "depth_out", 1, px);
+        let mut frame = vec![0.0f32; 10 * px];
+        for p in 0..px {
+            for k in 0..3 {
+                frame[10 * p + 3 + k] = normal_u[3 * p + k] as f32;
+                frame[10 * p + 6 + k] = seg[3 * p + k] as f32;
+            }
+            frame[10 * p + 9] = depth[p] as f32;
+        }
+        let empty = persona_engine::Gaussians { channels: 10, ..Default::default() };
+        let g = GpuGaussians::upload(&dev, &empty).unwrap();
+        let cam = persona_engine::Camera::framing(w as u32, h as u32);
+        let mut r = Renderer::new(&dev).unwrap();
+        let r = r.render(&g, &cam, &persona_engine::RenderSettings::persona(10), false).unwrap();
+        r.overwrite_features(&frame).unwrap();
+        let seg_t = get(&c.seg, "seg_tgt", 3, px);
+        let fg: Vec<f32> = (0..px).map(|p| seg_t[3 * p..3 * p + 3].iter().any(|&x| x != 0.0) as u8 as f32).collect();
+        let buf = |name: &str, v: Vec<f32>| Buffer::from_slice(&dev, name, &v).unwrap();
+        let terms = vec![
+            LossTerm { kind: LossKind::Normal, channels: Channels::Features { first: 3, count: 3 }, target: buf("normal_t", f32s(&get(&c.normal, "normal_tgt", 3, px))), weight: 0.7 },
+            LossTerm { kind: LossKind::L1 { weight: None, mask: Some(buf("fg", fg)) }, channels: Channels::Features { first: 6, count: 3 }, target: buf("seg_t", f32s(&seg_t)), weight: 0.5 },
+            LossTerm { kind: LossKind::DepthSilog, channels: Channels::Features { first: 9, count: 1 }, target: buf("depth_t", f32s(&get(&c.depth, "depth_tgt", 1, px))), weight: 0.01 },
+        ];
+        let loss = Loss::new(&dev, w as u32, h as u32, terms).unwrap();
+        let cot = Cotangents::new(&dev, w as u32, h as u32, 10).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        loss.record(&mut rec, &r, &cot).unwrap();
+        rec.submit().unwrap();
+        let v = loss.values().unwrap();
+        for (i, (z, name)) in [(&c.normal, "normal"), (&c.seg, "seg"), (&c.depth, "depth")].into_iter().enumerate() {
+            let want = z.scalar_f64("loss").unwrap();
+            assert!((v[i] as f64 - want).abs() < 1e-5 * want.abs().max(1.0), "{size}: GPU {name} {} vs {want}", v[i]);
+        }
+        let got: Vec<f64> = cot.features.read_vec::<f32>(&dev, 10 * px).unwrap().iter().map(|&x| x as f64).collect();
+        let pick = |first: usize, k: usize, scale: f64| (0..px).flat_map(|p| (0..k).map(move |j| (p, j))).map(|(p, j)| got[10 * p + first + j] * scale).collect::<Vec<f64>>();
+        // Normal: d/du = (d/d normal_out) / 2, weight 0.7.
+        let e = rel_err_norm(&pick(3, 3, 2.0 / 0.7), &get(&c.normal, "d_normal_out", 3, px));
+        assert!(e < 1e-4, "{size}: GPU normal gradient {e:.3e}");
+        let e = rel_err_norm(&pick(6, 3, 1.0 / 0.5), &get(&c.seg, "d_seg_out", 3, px));
+        assert!(e < 1e-4, "{size}: GPU seg gradient {e:.3e}");
+        let e = rel_err_norm(&pick(9, 1, 1.0 / 0.01), &get(&c.depth, "d_depth_out", 1, px));
+        assert!(e < 1e-3, "{size}: GPU depth gradient {e:.3e}");
+        assert!(pick(0, 3, 1.0).iter().all(|&x| x == 0.0), "no term reads the colours");
+    }
+    assert_clean(&dev);
+}
+
+/// `pack_features` and `unpack_features_bwd` on the GPU against their twins, and the twin's
+/// backward against central differences.
+#[test]
+fn packed_features_match_their_twins() {
+    use persona_engine::kernels::cpu::features::{pack_features, unpack_features_bwd};
+    use persona_engine::kernels::{PackFeaturesPush, UnpackFeaturesBwdPush};
+    let dev = device();
+    let mut rng = persona_tests::Rng::new(21);
+    let n = 1000usize;
+    let mut r = |k: usize, a: f64| (0..k).map(|_| rng.range(-a, a)).collect::<Vec<f64>>();
+    let (cl, sl, nr, mn, vf) = (r(3 * n, 3.0), r(3 * n, 3.0), r(3 * n, 1.0), r(3 * n, 2.0), r(10 * n, 1.0));
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let b = |name: &str, v: &[f64]| Buffer::from_slice(&dev, name, &f32s(v)).unwrap();
+    let (bcl, bsl, bnr, bmn, bvf) = (b("cl", &cl), b("sl", &sl), b("nr", &nr), b("mn", &mn), b("vf", &vf));
+    let feats = Buffer::new(&dev, "features", 40 * n as u64).unwrap();
+    let out: Vec<Buffer> = (0..3).map(|k| Buffer::new(&dev, &format!("out{k}"), 12 * n as u64).unwrap()).collect();
+    let vm = b("vm", &vec![0.5; 3 * n]);
+    let mut rec = dev.recorder().unwrap();
+    rec.dispatch(&PackFeaturesPush { color_logits: bcl.gpu(), seg_logits: bsl.gpu(), normals: bnr.gpu(), means: bmn.gpu(), features: feats.gpu(), n: n as u32, _pad: 0 }, n as u64).unwrap();
+    rec.dispatch(&UnpackFeaturesBwdPush { features: feats.gpu(), v_features: bvf.gpu(), v_color: out[0].gpu(), v_seg: out[1].gpu(), v_normals: out[2].gpu(), v_means: vm.gpu(), n: n as u32, _pad: 0 }, n as u64).unwrap();
+    rec.submit().unwrap();
+    let read = |buf: &Buffer, k: usize| buf.read_vec::<f32>(&dev, k).unwrap().iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let want = pack_features(&cl, &sl, &nr, &mn);
+    let got = read(&feats, 10 * n);
+    assert!(rel_err_norm(&got, &want) < 1e-6, "pack_features");
+    let (vc, vs, vn, vmz) = unpack_features_bwd(&want, &vf);
+    assert!(rel_err_norm(&read(&out[0], 3 * n), &vc) < 1e-5, "colour logits");
+    assert!(rel_err_norm(&read(&out[1], 3 * n), &vs) < 1e-5, "segmentation logits");
+    assert!(rel_err_norm(&read(&out[2], 3 * n), &vn) < 1e-6, "normals");
+    let vm_want: Vec<f64> = vmz.iter().map(|x| x + 0.5).collect();
+    assert!(rel_err_norm(&read(&vm, 3 * n), &vm_want) < 1e-6, "means (added)");
+    // Central differences of sum(v * pack) on a few entries of each input.
+    let loss = |cl: &[f64], sl: &[f64], nr: &[f64], mn: &[f64]| pack_features(cl, sl, nr, mn).iter().zip(&vf).map(|(a, b)| a * b).sum::<f64>();
+    let h = 1e-6;
+    for i in [0usize, 7, 2998] {
+        let fd = |which: usize| {
+            let mut ins = [cl.clone(), sl.clone(), nr.clone(), mn.clone()];
+            ins[which][i] += h;
+            let up = loss(&ins[0], &ins[1], &ins[2], &ins[3]);
+            ins[which][i] -= 2.0 * h;
+            (up - loss(&ins[0], &ins[1], &ins[2], &ins[3])) / (2.0 * h)
+        };
+        for (which, an) in [(0, vc[i]), (1, vs[i]), (2, vn[i]), (3, vmz[i])] {
+            assert!((fd(which) - an).abs() < 1e-6, "input {which} entry {i}: fd {} vs {an}", fd(which));
+        }
+    }
+    assert_clean(&dev);
+}
