@@ -87,6 +87,9 @@ pub struct Avatar {
     pub parts: Vec<u8>,
     /// [F,3] subdivided triangles (for normals and Laplacians).
     pub faces: Vec<u32>,
+    /// [F0,3] the body model's own triangles, on the first Gaussians (subdivision keeps the
+    /// original vertices first): the coarse mesh of the scale Laplacian.
+    pub base_faces: Vec<u32>,
     /// Rest joints of the shaped body.
     pub rest_joints: Vec<[f64; 3]>,
     pub parents: Vec<i32>,
@@ -327,6 +330,7 @@ impl Avatar {
             dominant_joint,
             parts: fine.parts,
             faces: fine.faces,
+            base_faces: model.faces.clone(),
             rest_joints: rest,
             parents: model.parents.clone(),
             canonical,

@@ -1,6 +1,7 @@
 //! Passes: GPU stages recorded from kernels. Each records into a `Recorder`; none submits
 //! inside a frame.
 pub mod deform;
+pub mod laplacian;
 pub mod loss;
 pub mod lpips;
 pub mod lpips_weights;

@@ -30,6 +30,7 @@ use crate::avatar::network::triplane_points;
 use crate::body::procedural::PART_BODY;
 use crate::math::pose_6d;
 use crate::passes::deform::{pack_params, GpuDeformGrads, GpuDeformNet};
+use crate::passes::laplacian::{LapTerm, MeshLaplacian, Strided};
 use crate::passes::render::GpuGaussians;
 use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams, POSE_VALUES};
@@ -85,11 +86,21 @@ pub struct TrainConfig {
     pub depth_weight: f32,
     pub geometry_photo_weight: f32,
     pub lr_seg: f64,
+    /// The release's Laplacian regularisers (0 turns one off): mean offsets (x50 on the face
+    /// and expressive Gaussians, x10 on hands and the expression boundary; hands, face and
+    /// expressive Gaussians against the template's Laplacian, the body's absolute), scales
+    /// (subdivided and original mesh), colours. `lap_mean_weight` is the release's for its
+    /// twice-subdivided mesh: a surface's Laplacian scales with its edge length squared, so an
+    /// avatar with fewer subdivisions uses it / 16 per missing level (each level halves the
+    /// edges), which keeps the penalty on the same curvature.
+    pub lap_mean_weight: f32,
+    pub lap_scale_weight: f32,
+    pub lap_rgb_weight: f32,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1 }
     }
 }
 
@@ -129,7 +140,10 @@ impl TrainConfig {
                 "depth_weight" => self.depth_weight = num()? as f32,
                 "geometry_photo_weight" => self.geometry_photo_weight = num()? as f32,
                 "lr_seg" => self.lr_seg = num()?,
-                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg)")),
+                "lap_mean_weight" => self.lap_mean_weight = num()? as f32,
+                "lap_scale_weight" => self.lap_scale_weight = num()? as f32,
+                "lap_rgb_weight" => self.lap_rgb_weight = num()? as f32,
+                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight)")),
             }
         }
         Ok(())
@@ -205,6 +219,57 @@ pub struct AvatarTrainer {
     channels: u32,
     /// [N,3] d loss / d normals (geometry).
     v_normals: Buffer,
+    regs: Regularizers,
+}
+
+/// The Laplacian regularisers' meshes and per-Gaussian labels, and their three values.
+struct Regularizers {
+    fine: MeshLaplacian,
+    coarse: MeshLaplacian,
+    /// [N] u32: against the template (hands, face, expressive); [N] f32 vertex weights.
+    use_template: Buffer,
+    vertex_weight: Buffer,
+    /// [3] f32 lap_mean, lap_scale (fine + coarse as two slots), lap_rgb.
+    values: Buffer,
+}
+
+impl Regularizers {
+    fn new(dev: &Device, avatar: &Avatar) -> Result<Regularizers> {
+        let n = avatar.n;
+        let expressive: std::collections::HashSet<u32> = avatar.expression.index.iter().copied().collect();
+        let fine = MeshLaplacian::from_faces(dev, n, &avatar.faces)?;
+        let coarse_n = avatar.base_faces.iter().map(|&v| v as usize + 1).max().unwrap_or(0);
+        let coarse = MeshLaplacian::from_faces(dev, coarse_n, &avatar.base_faces)?;
+        // The expression boundary: Gaussians next to an expressive one but not expressive.
+        let mut boundary = vec![false; n];
+        for t in avatar.faces.chunks(3) {
+            let e = t.iter().map(|v| expressive.contains(v)).collect::<Vec<_>>();
+            if e.iter().any(|&x| x) {
+                for (k, &v) in t.iter().enumerate() {
+                    boundary[v as usize] |= !e[k];
+                }
+            }
+        }
+        let mut use_t = vec![0u32; n];
+        let mut vw = vec![1.0f32; n];
+        for i in 0..n {
+            let (face, hand, expr) = (avatar.parts[i] == crate::body::procedural::PART_FACE, avatar.parts[i] == crate::body::procedural::PART_HANDS, expressive.contains(&(i as u32)));
+            use_t[i] = (face || hand || expr) as u32;
+            if face || expr {
+                vw[i] = 50.0;
+            }
+            if hand || boundary[i] {
+                vw[i] = 10.0;
+            }
+        }
+        Ok(Regularizers {
+            fine,
+            coarse,
+            use_template: Buffer::from_slice(dev, "reg.use_template", &use_t)?,
+            vertex_weight: Buffer::from_slice(dev, "reg.vertex_weight", &vw)?,
+            values: Buffer::from_slice(dev, "reg.values", &[0.0f32; 4])?,
+        })
+    }
 }
 
 /// The refined render: the network's offsets on top of the mean offsets, its own render and
@@ -288,6 +353,7 @@ impl AvatarTrainer {
             dev: dev.clone(),
             channels,
             v_normals: Buffer::new(dev, "train.v_normals", n as u64 * 12)?,
+            regs: Regularizers::new(dev, &avatar)?,
             grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
@@ -470,6 +536,18 @@ impl AvatarTrainer {
                 }
                 fwd_ref = Some(f);
             }
+            // The colour and scale Laplacians, on the activated values, into their gradients.
+            let regs = &self.regs;
+            if self.cfg.lap_rgb_weight != 0.0 {
+                let term = LapTerm { a: Strided { buf: &gpu.posed.features, stride: c, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 3, weight: self.cfg.lap_rgb_weight, grad: Strided { buf: &self.grads.features, stride: c, offset: 0 } };
+                regs.fine.record(&mut rec, &term, &regs.values, 12)?;
+            }
+            if self.cfg.lap_scale_weight != 0.0 {
+                for (mesh, slot) in [(&regs.fine, 4u64), (&regs.coarse, 8)] {
+                    let term = LapTerm { a: Strided { buf: &gpu.posed.sigmas, stride: 1, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 1, weight: self.cfg.lap_scale_weight, grad: Strided { buf: &self.grads.sigmas, stride: 1, offset: 0 } };
+                    mesh.record(&mut rec, &term, &regs.values, slot)?;
+                }
+            }
             rec.stage("activate_bwd");
             if geometry {
                 // The packed features back to colours, segmentation, normals and depth; the
@@ -501,6 +579,19 @@ impl AvatarTrainer {
             if let Some(r) = &self.refined {
                 let mo = &a.group("mean_offsets").grad;
                 rec.dispatch(&AddVectorsPush { a: mo.gpu(), b: r.d_offsets.gpu(), out_: mo.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
+            }
+            if self.cfg.lap_mean_weight != 0.0 {
+                let mo = a.group("mean_offsets");
+                let term = LapTerm {
+                    a: Strided { buf: &gpu.canonical, stride: 3, offset: 0 },
+                    b: Some(&mo.param),
+                    template: Some((&gpu.canonical, Some(&regs.use_template))),
+                    vertex_weight: Some(&regs.vertex_weight),
+                    channels: 3,
+                    weight: self.lap_mean_weight(),
+                    grad: Strided { buf: &mo.grad, stride: 3, offset: 0 },
+                };
+                regs.fine.record(&mut rec, &term, &regs.values, 0)?;
             }
             self.adam.record_step_guarded(&mut rec, Some(&fwd.isect_state), fwd_ref.as_ref().map(|f| &f.isect_state))?;
             let times = rec.submit()?;
@@ -539,7 +630,24 @@ impl AvatarTrainer {
             Some(lp) => (self.cfg.lpips_weight * self.cfg.image_weight) as f64 * lp.value()? as f64,
             None => 0.0,
         };
-        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips, psnr: psnr(v[MSE_TERM] as f64) }, times))
+        let r = self.regularizers()?;
+        if let Some(bad) = r.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours"][bad].into(), count: 1, step: self.adam.steps() });
+        }
+        let cfg = &self.cfg;
+        let reg = self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2];
+        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
+    }
+
+    /// The mean offsets' Laplacian weight at this avatar's subdivision level.
+    pub fn lap_mean_weight(&self) -> f32 {
+        self.cfg.lap_mean_weight * 16f32.powi(self.avatar.subdivisions as i32 - 2)
+    }
+
+    /// The last step's unweighted regulariser values: mean offsets, scales (both meshes), colours.
+    pub fn regularizers(&self) -> Result<[f64; 3]> {
+        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 4)?;
+        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64])
     }
 
     /// The last step's unweighted geometry terms (depth, normal, segmentation), with geometry.

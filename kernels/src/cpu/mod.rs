@@ -4,6 +4,7 @@ pub mod adam;
 pub mod rotation;
 pub mod deform;
 pub mod features;
+pub mod laplacian;
 pub mod lbs;
 pub mod loss;
 pub mod lpips;

@@ -1,0 +1,132 @@
+//! The release's Laplacian regularisers on the GPU (`laplacian_reg`, `laplacian_reg_bwd`): a
+//! mesh's neighbour lists (at most 10 per vertex, weights -1/n) and their transpose, so the
+//! backward gathers instead of scattering; one call records a term's value (a mean into a
+//! slot of the caller's values) and adds its weighted gradient into the source's gradient.
+use super::loss::record_sum;
+use crate::device::{Buffer, Device, Recorder};
+use crate::Result;
+use persona_kernels::cpu::laplacian::{neighbors, MAX_NEIGHBORS};
+use persona_kernels::{LaplacianRegBwdPush, LaplacianRegPush};
+
+/// A mesh's neighbour lists on the GPU, with scratch for terms of up to three channels.
+pub struct MeshLaplacian {
+    pub n: u32,
+    idx: Buffer,
+    w: Buffer,
+    t_offsets: Buffer,
+    t_rows: Buffer,
+    t_weights: Buffer,
+    res: Buffer,
+    terms: Buffer,
+    partial: Buffer,
+}
+
+/// A strided view of per-vertex values: `buf` [N,stride], channels from `offset`.
+#[derive(Clone, Copy)]
+pub struct Strided<'a> {
+    pub buf: &'a Buffer,
+    pub stride: u32,
+    pub offset: u32,
+}
+
+/// One regulariser term: r = lap(a + b) - lap(template) where `use_template` (all vertices
+/// when None), mean of r^2 vertex_weight over [N,channels], times `weight` in the gradient.
+pub struct LapTerm<'a> {
+    pub a: Strided<'a>,
+    pub b: Option<&'a Buffer>,
+    pub template: Option<(&'a Buffer, Option<&'a Buffer>)>,
+    pub vertex_weight: Option<&'a Buffer>,
+    pub channels: u32,
+    pub weight: f32,
+    /// Where the gradient is added (same layout as `a`).
+    pub grad: Strided<'a>,
+}
+
+impl MeshLaplacian {
+    /// The lists of a mesh of `n` vertices with triangles `faces` (`neighbors`' order).
+    pub fn from_faces(dev: &Device, n: usize, faces: &[u32]) -> Result<MeshLaplacian> {
+        let (idx, w) = neighbors(n, faces);
+        Self::new(dev, &idx, &w)
+    }
+
+    /// From given lists `idx` [N,10] and weights `w` [N,10].
+    pub fn new(dev: &Device, idx: &[u32], w: &[f64]) -> Result<MeshLaplacian> {
+        let n = idx.len() / MAX_NEIGHBORS;
+        // The transpose: for each u, the (v, w[v,k]) with idx[v,k] = u and w[v,k] != 0.
+        let mut count = vec![0u32; n + 1];
+        for (e, &u) in idx.iter().enumerate() {
+            if w[e] != 0.0 {
+                count[u as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            count[i + 1] += count[i];
+        }
+        let mut at = count.clone();
+        let total = count[n] as usize;
+        let (mut rows, mut weights) = (vec![0u32; total.max(1)], vec![0f32; total.max(1)]);
+        for (e, &u) in idx.iter().enumerate() {
+            if w[e] != 0.0 {
+                let slot = at[u as usize] as usize;
+                rows[slot] = (e / MAX_NEIGHBORS) as u32;
+                weights[slot] = w[e] as f32;
+                at[u as usize] += 1;
+            }
+        }
+        let w32: Vec<f32> = w.iter().map(|&x| x as f32).collect();
+        let px = (n * 3) as u64;
+        Ok(MeshLaplacian {
+            n: n as u32,
+            idx: Buffer::from_slice(dev, "lap.nbr_idx", idx)?,
+            w: Buffer::from_slice(dev, "lap.nbr_w", &w32)?,
+            t_offsets: Buffer::from_slice(dev, "lap.t_offsets", &count)?,
+            t_rows: Buffer::from_slice(dev, "lap.t_rows", &rows)?,
+            t_weights: Buffer::from_slice(dev, "lap.t_weights", &weights)?,
+            res: Buffer::new(dev, "lap.res", px * 4)?,
+            terms: Buffer::new(dev, "lap.terms", px * 4)?,
+            partial: Buffer::new(dev, "lap.partial", 2 * (px.div_ceil(4096) * 4).next_multiple_of(16))?,
+        })
+    }
+
+    /// Records `term`: its value into `values` at byte `slot`, its gradient added to `term.grad`.
+    pub fn record(&self, rec: &mut Recorder, term: &LapTerm, values: &Buffer, slot: u64) -> Result<()> {
+        let (n, c) = (self.n, term.channels);
+        if !(1..=3).contains(&c) {
+            return Err(crate::Error::Invalid(format!("a Laplacian term of {c} channels; 1 to 3")));
+        }
+        rec.stage("laplacian_reg");
+        let push = LaplacianRegPush {
+            a: term.a.buf.gpu(),
+            b: term.b.map_or(Default::default(), |b| b.gpu()),
+            templ: term.template.map_or(Default::default(), |t| t.0.gpu()),
+            use_template: term.template.and_then(|t| t.1).map_or(Default::default(), |b| b.gpu()),
+            vertex_weight: term.vertex_weight.map_or(Default::default(), |b| b.gpu()),
+            nbr_idx: self.idx.gpu(),
+            nbr_w: self.w.gpu(),
+            res: self.res.gpu(),
+            terms: self.terms.gpu(),
+            n,
+            c,
+            a_stride: term.a.stride,
+            a_offset: term.a.offset,
+        };
+        let items = n as u64 * c as u64;
+        rec.dispatch(&push, items)?;
+        record_sum(rec, &self.terms, n * c, 1.0 / (n * c) as f32, &self.partial, values, slot)?;
+        let push = LaplacianRegBwdPush {
+            res: self.res.gpu(),
+            vertex_weight: term.vertex_weight.map_or(Default::default(), |b| b.gpu()),
+            t_offsets: self.t_offsets.gpu(),
+            t_rows: self.t_rows.gpu(),
+            t_weights: self.t_weights.gpu(),
+            v_out: term.grad.buf.gpu(),
+            n,
+            c,
+            out_stride: term.grad.stride,
+            out_offset: term.grad.offset,
+            scale: 2.0 * term.weight / (n * c) as f32,
+            _pad: 0,
+        };
+        rec.dispatch(&push, items)
+    }
+}

@@ -1,0 +1,79 @@
+//! CPU twins of `laplacian_reg` and `laplacian_reg_bwd`: the release's LaplacianReg on a mesh's
+//! neighbour lists (at most 10 neighbours per vertex, weights -1/n), in f64.
+
+/// Neighbours kept per vertex.
+pub const MAX_NEIGHBORS: usize = 10;
+
+/// Each vertex's neighbours (vertices sharing a triangle with it) in ascending order, cut to
+/// the first `MAX_NEIGHBORS` (the release keeps the first 10 of a Python set's order), padded
+/// with the vertex itself at weight 0: (`idx` [N,10], `w` [N,10] with -1/n for the kept ones).
+pub fn neighbors(n: usize, faces: &[u32]) -> (Vec<u32>, Vec<f64>) {
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for t in faces.chunks(3) {
+        for a in 0..3 {
+            for b in 0..3 {
+                if a != b {
+                    adj[t[a] as usize].push(t[b]);
+                }
+            }
+        }
+    }
+    let mut idx = vec![0u32; n * MAX_NEIGHBORS];
+    let mut w = vec![0.0; n * MAX_NEIGHBORS];
+    for v in 0..n {
+        let a = &mut adj[v];
+        a.sort_unstable();
+        a.dedup();
+        let k = a.len().min(MAX_NEIGHBORS);
+        for j in 0..MAX_NEIGHBORS {
+            idx[v * MAX_NEIGHBORS + j] = if j < k { a[j] } else { v as u32 };
+            w[v * MAX_NEIGHBORS + j] = if j < k { -1.0 / k as f64 } else { 0.0 };
+        }
+    }
+    (idx, w)
+}
+
+/// lap(x)_v = x_v + sum_k w[v,k] x_{idx[v,k]} for `x` [N,C].
+pub fn laplacian(x: &[f64], c: usize, idx: &[u32], w: &[f64]) -> Vec<f64> {
+    let n = x.len() / c;
+    let mut out = x.to_vec();
+    for v in 0..n {
+        for k in 0..MAX_NEIGHBORS {
+            let (u, wt) = (idx[v * MAX_NEIGHBORS + k] as usize, w[v * MAX_NEIGHBORS + k]);
+            for ch in 0..c {
+                out[v * c + ch] += wt * x[u * c + ch];
+            }
+        }
+    }
+    out
+}
+
+/// The regulariser: r = lap(x) - lap(template) where `use_template` (else lap(x));
+/// loss = mean_{v,c} r^2 vertex_weight_v; returns (loss, r, d loss / d x).
+pub fn laplacian_reg(x: &[f64], c: usize, idx: &[u32], w: &[f64], template: Option<(&[f64], &[bool])>, vertex_weight: Option<&[f64]>) -> (f64, Vec<f64>, Vec<f64>) {
+    let n = x.len() / c;
+    let mut r = laplacian(x, c, idx, w);
+    if let Some((t, use_t)) = template {
+        let lt = laplacian(t, c, idx, w);
+        for v in 0..n {
+            if use_t[v] {
+                (0..c).for_each(|ch| r[v * c + ch] -= lt[v * c + ch]);
+            }
+        }
+    }
+    let vw = |v: usize| vertex_weight.map_or(1.0, |q| q[v]);
+    let total = (n * c) as f64;
+    let loss = (0..n * c).map(|i| r[i] * r[i] * vw(i / c)).sum::<f64>() / total;
+    // d/dx = lap^T (2 r vw / (N C)).
+    let g: Vec<f64> = (0..n * c).map(|i| 2.0 * r[i] * vw(i / c) / total).collect();
+    let mut grad = g.clone();
+    for v in 0..n {
+        for k in 0..MAX_NEIGHBORS {
+            let (u, wt) = (idx[v * MAX_NEIGHBORS + k] as usize, w[v * MAX_NEIGHBORS + k]);
+            for ch in 0..c {
+                grad[u * c + ch] += wt * g[v * c + ch];
+            }
+        }
+    }
+    (loss, r, grad)
+}

@@ -1,0 +1,112 @@
+//! The Laplacian regularisers against `../shared/fixtures/losses/lap_*` (the release's
+//! LaplacianReg and its calls, float64): the CPU twin on the fixtures' neighbour lists to 1e-9,
+//! the GPU kernels to float32 tolerances; the engine's own neighbour lists agree with the
+//! fixtures' wherever no cut to 10 applies.
+use persona_engine::io::npz::{Dim, Npz};
+use persona_engine::kernels::cpu::laplacian::{laplacian_reg, neighbors};
+use persona_engine::passes::laplacian::{LapTerm, MeshLaplacian, Strided};
+use persona_engine::Buffer;
+use persona_tests::{assert_clean, device, fixture, rel_err_norm};
+
+fn read(case: &str) -> Option<Npz> {
+    Some(Npz::read(&fixture(&format!("losses/{case}.npz"))?).unwrap())
+}
+
+fn lists(z: &Npz, suffix: &str) -> (Vec<u32>, Vec<f64>) {
+    let idx = z.get(&format!("nbr_idx{suffix}"), &[Dim::Any, Dim::Exactly(10)]).unwrap().to_f64().iter().map(|&x| x as u32).collect();
+    (idx, z.f64s(&format!("nbr_w{suffix}"), &[Dim::Any, Dim::Exactly(10)]).unwrap())
+}
+
+fn all(z: &Npz, key: &str) -> Vec<f64> {
+    z.get(key, &[Dim::Any, Dim::Any]).or_else(|_| z.get(key, &[Dim::Any])).unwrap().to_f64()
+}
+
+#[test]
+fn cpu_regularisers_match_the_fixtures_and_neighbour_lists_agree() {
+    for mesh in ["ico42", "uv242"] {
+        let Some(z) = read(&format!("lap_mean_{mesh}")) else { return };
+        let (idx, w) = lists(&z, "");
+        let x: Vec<f64> = all(&z, "template_f64").iter().zip(all(&z, "mean_offset_f64")).map(|(t, o)| t + o).collect();
+        let use_t: Vec<bool> = all(&z, "use_template").iter().map(|&u| u != 0.0).collect();
+        let t = all(&z, "template_f64");
+        let vw = all(&z, "vertex_weight_f64");
+        let (loss, r, grad) = laplacian_reg(&x, 3, &idx, &w, Some((&t, &use_t)), Some(&vw));
+        let want = z.scalar_f64("loss").unwrap();
+        assert!((loss - want).abs() < 1e-9 * want.abs().max(1e-12) + 1e-15, "{mesh}: lap_mean {loss} vs {want}");
+        assert!(rel_err_norm(&r, &all(&z, "lap")) < 1e-9);
+        assert!(rel_err_norm(&grad, &all(&z, "d_mean_offset")) < 1e-9, "{mesh}: lap_mean gradient");
+        // Our lists: the same neighbour sets wherever a vertex has at most 10.
+        let faces: Vec<u32> = all(&z, "faces").iter().map(|&f| f as u32).collect();
+        let n = x.len() / 3;
+        let (ours, _) = neighbors(n, &faces);
+        let valence = all(&z, "valence");
+        for v in (0..n).filter(|&v| valence[v] <= 10.0) {
+            let mut a: Vec<u32> = ours[10 * v..10 * v + 10].to_vec();
+            let mut b: Vec<u32> = idx[10 * v..10 * v + 10].to_vec();
+            a.sort_unstable();
+            b.sort_unstable();
+            assert_eq!(a, b, "{mesh}: vertex {v}'s neighbours");
+        }
+
+        let z = read(&format!("lap_rgb_{mesh}")).unwrap();
+        let (idx, w) = lists(&z, "");
+        let (loss, _, grad) = laplacian_reg(&all(&z, "rgb_f64"), 3, &idx, &w, None, None);
+        assert!((loss - z.scalar_f64("loss").unwrap()).abs() < 1e-12, "{mesh}: lap_rgb");
+        assert!(rel_err_norm(&grad, &all(&z, "d_rgb")) < 1e-9, "{mesh}: lap_rgb gradient");
+
+        // lap_scale: the subdivided mesh plus the original one on the first n_lr vertices, on
+        // the linear scale (one channel here: the release repeats it three times).
+        let z = read(&format!("lap_scale_{mesh}")).unwrap();
+        let s: Vec<f64> = all(&z, "log_scale_f64").iter().map(|x| x.exp()).collect();
+        let (idx, w) = lists(&z, "");
+        let (lr_idx, lr_w) = lists(&z, "_lr");
+        let n_lr = lr_idx.len() / 10;
+        let (hr, _, g_hr) = laplacian_reg(&s, 1, &idx, &w, None, None);
+        let (lr, _, g_lr) = laplacian_reg(&s[..n_lr], 1, &lr_idx, &lr_w, None, None);
+        let want = z.scalar_f64("loss").unwrap();
+        assert!((hr + lr - want).abs() < 1e-9 * want, "{mesh}: lap_scale {} vs {want}", hr + lr);
+        let mut d_log: Vec<f64> = g_hr.iter().zip(&s).map(|(g, s)| g * s).collect();
+        (0..n_lr).for_each(|v| d_log[v] += g_lr[v] * s[v]);
+        assert!(rel_err_norm(&d_log, &all(&z, "d_log_scale")) < 1e-9, "{mesh}: lap_scale gradient");
+    }
+}
+
+#[test]
+fn gpu_regularisers_match_the_fixtures() {
+    let dev = device();
+    for mesh in ["ico42", "uv242"] {
+        let Some(z) = read(&format!("lap_mean_{mesh}")) else { return };
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let (idx, w) = lists(&z, "");
+        let n = idx.len() / 10;
+        let lap = MeshLaplacian::new(&dev, &idx, &w).unwrap();
+        let template = Buffer::from_slice(&dev, "template", &f32s(&all(&z, "template"))).unwrap();
+        let offset = Buffer::from_slice(&dev, "offset", &f32s(&all(&z, "mean_offset"))).unwrap();
+        let use_t: Vec<u32> = all(&z, "use_template").iter().map(|&u| u as u32).collect();
+        let use_t = Buffer::from_slice(&dev, "use_t", &use_t).unwrap();
+        let vw = Buffer::from_slice(&dev, "vw", &f32s(&all(&z, "vertex_weight"))).unwrap();
+        let grad = Buffer::from_slice(&dev, "grad", &vec![0.25f32; 3 * n]).unwrap();
+        let values = Buffer::new(&dev, "values", 16).unwrap();
+        let z_rgb = read(&format!("lap_rgb_{mesh}")).unwrap();
+        let rgb = Buffer::from_slice(&dev, "rgb", &f32s(&all(&z_rgb, "rgb"))).unwrap();
+        let grad_rgb = Buffer::new(&dev, "grad_rgb", 12 * n as u64).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        rec.fill(&grad_rgb, 0);
+        let term = LapTerm { a: Strided { buf: &template, stride: 3, offset: 0 }, b: Some(&offset), template: Some((&template, Some(&use_t))), vertex_weight: Some(&vw), channels: 3, weight: 2.0, grad: Strided { buf: &grad, stride: 3, offset: 0 } };
+        lap.record(&mut rec, &term, &values, 0).unwrap();
+        let term = LapTerm { a: Strided { buf: &rgb, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 3, weight: 1.0, grad: Strided { buf: &grad_rgb, stride: 3, offset: 0 } };
+        lap.record(&mut rec, &term, &values, 4).unwrap();
+        rec.submit().unwrap();
+        let v: Vec<f32> = values.read_vec(&dev, 2).unwrap();
+        let want = z.scalar_f64("loss").unwrap();
+        // The Laplacian of absolute positions cancels in float32 (the fixtures' note): 1e-3.
+        assert!((v[0] as f64 - want).abs() < 1e-3 * want, "{mesh}: GPU lap_mean {} vs {want}", v[0]);
+        let got: Vec<f64> = grad.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| (x as f64 - 0.25) / 2.0).collect();
+        assert!(rel_err_norm(&got, &all(&z, "d_mean_offset")) < 1e-3, "{mesh}: GPU lap_mean gradient {:.3e}", rel_err_norm(&got, &all(&z, "d_mean_offset")));
+        let want = z_rgb.scalar_f64("loss").unwrap();
+        assert!((v[1] as f64 - want).abs() < 1e-5 * want, "{mesh}: GPU lap_rgb {} vs {want}", v[1]);
+        let got: Vec<f64> = grad_rgb.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| x as f64).collect();
+        assert!(rel_err_norm(&got, &all(&z_rgb, "d_rgb")) < 1e-4, "{mesh}: GPU lap_rgb gradient");
+    }
+    assert_clean(&dev);
+}
