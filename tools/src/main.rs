@@ -1,5 +1,6 @@
 //! `persona`: the command line of the engine. Arguments, progress, messages and exit codes
 //! live here; the algorithms live in `persona-engine`.
+mod ablate;
 mod animate;
 mod avatar;
 mod bench;
@@ -61,6 +62,8 @@ enum Command {
     Synth(data::SynthArgs),
     /// Train an avatar on a subject: an avatar file, a PSNR plot and held-out scores
     Train(train::Args),
+    /// The paper's ablations at a small size: a table of held-out and photo-view scores
+    Ablate(ablate::Args),
     /// Score an avatar on a subject's test split: PSNR, SSIM, LPIPS, mask IoU, depth, normals
     Eval(data::EvalArgs),
     /// LPIPS distance (AlexNet or VGG16) between two images, with its gradient
@@ -111,6 +114,7 @@ fn main() {
         Command::Data(w) => data::check(w),
         Command::Synth(a) => open(&cli).and_then(|d| data::synth(&d, a)),
         Command::Train(a) => open(&cli).and_then(|d| train::run(&d, a)),
+        Command::Ablate(a) => open(&cli).and_then(|d| ablate::run(&d, a)),
         Command::Eval(a) => open(&cli).and_then(|d| data::eval(&d, a)),
         Command::Lpips(a) => open(&cli).and_then(|d| lpips::run(&d, a)),
     };

@@ -47,7 +47,9 @@ pub struct Args {
     #[arg(long)]
     resume: bool,
     /// A JSON file overriding settings (epochs, steps, seed, deterministic, balance, lr_mean_offsets,
-    /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network)
+    /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight,
+    /// lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight,
+    /// lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight)
     #[arg(long)]
     config: Option<PathBuf>,
     /// Add the paper's refined render through the pose-driven deformation network (image weight
@@ -64,12 +66,10 @@ fn sibling(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}{suffix}"))
 }
 
-pub fn run(dev: &Device, a: &Args) -> Result<()> {
-    let subject = Subject::open(&a.subject)?;
-    for w in &subject.warnings {
-        eprintln!("warning: {w}");
-    }
-    let (model, parts, id) = match &a.smplx {
+/// The untrained avatar of `subject` on the body model (`smplx`, else the procedural body): the
+/// subject's identity applied, colours from its UV images when it has them.
+pub fn initial_avatar(subject: &Subject, smplx: Option<&Path>, subdivisions: u32, seed: u64) -> Result<(Avatar, persona_engine::avatar::file::Learnables, BodyIdentity)> {
+    let (model, parts, id) = match smplx {
         Some(p) => {
             let model = BodyModel::read(p)?;
             let parts = persona_engine::avatar::parts_from_weights(&model);
@@ -91,11 +91,20 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         Vec::new()
     };
     let shape = BodyShape { betas: ident.shape.clone(), vertex_offsets, joint_offsets: ident.joint_offset.clone() };
-    let avatar = Avatar::build_shaped(&model, &parts, &shape, a.subdivisions)?;
-    let mut learn = avatar.initial_learnables(Default::default(), a.seed);
+    let avatar = Avatar::build_shaped(&model, &parts, &shape, subdivisions)?;
+    let mut learn = avatar.initial_learnables(Default::default(), seed);
     if let Some(uv) = &subject.uv {
         println!("{}", uv.initialise(&avatar, &mut learn));
     }
+    Ok((avatar, learn, id))
+}
+
+pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    let subject = Subject::open(&a.subject)?;
+    for w in &subject.warnings {
+        eprintln!("warning: {w}");
+    }
+    let (avatar, learn, id) = initial_avatar(&subject, a.smplx.as_deref(), a.subdivisions, a.seed)?;
     let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: a.deform, ..Default::default() };
     if let Some(c) = &a.config {
         cfg.apply_json(c)?;
@@ -187,6 +196,24 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let report = evaluate(dev, avatar, &learned, subject.split("test"), Some(&eval_dir), lpips.as_ref(), None)?;
     persona_engine::io::write_atomic(&eval_dir.join("eval.json"), |f| f.write_all(report.to_json().as_bytes()))?;
     let m = report.mean();
-    println!("held-out (test split): PSNR {:.2} dB, SSIM {:.4}, mask IoU {:.4}; renders in {}", m.psnr, m.ssim, m.iou, eval_dir.join("frames").display());
+    // The contact sheet: every test frame's render, target and error, one row each.
+    let sheet = sibling(&a.out, ".contact.png");
+    let rows: Vec<(u32, u32, Vec<f32>)> = report
+        .frames
+        .iter()
+        .map(|f| persona_engine::io::image::read_rgb(&eval_dir.join(format!("frames/{}.png", f.id))))
+        .collect::<persona_engine::Result<_>>()?;
+    let (sw, sh) = (rows.iter().map(|r| r.0).max().unwrap_or(1), rows.iter().map(|r| r.1).sum::<u32>().max(1));
+    let mut pixels = vec![1.0f32; 3 * (sw * sh) as usize];
+    let mut y0 = 0usize;
+    for (w, h, rgb) in &rows {
+        for y in 0..*h as usize {
+            let dst = 3 * ((y0 + y) * sw as usize);
+            pixels[dst..dst + 3 * *w as usize].copy_from_slice(&rgb[3 * y * *w as usize..3 * (y + 1) * *w as usize]);
+        }
+        y0 += *h as usize;
+    }
+    write_png(&sheet, sw, sh, &pixels, None)?;
+    println!("held-out (test split): PSNR {:.2} dB, SSIM {:.4}, mask IoU {:.4}; renders in {}, contact sheet {}", m.psnr, m.ssim, m.iou, eval_dir.join("frames").display(), sheet.display());
     Ok(())
 }

@@ -247,3 +247,33 @@ fn export_ply_then_splat_and_bench_the_ply() {
     assert!(!e.status.success() && String::from_utf8_lossy(&e.stderr).contains("anisotropic"));
     assert!(!d.join("x.npz").exists());
 }
+
+/// A user's path from nothing to scores: `synth`, `train` (a few steps, contact sheet), `eval
+/// --fit-poses` and `ablate` (a table of every variant); a non-empty `--out` is refused.
+#[test]
+fn synth_train_eval_and_ablate_a_tiny_subject() {
+    let d = dir("subject");
+    let s = d.join("s");
+    let run = |args: &[&str]| {
+        let out = persona().args(args).output().unwrap();
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    run(&["synth", "--out", s.to_str().unwrap(), "--size", "tiny"]);
+    let a = d.join("a.safetensors");
+    let text = run(&["train", s.to_str().unwrap(), "--out", a.to_str().unwrap(), "--steps", "3", "--subdivisions", "0", "--no-lpips"]);
+    assert!(text.contains("initial colours of") && text.contains("held-out"), "{text}");
+    assert!(d.join("a.contact.png").exists() && d.join("a.psnr.png").exists() && d.join("a.eval/eval.json").exists());
+    let text = run(&["eval", a.to_str().unwrap(), s.join("test").to_str().unwrap(), "--out", d.join("e").to_str().unwrap(), "--fit-poses", "--fit-steps", "2"]);
+    assert!(text.contains("mean"), "{text}");
+    let json = std::fs::read_to_string(d.join("e/eval.json")).unwrap();
+    assert!(json.contains("pose_fit_loss"), "{json}");
+    run(&["ablate", s.to_str().unwrap(), "--out", d.join("abl").to_str().unwrap(), "--steps", "2"]);
+    let table: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("abl/table.json")).unwrap()).unwrap();
+    let names: Vec<&str> = table.as_array().unwrap().iter().map(|r| r["variant"].as_str().unwrap()).collect();
+    assert_eq!(names, ["default", "no-balance", "no-geometry", "means-only"]);
+    assert!(table[0]["psnr"].as_f64().unwrap() > 10.0 && table[0]["photo_psnr"].as_f64().unwrap() > 10.0);
+    let out = persona().args(["ablate", s.to_str().unwrap(), "--out", d.join("abl").to_str().unwrap(), "--steps", "2"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("not empty"));
+    let _ = std::fs::remove_dir_all(&d);
+}

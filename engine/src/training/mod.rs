@@ -4,3 +4,4 @@ pub mod avatar;
 pub mod fit;
 pub mod plot;
 pub mod pose_fit;
+pub mod run;
