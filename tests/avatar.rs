@@ -328,9 +328,14 @@ fn expression_moves_the_face_as_the_model_does() {
     }
     assert!(moved > 0.005, "the expression moves the face by {moved}");
     assert!(worst < 2e-6, "expression offsets differ from the model's by {worst:.3e}");
+    // Coefficients the model lacks are ignored (and reported), a non-finite one is an error.
+    let mut extra = expr.clone();
+    extra[12] = 0.5;
+    assert!(ex.ignores(&extra) && !ex.ignores(&expr));
+    assert_eq!(ex.offsets(a.n, &extra).unwrap(), got);
     let mut bad = expr.clone();
-    bad[12] = 0.5;
-    assert!(ex.offsets(a.n, &bad).unwrap_err().to_string().contains("coefficient 12"));
+    bad[3] = f64::NAN;
+    assert!(ex.offsets(a.n, &bad).unwrap_err().to_string().contains("NaN"));
 
     // On the GPU (`expr_fwd` against its twin) through a player's frame: offsets added on zero.
     let dev = device();

@@ -81,6 +81,9 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
     if camera == CameraPath::Motion && motion.cameras.is_none() {
         anyhow::bail!("{}: --camera motion needs the motion's cameras (cam_params/{{i}}.json beside smplx_optimized/ in a PERSONA folder)", motion.name);
     }
+    if motion.frames.iter().any(|f| avatar.expression.ignores(&f.expression)) {
+        eprintln!("warning: {} has expression coefficients beyond the body model's {}; those are ignored", motion.name, avatar.expression.count);
+    }
     let mut player = Player::with_learnables(dev, avatar, learn, [1.0, 1.0, 1.0])?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let count = motion.len();

@@ -105,6 +105,9 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         eprintln!("warning: {w}");
     }
     let (avatar, learn, id) = initial_avatar(&subject, a.smplx.as_deref(), a.subdivisions, a.seed)?;
+    if subject.splits.iter().flat_map(|s| &s.frames).any(|f| avatar.expression.ignores(&f.smplx.pose.expression)) {
+        eprintln!("warning: the subject's frames have expression coefficients beyond the body model's {}; those are ignored (train with the SMPL-X model they were fitted with: --smplx)", avatar.expression.count);
+    }
     let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: a.deform, ..Default::default() };
     if let Some(c) = &a.config {
         cfg.apply_json(c)?;

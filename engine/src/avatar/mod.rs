@@ -43,8 +43,8 @@ pub struct ExpressionBasis {
 }
 
 impl ExpressionBasis {
-    /// The canonical offsets [N,3] of expression `expr` (coefficients beyond `count` must be
-    /// zero, as a model without them cannot show them).
+    /// The canonical offsets [N,3] of expression `expr` (coefficients beyond `count` are
+    /// ignored: the model cannot show them; `ignores` says when that happens).
     pub fn offsets(&self, n: usize, expr: &[f64]) -> crate::Result<Vec<f64>> {
         let c = self.coefficients(expr)?;
         let dirs: Vec<f64> = self.dirs.iter().map(|&d| d as f64).collect();
@@ -53,13 +53,16 @@ impl ExpressionBasis {
         Ok(out)
     }
 
-    /// `expr` cut or padded to `count` values, checked.
+    /// Whether `expr` has non-zero coefficients beyond the model's `count` (a subject fitted
+    /// with SMPL-X's 50 on a body with fewer): callers warn once.
+    pub fn ignores(&self, expr: &[f64]) -> bool {
+        expr.iter().skip(self.count).any(|&x| x != 0.0)
+    }
+
+    /// `expr` cut or padded to `count` values; a non-finite coefficient is an error.
     pub fn coefficients(&self, expr: &[f64]) -> crate::Result<Vec<f64>> {
         if let Some(x) = expr.iter().find(|x| !x.is_finite()) {
             return Err(crate::Error::Invalid(format!("an expression coefficient is {x}")));
-        }
-        if let Some(i) = expr.iter().skip(self.count).position(|&x| x != 0.0) {
-            return Err(crate::Error::Invalid(format!("expression coefficient {} is {} but the body model has {} expression components", self.count + i, expr[self.count + i], self.count)));
         }
         let mut c = expr.iter().take(self.count).copied().collect::<Vec<_>>();
         c.resize(self.count, 0.0);
