@@ -35,13 +35,19 @@ pub fn neighbors(n: usize, faces: &[u32]) -> (Vec<u32>, Vec<f64>) {
 
 /// lap(x)_v = x_v + sum_k w[v,k] x_{idx[v,k]} for `x` [N,C].
 pub fn laplacian(x: &[f64], c: usize, idx: &[u32], w: &[f64]) -> Vec<f64> {
+    apply(x, c, idx, w, false)
+}
+
+/// lap (or, `transpose`, lap^T: each w[v,k] x_v scattered onto idx[v,k]) applied to `x` [N,C].
+fn apply(x: &[f64], c: usize, idx: &[u32], w: &[f64], transpose: bool) -> Vec<f64> {
     let n = x.len() / c;
     let mut out = x.to_vec();
     for v in 0..n {
         for k in 0..MAX_NEIGHBORS {
             let (u, wt) = (idx[v * MAX_NEIGHBORS + k] as usize, w[v * MAX_NEIGHBORS + k]);
+            let (to, from) = if transpose { (u, v) } else { (v, u) };
             for ch in 0..c {
-                out[v * c + ch] += wt * x[u * c + ch];
+                out[to * c + ch] += wt * x[from * c + ch];
             }
         }
     }
@@ -66,14 +72,6 @@ pub fn laplacian_reg(x: &[f64], c: usize, idx: &[u32], w: &[f64], template: Opti
     let loss = (0..n * c).map(|i| r[i] * r[i] * vw(i / c)).sum::<f64>() / total;
     // d/dx = lap^T (2 r vw / (N C)).
     let g: Vec<f64> = (0..n * c).map(|i| 2.0 * r[i] * vw(i / c) / total).collect();
-    let mut grad = g.clone();
-    for v in 0..n {
-        for k in 0..MAX_NEIGHBORS {
-            let (u, wt) = (idx[v * MAX_NEIGHBORS + k] as usize, w[v * MAX_NEIGHBORS + k]);
-            for ch in 0..c {
-                grad[u * c + ch] += wt * g[v * c + ch];
-            }
-        }
-    }
+    let grad = apply(&g, c, idx, w, true);
     (loss, r, grad)
 }

@@ -1,0 +1,138 @@
+//! Training settings (the release's defaults; a JSON file overrides any of them) and the
+//! frame schedule (balanced sampling: the photo as often as all generated frames, shuffled
+//! per epoch).
+use crate::data::subject::Subject;
+use crate::math::Rng;
+use crate::{Error, Result};
+
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    pub epochs: u32,
+    /// Total steps (None: `epochs` passes over the balanced frame list).
+    pub steps: Option<u32>,
+    pub seed: u64,
+    pub deterministic: bool,
+    /// Balanced sampling (the photo as often as all generated frames); off: each frame once.
+    pub balance: bool,
+    pub lr_mean_offsets: f64,
+    pub lr_log_scales: f64,
+    pub lr_colors: f64,
+    pub image_weight: f32,
+    pub mask_weight: f32,
+    /// LPIPS-VGG's weight in the image loss (the release: 1); used when the trainer is given
+    /// LPIPS weights.
+    pub lpips_weight: f32,
+    /// The refined render through the pose-driven deformation network (the paper's second
+    /// render, image weight `refined_image_weight`, mask weight as the base's). Off by default
+    /// for now: the network's backward (`deform_bwd`) is the plain per-Gaussian evaluation with
+    /// one atomic add per parameter, about 13 s a step on lavapipe for the tiny subject's 9,540
+    /// Gaussians (0.35 s without it).
+    pub deform: bool,
+    pub refined_image_weight: f32,
+    pub lr_network: f64,
+    /// Refine each training frame's SMPL-X pose (6D rotations and translation) with the avatar
+    /// (the release does): the joint transforms' gradient (`lbs_bwd_transforms`) goes through
+    /// the forward-kinematics backward to the frame's pose, Adam on the CPU after the fence.
+    pub refine_poses: bool,
+    pub lr_pose: f64,
+    pub lr_hands: f64,
+    /// The geometry losses on the base render (the release's GeoLoss: depth x 0.01, normal,
+    /// segmentation), weighted 1 on generated frames and `geometry_photo_weight` on the photo,
+    /// from the frame's maps where it has them. The render then carries ten channels (colour,
+    /// normal, segmentation, depth) and the segmentation colours are learnt.
+    pub geometry: bool,
+    pub depth_weight: f32,
+    pub geometry_photo_weight: f32,
+    pub lr_seg: f64,
+    /// The release's Laplacian regularisers (0 turns one off): mean offsets (x50 on the face
+    /// and expressive Gaussians, x10 on hands and the expression boundary; hands, face and
+    /// expressive Gaussians against the template's Laplacian, the body's absolute), scales
+    /// (subdivided and original mesh), colours. `lap_mean_weight` is the release's for its
+    /// twice-subdivided mesh: a surface's Laplacian scales with its edge length squared, so an
+    /// avatar with fewer subdivisions uses it / 16 per missing level (each level halves the
+    /// edges), which keeps the penalty on the same curvature.
+    pub lap_mean_weight: f32,
+    pub lap_scale_weight: f32,
+    pub lap_rgb_weight: f32,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1 }
+    }
+}
+
+impl TrainConfig {
+    /// Overrides fields from a JSON object (`epochs`, `steps`, `seed`, `deterministic`,
+    /// `balance`, `lr_mean_offsets`, `lr_log_scales`, `lr_colors`, `image_weight`,
+    /// `mask_weight`, `lpips_weight`); an unknown key or a value of the wrong type is an error
+    /// naming it.
+    pub fn apply_json(&mut self, path: &std::path::Path) -> Result<()> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::file(&file, e))?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::file(&file, format!("not JSON: {e}")))?;
+        let obj = v.as_object().ok_or_else(|| Error::file(&file, "expected a JSON object"))?;
+        for (k, x) in obj {
+            let num = || x.as_f64().filter(|f| f.is_finite()).ok_or_else(|| Error::input(&file, k, "expected a finite number"));
+            let count = || x.as_u64().and_then(|u| u32::try_from(u).ok()).ok_or_else(|| Error::input(&file, k, "expected a non-negative integer"));
+            let flag = || x.as_bool().ok_or_else(|| Error::input(&file, k, "expected true or false"));
+            match k.as_str() {
+                "epochs" => self.epochs = count()?,
+                "steps" => self.steps = Some(count()?),
+                "seed" => self.seed = x.as_u64().ok_or_else(|| Error::input(&file, k, "expected a non-negative integer"))?,
+                "deterministic" => self.deterministic = flag()?,
+                "balance" => self.balance = flag()?,
+                "lr_mean_offsets" => self.lr_mean_offsets = num()?,
+                "lr_log_scales" => self.lr_log_scales = num()?,
+                "lr_colors" => self.lr_colors = num()?,
+                "image_weight" => self.image_weight = num()? as f32,
+                "mask_weight" => self.mask_weight = num()? as f32,
+                "lpips_weight" => self.lpips_weight = num()? as f32,
+                "deform" => self.deform = flag()?,
+                "refined_image_weight" => self.refined_image_weight = num()? as f32,
+                "lr_network" => self.lr_network = num()?,
+                "refine_poses" => self.refine_poses = flag()?,
+                "lr_pose" => self.lr_pose = num()?,
+                "lr_hands" => self.lr_hands = num()?,
+                "geometry" => self.geometry = flag()?,
+                "depth_weight" => self.depth_weight = num()? as f32,
+                "geometry_photo_weight" => self.geometry_photo_weight = num()? as f32,
+                "lr_seg" => self.lr_seg = num()?,
+                "lap_mean_weight" => self.lap_mean_weight = num()? as f32,
+                "lap_scale_weight" => self.lap_scale_weight = num()? as f32,
+                "lap_rgb_weight" => self.lap_rgb_weight = num()? as f32,
+                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight)")),
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct TrainStep {
+    pub step: u32,
+    pub loss: f64,
+    pub psnr: f64,
+}
+
+/// (split index, frame index) in training order.
+pub fn schedule(subject: &Subject, cfg: &TrainConfig) -> Vec<(usize, usize)> {
+    let mut rng = Rng::new(cfg.seed);
+    let generated: Vec<(usize, usize)> = subject.splits.iter().enumerate().filter(|(_, s)| s.name.starts_with("generated")).flat_map(|(si, s)| (0..s.frames.len()).map(move |f| (si, f))).collect();
+    let captured = subject.splits.iter().position(|s| s.name == "captured").expect("a subject has a captured split");
+    let photos = subject.splits[captured].frames.len();
+    let mut epoch: Vec<(usize, usize)> = generated.clone();
+    let repeats = if cfg.balance { generated.len().max(1) } else { photos };
+    epoch.extend((0..repeats).map(|i| (captured, i % photos)));
+    let mut order = Vec::new();
+    let total = cfg.steps.map_or(cfg.epochs as usize * epoch.len(), |s| s as usize);
+    while order.len() < total {
+        let mut e = epoch.clone();
+        for i in (1..e.len()).rev() {
+            e.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+        }
+        order.extend(e);
+    }
+    order.truncate(total);
+    order
+}
