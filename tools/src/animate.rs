@@ -144,7 +144,17 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
     Ok(())
 }
 
+/// The most frames a built-in motion may have (each is a PNG on disk).
+pub const MAX_FRAMES: usize = 100_000;
+
+/// `--frames` checked: at least one, at most `MAX_FRAMES`.
+pub fn check_frames(frames: usize) -> Result<()> {
+    anyhow::ensure!((1..=MAX_FRAMES).contains(&frames), "--frames {frames}: expected 1 to {MAX_FRAMES}");
+    Ok(())
+}
+
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    check_frames(a.frames)?;
     let motion = load_motion(&a.motion, a.frames)?;
     let (avatar, learn) = a.avatar.load()?;
     play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera)

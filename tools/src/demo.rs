@@ -23,6 +23,7 @@ pub struct Args {
 }
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    super::animate::check_frames(a.frames)?;
     let t0 = std::time::Instant::now();
     let avatar = super::animate::build_avatar("procedural", None)?;
     eprintln!("procedural avatar: {} Gaussians, built in {:.2} s", avatar.n, t0.elapsed().as_secs_f64());

@@ -169,6 +169,17 @@ fn demo_and_animate_write_frames_and_a_contact_sheet() {
     let out = persona().args(["animate", "--motion", "no-such-motion", "--out", d.join("x").to_str().unwrap()]).output().unwrap();
     assert!(!out.status.success());
     assert!(!d.join("x").exists());
+    // Zero frames, or more than the limit, are refused before anything is written.
+    for (cmd, n) in [("animate", "0"), ("demo", "0"), ("animate", "100000000")] {
+        let mut args = vec![cmd, "--frames", n, "--out", d.join("f").to_str().unwrap()];
+        if cmd == "animate" {
+            args.extend(["--motion", "kick"]);
+        }
+        let out = persona().args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains("--frames") && stderr.contains("100000"), "{cmd} --frames {n}: {stderr}");
+        assert!(!d.join("f").exists());
+    }
 }
 
 #[test]
