@@ -34,8 +34,8 @@ pub struct Args {
     /// scene file and write d_means, d_sigmas, d_colors, d_opacities
     #[arg(long)]
     grad: bool,
-    /// Bitwise-reproducible gradients (fixed-order sums instead of float atomics)
-    #[arg(long)]
+    /// Bitwise-reproducible gradients (fixed-order sums instead of float atomics); needs --grad
+    #[arg(long, requires = "grad")]
     deterministic: bool,
 }
 

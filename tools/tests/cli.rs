@@ -73,6 +73,9 @@ fn bad_input_exits_non_zero_and_writes_nothing() {
         assert!(!o.exists(), "{} was written", o.display());
     }
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1, "no temporary file is left behind");
+    // A flag that only means something with another is refused, not ignored.
+    let out = persona().args(["splat", scene.to_str().unwrap(), "--out", outs[0].to_str().unwrap(), "--deterministic"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--grad"));
 }
 
 #[test]
