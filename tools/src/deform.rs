@@ -31,6 +31,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let mut l = 0;
     while z.has(&format!("W{l}")) {
         let h = z.get(&format!("W{l}"), &[Dim::Any, Dim::Exactly(fan_in)])?.shape[0];
+        anyhow::ensure!(h > 0, "{file}: W{l}: a layer of width 0; expected at least one output");
         layers.push((z.f64s(&format!("W{l}"), &[Dim::Exactly(h), Dim::Exactly(fan_in)])?, z.f64s(&format!("b{l}"), &[Dim::Exactly(h)])?));
         if z.has(&format!("gn_gamma{l}")) {
             norms.push((z.f64s(&format!("gn_gamma{l}"), &[Dim::Exactly(h)])?, z.f64s(&format!("gn_beta{l}"), &[Dim::Exactly(h)])?));
@@ -41,11 +42,15 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     anyhow::ensure!(l >= 2 && fan_in == 3 && norms.len() == l - 1, "{file}: expected W0..W{{L}} ending in 3 outputs with gn_gamma/gn_beta for every hidden layer");
     let net = DeformNet { triplane: z.f64s("triplane", &[Dim::Exactly(3), Dim::Exactly(c), Dim::Exactly(r), Dim::Exactly(r)])?, channels: c, res: r, layers, norms };
     let points = z.f64s("points", &[Dim::Exactly(n), Dim::Exactly(3)])?;
-    let dominant: Vec<usize> = z.get("dominant_joint", &[Dim::Exactly(n)])?.to_f64().iter().map(|&d| d as usize).collect();
-    if let Some(d) = dominant.iter().find(|&&d| d > POSE_JOINTS) {
-        anyhow::bail!("{file}: dominant_joint: expected values in 0..=21, found {d}");
+    let dominant_raw = z.get("dominant_joint", &[Dim::Exactly(n)])?.to_f64();
+    if let Some(d) = dominant_raw.iter().find(|&&d| !(d >= 0.0 && d <= POSE_JOINTS as f64 && d.fract() == 0.0)) {
+        anyhow::bail!("{file}: dominant_joint: expected integers in 0..=21, found {d}");
     }
+    let dominant: Vec<usize> = dominant_raw.iter().map(|&d| d as usize).collect();
     let ring_flat = z.get("ring_mask", &[Dim::Exactly(22), Dim::Exactly(21)])?.to_f64();
+    if let Some(x) = ring_flat.iter().find(|&&x| x != 0.0 && x != 1.0) {
+        anyhow::bail!("{file}: ring_mask: expected 0 or 1, found {x}");
+    }
     let ring: Vec<[u8; POSE_JOINTS]> = (0..22).map(|j| std::array::from_fn(|k| (ring_flat[j * 21 + k] != 0.0) as u8)).collect();
     let pose6 = pose_6d(&z.f64s("body_pose", &[Dim::Exactly(21), Dim::Exactly(3)])?);
     let g_offset = if z.has("g_offset") { Some(z.f64s("g_offset", &[Dim::Exactly(n), Dim::Exactly(3)])?) } else { None };

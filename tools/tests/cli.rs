@@ -173,8 +173,9 @@ fn demo_and_animate_write_frames_and_a_contact_sheet() {
     assert!(!out.status.success());
     assert!(!d.join("x").exists());
     // Zero frames, or more than the limit, are refused before anything is written.
+    let f = d.join("f");
     for (cmd, n) in [("animate", "0"), ("demo", "0"), ("animate", "100000000")] {
-        let mut args = vec![cmd, "--frames", n, "--out", d.join("f").to_str().unwrap()];
+        let mut args = vec![cmd, "--frames", n, "--out", f.to_str().unwrap()];
         if cmd == "animate" {
             args.extend(["--motion", "kick"]);
         }
@@ -211,6 +212,27 @@ fn deform_reproduces_the_mlp_fixture() {
         let num: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
         let den: f64 = b.iter().map(|y| y * y).sum::<f64>().sqrt();
         assert!(num <= 1e-4 * den.max(1e-12), "{key}: {:.3e}", num / den);
+    }
+    // Damaged cases: each a clear error naming the key, never a panic or a silent cast.
+    let base = Npz::read(&case).unwrap();
+    let n = base.arrays["dominant_joint"].shape[0];
+    let cases: Vec<(&str, Box<dyn Fn(&mut Npz)>, &str)> = vec![
+        ("dominant", Box::new(move |z: &mut Npz| z.insert("dominant_joint", Array::from_f64(&[n], &vec![0.7; n]))), "dominant_joint"),
+        ("ring", Box::new(|z: &mut Npz| z.insert("ring_mask", Array::from_f64(&[22, 21], &vec![0.5; 22 * 21]))), "ring_mask"),
+        ("width0", Box::new(|z: &mut Npz| {
+            let fan_in = z.arrays["W0"].shape[1];
+            z.insert("W0", Array::from_f64(&[0, fan_in], &[]));
+        }), "width 0"),
+    ];
+    for (name, damage, words) in cases {
+        let mut z = Npz::read(&case).unwrap();
+        damage(&mut z);
+        let p = d.join(format!("{name}.npz"));
+        z.write(&p).unwrap();
+        let out = persona().args(["deform", p.to_str().unwrap(), "--out", d.join("x.npz").to_str().unwrap()]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains(words) && !stderr.contains("panicked"), "{name}: {stderr}");
+        assert!(!d.join("x.npz").exists());
     }
 }
 

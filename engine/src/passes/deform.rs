@@ -101,7 +101,10 @@ impl GpuDeformNet {
             && net.layers[1..layers].iter().all(|(w, b)| w.len() == hidden * hidden && b.len() == hidden)
             && net.layers[layers].0.len() == 3 * hidden
             && net.layers[layers].1.len() == 3;
-        if !shapes_ok || net.channels > 32 {
+        if net.channels == 0 || net.channels > 32 {
+            return Err(Error::Invalid(format!("deformation network: {} triplane channels; 1 to 32", net.channels)));
+        }
+        if !shapes_ok {
             return Err(Error::Invalid(format!(
                 "deformation network: 1 to {DEFORM_MAX_LAYERS} hidden layers, all {hidden} wide (a multiple of {GROUPS}, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3"
             )));
