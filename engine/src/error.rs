@@ -3,8 +3,11 @@ use ash::vk;
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// (Not a `#[source]`: the message already holds the result, and a chain would print it twice.)
     #[error("Vulkan: {0}")]
-    Vulkan(#[from] vk::Result),
+    Vulkan(vk::Result),
+    #[error("no Vulkan driver found ({0}); for software Vulkan install Mesa's lavapipe (Debian and Ubuntu: apt install mesa-vulkan-drivers), or a GPU's driver")]
+    NoDriver(String),
     #[error("could not load the Vulkan loader (libvulkan.so.1): {0}")]
     Loader(String),
     #[error("no Vulkan device found")]
@@ -37,5 +40,11 @@ impl Error {
     }
     pub fn file(file: impl Into<String>, msg: impl std::fmt::Display) -> Self {
         Error::File { file: file.into(), msg: msg.to_string() }
+    }
+}
+
+impl From<vk::Result> for Error {
+    fn from(r: vk::Result) -> Self {
+        Error::Vulkan(r)
     }
 }

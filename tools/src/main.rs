@@ -75,7 +75,14 @@ fn open(cli: &Cli) -> Result<Device> {
 }
 
 fn devices() -> Result<()> {
-    let list = persona_engine::device::list_devices()?;
+    let list = match persona_engine::device::list_devices() {
+        Ok(l) => l,
+        Err(e @ (persona_engine::Error::NoDriver(_) | persona_engine::Error::NoDevice | persona_engine::Error::Loader(_))) => {
+            println!("no Vulkan devices: {e}");
+            return Ok(());
+        }
+        Err(e) => return Err(e.into()),
+    };
     if list.is_empty() {
         println!("no Vulkan devices");
     }

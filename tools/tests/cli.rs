@@ -313,3 +313,21 @@ fn synth_train_eval_and_ablate_a_tiny_subject() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("not empty"));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Without a usable Vulkan driver: `devices` says so and succeeds; any other command fails
+/// once, naming the package that provides software Vulkan.
+#[test]
+fn no_vulkan_driver_is_explained() {
+    let d = dir("nodriver");
+    let bad = d.join("bad_icd.json");
+    std::fs::write(&bad, "{\"file_format_version\": \"1.0.0\", \"ICD\": {").unwrap();
+    for icd in [d.join("missing.json"), bad] {
+        let out = persona().env("VK_ICD_FILENAMES", &icd).args(["devices"]).output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success() && stdout.contains("no Vulkan devices") && stdout.contains("mesa-vulkan-drivers"), "{stdout}");
+        let out = persona().env("VK_ICD_FILENAMES", &icd).args(["demo", "--frames", "1", "--out", d.join("demo").to_str().unwrap()]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.matches("no Vulkan driver").count() == 1 && stderr.contains("mesa-vulkan-drivers"), "{stderr}");
+        assert!(!d.join("demo").exists());
+    }
+}

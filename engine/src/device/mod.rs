@@ -318,7 +318,19 @@ fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance
         .enabled_layer_names(&layers)
         .enabled_extension_names(&exts);
     // SAFETY: the create info points at live locals.
-    Ok(unsafe { entry.create_instance(&info, None)? })
+    match unsafe { entry.create_instance(&info, None) } {
+        Ok(i) => Ok(i),
+        Err(vk::Result::ERROR_INCOMPATIBLE_DRIVER) => Err(Error::NoDriver(match std::env::var("VK_ICD_FILENAMES").or_else(|_| std::env::var("VK_DRIVER_FILES")) {
+            Ok(files) => format!("the loader found none it could use in VK_ICD_FILENAMES / VK_DRIVER_FILES = {files}"),
+            Err(_) => "the Vulkan loader found no installed driver".into(),
+        })),
+        // The loader reports an unreadable or malformed driver manifest as out of host memory.
+        Err(vk::Result::ERROR_OUT_OF_HOST_MEMORY | vk::Result::ERROR_INITIALIZATION_FAILED) if std::env::var_os("VK_ICD_FILENAMES").is_some() || std::env::var_os("VK_DRIVER_FILES").is_some() => Err(Error::NoDriver(format!(
+            "creating the instance failed; check the driver manifest(s) in VK_ICD_FILENAMES / VK_DRIVER_FILES = {}",
+            std::env::var("VK_ICD_FILENAMES").or_else(|_| std::env::var("VK_DRIVER_FILES")).unwrap_or_default()
+        ))),
+        Err(e) => Err(e.into()),
+    }
 }
 
 unsafe extern "system" fn on_message(
