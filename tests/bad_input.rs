@@ -49,6 +49,8 @@ fn bad_scenes_name_the_key() {
     let mut sig = vec![0.01f32; n];
     sig[3] = 0.0;
     expect_error(&with("sigmas", Array::from_f32(&[n], &sig)), "sigma.npz", "sigmas", "sigma > 0");
+    sig[3] = 1e9;
+    expect_error(&with("sigmas", Array::from_f32(&[n], &sig)), "sigma_huge.npz", "sigmas", "sigma <= 1e6");
     expect_error(&with("opacities", Array::from_f32(&[n], &vec![1.5; n])), "opacity.npz", "opacities", "in [0, 1]");
     expect_error(&with("R", Array::from_f64(&[3, 3], &[1.0, 0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])), "rot.npz", "R", "orthonormal");
     expect_error(&with("R", Array::from_f64(&[3, 3], &[-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])), "mirror.npz", "R", "determinant 1");
@@ -141,4 +143,42 @@ fn real_files_with_strings_and_pickles_are_read_and_bombs_refused() {
         let e = SceneFile::read(&p).unwrap_err().to_string();
         assert!(e.contains("unused") && e.contains(words), "{shape}: {e}");
     }
+}
+
+/// A body model without vertices or triangles, and an avatar file whose version is a number,
+/// are errors that say what the file holds.
+#[test]
+fn empty_bodies_and_numeric_versions_are_named() {
+    use persona_engine::body::procedural::{procedural_body, to_npz};
+    use persona_engine::body::smplx::BodyModel;
+    let body = procedural_body();
+    let mut z = to_npz(&body, "empty.npz");
+    z.insert("v_template", Array::from_f64(&[0, 3], &[]));
+    let e = BodyModel::from_npz(&z).unwrap_err().to_string();
+    assert!(e.contains("v_template") && e.contains("at least one vertex"), "{e}");
+    let mut z = to_npz(&body, "nofaces.npz");
+    z.insert("f", Array::from_i64(&[0, 3], &[]));
+    let e = BodyModel::from_npz(&z).unwrap_err().to_string();
+    assert!(e.contains("\"f\"") || e.contains("f:") || e.contains("triangle"), "{e}");
+
+    use persona_engine::avatar::file::{load, save_with, BodyIdentity};
+    let a = persona_engine::avatar::Avatar::build_with(&body.model, &body.parts, &[], 0).unwrap();
+    let p = tmp("numeric-version.safetensors");
+    save_with(&p, &BodyIdentity::Procedural { betas: vec![] }, &a.initial_learnables(Default::default(), 1), 0).unwrap();
+    // Rewrite the header's version as a JSON number.
+    let bytes = std::fs::read(&p).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header = String::from_utf8(bytes[8..8 + n].to_vec()).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&header).unwrap();
+    let version = v["__metadata__"]["version"].as_str().unwrap().to_string();
+    let edited = header.replace(&format!("\"version\":\"{version}\""), "\"version\":2");
+    assert_ne!(edited, header, "the header holds the version as a string");
+    let padded = format!("{edited:<n$}");
+    let mut out = bytes[..8].to_vec();
+    out[..8].copy_from_slice(&(padded.len() as u64).to_le_bytes());
+    out.extend(padded.as_bytes());
+    out.extend(&bytes[8 + n..]);
+    std::fs::write(&p, out).unwrap();
+    let e = load(&p, None).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("version") && e.contains("2"), "{e}");
 }

@@ -5,6 +5,9 @@ use crate::{Error, Result};
 use persona_kernels::cpu::View;
 use persona_kernels::consts::MAX_CHANNELS;
 
+/// The largest sigma a scene may hold.
+pub const MAX_SIGMA: f32 = 1e6;
+
 /// Pinhole camera, OpenCV axes, world to camera `x_cam = R x + t`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
@@ -222,6 +225,11 @@ impl Gaussians {
         }
         if let Some((i, s)) = self.sigmas.iter().enumerate().find(|(_, s)| **s <= 0.0) {
             return Err(Error::input(file, "sigmas", format!("expected sigma > 0, found {s} at index {i}")));
+        }
+        // Beyond this the projected covariance's f32 determinant overflows and the Gaussian
+        // would vanish without a word.
+        if let Some((i, s)) = self.sigmas.iter().enumerate().find(|(_, s)| **s > MAX_SIGMA) {
+            return Err(Error::input(file, "sigmas", format!("expected sigma <= {MAX_SIGMA:e} (in scene units), found {s} at index {i}")));
         }
         if let Some((i, o)) = self.opacities.iter().enumerate().find(|(_, o)| !(0.0..=1.0).contains(*o)) {
             return Err(Error::input(file, "opacities", format!("expected opacities in [0, 1], found {o} at index {i}")));

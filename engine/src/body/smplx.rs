@@ -71,6 +71,9 @@ impl BodyModel {
     pub fn from_npz(z: &Npz) -> Result<BodyModel> {
         let file = &z.file;
         let v = z.get("v_template", &[Dim::Any, Dim::Exactly(3)])?.shape[0];
+        if v == 0 || z.get("f", &[Dim::Any, Dim::Exactly(3)])?.shape[0] == 0 {
+            return Err(Error::input(file, if v == 0 { "v_template" } else { "f" }, "expected at least one vertex and one triangle"));
+        }
         let v_template = z.f64s("v_template", &[Dim::Exactly(v), Dim::Exactly(3)])?;
         let fa = z.get("f", &[Dim::Any, Dim::Exactly(3)])?;
         let faces_f: Vec<f64> = fa.to_f64();

@@ -59,7 +59,9 @@ impl SafeTensors {
         for (name, v) in obj {
             if name == "__metadata__" {
                 for (k, val) in v.as_object().into_iter().flatten() {
-                    out.metadata.insert(k.clone(), val.as_str().unwrap_or_default().to_string());
+                    // The format's metadata are strings; another JSON value keeps its text, so an
+                    // error about it shows what the file holds (a version 2, not "").
+                    out.metadata.insert(k.clone(), val.as_str().map_or_else(|| val.to_string(), str::to_string));
                 }
                 continue;
             }
