@@ -45,7 +45,7 @@ impl Player {
                 *m += o;
             }
             avatar.log_scales = l.log_scales.clone();
-            avatar.colors = l.color_logits.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
+            avatar.colors = l.color_logits.iter().map(|&x| crate::math::sigmoid(x)).collect();
         }
         let gpu = GpuAvatar::upload(dev, &avatar)?;
         // A network whose output layer is all zero gives zero offsets exactly (a new avatar's):

@@ -66,10 +66,6 @@ impl DeformNetF32 {
     }
 }
 
-fn logit(p: f32) -> f32 {
-    let p = p.clamp(1e-4, 1.0 - 1e-4);
-    (p / (1.0 - p)).ln()
-}
 
 /// Part-segmentation colours (body, hands, face).
 pub const SEG_COLORS: [[f32; 3]; 3] = [[0.2, 0.4, 0.9], [0.9, 0.3, 0.2], [0.2, 0.8, 0.3]];
@@ -78,7 +74,7 @@ impl Avatar {
     /// The learnables a new avatar starts from: no offsets, its initial scales, its texture,
     /// a fresh network whose offsets are zero.
     pub fn initial_learnables(&self, cfg: DeformConfig, seed: u64) -> Learnables {
-        let logits: Vec<f32> = self.colors.iter().map(|&c| logit(c)).collect();
+        let logits: Vec<f32> = self.colors.iter().map(|&c| crate::math::logit(c, 1e-4)).collect();
         Learnables {
             mean_offsets: vec![0.0; 3 * self.n],
             log_scales: self.log_scales.clone(),

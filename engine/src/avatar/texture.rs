@@ -51,10 +51,9 @@ pub struct Texture {
 }
 
 impl Texture {
-    /// Bilinear sample at texture coordinates (u, v), v up, over the four texels that `mask`
-    /// (same size, [H,W] in [0,1]; none: all) marks valid (>= 0.5), renormalised; None when
-    /// none of them is.
-    pub fn sample(&self, u: f32, v: f32, mask: Option<&[f32]>) -> Option<[f32; 3]> {
+    /// Bilinear sample at texture coordinates (u, v), v up (each texel's weight at least 1e-6,
+    /// renormalised).
+    pub fn sample(&self, u: f32, v: f32) -> [f32; 3] {
         let (w, h) = (self.width as usize, self.height as usize);
         let x = (u.clamp(0.0, 1.0) * w as f32 - 0.5).clamp(0.0, (w - 1) as f32);
         let y = ((1.0 - v.clamp(0.0, 1.0)) * h as f32 - 0.5).clamp(0.0, (h - 1) as f32);
@@ -65,29 +64,19 @@ impl Texture {
         let mut total = 0.0f32;
         for (px, py, wt) in [(x0, y0, (1.0 - fx) * (1.0 - fy)), (x1, y0, fx * (1.0 - fy)), (x0, y1, (1.0 - fx) * fy), (x1, y1, fx * fy)] {
             let p = py * w + px;
-            if mask.is_some_and(|m| m[p] < 0.5) {
-                continue;
-            }
-            // A texel at weight 0 still counts as valid (a sample exactly on a texel centre).
             let wt = wt.max(1e-6);
             total += wt;
             (0..3).for_each(|c| out[c] += wt * self.rgb[3 * p + c]);
         }
-        (total > 0.0).then(|| out.map(|v| v / total))
+        out.map(|v| v / total)
     }
 }
 
-/// Each Gaussian's colour from `tex` at its texture coordinates `uvs` [N,2], where the
-/// texture is valid; the others keep `colors` [N,3]. Returns how many were sampled.
-pub fn colors_from_texture(colors: &mut [f32], uvs: &[f32], tex: &Texture, mask: Option<&[f32]>) -> usize {
-    let mut n = 0;
+/// Each Gaussian's colour [N,3] from `tex` at its texture coordinates `uvs` [N,2].
+pub fn colors_from_texture(colors: &mut [f32], uvs: &[f32], tex: &Texture) {
     for (c, uv) in colors.chunks_mut(3).zip(uvs.chunks(2)) {
-        if let Some(s) = tex.sample(uv[0], uv[1], mask) {
-            c.copy_from_slice(&s);
-            n += 1;
-        }
+        c.copy_from_slice(&tex.sample(uv[0], uv[1]));
     }
-    n
 }
 
 /// Bakes per-vertex values [N,3] of a mesh (`faces` [F,3], its texture layout `uv`) into a

@@ -17,7 +17,7 @@ use crate::avatar::Avatar;
 use crate::body::procedural::{procedural_body, PART_BODY};
 use crate::io::image::write_png;
 use crate::io::npz::{write_npy, Array};
-use crate::math::{axis_angle, matrix_axis_angle, DMat3, DVec3, Rng};
+use crate::math::{axis_angle, logit, matrix_axis_angle, sigmoid, DMat3, DVec3, Rng};
 use crate::scene::Camera;
 use crate::{Device, Error, Result};
 use std::path::Path;
@@ -66,10 +66,6 @@ impl SynthSize {
     }
 }
 
-fn logit(p: f32) -> f32 {
-    let p = p.clamp(1e-3, 1.0 - 1e-3);
-    (p / (1.0 - p)).ln()
-}
 
 /// The ground-truth avatar's learnables: garment colours with stripes, a flare below the
 /// hips, segmentation colours with the garment as its own part, a live network.
@@ -85,7 +81,7 @@ fn ground_truth(avatar: &Avatar, seed: u64) -> Learnables {
         }
         let stripe = 0.5 + 0.5 * (y * 40.0).sin();
         for c in 0..3 {
-            l.color_logits[3 * i + c] = logit((garment[c] * (0.7 + 0.3 * stripe)) as f32);
+            l.color_logits[3 * i + c] = logit((garment[c] * (0.7 + 0.3 * stripe)) as f32, 1e-3);
         }
         l.seg_colors[3 * i..3 * i + 3].copy_from_slice(&[0.9, 0.8, 0.1]);
         if y < 0.95 {
@@ -305,7 +301,7 @@ pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progr
         // The UV images (the release's inpainted texture, its mask and the segmentation), baked
         // from the ground truth's colours, in captured/ and generated_0/.
         let uv = avatar.uv.as_ref().expect("the procedural body has texture coordinates");
-        let colors: Vec<f32> = learn.color_logits.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
+        let colors: Vec<f32> = learn.color_logits.iter().map(|&x| sigmoid(x)).collect();
         let size = plan.texture;
         let (tex, covered) = bake_texture(&avatar.faces, uv, &colors, size, false, 4);
         let (seg, _) = bake_texture(&avatar.faces, uv, &learn.seg_colors, size, true, 4);

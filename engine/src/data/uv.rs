@@ -103,25 +103,21 @@ impl UvImages {
     }
 
     /// Sets `learn`'s colour logits (and `rgb_aux`) and segmentation colours from the images at
-    /// each Gaussian's texture coordinates, where the mask allows. Returns a line saying what
+    /// each Gaussian's texture coordinates. Returns a line saying what
     /// it did, or why it did nothing (a body model without texture coordinates).
     pub fn initialise(&self, avatar: &Avatar, learn: &mut Learnables) -> String {
         let Some(uvs) = avatar.gaussian_uvs() else {
             return format!("the body model has no texture coordinates (vt, ft): {} is not used; initial colours come from the procedural texture", self.dir.display());
         };
-        let mut colors: Vec<f32> = learn.color_logits.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
-        // The texture is inpainted everywhere: every texel is a valid sample.
-        let n = colors_from_texture(&mut colors, &uvs, &self.texture, None);
-        let logit = |p: f32| {
-            let p = p.clamp(1e-3, 1.0 - 1e-3);
-            (p / (1.0 - p)).ln()
-        };
-        learn.color_logits = colors.iter().map(|&c| logit(c)).collect();
+        // The combined texture is inpainted everywhere: every texel is a valid sample.
+        let mut colors = vec![0.0f32; 3 * avatar.n];
+        colors_from_texture(&mut colors, &uvs, &self.texture);
+        learn.color_logits = colors.iter().map(|&c| crate::math::logit(c, 1e-3)).collect();
         learn.rgb_aux_logits = learn.color_logits.clone();
-        let segs = match &self.seg {
-            Some(seg) => colors_from_texture(&mut learn.seg_colors, &uvs, seg, None),
-            None => 0,
-        };
-        format!("initial colours of {n} of {} Gaussians (segmentation colours of {segs}) from {}", avatar.n, self.dir.display())
+        if let Some(seg) = &self.seg {
+            colors_from_texture(&mut learn.seg_colors, &uvs, seg);
+        }
+        let seg = if self.seg.is_some() { " and their segmentation colours" } else { "" };
+        format!("initial colours of all {} Gaussians{seg} from {}", avatar.n, self.dir.display())
     }
 }

@@ -4,6 +4,17 @@
 //! `persona_kernels::cpu` are test references and are not used here.
 pub use glam::{DMat3, DQuat, DVec3};
 
+/// The logistic function: colour and segmentation logits to values in (0, 1).
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// The inverse of `sigmoid`, `p` clamped to [eps, 1 - eps] first so that 0 and 1 stay finite.
+pub fn logit(p: f32, eps: f32) -> f32 {
+    let p = p.clamp(eps, 1.0 - eps);
+    (p / (1.0 - p)).ln()
+}
+
 /// Axis-angle (the rotation vector SMPL-X stores) to a rotation matrix.
 pub fn axis_angle(v: [f64; 3]) -> DMat3 {
     let v = DVec3::from_array(v);

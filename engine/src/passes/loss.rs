@@ -42,6 +42,18 @@ pub struct LossTerm {
     pub weight: f32,
 }
 
+/// The release's image and mask terms (training and pose fits): 0.8 L1 and 0.2 (1 - SSIM) on
+/// the render's colour (channels 0..3) against `rgb` [H,W,3], times `image_weight`, then the
+/// mask L1 on alpha against `mask` [H,W] at `mask_weight`.
+pub fn image_and_mask_terms(rgb: &Buffer, mask: &Buffer, image_weight: f32, mask_weight: f32) -> Vec<LossTerm> {
+    let rgb_term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight };
+    vec![
+        rgb_term(LossKind::L1 { weight: None, mask: None }, 0.8 * image_weight),
+        rgb_term(LossKind::Ssim, 0.2 * image_weight),
+        LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: mask.clone(), weight: mask_weight },
+    ]
+}
+
 /// A weighted sum of loss terms over one image size.
 pub struct Loss {
     dev: Device,

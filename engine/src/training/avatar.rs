@@ -19,7 +19,7 @@ use crate::avatar::Avatar;
 use crate::data::maps::render_camera;
 use crate::data::subject::{FrameData, FrameInfo};
 use crate::device::{Buffer, Device, StageTimes};
-use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
+use crate::passes::loss::{image_and_mask_terms, Channels, Loss, LossKind, LossTerm};
 use crate::passes::render::Renderer;
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::passes::skin::GpuAvatar;
@@ -124,8 +124,7 @@ impl AvatarTrainer {
             (GroupConfig::new("color_logits", cfg.lr_colors), learn.color_logits.clone()),
         ];
         if cfg.geometry {
-            let logit = |p: f32| (p.clamp(1e-3, 1.0 - 1e-3) / (1.0 - p.clamp(1e-3, 1.0 - 1e-3))).ln();
-            groups.push((GroupConfig::new("seg_logits", cfg.lr_seg), learn.seg_colors.iter().map(|&c| logit(c)).collect()));
+            groups.push((GroupConfig::new("seg_logits", cfg.lr_seg), learn.seg_colors.iter().map(|&c| crate::math::logit(c, 1e-3)).collect()));
         }
         if cfg.deform {
             groups.push((GroupConfig::new("network", cfg.lr_network), pack_params(&net)));
@@ -202,18 +201,14 @@ impl AvatarTrainer {
             let px = (w * h) as u64;
             let rgb = Buffer::new(dev, "train.target_rgb", px * 12)?;
             let mask = Buffer::new(dev, "train.target_mask", px * 4)?;
-            let rgb_term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight };
             let normal = Buffer::new(dev, "train.target_normal", px * 12)?;
             let seg = Buffer::new(dev, "train.target_seg", px * 12)?;
             let seg_fg = Buffer::new(dev, "train.target_seg_fg", px * 4)?;
             let depth = Buffer::new(dev, "train.target_depth", px * 4)?;
             let terms = |iw: f32| {
-                vec![
-                    rgb_term(LossKind::L1 { weight: None, mask: None }, 0.8 * iw),
-                    rgb_term(LossKind::Ssim, 0.2 * iw),
-                    LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: mask.clone(), weight: self.cfg.mask_weight },
-                    rgb_term(LossKind::L2 { weight: None, mask: None }, 0.0),
-                ]
+                let mut t = image_and_mask_terms(&rgb, &mask, iw, self.cfg.mask_weight);
+                t.push(LossTerm { kind: LossKind::L2 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight: 0.0 });
+                t
             };
             let mut base_terms = terms(self.cfg.image_weight);
             if self.cfg.geometry {
@@ -556,7 +551,7 @@ impl AvatarTrainer {
         l.color_logits = self.adam.group("color_logits").param.read_vec(&self.dev, 3 * n)?;
         if self.cfg.geometry {
             let seg: Vec<f32> = self.adam.group("seg_logits").param.read_vec(&self.dev, 3 * n)?;
-            l.seg_colors = seg.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect();
+            l.seg_colors = seg.iter().map(|&x| crate::math::sigmoid(x)).collect();
         }
         if self.refined.is_some() {
             let g = self.adam.group("network");

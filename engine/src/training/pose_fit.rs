@@ -8,7 +8,7 @@ use crate::animation::player::Player;
 use crate::animation::MotionFrame;
 use crate::body::pose::{PoseOptimizer, PoseParams};
 use crate::device::Buffer;
-use crate::passes::loss::{Channels, Loss, LossKind, LossTerm};
+use crate::passes::loss::{image_and_mask_terms, Loss};
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::scene::Camera;
 use crate::{Device, Error, Result};
@@ -75,12 +75,7 @@ impl PoseFitter {
             let dev = &self.dev;
             let rgb_t = Buffer::new(dev, "pose_fit.rgb", px as u64 * 12)?;
             let mask_t = Buffer::new(dev, "pose_fit.mask", px as u64 * 4)?;
-            let term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: rgb_t.clone(), weight };
-            let terms = vec![
-                term(LossKind::L1 { weight: None, mask: None }, 0.8),
-                term(LossKind::Ssim, 0.2),
-                LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: mask_t.clone(), weight: 1.0 },
-            ];
+            let terms = image_and_mask_terms(&rgb_t, &mask_t, 1.0, 1.0);
             self.sizes.insert((w, h), PerSize { loss: Loss::new(dev, w, h, terms)?, rgb: rgb_t, mask: mask_t, cot: Cotangents::new(dev, w, h, 3)? });
         }
         let ps = &self.sizes[&(w, h)];
