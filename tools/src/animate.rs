@@ -8,7 +8,8 @@ use persona_engine::avatar::file::Learnables;
 use persona_engine::avatar::{parts_from_weights, Avatar};
 use persona_engine::body::procedural::procedural_body;
 use persona_engine::body::smplx::BodyModel;
-use persona_engine::io::image::write_png;
+use persona_engine::io::image::png;
+use persona_engine::io::Outputs;
 use persona_engine::Device;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -25,6 +26,12 @@ pub struct AvatarChoice {
 }
 
 impl AvatarChoice {
+    /// The files this choice reads (no output may be one of them).
+    pub fn inputs(&self) -> Vec<PathBuf> {
+        let file = self.avatar.ends_with(".safetensors").then(|| PathBuf::from(&self.avatar));
+        file.into_iter().chain(self.smplx.clone()).collect()
+    }
+
     /// The avatar and its learnables (a new avatar's initial ones).
     pub fn load(&self) -> Result<(Avatar, Learnables)> {
         if self.avatar.ends_with(".safetensors") {
@@ -72,11 +79,24 @@ pub fn build_avatar(avatar: &str, smplx: Option<&Path>) -> Result<Avatar> {
     Ok(Avatar::build(&body.model, &body.parts, &[])?)
 }
 
-/// Renders every frame of `motion`, writes `frame_XXXX.png` and `contact_sheet.png` into `out`.
+/// The outputs of `play` into `out`, checked before any work: the frames (an earlier run's
+/// frames that this one does not write are removed at the end) and the contact sheet.
+pub fn frame_outputs(out: &Path, inputs: &[PathBuf]) -> Result<Outputs> {
+    let mut outs = Outputs::new();
+    for p in inputs {
+        outs.input(p);
+    }
+    outs.folder(out, &["frame_*.png"])?;
+    outs.file(&out.join("contact_sheet.png"))?;
+    Ok(outs)
+}
+
+/// Renders every frame of `motion`, writes `frame_XXXX.png` and `contact_sheet.png` into `out`
+/// (declared in `outs` by `frame_outputs`), all in place at the end.
 /// With learnables (an avatar file, or the built-in avatar's initial ones), the deformation
 /// network's offsets are applied before skinning.
 #[allow(clippy::too_many_arguments)]
-pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &Motion, out: &Path, width: u32, height: u32, camera: CameraPath) -> Result<()> {
+pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &Motion, mut outs: Outputs, out: &Path, width: u32, height: u32, camera: CameraPath) -> Result<()> {
     anyhow::ensure!(width > 0 && height > 0 && !motion.is_empty(), "width, height and the motion's length must be positive");
     if camera == CameraPath::Motion && motion.cameras.is_none() {
         anyhow::bail!("{}: --camera motion needs the motion's cameras (cam_params/{{i}}.json beside smplx_optimized/ in a PERSONA folder)", motion.name);
@@ -85,11 +105,11 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
         eprintln!("warning: {} has expression coefficients beyond the body model's {}; those are ignored", motion.name, avatar.expression.count);
     }
     let mut player = Player::with_learnables(dev, avatar, learn, [1.0, 1.0, 1.0])?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let count = motion.len();
     let cols = (count as f64).sqrt().ceil() as u32;
     let rows = (count as u32).div_ceil(cols);
-    let scale = 4u32;
+    // Thumbnails a quarter of the frame (frames under 4 pixels: full size).
+    let scale = if width.min(height) >= 4 { 4u32 } else { 1 };
     let (tw, th) = (width / scale, height / scale);
     let mut sheet = vec![1.0f32; (cols * tw * rows * th * 3) as usize];
     let (t0, mut render_s) = (std::time::Instant::now(), 0.0);
@@ -112,7 +132,7 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
         pending = next;
         render_s += t.elapsed().as_secs_f64();
         let img = fwd.images()?;
-        write_png(&out.join(format!("frame_{i:04}.png")), width, height, &img.features, None)?;
+        outs.write(&out.join(format!("frame_{i:04}.png")), png(width, height, &img.features, None))?;
         let (ox, oy) = ((i as u32 % cols) * tw, (i as u32 / cols) * th);
         for y in 0..th {
             for x in 0..tw {
@@ -131,7 +151,8 @@ pub fn play(dev: &Device, avatar: Avatar, learn: Option<&Learnables>, motion: &M
         let _ = std::io::stderr().flush();
     }
     eprintln!();
-    write_png(&out.join("contact_sheet.png"), cols * tw, rows * th, &sheet, None)?;
+    outs.write(&out.join("contact_sheet.png"), png(cols * tw, rows * th, &sheet, None))?;
+    outs.commit()?;
     println!(
         "{count} frames of {} ({} Gaussians) at {width}x{height} on {}: {:.2} FPS (skinning and render), {:.1} s in all; frames and contact_sheet.png in {}",
         motion.name,
@@ -155,7 +176,12 @@ pub fn check_frames(frames: usize) -> Result<()> {
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     check_frames(a.frames)?;
+    let mut inputs = a.avatar.inputs();
+    if Path::new(&a.motion).exists() {
+        inputs.push(PathBuf::from(&a.motion));
+    }
+    let outs = frame_outputs(&a.out, &inputs)?;
     let motion = load_motion(&a.motion, a.frames)?;
     let (avatar, learn) = a.avatar.load()?;
-    play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera)
+    play(dev, avatar, Some(&learn), &motion, outs, &a.out, a.width, a.height, a.camera)
 }

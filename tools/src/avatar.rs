@@ -28,6 +28,7 @@ pub enum Which {
 pub fn run(w: &Which) -> Result<()> {
     match w {
         Which::Create { out, smplx, seed } => {
+            persona_engine::io::Outputs::check(&smplx.iter().map(|p| p.as_path()).collect::<Vec<_>>(), &[out])?;
             let avatar = super::animate::build_avatar("procedural", smplx.as_deref())?;
             let id = match smplx {
                 Some(p) => BodyIdentity::Smplx { name: p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(), hash: file_hash(p)? },

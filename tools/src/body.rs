@@ -40,6 +40,7 @@ enum Sub {
 fn export(out: &std::path::Path, height: f64, build: f64) -> Result<()> {
     use persona_engine::body::procedural::{procedural_body, to_npz};
     anyhow::ensure!(height > 0.3 && height < 3.0 && build > 0.3 && build < 3.0, "--height and --build are factors around 1 (0.3 to 3)");
+    persona_engine::io::Outputs::check(&[], &[out])?;
     let mut body = procedural_body();
     // Bake the shape into the template (its blend shapes are 10% per unit).
     body.model.v_template = body.model.shaped(&[(height - 1.0) / 0.1, (build - 1.0) / 0.1], &[])?;
@@ -55,6 +56,7 @@ pub fn run(a: &Args) -> Result<()> {
     let (Some(model_path), Some(params_path), Some(out_path)) = (&a.model, &a.params, &a.out) else {
         anyhow::bail!("usage: persona body MODEL.npz --params P.npz --out OUT.npz [--no-posedirs], or persona body export --out FILE");
     };
+    persona_engine::io::Outputs::check(&[model_path, params_path], &[out_path])?;
     let model = BodyModel::read(model_path)?;
     let pz = Npz::read(params_path)?;
     let params = BodyParams::from_npz(&pz)?;

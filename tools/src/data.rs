@@ -10,6 +10,7 @@ use persona_engine::kernels::lpips::LpipsNet;
 use persona_engine::passes::lpips::LpipsWeights;
 use persona_engine::Device;
 use std::io::Write;
+use persona_engine::io::Outputs;
 use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]
@@ -78,6 +79,15 @@ pub fn synth(dev: &Device, a: &SynthArgs) -> Result<()> {
 }
 
 pub fn eval(dev: &Device, a: &EvalArgs) -> Result<()> {
+    // The folder's outputs are checked first and written together at the end.
+    let mut outs = Outputs::new();
+    outs.input(&a.avatar).input(&a.split);
+    for p in a.smplx.iter().chain(&a.weights) {
+        outs.input(p);
+    }
+    outs.folder(&a.out, &[])?;
+    let json = a.out.join("eval.json");
+    outs.file(&json)?;
     let (avatar, learn, _) = load(&a.avatar, a.smplx.as_deref())?;
     let (split, warnings) = open_split(&a.split)?;
     for w in &warnings {
@@ -90,8 +100,9 @@ pub fn eval(dev: &Device, a: &EvalArgs) -> Result<()> {
             None
         }
     };
-    let report = evaluate(dev, avatar, &learn, &split, Some(&a.out), weights.as_ref(), a.fit_poses.then_some(PoseFitConfig { steps: a.fit_steps, lr: a.fit_lr }))?;
-    persona_engine::io::write_atomic(&a.out.join("eval.json"), |f| f.write_all(report.to_json().as_bytes()))?;
+    let report = evaluate(dev, avatar, &learn, &split, Some((&mut outs, &a.out)), weights.as_ref(), a.fit_poses.then_some(PoseFitConfig { steps: a.fit_steps, lr: a.fit_lr }))?;
+    outs.write(&json, |f| f.write_all(report.to_json().as_bytes()))?;
+    outs.commit()?;
     print!("{}", report.table());
     for n in &report.notes {
         println!("note: {n}");

@@ -19,6 +19,7 @@ pub struct Args {
 }
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    persona_engine::io::Outputs::check(&[&a.case], &[&a.out])?;
     let z = Npz::read(&a.case)?;
     let file = z.file.clone();
     let tp = z.get("triplane", &[Dim::Exactly(3), Dim::Any, Dim::Any, Dim::Any])?.shape.clone();

@@ -24,11 +24,12 @@ pub struct Args {
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     super::animate::check_frames(a.frames)?;
+    let outs = super::animate::frame_outputs(&a.out, &[])?;
     let t0 = std::time::Instant::now();
     let avatar = super::animate::build_avatar("procedural", None)?;
     eprintln!("procedural avatar: {} Gaussians, built in {:.2} s", avatar.n, t0.elapsed().as_secs_f64());
     let motion = builtin("dance", a.frames.max(1)).expect("built-in dance");
     // A new avatar's network: its offsets start at zero, and run in every frame.
     let learn = avatar.initial_learnables(Default::default(), 1);
-    super::animate::play(dev, avatar, Some(&learn), &motion, &a.out, a.width, a.height, a.camera)
+    super::animate::play(dev, avatar, Some(&learn), &motion, outs, &a.out, a.width, a.height, a.camera)
 }

@@ -1,6 +1,7 @@
 //! `persona fit`: fit isotropic Gaussians to an image.
-use anyhow::{Context, Result};
-use persona_engine::io::image::{read_rgb, write_png};
+use anyhow::Result;
+use persona_engine::io::image::{png, read_rgb};
+use persona_engine::io::Outputs;
 use persona_engine::io::scene::scene_npz;
 use persona_engine::training::fit::{FitConfig, Fitter};
 use persona_engine::training::plot::psnr_plot;
@@ -28,6 +29,13 @@ pub struct Args {
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     anyhow::ensure!(a.gaussians > 0 && a.steps > 0, "--gaussians and --steps must be positive");
+    // The outputs are checked before training and written together at the end.
+    let mut outs = Outputs::new();
+    outs.input(&a.target).folder(&a.out, &[])?;
+    let (scene, render, plot) = (a.out.join("scene.npz"), a.out.join("render.png"), a.out.join("psnr.png"));
+    for p in [&scene, &render, &plot] {
+        outs.file(p)?;
+    }
     let (w, h, target) = read_rgb(&a.target)?;
     let cfg = FitConfig { gaussians: a.gaussians, steps: a.steps, seed: a.seed, deterministic: a.deterministic, ..Default::default() };
     let mut fit = Fitter::new(dev, &target, w, h, &cfg)?;
@@ -54,11 +62,12 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     eprintln!();
     let (g, img) = fit.result()?;
     let mse = img.iter().zip(&target).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>() / target.len() as f64;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let scene = a.out.join("scene.npz");
-    scene_npz(&scene.display().to_string(), &g, &fit.camera, &fit.settings).write(&scene)?;
-    write_png(&a.out.join("render.png"), w, h, &img, None)?;
-    write_png(&a.out.join("psnr.png"), 640, 360, &psnr_plot(&psnr, 640, 360), None)?;
+    let z = scene_npz(&scene.display().to_string(), &g, &fit.camera, &fit.settings);
+    outs.write(&scene, |f| z.encode(f))?;
+    outs.write(&render, png(w, h, &img, None))?;
+    let curve = psnr_plot(&psnr, 640, 360);
+    outs.write(&plot, png(640, 360, &curve, None))?;
+    outs.commit()?;
     println!(
         "{}: {} Gaussians, {} steps in {:.1} s, final PSNR {:.2} dB; wrote scene.npz, render.png, psnr.png to {}",
         a.target.display(),

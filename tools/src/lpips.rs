@@ -75,6 +75,8 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         }
         _ => unreachable!("clap takes one or two inputs"),
     };
+    let inputs: Vec<&Path> = a.inputs.iter().map(|p| p.as_path()).chain(a.weights.as_deref()).collect();
+    persona_engine::io::Outputs::check(&inputs, &out.iter().map(|p| p.as_path()).collect::<Vec<_>>())?;
     let weights = LpipsWeights::load(a.weights.as_deref(), net)?;
     let lp = Lpips::new(dev, &weights, w, h)?;
     let (value, grad) = lp.compute(&x, &y, out.is_some())?;

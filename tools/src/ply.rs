@@ -28,6 +28,9 @@ pub struct Args {
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     anyhow::ensure!(a.out.extension().is_some_and(|e| e == "ply"), "{}: expected a .ply output path", a.out.display());
+    let mut inputs = a.avatar.inputs();
+    inputs.extend(a.motion.iter().map(PathBuf::from).filter(|p| p.exists()));
+    persona_engine::io::Outputs::check(&inputs.iter().map(|p| p.as_path()).collect::<Vec<_>>(), &[&a.out])?;
     let frame = match &a.motion {
         Some(m) => {
             let motion = load_motion(m, a.frames)?;

@@ -1,6 +1,7 @@
 //! `persona splat`: render a scene file.
-use anyhow::{Context, Result};
-use persona_engine::io::image::{write_exr, write_png};
+use anyhow::Result;
+use persona_engine::io::image::{exr, png};
+use persona_engine::io::Outputs;
 use persona_engine::io::npz::{Array, Dim, Npz};
 use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
 use persona_engine::io::scene::SceneFile;
@@ -55,6 +56,15 @@ pub fn read_scene(path: &Path, camera: Option<&Path>, width: u32, height: u32) -
 }
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    // Every output is checked before any work and all are written together at the end.
+    let mut outs = Outputs::new();
+    outs.input(&a.scene);
+    if let Some(c) = &a.camera {
+        outs.input(c);
+    }
+    for p in std::iter::once(&a.out).chain(&a.png).chain(&a.exr) {
+        outs.file(p)?;
+    }
     let scene = if a.scene.extension().is_some_and(|e| e == "ply") {
         anyhow::ensure!(!a.grad, "{}: --grad reads cotangents from an .npz scene", a.scene.display());
         let (gaussians, camera, settings) = read_scene(&a.scene, a.camera.as_deref(), a.width, a.height)?;
@@ -96,16 +106,17 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     out.insert("rgb", Array::from_f32(&[h as usize, w as usize, c], &img.features));
     out.insert("alpha", Array::from_f32(&[h as usize, w as usize], &img.alpha));
     out.insert("depth", Array::from_f32(&[h as usize, w as usize], &img.depth));
-    out.write(&a.out)?;
+    outs.write(&a.out, |f| out.encode(f))?;
     let rgb3 = rgb_of(&img.features, c);
     if let Some(p) = &a.png {
-        write_png(p, w, h, &rgb3, None).with_context(|| format!("writing {}", p.display()))?;
+        outs.write(p, png(w, h, &rgb3, None))?;
     }
     if let Some(p) = &a.exr {
         let px = (w * h) as usize;
         let ch: Vec<Vec<f32>> = (0..3).map(|k| (0..px).map(|i| rgb3[3 * i + k]).collect()).collect();
-        write_exr(p, w, h, &[("R", &ch[0]), ("G", &ch[1]), ("B", &ch[2]), ("A", &img.alpha), ("Z", &img.depth)])?;
+        outs.write(p, exr(w, h, &[("R", &ch[0]), ("G", &ch[1]), ("B", &ch[2]), ("A", &img.alpha), ("Z", &img.depth)]))?;
     }
+    outs.commit()?;
     eprintln!(
         "{}: {} Gaussians, {}x{}, {} intersections, {:.1} ms -> {}",
         a.scene.display(),

@@ -7,6 +7,7 @@ use persona_engine::body::smplx::BodyModel;
 use persona_engine::data::eval::evaluate;
 use persona_engine::data::subject::{FrameData, Subject};
 use persona_engine::io::image::write_png;
+use persona_engine::io::Outputs;
 use persona_engine::training::avatar::{schedule, AvatarTrainer, TrainConfig};
 use persona_engine::training::plot::psnr_plot;
 use persona_engine::Device;
@@ -100,6 +101,12 @@ pub fn initial_avatar(subject: &Subject, smplx: Option<&Path>, subdivisions: u32
 }
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
+    // Checked before any work: the avatar, its state, plot and contact sheet (written one by one
+    // as training goes, each atomically) and the evaluation folder.
+    let (state, plot, sheet, eval_dir) = (sibling(&a.out, ".state.safetensors"), sibling(&a.out, ".psnr.png"), sibling(&a.out, ".contact.png"), sibling(&a.out, ".eval"));
+    let inputs: Vec<&Path> = std::iter::once(a.subject.as_path()).chain(a.smplx.as_deref()).chain(a.config.as_deref()).collect();
+    Outputs::check(&inputs, &[&a.out, &state, &plot, &sheet])?;
+    anyhow::ensure!(!eval_dir.is_file(), "{}: exists and is not a folder (the evaluation goes there)", eval_dir.display());
     let subject = Subject::open(&a.subject)?;
     for w in &subject.warnings {
         eprintln!("warning: {w}");
@@ -136,7 +143,6 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         return Ok(());
     }
     let mut trainer = AvatarTrainer::new(dev, avatar.clone(), learn, &cfg, total, lpips)?;
-    let state = sibling(&a.out, ".state.safetensors");
     let start = if a.resume {
         let s = trainer.resume(&state, total)?;
         println!("resuming at step {s} of {total} from {}", state.display());
@@ -191,16 +197,18 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let learned = trainer.learnables()?;
     trainer.save_state(&state, total)?;
     save(&learned)?;
-    let plot = sibling(&a.out, ".psnr.png");
     write_png(&plot, 640, 320, &psnr_plot(&psnrs, 640, 320), None)?;
     println!("wrote {} and {} ({:.1} s)", a.out.display(), plot.display(), t0.elapsed().as_secs_f64());
-    let eval_dir = sibling(&a.out, ".eval");
     let lpips = persona_engine::passes::lpips::LpipsWeights::load(None, persona_engine::kernels::lpips::LpipsNet::Alex).ok();
-    let report = evaluate(dev, avatar, &learned, subject.split("test"), Some(&eval_dir), lpips.as_ref(), None)?;
-    persona_engine::io::write_atomic(&eval_dir.join("eval.json"), |f| f.write_all(report.to_json().as_bytes()))?;
+    let mut outs = Outputs::new();
+    outs.folder(&eval_dir, &[])?;
+    let json = eval_dir.join("eval.json");
+    outs.file(&json)?;
+    let report = evaluate(dev, avatar, &learned, subject.split("test"), Some((&mut outs, &eval_dir)), lpips.as_ref(), None)?;
+    outs.write(&json, |f| f.write_all(report.to_json().as_bytes()))?;
+    outs.commit()?;
     let m = report.mean();
     // The contact sheet: every test frame's render, target and error, one row each.
-    let sheet = sibling(&a.out, ".contact.png");
     let rows: Vec<(u32, u32, Vec<f32>)> = report
         .frames
         .iter()

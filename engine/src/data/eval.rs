@@ -10,7 +10,8 @@ use super::subject::Split;
 use crate::avatar::file::Learnables;
 use crate::avatar::Avatar;
 use crate::device::Buffer;
-use crate::io::image::write_png;
+use crate::io::image::png;
+use crate::io::Outputs;
 use crate::kernels::ImageView;
 use crate::passes::lpips::{Lpips, LpipsWeights};
 use crate::training::pose_fit::{PoseFitConfig, PoseFitter};
@@ -129,9 +130,10 @@ fn placement(split: &Split, info: &super::subject::FrameInfo, (width, height): (
 }
 
 /// Scores `avatar` with `learn` on every frame of `split`; with `out`, writes a side-by-side
-/// PNG per frame (render, target, error heat map) into `out/frames/`. With `fit_poses`, each
+/// PNG per frame (render, target, error heat map) into `out/frames/` through the command's
+/// outputs (in place at its commit, which also removes an earlier run's frames there). With `fit_poses`, each
 /// frame's pose is first refitted with the avatar frozen (the release's protocol).
-pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split, out: Option<&Path>, lpips: Option<&LpipsWeights>, fit_poses: Option<PoseFitConfig>) -> Result<EvalReport> {
+pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split, mut out: Option<(&mut Outputs, &Path)>, lpips: Option<&LpipsWeights>, fit_poses: Option<PoseFitConfig>) -> Result<EvalReport> {
     let n = avatar.n as u32;
     let mut maps = MapRenderer::new(dev, avatar, Some(learn), [1.0, 1.0, 1.0])?;
     let mut fitter = fit_poses.map(|c| PoseFitter::new(dev, n, c)).transpose()?;
@@ -144,8 +146,8 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
         report.notes.push(format!("{}: no img_shape_orig.json; frames are scored at their stored size", split.dir.display()));
     }
     let mut per_size: HashMap<(u32, u32), (Buffer, Buffer, Option<Lpips>)> = HashMap::new();
-    if let Some(dir) = out {
-        std::fs::create_dir_all(dir.join("frames")).map_err(|e| crate::Error::file(dir.display().to_string(), e))?;
+    if let Some((outs, dir)) = &mut out {
+        outs.folder(&dir.join("frames"), &["*.png"])?;
     }
     for (i, info) in split.frames.iter().enumerate() {
         let data = split.load(i)?;
@@ -231,7 +233,7 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
             }
             s.normal_deg = (n > 0).then(|| total / n as f64);
         }
-        if let Some(dir) = out {
+        if let Some((outs, dir)) = &mut out {
             let (wu, hu) = (w as usize, h as usize);
             let mut sheet = vec![0f32; 3 * wu * hu * 3];
             for y in 0..hu {
@@ -247,7 +249,7 @@ pub fn evaluate(dev: &Device, avatar: Avatar, learn: &Learnables, split: &Split,
                     }
                 }
             }
-            write_png(&dir.join(format!("frames/{}.png", info.id)), 3 * w, h, &sheet, None)?;
+            outs.write(&dir.join(format!("frames/{}.png", info.id)), png(3 * w, h, &sheet, None))?;
         }
         report.frames.push(s);
     }

@@ -222,6 +222,8 @@ fn write_face_patch(dir: &Path, id: usize, maps: &mut MapRenderer, pose: &Motion
 /// Writes a synthetic subject to `out` (which must not exist yet); returns its frame count.
 pub fn write_subject(dev: &Device, out: &Path, size: SynthSize, seed: u64, progress: &mut dyn FnMut(&str, usize, usize)) -> Result<usize> {
     let name = out.display().to_string();
+    // A killed run's half subject (`.NAME.partial-PID`) goes first.
+    crate::io::outputs::remove_stale_temporaries(out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")));
     if out.exists() {
         return Err(Error::file(&name, "already exists; choose a new --out or remove it"));
     }

@@ -1,29 +1,31 @@
 //! File formats: NumPy `.npy`/`.npz`, 3DGS PLY, PNG and OpenEXR images. Every writer goes through a
-//! temporary file and a rename, so a failed run never leaves a partial file behind.
+//! temporary file and a rename, so a failed run never leaves a partial file behind; a command's
+//! several outputs are one commit (`Outputs`).
 pub mod image;
 pub mod npz;
+pub mod outputs;
 pub mod ply;
 pub mod safetensors;
 pub mod scene;
 
-use crate::{Error, Result};
+use crate::Result;
+pub use outputs::Outputs;
 use std::path::Path;
 
-/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
-pub fn write_atomic(path: &Path, write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>) -> Result<()> {
-    let name = path.display().to_string();
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let file_name = path.file_name().ok_or_else(|| Error::file(&name, "not a file path"))?;
-    let tmp = dir.join(format!(".{}.tmp{}", file_name.to_string_lossy(), std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        write(&mut f)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::file(&name, e));
+/// Refuses a folder where a file is read (opening one succeeds on Linux and its reads then fail
+/// with a bare "i/o error" or "format could not be determined").
+pub fn expect_file(path: &Path) -> Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_dir() => Err(crate::Error::file(path.display().to_string(), "is a directory; expected a file")),
+        _ => Ok(()),
     }
-    Ok(())
+}
+
+/// Writes one file atomically (see `Outputs`: a temporary beside it, then a rename; symlinks
+/// followed, devices and FIFOs written through, the old file's mode kept).
+pub fn write_atomic(path: &Path, write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>) -> Result<()> {
+    let mut out = Outputs::new();
+    out.file(path)?;
+    out.write(path, write)?;
+    out.commit()
 }

@@ -164,6 +164,7 @@ pub enum Dim {
 impl Npz {
     pub fn read(path: &Path) -> Result<Npz> {
         let file = path.display().to_string();
+        super::expect_file(path)?;
         let f = std::fs::File::open(path).map_err(|e| Error::file(&file, e))?;
         let mut zip = zip::ZipArchive::new(f).map_err(|e| Error::file(&file, format!("not an npz (zip) archive: {e}")))?;
         let (mut arrays, mut skipped, mut strings) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
@@ -322,18 +323,21 @@ impl Npz {
 
     /// Writes every array to `path` (deflated) atomically.
     pub fn write(&self, path: &Path) -> Result<()> {
-        super::write_atomic(path, |f| {
-            let mut zip = zip::ZipWriter::new(f);
-            let opts = zip::write::SimpleFileOptions::default()
-                .compression_method(zip::CompressionMethod::Deflated)
-                .large_file(true);
-            for (k, a) in &self.arrays {
-                zip.start_file(format!("{k}.npy"), opts).map_err(std::io::Error::other)?;
-                zip.write_all(&a.to_npy())?;
-            }
-            zip.finish().map_err(std::io::Error::other)?;
-            Ok(())
-        })
+        super::write_atomic(path, |f| self.encode(f))
+    }
+
+    /// Writes every array (deflated) into `f`: `write`'s encoder, for a command's `Outputs`.
+    pub fn encode(&self, f: &mut std::fs::File) -> std::io::Result<()> {
+        let mut zip = zip::ZipWriter::new(f);
+        let opts = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated)
+            .large_file(true);
+        for (k, a) in &self.arrays {
+            zip.start_file(format!("{k}.npy"), opts).map_err(std::io::Error::other)?;
+            zip.write_all(&a.to_npy())?;
+        }
+        zip.finish().map_err(std::io::Error::other)?;
+        Ok(())
     }
 }
 
