@@ -12,6 +12,8 @@ use crate::Result;
 #[derive(Clone, Debug)]
 pub struct BenchReport {
     pub device: String,
+    /// The driver and its version (`DeviceInfo::driver`).
+    pub driver: String,
     pub gaussians: u64,
     pub width: u32,
     pub height: u32,
@@ -47,6 +49,7 @@ impl BenchReport {
         let per = frames.len().max(1) as f64;
         BenchReport {
             device: dev.info().name.clone(),
+            driver: dev.info().driver.clone(),
             gaussians,
             width,
             height,
@@ -65,8 +68,9 @@ impl BenchReport {
     pub fn to_json(&self) -> String {
         let stages: Vec<String> = self.stages_ms.iter().map(|(n, t)| format!("{}: {t:.4}", json_str(n))).collect();
         format!(
-            "{{\"device\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}, \"submits\": {:.2}, \"barriers\": {:.2}, \"commands\": {:.2}}}",
+            "{{\"device\": {}, \"driver\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}, \"submits\": {:.2}, \"barriers\": {:.2}, \"commands\": {:.2}}}",
             json_str(&self.device),
+            json_str(&self.driver),
             self.gaussians,
             self.width,
             self.height,
@@ -83,7 +87,7 @@ impl BenchReport {
 
     /// A table for people.
     pub fn to_table(&self) -> String {
-        let mut s = format!("device: {}\n{} Gaussians, {}x{}, median of {} frames\n", self.device, self.gaussians, self.width, self.height, self.frames);
+        let mut s = format!("device: {} ({})\n{} Gaussians, {}x{}, median of {} frames\n", self.device, self.driver, self.gaussians, self.width, self.height, self.frames);
         for (n, t) in &self.stages_ms {
             s += &format!("  {n:<16} {t:>9.3} ms\n");
         }

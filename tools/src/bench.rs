@@ -90,6 +90,18 @@ pub enum Which {
         #[arg(long)]
         json: bool,
     },
+    /// Many frames of `animate` at a small size: resident memory and device buffers must stay
+    /// flat after warm-up (exits non-zero when they grow)
+    Soak {
+        #[arg(long, default_value_t = 10_000)]
+        frames: usize,
+        #[arg(long, default_value_t = 64)]
+        width: u32,
+        #[arg(long, default_value_t = 64)]
+        height: u32,
+        #[arg(long)]
+        json: bool,
+    },
     /// The radix sort on random keys
     Sort {
         #[arg(long, default_value_t = 10_000_000)]
@@ -200,6 +212,7 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
                 println!("  whole LPIPS {all:.2} GFLOP/s = {:.1}% of the ceiling ({ceiling:.1} GFLOP/s, same run; target 50%)", 100.0 * all / ceiling);
             }
         }
+        Which::Soak { frames, width, height, json } => crate::soak::run(dev, frames, width, height, json)?,
         Which::Sort { keys, bits, frames, json } => {
             anyhow::ensure!(frames > 0 && (1..=32).contains(&bits), "frames > 0 and bits in 1..=32");
             let r = bench_sort(dev, keys, bits, frames)?;

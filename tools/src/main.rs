@@ -11,6 +11,7 @@ mod demo;
 mod fit;
 mod lpips;
 mod ply;
+mod soak;
 mod splat;
 mod train;
 
@@ -88,7 +89,7 @@ fn devices() -> Result<()> {
     }
     for d in list {
         let i = &d.info;
-        println!("{}: {} ({}, Vulkan {})", d.index, i.name, i.kind, i.api_version);
+        println!("{}: {} ({}, Vulkan {}, {})", d.index, i.name, i.kind, i.api_version, i.driver);
         println!(
             "   subgroup size {}, workgroup memory {} KiB, max allocation {} MiB, timestamps {}",
             i.subgroup_size,

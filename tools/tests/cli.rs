@@ -79,13 +79,25 @@ fn bad_input_exits_non_zero_and_writes_nothing() {
 }
 
 #[test]
+fn bench_soak_reports_flat_memory() {
+    let out = persona().args(["bench", "soak", "--frames", "20", "--width", "64", "--height", "64", "--json"]).output().unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}{s}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(s.trim()).unwrap();
+    assert_eq!(v["flat"], true, "{s}");
+    assert_eq!(v["frames"], 20);
+    let samples = v["samples"].as_array().unwrap();
+    assert!(samples.len() >= 10 && samples.iter().all(|x| x["rss_mb"].as_f64().unwrap() > 1.0 && x["buffers"].as_u64().unwrap() > 0), "{s}");
+}
+
+#[test]
 fn bench_prints_one_json_object() {
     let out = persona().args(["bench", "splat", "--gaussians", "2000", "--width", "64", "--height", "64", "--frames", "3", "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let s = String::from_utf8_lossy(&out.stdout);
     let s = s.trim();
     assert!(s.starts_with('{') && s.ends_with('}') && s.lines().count() == 1, "{s}");
-    for key in ["\"device\"", "\"gaussians\": 2000", "\"width\": 64", "\"height\": 64", "\"frames\": 3", "\"stages_ms\"", "\"rasterize_fwd\"", "\"total_ms\"", "\"fps\""] {
+    for key in ["\"device\"", "\"driver\": \"", "\"gaussians\": 2000", "\"width\": 64", "\"height\": 64", "\"frames\": 3", "\"stages_ms\"", "\"rasterize_fwd\"", "\"total_ms\"", "\"fps\""] {
         assert!(s.contains(key), "{key} in {s}");
     }
 }

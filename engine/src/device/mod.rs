@@ -52,6 +52,9 @@ pub struct DeviceInfo {
     pub name: String,
     pub kind: String,
     pub api_version: String,
+    /// The driver and its version as it reports them (VkPhysicalDeviceDriverProperties:
+    /// "llvmpipe Mesa 22.3.6"), so that a figure names the Mesa it was measured on.
+    pub driver: String,
     pub timestamp_period_ns: f64,
     pub timestamps: bool,
     pub max_workgroups: [u32; 3],
@@ -72,6 +75,16 @@ pub struct Counters {
     pub commands: std::sync::atomic::AtomicU64,
     /// Submissions not waited for yet.
     pub in_flight: std::sync::atomic::AtomicU64,
+}
+
+/// Device memory at one moment (`Device::memory`): what a soak test watches for growth.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct MemoryUse {
+    /// Buffers alive and the bytes they hold.
+    pub buffers: u64,
+    pub buffer_bytes: u64,
+    /// Bytes of device memory blocks reserved by the allocator (allocated and free).
+    pub reserved_bytes: u64,
 }
 
 /// Counters of a device at one moment (`Device::counts`).
@@ -195,6 +208,13 @@ impl Device {
         use std::sync::atomic::Ordering::Relaxed;
         let c = &self.shared.counters;
         Counts { submits: c.submits.load(Relaxed), barriers: c.barriers.load(Relaxed), commands: c.commands.load(Relaxed) }
+    }
+
+    /// Live buffers and the allocator's reserved device memory.
+    pub fn memory(&self) -> MemoryUse {
+        let report = self.shared.allocator.lock().unwrap().generate_report();
+        let buffers = self.shared.buffers.lock().unwrap().values().filter(|(_, w)| w.strong_count() > 0).count() as u64;
+        MemoryUse { buffers, buffer_bytes: report.total_allocated_bytes, reserved_bytes: report.total_capacity_bytes }
     }
 
     pub fn info(&self) -> &DeviceInfo {

@@ -42,7 +42,8 @@ pub(crate) fn device_name(instance: &ash::Instance, pd: vk::PhysicalDevice) -> S
 pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> DeviceInfo {
     let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
     let mut maint3 = vk::PhysicalDeviceMaintenance3Properties::default();
-    let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup).push_next(&mut maint3);
+    let mut driver = vk::PhysicalDeviceDriverProperties::default();
+    let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup).push_next(&mut maint3).push_next(&mut driver);
     // SAFETY: plain query; the chained structs outlive the call.
     unsafe { instance.get_physical_device_properties2(pd, &mut props2) };
     let p = props2.properties;
@@ -55,6 +56,11 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         name: device_name(instance, pd),
         kind: kind_name(p.device_type).into(),
         api_version: format!("{}.{}.{}", vk::api_version_major(v), vk::api_version_minor(v), vk::api_version_patch(v)),
+        driver: {
+            let name = driver.driver_name_as_c_str().map(|c| c.to_string_lossy().into_owned()).unwrap_or_default();
+            let info = driver.driver_info_as_c_str().map(|c| c.to_string_lossy().into_owned()).unwrap_or_default();
+            format!("{name} {info}").trim().to_string()
+        },
         timestamp_period_ns: p.limits.timestamp_period as f64,
         timestamps: ts_bits > 0 && p.limits.timestamp_compute_and_graphics == vk::TRUE,
         max_workgroups: p.limits.max_compute_work_group_count,
