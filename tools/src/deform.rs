@@ -87,6 +87,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         }
         out.insert("d_body_pose6d", Array::from_f32(&[21, 6], &gr.pose6d));
     }
+    crate::splat::finite_npz(&a.case, &out)?;
     out.write(&a.out)?;
     eprintln!("{}: {n} points -> {}", a.case.display(), a.out.display());
     Ok(())

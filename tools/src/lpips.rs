@@ -43,6 +43,7 @@ fn write(path: &Path, value: f32, grad: &[f32], h: u32, w: u32) -> Result<()> {
     let mut z = Npz::new(&path.display().to_string());
     z.insert("lpips", Array::from_f64(&[], &[value as f64]));
     z.insert("d_rendered", Array::from_f32(&[3, h as usize, w as usize], &chw(grad, (w * h) as usize)));
+    crate::splat::finite_npz(path, &z)?;
     Ok(z.write(path)?)
 }
 

@@ -97,11 +97,17 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         let mut grads = GpuGradients::new(dev, g.n, c as u32)?;
         r.backward(&fwd, &g, &cot, &mut grads, a.deterministic)?;
         let (dm, ds, dop, dc) = grads.read(dev)?;
+        for (name, v) in [("d_means", &dm), ("d_sigmas", &ds), ("d_colors", &dc), ("d_opacities", &dop)] {
+            finite(&a.scene, name, v)?;
+        }
         let n = g.n as usize;
         out.insert("d_means", Array::from_f32(&[n, 3], &dm));
         out.insert("d_sigmas", Array::from_f32(&[n], &ds));
         out.insert("d_colors", Array::from_f32(&[n, c], &dc));
         out.insert("d_opacities", Array::from_f32(&[n], &dop));
+    }
+    for (name, v) in [("rgb", &img.features), ("alpha", &img.alpha), ("depth", &img.depth)] {
+        finite(&a.scene, name, v)?;
     }
     out.insert("rgb", Array::from_f32(&[h as usize, w as usize, c], &img.features));
     out.insert("alpha", Array::from_f32(&[h as usize, w as usize], &img.alpha));
@@ -127,6 +133,23 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         t0.elapsed().as_secs_f64() * 1e3,
         a.out.display()
     );
+    Ok(())
+}
+
+/// Refuses to write a non-finite output (finite but huge cotangents can overflow float32 in
+/// the backward): the file says which tensor and how many values.
+pub fn finite(input: &Path, name: &str, v: &[f32]) -> Result<()> {
+    let bad = v.iter().filter(|x| !x.is_finite()).count();
+    anyhow::ensure!(bad == 0, "{}: {name}: {bad} of {} values are NaN or infinite (float32 overflow: are the inputs or cotangents near 3e38?); nothing was written", input.display(), v.len());
+    Ok(())
+}
+
+/// `finite` for every array of an output file.
+pub fn finite_npz(input: &Path, z: &Npz) -> Result<()> {
+    for (name, a) in &z.arrays {
+        let v: Vec<f32> = a.to_f64().iter().map(|&x| x as f32).collect();
+        finite(input, name, &v)?;
+    }
     Ok(())
 }
 

@@ -167,3 +167,22 @@ fn special_files_are_written_through_and_modes_kept() {
     assert!(!o.status.success() && stderr(&o).contains("cannot create a file in /proc"), "{}", stderr(&o));
     assert!(temporaries(&d).is_empty(), "{:?}", temporaries(&d));
 }
+
+#[test]
+fn non_finite_results_are_refused_not_written() {
+    use persona_engine::io::npz::Array;
+    let d = dir("nonfinite");
+    let mut z = good_scene();
+    // Finite cotangents whose products overflow float32 in the backward.
+    let (h, w) = (24, 32);
+    z.insert("g_rgb", Array::from_f32(&[h, w, 3], &vec![3e38; h * w * 3]));
+    z.insert("g_alpha", Array::from_f32(&[h, w], &vec![3e38; h * w]));
+    z.insert("g_depth", Array::from_f32(&[h, w], &vec![3e38; h * w]));
+    let scene = d.join("huge.npz");
+    z.write(&scene).unwrap();
+    let out = d.join("g.npz");
+    let o = run(&["splat", s(&scene), "--grad", "--out", s(&out)]);
+    assert!(!o.status.success(), "exit 0 with non-finite gradients");
+    assert!(stderr(&o).contains("NaN or infinite") && stderr(&o).contains("huge.npz: d_"), "{}", stderr(&o));
+    assert!(!out.exists());
+}
