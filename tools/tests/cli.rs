@@ -334,10 +334,11 @@ fn no_vulkan_driver_is_explained() {
     let bad = d.join("bad_icd.json");
     std::fs::write(&bad, "{\"file_format_version\": \"1.0.0\", \"ICD\": {").unwrap();
     for icd in [d.join("missing.json"), bad] {
-        let out = persona().env("VK_ICD_FILENAMES", &icd).args(["devices"]).output().unwrap();
+        // Both names: a newer loader prefers VK_DRIVER_FILES (ci/mesa25.sh sets it).
+        let out = persona().env("VK_ICD_FILENAMES", &icd).env("VK_DRIVER_FILES", &icd).args(["devices"]).output().unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success() && stdout.contains("no Vulkan devices") && stdout.contains("mesa-vulkan-drivers"), "{stdout}");
-        let out = persona().env("VK_ICD_FILENAMES", &icd).args(["demo", "--frames", "1", "--out", d.join("demo").to_str().unwrap()]).output().unwrap();
+        let out = persona().env("VK_ICD_FILENAMES", &icd).env("VK_DRIVER_FILES", &icd).args(["demo", "--frames", "1", "--out", d.join("demo").to_str().unwrap()]).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && stderr.matches("no Vulkan driver").count() == 1 && stderr.contains("mesa-vulkan-drivers"), "{stderr}");
         assert!(!d.join("demo").exists());

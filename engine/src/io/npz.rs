@@ -146,6 +146,43 @@ pub struct Npz {
     pub skipped: BTreeMap<String, String>,
     /// Scalar unicode strings (`np.str_`, dtype `<U{n}`), such as a fixture's `net`.
     pub strings: BTreeMap<String, String>,
+    /// Arrays over `DEFER_BYTES`, inflated only when asked for: an unused entry of a small
+    /// file (a deflate bomb, or a big table no command reads) costs no memory.
+    deferred: BTreeMap<String, Deferred>,
+}
+
+/// Arrays larger than this are read from the file when first asked for (`Npz::get`).
+const DEFER_BYTES: u64 = 16 << 20;
+
+/// Where a deferred array lies: the zip entry's index, the offset of its data after the .npy
+/// header, and what the header declared (checked against the entry and the budget already).
+#[derive(Clone, Debug)]
+struct Deferred {
+    path: std::path::PathBuf,
+    index: usize,
+    start: usize,
+    dtype: Dtype,
+    shape: Vec<usize>,
+    loaded: std::sync::OnceLock<Array>,
+}
+
+impl Deferred {
+    fn load(&self, file: &str, key: &str) -> Result<&Array> {
+        if let Some(a) = self.loaded.get() {
+            return Ok(a);
+        }
+        let want = self.shape.iter().product::<usize>() * self.dtype.size();
+        let f = std::fs::File::open(&self.path).map_err(|e| Error::file(file, e))?;
+        let mut zip = zip::ZipArchive::new(f).map_err(|e| Error::file(file, format!("not an npz (zip) archive: {e}")))?;
+        let mut entry = zip.by_index(self.index).map_err(|e| Error::file(file, e))?;
+        std::io::copy(&mut (&mut entry).take(self.start as u64), &mut std::io::sink()).map_err(|e| Error::input(file, key, e.to_string()))?;
+        let mut data = Vec::with_capacity(want);
+        (&mut entry).take(want as u64).read_to_end(&mut data).map_err(|e| Error::input(file, key, e.to_string()))?;
+        if data.len() < want {
+            return Err(Error::input(file, key, format!("truncated: {} bytes of data for shape {:?} {}", data.len(), self.shape, self.dtype.name())));
+        }
+        Ok(self.loaded.get_or_init(|| Array { dtype: self.dtype, shape: self.shape.clone(), data }))
+    }
 }
 
 /// Largest array a file may declare, in bytes (`PERSONA_MAX_ARRAY_BYTES` raises it): a small
@@ -167,7 +204,7 @@ impl Npz {
         super::expect_file(path)?;
         let f = std::fs::File::open(path).map_err(|e| Error::file(&file, e))?;
         let mut zip = zip::ZipArchive::new(f).map_err(|e| Error::file(&file, format!("not an npz (zip) archive: {e}")))?;
-        let (mut arrays, mut skipped, mut strings) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
+        let (mut arrays, mut skipped, mut strings, mut deferred) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
         for i in 0..zip.len() {
             let mut entry = zip.by_index(i).map_err(|e| Error::file(&file, e))?;
             let name = entry.name().to_string();
@@ -215,6 +252,10 @@ impl Npz {
             if want + start as u64 > declared {
                 return Err(Error::input(&file, key, format!("truncated: shape {shape:?} {} needs {want} bytes; the entry holds {}", dtype.name(), declared.saturating_sub(start as u64))));
             }
+            if want > DEFER_BYTES {
+                deferred.insert(key.to_string(), Deferred { path: path.to_path_buf(), index: i, start, dtype, shape, loaded: Default::default() });
+                continue;
+            }
             let mut data = Vec::with_capacity(want as usize);
             (&mut entry).take(want).read_to_end(&mut data).map_err(|e| Error::file(&file, format!("{name}: {e}")))?;
             if (data.len() as u64) < want {
@@ -222,11 +263,29 @@ impl Npz {
             }
             arrays.insert(key.to_string(), Array { dtype, shape, data });
         }
-        Ok(Npz { file, arrays, skipped, strings })
+        Ok(Npz { file, arrays, skipped, strings, deferred })
     }
 
     pub fn new(file: &str) -> Npz {
-        Npz { file: file.into(), arrays: BTreeMap::new(), skipped: BTreeMap::new(), strings: BTreeMap::new() }
+        Npz { file: file.into(), arrays: BTreeMap::new(), skipped: BTreeMap::new(), strings: BTreeMap::new(), deferred: BTreeMap::new() }
+    }
+
+    /// The keys of every numeric array (read or deferred).
+    pub fn keys(&self) -> Vec<String> {
+        self.arrays.keys().chain(self.deferred.keys()).cloned().collect()
+    }
+
+    /// The shape an array declares, without reading a deferred one.
+    fn shape_of(&self, key: &str) -> Option<&[usize]> {
+        self.arrays.get(key).map(|a| a.shape.as_slice()).or_else(|| self.deferred.get(key).map(|d| d.shape.as_slice()))
+    }
+
+    /// The array under `key`, reading a deferred one now.
+    fn array(&self, key: &str) -> Option<Result<&Array>> {
+        match self.arrays.get(key) {
+            Some(a) => Some(Ok(a)),
+            None => self.deferred.get(key).map(|d| d.load(&self.file, key)),
+        }
     }
 
     pub fn insert(&mut self, key: &str, a: Array) {
@@ -238,12 +297,12 @@ impl Npz {
         if let Some(s) = self.strings.get(key) {
             return Ok(s);
         }
-        let found = if self.arrays.contains_key(key) { "a numeric array" } else { "missing" };
+        let found = if self.has(key) { "a numeric array" } else { "missing" };
         Err(Error::input(&self.file, key, format!("expected a string, found {found}")))
     }
 
     pub fn has(&self, key: &str) -> bool {
-        self.arrays.contains_key(key)
+        self.arrays.contains_key(key) || self.deferred.contains_key(key)
     }
 
     /// The array under `key`, checked against `shape`; Any dims are returned resolved.
@@ -254,19 +313,22 @@ impl Npz {
         if let Some(text) = self.strings.get(key) {
             return Err(Error::input(&self.file, key, format!("is a string ({text:?}), not a numeric array")));
         }
-        let a = self.arrays.get(key).ok_or_else(|| {
-            Error::input(&self.file, key, format!("missing; the file has {}", self.arrays.keys().cloned().collect::<Vec<_>>().join(", ")))
+        let found = self.shape_of(key).ok_or_else(|| {
+            let keys = self.keys();
+            let has = if keys.is_empty() { "no arrays".to_string() } else { keys.join(", ") };
+            Error::input(&self.file, key, format!("missing; the file has {has}"))
         })?;
-        let fits = a.shape.len() == shape.len()
-            && a.shape.iter().zip(shape).all(|(s, d)| match d {
+        // The shape is checked before a deferred array is read.
+        let fits = found.len() == shape.len()
+            && found.iter().zip(shape).all(|(s, d)| match d {
                 Dim::Exactly(x) => s == x,
                 Dim::Any => true,
             });
         if !fits {
             let want: Vec<String> = shape.iter().map(|d| match d { Dim::Exactly(x) => x.to_string(), Dim::Any => "N".into() }).collect();
-            return Err(Error::input(&self.file, key, format!("expected shape [{}], found {:?}", want.join(","), a.shape)));
+            return Err(Error::input(&self.file, key, format!("expected shape [{}], found {:?}", want.join(","), found)));
         }
-        Ok(a)
+        self.array(key).expect("a key with a shape")
     }
 
     /// A float array (float32 or float64 accepted) as f32; non-finite values are an error.
@@ -298,7 +360,7 @@ impl Npz {
 
     /// A float scalar (0-d or one element).
     pub fn scalar_f64(&self, key: &str) -> Result<f64> {
-        let a = self.arrays.get(key).ok_or_else(|| Error::input(&self.file, key, "missing"))?;
+        let a = self.array(key).ok_or_else(|| Error::input(&self.file, key, "missing"))??;
         if a.len() != 1 || a.shape.len() > 1 {
             return Err(Error::input(&self.file, key, format!("expected a scalar, found shape {:?}", a.shape)));
         }
@@ -311,7 +373,7 @@ impl Npz {
 
     /// An integer scalar.
     pub fn scalar_i64(&self, key: &str) -> Result<i64> {
-        let a = self.arrays.get(key).ok_or_else(|| Error::input(&self.file, key, "missing"))?;
+        let a = self.array(key).ok_or_else(|| Error::input(&self.file, key, "missing"))??;
         if !matches!(a.dtype, Dtype::I32 | Dtype::I64 | Dtype::U32 | Dtype::U64 | Dtype::U8 | Dtype::Bool) {
             return Err(Error::input(&self.file, key, format!("expected an integer, found {}", a.dtype.name())));
         }
@@ -332,7 +394,8 @@ impl Npz {
         let opts = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated)
             .large_file(true);
-        for (k, a) in &self.arrays {
+        for k in self.keys() {
+            let a = self.array(&k).expect("a listed key").map_err(std::io::Error::other)?;
             zip.start_file(format!("{k}.npy"), opts).map_err(std::io::Error::other)?;
             zip.write_all(&a.to_npy())?;
         }
@@ -412,4 +475,59 @@ pub fn read_npy(path: &Path) -> Result<Array> {
 /// Writes one `.npy` file atomically.
 pub fn write_npy(path: &Path, a: &Array) -> Result<()> {
     super::write_atomic(path, |f| f.write_all(&a.to_npy()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn peak_rss() -> u64 {
+        let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+        s.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()).unwrap_or(0) << 10
+    }
+
+    #[test]
+    fn large_arrays_are_read_when_asked_and_unused_ones_never() {
+        let dir = std::env::temp_dir().join(format!("persona-npz-defer-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A used array over the deferral size reads back exactly.
+        let n = (DEFER_BYTES as usize / 4) + 1000;
+        let big: Vec<f32> = (0..n).map(|i| (i % 977) as f32 * 0.5).collect();
+        let mut z = Npz::new("big");
+        z.insert("big", Array::from_f32(&[n], &big));
+        z.insert("small", Array::from_f32(&[2], &[1.0, 2.0]));
+        let p = dir.join("big.npz");
+        z.write(&p).unwrap();
+        let r = Npz::read(&p).unwrap();
+        assert!(r.arrays.contains_key("small") && !r.arrays.contains_key("big") && r.has("big"));
+        assert!(r.get("big", &[Dim::Exactly(n + 1)]).is_err(), "a wrong shape is refused before reading");
+        assert_eq!(r.f32s("big", &[Dim::Exactly(n)]).unwrap(), big);
+        // An unused 256 MiB entry that deflates to about 256 KB: reading the file costs no memory.
+        let header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({},), }}", 1u64 << 26);
+        let pad = (64 - (10 + header.len() + 1) % 64) % 64;
+        let header = format!("{header}{}\n", " ".repeat(pad));
+        let p = dir.join("bomb.npz");
+        {
+            let mut zip = zip::ZipWriter::new(std::fs::File::create(&p).unwrap());
+            let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated).large_file(true);
+            zip.start_file("small.npy", opts).unwrap();
+            zip.write_all(&Array::from_f32(&[2], &[1.0, 2.0]).to_npy()).unwrap();
+            zip.start_file("unused.npy", opts).unwrap();
+            zip.write_all(b"\x93NUMPY\x01\x00").unwrap();
+            zip.write_all(&(header.len() as u16).to_le_bytes()).unwrap();
+            zip.write_all(header.as_bytes()).unwrap();
+            let chunk = vec![0u8; 1 << 22];
+            for _ in 0..64 {
+                zip.write_all(&chunk).unwrap();
+            }
+            zip.finish().unwrap();
+        }
+        let before = peak_rss();
+        let r = Npz::read(&p).unwrap();
+        assert_eq!(r.f32s("small", &[Dim::Exactly(2)]).unwrap(), [1.0, 2.0]);
+        assert!(r.has("unused"));
+        let grew = peak_rss().saturating_sub(before);
+        assert!(grew < 64 << 20, "reading grew the peak RSS by {} MiB", grew >> 20);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
