@@ -122,7 +122,17 @@ fn skinning_on_the_gpu_matches_its_twin() {
     assert!(e < 1e-5, "posed means: {e:.3e}");
     let (wm, wt) = lbs_bwd(&m, Some(&o), &a.skin_joints, &w, &tf, &f64s(&v_posed));
     assert!(rel_err_norm(&f64s(&vm.read_vec::<f32>(&dev, 3 * a.n).unwrap()), &wm) < 1e-5);
-    assert!(rel_err_norm(&f64s(&vt.read_vec::<f32>(&dev, 660).unwrap()), &wt) < 1e-4, "transform gradient");
+    let gt = f64s(&vt.read_vec::<f32>(&dev, 660).unwrap());
+    assert!(rel_err_norm(&gt, &wt) < 1e-4, "transform gradient");
+    // Joint by joint too (chunk partials, then their sum): a joint with little weight is no
+    // less checked than the trunk.
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let total = norm(&wt);
+    for j in 0..55 {
+        let (g, w) = (&gt[12 * j..12 * j + 12], &wt[12 * j..12 * j + 12]);
+        let e = norm(&g.iter().zip(w).map(|(a, b)| a - b).collect::<Vec<_>>());
+        assert!(e <= 1e-4 * norm(w).max(1e-4 * total), "joint {j}: error {e:.3e}, norm {:.3e}", norm(w));
+    }
     assert_clean(&dev);
 }
 

@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::{ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
+use persona_kernels::{ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -33,6 +33,8 @@ pub struct GpuAvatar {
     pub normals: Buffer,
     normals_raw: Buffer,
     v_cross: Buffer,
+    /// [ceil(N/1024),55,12] f32: each chunk's part of the transforms' gradient.
+    transforms_partial: Buffer,
     /// The expression basis (none when the body model has no expression directions).
     expression: Option<GpuExpression>,
 }
@@ -95,6 +97,7 @@ impl GpuAvatar {
             normals: Buffer::new(dev, "normals", n as u64 * 12)?,
             normals_raw: Buffer::new(dev, "normals_raw", n as u64 * 12)?,
             v_cross: Buffer::new(dev, "v_cross", faces_count as u64 * 12)?,
+            transforms_partial: Buffer::new(dev, "transforms_partial", transform_chunks(n as u32) as u64 * NUM_JOINTS as u64 * 48)?,
             n: n as u32,
             canonical: Buffer::from_slice(dev, "canonical_means", &a.canonical_means)?,
             offsets: Buffer::from_slice(dev, "canonical_offsets", &vec![0.0f32; 3 * n])?,
@@ -227,12 +230,19 @@ impl GpuAvatar {
             offsets: offsets.gpu(),
             joints: self.joints.gpu(),
             weights: self.weights.gpu(),
-            v_transforms: v_transforms.gpu(),
+            partial: self.transforms_partial.gpu(),
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch(&push, NUM_JOINTS)
+        rec.dispatch(&push, self.n.max(1) as u64)?;
+        let sum = LbsBwdTransformsSumPush { partial: self.transforms_partial.gpu(), v_transforms: v_transforms.gpu(), chunks: transform_chunks(self.n), _pad: 0 };
+        rec.dispatch(&sum, NUM_JOINTS)
     }
+}
+
+/// Chunks of `lbs_bwd_transforms` (its ITEMS_PER_GROUP Gaussians each) for `n` Gaussians.
+fn transform_chunks(n: u32) -> u32 {
+    n.max(1).div_ceil(persona_kernels::LBS_BWD_TRANSFORMS.items_per_group[0])
 }
 
 /// [J,12] row-major [R | t] of each joint, as `lbs_fwd` reads them.
