@@ -110,3 +110,51 @@ fn gpu_regularisers_match_the_fixtures() {
     }
     assert_clean(&dev);
 }
+
+/// `hand_rgb_reg_*`: the hands' colours towards `rgb_aux` (detached), twin to 1e-9 and GPU to
+/// float32, on colours stored with a stride (as the trainer's packed features) and a gradient
+/// that is added to.
+#[test]
+fn hand_colour_regulariser_matches_the_fixtures() {
+    use persona_engine::kernels::cpu::color_reg::color_reg;
+    use persona_engine::passes::color_reg::ColorReg;
+    let dev = device();
+    for mesh in ["ico42", "uv242"] {
+        let Some(z) = read(&format!("hand_rgb_reg_{mesh}")) else { return };
+        let (rgb, aux) = (all(&z, "rgb_f64"), all(&z, "rgb_aux_f64"));
+        let idx: Vec<u32> = all(&z, "is_hand").iter().enumerate().filter(|(_, &h)| h != 0.0).map(|(i, _)| i as u32).collect();
+        assert!(!idx.is_empty() && idx.len() < rgb.len() / 3, "{mesh}: a proper subset of hands");
+        let want = z.scalar_f64("loss").unwrap();
+        let (loss, grad) = color_reg(&rgb, &aux, &idx);
+        assert!((loss - want).abs() <= 1e-9 * want.abs() + 1e-15, "{mesh}: {loss} vs {want}");
+        assert!(rel_err_norm(&grad, &all(&z, "d_rgb")) < 1e-9, "{mesh}: gradient");
+        // The logit gradient is the colour's times sigmoid' (what activate_bwd applies after).
+        let via_logit: Vec<f64> = grad.iter().zip(&rgb).map(|(g, s)| g * s * (1.0 - s)).collect();
+        assert!(rel_err_norm(&via_logit, &all(&z, "d_rgb_logit")) < 1e-9, "{mesh}: logit gradient");
+
+        let n = rgb.len() / 3;
+        let stride = 4usize;
+        let mut packed = vec![7.0f32; n * stride];
+        for i in 0..n {
+            for c in 0..3 {
+                packed[i * stride + c] = rgb[3 * i + c] as f32;
+            }
+        }
+        let aux32: Vec<f32> = aux.iter().map(|&x| x as f32).collect();
+        let reg = ColorReg::new(&dev, "hand_rgb", &idx, &aux32).unwrap().unwrap();
+        let rgb_buf = Buffer::from_slice(&dev, "rgb", &packed).unwrap();
+        let grad_buf = Buffer::from_slice(&dev, "v_rgb", &vec![1.0f32; n * stride]).unwrap();
+        let values = Buffer::from_slice(&dev, "values", &[0.0f32; 8]).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        reg.record(&mut rec, &rgb_buf, stride as u32, &grad_buf, 2.0, &values, 16).unwrap();
+        rec.submit().unwrap();
+        let v: Vec<f32> = values.read_vec(&dev, 8).unwrap();
+        assert!((v[4] as f64 - want).abs() < 1e-5 * want.abs() + 1e-9, "{mesh}: GPU value {} vs {want}", v[4]);
+        assert!(v.iter().enumerate().all(|(k, &x)| k == 4 || x == 0.0), "other slots untouched");
+        let g: Vec<f32> = grad_buf.read_vec(&dev, n * stride).unwrap();
+        let got: Vec<f64> = (0..3 * n).map(|e| (g[(e / 3) * stride + e % 3] - 1.0) as f64 / 2.0).collect();
+        assert!(rel_err_norm(&got, &all(&z, "d_rgb")) < 1e-5, "{mesh}: GPU gradient");
+        assert!((0..n).all(|i| g[i * stride + 3] == 1.0), "the fourth channel is not touched");
+        assert_clean(&dev);
+    }
+}

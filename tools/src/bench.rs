@@ -95,9 +95,11 @@ pub enum Which {
     Soak {
         #[arg(long, default_value_t = 10_000)]
         frames: usize,
-        #[arg(long, default_value_t = 64)]
+        /// 128 is the smallest size at which no 16x16 tile of the dancing avatar holds more
+        /// than a CPU device's 60,000 Gaussians
+        #[arg(long, default_value_t = 128)]
         width: u32,
-        #[arg(long, default_value_t = 64)]
+        #[arg(long, default_value_t = 128)]
         height: u32,
         #[arg(long)]
         json: bool,

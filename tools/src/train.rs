@@ -50,7 +50,7 @@ pub struct Args {
     /// A JSON file overriding settings (epochs, steps, seed, deterministic, balance, lr_mean_offsets,
     /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight,
     /// lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight,
-    /// lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight)
+    /// lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight)
     #[arg(long)]
     config: Option<PathBuf>,
     /// Add the paper's refined render through the pose-driven deformation network (image weight

@@ -80,7 +80,7 @@ fn bad_input_exits_non_zero_and_writes_nothing() {
 
 #[test]
 fn bench_soak_reports_flat_memory() {
-    let out = persona().args(["bench", "soak", "--frames", "20", "--width", "64", "--height", "64", "--json"]).output().unwrap();
+    let out = persona().args(["bench", "soak", "--frames", "20", "--json"]).output().unwrap();
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}{s}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_str(s.trim()).unwrap();

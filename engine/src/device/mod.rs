@@ -151,7 +151,10 @@ impl Device {
         let validation = options.validation
             || std::env::var("PERSONA_VALIDATION").is_ok_and(|v| v != "0" && !v.is_empty());
         let entry = load_entry()?;
-        let instance = create_instance(&entry, validation)?;
+        // PERSONA_VALIDATION=sync adds the layer's synchronisation validation (hazards between
+        // recorded passes that the declared-access barriers would have missed).
+        let sync = validation && std::env::var("PERSONA_VALIDATION").is_ok_and(|v| v == "sync");
+        let instance = create_instance(&entry, validation, sync)?;
         let (messenger, messages) = if validation {
             match create_messenger(&entry, &instance) {
                 Ok(m) => (Some(m.0), m.1),
@@ -316,7 +319,7 @@ fn load_entry() -> Result<ash::Entry> {
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
-fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance> {
+fn create_instance(entry: &ash::Entry, validation: bool, sync: bool) -> Result<ash::Instance> {
     let app = vk::ApplicationInfo::default()
         .application_name(c"persona")
         .engine_name(c"persona")
@@ -333,10 +336,15 @@ fn create_instance(entry: &ash::Entry, validation: bool) -> Result<ash::Instance
         layers.push(VALIDATION_LAYER.as_ptr());
         exts.push(ash::ext::debug_utils::NAME.as_ptr());
     }
-    let info = vk::InstanceCreateInfo::default()
+    let enables = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+    let mut features = vk::ValidationFeaturesEXT::default().enabled_validation_features(&enables);
+    let mut info = vk::InstanceCreateInfo::default()
         .application_info(&app)
         .enabled_layer_names(&layers)
         .enabled_extension_names(&exts);
+    if sync {
+        info = info.push_next(&mut features);
+    }
     // SAFETY: the create info points at live locals.
     match unsafe { entry.create_instance(&info, None) } {
         Ok(i) => Ok(i),

@@ -199,7 +199,7 @@ pub(crate) fn pick(instance: &ash::Instance, wanted: Option<&str>) -> Result<vk:
 /// Every Vulkan device on this machine with what the engine would miss on it.
 pub fn list_devices() -> Result<Vec<DeviceReport>> {
     let entry = super::load_entry()?;
-    let instance = super::create_instance(&entry, false)?;
+    let instance = super::create_instance(&entry, false, false)?;
     let r = reports(&instance);
     // SAFETY: nothing else was created from this instance.
     unsafe { instance.destroy_instance(None) };

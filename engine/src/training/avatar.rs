@@ -4,13 +4,14 @@
 //! segmentation, depth), the image loss (0.8 L1 + 0.2 (1 - SSIM), + LPIPS-VGG when its weights
 //! are given), the mask loss and the geometry losses (depth, normal, segmentation; 1 on
 //! generated frames, 0.1 on the photo), the render's backward, the packed features' backward
-//! (normals included), the Laplacian regularisers, the skinning's backward to the mean offsets
+//! (normals included), the Laplacian regularisers and the hands' colours towards `rgb_aux`
+//! (`hand_rgb_reg`), the skinning's backward to the mean offsets
 //! and the joint transforms, and Adam with the release's groups, eps 1e-15 and learning rates
 //! / 10 at 75%; after the fence the frame's pose takes its Adam step on the CPU. With `deform`
 //! a second, refined render adds the pose-driven network's offsets, with image weight 0.1 and
 //! the same mask weight; its gradients reach the shared learnables and the network and its
 //! triplane through `deform_bwd`. What the step does not do yet (hand and eye masks, seams,
-//! albedo, face patches, the refined-offset Laplacian, hand and mouth terms) is listed in the
+//! albedo, face patches, the refined-offset Laplacian, hand TV, the inner mouth's colour) is listed in the
 //! README's Training section.
 use super::adam::{Adam, GroupConfig, Schedule};
 use super::fit::psnr;
@@ -172,7 +173,7 @@ impl AvatarTrainer {
             dev: dev.clone(),
             channels,
             v_normals: Buffer::new(dev, "train.v_normals", n as u64 * 12)?,
-            regs: Regularizers::new(dev, &avatar)?,
+            regs: Regularizers::new(dev, &avatar, &learn.rgb_aux_logits)?,
             grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
@@ -357,6 +358,9 @@ impl AvatarTrainer {
                 let term = LapTerm { a: Strided { buf: &gpu.posed.features, stride: c, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 3, weight: self.cfg.lap_rgb_weight, grad: Strided { buf: &self.grads.features, stride: c, offset: 0 } };
                 regs.fine.record(&mut rec, &term, &regs.values, 12)?;
             }
+            if let (Some(h), true) = (&regs.hand_rgb, self.cfg.hand_rgb_weight != 0.0) {
+                h.record(&mut rec, &gpu.posed.features, c, &self.grads.features, self.cfg.hand_rgb_weight, &regs.values, 16)?;
+            }
             if self.cfg.lap_scale_weight != 0.0 {
                 for (mesh, slot) in [(&regs.fine, 4u64), (&regs.coarse, 8)] {
                     let term = LapTerm { a: Strided { buf: &gpu.posed.sigmas, stride: 1, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 1, weight: self.cfg.lap_scale_weight, grad: Strided { buf: &self.grads.sigmas, stride: 1, offset: 0 } };
@@ -447,10 +451,10 @@ impl AvatarTrainer {
         };
         let r = self.regularizers()?;
         if let Some(bad) = r.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours"][bad].into(), count: 1, step: self.adam.steps() });
+            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours", "hand colour regulariser"][bad].into(), count: 1, step: self.adam.steps() });
         }
         let cfg = &self.cfg;
-        let reg = self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2];
+        let reg = self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3];
         Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
 
@@ -459,10 +463,11 @@ impl AvatarTrainer {
         self.cfg.lap_mean_weight * 16f32.powi(self.avatar.subdivisions as i32 - 2)
     }
 
-    /// The last step's unweighted regulariser values: mean offsets, scales (both meshes), colours.
-    pub fn regularizers(&self) -> Result<[f64; 3]> {
-        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 4)?;
-        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64])
+    /// The last step's unweighted regulariser values: the Laplacians of the mean offsets, the
+    /// scales (both meshes) and the colours, and the hands' colour term.
+    pub fn regularizers(&self) -> Result<[f64; 4]> {
+        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 5)?;
+        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64])
     }
 
     /// The last step's unweighted geometry terms (depth, normal, segmentation), with geometry.

@@ -54,11 +54,14 @@ pub struct TrainConfig {
     pub lap_mean_weight: f32,
     pub lap_scale_weight: f32,
     pub lap_rgb_weight: f32,
+    /// The release's `hand_rgb_reg`: the hands' colours towards their `rgb_aux` colours (the
+    /// subject's UV images where it has them), weight 1.
+    pub hand_rgb_weight: f32,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0 }
     }
 }
 
@@ -101,7 +104,8 @@ impl TrainConfig {
                 "lap_mean_weight" => self.lap_mean_weight = num()? as f32,
                 "lap_scale_weight" => self.lap_scale_weight = num()? as f32,
                 "lap_rgb_weight" => self.lap_rgb_weight = num()? as f32,
-                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight)")),
+                "hand_rgb_weight" => self.hand_rgb_weight = num()? as f32,
+                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight)")),
             }
         }
         Ok(())

@@ -1,8 +1,9 @@
-//! The Laplacian regularisers' meshes and per-Gaussian labels for the avatar trainer: the
-//! subdivided mesh and the body model's own (for the scales), which Gaussians keep their
-//! template's shape, and the release's vertex weights.
+//! The regularisers' meshes and per-Gaussian labels for the avatar trainer: the subdivided
+//! mesh and the body model's own (for the scales' Laplacians), which Gaussians keep their
+//! template's shape, the release's vertex weights, and the hands' colour targets.
 use crate::avatar::Avatar;
 use crate::device::{Buffer, Device};
+use crate::passes::color_reg::ColorReg;
 use crate::passes::laplacian::MeshLaplacian;
 use crate::Result;
 
@@ -13,12 +14,15 @@ pub(super) struct Regularizers {
     /// [N] u32: against the template (hands, face, expressive); [N] f32 vertex weights.
     pub use_template: Buffer,
     pub vertex_weight: Buffer,
-    /// [3] f32 lap_mean, lap_scale (fine + coarse as two slots), lap_rgb.
+    /// The hands towards their `rgb_aux` colours (none when the body has no hands).
+    pub hand_rgb: Option<ColorReg>,
+    /// [8] f32 lap_mean, lap_scale (fine + coarse as two slots), lap_rgb, hand_rgb.
     pub values: Buffer,
 }
 
 impl Regularizers {
-    pub fn new(dev: &Device, avatar: &Avatar) -> Result<Regularizers> {
+    /// `rgb_aux_logits` [N,3]: the auxiliary colours (their sigmoid is the hands' target).
+    pub fn new(dev: &Device, avatar: &Avatar, rgb_aux_logits: &[f32]) -> Result<Regularizers> {
         let n = avatar.n;
         let expressive: std::collections::HashSet<u32> = avatar.expression.index.iter().copied().collect();
         let fine = MeshLaplacian::from_faces(dev, n, &avatar.faces)?;
@@ -46,12 +50,15 @@ impl Regularizers {
                 vw[i] = 10.0;
             }
         }
+        let hands: Vec<u32> = (0..n as u32).filter(|&i| avatar.parts[i as usize] == crate::body::procedural::PART_HANDS).collect();
+        let aux: Vec<f32> = rgb_aux_logits.iter().map(|&l| crate::math::sigmoid(l)).collect();
         Ok(Regularizers {
+            hand_rgb: ColorReg::new(dev, "reg.hand_rgb", &hands, &aux)?,
             fine,
             coarse,
             use_template: Buffer::from_slice(dev, "reg.use_template", &use_t)?,
             vertex_weight: Buffer::from_slice(dev, "reg.vertex_weight", &vw)?,
-            values: Buffer::from_slice(dev, "reg.values", &[0.0f32; 4])?,
+            values: Buffer::from_slice(dev, "reg.values", &[0.0f32; 8])?,
         })
     }
 }

@@ -3,6 +3,7 @@
 pub mod adam;
 pub mod rotation;
 pub mod deform;
+pub mod color_reg;
 pub mod features;
 pub mod laplacian;
 pub mod lbs;
