@@ -29,6 +29,9 @@ pub struct DeviceOptions {
     /// Do not use VK_EXT_shader_atomic_float even where present (the compare-and-swap
     /// fallback runs instead; also with `PERSONA_NO_FLOAT_ATOMICS=1`).
     pub no_float_atomics: bool,
+    /// With validation, also the layer's synchronisation validation (also with
+    /// `PERSONA_VALIDATION=sync`).
+    pub sync_validation: bool,
 }
 
 /// Vulkan handles of a host application the engine runs inside, without owning them.
@@ -153,7 +156,7 @@ impl Device {
         let entry = load_entry()?;
         // PERSONA_VALIDATION=sync adds the layer's synchronisation validation (hazards between
         // recorded passes that the declared-access barriers would have missed).
-        let sync = validation && std::env::var("PERSONA_VALIDATION").is_ok_and(|v| v == "sync");
+        let sync = validation && (options.sync_validation || std::env::var("PERSONA_VALIDATION").is_ok_and(|v| v == "sync"));
         let instance = create_instance(&entry, validation, sync)?;
         let (messenger, messages) = if validation {
             match create_messenger(&entry, &instance) {

@@ -538,3 +538,38 @@ fn push_access<P: Push>(push: &P, reads: &[u64]) -> Vec<(u64, bool)> {
     push.buffers(&mut |a, w| v.push((a, w)));
     v
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The control for `PERSONA_VALIDATION=sync`: two writes to one buffer with no barrier
+    /// between them are reported (so a clean suite under it means the derived barriers hold),
+    /// and the recorder's own ordering of the same writes is clean.
+    #[test]
+    fn synchronisation_validation_sees_a_missing_barrier() {
+        let opts = crate::DeviceOptions { validation: true, sync_validation: true, ..Default::default() };
+        let dev = match Device::new(&opts) {
+            Ok(d) => d,
+            Err(crate::Error::NoValidationLayer) if std::env::var("CI").as_deref() != Ok("true") => {
+                eprintln!("note: no validation layer; skipped");
+                return;
+            }
+            Err(e) => panic!("{e}"),
+        };
+        let buf = Buffer::new(&dev, "sync.control", 256).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        rec.fill(&buf, 1);
+        rec.fill(&buf, 2);
+        rec.submit().unwrap();
+        assert!(dev.validation_messages().is_empty(), "{:?}", dev.validation_messages());
+        let mut rec = dev.recorder().unwrap();
+        rec.fill(&buf, 1);
+        // SAFETY: recording state; the buffer has TRANSFER_DST usage. The missing barrier
+        // before this second write is the hazard under test.
+        unsafe { rec.shared.device.cmd_fill_buffer(rec.cmd, buf.raw(), 0, vk::WHOLE_SIZE, 2) };
+        rec.submit().unwrap();
+        let m = dev.validation_messages();
+        assert!(m.iter().any(|x| x.contains("SYNC-HAZARD-WRITE-AFTER-WRITE")), "{m:?}");
+    }
+}
