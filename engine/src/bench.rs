@@ -112,6 +112,7 @@ fn json_str(s: &str) -> String {
 
 /// Renders the body-shaped cloud: `warmup` untimed frames, then `frames` timed ones.
 pub fn bench_splat(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, warmup: u32) -> Result<BenchReport> {
+    crate::passes::render::check_gaussians(dev, gaussians, 3)?;
     let cloud = body_cloud(gaussians, 1);
     bench_scene(dev, &cloud, &Camera::framing(width, height), &RenderSettings::persona(3), frames, warmup)
 }
@@ -141,6 +142,7 @@ pub fn bench_scene(dev: &Device, cloud: &crate::scene::Gaussians, cam: &Camera, 
 /// Adam, against a target rendered from the same cloud with other colours.
 pub fn bench_train_step(dev: &Device, gaussians: usize, width: u32, height: u32, frames: u32, deterministic: bool) -> Result<BenchReport> {
     use crate::training::fit::{FitConfig, Fitter};
+    crate::passes::render::check_gaussians(dev, gaussians, 3)?;
     let cloud = body_cloud(gaussians, 1);
     let cam = Camera::framing(width, height);
     let settings = RenderSettings::persona(3);

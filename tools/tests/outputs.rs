@@ -186,3 +186,21 @@ fn non_finite_results_are_refused_not_written() {
     assert!(stderr(&o).contains("NaN or infinite") && stderr(&o).contains("huge.npz: d_"), "{}", stderr(&o));
     assert!(!out.exists());
 }
+
+#[test]
+fn huge_gaussian_counts_are_refused_before_anything_is_built() {
+    let d = dir("huge");
+    let target = d.join("t.png");
+    persona_engine::io::image::write_png(&target, 8, 8, &[0.5; 8 * 8 * 3], None).unwrap();
+    for args in [
+        vec!["bench", "splat", "--gaussians", "1000000000"],
+        vec!["bench", "train-step", "--gaussians", "1000000000"],
+        vec!["fit", s(&target), "--out", s(&d.join("fit")), "--gaussians", "1000000000"],
+    ] {
+        let t0 = std::time::Instant::now();
+        let o = run(&args);
+        assert!(!o.status.success() && stderr(&o).contains("beyond the device's limit"), "{args:?}: {}", stderr(&o));
+        assert!(t0.elapsed().as_secs() < 30, "{args:?} took {:?}", t0.elapsed());
+    }
+    assert!(!d.join("fit").exists(), "a refused fit leaves no folder");
+}

@@ -74,6 +74,7 @@ impl Fitter {
         if cfg.gaussians == 0 || cfg.steps == 0 {
             return Err(Error::Invalid("a fit needs at least one Gaussian and one step".into()));
         }
+        crate::passes::render::check_gaussians(dev, cfg.gaussians, 3)?;
         let camera = Camera::fit(width, height);
         // Gaussians spread over the image at depth about 2, coloured from the target.
         let mut rng = Rng::new(cfg.seed);
