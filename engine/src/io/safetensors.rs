@@ -69,10 +69,16 @@ impl SafeTensors {
             if dtype != "F32" {
                 return Err(Error::input(&file, name, format!("expected dtype F32, found {dtype}")));
             }
-            let shape: Vec<usize> = v.get("shape").and_then(|s| s.as_array()).map(|a| a.iter().filter_map(|x| x.as_u64()).map(|x| x as usize).collect()).unwrap_or_default();
-            let offs: Vec<usize> = v.get("data_offsets").and_then(|s| s.as_array()).map(|a| a.iter().filter_map(|x| x.as_u64()).map(|x| x as usize).collect()).unwrap_or_default();
-            let count: usize = shape.iter().product();
-            if offs.len() != 2 || offs[1] < offs[0] || offs[1] > data.len() || offs[1] - offs[0] != count * 4 {
+            // Every entry a non-negative integer (one that is not would otherwise vanish from the
+            // shape), and the element count overflow-checked (a wrapping product could match an
+            // empty byte range).
+            let ints = |key: &str| -> Result<Vec<usize>> {
+                let list = v.get(key).and_then(|s| s.as_array()).ok_or_else(|| Error::input(&file, name, format!("{key}: expected a list of integers")))?;
+                list.iter().map(|x| x.as_u64().and_then(|x| usize::try_from(x).ok()).ok_or_else(|| Error::input(&file, name, format!("{key}: expected non-negative integers, found {x}")))).collect()
+            };
+            let (shape, offs) = (ints("shape")?, ints("data_offsets")?);
+            let bytes_needed = shape.iter().try_fold(4usize, |a, &d| a.checked_mul(d)).ok_or_else(|| Error::input(&file, name, format!("shape {shape:?} overflows")))?;
+            if offs.len() != 2 || offs[1] < offs[0] || offs[1] > data.len() || offs[1] - offs[0] != bytes_needed {
                 return Err(Error::input(&file, name, format!("byte range {offs:?} does not hold shape {shape:?} of F32 in {} data bytes", data.len())));
             }
             out.tensors.insert(name.clone(), (shape, bytemuck::pod_collect_to_vec(&data[offs[0]..offs[1]])));
@@ -87,5 +93,37 @@ impl SafeTensors {
             return Err(Error::input(file, name, format!("expected shape {shape:?}, found {s:?}")));
         }
         Ok(d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file_with(header: &str, data: &[u8]) -> std::path::PathBuf {
+        let p = std::env::temp_dir().join(format!("persona-st-{}-{}.safetensors", std::process::id(), header.len()));
+        let mut h = header.as_bytes().to_vec();
+        while h.len() % 8 != 0 {
+            h.push(b' ');
+        }
+        let mut bytes = (h.len() as u64).to_le_bytes().to_vec();
+        bytes.extend(h);
+        bytes.extend(data);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    }
+
+    #[test]
+    fn shapes_that_wrap_or_are_not_integers_are_refused() {
+        // 2^62 x 4 elements x 4 bytes wraps to 0 in 64 bits: it must not pass as an empty tensor.
+        let p = file_with(r#"{"x":{"dtype":"F32","shape":[4611686018427387904,4],"data_offsets":[0,0]}}"#, &[]);
+        let e = SafeTensors::read(&p).unwrap_err().to_string();
+        assert!(e.contains("x: shape") && e.contains("overflows"), "{e}");
+        let p = file_with(r#"{"x":{"dtype":"F32","shape":[-1,2],"data_offsets":[0,8]}}"#, &[0; 8]);
+        let e = SafeTensors::read(&p).unwrap_err().to_string();
+        assert!(e.contains("shape: expected non-negative integers"), "{e}");
+        let p = file_with(r#"{"x":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}}"#, &[0; 8]);
+        assert_eq!(SafeTensors::read(&p).unwrap().get("f", "x", &[2]).unwrap(), [0.0, 0.0]);
+        let _ = std::fs::remove_file(p);
     }
 }
