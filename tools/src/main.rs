@@ -130,4 +130,10 @@ fn main() {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
+    // With validation on, a message from the layer fails the command (CI allows none).
+    let seen = persona_engine::device::validation_message_count();
+    if seen > 0 {
+        eprintln!("error: the Vulkan validation layer reported {seen} message(s) (above)");
+        std::process::exit(2);
+    }
 }

@@ -8,7 +8,8 @@ use std::process::{Command, Output};
 
 fn persona() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_persona"));
-    c.env("PERSONA_VALIDATION", "1");
+    // Validation on, synchronisation validation too when the run asks for it (CI's second pass).
+    c.env("PERSONA_VALIDATION", std::env::var("PERSONA_VALIDATION").ok().filter(|v| v == "sync").unwrap_or_else(|| "1".into()));
     c
 }
 

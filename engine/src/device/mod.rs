@@ -364,6 +364,14 @@ fn create_instance(entry: &ash::Entry, validation: bool, sync: bool) -> Result<a
     }
 }
 
+/// Validation messages reported in this process, over every device (what a command line that
+/// must stay clean checks before it exits; `Device::validation_messages` has one device's).
+pub fn validation_message_count() -> usize {
+    MESSAGES_SEEN.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+static MESSAGES_SEEN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 unsafe extern "system" fn on_message(
     severity: vk::DebugUtilsMessageSeverityFlagsEXT,
     _kind: vk::DebugUtilsMessageTypeFlagsEXT,
@@ -377,6 +385,7 @@ unsafe extern "system" fn on_message(
     };
     let level = if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) { "error" } else { "warning" };
     eprintln!("[vulkan validation {level}] {text}");
+    MESSAGES_SEEN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     // SAFETY: see above.
     if let Ok(mut m) = unsafe { &*(user as *const Messages) }.lock() {
         m.push(format!("{level}: {text}"));
