@@ -38,7 +38,6 @@ pub fn run(dev: &Device, frames: usize, width: u32, height: u32, json: bool) -> 
     let every = (frames / 20).max(1);
     let mut samples = Vec::new();
     let (mut t, mut since) = (std::time::Instant::now(), 0usize);
-    let mut png_len = 0usize;
     let cam = |i: usize| Player::camera(CameraPath::Orbit, width, height, i, motion.len());
     let mut pending = Some(player.submit(&motion.frames[0], &cam(0), false)?);
     for i in 0..frames {
@@ -47,7 +46,7 @@ pub fn run(dev: &Device, frames: usize, width: u32, height: u32, json: bool) -> 
         pending = next;
         let img = fwd.images()?;
         // What `animate` does with a frame, minus the disk.
-        png_len = png_len.max(persona_engine::io::image::png_bytes(width, height, &img.features, None)?.len());
+        let _encoded = persona_engine::io::image::png_bytes(width, height, &img.features, None)?;
         if (i + 1) % every == 0 || i + 1 == warmup || i + 1 == frames {
             let ms = t.elapsed().as_secs_f64() * 1e3 / (i + 1 - since) as f64;
             samples.push(Sample { frame: i + 1, rss: rss_bytes(), mem: dev.memory(), ms_per_frame: ms });
@@ -63,11 +62,12 @@ pub fn run(dev: &Device, frames: usize, width: u32, height: u32, json: bool) -> 
     }
     let base = samples.iter().find(|s| s.frame >= warmup).expect("a sample at warm-up");
     let after: Vec<&Sample> = samples.iter().filter(|s| s.frame >= warmup).collect();
-    let rss_max = after.iter().map(|s| s.rss).max().unwrap_or(0);
-    let rss_growth = rss_max.saturating_sub(base.rss);
-    let buffer_growth = after.iter().map(|s| s.mem.buffer_bytes).max().unwrap_or(0).saturating_sub(base.mem.buffer_bytes);
-    let reserved_growth = after.iter().map(|s| s.mem.reserved_bytes).max().unwrap_or(0).saturating_sub(base.mem.reserved_bytes);
-    let buffers_growth = after.iter().map(|s| s.mem.buffers).max().unwrap_or(0).saturating_sub(base.mem.buffers);
+    // The most a quantity rose above its value at warm-up.
+    let growth = |of: fn(&Sample) -> u64| after.iter().map(|s| of(s)).max().unwrap_or(0).saturating_sub(of(base));
+    let rss_growth = growth(|s| s.rss);
+    let buffer_growth = growth(|s| s.mem.buffer_bytes);
+    let reserved_growth = growth(|s| s.mem.reserved_bytes);
+    let buffers_growth = growth(|s| s.mem.buffers);
     let flat = rss_growth <= RSS_SLACK && buffer_growth == 0 && reserved_growth == 0 && buffers_growth == 0;
     let mb = |b: u64| b as f64 / (1 << 20) as f64;
     if json {
@@ -98,7 +98,6 @@ pub fn run(dev: &Device, frames: usize, width: u32, height: u32, json: bool) -> 
             if flat { "flat" } else { "GROWING" }
         );
     }
-    let _ = png_len;
     anyhow::ensure!(flat, "memory grew after warm-up (RSS {:+.1} MiB, device {:+} bytes)", mb(rss_growth), buffer_growth.max(reserved_growth));
     Ok(())
 }

@@ -97,21 +97,17 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
         let mut grads = GpuGradients::new(dev, g.n, c as u32)?;
         r.backward(&fwd, &g, &cot, &mut grads, a.deterministic)?;
         let (dm, ds, dop, dc) = grads.read(dev)?;
-        for (name, v) in [("d_means", &dm), ("d_sigmas", &ds), ("d_colors", &dc), ("d_opacities", &dop)] {
-            finite(&a.scene, name, v)?;
-        }
         let n = g.n as usize;
         out.insert("d_means", Array::from_f32(&[n, 3], &dm));
         out.insert("d_sigmas", Array::from_f32(&[n], &ds));
         out.insert("d_colors", Array::from_f32(&[n, c], &dc));
         out.insert("d_opacities", Array::from_f32(&[n], &dop));
     }
-    for (name, v) in [("rgb", &img.features), ("alpha", &img.alpha), ("depth", &img.depth)] {
-        finite(&a.scene, name, v)?;
-    }
     out.insert("rgb", Array::from_f32(&[h as usize, w as usize, c], &img.features));
     out.insert("alpha", Array::from_f32(&[h as usize, w as usize], &img.alpha));
     out.insert("depth", Array::from_f32(&[h as usize, w as usize], &img.depth));
+    // Images and gradients: a non-finite value is refused before anything is written.
+    finite_npz(&a.scene, &out)?;
     outs.write(&a.out, |f| out.encode(f))?;
     let rgb3 = rgb_of(&img.features, c);
     if let Some(p) = &a.png {

@@ -102,11 +102,14 @@ pub fn initial_avatar(subject: &Subject, smplx: Option<&Path>, subdivisions: u32
 
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     // Checked before any work: the avatar, its state, plot and contact sheet (written one by one
-    // as training goes, each atomically) and the evaluation folder.
+    // as training goes, each atomically) and the evaluation folder (written together at the end).
     let (state, plot, sheet, eval_dir) = (sibling(&a.out, ".state.safetensors"), sibling(&a.out, ".psnr.png"), sibling(&a.out, ".contact.png"), sibling(&a.out, ".eval"));
     let inputs: Vec<&Path> = std::iter::once(a.subject.as_path()).chain(a.smplx.as_deref()).chain(a.config.as_deref()).collect();
     Outputs::check(&inputs, &[&a.out, &state, &plot, &sheet])?;
-    anyhow::ensure!(!eval_dir.is_file(), "{}: exists and is not a folder (the evaluation goes there)", eval_dir.display());
+    let mut outs = Outputs::new();
+    outs.folder(&eval_dir, &[])?;
+    let json = eval_dir.join("eval.json");
+    outs.file(&json)?;
     let subject = Subject::open(&a.subject)?;
     for w in &subject.warnings {
         eprintln!("warning: {w}");
@@ -200,10 +203,6 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     write_png(&plot, 640, 320, &psnr_plot(&psnrs, 640, 320), None)?;
     println!("wrote {} and {} ({:.1} s)", a.out.display(), plot.display(), t0.elapsed().as_secs_f64());
     let lpips = persona_engine::passes::lpips::LpipsWeights::load(None, persona_engine::kernels::lpips::LpipsNet::Alex).ok();
-    let mut outs = Outputs::new();
-    outs.folder(&eval_dir, &[])?;
-    let json = eval_dir.join("eval.json");
-    outs.file(&json)?;
     let report = evaluate(dev, avatar, &learned, subject.split("test"), Some((&mut outs, &eval_dir)), lpips.as_ref(), None)?;
     outs.write(&json, |f| f.write_all(report.to_json().as_bytes()))?;
     outs.commit()?;

@@ -2,22 +2,8 @@
 //! non-zero, names the key and writes nothing.
 use persona_engine::io::npz::{Array, Dim, Npz};
 use persona_tests::{fixture, good_scene};
-use std::path::PathBuf;
-use std::process::Command;
-
-fn persona() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_persona"));
-    // Validation on, synchronisation validation too when the run asks for it (CI's second pass).
-    c.env("PERSONA_VALIDATION", std::env::var("PERSONA_VALIDATION").ok().filter(|v| v == "sync").unwrap_or_else(|| "1".into()));
-    c
-}
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("persona-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{dir, persona, run_ok as run};
 
 #[test]
 fn splat_writes_npz_png_and_exr() {
@@ -266,13 +252,6 @@ fn avatar_create_then_animate_from_the_file() {
 fn export_ply_then_splat_and_bench_the_ply() {
     let d = dir("ply");
     let ply = d.join("avatar.ply");
-    let run = |args: &[&str]| {
-        let out = persona().args(args).output().unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-        assert!(out.status.success(), "{args:?}: {stderr}");
-        assert!(!stderr.contains("validation"), "validation messages: {stderr}");
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    };
     run(&["export-ply", "--motion", "kick", "--frames", "8", "--frame", "3", "--out", ply.to_str().unwrap()]);
     let g = persona_engine::io::ply::read(&ply).unwrap();
     assert!(g.len() > 100_000 && g.sigmas.iter().all(|&s| s > 0.0) && g.features.iter().all(|c| (0.0..=1.0).contains(c)));
@@ -303,11 +282,6 @@ fn export_ply_then_splat_and_bench_the_ply() {
 fn synth_train_eval_and_ablate_a_tiny_subject() {
     let d = dir("subject");
     let s = d.join("s");
-    let run = |args: &[&str]| {
-        let out = persona().args(args).output().unwrap();
-        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
-        String::from_utf8_lossy(&out.stdout).to_string()
-    };
     run(&["synth", "--out", s.to_str().unwrap(), "--size", "tiny"]);
     let a = d.join("a.safetensors");
     let text = run(&["train", s.to_str().unwrap(), "--out", a.to_str().unwrap(), "--steps", "3", "--subdivisions", "0", "--no-lpips"]);

@@ -3,22 +3,10 @@
 //! frames, killed runs' temporaries are cleaned, and special files (devices, FIFOs, symlinks,
 //! file modes) are honoured.
 use persona_tests::good_scene;
+mod common;
+use common::{dir, persona};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn persona() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_persona"));
-    // Validation on, synchronisation validation too when the run asks for it (CI's second pass).
-    c.env("PERSONA_VALIDATION", std::env::var("PERSONA_VALIDATION").ok().filter(|v| v == "sync").unwrap_or_else(|| "1".into()));
-    c
-}
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("persona-outputs-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn run(args: &[&str]) -> Output {
     persona().args(args).output().unwrap()

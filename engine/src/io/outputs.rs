@@ -27,8 +27,6 @@ struct Output {
     shown: PathBuf,
     /// Where the bytes go: `shown` with its symlinks followed.
     target: PathBuf,
-    /// `target` made absolute (to find an output named twice).
-    canon: PathBuf,
     tmp: PathBuf,
     kind: Kind,
     written: bool,
@@ -191,7 +189,7 @@ impl Outputs {
         self.inputs.iter().find(|(_, ic, iid)| *ic == c || (id.is_some() && *iid == id)).map(|(s, _, _)| s.as_path())
     }
 
-    fn check_folder_name(&mut self, dir: &Path, user: &Path) -> Result<()> {
+    fn check_folder_name(&self, dir: &Path, user: &Path) -> Result<()> {
         match std::fs::metadata(dir) {
             Ok(m) if m.is_dir() => Ok(()),
             Ok(_) => Err(Error::file(shown(user), format!("{} is not a folder", shown(dir)))),
@@ -237,8 +235,8 @@ impl Outputs {
         // Reserving the temporary now shows that the folder is writable before any work.
         File::create(&tmp).map_err(|e| Error::file(shown(p), format!("cannot create a file in {} ({e})", shown(&dir))))?;
         self.by_shown.insert(p.to_path_buf(), self.outputs.len());
-        self.by_canon.insert(canon.clone(), self.outputs.len());
-        self.outputs.push(Output { shown: p.to_path_buf(), target, canon, tmp, kind, written: false });
+        self.by_canon.insert(canon, self.outputs.len());
+        self.outputs.push(Output { shown: p.to_path_buf(), target, tmp, kind, written: false });
         Ok(())
     }
 
@@ -314,7 +312,6 @@ impl Outputs {
     /// Puts every written output in place (declared ones that were not written are dropped), then
     /// removes the folders' stale files of this command.
     pub fn commit(mut self) -> Result<()> {
-        let mut placed = HashSet::new();
         for o in &self.outputs {
             if !o.written {
                 let _ = std::fs::remove_file(&o.tmp);
@@ -331,8 +328,8 @@ impl Outputs {
                 })(),
             };
             r.map_err(|e| Error::file(shown(&o.shown), e))?;
-            placed.insert(o.canon.clone());
         }
+        let placed = |p: &Path| self.by_canon.get(&canonical(p)).is_some_and(|&i| self.outputs[i].written);
         for f in &self.folders {
             for pattern in &f.own {
                 let (sub, file_pattern) = pattern.rsplit_once('/').unwrap_or(("", pattern));
@@ -342,7 +339,7 @@ impl Outputs {
                 for e in entries.flatten() {
                     let name = e.file_name().to_string_lossy().into_owned();
                     let is_file = e.file_type().is_ok_and(|t| t.is_file());
-                    if is_file && glob_match(file_pattern, &name) && !placed.contains(&canonical(&e.path())) {
+                    if is_file && glob_match(file_pattern, &name) && !placed(&e.path()) {
                         let _ = std::fs::remove_file(e.path());
                     }
                 }
