@@ -158,3 +158,41 @@ fn hand_colour_regulariser_matches_the_fixtures() {
         assert_clean(&dev);
     }
 }
+
+/// `lap_mean_refined_*`: the Laplacian of the refined posed means, weighted
+/// `(1 - use_template) * vertex_weight` (the trainer's `refined_weight`), CPU twin to 1e-9 and
+/// GPU to float32 (its gradient added to a posed-means gradient that is not zero).
+#[test]
+fn refined_means_laplacian_matches_the_fixtures() {
+    let dev = device();
+    for mesh in ["ico42", "uv242"] {
+        let Some(z) = read(&format!("lap_mean_refined_{mesh}")) else { return };
+        let (idx, w) = lists(&z, "");
+        let x = all(&z, "mean_3d_refined_f64");
+        let n = x.len() / 3;
+        let use_t = all(&z, "use_template");
+        let vw: Vec<f64> = all(&z, "vertex_weight_f64").iter().zip(&use_t).map(|(&w, &u)| if u != 0.0 { 0.0 } else { w }).collect();
+        assert!(vw.iter().any(|&w| w == 0.0) && vw.iter().any(|&w| w == 10.0), "{mesh}: template and boundary vertices present");
+        let want = z.scalar_f64("loss").unwrap();
+        let (loss, _, grad) = laplacian_reg(&x, 3, &idx, &w, None, Some(&vw));
+        assert!((loss - want).abs() < 1e-9 * want.abs(), "{mesh}: {loss} vs {want}");
+        assert!(rel_err_norm(&grad, &all(&z, "d_mean_3d_refined")) < 1e-9, "{mesh}: gradient");
+
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let lap = MeshLaplacian::new(&dev, &idx, &w).unwrap();
+        let means = Buffer::from_slice(&dev, "means", &f32s(&all(&z, "mean_3d_refined"))).unwrap();
+        let vw_buf = Buffer::from_slice(&dev, "refined_weight", &f32s(&vw)).unwrap();
+        let grad_buf = Buffer::from_slice(&dev, "v_means", &vec![-0.5f32; 3 * n]).unwrap();
+        let values = Buffer::from_slice(&dev, "values", &[0.0f32; 8]).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        let term = LapTerm { a: Strided { buf: &means, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: Some(&vw_buf), channels: 3, weight: 4.0, grad: Strided { buf: &grad_buf, stride: 3, offset: 0 } };
+        lap.record(&mut rec, &term, &values, 20).unwrap();
+        rec.submit().unwrap();
+        let v: Vec<f32> = values.read_vec(&dev, 8).unwrap();
+        assert!((v[5] as f64 - want).abs() < 1e-3 * want, "{mesh}: GPU {} vs {want}", v[5]);
+        let got: Vec<f64> = grad_buf.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&g| (g as f64 + 0.5) / 4.0).collect();
+        let e = rel_err_norm(&got, &all(&z, "d_mean_3d_refined"));
+        assert!(e < 1e-3, "{mesh}: GPU gradient {e:.3e}");
+    }
+    assert_clean(&dev);
+}

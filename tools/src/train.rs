@@ -47,11 +47,8 @@ pub struct Args {
     /// Continue from the last checkpoint (bit for bit with --deterministic)
     #[arg(long)]
     resume: bool,
-    /// A JSON file overriding settings (epochs, steps, seed, deterministic, balance, lr_mean_offsets,
-    /// lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight,
-    /// lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight,
-    /// lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight)
-    #[arg(long)]
+    /// A JSON file overriding training settings (--help lists them)
+    #[arg(long, long_help = persona_engine::training::config::settings_help())]
     config: Option<PathBuf>,
     /// Add the paper's refined render through the pose-driven deformation network (image weight
     /// 0.1); its backward is slow for now (about 13 s a step on lavapipe for a tiny subject)

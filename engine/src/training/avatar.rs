@@ -41,6 +41,12 @@ use std::collections::{BTreeMap, HashMap};
 
 const EXP: u32 = 0;
 const SIGMOID: u32 = 1;
+/// A mesh Laplacian weight given for the release's twice-subdivided mesh, at `subdivisions`
+/// levels: / 16 per missing level (see `TrainConfig::lap_mean_weight`).
+fn level_scale(subdivisions: u32) -> f32 {
+    16f32.powi(subdivisions as i32 - 2)
+}
+
 /// Loss terms: image L1, 1 - SSIM, mask L1, a zero-weight MSE for PSNR, then (with geometry)
 /// depth, normal and segmentation.
 const MSE_TERM: usize = 3;
@@ -338,6 +344,14 @@ impl AvatarTrainer {
                     lp.record(&mut rec, &f.features, view, &ps.rgb, Some((&ps.cot_ref.features, wt)))?;
                 }
                 r.renderer.record_backward(&mut rec, &f, &r.posed, &ps.cot_ref, &mut r.render_grads, self.deterministic)?;
+                // The refined means' Laplacian (`lap_mean_refined`) on the posed means: a rigid
+                // motion leaves its value alone, so camera space serves as well as world space.
+                if self.cfg.lap_mean_refined_weight != 0.0 {
+                    let regs = &self.regs;
+                    let weight = self.cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions);
+                    let term = LapTerm { a: Strided { buf: &r.posed.means, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: Some(&regs.refined_weight), channels: 3, weight, grad: Strided { buf: &r.render_grads.means, stride: 3, offset: 0 } };
+                    regs.fine.record(&mut rec, &term, &regs.values, 20)?;
+                }
                 rec.stage("lbs_bwd");
                 let push = LbsBwdPush { v_posed: r.render_grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: r.d_offsets.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;
@@ -451,23 +465,26 @@ impl AvatarTrainer {
         };
         let r = self.regularizers()?;
         if let Some(bad) = r.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours", "hand colour regulariser"][bad].into(), count: 1, step: self.adam.steps() });
+            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours", "hand colour regulariser", "Laplacian of the refined means"][bad].into(), count: 1, step: self.adam.steps() });
         }
         let cfg = &self.cfg;
-        let reg = self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3];
+        let reg = self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
+            + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4];
         Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
 
     /// The mean offsets' Laplacian weight at this avatar's subdivision level.
     pub fn lap_mean_weight(&self) -> f32 {
-        self.cfg.lap_mean_weight * 16f32.powi(self.avatar.subdivisions as i32 - 2)
+        self.cfg.lap_mean_weight * level_scale(self.avatar.subdivisions)
     }
 
     /// The last step's unweighted regulariser values: the Laplacians of the mean offsets, the
-    /// scales (both meshes) and the colours, and the hands' colour term.
-    pub fn regularizers(&self) -> Result<[f64; 4]> {
-        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 5)?;
-        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64])
+    /// scales (both meshes) and the colours, the hands' colour term, and the refined means'
+    /// Laplacian (0 without the refined render).
+    pub fn regularizers(&self) -> Result<[f64; 5]> {
+        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 6)?;
+        let refined = if self.refined.is_some() { v[5] as f64 } else { 0.0 };
+        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64, refined])
     }
 
     /// The last step's unweighted geometry terms (depth, normal, segmentation), with geometry.

@@ -57,59 +57,102 @@ pub struct TrainConfig {
     /// The release's `hand_rgb_reg`: the hands' colours towards their `rgb_aux` colours (the
     /// subject's UV images where it has them), weight 1.
     pub hand_rgb_weight: f32,
+    /// The release's `lap_mean_refined`: the Laplacian of the refined render's posed means
+    /// (with `deform`), on the Gaussians that do not keep their template's shape, x10 on the
+    /// expression boundary; scaled per subdivision level as `lap_mean_weight`.
+    pub lap_mean_refined_weight: f32,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5 }
     }
 }
 
 impl TrainConfig {
-    /// Overrides fields from a JSON object (`epochs`, `steps`, `seed`, `deterministic`,
-    /// `balance`, `lr_mean_offsets`, `lr_log_scales`, `lr_colors`, `image_weight`,
-    /// `mask_weight`, `lpips_weight`); an unknown key or a value of the wrong type is an error
-    /// naming it.
+    /// Overrides fields from a JSON object whose keys are `SETTINGS`' names; an unknown key
+    /// or a value of the wrong type is an error naming it.
     pub fn apply_json(&mut self, path: &std::path::Path) -> Result<()> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| Error::file(&file, e))?;
         let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::file(&file, format!("not JSON: {e}")))?;
         let obj = v.as_object().ok_or_else(|| Error::file(&file, "expected a JSON object"))?;
         for (k, x) in obj {
-            let num = || x.as_f64().filter(|f| f.is_finite()).ok_or_else(|| Error::input(&file, k, "expected a finite number"));
-            let count = || x.as_u64().and_then(|u| u32::try_from(u).ok()).ok_or_else(|| Error::input(&file, k, "expected a non-negative integer"));
-            let flag = || x.as_bool().ok_or_else(|| Error::input(&file, k, "expected true or false"));
-            match k.as_str() {
-                "epochs" => self.epochs = count()?,
-                "steps" => self.steps = Some(count()?),
-                "seed" => self.seed = x.as_u64().ok_or_else(|| Error::input(&file, k, "expected a non-negative integer"))?,
-                "deterministic" => self.deterministic = flag()?,
-                "balance" => self.balance = flag()?,
-                "lr_mean_offsets" => self.lr_mean_offsets = num()?,
-                "lr_log_scales" => self.lr_log_scales = num()?,
-                "lr_colors" => self.lr_colors = num()?,
-                "image_weight" => self.image_weight = num()? as f32,
-                "mask_weight" => self.mask_weight = num()? as f32,
-                "lpips_weight" => self.lpips_weight = num()? as f32,
-                "deform" => self.deform = flag()?,
-                "refined_image_weight" => self.refined_image_weight = num()? as f32,
-                "lr_network" => self.lr_network = num()?,
-                "refine_poses" => self.refine_poses = flag()?,
-                "lr_pose" => self.lr_pose = num()?,
-                "lr_hands" => self.lr_hands = num()?,
-                "geometry" => self.geometry = flag()?,
-                "depth_weight" => self.depth_weight = num()? as f32,
-                "geometry_photo_weight" => self.geometry_photo_weight = num()? as f32,
-                "lr_seg" => self.lr_seg = num()?,
-                "lap_mean_weight" => self.lap_mean_weight = num()? as f32,
-                "lap_scale_weight" => self.lap_scale_weight = num()? as f32,
-                "lap_rgb_weight" => self.lap_rgb_weight = num()? as f32,
-                "hand_rgb_weight" => self.hand_rgb_weight = num()? as f32,
-                _ => return Err(Error::input(&file, k, "unknown setting (epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network, refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight)")),
+            if !self.apply_setting(&file, k, x)? {
+                return Err(Error::input(&file, k, format!("unknown setting ({})", SETTINGS.join(", "))));
             }
         }
         Ok(())
     }
+}
+
+/// A setting's value from JSON, or an error naming the file and the key.
+trait FromSetting: Sized {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<Self>;
+}
+
+impl FromSetting for u32 {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<u32> {
+        x.as_u64().and_then(|u| u32::try_from(u).ok()).ok_or_else(|| Error::input(file, key, "expected a non-negative integer"))
+    }
+}
+
+impl FromSetting for Option<u32> {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<Option<u32>> {
+        u32::from_setting(file, key, x).map(Some)
+    }
+}
+
+impl FromSetting for u64 {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<u64> {
+        x.as_u64().ok_or_else(|| Error::input(file, key, "expected a non-negative integer"))
+    }
+}
+
+impl FromSetting for bool {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<bool> {
+        x.as_bool().ok_or_else(|| Error::input(file, key, "expected true or false"))
+    }
+}
+
+impl FromSetting for f64 {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<f64> {
+        x.as_f64().filter(|f| f.is_finite()).ok_or_else(|| Error::input(file, key, "expected a finite number"))
+    }
+}
+
+impl FromSetting for f32 {
+    fn from_setting(file: &str, key: &str, x: &serde_json::Value) -> Result<f32> {
+        f64::from_setting(file, key, x).map(|v| v as f32)
+    }
+}
+
+/// The one list of settings a config file may set: `SETTINGS` (their names, for messages and
+/// `persona train --help`) and the setter, both from the field names.
+macro_rules! settings {
+    ($($key:ident),* $(,)?) => {
+        pub const SETTINGS: &[&str] = &[$(stringify!($key)),*];
+        impl TrainConfig {
+            /// Sets `key` from `x`; false when there is no such setting.
+            fn apply_setting(&mut self, file: &str, key: &str, x: &serde_json::Value) -> Result<bool> {
+                match key {
+                    $(stringify!($key) => self.$key = FromSetting::from_setting(file, key, x)?,)*
+                    _ => return Ok(false),
+                }
+                Ok(true)
+            }
+        }
+    };
+}
+
+settings!(
+    epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network,
+    refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
+);
+
+/// `persona train --config`'s help: every setting by name.
+pub fn settings_help() -> String {
+    format!("A JSON file overriding training settings: an object with any of {}", SETTINGS.join(", "))
 }
 
 #[derive(Clone, Copy, Debug)]

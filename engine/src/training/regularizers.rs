@@ -14,9 +14,13 @@ pub(super) struct Regularizers {
     /// [N] u32: against the template (hands, face, expressive); [N] f32 vertex weights.
     pub use_template: Buffer,
     pub vertex_weight: Buffer,
+    /// [N] f32 the refined means' Laplacian weights: the vertex weight where the Gaussian does
+    /// not keep its template's shape, else 0 (the release's `(1 - use_template) * weight`).
+    pub refined_weight: Buffer,
     /// The hands towards their `rgb_aux` colours (none when the body has no hands).
     pub hand_rgb: Option<ColorReg>,
-    /// [8] f32 lap_mean, lap_scale (fine + coarse as two slots), lap_rgb, hand_rgb.
+    /// [8] f32 lap_mean, lap_scale (fine + coarse as two slots), lap_rgb, hand_rgb,
+    /// lap_mean_refined.
     pub values: Buffer,
 }
 
@@ -50,6 +54,7 @@ impl Regularizers {
                 vw[i] = 10.0;
             }
         }
+        let refined: Vec<f32> = vw.iter().zip(&use_t).map(|(&w, &u)| if u != 0 { 0.0 } else { w }).collect();
         let hands: Vec<u32> = (0..n as u32).filter(|&i| avatar.parts[i as usize] == crate::body::procedural::PART_HANDS).collect();
         let aux: Vec<f32> = rgb_aux_logits.iter().map(|&l| crate::math::sigmoid(l)).collect();
         Ok(Regularizers {
@@ -58,6 +63,7 @@ impl Regularizers {
             coarse,
             use_template: Buffer::from_slice(dev, "reg.use_template", &use_t)?,
             vertex_weight: Buffer::from_slice(dev, "reg.vertex_weight", &vw)?,
+            refined_weight: Buffer::from_slice(dev, "reg.refined_weight", &refined)?,
             values: Buffer::from_slice(dev, "reg.values", &[0.0f32; 8])?,
         })
     }
