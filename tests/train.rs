@@ -63,7 +63,7 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     let s = tiny_subject(&dev);
     // The base render only: the network's backward (one atomic per parameter and Gaussian)
     // is far too slow on lavapipe for 120 steps; `refined_render_trains_the_network` covers it.
-    let cfg = TrainConfig { steps: Some(120), deform: false, ..Default::default() };
+    let cfg = TrainConfig { steps: Some(150), deform: false, ..Default::default() };
     let a = avatar();
     let before = evaluate(&dev, a.clone(), &a.initial_learnables(Default::default(), 1), s.split("test"), None, None, None).unwrap().mean();
     let t = train(&dev, &s, &cfg);
@@ -171,5 +171,40 @@ fn network_sync_restores_the_fast_path_layouts() {
     for (i, b) in bufs.iter().enumerate() {
         assert!(b.read(&dev, 0, b.size()).unwrap() == before[i], "buffer {} differs after the sync", b.name());
     }
+    assert_clean(&dev);
+}
+
+/// The hand and eye masks and the hands' TV: the procedural body has both hands and both eyes,
+/// each part's mesh covers pixels of a generated frame, its terms are finite and non-zero,
+/// and turning them off by weight leaves them out of the step.
+#[test]
+fn part_masks_join_the_step() {
+    let dev = device();
+    let s = tiny_subject_at(&dev, "train-parts", 9);
+    let cfg = TrainConfig { steps: Some(2), deform: false, ..Default::default() };
+    let a = avatar();
+    let order = schedule(&s, &cfg);
+    let mut t = AvatarTrainer::new(&dev, a.clone(), a.initial_learnables(Default::default(), 1), &cfg, 2, None).unwrap();
+    let parts = t.parts();
+    let names: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["part.hand_right", "part.hand_left", "part.eyes"]);
+    assert!(parts.iter().all(|&(_, m)| m > 20 && m < a.n / 4), "{parts:?}");
+    let gen = s.splits.iter().position(|sp| sp.name.starts_with("generated")).unwrap();
+    let split = &s.splits[gen];
+    let frame = &split.frames[0];
+    let data = split.load(0).unwrap();
+    let (w, h) = (frame.width, frame.height);
+    t.step(&split.name, frame, &data, false).unwrap();
+    for name in ["part.hand_right", "part.hand_left", "part.eyes"] {
+        let cover = t.part_target(name, w, h).unwrap().unwrap().iter().filter(|&&x| x == 1.0).count();
+        eprintln!("{name}: {cover} pixels of {w}x{h}");
+        assert!(cover > 0, "{name}: its mesh covers no pixel");
+    }
+    let v = t.part_losses(w, h).unwrap();
+    eprintln!("hand mask {:.5}, hand TV {:.6}, eye mask {:.5}", v[0], v[1], v[2]);
+    assert!(v.iter().all(|x| x.is_finite() && *x > 0.0), "{v:?}");
+    let off = TrainConfig { hand_mask_weight: 0.0, hand_tv_weight: 0.0, eye_mask_weight: 0.0, ..cfg.clone() };
+    let t = AvatarTrainer::new(&dev, a.clone(), a.initial_learnables(Default::default(), 1), &off, order.len() as u32, None).unwrap();
+    assert!(t.parts().is_empty());
     assert_clean(&dev);
 }

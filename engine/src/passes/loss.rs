@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush};
+use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush, TvLossPush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,6 +31,10 @@ pub enum LossKind {
     /// The release's DepthLoss (scale-invariant log on min-max normalised depths) on one
     /// channel against a [H,W] target (0: invalid).
     DepthSilog,
+    /// The release's TVReg (hand total variation) on the channels where the same render's
+    /// alpha is above `threshold` (0.9): mean squared horizontal plus mean squared vertical
+    /// difference between masked neighbours. It has no target (any buffer will do).
+    Tv { threshold: f32 },
 }
 
 /// One weighted term: `weight * value` enters the total.
@@ -74,7 +78,7 @@ impl Loss {
         let kmax = terms.iter().map(|t| count(t.channels) as u64).max().unwrap_or(1);
         for (i, t) in terms.iter().enumerate() {
             let want = px * count(t.channels) as u64 * 4;
-            if t.target.size() < want {
+            if t.target.size() < want && !matches!(t.kind, LossKind::Tv { .. }) {
                 return Err(Error::Invalid(format!("loss term {i}: target holds {} bytes, {want} expected ([H,W,K] f32)", t.target.size())));
             }
         }
@@ -171,6 +175,24 @@ impl Loss {
                     }
                     let push = DepthSilogPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), value: self.values.gpu_at(4 * i as u64), view, weight: t.weight, _pad: 0 };
                     rec.dispatch(&push, 1u64)?;
+                }
+                LossKind::Tv { threshold } => {
+                    let inv = |k: u32| if k == 0 { 0.0 } else { 1.0 / (view.channels * k) as f32 };
+                    let push = TvLossPush {
+                        image: image.gpu(),
+                        alpha: pp.alpha.gpu(),
+                        v_image: v_image.gpu(),
+                        terms: self.elems.gpu(),
+                        view,
+                        width: w,
+                        threshold: *threshold,
+                        inv_nx: inv(h * (w - 1)),
+                        inv_ny: inv((h - 1) * w),
+                        weight: t.weight,
+                        _pad: 0,
+                    };
+                    rec.dispatch(&push, n)?;
+                    record_sum(rec, &self.elems, n as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
                 LossKind::Ssim => {
                     let prep = SsimPreparePush { image: image.gpu(), target: t.target.gpu(), planes: self.planes.gpu(), view };

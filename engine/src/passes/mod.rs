@@ -6,6 +6,7 @@ pub mod laplacian;
 pub mod loss;
 pub mod lpips;
 pub mod lpips_weights;
+pub mod part_mask;
 pub mod render;
 pub mod render_bwd;
 pub mod skin;

@@ -10,9 +10,10 @@
 //! / 10 at 75%; after the fence the frame's pose takes its Adam step on the CPU. With `deform`
 //! a second, refined render adds the pose-driven network's offsets, with image weight 0.1 and
 //! the same mask weight; its gradients reach the shared learnables and the network and its
-//! triplane through `deform_bwd`. What the step does not do yet (hand and eye masks, seams,
-//! albedo, face patches, the refined-offset Laplacian, hand TV, the inner mouth's colour) is listed in the
-//! README's Training section.
+//! triplane through `deform_bwd`, and its posed means get the refined Laplacian. Each hand and
+//! the eyes are rendered alone against their meshes (`training::parts`: hand and eye masks,
+//! hand TV). What the step does not do yet (seams, albedo, face patches, the inner mouth's
+//! colour) is listed in the README's Training section.
 use super::adam::{Adam, GroupConfig, Schedule};
 use super::fit::psnr;
 use crate::avatar::file::Learnables;
@@ -33,10 +34,15 @@ use crate::math::pose_6d;
 use crate::passes::deform::{pack_params, GpuDeformGrads, GpuDeformNet};
 use crate::passes::laplacian::{LapTerm, Strided};
 use super::regularizers::Regularizers;
+use super::parts::{PartKind, Parts};
+use crate::passes::part_mask::PartWeights;
+use persona_kernels::GuardOrPush;
 pub use super::config::{schedule, TrainConfig, TrainStep};
+
+mod state;
 use crate::passes::render::GpuGaussians;
 use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
-use crate::body::pose::{PoseOptimizer, PoseParams, POSE_VALUES};
+use crate::body::pose::{PoseOptimizer, PoseParams};
 use std::collections::{BTreeMap, HashMap};
 
 const EXP: u32 = 0;
@@ -45,6 +51,16 @@ const SIGMOID: u32 = 1;
 /// levels: / 16 per missing level (see `TrainConfig::lap_mean_weight`).
 fn level_scale(subdivisions: u32) -> f32 {
     16f32.powi(subdivisions as i32 - 2)
+}
+
+/// A part's weights on a frame: each hand's mask at half the release's (its term is the mean
+/// over both hands' channels), on generated frames only, and TV likewise halved; the eyes'
+/// mask on every frame.
+fn part_weights(cfg: &TrainConfig, kind: PartKind, generated: bool) -> PartWeights {
+    match kind {
+        PartKind::Hand => PartWeights { mask: if generated { cfg.hand_mask_weight / 2.0 } else { 0.0 }, tv: cfg.hand_tv_weight / 2.0 },
+        PartKind::Eyes => PartWeights { mask: cfg.eye_mask_weight, tv: 0.0 },
+    }
 }
 
 /// Loss terms: image L1, 1 - SSIM, mask L1, a zero-weight MSE for PSNR, then (with geometry)
@@ -97,6 +113,10 @@ pub struct AvatarTrainer {
     /// [N,3] d loss / d normals (geometry).
     v_normals: Buffer,
     regs: Regularizers,
+    /// Each hand and the eyes rendered alone (their masks and the hands' TV), when on.
+    parts: Option<Parts>,
+    /// [8] u32 the step's guard: set when any render's intersections overflowed.
+    guard: Buffer,
 }
 
 /// The refined render: the network's offsets on top of the mean offsets, its own render and
@@ -180,6 +200,8 @@ impl AvatarTrainer {
             channels,
             v_normals: Buffer::new(dev, "train.v_normals", n as u64 * 12)?,
             regs: Regularizers::new(dev, &avatar, &learn.rgb_aux_logits)?,
+            parts: Parts::new(dev, &avatar, cfg.hand_mask_weight != 0.0 || cfg.hand_tv_weight != 0.0, cfg.eye_mask_weight != 0.0)?,
+            guard: Buffer::new(dev, "train.guard", 32)?,
             grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
@@ -366,6 +388,18 @@ impl AvatarTrainer {
                 }
                 fwd_ref = Some(f);
             }
+            // Each hand and the eyes alone, against their meshes (posed without offsets).
+            let mut part_fwds = Vec::new();
+            if let Some(parts) = &mut self.parts {
+                rec.stage("lbs_fwd");
+                let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: Default::default(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: parts.mesh.gpu(), n: nn, _pad: 0 };
+                rec.dispatch(&push, n)?;
+                let generated = split.starts_with("generated");
+                for (kind, p) in &mut parts.list {
+                    let wt = part_weights(&self.cfg, *kind, generated);
+                    part_fwds.push(p.record(&mut rec, &gpu.posed, &parts.mesh, &cam, &self.grads, wt, self.deterministic)?);
+                }
+            }
             // The colour and scale Laplacians, on the activated values, into their gradients.
             let regs = &self.regs;
             if self.cfg.lap_rgb_weight != 0.0 {
@@ -426,14 +460,27 @@ impl AvatarTrainer {
                 };
                 regs.fine.record(&mut rec, &term, &regs.values, 0)?;
             }
-            self.adam.record_step_guarded(&mut rec, Some(&fwd.isect_state), fwd_ref.as_ref().map(|f| &f.isect_state))?;
+            // Nothing moves when any render's intersections overflowed.
+            rec.stage("guard_or");
+            rec.fill(&self.guard, 0);
+            let states = [Some(&fwd), fwd_ref.as_ref()].into_iter().chain(part_fwds.iter().map(|f| f.as_ref())).flatten();
+            for f in states {
+                rec.dispatch(&GuardOrPush { state: f.isect_state.gpu(), guard: self.guard.gpu() }, 1u64)?;
+            }
+            self.adam.record_step_guarded(&mut rec, Some(&self.guard), None)?;
             let times = rec.submit()?;
-            let base_done = self.renderer.finish(&mut fwd, times.clone())?;
-            let refined_done = match (&mut self.refined, fwd_ref) {
-                (Some(r), Some(mut f)) => r.renderer.finish(&mut f, times.clone())?,
-                _ => true,
-            };
-            if base_done && refined_done {
+            let mut done = self.renderer.finish(&mut fwd, times.clone())?;
+            if let (Some(r), Some(mut f)) = (&mut self.refined, fwd_ref) {
+                done &= r.renderer.finish(&mut f, times.clone())?;
+            }
+            if let Some(parts) = &mut self.parts {
+                for ((_, p), f) in parts.list.iter_mut().zip(part_fwds) {
+                    if let Some(mut f) = f {
+                        done &= p.finish(&mut f, times.clone())?;
+                    }
+                }
+            }
+            if done {
                 break times;
             }
         };
@@ -467,8 +514,15 @@ impl AvatarTrainer {
         if let Some(bad) = r.iter().position(|x| !x.is_finite()) {
             return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours", "hand colour regulariser", "Laplacian of the refined means"][bad].into(), count: 1, step: self.adam.steps() });
         }
+        let parts = self.part_losses(w, h)?;
+        if let Some(bad) = parts.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite { tensor: ["hand mask", "hand total variation", "eye mask"][bad].into(), count: 1, step: self.adam.steps() });
+        }
         let cfg = &self.cfg;
-        let reg = self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
+        let generated = split.starts_with("generated");
+        let hw = part_weights(cfg, PartKind::Hand, generated);
+        let parts = (hw.mask * parts[0] + hw.tv * parts[1] + part_weights(cfg, PartKind::Eyes, generated).mask * parts[2]) as f64;
+        let reg = parts + self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
             + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4];
         Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
@@ -487,6 +541,39 @@ impl AvatarTrainer {
         Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64, refined])
     }
 
+    /// The last step's unweighted part terms at size `w` x `h`: the hands' mask L1 and their
+    /// colours' TV (each the mean of the two hands', as the release's over [2,H,W]), and the
+    /// eyes' mask L1 (0 where a part is absent or off).
+    pub fn part_losses(&self, w: u32, h: u32) -> Result<[f32; 3]> {
+        let mut out = [0.0f32; 3];
+        if let Some(parts) = &self.parts {
+            for (kind, p) in &parts.list {
+                let (m, tv) = p.values(w, h)?;
+                match kind {
+                    PartKind::Hand => {
+                        out[0] += m / 2.0;
+                        out[1] += tv / 2.0;
+                    }
+                    PartKind::Eyes => out[2] = m,
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The parts' renders (name, Gaussians), for figures and tests.
+    pub fn parts(&self) -> Vec<(String, usize)> {
+        self.parts.as_ref().map_or(Vec::new(), |p| p.list.iter().map(|(_, r)| (r.name.clone(), r.len())).collect())
+    }
+
+    /// The last step's mesh coverage of part `name` at `w` x `h`.
+    pub fn part_target(&self, name: &str, w: u32, h: u32) -> Result<Option<Vec<f32>>> {
+        match self.parts.as_ref().and_then(|p| p.list.iter().find(|(_, r)| r.name == name)) {
+            Some((_, r)) => r.target(&self.dev, w, h),
+            None => Ok(None),
+        }
+    }
+
     /// The last step's unweighted geometry terms (depth, normal, segmentation), with geometry.
     pub fn geometry_losses(&self, w: u32, h: u32) -> Result<Option<[f32; 3]>> {
         match self.sizes.get(&(w, h)) {
@@ -496,105 +583,5 @@ impl AvatarTrainer {
             }
             _ => Ok(None),
         }
-    }
-
-    /// Writes the optimiser's state (values, moments, step) to `path` atomically, for `resume`.
-    pub fn save_state(&self, path: &std::path::Path, total_steps: u32) -> Result<()> {
-        let mut st = crate::io::safetensors::SafeTensors::default();
-        for (name, p, m, v) in self.adam.state()? {
-            for (suffix, x) in [("param", p), ("m", m), ("v", v)] {
-                st.insert(&format!("{name}.{suffix}"), &[x.len()], x);
-            }
-        }
-        st.metadata.insert("format".into(), "persona-train-state".into());
-        st.metadata.insert("step".into(), self.adam.steps().to_string());
-        st.metadata.insert("total_steps".into(), total_steps.to_string());
-        st.metadata.insert("seed".into(), self.cfg.seed.to_string());
-        // The refined poses in f64, exactly: each value's bits in hex.
-        let hex = |v: &[f64]| v.iter().map(|x| format!("{:016x}", x.to_bits())).collect::<Vec<_>>();
-        let poses: serde_json::Map<String, serde_json::Value> = self
-            .poses
-            .iter()
-            .map(|(k, p)| (k.clone(), serde_json::json!({ "values": hex(&p.pose.values), "m": hex(&p.m), "v": hex(&p.v), "steps": p.steps })))
-            .collect();
-        st.metadata.insert("poses".into(), serde_json::Value::Object(poses).to_string());
-        st.write(path)
-    }
-
-    /// Continues from `save_state`'s file; returns the steps already taken. The checkpoint
-    /// must come from a run with the same step count and seed (the frame order depends on
-    /// both).
-    pub fn resume(&mut self, path: &std::path::Path, total_steps: u32) -> Result<u32> {
-        let file = path.display().to_string();
-        let st = crate::io::safetensors::SafeTensors::read(path)?;
-        let meta = |k: &str| st.metadata.get(k).cloned().ok_or_else(|| Error::input(&file, format!("__metadata__.{k}"), "missing"));
-        if meta("format")? != "persona-train-state" {
-            return Err(Error::input(&file, "__metadata__.format", "expected persona-train-state"));
-        }
-        for (k, want) in [("total_steps", total_steps.to_string()), ("seed", self.cfg.seed.to_string())] {
-            let got = meta(k)?;
-            if got != want {
-                return Err(Error::input(&file, format!("__metadata__.{k}"), format!("the checkpoint's run had {got}, this one {want}: resume with the same settings")));
-            }
-        }
-        let step: u32 = meta("step")?.parse().map_err(|_| Error::input(&file, "__metadata__.step", "expected a step count"))?;
-        let mut state = Vec::new();
-        for g in self.adam.groups() {
-            let name = &g.config.name;
-            let get = |s: &str| st.get(&file, &format!("{name}.{s}"), &[g.n as usize]).map(|x| x.to_vec());
-            state.push((name.clone(), get("param")?, get("m")?, get("v")?));
-        }
-        self.adam.restore(step, &state)?;
-        self.poses.clear();
-        if let Some(text) = st.metadata.get("poses") {
-            let bad = |k: &str| Error::input(&file, format!("__metadata__.poses.{k}"), format!("expected {POSE_VALUES} hex f64 values and a step count"));
-            let v: serde_json::Value = serde_json::from_str(text).map_err(|_| bad(""))?;
-            for (k, p) in v.as_object().ok_or_else(|| bad(""))? {
-                let vals = |f: &str| -> Result<Vec<f64>> {
-                    let a = p.get(f).and_then(|a| a.as_array()).filter(|a| a.len() == POSE_VALUES).ok_or_else(|| bad(k))?;
-                    a.iter().map(|x| x.as_str().and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits).ok_or_else(|| bad(k))).collect()
-                };
-                let mut o = PoseOptimizer::new(PoseParams { values: vals("values")? }, self.cfg.lr_pose, self.cfg.lr_hands);
-                o.m = vals("m")?;
-                o.v = vals("v")?;
-                o.steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
-                self.poses.insert(k.clone(), o);
-            }
-        }
-        Ok(step)
-    }
-
-    /// The learnables now (the network and the other tensors as they started).
-    pub fn learnables(&self) -> Result<Learnables> {
-        let mut l = self.learn.clone();
-        let n = self.avatar.n;
-        l.mean_offsets = self.adam.group("mean_offsets").param.read_vec(&self.dev, 3 * n)?;
-        l.log_scales = self.adam.group("log_scales").param.read_vec(&self.dev, n)?;
-        l.color_logits = self.adam.group("color_logits").param.read_vec(&self.dev, 3 * n)?;
-        if self.cfg.geometry {
-            let seg: Vec<f32> = self.adam.group("seg_logits").param.read_vec(&self.dev, 3 * n)?;
-            l.seg_colors = seg.iter().map(|&x| crate::math::sigmoid(x)).collect();
-        }
-        if self.refined.is_some() {
-            let g = self.adam.group("network");
-            let flat: Vec<f32> = g.param.read_vec(&self.dev, g.n as usize)?;
-            let mut at = 0;
-            let mut take = |len: usize| {
-                let v = flat[at..at + len].to_vec();
-                at += len;
-                v
-            };
-            for (w, b) in l.net.layers.iter_mut() {
-                *w = take(w.len());
-                *b = take(b.len());
-            }
-            for (gm, bt) in l.net.norms.iter_mut() {
-                *gm = take(gm.len());
-                *bt = take(bt.len());
-            }
-            let t = self.adam.group("triplane");
-            l.net.triplane = t.param.read_vec(&self.dev, t.n as usize)?;
-        }
-        Ok(l)
     }
 }

@@ -61,11 +61,19 @@ pub struct TrainConfig {
     /// (with `deform`), on the Gaussians that do not keep their template's shape, x10 on the
     /// expression boundary; scaled per subdivision level as `lap_mean_weight`.
     pub lap_mean_refined_weight: f32,
+    /// The release's hand and eye masks: each hand's Gaussians rendered alone, their alpha L1
+    /// against the body mesh's hand triangles rasterised (`hand_mask_weight`, 50, generated
+    /// frames only), their colours' total variation inside their own alpha > 0.9
+    /// (`hand_tv_weight`, 100, geometry detached); the eyes' Gaussians likewise against the eye
+    /// triangles (`eye_mask_weight`, 1, every frame).
+    pub hand_mask_weight: f32,
+    pub hand_tv_weight: f32,
+    pub eye_mask_weight: f32,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0 }
     }
 }
 
@@ -148,6 +156,7 @@ macro_rules! settings {
 settings!(
     epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network,
     refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
+    hand_mask_weight, hand_tv_weight, eye_mask_weight,
 );
 
 /// `persona train --config`'s help: every setting by name.

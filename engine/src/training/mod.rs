@@ -4,6 +4,7 @@ pub mod adam;
 pub mod avatar;
 pub mod config;
 pub mod fit;
+pub mod parts;
 pub mod plot;
 pub mod pose_fit;
 mod regularizers;

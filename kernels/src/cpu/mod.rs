@@ -8,6 +8,7 @@ pub mod features;
 pub mod laplacian;
 pub mod lbs;
 pub mod loss;
+pub mod mesh_mask;
 pub mod lpips;
 pub mod normals;
 pub mod project;

@@ -1,0 +1,195 @@
+//! A part of an avatar rendered alone (the release's hand and eye masks): its Gaussians gathered
+//! into a compact set (`gather_rows`), rendered on black, its alpha scored by L1 against the
+//! part's mesh rasterised as a coverage mask (`mesh_mask`) and, for hands, its colours by the
+//! total variation inside its own alpha > 0.9 (`tv_loss`). The release detaches the geometry
+//! from the TV term, so it goes through a second backward whose geometry gradient is dropped;
+//! the mask term's gradient reaches the means and scales. Gradients are scattered back into the
+//! whole avatar's (`gather_rows` scatter-adding), in the caller's recording.
+use super::loss::{Channels, Loss, LossKind, LossTerm};
+use super::render::{Forward, GpuGaussians, Renderer};
+use super::render_bwd::{Cotangents, GpuGradients};
+use crate::device::{Buffer, Device, Recorder, StageTimes};
+use crate::scene::{Camera, RenderSettings, NEAR};
+use crate::Result;
+use persona_kernels::{GatherRowsPush, MeshMaskPush};
+use std::collections::HashMap;
+
+/// A rendered part's alpha and colour terms at one image size.
+struct PartSize {
+    /// [H,W] the mesh's coverage.
+    target: Buffer,
+    mask_loss: Loss,
+    tv_loss: Option<Loss>,
+    cot_mask: Cotangents,
+    cot_tv: Cotangents,
+}
+
+/// One part (a hand, the eyes): which Gaussians, its mesh, and its own render.
+pub struct PartRender {
+    pub name: String,
+    m: u32,
+    idx: Buffer,
+    tris: Buffer,
+    t: u32,
+    compact: GpuGaussians,
+    renderer: Renderer,
+    geo: GpuGradients,
+    col: GpuGradients,
+    tv: bool,
+    settings: RenderSettings,
+    sizes: HashMap<(u32, u32), PartSize>,
+}
+
+/// What one part adds to a step: its terms' weights (0 leaves a term out).
+#[derive(Clone, Copy, Debug)]
+pub struct PartWeights {
+    pub mask: f32,
+    pub tv: f32,
+}
+
+impl PartRender {
+    /// Gaussians `idx` (distinct) and triangles `tris` [T,3] (indices into the whole avatar's
+    /// vertices); `tv`: also the colours' total variation. None when either is empty.
+    pub fn new(dev: &Device, name: &str, idx: &[u32], tris: &[u32], tv: bool) -> Result<Option<PartRender>> {
+        if idx.is_empty() || tris.is_empty() {
+            return Ok(None);
+        }
+        let m = idx.len() as u32;
+        let buf = |what: &str, len: u64| Buffer::new(dev, &format!("{name}.{what}"), len * 4);
+        let compact = GpuGaussians { n: m, channels: 3, means: buf("means", 3 * m as u64)?, sigmas: buf("sigmas", m as u64)?, opacities: buf("opacities", m as u64)?, features: buf("features", 3 * m as u64)? };
+        Ok(Some(PartRender {
+            name: name.into(),
+            m,
+            idx: Buffer::from_slice(dev, &format!("{name}.idx"), idx)?,
+            tris: Buffer::from_slice(dev, &format!("{name}.tris"), tris)?,
+            t: (tris.len() / 3) as u32,
+            compact,
+            renderer: Renderer::new(dev)?,
+            geo: GpuGradients::new(dev, m, 3)?,
+            col: GpuGradients::new(dev, m, 3)?,
+            tv,
+            settings: RenderSettings::persona(3),
+            sizes: HashMap::new(),
+        }))
+    }
+
+    /// Gaussians in the part.
+    pub fn len(&self) -> usize {
+        self.m as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.m == 0
+    }
+
+    /// Records the part's render, terms and backward: `full` is the whole avatar as rendered
+    /// (colours in feature channels 0..3), `mesh` [V,3] the body mesh's vertices (seen through `cam` as the Gaussians),
+    /// `grads` the whole avatar's gradients (added to). None when both weights are 0. The
+    /// returned forward goes to `finish` after the fence.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(&mut self, rec: &mut Recorder, full: &GpuGaussians, mesh: &Buffer, cam: &Camera, grads: &GpuGradients, wt: PartWeights, deterministic: bool) -> Result<Option<Forward>> {
+        if wt.mask == 0.0 && (wt.tv == 0.0 || !self.tv) {
+            return Ok(None);
+        }
+        let (w, h) = (cam.width, cam.height);
+        self.per_size(w, h)?;
+        rec.stage("gather_rows");
+        let c = full.channels;
+        for (src, stride, dst, ch) in [(&full.means, 3, &self.compact.means, 3), (&full.sigmas, 1, &self.compact.sigmas, 1), (&full.opacities, 1, &self.compact.opacities, 1), (&full.features, c, &self.compact.features, 3)] {
+            self.rows(rec, src, stride, dst, ch, ch, false)?;
+        }
+        let ps = self.sizes.get_mut(&(w, h)).expect("made above");
+        rec.stage("mesh_mask");
+        rec.fill(&ps.target, 0);
+        let push = MeshMaskPush {
+            verts: mesh.gpu(),
+            tris: self.tris.gpu(),
+            mask: ps.target.gpu(),
+            rot: std::array::from_fn(|k| cam.rot[k / 3][k % 3] as f32),
+            trans: cam.trans.map(|x| x as f32),
+            fx: cam.fx as f32,
+            fy: cam.fy as f32,
+            cx: cam.cx as f32,
+            cy: cam.cy as f32,
+            near: NEAR as f32,
+            t: self.t,
+            width: w,
+            height: h,
+        };
+        rec.dispatch(&push, self.t as u64 * h as u64)?;
+        let fwd = self.renderer.record_frame(rec, &self.compact, cam, &self.settings)?;
+        ps.mask_loss.set_weight(0, wt.mask);
+        ps.mask_loss.record(rec, &fwd, &ps.cot_mask)?;
+        let geo = wt.mask != 0.0;
+        if geo {
+            self.renderer.record_backward(rec, &fwd, &self.compact, &ps.cot_mask, &mut self.geo, deterministic)?;
+        }
+        let tv = match &mut ps.tv_loss {
+            Some(l) if wt.tv != 0.0 => {
+                l.set_weight(0, wt.tv);
+                l.record(rec, &fwd, &ps.cot_tv)?;
+                self.renderer.record_backward(rec, &fwd, &self.compact, &ps.cot_tv, &mut self.col, deterministic)?;
+                true
+            }
+            _ => false,
+        };
+        rec.stage("gather_rows");
+        if geo {
+            self.rows(rec, &self.geo.means, 3, &grads.means, 3, 3, true)?;
+            self.rows(rec, &self.geo.sigmas, 1, &grads.sigmas, 1, 1, true)?;
+        }
+        if tv {
+            self.rows(rec, &self.col.features, 3, &grads.features, grads.channels, 3, true)?;
+        }
+        Ok(Some(fwd))
+    }
+
+    /// After the fence: whether the part's render is complete (`Renderer::finish`).
+    pub fn finish(&mut self, fwd: &mut Forward, stages: StageTimes) -> Result<bool> {
+        self.renderer.finish(fwd, stages)
+    }
+
+    /// The last step's unweighted (mask L1, total variation) at this size (0 for a term not run).
+    pub fn values(&self, w: u32, h: u32) -> Result<(f32, f32)> {
+        match self.sizes.get(&(w, h)) {
+            Some(ps) => {
+                let tv = match &ps.tv_loss {
+                    Some(l) => l.values()?[0],
+                    None => 0.0,
+                };
+                Ok((ps.mask_loss.values()?[0], tv))
+            }
+            None => Ok((0.0, 0.0)),
+        }
+    }
+
+    /// The mesh's coverage at this size, after a step (for tests and figures).
+    pub fn target(&self, dev: &Device, w: u32, h: u32) -> Result<Option<Vec<f32>>> {
+        self.sizes.get(&(w, h)).map(|ps| ps.target.read_vec(dev, (w * h) as usize)).transpose()
+    }
+
+    /// Gathers `channels` values per listed row from `src` [N,src_stride] into `dst` [M,ch], or
+    /// scatter-adds `src` [M,src_stride] into `dst` [N,dst_stride].
+    #[allow(clippy::too_many_arguments)]
+    fn rows(&self, rec: &mut Recorder, src: &Buffer, src_stride: u32, dst: &Buffer, dst_stride: u32, channels: u32, scatter: bool) -> Result<()> {
+        let push = GatherRowsPush { idx: self.idx.gpu(), src: src.gpu(), dst: dst.gpu(), m: self.m, channels, src_stride, src_offset: 0, dst_stride, dst_offset: 0, scatter: scatter as u32, _pad: 0 };
+        rec.dispatch(&push, self.m as u64 * channels as u64)
+    }
+
+    fn per_size(&mut self, w: u32, h: u32) -> Result<()> {
+        if self.sizes.contains_key(&(w, h)) {
+            return Ok(());
+        }
+        let dev = self.renderer.dev.clone();
+        let target = Buffer::new(&dev, &format!("{}.mesh_mask", self.name), w as u64 * h as u64 * 4)?;
+        let mask_loss = Loss::new(&dev, w, h, vec![LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: target.clone(), weight: 0.0 }])?;
+        let tv_loss = if self.tv {
+            Some(Loss::new(&dev, w, h, vec![LossTerm { kind: LossKind::Tv { threshold: 0.9 }, channels: Channels::Features { first: 0, count: 3 }, target: target.clone(), weight: 0.0 }])?)
+        } else {
+            None
+        };
+        let ps = PartSize { target, mask_loss, tv_loss, cot_mask: Cotangents::new(&dev, w, h, 3)?, cot_tv: Cotangents::new(&dev, w, h, 3)? };
+        self.sizes.insert((w, h), ps);
+        Ok(())
+    }
+}
