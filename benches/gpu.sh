@@ -56,6 +56,7 @@ runs=(
   "frame_1024x576|bench frame --width 1024 --height 576 --frames $frames"
   "frame_deform_512|bench frame --deform --width 512 --height 512 --frames $frames"
   "frame_deform_1024x576|bench frame --deform --width 1024 --height 576 --frames $frames"
+  "deform_bwd_152k|bench deform --backward --frames $steps"
   "train_step|bench train-step --frames $steps"
   "train_step_avatar|bench train-step --avatar --frames $steps"
   "sort_10M|bench sort --keys 10000000 --frames $frames"

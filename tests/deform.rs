@@ -125,13 +125,18 @@ fn gpu_fast_path_matches_the_plain_cpu_evaluation() {
     persona_tests::assert_clean(&dev);
 }
 
-/// The GPU backward of `net` on the case's points, as host tensors.
+/// The GPU backward of `net` on the case's points, as host tensors: the batched path, or with
+/// `plain` the first kernel (atomics per parameter).
 fn gpu_backward(dev: &persona_engine::Device, c: &Case, net: &DeformNet) -> persona_engine::passes::deform::DeformGradsHost {
+    gpu_backward_by(dev, c, net, false, &c.z.arrays["g_offset"].to_f64())
+}
+
+fn gpu_backward_by(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plain: bool, g_offset: &[f64]) -> persona_engine::passes::deform::DeformGradsHost {
     use persona_engine::passes::deform::GpuDeformNet;
     use persona_engine::Buffer;
     let n = c.dominant.len();
     let pose6 = pose_6d(&c.body_pose);
-    let g_off: Vec<f32> = c.z.arrays["g_offset"].to_f64().iter().map(|&x| x as f32).collect();
+    let g_off: Vec<f32> = g_offset.iter().map(|&x| x as f32).collect();
     let g = GpuDeformNet::upload(dev, net, &c.ring).unwrap();
     let points = Buffer::from_slice(dev, "points", &c.points.iter().map(|&x| x as f32).collect::<Vec<f32>>()).unwrap();
     let dominant = Buffer::from_slice(dev, "dominant", &c.dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
@@ -139,7 +144,12 @@ fn gpu_backward(dev: &persona_engine::Device, c: &Case, net: &DeformNet) -> pers
     g.set_pose(dev, &pose6).unwrap();
     let grads = g.gradients(dev, n as u32).unwrap();
     let mut rec = dev.recorder().unwrap();
-    g.record_backward(&mut rec, &points, &dominant, &go, &grads, dev.info().float_atomics).unwrap();
+    if plain {
+        let scratch = g.plain_scratch(dev, n as u32).unwrap();
+        g.record_backward_plain(&mut rec, &points, &dominant, &go, &grads, &scratch, dev.info().float_atomics).unwrap();
+    } else {
+        g.record_backward(&mut rec, &points, &dominant, &go, &grads, dev.info().float_atomics).unwrap();
+    }
     rec.submit().unwrap();
     g.read_gradients(dev, &grads).unwrap()
 }
@@ -154,26 +164,36 @@ fn gpu_backward_matches_the_cpu_twin_and_the_fixtures() {
     for name in ["small_n64_res8_c4.npz", "persona_n2000.npz"] {
         let Some(c) = load(name) else { return };
         let pose6 = pose_6d(&c.body_pose);
-        let want = c.net.backward(&c.points, &c.dominant, &pose6, &c.ring, &c.z.arrays["g_offset"].to_f64());
-        let got = gpu_backward(&dev, &c, &c.net);
-        let check = |what: &str, got: &[f32], want: &[f64], fixture: Option<&str>| {
-            let e = rel_err_norm(&f64s(got), want);
-            assert!(e < 1e-4, "{name} {what}: GPU vs CPU {e:.3e}");
-            if let Some(key) = fixture {
-                let ef = rel_err_norm(&f64s(got), &c.z.arrays[key].to_f64());
-                assert!(ef < 1e-3, "{name} {what}: GPU vs fixture {ef:.3e}");
+        // The plain kernel against the twin and the fixture; the batched one against the twin
+        // without the Gaussians within 1e-5 of a ReLU's kink (persona_n2000 has one at 3e-7,
+        // where float32 may fall on either side: its summation order differs from the plain's).
+        let g_all = c.z.arrays["g_offset"].to_f64();
+        let kinks = c.net.kink_distance(&c.points, &c.dominant, &pose6, &c.ring);
+        let g_smooth: Vec<f64> = g_all.iter().enumerate().map(|(e, &g)| if kinks[e / 3] < 1e-5 { 0.0 } else { g }).collect();
+        for plain in [true, false] {
+            let g_off = if plain { &g_all } else { &g_smooth };
+            let want = c.net.backward(&c.points, &c.dominant, &pose6, &c.ring, g_off);
+            let got = gpu_backward_by(&dev, &c, &c.net, plain, g_off);
+            let name = format!("{name}{}", if plain { " (plain)" } else { "" });
+            let check = |what: &str, got: &[f32], want: &[f64], fixture: Option<&str>| {
+                let e = rel_err_norm(&f64s(got), want);
+                assert!(e < 1e-4, "{name} {what}: GPU vs CPU {e:.3e}");
+                if let (Some(key), true) = (fixture, plain) {
+                    let ef = rel_err_norm(&f64s(got), &c.z.arrays[key].to_f64());
+                    assert!(ef < 1e-3, "{name} {what}: GPU vs fixture {ef:.3e}");
+                }
+            };
+            check("triplane", &got.triplane, &want.triplane, Some("d_triplane"));
+            for (l, ((gw, gb), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
+                check(&format!("W{l}"), gw, ww, Some(&format!("d_W{l}")));
+                check(&format!("b{l}"), gb, wb, Some(&format!("d_b{l}")));
             }
-        };
-        check("triplane", &got.triplane, &want.triplane, Some("d_triplane"));
-        for (l, ((gw, gb), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
-            check(&format!("W{l}"), gw, ww, Some(&format!("d_W{l}")));
-            check(&format!("b{l}"), gb, wb, Some(&format!("d_b{l}")));
+            for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
+                check(&format!("gamma{l}"), gg, wg, Some(&format!("d_gn_gamma{l}")));
+                check(&format!("beta{l}"), gbt, wbt, Some(&format!("d_gn_beta{l}")));
+            }
+            check("pose6d", &got.pose6d, &want.pose6d, None);
         }
-        for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
-            check(&format!("gamma{l}"), gg, wg, Some(&format!("d_gn_gamma{l}")));
-            check(&format!("beta{l}"), gbt, wbt, Some(&format!("d_gn_beta{l}")));
-        }
-        check("pose6d", &got.pose6d, &want.pose6d, None);
     }
     persona_tests::assert_clean(&dev);
 }
@@ -196,5 +216,46 @@ fn gpu_backward_at_every_size() {
         assert!(rel_err_norm(&f64s(&got.triplane), &want.triplane) < 1e-4, "H {hidden} L {hidden_layers}: triplane");
         assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "H {hidden} L {hidden_layers}: pose");
     }
+    persona_tests::assert_clean(&dev);
+}
+
+/// The batched backward over more Gaussians than one batch holds (three batches, the last
+/// partial), every dominant joint including 0, against the CPU twin.
+#[test]
+fn gpu_backward_in_several_batches() {
+    use persona_engine::avatar::network::{init_network, DeformConfig};
+    use persona_engine::passes::deform::{GpuDeformNet, BWD_BATCH};
+    use persona_engine::Buffer;
+    let dev = persona_tests::device();
+    let Some(c) = load("small_n64_res8_c4.npz") else { return };
+    let n = 2 * BWD_BATCH as usize + 301;
+    let mut net = init_network(DeformConfig { channels: 4, res: 8, hidden: 16, hidden_layers: 2 }, 9);
+    let last = net.layers.len() - 1;
+    net.layers[last].0.iter_mut().enumerate().for_each(|(i, w)| *w = ((i % 5) as f64 - 2.0) * 0.2);
+    let points: Vec<f64> = (0..3 * n).map(|e| ((e * 7919) % 1999) as f64 / 999.5 - 1.0).collect();
+    let dominant: Vec<usize> = (0..n).map(|i| (i * 5) % 22).collect();
+    let g_off: Vec<f64> = (0..3 * n).map(|e| ((e as f64) * 0.37).sin()).collect();
+    let pose6 = pose_6d(&c.body_pose);
+    let want = net.backward(&points, &dominant, &pose6, &c.ring, &g_off);
+    let g = GpuDeformNet::upload(&dev, &net, &c.ring).unwrap();
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    let pb = Buffer::from_slice(&dev, "points", &f32s(&points)).unwrap();
+    let db = Buffer::from_slice(&dev, "dominant", &dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
+    let gb = Buffer::from_slice(&dev, "g_offset", &f32s(&g_off)).unwrap();
+    g.set_pose(&dev, &pose6).unwrap();
+    let grads = g.gradients(&dev, n as u32).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    g.record_backward(&mut rec, &pb, &db, &gb, &grads, dev.info().float_atomics).unwrap();
+    rec.submit().unwrap();
+    let got = g.read_gradients(&dev, &grads).unwrap();
+    for (l, ((gw, gbias), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
+        let (ew, eb) = (rel_err_norm(&f64s(gw), ww), rel_err_norm(&f64s(gbias), wb));
+        assert!(ew < 1e-4 && eb < 1e-4, "layer {l}: W {ew:.2e} b {eb:.2e}");
+    }
+    for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
+        assert!(rel_err_norm(&f64s(gg), wg) < 1e-4 && rel_err_norm(&f64s(gbt), wbt) < 1e-4, "norm {l}");
+    }
+    assert!(rel_err_norm(&f64s(&got.triplane), &want.triplane) < 1e-4, "triplane");
+    assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "pose");
     persona_tests::assert_clean(&dev);
 }

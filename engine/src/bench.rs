@@ -346,3 +346,58 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     }
     Ok(BenchReport::from_frames(dev, c0, n, width, height, &times, walls))
 }
+
+/// The deformation network alone on `gaussians` points (the default network, a non-zero output
+/// layer, every dominant joint but 0): the forward (`deform_triplane`, `deform_mlp`) or, with
+/// `backward`, its backward (the batched path, or with `plain` the first per-parameter-atomics
+/// kernel). Returns the report and the GFLOP one frame does.
+pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool, plain: bool) -> Result<(BenchReport, f64)> {
+    use crate::avatar::network::{init_network, DeformConfig};
+    use crate::body::procedural::procedural_body;
+    use crate::passes::deform::GpuDeformNet;
+    let mut net = init_network(DeformConfig::default(), 1);
+    if let Some((w, _)) = net.layers.last_mut() {
+        w.iter_mut().enumerate().for_each(|(i, x)| *x = ((i * 7919) % 17) as f64 * 1e-3 - 8e-3);
+    }
+    let n = gaussians as u32;
+    let mut rng = crate::math::Rng::new(7);
+    let points: Vec<f32> = (0..3 * gaussians).map(|_| rng.f64() as f32 * 2.0 - 1.0).collect();
+    let dominant: Vec<u32> = (0..n).map(|i| 1 + i % 21).collect();
+    let g_offset: Vec<f32> = (0..3 * gaussians).map(|_| rng.f64() as f32 - 0.5).collect();
+    let ring = crate::avatar::ring_masks(&procedural_body().model.parents);
+    let g = GpuDeformNet::upload(dev, &net, &ring)?;
+    g.set_pose(dev, &vec![0.1; 126])?;
+    let pb = Buffer::from_slice(dev, "bench.points", &points)?;
+    let db = Buffer::from_slice(dev, "bench.dominant", &dominant)?;
+    let gb = Buffer::from_slice(dev, "bench.g_offset", &g_offset)?;
+    let h_tri = Buffer::new(dev, "bench.h_tri", gaussians as u64 * g.hidden as u64 * 4)?;
+    let offsets = Buffer::new(dev, "bench.offsets", gaussians as u64 * 12)?;
+    let grads = if backward { Some(g.gradients(dev, n)?) } else { None };
+    let scratch = if backward && plain { Some(g.plain_scratch(dev, n)?) } else { None };
+    let mut times = Vec::new();
+    let mut walls = Vec::new();
+    let mut c0 = dev.counts();
+    for i in 0..frames + 1 {
+        if i == 1 {
+            c0 = dev.counts();
+        }
+        let t0 = std::time::Instant::now();
+        let mut rec = dev.recorder()?.with_timestamps()?;
+        match (&grads, &scratch) {
+            (Some(gr), Some(s)) => g.record_backward_plain(&mut rec, &pb, &db, &gb, gr, s, dev.info().float_atomics)?,
+            (Some(gr), None) => g.record_backward(&mut rec, &pb, &db, &gb, gr, dev.info().float_atomics)?,
+            _ => {
+                g.record_triplane(&mut rec, &pb, &h_tri, n)?;
+                g.record_frame(&mut rec, &h_tri, &db, &offsets, n)?;
+            }
+        }
+        let st = rec.submit()?;
+        if i >= 1 {
+            walls.push(t0.elapsed().as_secs_f64() * 1e3);
+            times.push(st);
+        }
+    }
+    let r = BenchReport::from_frames(dev, c0, gaussians as u64, 0, 0, &times, walls);
+    let flops = if backward { g.backward_flops(gaussians as u64) } else { g.frame_flops(gaussians as u64) + 2.0 * (3 * g.channels * g.hidden) as f64 * gaussians as f64 };
+    Ok((r, flops / 1e9))
+}

@@ -104,6 +104,22 @@ pub enum Which {
         #[arg(long)]
         json: bool,
     },
+    /// The deformation network alone: its forward, or with --backward its backward (the
+    /// batched path; --plain the first kernel, atomics per parameter), with GFLOP/s and the
+    /// share of the device's ceiling (measured in the same run)
+    Deform {
+        /// The full avatar's count by default (the procedural body twice subdivided)
+        #[arg(long, default_value_t = 152_000)]
+        gaussians: usize,
+        #[arg(long)]
+        backward: bool,
+        #[arg(long)]
+        plain: bool,
+        #[arg(long, default_value_t = 3)]
+        frames: u32,
+        #[arg(long)]
+        json: bool,
+    },
     /// The radix sort on random keys
     Sort {
         #[arg(long, default_value_t = 10_000_000)]
@@ -212,6 +228,21 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
                 print!("{}", r.to_table());
                 println!("  conv_fwd {fwd_gflop:.1} GFLOP at {f:.2} GFLOP/s, conv_bwd {bwd_gflop:.1} GFLOP at {b:.2} GFLOP/s");
                 println!("  whole LPIPS {all:.2} GFLOP/s = {:.1}% of the ceiling ({ceiling:.1} GFLOP/s, same run; target 50%)", 100.0 * all / ceiling);
+            }
+        }
+        Which::Deform { gaussians, backward, plain, frames, json } => {
+            anyhow::ensure!(frames > 0 && gaussians > 0, "frames and gaussians must be positive");
+            anyhow::ensure!(backward || !plain, "--plain is the plain backward: give --backward too");
+            let (r, gflop) = persona_engine::bench::bench_deform(dev, gaussians, frames, backward, plain)?;
+            let (_, ceiling) = bench_ceiling(dev, 5)?;
+            let rate = gflop / (r.total_ms * 1e-3);
+            let what = if !backward { "forward" } else if plain { "plain backward" } else { "backward" };
+            if json {
+                let j = r.to_json();
+                println!("{}, \"pass\": \"{what}\", \"gflop\": {gflop:.3}, \"gflops\": {rate:.3}, \"ceiling_gflops\": {ceiling:.3}, \"share_of_ceiling\": {:.4}}}", &j[..j.len() - 1], rate / ceiling);
+            } else {
+                print!("{}", r.to_table());
+                println!("  network {what}: {gflop:.2} GFLOP at {rate:.2} GFLOP/s = {:.1}% of the ceiling ({ceiling:.1} GFLOP/s, same run)", 100.0 * rate / ceiling);
             }
         }
         Which::Soak { frames, width, height, json } => crate::soak::run(dev, frames, width, height, json)?,

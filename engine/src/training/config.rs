@@ -24,9 +24,9 @@ pub struct TrainConfig {
     pub lpips_weight: f32,
     /// The refined render through the pose-driven deformation network (the paper's second
     /// render, image weight `refined_image_weight`, mask weight as the base's). Off by default
-    /// for now: the network's backward (`deform_bwd`) is the plain per-Gaussian evaluation with
-    /// one atomic add per parameter, about 13 s a step on lavapipe for the tiny subject's 9,540
-    /// Gaussians (0.35 s without it).
+    /// for now: the network's backward (`deform_bwd_chain`: each Gaussian through the network
+    /// again and back, scalar loads per lane) makes a step about 8 s on lavapipe for the tiny
+    /// subject's 9,540 Gaussians (0.6 s without it).
     pub deform: bool,
     pub refined_image_weight: f32,
     pub lr_network: f64,

@@ -81,6 +81,23 @@ impl DeformNet {
         out
     }
 
+    /// Per Gaussian, the smallest |gamma x_hat + beta| over every hidden unit: how close it
+    /// sits to a ReLU's kink, where a float32 evaluation may fall on either side.
+    pub fn kink_distance(&self, points: &[f64], dominant: &[usize], pose6: &[f64], ring: &[[u8; POSE_JOINTS]]) -> Vec<f64> {
+        (0..dominant.len())
+            .map(|i| {
+                let p = [points[3 * i], points[3 * i + 1], points[3 * i + 2]];
+                let (_, saved) = self.run(&self.input(p, dominant[i], pose6, ring));
+                let mut best = f64::INFINITY;
+                for (l, (_, xhat, _, _)) in saved.iter().enumerate() {
+                    let (g, b) = &self.norms[l];
+                    best = xhat.iter().enumerate().fold(best, |m, (o, x)| m.min((g[o] * x + b[o]).abs()));
+                }
+                best
+            })
+            .collect()
+    }
+
     /// The layers on one input; returns the output and, per hidden layer, (input, x_hat, sigma, post-ReLU).
     #[allow(clippy::type_complexity)]
     fn run(&self, x0: &[f64]) -> (Vec<f64>, Vec<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)>) {
