@@ -1,10 +1,11 @@
 #version 460
-//! deform_bwd_reduce: one invocation sums a 4x4 block of one outer-product reduction over one
+//! deform_bwd_reduce: one invocation sums an 8x8 block of one outer-product reduction over one
 //! chunk of CHUNK batch rows (`deform_bwd_chain`'s): P[chunk, r, c] = sum over the chunk's rows
 //! b of A(b, r) B(b, c), where A and B are column ranges of the rows, or B is ones (a column
 //! sum) or the one-hot of the row's dominant joint (a per-joint sum). A weight gradient is
 //! such a sum (dz_l^T y_{l-1}); `deform_bwd_sum` adds the chunks in a fixed order, so the
 //! result does not depend on scheduling.
+#extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
@@ -34,25 +35,29 @@ float b_value(uint row, uint b, uint c) {
 
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
-    uint rb = (pc.a_n + 3u) / 4u, cb = (pc.b_n + 3u) / 4u;
+    uint rb = (pc.a_n + 7u) / 8u, cb = (pc.b_n + 7u) / 8u;
     uint chunks = (pc.count + CHUNK - 1u) / CHUNK;
     if (t >= chunks * rb * cb) return;
     uint chunk = t / (rb * cb), blk = t % (rb * cb);
-    uint r0 = 4u * (blk / cb), c0 = 4u * (blk % cb);
-    vec4 acc[4] = vec4[4](vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
+    uint r0 = 8u * (blk / cb), c0 = 8u * (blk % cb);
+    // 8 rows of A by 8 columns of B: 64 sums from 16 loads per batch row.
+    vec4 lo[8], hi[8];
+    [[unroll]] for (uint k = 0u; k < 8u; k++) { lo[k] = vec4(0.0); hi[k] = vec4(0.0); }
     uint end = min(pc.count, (chunk + 1u) * CHUNK);
     for (uint b = chunk * CHUNK; b < end; b++) {
         uint row = b * pc.row_len;
-        vec4 bv = vec4(b_value(row, b, c0), b_value(row, b, c0 + 1u), b_value(row, b, c0 + 2u), b_value(row, b, c0 + 3u));
-        for (uint k = 0u; k < 4u; k++) {
+        vec4 bl = vec4(b_value(row, b, c0), b_value(row, b, c0 + 1u), b_value(row, b, c0 + 2u), b_value(row, b, c0 + 3u));
+        vec4 bh = vec4(b_value(row, b, c0 + 4u), b_value(row, b, c0 + 5u), b_value(row, b, c0 + 6u), b_value(row, b, c0 + 7u));
+        [[unroll]] for (uint k = 0u; k < 8u; k++) {
             float a = r0 + k < pc.a_n ? pc.rows.v[row + pc.a_off + r0 + k] : 0.0;
-            acc[k] += a * bv;
+            lo[k] += a * bl;
+            hi[k] += a * bh;
         }
     }
-    for (uint k = 0u; k < 4u; k++) {
-        for (uint j = 0u; j < 4u; j++) {
+    [[unroll]] for (uint k = 0u; k < 8u; k++) {
+        [[unroll]] for (uint j = 0u; j < 8u; j++) {
             uint r = r0 + k, c = c0 + j;
-            if (r < pc.a_n && c < pc.b_n) pc.partial.v[(chunk * pc.a_n + r) * pc.b_n + c] = acc[k][j];
+            if (r < pc.a_n && c < pc.b_n) pc.partial.v[(chunk * pc.a_n + r) * pc.b_n + c] = j < 4u ? lo[k][j] : hi[k][j - 4u];
         }
     }
 }

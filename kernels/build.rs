@@ -19,7 +19,7 @@ mod reflect;
 const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
-    ("deform_bwd_chain", "deform_bwd_chain_cas", "NO_FLOAT_ATOMICS"),
+    ("deform_bwd_triplane", "deform_bwd_triplane_cas", "NO_FLOAT_ATOMICS"),
     ("write_image", "write_image_rgba16f", "RGBA16F"),
     ("conv_fwd", "conv_fwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),

@@ -51,7 +51,7 @@ pub struct Args {
     #[arg(long, long_help = persona_engine::training::config::settings_help())]
     config: Option<PathBuf>,
     /// Add the paper's refined render through the pose-driven deformation network (image weight
-    /// 0.1); its backward is slow for now (about 8 s a step on lavapipe for a tiny subject)
+    /// 0.1); its backward is slow for now (about 5 s a step on lavapipe for a tiny subject)
     #[arg(long)]
     deform: bool,
     /// Train without LPIPS-VGG (on by default when its weights are installed; costly on lavapipe)

@@ -4,14 +4,14 @@
 //! with weights staged in shared memory (`deform_mlp`). The backward runs in batches of
 //! Gaussians: `deform_bwd_chain` takes each through the network and back and keeps per-layer
 //! rows, `deform_bwd_reduce` and `deform_bwd_sum` turn them into the weight gradients (outer
-//! products summed in chunks, in a fixed order), `deform_bwd_pose` the first layer's pose half;
-//! only the triplane's gradient uses atomics. `record_backward_plain` keeps the first, plain
+//! products summed in chunks, in a fixed order), `deform_bwd_pose` the first layer's pose half,
+//! `deform_bwd_triplane` the triplane's gradient (the only atomics). `record_backward_plain` keeps the first, plain
 //! kernel (every parameter by atomics) as a reference.
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
 use persona_kernels::consts::{self, deform_mlp::MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
-use persona_kernels::{self as k, DeformBwdChainPush, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdSumPush, DeformMlpPush, DeformMlpSpec, DeformPosePush, DeformTriplanePush, NoSpec};
+use persona_kernels::{self as k, DeformBwdChainPush, DeformBwdChainSpec, DeformBwdTriplanePush, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdSumPush, DeformMlpPush, DeformMlpSpec, DeformPosePush, DeformTriplanePush, NoSpec};
 
 /// Gaussians one backward batch takes (its rows: about 58 MB at the default network).
 pub const BWD_BATCH: u32 = 8192;
@@ -89,7 +89,10 @@ impl Layout {
         3 * self.c + 6 * POSE_JOINTS as u32
     }
     fn row_len(&self) -> u32 {
-        4 * self.l * self.h + 3 * self.c + 4 + self.h + 4 * self.l
+        4 * self.l * self.h + 6 * self.c + 4 + self.h + 4 * self.l
+    }
+    fn dtri(&self) -> u32 {
+        self.dout() + 4 + self.h + 4 * self.l
     }
     fn y(&self, l: u32) -> u32 {
         l * self.h
@@ -159,7 +162,7 @@ impl GpuDeformNet {
         let input = 3 * net.channels + 6 * POSE_JOINTS;
         let shapes_ok = layers >= 1
             && net.layers.len() == layers + 1
-            && hidden % GROUPS == 0
+            && hidden % (4 * GROUPS) == 0
             && hidden as u32 <= DEFORM_MAX_HIDDEN
             && layers as u32 <= DEFORM_MAX_LAYERS
             && net.layers[0].0.len() == hidden * input
@@ -171,7 +174,8 @@ impl GpuDeformNet {
         }
         if !shapes_ok {
             return Err(Error::Invalid(format!(
-                "deformation network: 1 to {DEFORM_MAX_LAYERS} hidden layers, all {hidden} wide (a multiple of {GROUPS}, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3"
+                "deformation network: 1 to {DEFORM_MAX_LAYERS} hidden layers, all {hidden} wide (a multiple of {}: {GROUPS} GroupNorm groups of 4-wide vectors, at most {DEFORM_MAX_HIDDEN}), input {input}, output 3",
+                4 * GROUPS
             )));
         }
         let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
@@ -311,7 +315,7 @@ impl GpuDeformNet {
         self.record_pose_half(rec)?;
         let lay = self.layout();
         let (h, l, c) = (lay.h, lay.l, lay.c);
-        let chain = if float_atomics { &k::DEFORM_BWD_CHAIN } else { &k::DEFORM_BWD_CHAIN_CAS };
+        let triplane_kernel = if float_atomics { &k::DEFORM_BWD_TRIPLANE } else { &k::DEFORM_BWD_TRIPLANE_CAS };
         let mut first = 0;
         while first < grads.n {
             let count = (grads.n - first).min(BWD_BATCH);
@@ -320,19 +324,32 @@ impl GpuDeformNet {
                 points: points.gpu(),
                 dominant: dominant.gpu(),
                 h_pose: self.h_pose.gpu(),
-                params: self.params.gpu(),
+                w0: self.w0.gpu(),
                 g_offset: g_offset.gpu(),
                 rows: grads.rows.gpu(),
-                d_triplane: grads.triplane.gpu(),
                 first,
                 count,
                 channels: c,
                 res: self.res,
-                hidden: h,
-                layers: l,
             };
             rec.stage("deform_bwd_chain");
-            rec.dispatch_kernel(chain, &push, &NoSpec, count)?;
+            let w = &self.hidden_w;
+            let uniforms = [(&w[0], 0, UBO_BYTES), (&w[1], 0, UBO_BYTES), (&w[2], 0, UBO_BYTES), (&self.misc, 0, MISC_VEC4 as u64 * 16)];
+            rec.dispatch_uniform(&push, &DeformBwdChainSpec { hidden: h, layers: l, tri4: (3 * c).div_ceil(4) }, &uniforms, count)?;
+            let tri = DeformBwdTriplanePush {
+                points: points.gpu(),
+                dominant: dominant.gpu(),
+                rows: grads.rows.gpu(),
+                d_triplane: grads.triplane.gpu(),
+                first,
+                count,
+                row_len: lay.row_len(),
+                dtri_at: lay.dtri(),
+                channels: c,
+                res: self.res,
+            };
+            rec.stage("deform_bwd_triplane");
+            rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3 * c as u64)?;
             rec.stage("deform_bwd_reduce");
             let p = &grads.params;
             let mut jobs = Vec::new();
@@ -363,7 +380,7 @@ impl GpuDeformNet {
                     b_n: j.b.1,
                     b_mode: j.b.2,
                 };
-                rec.dispatch(&red, chunks as u64 * j.a.1.div_ceil(4) as u64 * j.b.1.div_ceil(4) as u64)?;
+                rec.dispatch(&red, chunks as u64 * j.a.1.div_ceil(8) as u64 * j.b.1.div_ceil(8) as u64)?;
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
             }

@@ -25,8 +25,8 @@ pub struct TrainConfig {
     /// The refined render through the pose-driven deformation network (the paper's second
     /// render, image weight `refined_image_weight`, mask weight as the base's). Off by default
     /// for now: the network's backward (`deform_bwd_chain`: each Gaussian through the network
-    /// again and back, scalar loads per lane) makes a step about 8 s on lavapipe for the tiny
-    /// subject's 9,540 Gaussians (0.6 s without it).
+    /// again and back, at 3% of lavapipe's ceiling) makes a step about 5 s on lavapipe for the
+    /// tiny subject's 9,540 Gaussians (0.55 s without it).
     pub deform: bool,
     pub refined_image_weight: f32,
     pub lr_network: f64,
