@@ -369,6 +369,45 @@ fn expression_moves_the_face_as_the_model_does() {
     assert_clean(&dev);
 }
 
+/// `expr_bwd` against its twin on a random offsets' gradient, and the twin against finite
+/// differences of `expr_fwd` (linear, so exact up to rounding); more expressive Gaussians than
+/// one chunk.
+#[test]
+fn expression_backward_matches_its_twin() {
+    use persona_engine::kernels::cpu::lbs::{expr_bwd, expr_fwd};
+    let body = procedural_body();
+    let a = Avatar::build_with(&body.model, &body.parts, &[], 1).unwrap();
+    let ex = &a.expression;
+    assert!(ex.index.len() > 256, "{} expressive Gaussians", ex.index.len());
+    let mut rng = Rng::new(3);
+    let v: Vec<f64> = (0..3 * a.n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let dirs: Vec<f64> = ex.dirs.iter().map(|&d| d as f64).collect();
+    let want = expr_bwd(ex.count, &ex.index, &dirs, &v);
+    let x: Vec<f64> = (0..ex.count).map(|_| rng.range(-1.0, 1.0)).collect();
+    for c in 0..ex.count {
+        let (mut hi, mut lo) = (x.clone(), x.clone());
+        hi[c] += 0.5;
+        lo[c] -= 0.5;
+        let f = |e: &[f64]| {
+            let mut o = vec![0.0; 3 * a.n];
+            expr_fwd(e, &ex.index, &dirs, &mut o);
+            o.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>()
+        };
+        assert!((f(&hi) - f(&lo) - want[c]).abs() < 1e-9 * want[c].abs().max(1.0), "coefficient {c}");
+    }
+    let dev = device();
+    let gpu = GpuAvatar::upload(&dev, &a).unwrap();
+    assert_eq!(gpu.expression_count(), ex.count);
+    let vb = Buffer::from_slice(&dev, "v_offsets", &v.iter().map(|&x| x as f32).collect::<Vec<f32>>()).unwrap();
+    let gb = Buffer::new(&dev, "v_expr", ex.count as u64 * 4).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    gpu.record_expression_bwd(&mut rec, &vb, &gb).unwrap();
+    rec.submit().unwrap();
+    let got: Vec<f64> = gb.read_vec::<f32>(&dev, ex.count).unwrap().iter().map(|&x| x as f64).collect();
+    assert!(rel_err_norm(&got, &want) < 1e-5, "expr_bwd {:.3e}", rel_err_norm(&got, &want));
+    assert_clean(&dev);
+}
+
 #[test]
 fn pose_backward_matches_finite_differences() {
     use persona_engine::animation::MotionFrame;

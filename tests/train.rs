@@ -93,17 +93,22 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     let zt = train_part(&dev, &s, &cfg, Some(&state), 6);
     let (first, fi) = s.splits.iter().enumerate().find_map(|(si, sp)| (sp.name != "test").then_some((si, 0))).unwrap();
     let recorded = &s.splits[first].frames[fi].smplx.pose;
-    let mut moved = 0;
+    let (mut moved, mut moved_expr) = (0, 0);
     for sp in s.splits.iter().filter(|sp| sp.name != "test") {
         for f in &sp.frames {
             if let Some(p) = tx.pose(&sp.name, f.id) {
                 let q = zt.pose(&sp.name, f.id).expect("the resumed run knows every pose");
                 assert!(p.full_pose.iter().chain(&p.transl).zip(q.full_pose.iter().chain(&q.transl)).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed pose of {}/{} differs", sp.name, f.id);
+                assert!(p.expression.len() == q.expression.len() && p.expression.iter().zip(&q.expression).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed expression of {}/{} differs", sp.name, f.id);
                 moved += (p.full_pose.iter().zip(&f.smplx.pose.full_pose).any(|(a, b)| (a - b).abs() > 1e-6)) as usize;
+                let start = tx.avatar.expression.coefficients(&f.smplx.pose.expression).unwrap();
+                assert_eq!(p.expression.len(), start.len(), "the body model's expression coefficients are refined");
+                moved_expr += (p.expression.iter().zip(&start).any(|(a, b)| (a - b).abs() > 1e-7)) as usize;
             }
         }
     }
     assert!(moved > 0 && recorded.full_pose.iter().all(|x| x.is_finite()), "no pose was refined");
+    assert!(moved_expr > 0, "no expression was refined");
     // A checkpoint of another run is refused, naming the setting.
     let other = TrainConfig { steps: Some(7), ..cfg.clone() };
     let mut t = AvatarTrainer::new(&dev, avatar(), avatar().initial_learnables(Default::default(), 1), &other, 7, None).unwrap();

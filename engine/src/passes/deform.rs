@@ -162,7 +162,7 @@ impl GpuDeformNet {
         let input = 3 * net.channels + 6 * POSE_JOINTS;
         let shapes_ok = layers >= 1
             && net.layers.len() == layers + 1
-            && hidden % (4 * GROUPS) == 0
+            && hidden.is_multiple_of(4 * GROUPS)
             && hidden as u32 <= DEFORM_MAX_HIDDEN
             && layers as u32 <= DEFORM_MAX_LAYERS
             && net.layers[0].0.len() == hidden * input

@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::{ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -48,6 +48,8 @@ struct GpuExpression {
     dirs: Buffer,
     m: u32,
     basis_count: usize,
+    /// [chunks, E] f32 `expr_bwd`'s chunk sums
+    partial: Buffer,
 }
 
 /// Each vertex's incident triangles, in triangle order: (offsets [N+1], faces).
@@ -86,6 +88,7 @@ impl GpuAvatar {
                 dirs: Buffer::from_slice(dev, "expression_dirs", &ex.dirs)?,
                 m: ex.index.len() as u32,
                 basis_count: ex.count,
+                partial: Buffer::new(dev, "expression_partial", (ex.index.len().div_ceil(persona_kernels::consts::expr_bwd::CHUNK as usize) * ex.count).max(1) as u64 * 4)?,
             })
         };
         Ok(GpuAvatar {
@@ -143,6 +146,26 @@ impl GpuAvatar {
         rec.update(&ex.coefficients, 0, bytemuck::cast_slice(&c32));
         let push = ExprFwdPush { expr: ex.coefficients.gpu(), index: ex.index.gpu(), dirs: ex.dirs.gpu(), offsets: offsets.gpu(), m: ex.m, e: c.len() as u32 };
         rec.dispatch(&push, ex.m as u64)
+    }
+
+    /// Expression coefficients the avatar's body model shows (0 without expression directions).
+    pub fn expression_count(&self) -> usize {
+        self.expression.as_ref().map_or(0, |e| e.basis_count)
+    }
+
+    /// Records `expr_bwd`: the expression coefficients' gradient [E] into `grad` from the
+    /// canonical offsets' gradient `v_offsets` [N,3] (a fixed-order sum; nothing without
+    /// expression directions).
+    pub fn record_expression_bwd(&self, rec: &mut Recorder, v_offsets: &Buffer, grad: &Buffer) -> Result<()> {
+        let Some(ex) = &self.expression else { return Ok(()) };
+        rec.stage("expr_bwd");
+        let e = ex.basis_count as u32;
+        let chunks = ex.m.div_ceil(persona_kernels::consts::expr_bwd::CHUNK);
+        for pass in 0..2u32 {
+            let push = ExprBwdPush { index: ex.index.gpu(), dirs: ex.dirs.gpu(), v_offsets: v_offsets.gpu(), partial: ex.partial.gpu(), grad: grad.gpu(), m: ex.m, e, pass, _pad: 0 };
+            rec.dispatch(&push, if pass == 0 { chunks as u64 * e as u64 } else { e as u64 })?;
+        }
+        Ok(())
     }
 
     /// Records `lbs_fwd`: canonical means + offsets to `posed.means`.

@@ -53,6 +53,27 @@ fn level_scale(subdivisions: u32) -> f32 {
     16f32.powi(subdivisions as i32 - 2)
 }
 
+/// Adam over one frame's expression coefficients (eps 1e-15, as the pose's).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct ExprOptimizer {
+    pub values: Vec<f64>,
+    pub m: Vec<f64>,
+    pub v: Vec<f64>,
+    pub steps: u32,
+}
+
+impl ExprOptimizer {
+    fn new(values: Vec<f64>) -> ExprOptimizer {
+        let n = values.len();
+        ExprOptimizer { values, m: vec![0.0; n], v: vec![0.0; n], steps: 0 }
+    }
+
+    fn step(&mut self, grad: &[f64], lr: f64) {
+        self.steps += 1;
+        persona_kernels::cpu::adam::adam_step(&mut self.values, grad, &mut self.m, &mut self.v, self.steps, lr, 0.9, 0.999, 1e-15);
+    }
+}
+
 /// A part's weights on a frame: each hand's mask at half the release's (its term is the mean
 /// over both hands' channels), on generated frames only, and TV likewise halved; the eyes'
 /// mask on every frame.
@@ -105,6 +126,10 @@ pub struct AvatarTrainer {
     refined: Option<Refined>,
     /// Each training frame's refined pose and its optimiser, by `split/id`.
     poses: BTreeMap<String, PoseOptimizer>,
+    /// Each training frame's refined expression coefficients and their Adam state.
+    exprs: BTreeMap<String, ExprOptimizer>,
+    /// [E] f32 the expression coefficients' gradient (`expr_bwd`).
+    v_expr: Buffer,
     /// [55,12] the joint transforms' gradient from the base and the refined render.
     v_transforms: Buffer,
     v_transforms_ref: Buffer,
@@ -191,6 +216,7 @@ impl AvatarTrainer {
         } else {
             None
         };
+        let gpu_expr_count = gpu.expression_count();
         let mut settings = RenderSettings::persona(channels as usize);
         // White behind the colours, -1 behind the normals (the release's), 0 behind the
         // segmentation and the depth.
@@ -215,6 +241,8 @@ impl AvatarTrainer {
             lpips,
             refined,
             poses: BTreeMap::new(),
+            exprs: BTreeMap::new(),
+            v_expr: Buffer::new(dev, "train.v_expr", (gpu_expr_count.max(1) * 4) as u64)?,
             v_transforms: Buffer::new(dev, "train.v_transforms", 55 * 12 * 4)?,
             v_transforms_ref: Buffer::new(dev, "train.v_transforms_refined", 55 * 12 * 4)?,
         })
@@ -258,9 +286,15 @@ impl AvatarTrainer {
         Ok(())
     }
 
-    /// The refined pose of frame `id` of `split` (None before its first step).
+    /// The refined pose of frame `id` of `split`, with its refined expression where those are
+    /// refined (None before its first step).
     pub fn pose(&self, split: &str, id: u64) -> Option<crate::animation::MotionFrame> {
-        self.poses.get(&format!("{split}/{id}")).map(|p| p.pose.to_frame(&crate::animation::MotionFrame::rest()))
+        let key = format!("{split}/{id}");
+        let mut f = self.poses.get(&key).map(|p| p.pose.to_frame(&crate::animation::MotionFrame::rest()))?;
+        if let Some(e) = self.exprs.get(&key) {
+            f.expression = e.values.clone();
+        }
+        Some(f)
     }
 
     /// Writes the frame's targets and sets its geometry terms' weights: 1 on generated
@@ -314,6 +348,13 @@ impl AvatarTrainer {
             (self.avatar.frame_transforms(&frame.smplx.pose.full_pose, frame.smplx.pose.transl), frame.smplx.pose.full_pose.clone())
         };
         let pose6d = pose_6d(&full_pose[3..66]);
+        let refine_expr = self.cfg.refine_poses && self.cfg.refine_expressions && self.gpu.expression_count() > 0;
+        let expression = if refine_expr {
+            let start = self.avatar.expression.coefficients(&frame.smplx.pose.expression)?;
+            self.exprs.entry(key.clone()).or_insert_with(|| ExprOptimizer::new(start)).values.clone()
+        } else {
+            frame.smplx.pose.expression.clone()
+        };
         self.write_targets(split, frame, data)?;
         let n = self.gpu.n as u64;
         let nn = n as u32;
@@ -326,7 +367,7 @@ impl AvatarTrainer {
             rec.stage("activate");
             gpu.record_transforms(&mut rec, &transforms);
             rec.copy(&a.group("mean_offsets").param, 0, &gpu.offsets, 0, n * 12);
-            gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &frame.smplx.pose.expression)?;
+            gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &expression)?;
             rec.dispatch(&ActivateFwdPush { raw: a.group("log_scales").param.gpu(), out_: gpu.posed.sigmas.gpu(), n: nn, mode: EXP }, n)?;
             if !geometry {
                 rec.dispatch(&ActivateFwdPush { raw: a.group("color_logits").param.gpu(), out_: gpu.posed.features.gpu(), n: 3 * nn, mode: SIGMOID }, 3 * n)?;
@@ -447,6 +488,11 @@ impl AvatarTrainer {
                 let mo = &a.group("mean_offsets").grad;
                 rec.dispatch(&AddVectorsPush { a: mo.gpu(), b: r.d_offsets.gpu(), out_: mo.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
             }
+            // The expression's gradient: the canonical offsets' from the renders (before the
+            // Laplacian, which does not see the expression).
+            if refine_expr {
+                gpu.record_expression_bwd(&mut rec, &a.group("mean_offsets").grad, &self.v_expr)?;
+            }
             if self.cfg.lap_mean_weight != 0.0 {
                 let mo = a.group("mean_offsets");
                 let term = LapTerm {
@@ -500,6 +546,14 @@ impl AvatarTrainer {
             }
             let scale = self.adam.schedule.as_ref().map_or(1.0, |s| s.scale(self.adam.steps().saturating_sub(1)));
             pose.step(&g, scale);
+            if refine_expr {
+                let g: Vec<f64> = self.v_expr.read_vec::<f32>(&self.dev, self.gpu.expression_count())?.iter().map(|&x| x as f64).collect();
+                let bad = g.iter().filter(|x| !x.is_finite()).count();
+                if bad > 0 {
+                    return Err(Error::NonFinite { tensor: format!("expression of {key}"), count: bad as u64, step: self.adam.steps() });
+                }
+                self.exprs.get_mut(&key).expect("inserted above").step(&g, self.cfg.lr_pose * scale);
+            }
         }
         let ps = &self.sizes[&(w, h)];
         let v = ps.loss.values()?;

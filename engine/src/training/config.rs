@@ -36,6 +36,10 @@ pub struct TrainConfig {
     pub refine_poses: bool,
     pub lr_pose: f64,
     pub lr_hands: f64,
+    /// With `refine_poses`, refine each training frame's expression coefficients too (the
+    /// release optimises every SMPL-X parameter; rate `lr_pose`): `expr_bwd` gives their
+    /// gradient from the canonical offsets' inside the step, Adam on the CPU after the fence.
+    pub refine_expressions: bool,
     /// The geometry losses on the base render (the release's GeoLoss: depth x 0.01, normal,
     /// segmentation), weighted 1 on generated frames and `geometry_photo_weight` on the photo,
     /// from the frame's maps where it has them. The render then carries ten channels (colour,
@@ -73,7 +77,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0 }
     }
 }
 
@@ -155,7 +159,7 @@ macro_rules! settings {
 
 settings!(
     epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network,
-    refine_poses, lr_pose, lr_hands, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
+    refine_poses, lr_pose, lr_hands, refine_expressions, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
     hand_mask_weight, hand_tv_weight, eye_mask_weight,
 );
 

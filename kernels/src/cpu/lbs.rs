@@ -64,3 +64,18 @@ pub fn expr_fwd(expr: &[f64], index: &[u32], dirs: &[f64], offsets: &mut [f64]) 
         }
     }
 }
+
+/// `expr_bwd`: the gradient [E] of the expression coefficients from the canonical offsets'
+/// gradient `v_offsets` [N,3]: g_c = sum over m of dirs[m,:,c] . v_offsets[index[m]] (`expr_fwd`
+/// is linear in the coefficients).
+pub fn expr_bwd(e: usize, index: &[u32], dirs: &[f64], v_offsets: &[f64]) -> Vec<f64> {
+    let mut g = vec![0.0; e];
+    for (m, &i) in index.iter().enumerate() {
+        for k in 0..3 {
+            for (c, gc) in g.iter_mut().enumerate() {
+                *gc += dirs[(3 * m + k) * e + c] * v_offsets[3 * i as usize + k];
+            }
+        }
+    }
+    g
+}

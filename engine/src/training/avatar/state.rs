@@ -1,6 +1,6 @@
 //! The trainer's state on disk and back: the optimiser's values and moments and the refined
 //! poses (bit-exact, for `--resume`), and the learnables as an avatar file holds them.
-use super::AvatarTrainer;
+use super::{AvatarTrainer, ExprOptimizer};
 use crate::avatar::file::Learnables;
 use crate::body::pose::{PoseOptimizer, PoseParams, POSE_VALUES};
 use crate::{Error, Result};
@@ -26,6 +26,12 @@ impl AvatarTrainer {
             .map(|(k, p)| (k.clone(), serde_json::json!({ "values": hex(&p.pose.values), "m": hex(&p.m), "v": hex(&p.v), "steps": p.steps })))
             .collect();
         st.metadata.insert("poses".into(), serde_json::Value::Object(poses).to_string());
+        let exprs: serde_json::Map<String, serde_json::Value> = self
+            .exprs
+            .iter()
+            .map(|(k, e)| (k.clone(), serde_json::json!({ "values": hex(&e.values), "m": hex(&e.m), "v": hex(&e.v), "steps": e.steps })))
+            .collect();
+        st.metadata.insert("expressions".into(), serde_json::Value::Object(exprs).to_string());
         st.write(path)
     }
 
@@ -67,6 +73,20 @@ impl AvatarTrainer {
                 o.v = vals("v")?;
                 o.steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
                 self.poses.insert(k.clone(), o);
+            }
+        }
+        self.exprs.clear();
+        if let Some(text) = st.metadata.get("expressions") {
+            let count = self.avatar.expression.count;
+            let bad = |k: &str| Error::input(&file, format!("__metadata__.expressions.{k}"), format!("expected {count} hex f64 values and a step count"));
+            let v: serde_json::Value = serde_json::from_str(text).map_err(|_| bad(""))?;
+            for (k, p) in v.as_object().ok_or_else(|| bad(""))? {
+                let vals = |f: &str| -> Result<Vec<f64>> {
+                    let a = p.get(f).and_then(|a| a.as_array()).filter(|a| a.len() == count).ok_or_else(|| bad(k))?;
+                    a.iter().map(|x| x.as_str().and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits).ok_or_else(|| bad(k))).collect()
+                };
+                let steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
+                self.exprs.insert(k.clone(), ExprOptimizer { values: vals("values")?, m: vals("m")?, v: vals("v")?, steps });
             }
         }
         Ok(step)
