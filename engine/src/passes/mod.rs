@@ -2,6 +2,7 @@
 //! inside a frame.
 pub mod color_reg;
 pub mod deform;
+pub mod deform_bwd;
 pub mod laplacian;
 pub mod loss;
 pub mod lpips;
