@@ -3,8 +3,8 @@
 //! non-finite gradient leaves its parameter and moments untouched and is counted, so NaN never
 //! spreads into the parameters and the host can name the tensor after the step. With a guard,
 //! nothing moves when the guard's flag is set (a frame whose intersections overflowed: the
-//! step is redone with grown buffers, from the same parameters); a step over two renders has
-//! two guards.
+//! step is redone with grown buffers, from the same parameters); a step over several renders
+//! folds their flags into one guard first (`guard_or`).
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -16,7 +16,6 @@ layout(push_constant, scalar) uniform Push {
     F32Buf v;         // [n] f32 second moment
     U32Buf bad;       // [1] u32 count of non-finite gradients, accumulated
     U32In  guard;     // [8] u32 a sort's state (overflowed at 6), or 0 for none
-    U32In  guard2;    // [8] u32 another render's, or 0
     uint n;
     float lr;
     float beta1;
@@ -31,7 +30,6 @@ void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (i >= pc.n) return;
     if (uint64_t(pc.guard) != 0ul && pc.guard.v[6] != 0u) return;
-    if (uint64_t(pc.guard2) != 0ul && pc.guard2.v[6] != 0u) return;
     float g = pc.grad.v[i];
     if (isnan(g) || isinf(g)) {
         atomicAdd(pc.bad.v[0], 1u);

@@ -3,7 +3,7 @@
 //! twin on random triangles, `gather_rows` both ways, and a whole `PartRender` against the same
 //! pieces composed by hand (the subset rendered directly, its cotangents from the CPU twins).
 use persona_engine::io::npz::{Dim, Npz};
-use persona_engine::kernels::cpu::mesh_mask::{gather_rows, mesh_mask, scatter_add_rows, tv_loss, Pinhole};
+use persona_engine::kernels::cpu::mesh_mask::{gather_rows, mesh_mask, scatter_add_rows, tv_loss};
 use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::part_mask::{PartRender, PartWeights};
 use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
@@ -126,7 +126,7 @@ fn mesh_mask_matches_its_twin() {
             }
             tris.extend([base, base + 1 + (k % 2) as u32, base + 2 - (k % 2) as u32]);
         }
-        let pin = Pinhole { rot: cam.rot, trans: cam.trans, fx: cam.fx, fy: cam.fy, cx: cam.cx, cy: cam.cy, near: 0.01, width: w, height: h };
+        let pin = cam.view(&RenderSettings::persona(3));
         let (want, ambiguous) = mesh_mask(&verts, &tris, &pin, 1e-3);
         let covered = want.iter().filter(|&&m| m == 1.0).count();
         assert!(covered > 0 && covered < want.len(), "{w}x{h}: a mask with both values ({covered})");
@@ -196,7 +196,7 @@ fn part_render_equals_its_pieces_composed() {
     let img = fs.images().unwrap();
     let px = (w * h) as usize;
     let v64: Vec<f64> = verts.iter().map(|&x| x as f64).collect();
-    let pin = Pinhole { rot: cam.rot, trans: cam.trans, fx: cam.fx, fy: cam.fy, cx: cam.cx, cy: cam.cy, near: 0.01, width: w, height: h };
+    let pin = cam.view(&RenderSettings::persona(3));
     let (target, ambiguous) = mesh_mask(&v64, &tris, &pin, 1e-3);
     assert!(!ambiguous.iter().any(|&a| a), "no pixel centre on the mesh's edges");
     assert_eq!(part.target(&dev, w, h).unwrap().unwrap().iter().map(|&x| x as f64).collect::<Vec<_>>(), target);

@@ -105,7 +105,7 @@ impl PartRender {
             verts: mesh.gpu(),
             tris: self.tris.gpu(),
             mask: ps.target.gpu(),
-            rot: std::array::from_fn(|k| cam.rot[k / 3][k % 3] as f32),
+            rot: cam.rotation_row_major().map(|v| v as f32),
             trans: cam.trans.map(|x| x as f32),
             fx: cam.fx as f32,
             fy: cam.fy as f32,

@@ -88,13 +88,9 @@ impl Adam {
 
     /// Records one step of every group (gradients must be in place before it runs). With a
     /// `guard` (a sort's state), the step moves nothing when that sort overflowed, so the
-    /// caller can record it again; `finish_step` counts it once it has run.
+    /// caller can record it again; `finish_step` counts it once it has run. A step over several
+    /// renders passes one guard they all fold into (`guard_or`).
     pub fn record_step(&mut self, rec: &mut Recorder, guard: Option<&Buffer>) -> Result<()> {
-        self.record_step_guarded(rec, guard, None)
-    }
-
-    /// `record_step` for a step over two renders: nothing moves when either sort overflowed.
-    pub fn record_step_guarded(&mut self, rec: &mut Recorder, guard: Option<&Buffer>, guard2: Option<&Buffer>) -> Result<()> {
         let t = self.step + 1;
         let scale = self.schedule.map_or(1.0, |s| s.scale(t - 1));
         rec.stage("adam_step");
@@ -108,7 +104,6 @@ impl Adam {
                 v: g.v.gpu(),
                 bad: self.bad.gpu_at(4 * i as u64),
                 guard: guard.map_or(Default::default(), |b| b.gpu()),
-                guard2: guard2.map_or(Default::default(), |b| b.gpu()),
                 n: g.n,
                 lr: (c.lr * scale) as f32,
                 beta1: c.beta1 as f32,

@@ -513,7 +513,7 @@ impl AvatarTrainer {
             for f in states {
                 rec.dispatch(&GuardOrPush { state: f.isect_state.gpu(), guard: self.guard.gpu() }, 1u64)?;
             }
-            self.adam.record_step_guarded(&mut rec, Some(&self.guard), None)?;
+            self.adam.record_step(&mut rec, Some(&self.guard))?;
             let times = rec.submit()?;
             let mut done = self.renderer.finish(&mut fwd, times.clone())?;
             if let (Some(r), Some(mut f)) = (&mut self.refined, fwd_ref) {

@@ -1,25 +1,13 @@
 //! CPU twins of the part-mask kernels: `mesh_mask` (a mesh rasterised as a coverage mask, the
 //! release's `pix_to_face != -1`), `tv_loss` (its TVReg on a masked image) and `gather_rows`.
 
-/// The camera of `mesh_mask`: x_cam = rot x + trans, then the pinhole.
-#[derive(Clone, Copy, Debug)]
-pub struct Pinhole {
-    pub rot: [[f64; 3]; 3],
-    pub trans: [f64; 3],
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub near: f64,
-    pub width: u32,
-    pub height: u32,
-}
+use super::View;
 
-/// Coverage of triangles `tris` [T,3] over `verts` [V,3]: [H,W] 1 where a pixel
+/// Coverage of triangles `tris` [T,3] over `verts` [V,3] seen through `cam` (its filters unused): [H,W] 1 where a pixel
 /// centre lies inside some triangle (edges included, either winding), else 0; a triangle with
 /// a vertex at z <= near covers nothing. Also [H,W] `ambiguous`: pixels whose centre lies within
 /// `eps` pixels of a covering triangle's edge line, where float32 may decide either way.
-pub fn mesh_mask(verts: &[f64], tris: &[u32], cam: &Pinhole, eps: f64) -> (Vec<f64>, Vec<bool>) {
+pub fn mesh_mask(verts: &[f64], tris: &[u32], cam: &View, eps: f64) -> (Vec<f64>, Vec<bool>) {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let mut mask = vec![0.0; w * h];
     let mut ambiguous = vec![false; w * h];

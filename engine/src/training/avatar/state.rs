@@ -18,20 +18,10 @@ impl AvatarTrainer {
         st.metadata.insert("step".into(), self.adam.steps().to_string());
         st.metadata.insert("total_steps".into(), total_steps.to_string());
         st.metadata.insert("seed".into(), self.cfg.seed.to_string());
-        // The refined poses in f64, exactly: each value's bits in hex.
-        let hex = |v: &[f64]| v.iter().map(|x| format!("{:016x}", x.to_bits())).collect::<Vec<_>>();
-        let poses: serde_json::Map<String, serde_json::Value> = self
-            .poses
-            .iter()
-            .map(|(k, p)| (k.clone(), serde_json::json!({ "values": hex(&p.pose.values), "m": hex(&p.m), "v": hex(&p.v), "steps": p.steps })))
-            .collect();
-        st.metadata.insert("poses".into(), serde_json::Value::Object(poses).to_string());
-        let exprs: serde_json::Map<String, serde_json::Value> = self
-            .exprs
-            .iter()
-            .map(|(k, e)| (k.clone(), serde_json::json!({ "values": hex(&e.values), "m": hex(&e.m), "v": hex(&e.v), "steps": e.steps })))
-            .collect();
-        st.metadata.insert("expressions".into(), serde_json::Value::Object(exprs).to_string());
+        let poses = self.poses.iter().map(|(k, p)| (k, AdamState { values: &p.pose.values, m: &p.m, v: &p.v, steps: p.steps }));
+        st.metadata.insert("poses".into(), states_json(poses));
+        let exprs = self.exprs.iter().map(|(k, e)| (k, AdamState { values: &e.values, m: &e.m, v: &e.v, steps: e.steps }));
+        st.metadata.insert("expressions".into(), states_json(exprs));
         st.write(path)
     }
 
@@ -60,34 +50,14 @@ impl AvatarTrainer {
         }
         self.adam.restore(step, &state)?;
         self.poses.clear();
-        if let Some(text) = st.metadata.get("poses") {
-            let bad = |k: &str| Error::input(&file, format!("__metadata__.poses.{k}"), format!("expected {POSE_VALUES} hex f64 values and a step count"));
-            let v: serde_json::Value = serde_json::from_str(text).map_err(|_| bad(""))?;
-            for (k, p) in v.as_object().ok_or_else(|| bad(""))? {
-                let vals = |f: &str| -> Result<Vec<f64>> {
-                    let a = p.get(f).and_then(|a| a.as_array()).filter(|a| a.len() == POSE_VALUES).ok_or_else(|| bad(k))?;
-                    a.iter().map(|x| x.as_str().and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits).ok_or_else(|| bad(k))).collect()
-                };
-                let mut o = PoseOptimizer::new(PoseParams { values: vals("values")? }, self.cfg.lr_pose, self.cfg.lr_hands);
-                o.m = vals("m")?;
-                o.v = vals("v")?;
-                o.steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
-                self.poses.insert(k.clone(), o);
-            }
+        for (k, values, m, v, steps) in read_states(&file, &st.metadata, "poses", POSE_VALUES)? {
+            let mut o = PoseOptimizer::new(PoseParams { values }, self.cfg.lr_pose, self.cfg.lr_hands);
+            (o.m, o.v, o.steps) = (m, v, steps);
+            self.poses.insert(k, o);
         }
         self.exprs.clear();
-        if let Some(text) = st.metadata.get("expressions") {
-            let count = self.avatar.expression.count;
-            let bad = |k: &str| Error::input(&file, format!("__metadata__.expressions.{k}"), format!("expected {count} hex f64 values and a step count"));
-            let v: serde_json::Value = serde_json::from_str(text).map_err(|_| bad(""))?;
-            for (k, p) in v.as_object().ok_or_else(|| bad(""))? {
-                let vals = |f: &str| -> Result<Vec<f64>> {
-                    let a = p.get(f).and_then(|a| a.as_array()).filter(|a| a.len() == count).ok_or_else(|| bad(k))?;
-                    a.iter().map(|x| x.as_str().and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits).ok_or_else(|| bad(k))).collect()
-                };
-                let steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
-                self.exprs.insert(k.clone(), ExprOptimizer { values: vals("values")?, m: vals("m")?, v: vals("v")?, steps });
-            }
+        for (k, values, m, v, steps) in read_states(&file, &st.metadata, "expressions", self.avatar.expression.count)? {
+            self.exprs.insert(k, ExprOptimizer { values, m, v, steps });
         }
         Ok(step)
     }
@@ -125,4 +95,39 @@ impl AvatarTrainer {
         }
         Ok(l)
     }
+}
+
+/// One CPU-side Adam state (a frame's pose or expression) as a checkpoint holds it.
+struct AdamState<'a> {
+    values: &'a [f64],
+    m: &'a [f64],
+    v: &'a [f64],
+    steps: u32,
+}
+
+/// Per-frame states as a JSON object, f64 exactly: each value's bits in hex.
+fn states_json<'a>(states: impl Iterator<Item = (&'a String, AdamState<'a>)>) -> String {
+    let hex = |v: &[f64]| v.iter().map(|x| format!("{:016x}", x.to_bits())).collect::<Vec<_>>();
+    let map: serde_json::Map<String, serde_json::Value> =
+        states.map(|(k, s)| (k.clone(), serde_json::json!({ "values": hex(s.values), "m": hex(s.m), "v": hex(s.v), "steps": s.steps }))).collect();
+    serde_json::Value::Object(map).to_string()
+}
+
+/// `states_json`'s states back from metadata entry `key` (none when it is absent): per frame,
+/// `len` values, moments and the step count; anything else is an error naming the frame.
+#[allow(clippy::type_complexity)]
+fn read_states(file: &str, meta: &std::collections::BTreeMap<String, String>, key: &str, len: usize) -> Result<Vec<(String, Vec<f64>, Vec<f64>, Vec<f64>, u32)>> {
+    let Some(text) = meta.get(key) else { return Ok(Vec::new()) };
+    let bad = |k: &str| Error::input(file, format!("__metadata__.{key}.{k}"), format!("expected {len} hex f64 values and a step count"));
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|_| bad(""))?;
+    let mut out = Vec::new();
+    for (k, p) in v.as_object().ok_or_else(|| bad(""))? {
+        let vals = |f: &str| -> Result<Vec<f64>> {
+            let a = p.get(f).and_then(|a| a.as_array()).filter(|a| a.len() == len).ok_or_else(|| bad(k))?;
+            a.iter().map(|x| x.as_str().and_then(|s| u64::from_str_radix(s, 16).ok()).map(f64::from_bits).ok_or_else(|| bad(k))).collect()
+        };
+        let steps = p.get("steps").and_then(|s| s.as_u64()).and_then(|s| u32::try_from(s).ok()).ok_or_else(|| bad(k))?;
+        out.push((k.clone(), vals("values")?, vals("m")?, vals("v")?, steps));
+    }
+    Ok(out)
 }
