@@ -10,20 +10,20 @@ layout(local_size_x = 256) in;
 layout(push_constant, scalar) uniform Push {
     U32In  idx;          // [M] u32 listed Gaussians
     F32In  rgb;          // [N,stride] f32 colours (channels 0..2)
-    F32In  target;       // [N,3] f32 detached target
+    F32In  target;       // [N,target_stride] f32 detached target (channels 0..2)
     F32Buf terms;        // out [M*3] f32 r^2
     F32Buf v_rgb;        // [N,stride] f32 gradient, added to
     uint m;
     uint stride;
     float scale;         // weight * 2 / (3 M)
-    uint _pad;
+    uint target_stride;
 } pc;
 
 void main() {
     uint e = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (e >= 3u * pc.m) return;
     uint i = pc.idx.v[e / 3u], c = e % 3u;
-    float r = pc.rgb.v[i * pc.stride + c] - pc.target.v[3u * i + c];
+    float r = pc.rgb.v[i * pc.stride + c] - pc.target.v[i * pc.target_stride + c];
     pc.terms.v[e] = r * r;
     pc.v_rgb.v[i * pc.stride + c] += pc.scale * r;
 }

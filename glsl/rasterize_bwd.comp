@@ -20,6 +20,10 @@ const uint ITEMS_PER_GROUP_Y = TILE;
 
 layout(constant_id = 0) const uint CHANNELS = 3u;
 layout(constant_id = 1) const bool DETERMINISTIC = false;
+// Only the first GEOMETRY_CHANNELS channels' cotangents reach the geometry (uv, conic,
+// opacity): the later ones are rendered with the geometry detached (the training render's
+// auxiliary colours), so they only give their features' gradient.
+layout(constant_id = 2) const uint GEOMETRY_CHANNELS = 16u;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;
@@ -127,8 +131,10 @@ void main() {
                     float fc = sh_feat[jj * CHANNELS + c];
                     float gc = g_feat[x * CHANNELS + c];
                     part_f[c] += w * gc;
-                    v_alpha += gc * (T[x] * fc - (behind[x * CHANNELS + c] + T_final[x] * f.background[c]) * ra);
-                    behind[x * CHANNELS + c] += w * fc;
+                    if (c < GEOMETRY_CHANNELS) {
+                        v_alpha += gc * (T[x] * fc - (behind[x * CHANNELS + c] + T_final[x] * f.background[c]) * ra);
+                        behind[x * CHANNELS + c] += w * fc;
+                    }
                 }
                 v_alpha += g_alpha[x] * T_final[x] * ra;
                 v_alpha += g_depth[x] * (T[x] * b.z - behind_z[x] * ra);

@@ -1,7 +1,9 @@
 #version 460
 //! ssim_map: one invocation takes one (pixel, channel) of the blurred statistics, writes the
 //! SSIM map value (kept for the reduction) and the map's partial derivatives with respect to
-//! the blurred x, x^2 and x y, which blurred again give the gradient (ssim_grad).
+//! the blurred x, x^2 and x y, which blurred again give the gradient (ssim_grad). With a
+//! weight map w (the photo's seams), the map is 1 - w (1 - SSIM), so the term's loss
+//! 1 - mean(map) is the release's mean(w (1 - SSIM)), and the partials are scaled by w.
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -10,8 +12,11 @@ layout(push_constant, scalar) uniform Push {
     F32In  stats;    // [K,5,H,W] f32 blurred x, y, x^2, y^2, x y
     F32Buf map;      // out [K,H,W] f32
     F32Buf partials; // out [K,3,H,W] f32 dm/dmu_x (total), dm/dE[x^2], dm/dE[xy]
+    F32In  weight;   // [H,W] f32 per-pixel weight (read when weighted)
     uint pixels;
     uint channels;
+    uint weighted;
+    uint _pad;
 } pc;
 
 const float C1 = 0.0001;
@@ -30,12 +35,13 @@ void main() {
     float A = 2.0 * ux * uy + C1, B = 2.0 * sxy + C2;
     float Cd = ux * ux + uy * uy + C1, D = sxx + syy + C2;
     float m = A * B / (Cd * D);
-    pc.map.v[i] = m;
+    float w = pc.weighted != 0u ? pc.weight.v[p] : 1.0;
+    pc.map.v[i] = pc.weighted != 0u ? 1.0 - w + w * m : m;
     float dm_dux = 2.0 * uy * B / (Cd * D) - m * 2.0 * ux / Cd;
     float dm_dsxx = -m / D;
     float dm_dsxy = 2.0 * A / (Cd * D);
     uint o = k * 3u * P + p;
-    pc.partials.v[o] = dm_dux - 2.0 * ux * dm_dsxx - uy * dm_dsxy;
-    pc.partials.v[o + P] = dm_dsxx;
-    pc.partials.v[o + 2u * P] = dm_dsxy;
+    pc.partials.v[o] = w * (dm_dux - 2.0 * ux * dm_dsxx - uy * dm_dsxy);
+    pc.partials.v[o + P] = w * dm_dsxx;
+    pc.partials.v[o + 2u * P] = w * dm_dsxy;
 }

@@ -99,6 +99,47 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
     assert_clean(&dev);
 }
 
+/// Channels past `geometry_channels` (the training render's auxiliary colour and seam map)
+/// give their features' gradient but none to the geometry: the GPU against the twin, and the
+/// twin against a full backward whose cotangent on those channels is zero.
+#[test]
+fn detached_channels_reach_only_their_features() {
+    use persona_engine::kernels::cpu::render::render_backward_detached;
+    let dev = device();
+    let mut renderer = Renderer::new(&dev).unwrap();
+    let mut rng = Rng::new(41);
+    let (channels, geo) = (16usize, 10usize);
+    let (g, cam) = random_scene(&mut rng, SceneKind { n: 300, channels, width: 72, height: 56, edge_cases: true, rotated: true });
+    let s = settings(0, channels, &mut rng);
+    let px = (cam.width * cam.height) as usize;
+    let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let view = cam.view(&s);
+    let want = render_backward_detached(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, geo, &s.background, &gf, &ga, &gd);
+    let zeroed: Vec<f32> = gf.iter().enumerate().map(|(i, &x)| if i % channels >= geo { 0.0 } else { x }).collect();
+    let full = render_backward_reference(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &zeroed, &ga, &gd);
+    let plain = render_backward_reference(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
+    assert!(rel_err_norm(&want.means, &full.means) < 1e-12 && rel_err_norm(&want.opacities, &full.opacities) < 1e-12, "the detached channels add no geometry gradient");
+    assert!(rel_err_norm(&want.features, &plain.features) < 1e-12, "their features' gradient is unchanged");
+    assert!(rel_err_norm(&want.means, &plain.means) > 1e-3, "the case has detached cotangents that would move the geometry");
+    let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+    let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
+    let mut cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
+    cot.geometry_channels = geo as u32;
+    let groups = tie_groups(&g);
+    for deterministic in [false, true] {
+        let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
+        renderer.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
+        let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
+        for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
+            let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
+            assert!(e <= 1e-3, "deterministic={deterministic} {name}: {e:.3e}");
+        }
+    }
+    assert_clean(&dev);
+}
+
 #[test]
 fn deterministic_gradients_are_bitwise_repeatable() {
     let dev = device();

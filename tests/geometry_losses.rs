@@ -125,50 +125,95 @@ fn gpu_geometry_losses_match_the_fixtures() {
     assert_clean(&dev);
 }
 
-/// `pack_features` and `unpack_features_bwd` on the GPU against their twins, and the twin's
-/// backward against central differences.
+/// `pack_features` and `unpack_features_bwd` on the GPU against their twins (the auxiliary
+/// channels' gradient to `rgb_aux` and, on the photo, to the colour), and the twin's backward
+/// against central differences.
 #[test]
 fn packed_features_match_their_twins() {
-    use persona_engine::kernels::cpu::features::{pack_features, unpack_features_bwd};
+    use persona_engine::kernels::cpu::features::{pack_features, unpack_features_bwd, PackInputs, CHANNELS};
     use persona_engine::kernels::{PackFeaturesPush, UnpackFeaturesBwdPush};
     let dev = device();
     let mut rng = persona_tests::Rng::new(21);
     let n = 1000usize;
     let mut r = |k: usize, a: f64| (0..k).map(|_| rng.range(-a, a)).collect::<Vec<f64>>();
-    let (cl, sl, nr, mn, vf) = (r(3 * n, 3.0), r(3 * n, 3.0), r(3 * n, 1.0), r(3 * n, 2.0), r(10 * n, 1.0));
+    // colour, segmentation, aux logits, normals, posed means, template points, offsets.
+    let ins: Vec<Vec<f64>> = [3.0, 3.0, 3.0, 1.0, 2.0, 1.0, 0.05].iter().map(|&a| r(3 * n, a)).collect();
+    let vf = r(CHANNELS * n, 1.0);
+    let (centre, inv_half) = ([0.1, -0.3, 0.05], 0.5);
+    let inputs = |v: &[Vec<f64>]| {
+        let p = |k: usize| v[k].clone();
+        (p(0), p(1), p(2), p(3), p(4), p(5), p(6))
+    };
+    let pack = |v: &[Vec<f64>]| {
+        let (a, b, c, d, e, f, g) = inputs(v);
+        pack_features(&PackInputs { color_logits: &a, seg_logits: &b, aux_logits: &c, normals: &d, means: &e, canonical: &f, offsets: &g }, centre, inv_half)
+    };
     let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
     let b = |name: &str, v: &[f64]| Buffer::from_slice(&dev, name, &f32s(v)).unwrap();
-    let (bcl, bsl, bnr, bmn, bvf) = (b("cl", &cl), b("sl", &sl), b("nr", &nr), b("mn", &mn), b("vf", &vf));
-    let feats = Buffer::new(&dev, "features", 40 * n as u64).unwrap();
-    let out: Vec<Buffer> = (0..3).map(|k| Buffer::new(&dev, &format!("out{k}"), 12 * n as u64).unwrap()).collect();
-    let vm = b("vm", &vec![0.5; 3 * n]);
-    let mut rec = dev.recorder().unwrap();
-    rec.dispatch(&PackFeaturesPush { color_logits: bcl.gpu(), seg_logits: bsl.gpu(), normals: bnr.gpu(), means: bmn.gpu(), features: feats.gpu(), n: n as u32, _pad: 0 }, n as u64).unwrap();
-    rec.dispatch(&UnpackFeaturesBwdPush { features: feats.gpu(), v_features: bvf.gpu(), v_color: out[0].gpu(), v_seg: out[1].gpu(), v_normals: out[2].gpu(), v_means: vm.gpu(), n: n as u32, _pad: 0 }, n as u64).unwrap();
-    rec.submit().unwrap();
-    let read = |buf: &Buffer, k: usize| buf.read_vec::<f32>(&dev, k).unwrap().iter().map(|&x| x as f64).collect::<Vec<f64>>();
-    let want = pack_features(&cl, &sl, &nr, &mn);
-    let got = read(&feats, 10 * n);
-    assert!(rel_err_norm(&got, &want) < 1e-6, "pack_features");
-    let (vc, vs, vn, vmz) = unpack_features_bwd(&want, &vf);
-    assert!(rel_err_norm(&read(&out[0], 3 * n), &vc) < 1e-5, "colour logits");
-    assert!(rel_err_norm(&read(&out[1], 3 * n), &vs) < 1e-5, "segmentation logits");
-    assert!(rel_err_norm(&read(&out[2], 3 * n), &vn) < 1e-6, "normals");
-    let vm_want: Vec<f64> = vmz.iter().map(|x| x + 0.5).collect();
-    assert!(rel_err_norm(&read(&vm, 3 * n), &vm_want) < 1e-6, "means (added)");
-    // Central differences of sum(v * pack) on a few entries of each input.
-    let loss = |cl: &[f64], sl: &[f64], nr: &[f64], mn: &[f64]| pack_features(cl, sl, nr, mn).iter().zip(&vf).map(|(a, b)| a * b).sum::<f64>();
-    let h = 1e-6;
-    for i in [0usize, 7, 2998] {
-        let fd = |which: usize| {
-            let mut ins = [cl.clone(), sl.clone(), nr.clone(), mn.clone()];
-            ins[which][i] += h;
-            let up = loss(&ins[0], &ins[1], &ins[2], &ins[3]);
-            ins[which][i] -= 2.0 * h;
-            (up - loss(&ins[0], &ins[1], &ins[2], &ins[3])) / (2.0 * h)
+    let bin: Vec<Buffer> = ins.iter().enumerate().map(|(k, v)| b(&format!("in{k}"), v)).collect();
+    let bvf = b("vf", &vf);
+    let feats = Buffer::new(&dev, "features", 4 * (CHANNELS * n) as u64).unwrap();
+    let want = pack(&ins);
+    for aux_to_color in [false, true] {
+        let out: Vec<Buffer> = (0..4).map(|k| Buffer::new(&dev, &format!("out{k}"), 12 * n as u64).unwrap()).collect();
+        let vm = b("vm", &vec![0.5; 3 * n]);
+        let mut rec = dev.recorder().unwrap();
+        let push = PackFeaturesPush {
+            color_logits: bin[0].gpu(), seg_logits: bin[1].gpu(), aux_logits: bin[2].gpu(), normals: bin[3].gpu(), means: bin[4].gpu(), canonical: bin[5].gpu(), offsets: bin[6].gpu(),
+            features: feats.gpu(), centre: centre.map(|x| x as f32), inv_half_extent: inv_half as f32, n: n as u32, _pad: 0,
         };
-        for (which, an) in [(0, vc[i]), (1, vs[i]), (2, vn[i]), (3, vmz[i])] {
-            assert!((fd(which) - an).abs() < 1e-6, "input {which} entry {i}: fd {} vs {an}", fd(which));
+        rec.dispatch(&push, n as u64).unwrap();
+        let push = UnpackFeaturesBwdPush { features: feats.gpu(), v_features: bvf.gpu(), v_color: out[0].gpu(), v_seg: out[1].gpu(), v_aux: out[2].gpu(), v_normals: out[3].gpu(), v_means: vm.gpu(), n: n as u32, aux_to_color: aux_to_color as u32 };
+        rec.dispatch(&push, n as u64).unwrap();
+        rec.submit().unwrap();
+        let read = |buf: &Buffer, k: usize| buf.read_vec::<f32>(&dev, k).unwrap().iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        assert!(rel_err_norm(&read(&feats, CHANNELS * n), &want) < 1e-6, "pack_features");
+        let [vc, vs, va, vn, vmz] = unpack_features_bwd(&want, &vf, aux_to_color);
+        assert!(rel_err_norm(&read(&out[0], 3 * n), &vc) < 1e-5, "colour logits");
+        assert!(rel_err_norm(&read(&out[1], 3 * n), &vs) < 1e-5, "segmentation logits");
+        let got_aux = read(&out[2], 3 * n);
+        if aux_to_color {
+            assert!(got_aux.iter().all(|&x| x == 0.0), "rgb_aux learns nothing on the photo");
+        } else {
+            assert!(rel_err_norm(&got_aux, &va) < 1e-5, "aux logits");
+        }
+        assert!(rel_err_norm(&read(&out[3], 3 * n), &vn) < 1e-6, "normals");
+        let vm_want: Vec<f64> = vmz.iter().map(|x| x + 0.5).collect();
+        assert!(rel_err_norm(&read(&vm, 3 * n), &vm_want) < 1e-6, "means (added)");
+        if aux_to_color {
+            // The photo's routing: the colour's gradient is its own channels' plus the aux
+            // channels', each through the colour's sigmoid.
+            let mut moved = vf.clone();
+            for i in 0..n {
+                for c in 0..3 {
+                    moved[CHANNELS * i + c] += vf[CHANNELS * i + 10 + c];
+                    moved[CHANNELS * i + 10 + c] = 0.0;
+                }
+            }
+            let [vc2, ..] = unpack_features_bwd(&want, &moved, false);
+            assert!(rel_err_norm(&vc, &vc2) < 1e-12, "aux_to_color moves the aux channels' gradient onto the colour");
+            continue;
+        }
+        // Central differences of sum(v * pack) on a few entries of each input.
+        let loss = |v: &[Vec<f64>]| pack(v).iter().zip(&vf).map(|(a, b)| a * b).sum::<f64>();
+        let h = 1e-6;
+        for i in [0usize, 7, 2998] {
+            let fd = |which: usize| {
+                let mut v = ins.clone();
+                v[which][i] += h;
+                let up = loss(&v);
+                v[which][i] -= 2.0 * h;
+                (up - loss(&v)) / (2.0 * h)
+            };
+            for (which, an) in [(0, vc[i]), (1, vs[i]), (2, va[i]), (3, vn[i]), (4, vmz[i])] {
+                assert!((fd(which) - an).abs() < 1e-6, "input {which} entry {i}: fd {} vs {an}", fd(which));
+            }
+            // The seam map's channels carry no gradient to the template or the offsets.
+            for which in [5, 6] {
+                let fd_seam: f64 = fd(which);
+                let direct = vf[CHANNELS * (i / 3) + 13 + i % 3] * inv_half / 2.0;
+                assert!((fd_seam - direct).abs() < 1e-6, "the seam map is linear in input {which}");
+            }
         }
     }
     assert_clean(&dev);

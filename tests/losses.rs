@@ -1,7 +1,7 @@
 //! Losses on the GPU against their CPU twins and `../shared/fixtures/ssim/` (PyTorch, float64):
 //! SSIM value, map and gradient; weighted, masked L1; a weighted sum on several channels.
 use persona_engine::io::npz::{Dim, Npz};
-use persona_engine::kernels::cpu::loss::{l1, l2, ssim};
+use persona_engine::kernels::cpu::loss::{l1, l2, ssim, ssim_weighted};
 use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::render_bwd::Cotangents;
 use persona_engine::{Buffer, Device, Forward, GpuGaussians, Renderer};
@@ -71,7 +71,7 @@ fn gpu_ssim_matches_the_fixtures() {
         let r = r.render(&g, &cam, &persona_engine::RenderSettings::persona(3), false).unwrap();
         r.overwrite_features(&x).unwrap();
         let loss = Loss::new(&dev, w as u32, h as u32, vec![LossTerm {
-            kind: LossKind::Ssim,
+            kind: LossKind::Ssim { weight: None },
             channels: Channels::Features { first: 0, count: 3 },
             target: Buffer::from_slice(&dev, "t", &y).unwrap(),
             weight: 1.0,
@@ -116,10 +116,11 @@ fn gpu_losses_match_their_cpu_twins() {
         let buf = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
         let terms = vec![
             LossTerm { kind: LossKind::L1 { weight: Some(buf("w", &weight)), mask: Some(buf("m", &mask)) }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.8 },
-            LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.2 },
+            LossTerm { kind: LossKind::Ssim { weight: None }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.2 },
             LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: buf("ta", &target_a), weight: 1.5 },
-            LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 1, count: 1 }, target: buf("t1", &target[..px]), weight: 0.5 },
+            LossTerm { kind: LossKind::Ssim { weight: None }, channels: Channels::Features { first: 1, count: 1 }, target: buf("t1", &target[..px]), weight: 0.5 },
             LossTerm { kind: LossKind::L2 { weight: Some(buf("w", &weight)), mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.3 },
+            LossTerm { kind: LossKind::Ssim { weight: Some(buf("w", &weight)) }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.4 },
         ];
         let loss = Loss::new(&dev, w, h, terms).unwrap();
         let cot = Cotangents::new(&dev, w, h, 3).unwrap();
@@ -140,12 +141,13 @@ fn gpu_losses_match_their_cpu_twins() {
         let x1: Vec<f64> = (0..px).map(|p| x[3 * p + 1]).collect();
         let (s1v, s1g, _) = ssim(&x1, &t64[..px], h as usize, w as usize, 1);
         let (l2v, l2g) = l2(&x, &t64, Some(&w64), None, 3);
-        for (i, want) in [l1v, sv, lav, s1v, l2v].into_iter().enumerate() {
+        let (swv, swg, _) = ssim_weighted(&x, &t64, Some(&w64), h as usize, w as usize, 3);
+        for (i, want) in [l1v, sv, lav, s1v, l2v, swv].into_iter().enumerate() {
             assert!((values[i] as f64 - want).abs() < 2e-5 * want.abs().max(1.0), "term {i}: GPU {} CPU {want}", values[i]);
         }
         let mut want_f = vec![0.0; px * 3];
         for i in 0..px * 3 {
-            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i] + 0.3 * l2g[i];
+            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i] + 0.3 * l2g[i] - 0.4 * swg[i];
         }
         for p in 0..px {
             want_f[3 * p + 1] -= 0.5 * s1g[p];
@@ -158,8 +160,36 @@ fn gpu_losses_match_their_cpu_twins() {
         assert!(rel_err_norm(&got_a, &want_a) < 1e-5, "alpha cotangent");
         assert!(got_d.iter().all(|&v| v == 0.0), "no term reads depth");
         let total = loss.total().unwrap();
-        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v) + 0.3 * l2v;
+        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v) + 0.3 * l2v + 0.4 * (1.0 - swv);
         assert!((total - want_total).abs() < 1e-4, "total {total} vs {want_total}");
     }
     assert_clean(&dev);
+}
+
+/// The weighted SSIM twin (the photo's seam weights on the SSIM map): 1 - its value is
+/// mean(w (1 - SSIM)) from the unweighted map, weight 1 gives `ssim`, and its gradient
+/// matches central differences.
+#[test]
+fn weighted_ssim_twin_is_the_release_form() {
+    let mut rng = Rng::new(31);
+    let (h, w, c) = (9usize, 13usize, 2usize);
+    let x: Vec<f64> = (0..h * w * c).map(|_| rng.f64()).collect();
+    let y: Vec<f64> = (0..h * w * c).map(|_| rng.f64()).collect();
+    let wt: Vec<f64> = (0..h * w).map(|p| if p % 4 == 0 { 0.1 } else { 1.0 }).collect();
+    let (v, g, _) = ssim_weighted(&x, &y, Some(&wt), h, w, c);
+    let (v0, g0, map) = ssim(&x, &y, h, w, c);
+    let release: f64 = map.iter().enumerate().map(|(i, m)| wt[i / c] * (1.0 - m)).sum::<f64>() / map.len() as f64;
+    assert!((1.0 - v - release).abs() < 1e-12, "1 - value {} vs release {release}", 1.0 - v);
+    let (v1, g1, _) = ssim_weighted(&x, &y, Some(&vec![1.0; h * w]), h, w, c);
+    assert!((v1 - v0).abs() < 1e-12 && rel_err_norm(&g1, &g0) < 1e-12, "weight 1 is ssim");
+    let e = 1e-6;
+    for i in [0usize, 17, 100, h * w * c - 1] {
+        let mut xp = x.clone();
+        xp[i] += e;
+        let up = ssim_weighted(&xp, &y, Some(&wt), h, w, c).0;
+        xp[i] -= 2.0 * e;
+        let down = ssim_weighted(&xp, &y, Some(&wt), h, w, c).0;
+        let fd = (up - down) / (2.0 * e);
+        assert!((fd - g[i]).abs() < 1e-7 * g[i].abs().max(1.0), "entry {i}: fd {fd} vs {}", g[i]);
+    }
 }

@@ -213,3 +213,46 @@ fn part_masks_join_the_step() {
     assert!(t.parts().is_empty());
     assert_clean(&dev);
 }
+
+/// The seams on a tiny subject: the photo's step marks seams (the canonical positions' edges,
+/// dilated) and lowers their image weight to 0.1 while `rgb_aux` stays as it was; a generated
+/// frame has no seams and moves `rgb_aux`; with seams off neither happens.
+#[test]
+fn seams_join_the_photo_steps() {
+    let dev = device();
+    let s = tiny_subject_at(&dev, "train-seams", 10);
+    let a = avatar();
+    let cfg = TrainConfig { steps: Some(2), deform: false, hand_mask_weight: 0.0, hand_tv_weight: 0.0, eye_mask_weight: 0.0, ..Default::default() };
+    let split_of = |generated: bool| s.splits.iter().find(|sp| sp.name.starts_with("generated") == generated).unwrap();
+    let start = a.initial_learnables(Default::default(), 1);
+    for seams in [true, false] {
+        let cfg = TrainConfig { seams, ..cfg.clone() };
+        let mut t = AvatarTrainer::new(&dev, a.clone(), start.clone(), &cfg, 2, None).unwrap();
+        let photo = split_of(false);
+        let frame = &photo.frames[0];
+        let (w, h) = (frame.width, frame.height);
+        t.step(&photo.name, frame, &photo.load(0).unwrap(), false).unwrap();
+        let after_photo = t.learnables().unwrap();
+        assert_eq!(after_photo.rgb_aux_logits, start.rgb_aux_logits, "seams={seams}: the photo teaches rgb_aux nothing");
+        assert_ne!(after_photo.color_logits, start.color_logits);
+        match t.seam_maps(w, h).unwrap() {
+            Some((b, wt)) => {
+                assert!(seams);
+                let on = b.iter().filter(|&&x| x == 1.0).count();
+                eprintln!("photo {w}x{h}: {on} seam pixels");
+                assert!(on > 0 && on < b.len() / 2, "{on} seam pixels of {}", b.len());
+                assert!(b.iter().zip(&wt).all(|(&b, &w)| (b == 1.0 && w == 0.1) || (b == 0.0 && w == 1.0)), "weights follow the seams");
+            }
+            None => assert!(!seams),
+        }
+        let gen = split_of(true);
+        let frame = &gen.frames[0];
+        t.step(&gen.name, frame, &gen.load(0).unwrap(), false).unwrap();
+        let after_gen = t.learnables().unwrap();
+        assert_eq!(after_gen.rgb_aux_logits != start.rgb_aux_logits, seams, "seams={seams}: generated frames teach rgb_aux");
+        if let Some((b, wt)) = t.seam_maps(frame.width, frame.height).unwrap() {
+            assert!(b.iter().all(|&x| x == 0.0) && wt.iter().all(|&x| x == 1.0), "no seams on a generated frame");
+        }
+    }
+    assert_clean(&dev);
+}

@@ -36,18 +36,25 @@ impl ColorReg {
     /// byte `slot`, `weight` times its gradient added to `v_rgb` [N,stride].
     #[allow(clippy::too_many_arguments)]
     pub fn record(&self, rec: &mut Recorder, rgb: &Buffer, stride: u32, v_rgb: &Buffer, weight: f32, values: &Buffer, slot: u64) -> Result<()> {
+        self.record_to(rec, rgb, stride, (&self.target, 0, 3), v_rgb, weight, values, slot)
+    }
+
+    /// `record` towards a target the step computes: `target` = (buffer [N,stride], the first
+    /// channel, stride), e.g. the training render's live `rgb_aux` channels.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_to(&self, rec: &mut Recorder, rgb: &Buffer, stride: u32, target: (&Buffer, u32, u32), v_rgb: &Buffer, weight: f32, values: &Buffer, slot: u64) -> Result<()> {
         rec.stage("color_reg");
         let count = 3 * self.m;
         let push = ColorRegPush {
             idx: self.idx.gpu(),
             rgb: rgb.gpu(),
-            target: self.target.gpu(),
+            target: target.0.gpu_at(4 * target.1 as u64),
             terms: self.terms.gpu(),
             v_rgb: v_rgb.gpu(),
             m: self.m,
             stride,
             scale: 2.0 * weight / count as f32,
-            _pad: 0,
+            target_stride: target.2,
         };
         rec.dispatch(&push, count as u64)?;
         record_sum(rec, &self.terms, count, 1.0 / count as f32, &self.partial, values, slot)

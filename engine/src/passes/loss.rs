@@ -23,8 +23,9 @@ pub enum LossKind {
     L1 { weight: Option<Buffer>, mask: Option<Buffer> },
     /// mean of weight * mask * (x - y)^2 (with weight 0 in a loss: the MSE for PSNR).
     L2 { weight: Option<Buffer>, mask: Option<Buffer> },
-    /// 1 - SSIM (11x11 Gaussian window, sigma 1.5, zero padding).
-    Ssim,
+    /// 1 - SSIM (11x11 Gaussian window, sigma 1.5, zero padding); with a weight map [H,W] the
+    /// release's mean(w (1 - SSIM)) (its value is then 1 - that).
+    Ssim { weight: Option<Buffer> },
     /// The release's NormalLoss on three channels of normals splatted on -1 against a [H,W,3]
     /// target in [0,1]: mean of (|u - w| + 1 - u . w) where both cover the pixel.
     Normal,
@@ -47,15 +48,33 @@ pub struct LossTerm {
 }
 
 /// The release's image and mask terms (training and pose fits): 0.8 L1 and 0.2 (1 - SSIM) on
-/// the render's colour (channels 0..3) against `rgb` [H,W,3], times `image_weight`, then the
-/// mask L1 on alpha against `mask` [H,W] at `mask_weight`.
-pub fn image_and_mask_terms(rgb: &Buffer, mask: &Buffer, image_weight: f32, mask_weight: f32) -> Vec<LossTerm> {
-    let rgb_term = |kind, weight| LossTerm { kind, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight };
+/// the render's colour (channels 0..3) against `rgb` [H,W,3], times `image_weight` (and the
+/// per-pixel `pixel_weight` [H,W], the photo's seams, where given), then the mask L1 on alpha
+/// against `mask` [H,W] at `mask_weight`.
+pub fn image_and_mask_terms(rgb: &Buffer, mask: &Buffer, image_weight: f32, mask_weight: f32, pixel_weight: Option<&Buffer>) -> Vec<LossTerm> {
+    let mut t = image_terms(Channels::Features { first: 0, count: 3 }, rgb, image_weight, pixel_weight);
+    t.push(LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: mask.clone(), weight: mask_weight });
+    t
+}
+
+/// The release's ImgLoss without LPIPS: 0.8 L1 and 0.2 (1 - SSIM) of `channels` against
+/// `target` [H,W,3], times `weight`, per pixel times `pixel_weight` where given.
+pub fn image_terms(channels: Channels, target: &Buffer, weight: f32, pixel_weight: Option<&Buffer>) -> Vec<LossTerm> {
+    let pw = pixel_weight.cloned();
     vec![
-        rgb_term(LossKind::L1 { weight: None, mask: None }, 0.8 * image_weight),
-        rgb_term(LossKind::Ssim, 0.2 * image_weight),
-        LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: mask.clone(), weight: mask_weight },
+        LossTerm { kind: LossKind::L1 { weight: pw.clone(), mask: None }, channels, target: target.clone(), weight: 0.8 * weight },
+        LossTerm { kind: LossKind::Ssim { weight: pw }, channels, target: target.clone(), weight: 0.2 * weight },
     ]
+}
+
+/// The images a loss reads: features [H,W,C], alpha and depth [H,W].
+pub struct Images<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub channels: u32,
+    pub features: &'a Buffer,
+    pub alpha: &'a Buffer,
+    pub depth: &'a Buffer,
 }
 
 /// A weighted sum of loss terms over one image size.
@@ -113,11 +132,16 @@ impl Loss {
     /// The weighted total `sum_i w_i * loss_i` (SSIM terms count as 1 - SSIM).
     pub fn total(&self) -> Result<f64> {
         let v = self.values()?;
-        Ok(self.terms.iter().zip(&v).map(|(t, &x)| t.weight as f64 * if matches!(t.kind, LossKind::Ssim) { 1.0 - x as f64 } else { x as f64 }).sum())
+        Ok(self.terms.iter().zip(&v).map(|(t, &x)| t.weight as f64 * if matches!(t.kind, LossKind::Ssim { .. }) { 1.0 - x as f64 } else { x as f64 }).sum())
     }
 
     /// Records every term on a forward render's images: zeroes `cot`, then adds each gradient.
     pub fn record(&self, rec: &mut Recorder, pp: &Forward, cot: &Cotangents) -> Result<()> {
+        self.record_images(rec, &Images { width: pp.width, height: pp.height, channels: pp.channels, features: &pp.features, alpha: &pp.alpha, depth: &pp.depth }, cot)
+    }
+
+    /// `record` on images that need not come from a render (the photo's seam term).
+    pub fn record_images(&self, rec: &mut Recorder, pp: &Images, cot: &Cotangents) -> Result<()> {
         let (w, h, c) = (pp.width, pp.height, pp.channels);
         if (w, h) != (self.width, self.height) || (cot.width, cot.height, cot.channels) != (w, h, c) {
             return Err(Error::Invalid(format!("loss for {}x{} on a {w}x{h} frame", self.width, self.height)));
@@ -194,7 +218,7 @@ impl Loss {
                     rec.dispatch(&push, n)?;
                     record_sum(rec, &self.elems, n as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
-                LossKind::Ssim => {
+                LossKind::Ssim { weight } => {
                     let prep = SsimPreparePush { image: image.gpu(), target: t.target.gpu(), planes: self.planes.gpu(), view };
                     rec.dispatch(&prep, n)?;
                     self.blur(rec, 5 * view.channels)?;
@@ -202,8 +226,11 @@ impl Loss {
                         stats: self.planes.gpu(),
                         map: self.elems.gpu(),
                         partials: self.blurred.gpu(),
+                        weight: weight.as_ref().map_or(Default::default(), |b| b.gpu()),
                         pixels: px,
                         channels: view.channels,
+                        weighted: weight.is_some() as u32,
+                        _pad: 0,
                     };
                     rec.dispatch(&map, n)?;
                     self.reduce(rec, &self.elems, n as u32, i)?;

@@ -10,5 +10,6 @@ pub mod lpips_weights;
 pub mod part_mask;
 pub mod render;
 pub mod render_bwd;
+pub mod seam;
 pub mod skin;
 pub mod sort;

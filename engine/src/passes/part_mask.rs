@@ -40,6 +40,29 @@ pub struct PartRender {
     sizes: HashMap<(u32, u32), PartSize>,
 }
 
+/// Records `mesh_mask`: triangles `tris` [t,3] of `verts` [V,3] seen through `cam`, as a
+/// coverage mask into `target` [H,W] (zeroed first).
+pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u32, target: &Buffer, cam: &Camera) -> Result<()> {
+    rec.stage("mesh_mask");
+    rec.fill(target, 0);
+    let push = MeshMaskPush {
+        verts: verts.gpu(),
+        tris: tris.gpu(),
+        mask: target.gpu(),
+        rot: cam.rotation_row_major().map(|v| v as f32),
+        trans: cam.trans.map(|x| x as f32),
+        fx: cam.fx as f32,
+        fy: cam.fy as f32,
+        cx: cam.cx as f32,
+        cy: cam.cy as f32,
+        near: NEAR as f32,
+        t,
+        width: cam.width,
+        height: cam.height,
+    };
+    rec.dispatch(&push, t as u64 * cam.height as u64)
+}
+
 /// What one part adds to a step: its terms' weights (0 leaves a term out).
 #[derive(Clone, Copy, Debug)]
 pub struct PartWeights {
@@ -99,24 +122,7 @@ impl PartRender {
             self.rows(rec, src, stride, dst, ch, ch, false)?;
         }
         let ps = self.sizes.get_mut(&(w, h)).expect("made above");
-        rec.stage("mesh_mask");
-        rec.fill(&ps.target, 0);
-        let push = MeshMaskPush {
-            verts: mesh.gpu(),
-            tris: self.tris.gpu(),
-            mask: ps.target.gpu(),
-            rot: cam.rotation_row_major().map(|v| v as f32),
-            trans: cam.trans.map(|x| x as f32),
-            fx: cam.fx as f32,
-            fy: cam.fy as f32,
-            cx: cam.cx as f32,
-            cy: cam.cy as f32,
-            near: NEAR as f32,
-            t: self.t,
-            width: w,
-            height: h,
-        };
-        rec.dispatch(&push, self.t as u64 * h as u64)?;
+        record_mesh_mask(rec, mesh, &self.tris, self.t, &ps.target, cam)?;
         let fwd = self.renderer.record_frame(rec, &self.compact, cam, &self.settings)?;
         ps.mask_loss.set_weight(0, wt.mask);
         ps.mask_loss.record(rec, &fwd, &ps.cot_mask)?;

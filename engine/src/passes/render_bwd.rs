@@ -13,6 +13,10 @@ pub struct Cotangents {
     pub width: u32,
     pub height: u32,
     pub channels: u32,
+    /// The leading feature channels whose cotangents reach the geometry (all, unless set
+    /// lower): later channels are treated as rendered with the geometry detached and give only
+    /// their features' gradient.
+    pub geometry_channels: u32,
     /// [H,W,C]
     pub features: Buffer,
     /// [H,W]
@@ -28,6 +32,7 @@ impl Cotangents {
             width,
             height,
             channels,
+            geometry_channels: channels,
             features: Buffer::new(dev, "v_out_features", px * channels as u64 * 4)?,
             alpha: Buffer::new(dev, "v_out_alpha", px * 4)?,
             depth: Buffer::new(dev, "v_out_depth", px * 4)?,
@@ -131,7 +136,7 @@ impl Renderer {
             v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
         };
         let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
-        rec.dispatch_kernel(kernel, &push, &RasterizeBwdSpec { channels: c, deterministic }, (w, h))?;
+        rec.dispatch_kernel(kernel, &push, &RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) }, (w, h))?;
         if deterministic {
             rec.stage("accumulate_isects");
             let acc = AccumulateIsectsPush {

@@ -12,8 +12,11 @@
 //! the same mask weight; its gradients reach the shared learnables and the network and its
 //! triplane through `deform_bwd`, and its posed means get the refined Laplacian. Each hand and
 //! the eyes are rendered alone against their meshes (`training::parts`: hand and eye masks,
-//! hand TV). What the step does not do yet (seams, albedo, face patches, the inner mouth's
-//! colour) is listed in the README's Training section.
+//! hand TV). With seams (`passes::seam`), the render also carries the auxiliary colour
+//! (`rgb_aux`, its geometry detached: learnt from generated frames) and the canonical
+//! positions; on the photo their seam map lowers the image weight and pulls the colour under
+//! the seams towards the auxiliary colour. What the step does not do yet (albedo, face
+//! patches, the inner mouth's colour) is listed in the README's Training section.
 use super::adam::{Adam, GroupConfig, Schedule};
 use super::fit::psnr;
 use crate::avatar::file::Learnables;
@@ -21,7 +24,8 @@ use crate::avatar::Avatar;
 use crate::data::maps::render_camera;
 use crate::data::subject::{FrameData, FrameInfo};
 use crate::device::{Buffer, Device, StageTimes};
-use crate::passes::loss::{image_and_mask_terms, Channels, Loss, LossKind, LossTerm};
+use crate::passes::loss::{image_and_mask_terms, image_terms, Channels, Loss, LossKind, LossTerm};
+use crate::passes::seam::{SeamSettings, Seams};
 use crate::passes::render::Renderer;
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::passes::skin::GpuAvatar;
@@ -85,13 +89,19 @@ fn part_weights(cfg: &TrainConfig, kind: PartKind, generated: bool) -> PartWeigh
 }
 
 /// Loss terms: image L1, 1 - SSIM, mask L1, a zero-weight MSE for PSNR, then (with geometry)
-/// depth, normal and segmentation.
+/// depth, normal and segmentation, then (with seams) the auxiliary colour's L1 and 1 - SSIM.
 const MSE_TERM: usize = 3;
 const DEPTH_TERM: usize = 4;
 const NORMAL_TERM: usize = 5;
 const SEG_TERM: usize = 6;
-/// Channels of the training render with geometry: colour, normal, segmentation, depth.
-const GEO_CHANNELS: u32 = 10;
+const AUX_TERM: usize = 7;
+/// Channels of the training render with geometry (`pack_features`): colour, normal,
+/// segmentation, depth (the first ten, which reach the geometry), the auxiliary colour and
+/// the canonical positions (the seam map).
+const GEO_CHANNELS: u32 = 16;
+const GEOMETRY_CHANNELS: u32 = 10;
+const AUX: u32 = 10;
+const CANONICAL: u32 = 13;
 
 struct PerSize {
     loss: Loss,
@@ -108,6 +118,8 @@ struct PerSize {
     seg: Buffer,
     seg_fg: Buffer,
     depth: Buffer,
+    /// The photo's seam map and term (with seams).
+    seams: Option<Seams>,
 }
 
 pub struct AvatarTrainer {
@@ -142,6 +154,14 @@ pub struct AvatarTrainer {
     parts: Option<Parts>,
     /// [8] u32 the step's guard: set when any render's intersections overflowed.
     guard: Buffer,
+    /// [N,3] the body mesh posed without offsets (camera space): the part and face meshes'
+    /// vertices.
+    mesh: Buffer,
+    /// [T,3] the face's triangles (the seam map leaves the face out).
+    face_tris: Buffer,
+    face_t: u32,
+    /// The seam map's origin (the template's mean).
+    seam_centre: [f32; 3],
 }
 
 /// The refined render: the network's offsets on top of the mean offsets, its own render and
@@ -177,6 +197,7 @@ impl AvatarTrainer {
         ];
         if cfg.geometry {
             groups.push((GroupConfig::new("seg_logits", cfg.lr_seg), learn.seg_colors.iter().map(|&c| crate::math::logit(c, 1e-3)).collect()));
+            groups.push((GroupConfig::new("rgb_aux_logits", cfg.lr_colors), learn.rgb_aux_logits.clone()));
         }
         if cfg.deform {
             groups.push((GroupConfig::new("network", cfg.lr_network), pack_params(&net)));
@@ -220,7 +241,12 @@ impl AvatarTrainer {
         let mut settings = RenderSettings::persona(channels as usize);
         // White behind the colours, -1 behind the normals (the release's), 0 behind the
         // segmentation and the depth.
-        settings.background = if cfg.geometry { vec![1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0] } else { vec![1.0; 3] };
+        // White behind the auxiliary colour, black behind the seam map (the release's).
+        settings.background = if cfg.geometry { vec![1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0] } else { vec![1.0; 3] };
+        let face = super::parts::face_triangles(&avatar);
+        let tp = &avatar.template_positions;
+        let count = (tp.len() / 3).max(1) as f64;
+        let seam_centre = [0, 1, 2].map(|c| (tp.iter().skip(c).step_by(3).map(|&x| x as f64).sum::<f64>() / count) as f32);
         Ok(AvatarTrainer {
             dev: dev.clone(),
             channels,
@@ -228,6 +254,10 @@ impl AvatarTrainer {
             regs: Regularizers::new(dev, &avatar, &learn.rgb_aux_logits)?,
             parts: Parts::new(dev, &avatar, cfg.hand_mask_weight != 0.0 || cfg.hand_tv_weight != 0.0, cfg.eye_mask_weight != 0.0)?,
             guard: Buffer::new(dev, "train.guard", 32)?,
+            mesh: Buffer::new(dev, "train.mesh", n as u64 * 12)?,
+            face_tris: Buffer::from_slice(dev, "train.face_tris", if face.is_empty() { &[0u32; 3][..] } else { &face })?,
+            face_t: (face.len() / 3) as u32,
+            seam_centre,
             grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
@@ -262,8 +292,10 @@ impl AvatarTrainer {
             let seg = Buffer::new(dev, "train.target_seg", px * 12)?;
             let seg_fg = Buffer::new(dev, "train.target_seg_fg", px * 4)?;
             let depth = Buffer::new(dev, "train.target_depth", px * 4)?;
+            let seams = if self.seams_on() { Some(Seams::new(dev, w, h, self.cfg.seam_weight)?) } else { None };
+            let pixel_weight = seams.as_ref().map(|s| s.weight());
             let terms = |iw: f32| {
-                let mut t = image_and_mask_terms(&rgb, &mask, iw, self.cfg.mask_weight);
+                let mut t = image_and_mask_terms(&rgb, &mask, iw, self.cfg.mask_weight, pixel_weight);
                 t.push(LossTerm { kind: LossKind::L2 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight: 0.0 });
                 t
             };
@@ -274,6 +306,10 @@ impl AvatarTrainer {
                 base_terms.push(LossTerm { kind: LossKind::Normal, channels: Channels::Features { first: 3, count: 3 }, target: normal.clone(), weight: 0.0 });
                 base_terms.push(LossTerm { kind: LossKind::L1 { weight: None, mask: Some(seg_fg.clone()) }, channels: Channels::Features { first: 6, count: 3 }, target: seg.clone(), weight: 0.0 });
             }
+            if seams.is_some() {
+                // The auxiliary colour against the frame (weights set per frame: generated only).
+                base_terms.extend(image_terms(Channels::Features { first: AUX, count: 3 }, &rgb, 0.0, None));
+            }
             let loss = Loss::new(dev, w, h, base_terms)?;
             let loss_ref = Loss::new(dev, w, h, terms(self.cfg.image_weight * self.cfg.refined_image_weight))?;
             let lpips = match &self.lpips {
@@ -281,7 +317,13 @@ impl AvatarTrainer {
                 _ => None,
             };
             let c = self.channels;
-            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: Cotangents::new(dev, w, h, c)?, lpips, rgb, mask, cot: Cotangents::new(dev, w, h, c)?, normal, seg, seg_fg, depth });
+            // The auxiliary channels and the seam map are rendered with the geometry detached.
+            let cot = |c: u32| -> Result<Cotangents> {
+                let mut t = Cotangents::new(dev, w, h, c)?;
+                t.geometry_channels = c.min(GEOMETRY_CHANNELS);
+                Ok(t)
+            };
+            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: cot(c)?, lpips, rgb, mask, cot: cot(c)?, normal, seg, seg_fg, depth, seams });
         }
         Ok(())
     }
@@ -332,6 +374,11 @@ impl AvatarTrainer {
         ps.loss.set_weight(DEPTH_TERM, on(data.depth.is_some()) * cfg.depth_weight);
         ps.loss.set_weight(NORMAL_TERM, on(data.normal.is_some()));
         ps.loss.set_weight(SEG_TERM, on(data.seg.is_some()));
+        if ps.seams.is_some() {
+            let aux = if split.starts_with("generated") { cfg.aux_weight } else { 0.0 };
+            ps.loss.set_weight(AUX_TERM, 0.8 * aux);
+            ps.loss.set_weight(AUX_TERM + 1, 0.2 * aux);
+        }
         Ok(())
     }
 
@@ -376,14 +423,56 @@ impl AvatarTrainer {
             if geometry {
                 gpu.record_normals(&mut rec)?;
                 rec.stage("pack_features");
-                let push = PackFeaturesPush { color_logits: a.group("color_logits").param.gpu(), seg_logits: a.group("seg_logits").param.gpu(), normals: gpu.normals.gpu(), means: gpu.posed.means.gpu(), features: gpu.posed.features.gpu(), n: nn, _pad: 0 };
+                let push = PackFeaturesPush {
+                    color_logits: a.group("color_logits").param.gpu(),
+                    seg_logits: a.group("seg_logits").param.gpu(),
+                    aux_logits: a.group("rgb_aux_logits").param.gpu(),
+                    normals: gpu.normals.gpu(),
+                    means: gpu.posed.means.gpu(),
+                    canonical: gpu.canonical.gpu(),
+                    offsets: gpu.offsets.gpu(),
+                    features: gpu.posed.features.gpu(),
+                    centre: self.seam_centre,
+                    // The release's triplane extent: 2 m on each axis.
+                    inv_half_extent: 1.0,
+                    n: nn,
+                    _pad: 0,
+                };
+                rec.dispatch(&push, n)?;
+            }
+            // The body mesh posed without offsets: the part masks' and the face's meshes.
+            let photo = !split.starts_with("generated");
+            let seam_map = ps.seams.as_ref().map(|s| (s, photo));
+            if self.parts.is_some() || matches!(seam_map, Some((_, true))) {
+                rec.stage("lbs_fwd");
+                let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: Default::default(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: self.mesh.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;
             }
             let mut fwd = self.renderer.record_frame(&mut rec, &gpu.posed, &cam, &self.settings)?;
+            let seam_settings = SeamSettings { threshold: self.cfg.seam_threshold, ratio: self.cfg.seam_dilation, low: self.cfg.seam_image_weight, aux: AUX, canonical: CANONICAL };
+            match seam_map {
+                Some((s, true)) => s.record_map(&mut rec, &fwd, &self.mesh, &self.face_tris, self.face_t, &cam, &seam_settings)?,
+                Some((s, false)) => s.record_ones(&mut rec),
+                None => {}
+            }
             ps.loss.record(&mut rec, &fwd, &ps.cot)?;
             let view = ImageView { stride: c, offset: 0, channels: 3, pixels: w * h };
+            let lpips_wt = self.cfg.lpips_weight * self.cfg.image_weight;
+            match (seam_map, &ps.lpips) {
+                (Some((_, false)), Some(lp)) if self.cfg.aux_weight != 0.0 => {
+                    let aux_view = ImageView { offset: AUX, ..view };
+                    lp.record(&mut rec, &fwd.features, aux_view, &ps.rgb, Some((&ps.cot.features, self.cfg.lpips_weight * self.cfg.aux_weight)))?;
+                }
+                (Some((s, true)), lp) if self.cfg.seam_weight != 0.0 => {
+                    let lp = lp.as_ref().map(|l| (l, self.cfg.lpips_weight * self.cfg.seam_weight));
+                    s.record_term(&mut rec, &fwd, &ps.cot, &seam_settings, lp)?;
+                }
+                _ => {}
+            }
+            // The image's LPIPS last: its value is the one `value()` reports. (The release
+            // weighs it by the seam weight's mean on the photo; here it is not.)
             if let Some(lp) = &ps.lpips {
-                lp.record(&mut rec, &fwd.features, view, &ps.rgb, Some((&ps.cot.features, self.cfg.lpips_weight * self.cfg.image_weight)))?;
+                lp.record(&mut rec, &fwd.features, view, &ps.rgb, Some((&ps.cot.features, lpips_wt)))?;
             }
             self.renderer.record_backward(&mut rec, &fwd, &gpu.posed, &ps.cot, &mut self.grads, self.deterministic)?;
             let mut fwd_ref = None;
@@ -432,13 +521,9 @@ impl AvatarTrainer {
             // Each hand and the eyes alone, against their meshes (posed without offsets).
             let mut part_fwds = Vec::new();
             if let Some(parts) = &mut self.parts {
-                rec.stage("lbs_fwd");
-                let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: Default::default(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: parts.mesh.gpu(), n: nn, _pad: 0 };
-                rec.dispatch(&push, n)?;
-                let generated = split.starts_with("generated");
                 for (kind, p) in &mut parts.list {
-                    let wt = part_weights(&self.cfg, *kind, generated);
-                    part_fwds.push(p.record(&mut rec, &gpu.posed, &parts.mesh, &cam, &self.grads, wt, self.deterministic)?);
+                    let wt = part_weights(&self.cfg, *kind, !photo);
+                    part_fwds.push(p.record(&mut rec, &gpu.posed, &self.mesh, &cam, &self.grads, wt, self.deterministic)?);
                 }
             }
             // The colour and scale Laplacians, on the activated values, into their gradients.
@@ -448,7 +533,12 @@ impl AvatarTrainer {
                 regs.fine.record(&mut rec, &term, &regs.values, 12)?;
             }
             if let (Some(h), true) = (&regs.hand_rgb, self.cfg.hand_rgb_weight != 0.0) {
-                h.record(&mut rec, &gpu.posed.features, c, &self.grads.features, self.cfg.hand_rgb_weight, &regs.values, 16)?;
+                // Towards the live auxiliary colour where it is learnt (the packed channels).
+                if geometry {
+                    h.record_to(&mut rec, &gpu.posed.features, c, (&gpu.posed.features, AUX, c), &self.grads.features, self.cfg.hand_rgb_weight, &regs.values, 16)?;
+                } else {
+                    h.record(&mut rec, &gpu.posed.features, c, &self.grads.features, self.cfg.hand_rgb_weight, &regs.values, 16)?;
+                }
             }
             if self.cfg.lap_scale_weight != 0.0 {
                 for (mesh, slot) in [(&regs.fine, 4u64), (&regs.coarse, 8)] {
@@ -465,10 +555,11 @@ impl AvatarTrainer {
                     v_features: self.grads.features.gpu(),
                     v_color: a.group("color_logits").grad.gpu(),
                     v_seg: a.group("seg_logits").grad.gpu(),
+                    v_aux: a.group("rgb_aux_logits").grad.gpu(),
                     v_normals: self.v_normals.gpu(),
                     v_means: self.grads.means.gpu(),
                     n: nn,
-                    _pad: 0,
+                    aux_to_color: photo as u32,
                 };
                 rec.dispatch(&push, n)?;
                 gpu.record_normals_bwd(&mut rec, &self.v_normals, &self.grads.means)?;
@@ -572,13 +663,31 @@ impl AvatarTrainer {
         if let Some(bad) = parts.iter().position(|x| !x.is_finite()) {
             return Err(Error::NonFinite { tensor: ["hand mask", "hand total variation", "eye mask"][bad].into(), count: 1, step: self.adam.steps() });
         }
+        let seam = match &ps.seams {
+            Some(s) if !split.starts_with("generated") && self.cfg.seam_weight != 0.0 => s.total()?,
+            _ => 0.0,
+        };
         let cfg = &self.cfg;
         let generated = split.starts_with("generated");
         let hw = part_weights(cfg, PartKind::Hand, generated);
         let parts = (hw.mask * parts[0] + hw.tv * parts[1] + part_weights(cfg, PartKind::Eyes, generated).mask * parts[2]) as f64;
         let reg = parts + self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
             + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4];
-        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
+        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + seam + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
+    }
+
+    /// Whether the step renders the seam map and learns `rgb_aux` (seams need the geometry's
+    /// sixteen-channel render).
+    fn seams_on(&self) -> bool {
+        self.cfg.seams && self.cfg.geometry
+    }
+
+    /// The last step's seam boundary and image weight at `w` x `h` (None without seams).
+    pub fn seam_maps(&self, w: u32, h: u32) -> Result<Option<(Vec<f32>, Vec<f32>)>> {
+        match self.sizes.get(&(w, h)).and_then(|ps| ps.seams.as_ref()) {
+            Some(s) => Ok(Some((s.boundary(&self.dev)?, s.weights(&self.dev)?))),
+            None => Ok(None),
+        }
     }
 
     /// The mean offsets' Laplacian weight at this avatar's subdivision level.

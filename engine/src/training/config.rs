@@ -73,11 +73,23 @@ pub struct TrainConfig {
     pub hand_mask_weight: f32,
     pub hand_tv_weight: f32,
     pub eye_mask_weight: f32,
+    /// The release's seams and `rgb_aux` (with `geometry`): the auxiliary colours learn from
+    /// generated frames only (`aux_weight`, 1, ImgLoss with the geometry detached); on the
+    /// photo, where the canonical positions rendered as colours have a normalised Sobel norm
+    /// above `seam_threshold` (0.02; off the face), dilated by `seam_dilation` (0.015) of the
+    /// silhouette's box, the image terms weigh `seam_image_weight` (0.1) and the colour is
+    /// pulled towards the auxiliary colour (`seam_weight`, 1, geometry detached).
+    pub seams: bool,
+    pub aux_weight: f32,
+    pub seam_threshold: f32,
+    pub seam_dilation: f32,
+    pub seam_image_weight: f32,
+    pub seam_weight: f32,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0 }
     }
 }
 
@@ -160,7 +172,7 @@ macro_rules! settings {
 settings!(
     epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network,
     refine_poses, lr_pose, lr_hands, refine_expressions, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
-    hand_mask_weight, hand_tv_weight, eye_mask_weight,
+    hand_mask_weight, hand_tv_weight, eye_mask_weight, seams, aux_weight, seam_threshold, seam_dilation, seam_image_weight, seam_weight,
 );
 
 /// `persona train --config`'s help: every setting by name.

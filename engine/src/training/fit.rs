@@ -141,7 +141,7 @@ impl Fitter {
             height,
             vec![
                 LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.8 },
-                LossTerm { kind: LossKind::Ssim, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.2 },
+                LossTerm { kind: LossKind::Ssim { weight: None }, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.2 },
                 // Weight 0: no gradient, only the MSE the PSNR is computed from, on the GPU.
                 LossTerm { kind: LossKind::L2 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: target_buf.clone(), weight: 0.0 },
             ],

@@ -3,7 +3,7 @@
 //! that part, posed without offsets (the SMPL-X hand and eye meshes the release rasterises).
 use crate::avatar::{Avatar, INFLUENCES};
 use crate::body::procedural::PART_HANDS;
-use crate::device::{Buffer, Device};
+use crate::device::Device;
 use crate::passes::part_mask::PartRender;
 use crate::Result;
 use std::collections::HashSet;
@@ -22,8 +22,6 @@ pub enum PartKind {
 
 pub(super) struct Parts {
     pub list: Vec<(PartKind, PartRender)>,
-    /// [N,3] the body mesh posed without offsets (camera space), what the masks' meshes read.
-    pub mesh: Buffer,
 }
 
 /// The Gaussians and triangles of the right hand, the left hand and the eyes: hand Gaussians
@@ -64,6 +62,14 @@ pub fn part_sets(avatar: &Avatar) -> [(&'static str, Vec<u32>, Vec<u32>); 3] {
     [("hand_right", right, tr), ("hand_left", left, tl), ("eyes", eyes, te)]
 }
 
+/// The face's triangles for the seam map (the release's `render_face_mesh`): the subdivided
+/// mesh's faces with all three corners on the eyes or the expression's region.
+pub fn face_triangles(avatar: &Avatar) -> Vec<u32> {
+    let [_, _, (_, eyes, _)] = part_sets(avatar);
+    let face: HashSet<u32> = eyes.into_iter().chain(avatar.expression.index.iter().copied()).collect();
+    avatar.faces.chunks(3).filter(|t| t.iter().all(|v| face.contains(v))).flatten().copied().collect()
+}
+
 impl Parts {
     /// The hands (with their colours' TV) and the eyes; parts the body lacks are left out.
     pub fn new(dev: &Device, avatar: &Avatar, hands: bool, eyes: bool) -> Result<Option<Parts>> {
@@ -80,6 +86,6 @@ impl Parts {
         if list.is_empty() {
             return Ok(None);
         }
-        Ok(Some(Parts { list, mesh: Buffer::new(dev, "part.mesh", avatar.n as u64 * 12)? }))
+        Ok(Some(Parts { list }))
     }
 }

@@ -75,7 +75,7 @@ impl PoseFitter {
             let dev = &self.dev;
             let rgb_t = Buffer::new(dev, "pose_fit.rgb", px as u64 * 12)?;
             let mask_t = Buffer::new(dev, "pose_fit.mask", px as u64 * 4)?;
-            let terms = image_and_mask_terms(&rgb_t, &mask_t, 1.0, 1.0);
+            let terms = image_and_mask_terms(&rgb_t, &mask_t, 1.0, 1.0, None);
             self.sizes.insert((w, h), PerSize { loss: Loss::new(dev, w, h, terms)?, rgb: rgb_t, mask: mask_t, cot: Cotangents::new(dev, w, h, 3)? });
         }
         let ps = &self.sizes[&(w, h)];

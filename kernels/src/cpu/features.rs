@@ -1,43 +1,66 @@
-//! CPU twins of `pack_features` and `unpack_features_bwd`: the training render's ten
-//! per-Gaussian channels (colour, normal with y and z negated, segmentation, camera z) and
-//! their gradient back to the logits, normals and posed means.
+//! CPU twins of `pack_features` and `unpack_features_bwd`: the training render's sixteen
+//! per-Gaussian channels (colour, normal with y and z negated, segmentation, camera z, the
+//! auxiliary colour, the canonical position as a colour for the seam map) and their gradient
+//! back to the logits, normals and posed means.
 
 /// Channels per Gaussian.
-pub const CHANNELS: usize = 10;
+pub const CHANNELS: usize = 16;
+/// Where the auxiliary colour and the seam map's canonical position start.
+pub const AUX: usize = 10;
+pub const CANONICAL: usize = 13;
 
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
 }
 
-/// [N,10] from colour and segmentation logits [N,3], unit normals [N,3] and posed means [N,3].
-pub fn pack_features(color_logits: &[f64], seg_logits: &[f64], normals: &[f64], means: &[f64]) -> Vec<f64> {
-    let n = means.len() / 3;
+/// What `pack_features` reads per Gaussian, each [N,3].
+pub struct PackInputs<'a> {
+    pub color_logits: &'a [f64],
+    pub seg_logits: &'a [f64],
+    pub aux_logits: &'a [f64],
+    pub normals: &'a [f64],
+    pub means: &'a [f64],
+    pub canonical: &'a [f64],
+    pub offsets: &'a [f64],
+}
+
+/// [N,16]: the seam map is ((x - centre) * inv_half_extent + 1) / 2 per axis.
+pub fn pack_features(x: &PackInputs, centre: [f64; 3], inv_half_extent: f64) -> Vec<f64> {
+    let n = x.means.len() / 3;
     let mut out = vec![0.0; CHANNELS * n];
     for i in 0..n {
         let f = &mut out[CHANNELS * i..CHANNELS * (i + 1)];
         for c in 0..3 {
-            f[c] = sigmoid(color_logits[3 * i + c]);
-            f[3 + c] = if c == 0 { 1.0 } else { -1.0 } * normals[3 * i + c];
-            f[6 + c] = sigmoid(seg_logits[3 * i + c]);
+            let k = 3 * i + c;
+            f[c] = sigmoid(x.color_logits[k]);
+            f[3 + c] = if c == 0 { 1.0 } else { -1.0 } * x.normals[k];
+            f[6 + c] = sigmoid(x.seg_logits[k]);
+            f[AUX + c] = sigmoid(x.aux_logits[k]);
+            f[CANONICAL + c] = ((x.canonical[k] + x.offsets[k] - centre[c]) * inv_half_extent + 1.0) / 2.0;
         }
-        f[9] = means[3 * i + 2];
+        f[9] = x.means[3 * i + 2];
     }
     out
 }
 
-/// The gradients of `sum(v_features * pack_features(...))`: (colour logits, segmentation
-/// logits, normals, posed means), each [N,3].
-pub fn unpack_features_bwd(features: &[f64], v_features: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+/// The gradients of `sum(v_features * pack_features(...))`, each [N,3]: colour logits,
+/// segmentation logits, auxiliary logits, normals, posed means. With `aux_to_color` the
+/// auxiliary channels' gradient goes to the colour logits instead (through the colour's
+/// sigmoid) and the auxiliary logits get none.
+pub fn unpack_features_bwd(features: &[f64], v_features: &[f64], aux_to_color: bool) -> [Vec<f64>; 5] {
     let n = features.len() / CHANNELS;
-    let (mut vc, mut vs, mut vn, mut vm) = (vec![0.0; 3 * n], vec![0.0; 3 * n], vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    let mut out: [Vec<f64>; 5] = std::array::from_fn(|_| vec![0.0; 3 * n]);
     for i in 0..n {
         let (f, g) = (&features[CHANNELS * i..CHANNELS * (i + 1)], &v_features[CHANNELS * i..CHANNELS * (i + 1)]);
         for c in 0..3 {
-            vc[3 * i + c] = g[c] * f[c] * (1.0 - f[c]);
-            vs[3 * i + c] = g[6 + c] * f[6 + c] * (1.0 - f[6 + c]);
-            vn[3 * i + c] = if c == 0 { 1.0 } else { -1.0 } * g[3 + c];
+            let k = 3 * i + c;
+            let g_col = g[c] + if aux_to_color { g[AUX + c] } else { 0.0 };
+            out[0][k] = g_col * f[c] * (1.0 - f[c]);
+            out[1][k] = g[6 + c] * f[6 + c] * (1.0 - f[6 + c]);
+            out[2][k] = if aux_to_color { 0.0 } else { g[AUX + c] * f[AUX + c] * (1.0 - f[AUX + c]) };
+            out[3][k] = if c == 0 { 1.0 } else { -1.0 } * g[3 + c];
         }
-        vm[3 * i + 2] = g[9];
+        out[4][3 * i + 2] = g[9];
     }
-    (vc, vs, vn, vm)
+    out
 }

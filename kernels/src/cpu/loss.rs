@@ -56,6 +56,13 @@ fn plane(img: &[f64], h: usize, w: usize, c: usize, ch: usize) -> Vec<f64> {
 
 /// SSIM of `x` against `y` ([H,W,C]) and its gradient d SSIM / d x ([H,W,C]); also the map.
 pub fn ssim(x: &[f64], y: &[f64], h: usize, w: usize, c: usize) -> (f64, Vec<f64>, Vec<f64>) {
+    ssim_weighted(x, y, None, h, w, c)
+}
+
+/// `ssim` with a per-pixel weight map `weight` [H,W] on the SSIM map (the photo's seams): the
+/// map is 1 - w (1 - SSIM), so 1 - the value is the release's mean(w (1 - SSIM)); the
+/// gradient is the value's. Without a weight it is `ssim`.
+pub fn ssim_weighted(x: &[f64], y: &[f64], weight: Option<&[f64]>, h: usize, w: usize, c: usize) -> (f64, Vec<f64>, Vec<f64>) {
     let n = (h * w * c) as f64;
     let mut grad = vec![0.0; h * w * c];
     let mut map = vec![0.0; h * w * c];
@@ -79,15 +86,17 @@ pub fn ssim(x: &[f64], y: &[f64], h: usize, w: usize, c: usize) -> (f64, Vec<f64
             let cden = ux * ux + uy * uy + SSIM_C1;
             let dden = sxx + syy + SSIM_C2;
             let m = a * b / (cden * dden);
-            map[q * c + ch] = m;
-            total += m;
+            let wq = weight.map_or(1.0, |v| v[q]);
+            let mw = if weight.is_some() { 1.0 - wq + wq * m } else { m };
+            map[q * c + ch] = mw;
+            total += mw;
             // Partials of m with respect to ux, sxx, sxy, then to ux, Exx, Exy.
             let dm_dux = (2.0 * uy * b) / (cden * dden) - m * 2.0 * ux / cden;
             let dm_dsxx = -m / dden;
             let dm_dsxy = 2.0 * a / (cden * dden);
-            d_mu[q] = dm_dux + dm_dsxx * (-2.0 * ux) + dm_dsxy * (-uy);
-            d_exx[q] = dm_dsxx;
-            d_exy[q] = dm_dsxy;
+            d_mu[q] = wq * (dm_dux + dm_dsxx * (-2.0 * ux) + dm_dsxy * (-uy));
+            d_exx[q] = wq * dm_dsxx;
+            d_exy[q] = wq * dm_dsxy;
         }
         let (bmu, bxx, bxy) = (blur(&d_mu, h, w), blur(&d_exx, h, w), blur(&d_exy, h, w));
         for p in 0..h * w {

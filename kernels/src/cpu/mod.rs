@@ -2,6 +2,7 @@
 //! They are the references the GPU tests compare against.
 pub mod adam;
 pub mod rotation;
+pub mod seam;
 pub mod deform;
 pub mod color_reg;
 pub mod features;

@@ -105,6 +105,27 @@ pub fn rasterize_pixel_bwd<T: Copy + Into<f64>>(
     g_depth: f64,
     grads: &mut [SplatGrad],
 ) {
+    rasterize_pixel_bwd_detached(px, py, list, splats, features, channels, channels, background, out, g_features, g_alpha, g_depth, grads)
+}
+
+/// `rasterize_pixel_bwd` where only the first `geometry_channels` channels' cotangents reach
+/// the geometry (the later ones' features rendered with the geometry detached).
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize_pixel_bwd_detached<T: Copy + Into<f64>>(
+    px: u32,
+    py: u32,
+    list: &[u32],
+    splats: &[Splat],
+    features: &[T],
+    channels: usize,
+    geometry_channels: usize,
+    background: &[f32],
+    out: &PixelOut,
+    g_features: &[f64],
+    g_alpha: f64,
+    g_depth: f64,
+    grads: &mut [SplatGrad],
+) {
     let centre = [px as f64 + 0.5, py as f64 + 0.5];
     let t_final = out.transmittance;
     let mut t = t_final;
@@ -133,8 +154,10 @@ pub fn rasterize_pixel_bwd<T: Copy + Into<f64>>(
         for c in 0..channels {
             let f: f64 = features[g * channels + c].into();
             gr.features[c] += w * g_features[c];
-            v_alpha += g_features[c] * (t * f - (behind[c] + t_final * background[c] as f64) * ra);
-            behind[c] += w * f;
+            if c < geometry_channels {
+                v_alpha += g_features[c] * (t * f - (behind[c] + t_final * background[c] as f64) * ra);
+                behind[c] += w * f;
+            }
         }
         v_alpha += g_alpha * t_final * ra;
         v_alpha += g_depth * (t * s.z - behind_z * ra);

@@ -121,8 +121,27 @@ pub fn render_backward_reference<T: Copy + Into<f64>>(
     g_alpha: &[f32],
     g_depth: &[f32],
 ) -> Gradients {
+    render_backward_detached(view, means, sigmas, opacities, features, channels, channels, background, g_features, g_alpha, g_depth)
+}
+
+/// `render_backward_reference` where only the first `geometry_channels` channels' cotangents
+/// reach the geometry (`rasterize_pixel_bwd_detached`).
+#[allow(clippy::too_many_arguments)]
+pub fn render_backward_detached<T: Copy + Into<f64>>(
+    view: &View,
+    means: &[T],
+    sigmas: &[T],
+    opacities: &[T],
+    features: &[T],
+    channels: usize,
+    geometry_channels: usize,
+    background: &[f32],
+    g_features: &[f32],
+    g_alpha: &[f32],
+    g_depth: &[f32],
+) -> Gradients {
     use super::project::project_bwd;
-    use super::rasterize::{rasterize_pixel_bwd, SplatGrad};
+    use super::rasterize::{rasterize_pixel_bwd_detached, SplatGrad};
     let n = sigmas.len();
     let mean = |i: usize| [means[3 * i].into(), means[3 * i + 1].into(), means[3 * i + 2].into()];
     let splats = project_all(view, means, sigmas, opacities);
@@ -135,7 +154,7 @@ pub fn render_backward_reference<T: Copy + Into<f64>>(
             let out = rasterize_pixel(px, py, list, &splats, features, channels, background);
             let i = (py * view.width + px) as usize;
             let gf: Vec<f64> = g_features[i * channels..(i + 1) * channels].iter().map(|&x| x as f64).collect();
-            rasterize_pixel_bwd(px, py, list, &splats, features, channels, background, &out, &gf, g_alpha[i] as f64, g_depth[i] as f64, &mut grads);
+            rasterize_pixel_bwd_detached(px, py, list, &splats, features, channels, geometry_channels, background, &out, &gf, g_alpha[i] as f64, g_depth[i] as f64, &mut grads);
         }
     }
     let mut out = Gradients { means: vec![0.0; 3 * n], sigmas: vec![0.0; n], opacities: vec![0.0; n], features: vec![0.0; n * channels] };

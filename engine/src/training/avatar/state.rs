@@ -72,6 +72,7 @@ impl AvatarTrainer {
         if self.cfg.geometry {
             let seg: Vec<f32> = self.adam.group("seg_logits").param.read_vec(&self.dev, 3 * n)?;
             l.seg_colors = seg.iter().map(|&x| crate::math::sigmoid(x)).collect();
+            l.rgb_aux_logits = self.adam.group("rgb_aux_logits").param.read_vec(&self.dev, 3 * n)?;
         }
         if self.refined.is_some() {
             let g = self.adam.group("network");

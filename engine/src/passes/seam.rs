@@ -1,0 +1,140 @@
+//! The photo's seam boundaries (the release's `get_boundary`, `img_boundary`): where the
+//! canonical positions, rendered as colours in the training render, change fast (parts of the
+//! body far apart on the template meet in the image: an arm in front of the torso), one photo
+//! cannot tell which side a pixel's colour belongs to. `seam_edges` marks the Sobel edges of that map off the face mesh, `seam_dilate`
+//! widens them by a square sized from the silhouette's box and turns them into the photo's
+//! image weight (`low` on a seam, 1 elsewhere), and the seam term pulls the colour under the
+//! seams towards the auxiliary colour (`rgb_aux`, learnt from generated frames only) with the
+//! geometry detached: ImgLoss(colour * b, aux * b), its gradient handed to the render's
+//! auxiliary channels (`seam_images`), which reach no geometry and go to the colour.
+use super::loss::{image_terms, Channels, Images, Loss};
+use super::lpips::Lpips;
+use super::part_mask::record_mesh_mask;
+use super::render::Forward;
+use super::render_bwd::Cotangents;
+use crate::device::{Buffer, Device, Recorder};
+use crate::scene::Camera;
+use crate::Result;
+use persona_kernels::{ImageView, SeamDilatePush, SeamEdgesPush, SeamImagesPush};
+
+/// The seam map's constants (the release's `boundary_thr`, `img_kernel_ratio`, the image
+/// weight on a seam) and where the training render keeps the maps.
+#[derive(Clone, Copy, Debug)]
+pub struct SeamSettings {
+    pub threshold: f32,
+    pub ratio: f32,
+    pub low: f32,
+    /// The first channel of the auxiliary colour and of the canonical positions.
+    pub aux: u32,
+    pub canonical: u32,
+}
+
+/// One image size's seam map and term.
+pub struct Seams {
+    width: u32,
+    height: u32,
+    /// [H,W] f32 the face mesh's coverage, the edges, the first dilation pass.
+    face: Buffer,
+    edges: Buffer,
+    tmp: Buffer,
+    /// [H,W] f32 the boundary (0 / 1) and the image weight.
+    boundary: Buffer,
+    weight: Buffer,
+    /// [4] u32 the alpha > 0.9 box.
+    bbox: Buffer,
+    /// [H,W,3] f32 colour * b and aux * b.
+    x: Buffer,
+    y: Buffer,
+    loss: Loss,
+    cot: Cotangents,
+}
+
+impl Seams {
+    /// The term at `weight` (the release's 1, inside ImgLoss's 0.8 L1 + 0.2 (1 - SSIM)).
+    pub fn new(dev: &Device, width: u32, height: u32, weight: f32) -> Result<Seams> {
+        let px = width as u64 * height as u64;
+        let b = |name: &str, k: u64| Buffer::new(dev, &format!("seam.{name}"), px * k * 4);
+        let y = b("aux", 3)?;
+        Ok(Seams {
+            width,
+            height,
+            face: b("face", 1)?,
+            edges: b("edges", 1)?,
+            tmp: b("tmp", 1)?,
+            boundary: b("boundary", 1)?,
+            weight: b("weight", 1)?,
+            bbox: Buffer::new(dev, "seam.box", 16)?,
+            x: b("colour", 3)?,
+            loss: Loss::new(dev, width, height, image_terms(Channels::Features { first: 0, count: 3 }, &y, weight, None))?,
+            y,
+            cot: Cotangents::new(dev, width, height, 3)?,
+        })
+    }
+
+    /// [H,W] the image weight the base and refined image terms read (`record_map` or
+    /// `record_ones` writes it).
+    pub fn weight(&self) -> &Buffer {
+        &self.weight
+    }
+
+    /// A frame without seams (a generated one): weight 1 everywhere, no boundary.
+    pub fn record_ones(&self, rec: &mut Recorder) {
+        rec.fill(&self.weight, 1f32.to_bits());
+        rec.fill(&self.boundary, 0);
+    }
+
+    /// The photo's boundary and image weight from the training render `fwd` (its alpha and
+    /// its canonical-position channels) and the face's triangles `face_tris` [t,3] of `mesh`,
+    /// before the image terms that read the weight.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_map(&self, rec: &mut Recorder, fwd: &Forward, mesh: &Buffer, face_tris: &Buffer, t: u32, cam: &Camera, s: &SeamSettings) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        if t > 0 {
+            record_mesh_mask(rec, mesh, face_tris, t, &self.face, cam)?;
+        } else {
+            rec.fill(&self.face, 0);
+        }
+        rec.stage("seam_edges");
+        rec.fill(&self.bbox, 0);
+        let px = w as u64 * h as u64;
+        let push = SeamEdgesPush { image: fwd.features.gpu(), alpha: fwd.alpha.gpu(), face: self.face.gpu(), edges: self.edges.gpu(), bbox: self.bbox.gpu(), width: w, height: h, stride: fwd.channels, offset: s.canonical, threshold: s.threshold, _pad: 0 };
+        rec.dispatch(&push, px)?;
+        for (axis, src, dst) in [(0, &self.edges, &self.tmp), (1, &self.tmp, &self.boundary)] {
+            let push = SeamDilatePush { src: src.gpu(), bbox: self.bbox.gpu(), dst: dst.gpu(), weight: self.weight.gpu(), width: w, height: h, axis, ratio: s.ratio, low: s.low, _pad: 0 };
+            rec.dispatch(&push, px)?;
+        }
+        Ok(())
+    }
+
+    /// The seam term on the photo, after the render's own loss (which zeroes `cot`): its
+    /// gradient added to `cot`'s auxiliary channels. With `lpips` (and its weight), LPIPS joins
+    /// it, as in the release's ImgLoss.
+    pub fn record_term(&self, rec: &mut Recorder, fwd: &Forward, cot: &Cotangents, s: &SeamSettings, lpips: Option<(&Lpips, f32)>) -> Result<()> {
+        rec.stage("seam_images");
+        let px = self.width * self.height;
+        let images = |mode: u32| SeamImagesPush { image: fwd.features.gpu(), boundary: self.boundary.gpu(), v_x: self.cot.features.gpu(), x: self.x.gpu(), y: self.y.gpu(), v_image: cot.features.gpu(), pixels: px, stride: fwd.channels, aux: s.aux, mode };
+        rec.dispatch(&images(0), 3 * px as u64)?;
+        let img = Images { width: self.width, height: self.height, channels: 3, features: &self.x, alpha: &self.boundary, depth: &self.boundary };
+        self.loss.record_images(rec, &img, &self.cot)?;
+        if let Some((lp, wt)) = lpips {
+            lp.record(rec, &self.x, ImageView { stride: 3, offset: 0, channels: 3, pixels: px }, &self.y, Some((&self.cot.features, wt)))?;
+        }
+        rec.stage("seam_images");
+        rec.dispatch(&images(1), 3 * px as u64)
+    }
+
+    /// The last step's seam term (0.8 L1 + 0.2 (1 - SSIM), weighted; LPIPS not included).
+    pub fn total(&self) -> Result<f64> {
+        self.loss.total()
+    }
+
+    /// The last step's boundary [H,W] (0 / 1), for tests and figures.
+    pub fn boundary(&self, dev: &Device) -> Result<Vec<f32>> {
+        self.boundary.read_vec(dev, (self.width * self.height) as usize)
+    }
+
+    /// The last step's image weight [H,W].
+    pub fn weights(&self, dev: &Device) -> Result<Vec<f32>> {
+        self.weight.read_vec(dev, (self.width * self.height) as usize)
+    }
+}

@@ -1,0 +1,77 @@
+//! CPU twins of the seam map's kernels (the release's `get_boundary` and `img_boundary`):
+//! `seam_edges` (Sobel on the canonical positions rendered as colours, the face left out, the
+//! opaque box), `seam_dilate` (a square of ones, the photo's image weight) and `seam_images`.
+
+/// The mean over three channels of the normalised Sobel gradient's norm at every pixel of
+/// `image` [H,W,stride] (channels `offset..offset + 3`), replicate border.
+pub fn sobel_magnitude(image: &[f64], stride: usize, offset: usize, w: usize, h: usize) -> Vec<f64> {
+    let at = |x: i64, y: i64, c: usize| {
+        let (xx, yy) = (x.clamp(0, w as i64 - 1) as usize, y.clamp(0, h as i64 - 1) as usize);
+        image[(yy * w + xx) * stride + offset + c]
+    };
+    let mut out = vec![0.0; w * h];
+    for y in 0..h as i64 {
+        for x in 0..w as i64 {
+            let mut mag = 0.0;
+            for c in 0..3 {
+                let gx = (at(x + 1, y - 1, c) - at(x - 1, y - 1, c)) + 2.0 * (at(x + 1, y, c) - at(x - 1, y, c)) + (at(x + 1, y + 1, c) - at(x - 1, y + 1, c));
+                let gy = (at(x - 1, y + 1, c) - at(x - 1, y - 1, c)) + 2.0 * (at(x, y + 1, c) - at(x, y - 1, c)) + (at(x + 1, y + 1, c) - at(x + 1, y - 1, c));
+                mag += (gx * gx + gy * gy).sqrt() / 8.0;
+            }
+            out[y as usize * w + x as usize] = mag / 3.0;
+        }
+    }
+    out
+}
+
+/// The release's dilation side for an opaque box of `size` pixels: round(ratio * size), half
+/// to even as Python's, made odd; as a half side, at most 64.
+pub fn dilation_radius(ratio: f32, size: u32) -> u32 {
+    let k = ((ratio * size as f32) as f64).round_ties_even() as u32;
+    let k = if k.is_multiple_of(2) { k + 1 } else { k };
+    (k / 2).min(64)
+}
+
+/// The seam boundary [H,W] (0 / 1) and the photo's image weight [H,W] (1, or `low` on a seam):
+/// Sobel edges above `threshold` off the face, dilated by the square `dilation_radius` gives
+/// for the box of `alpha > 0.9` (no dilation without such a pixel).
+#[allow(clippy::too_many_arguments)]
+pub fn seam_boundary(image: &[f64], stride: usize, offset: usize, alpha: &[f64], face: &[f64], w: usize, h: usize, threshold: f64, ratio: f32, low: f64) -> (Vec<f64>, Vec<f64>) {
+    let mag = sobel_magnitude(image, stride, offset, w, h);
+    let edges: Vec<f64> = (0..w * h).map(|p| (mag[p] > threshold && face[p] == 0.0) as u8 as f64).collect();
+    let opaque: Vec<usize> = (0..w * h).filter(|&p| alpha[p] > 0.9).collect();
+    let r = if opaque.is_empty() {
+        0
+    } else {
+        let (xs, ys) = (opaque.iter().map(|p| p % w), opaque.iter().map(|p| p / w));
+        let span = |v: Vec<usize>| v.iter().max().unwrap() - v.iter().min().unwrap() + 1;
+        dilation_radius(ratio, span(xs.collect()).max(span(ys.collect())) as u32) as i64
+    };
+    let max_along = |src: &[f64], axis: usize| {
+        let mut out = vec![0.0f64; w * h];
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let mut m = 0.0f64;
+                for d in -r..=r {
+                    let (xx, yy) = if axis == 0 { (x + d, y) } else { (x, y + d) };
+                    if xx >= 0 && yy >= 0 && xx < w as i64 && yy < h as i64 {
+                        m = m.max(src[yy as usize * w + xx as usize]);
+                    }
+                }
+                out[y as usize * w + x as usize] = m;
+            }
+        }
+        out
+    };
+    let b = max_along(&max_along(&edges, 0), 1);
+    let weight = b.iter().map(|&m| 1.0 - (1.0 - low) * m).collect();
+    (b, weight)
+}
+
+/// The seam term's images from the render `image` [H,W,stride]: (colour * b, aux * b), each
+/// [H,W,3], the auxiliary colour at channels `aux..aux + 3`.
+pub fn seam_images(image: &[f64], stride: usize, aux: usize, boundary: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let px = boundary.len();
+    let pick = |first: usize| (0..3 * px).map(|e| image[(e / 3) * stride + first + e % 3] * boundary[e / 3]).collect();
+    (pick(0), pick(aux))
+}

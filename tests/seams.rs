@@ -1,0 +1,115 @@
+//! The seam map's kernels against their twins: `seam_edges` + `seam_dilate` (Sobel on the
+//! canonical positions' channels, the face left out, the dilation sized by the opaque box, the
+//! photo's image weight) and `seam_images` (both images, and the cotangent back to the aux
+//! channels).
+use persona_engine::kernels::cpu::seam::{dilation_radius, seam_boundary, seam_images, sobel_magnitude};
+use persona_engine::kernels::{SeamDilatePush, SeamEdgesPush, SeamImagesPush};
+use persona_engine::Buffer;
+use persona_tests::{assert_clean, device, Rng};
+
+const STRIDE: usize = 16;
+const OFFSET: usize = 13;
+
+/// A blocky seam map (values on a 1/16 grid, constant over 9x7 blocks, so Sobel norms sit far
+/// from any threshold), an alpha with an opaque rectangle, a face rectangle.
+fn case(rng: &mut Rng, w: usize, h: usize, opaque: Option<(usize, usize, usize, usize)>) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let blocks: Vec<f64> = (0..(w / 9 + 1) * (h / 7 + 1) * 3).map(|_| (rng.f64() * 16.0).floor() / 16.0).collect();
+    let mut image = vec![0.0; w * h * STRIDE];
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                image[(y * w + x) * STRIDE + OFFSET + c] = blocks[((y / 7) * (w / 9 + 1) + x / 9) * 3 + c];
+            }
+            for c in 0..OFFSET {
+                image[(y * w + x) * STRIDE + c] = rng.f64();
+            }
+        }
+    }
+    let alpha = (0..w * h).map(|p| match opaque {
+        Some((x0, y0, x1, y1)) if (x0..x1).contains(&(p % w)) && (y0..y1).contains(&(p / w)) => 0.95,
+        _ => 0.5 * rng.f64(),
+    }).collect();
+    let face = (0..w * h).map(|p| ((w / 3..w / 2).contains(&(p % w)) && (h / 4..h / 2).contains(&(p / w))) as u8 as f64).collect();
+    (image, alpha, face)
+}
+
+#[test]
+fn seam_map_matches_its_twin() {
+    let dev = device();
+    let mut rng = Rng::new(5);
+    let (thr, low) = (0.02f32, 0.1f32);
+    // (size, opaque box, ratio): no opaque pixel (no dilation), a box of 400 (side 7), a wide
+    // ratio (side 21), a box one pixel wide.
+    let cases = [((120usize, 90usize), None, 0.015f32), ((430, 310), Some((10, 5, 410, 300)), 0.015), ((200, 150), Some((20, 10, 180, 140)), 0.12), ((64, 48), Some((30, 0, 31, 48)), 0.1)];
+    for ((w, h), opaque, ratio) in cases {
+        let (image, alpha, face) = case(&mut rng, w, h, opaque);
+        let mag = sobel_magnitude(&image, STRIDE, OFFSET, w, h);
+        assert!(mag.iter().all(|&m| (m - thr as f64).abs() > 1e-4), "the case sits clear of the threshold");
+        let (want_b, want_w) = seam_boundary(&image, STRIDE, OFFSET, &alpha, &face, w, h, thr as f64, ratio, low as f64);
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        let b = |name: &str, v: &[f64]| Buffer::from_slice(&dev, name, &f32s(v)).unwrap();
+        let (bi, ba, bf) = (b("image", &image), b("alpha", &alpha), b("face", &face));
+        let px = (w * h) as u64;
+        let [edges, tmp, boundary, weight] = ["edges", "tmp", "boundary", "weight"].map(|n| Buffer::new(&dev, n, px * 4).unwrap());
+        let bbox = Buffer::new(&dev, "box", 16).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        rec.fill(&bbox, 0);
+        let push = SeamEdgesPush { image: bi.gpu(), alpha: ba.gpu(), face: bf.gpu(), edges: edges.gpu(), bbox: bbox.gpu(), width: w as u32, height: h as u32, stride: STRIDE as u32, offset: OFFSET as u32, threshold: thr, _pad: 0 };
+        rec.dispatch(&push, px).unwrap();
+        for (axis, src, dst) in [(0u32, &edges, &tmp), (1, &tmp, &boundary)] {
+            let push = SeamDilatePush { src: src.gpu(), bbox: bbox.gpu(), dst: dst.gpu(), weight: weight.gpu(), width: w as u32, height: h as u32, axis, ratio, low, _pad: 0 };
+            rec.dispatch(&push, px).unwrap();
+        }
+        rec.submit().unwrap();
+        let got_b: Vec<f32> = boundary.read_vec(&dev, w * h).unwrap();
+        let got_w: Vec<f32> = weight.read_vec(&dev, w * h).unwrap();
+        let diff = got_b.iter().zip(&want_b).filter(|(a, b)| **a as f64 != **b).count();
+        assert_eq!(diff, 0, "{w}x{h}: {diff} boundary pixels differ");
+        assert!(got_w.iter().zip(&want_w).all(|(a, b)| (*a as f64 - b).abs() < 1e-7), "{w}x{h}: weights");
+        let on = want_b.iter().filter(|&&x| x == 1.0).count();
+        assert!(on > 0 && on < w * h, "{w}x{h}: the case has seams and pixels off them ({on})");
+        // The face is left out before the dilation: its inside stays clear where no edge is near.
+        let edges_twin: Vec<f64> = (0..w * h).map(|p| (mag[p] > thr as f64 && face[p] == 0.0) as u8 as f64).collect();
+        assert!(edges_twin.iter().zip(&face).all(|(e, f)| !(*e == 1.0 && *f == 1.0)));
+    }
+    // The release's kernel size: round half to even, made odd.
+    assert_eq!(dilation_radius(0.015, 400), 3); // 6 -> 7
+    assert_eq!(dilation_radius(0.015, 100), 1); // 1.5 -> 2 (half to even) -> 3
+    assert_eq!(dilation_radius(0.025, 100), 1); // 2.5 -> 2 -> 3
+    assert_eq!(dilation_radius(0.015, 10), 0); // 0.15 -> 0 -> 1: no dilation
+    assert_clean(&dev);
+}
+
+#[test]
+fn seam_images_match_their_twin() {
+    let dev = device();
+    let mut rng = Rng::new(6);
+    let (w, h) = (37usize, 23usize);
+    let px = w * h;
+    let image: Vec<f32> = (0..px * STRIDE).map(|_| rng.f64() as f32).collect();
+    let boundary: Vec<f32> = (0..px).map(|p| (p % 5 == 0) as u8 as f32).collect();
+    let v_x: Vec<f32> = (0..3 * px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let v0: Vec<f32> = (0..px * STRIDE).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let b = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
+    let (bi, bb, bvx, bv) = (b("image", &image), b("boundary", &boundary), b("v_x", &v_x), b("v_image", &v0));
+    let (x, y) = (Buffer::new(&dev, "x", 12 * px as u64).unwrap(), Buffer::new(&dev, "y", 12 * px as u64).unwrap());
+    let mut rec = dev.recorder().unwrap();
+    for mode in [0u32, 1] {
+        let push = SeamImagesPush { image: bi.gpu(), boundary: bb.gpu(), v_x: bvx.gpu(), x: x.gpu(), y: y.gpu(), v_image: bv.gpu(), pixels: px as u32, stride: STRIDE as u32, aux: 10, mode };
+        rec.dispatch(&push, 3 * px as u64).unwrap();
+    }
+    rec.submit().unwrap();
+    let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let (wx, wy) = seam_images(&f64s(&image), STRIDE, 10, &f64s(&boundary));
+    let gx: Vec<f32> = x.read_vec(&dev, 3 * px).unwrap();
+    let gy: Vec<f32> = y.read_vec(&dev, 3 * px).unwrap();
+    assert!(gx.iter().zip(&wx).all(|(a, b)| *a as f64 == *b) && gy.iter().zip(&wy).all(|(a, b)| *a as f64 == *b), "x and y");
+    let got: Vec<f32> = bv.read_vec(&dev, px * STRIDE).unwrap();
+    for p in 0..px {
+        for c in 0..STRIDE {
+            let add = if (10..13).contains(&c) { boundary[p] * v_x[3 * p + c - 10] } else { 0.0 };
+            assert_eq!(got[p * STRIDE + c], v0[p * STRIDE + c] + add, "pixel {p} channel {c}");
+        }
+    }
+    assert_clean(&dev);
+}
