@@ -1,13 +1,18 @@
 #version 460
-//! mesh_mask: one invocation takes one (triangle, pixel row) of a mesh rasterised as a coverage
-//! mask (the release's `pix_to_face != -1` for the SMPL-X hand and eye meshes): it projects the
-//! triangle's three vertices through the camera (x_cam = R x + t, pinhole) and sets mask = 1 on each pixel
-//! of the row whose centre lies inside it, edges included, either winding. Every writer writes
-//! the same 1, so overlapping triangles need no order. A triangle with a vertex at z <= near,
-//! or of no area, covers nothing. One row is at most `width` iterations.
+//! mesh_mask: one invocation takes one (triangle, block of ROWS pixel rows) of a mesh
+//! rasterised as a coverage mask (the release's `pix_to_face != -1` for the SMPL-X hand and
+//! eye meshes): it projects the triangle's three vertices through the camera (x_cam = R x + t,
+//! pinhole) and sets mask = 1 on each pixel of its rows whose centre lies inside it, edges
+//! included, either winding. Every writer writes the same 1, so overlapping triangles need no
+//! order. A triangle with a vertex at z <= near, or of no area, covers nothing. Blocks of rows
+//! rather than single rows: most triangles span a row or two, and each invocation's cost is
+//! mostly the projection (one per row before: 2.2 s of a 152k-Gaussian training step on
+//! lavapipe). A block is at most ROWS x `width` iterations (lavapipe stops an invocation's loops
+//! after 65,535: widths up to 8,191).
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+const uint ROWS = 8u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  verts;        // [V,3] f32 vertices
@@ -41,23 +46,28 @@ float edge(vec2 a, vec2 b, vec2 p) {
 
 void main() {
     uint e = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    if (e >= pc.t * pc.height) return;
-    uint tri = e / pc.height, row = e % pc.height;
+    uint blocks = (pc.height + ROWS - 1u) / ROWS;
+    if (e >= pc.t * blocks) return;
+    uint tri = e / blocks, block = e % blocks;
     bool ok0, ok1, ok2;
     vec2 a = project(pc.tris.v[3u * tri], ok0);
     vec2 b = project(pc.tris.v[3u * tri + 1u], ok1);
     vec2 c = project(pc.tris.v[3u * tri + 2u], ok2);
     float area = edge(a, b, c);
     if (!(ok0 && ok1 && ok2) || area == 0.0) return;
-    float y = float(row) + 0.5;
-    if (y < min(a.y, min(b.y, c.y)) || y > max(a.y, max(b.y, c.y))) return;
     // Pixel centres x + 0.5 within the triangle's box, clipped to the image.
     float lo = max(ceil(min(a.x, min(b.x, c.x)) - 0.5), 0.0);
     float hi = min(floor(max(a.x, max(b.x, c.x)) - 0.5), float(pc.width) - 1.0);
     if (hi < lo) return;
+    float y_lo = min(a.y, min(b.y, c.y)), y_hi = max(a.y, max(b.y, c.y));
     float s = sign(area);
-    for (uint x = uint(lo); x <= uint(hi); x++) {
-        vec2 p = vec2(float(x) + 0.5, y);
-        if (s * edge(b, c, p) >= 0.0 && s * edge(c, a, p) >= 0.0 && s * edge(a, b, p) >= 0.0) pc.mask.v[row * pc.width + x] = 1.0;
+    uint last = min(block * ROWS + ROWS, pc.height);
+    for (uint row = block * ROWS; row < last; row++) {
+        float y = float(row) + 0.5;
+        if (y < y_lo || y > y_hi) continue;
+        for (uint x = uint(lo); x <= uint(hi); x++) {
+            vec2 p = vec2(float(x) + 0.5, y);
+            if (s * edge(b, c, p) >= 0.0 && s * edge(c, a, p) >= 0.0 && s * edge(a, b, p) >= 0.0) pc.mask.v[row * pc.width + x] = 1.0;
+        }
     }
 }

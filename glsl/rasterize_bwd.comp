@@ -43,6 +43,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  v_out_depth;         // [H,W] f32
     F32Buf v_splat;             // out [N, GRAD] f32 (atomic mode; zeroed before)
     F32Buf v_isect;             // out [capacity, GRAD] f32 by emission index (deterministic mode)
+    F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
 } pc;
 
 shared vec4 sh_a[BATCH];
@@ -79,7 +80,9 @@ void main() {
         behind_z[x] = 0.0;
         for (uint c = 0u; c < CHANNELS; c++) {
             g_feat[x * CHANNELS + c] = inside ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
-            behind[x * CHANNELS + c] = 0.0;
+            // What lies behind every splat starts as the background seen through them all.
+            float bg = inside && uint64_t(pc.background) != 0ul ? pc.background.v[p * CHANNELS + c] : f.background[c];
+            behind[x * CHANNELS + c] = T_final[x] * bg;
         }
         row_max = max(row_max, my_last[x]);
     }
@@ -132,7 +135,7 @@ void main() {
                     float gc = g_feat[x * CHANNELS + c];
                     part_f[c] += w * gc;
                     if (c < GEOMETRY_CHANNELS) {
-                        v_alpha += gc * (T[x] * fc - (behind[x * CHANNELS + c] + T_final[x] * f.background[c]) * ra);
+                        v_alpha += gc * (T[x] * fc - behind[x * CHANNELS + c] * ra);
                         behind[x * CHANNELS + c] += w * fc;
                     }
                 }

@@ -25,6 +25,7 @@ layout(push_constant, scalar) uniform Push {
     F32Buf out_transmittance;   // out [H,W] f32 final T
     U32Buf out_last;            // out [H,W] u32 entries of the tile list consumed
     U32Buf stats;               // [1] u32 longest tile list (atomic max; zeroed per frame)
+    F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
 } pc;
 
 shared vec4 sh_a[256];                 // u, v, conic xx, conic xy
@@ -106,7 +107,11 @@ void main() {
 
     if (!inside) return;
     uint p = pix.y * f.width + pix.x;
-    for (uint c = 0u; c < CHANNELS; c++) pc.out_features.v[p * CHANNELS + c] = acc[c / 4u][c % 4u] + T * f.background[c];
+    bool per_pixel = uint64_t(pc.background) != 0ul;
+    for (uint c = 0u; c < CHANNELS; c++) {
+        float bg = per_pixel ? pc.background.v[p * CHANNELS + c] : f.background[c];
+        pc.out_features.v[p * CHANNELS + c] = acc[c / 4u][c % 4u] + T * bg;
+    }
     pc.out_alpha.v[p] = 1.0 - T;
     pc.out_depth.v[p] = depth;
     pc.out_transmittance.v[p] = T;

@@ -4,7 +4,7 @@ use persona_engine::io::npz::Dim;
 use persona_engine::io::scene::SceneFile;
 use persona_engine::kernels::cpu::render::render_backward_reference;
 use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
-use persona_engine::{Device, DeviceOptions, GpuGaussians, Renderer};
+use persona_engine::{Buffer, Device, DeviceOptions, GpuGaussians, Renderer};
 use persona_tests::{assert_clean, device, fixture, merge_ties, random_scene, rel_err_norm, settings, tie_groups, Rng, SceneKind};
 
 const CASES: &[&str] = &["tiny_64x48.npz", "classic_filter_96x80.npz", "edges_80x64.npz", "rotated_offcentre_120x90.npz", "dense_body_256x192.npz"];
@@ -100,11 +100,13 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
 }
 
 /// Channels past `geometry_channels` (the training render's auxiliary colour and seam map)
-/// give their features' gradient but none to the geometry: the GPU against the twin, and the
-/// twin against a full backward whose cotangent on those channels is zero.
+/// give their features' gradient but none to the geometry, over the settings' background and
+/// over a per-pixel one (`record_frame_over`, the frame behind the colours in training): the
+/// GPU forward and backward against the twins, and the twin against a full backward whose
+/// cotangent on those channels is zero.
 #[test]
-fn detached_channels_reach_only_their_features() {
-    use persona_engine::kernels::cpu::render::render_backward_detached;
+fn detached_channels_and_per_pixel_backgrounds_match_the_twins() {
+    use persona_engine::kernels::cpu::render::{render_backward_detached, render_over};
     let dev = device();
     let mut renderer = Renderer::new(&dev).unwrap();
     let mut rng = Rng::new(41);
@@ -115,26 +117,42 @@ fn detached_channels_reach_only_their_features() {
     let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
     let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
     let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let bg_image: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
     let view = cam.view(&s);
-    let want = render_backward_detached(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, geo, &s.background, &gf, &ga, &gd);
-    let zeroed: Vec<f32> = gf.iter().enumerate().map(|(i, &x)| if i % channels >= geo { 0.0 } else { x }).collect();
-    let full = render_backward_reference(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &zeroed, &ga, &gd);
-    let plain = render_backward_reference(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
-    assert!(rel_err_norm(&want.means, &full.means) < 1e-12 && rel_err_norm(&want.opacities, &full.opacities) < 1e-12, "the detached channels add no geometry gradient");
-    assert!(rel_err_norm(&want.features, &plain.features) < 1e-12, "their features' gradient is unchanged");
-    assert!(rel_err_norm(&want.means, &plain.means) > 1e-3, "the case has detached cotangents that would move the geometry");
     let gpu = GpuGaussians::upload(&dev, &g).unwrap();
-    let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
-    let mut cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
-    cot.geometry_channels = geo as u32;
     let groups = tie_groups(&g);
-    for deterministic in [false, true] {
-        let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
-        renderer.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
-        let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
-        for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
-            let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
-            assert!(e <= 1e-3, "deterministic={deterministic} {name}: {e:.3e}");
+    for per_pixel in [false, true] {
+        let bg = per_pixel.then_some(&bg_image[..]);
+        let want = render_backward_detached(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, geo, &s.background, bg, &gf, &ga, &gd);
+        let zeroed: Vec<f32> = gf.iter().enumerate().map(|(i, &x)| if i % channels >= geo { 0.0 } else { x }).collect();
+        let full = render_backward_detached(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, channels, &s.background, bg, &zeroed, &ga, &gd);
+        let plain = render_backward_detached(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, channels, &s.background, bg, &gf, &ga, &gd);
+        assert!(rel_err_norm(&want.means, &full.means) < 1e-12 && rel_err_norm(&want.opacities, &full.opacities) < 1e-12, "the detached channels add no geometry gradient");
+        assert!(rel_err_norm(&want.features, &plain.features) < 1e-12, "their features' gradient is unchanged");
+        assert!(rel_err_norm(&want.means, &plain.means) > 1e-3, "the case has detached cotangents that would move the geometry");
+        let bg_buf = Buffer::from_slice(&dev, "bg", &bg_image).unwrap();
+        let fwd = loop {
+            let mut rec = dev.recorder().unwrap();
+            let mut f = renderer.record_frame_over(&mut rec, &gpu, &cam, &s, per_pixel.then_some(&bg_buf)).unwrap();
+            let t = rec.submit().unwrap();
+            if renderer.finish(&mut f, t).unwrap() {
+                break f;
+            }
+        };
+        let img = fwd.images().unwrap();
+        let ref_img = render_over(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, bg);
+        let e = rel_err_norm(&to64(&img.features), &ref_img.features);
+        assert!(e < 1e-4, "per_pixel={per_pixel}: forward features {e:.3e}");
+        let mut cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
+        cot.geometry_channels = geo as u32;
+        for deterministic in [false, true] {
+            let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
+            renderer.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
+            let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
+            for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
+                let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
+                assert!(e <= 1e-3, "per_pixel={per_pixel} deterministic={deterministic} {name}: {e:.3e}");
+            }
         }
     }
     assert_clean(&dev);

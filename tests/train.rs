@@ -216,13 +216,15 @@ fn part_masks_join_the_step() {
 
 /// The seams on a tiny subject: the photo's step marks seams (the canonical positions' edges,
 /// dilated) and lowers their image weight to 0.1 while `rgb_aux` stays as it was; a generated
-/// frame has no seams and moves `rgb_aux`; with seams off neither happens.
+/// frame has no seams and moves `rgb_aux`; with seams off neither happens. The photo's albedo
+/// term moves the colours.
 #[test]
 fn seams_join_the_photo_steps() {
     let dev = device();
     let s = tiny_subject_at(&dev, "train-seams", 10);
     let a = avatar();
-    let cfg = TrainConfig { steps: Some(2), deform: false, hand_mask_weight: 0.0, hand_tv_weight: 0.0, eye_mask_weight: 0.0, ..Default::default() };
+    // Deterministic: the albedo check below compares two runs' colours bit for bit.
+    let cfg = TrainConfig { steps: Some(2), deform: false, deterministic: true, hand_mask_weight: 0.0, hand_tv_weight: 0.0, eye_mask_weight: 0.0, ..Default::default() };
     let split_of = |generated: bool| s.splits.iter().find(|sp| sp.name.starts_with("generated") == generated).unwrap();
     let start = a.initial_learnables(Default::default(), 1);
     for seams in [true, false] {
@@ -244,6 +246,16 @@ fn seams_join_the_photo_steps() {
                 assert!(b.iter().zip(&wt).all(|(&b, &w)| (b == 1.0 && w == 0.1) || (b == 0.0 && w == 1.0)), "weights follow the seams");
             }
             None => assert!(!seams),
+        }
+        if seams {
+            // The photo's albedo joins its step: the same first step without it moves the
+            // colours differently.
+            let data = photo.load(0).unwrap();
+            assert!(data.albedo.is_some(), "the tiny subject has its photo's albedo");
+            let off = TrainConfig { albedo_weight: 0.0, ..cfg.clone() };
+            let mut t2 = AvatarTrainer::new(&dev, a.clone(), start.clone(), &off, 2, None).unwrap();
+            t2.step(&photo.name, frame, &data, false).unwrap();
+            assert_ne!(t2.learnables().unwrap().color_logits, after_photo.color_logits, "the albedo term moves the colours");
         }
         let gen = split_of(true);
         let frame = &gen.frames[0];

@@ -1,5 +1,6 @@
 //! Passes: GPU stages recorded from kernels. Each records into a `Recorder`; none submits
 //! inside a frame.
+pub mod albedo;
 pub mod color_reg;
 pub mod deform;
 pub mod deform_bwd;

@@ -40,6 +40,9 @@ pub struct PartRender {
     sizes: HashMap<(u32, u32), PartSize>,
 }
 
+/// Pixel rows one `mesh_mask` invocation takes (the shader's ROWS).
+const MESH_MASK_ROWS: u32 = 8;
+
 /// Records `mesh_mask`: triangles `tris` [t,3] of `verts` [V,3] seen through `cam`, as a
 /// coverage mask into `target` [H,W] (zeroed first).
 pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u32, target: &Buffer, cam: &Camera) -> Result<()> {
@@ -60,7 +63,7 @@ pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u3
         width: cam.width,
         height: cam.height,
     };
-    rec.dispatch(&push, t as u64 * cam.height as u64)
+    rec.dispatch(&push, t as u64 * cam.height.div_ceil(MESH_MASK_ROWS) as u64)
 }
 
 /// What one part adds to a step: its terms' weights (0 leaves a term out).

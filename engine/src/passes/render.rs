@@ -128,6 +128,8 @@ pub struct Forward {
     pub last: Buffer,
     /// [1] u32 the longest tile list.
     pub longest: Buffer,
+    /// [H,W,C] f32 the per-pixel background it was composited over (None: the settings').
+    pub background: Option<Buffer>,
     /// What rendering it took (filled in after its fence).
     pub stats: FrameStats,
     dev: Device,
@@ -348,7 +350,20 @@ impl Renderer {
     /// stream) and the forward. Once the recording's fence has passed, `finish` tells whether
     /// the frame is complete or must be recorded again (with whatever used its output).
     pub fn record_frame(&mut self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera, s: &RenderSettings) -> Result<Forward> {
+        self.record_frame_over(rec, g, cam, s, None)
+    }
+
+    /// `record_frame` composited over a per-pixel background [H,W,C] instead of the settings'
+    /// constant one (training: the frame itself behind the colours, the release's `img_w_bg`);
+    /// the backward takes its gradient through the transmittance as for a constant one.
+    pub fn record_frame_over(&mut self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera, s: &RenderSettings, background: Option<&Buffer>) -> Result<Forward> {
         cam.validate("camera")?;
+        if let Some(b) = background {
+            let want = cam.width as u64 * cam.height as u64 * g.channels as u64 * 4;
+            if b.size() < want {
+                return Err(Error::Invalid(format!("background image {}: {} bytes, {want} expected ([H,W,C] f32)", b.name(), b.size())));
+            }
+        }
         s.validate("render settings", g.channels as usize)?;
         let px = cam.width as u64 * cam.height as u64 * g.channels as u64 * 4;
         if px > self.dev.info().max_allocation {
@@ -359,7 +374,7 @@ impl Renderer {
         // In the command stream: no staging submit where memory is not host-visible, and
         // an earlier frame's constants stay intact until its work is done.
         rec.update(&self.frame, 0, bytemuck::bytes_of(&frame_params(g, cam, s, self.capacity())));
-        self.record_forward(rec, g, cam)
+        self.record_forward(rec, g, cam, background)
     }
 
     /// After the fence of the recording that holds `fwd`: `true` when the frame is complete (its
@@ -383,7 +398,7 @@ impl Renderer {
 
     /// Records the forward of `g` seen by `cam` (the frame parameters already written) and
     /// returns what it leaves for losses and the backward.
-    pub fn record_forward(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera) -> Result<Forward> {
+    pub fn record_forward(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera, background: Option<&Buffer>) -> Result<Forward> {
         let (pg, pi, pp) = (self.gauss.as_ref().unwrap(), self.isect.as_ref().unwrap(), &self.pixel[self.slot % self.pixel.len()]);
         let n = g.n as u64;
 
@@ -464,6 +479,7 @@ impl Renderer {
             out_transmittance: pp.transmittance.gpu(),
             out_last: pp.last.gpu(),
             stats: pp.longest.gpu(),
+            background: background.map_or(Default::default(), |b| b.gpu()),
         };
         rec.dispatch_spec(&raster, &RasterizeFwdSpec { channels: g.channels }, (cam.width, cam.height))?;
         if self.in_flight > 1 {
@@ -490,6 +506,7 @@ impl Renderer {
             transmittance: pp.transmittance.clone(),
             last: pp.last.clone(),
             longest: pp.longest.clone(),
+            background: background.cloned(),
             stats: FrameStats::default(),
             dev: self.dev.clone(),
         })

@@ -134,6 +134,7 @@ impl Renderer {
             v_out_depth: cot.depth.gpu(),
             v_splat: grads.splat.gpu(),
             v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
+            background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
         };
         let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
         rec.dispatch_kernel(kernel, &push, &RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) }, (w, h))?;

@@ -26,6 +26,7 @@ use crate::data::subject::{FrameData, FrameInfo};
 use crate::device::{Buffer, Device, StageTimes};
 use crate::passes::loss::{image_and_mask_terms, image_terms, Channels, Loss, LossKind, LossTerm};
 use crate::passes::seam::{SeamSettings, Seams};
+use crate::passes::albedo::AlbedoTerm;
 use crate::passes::render::Renderer;
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::passes::skin::GpuAvatar;
@@ -120,6 +121,13 @@ struct PerSize {
     depth: Buffer,
     /// The photo's seam map and term (with seams).
     seams: Option<Seams>,
+    /// [H,W,C] what the renders are composited over: the frame behind the colours (and the
+    /// auxiliary colours), the settings' constants behind the other channels (the release's
+    /// `img_w_bg`: background pixels score nothing but the mask).
+    background: Buffer,
+    /// The photo's albedo target, and whether this step's frame has it.
+    albedo: Option<AlbedoTerm>,
+    albedo_on: bool,
 }
 
 pub struct AvatarTrainer {
@@ -323,7 +331,9 @@ impl AvatarTrainer {
                 t.geometry_channels = c.min(GEOMETRY_CHANNELS);
                 Ok(t)
             };
-            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: cot(c)?, lpips, rgb, mask, cot: cot(c)?, normal, seg, seg_fg, depth, seams });
+            let background = Buffer::new(dev, "train.background", px * c as u64 * 4)?;
+            let albedo = if self.cfg.albedo_weight != 0.0 { Some(AlbedoTerm::new(dev, w, h, self.cfg.albedo_weight, seams.as_ref().map(|s| s.weight()))?) } else { None };
+            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: cot(c)?, lpips, rgb, mask, cot: cot(c)?, normal, seg, seg_fg, depth, seams, background, albedo, albedo_on: false });
         }
         Ok(())
     }
@@ -352,6 +362,23 @@ impl AvatarTrainer {
         let ps = self.sizes.get_mut(&(w, h)).expect("made above");
         ps.rgb.write(dev, 0, bytemuck::cast_slice(&data.rgb))?;
         ps.mask.write(dev, 0, bytemuck::cast_slice(&data.mask))?;
+        let c = self.channels as usize;
+        // Which colour a channel's background is: the colour's own, or the auxiliary colour's.
+        let colour = |k: usize| match k {
+            0..3 => Some(k),
+            _ if cfg.geometry && (AUX as usize..AUX as usize + 3).contains(&k) => Some(k - AUX as usize),
+            _ => None,
+        };
+        let bg: Vec<f32> = (0..px * c).map(|e| colour(e % c).map_or(self.settings.background[e % c], |k| data.rgb[3 * (e / c) + k])).collect();
+        ps.background.write(dev, 0, bytemuck::cast_slice(&bg))?;
+        ps.albedo_on = false;
+        if let (Some(term), Some(albedo), false) = (&ps.albedo, &data.albedo, split.starts_with("generated")) {
+            if albedo.len() != 3 * px {
+                return Err(Error::Invalid(format!("frame {}: {} albedo values for {w}x{h}", frame.id, albedo.len())));
+            }
+            term.target.write(dev, 0, bytemuck::cast_slice(albedo))?;
+            ps.albedo_on = true;
+        }
         if !cfg.geometry {
             return Ok(());
         }
@@ -448,7 +475,7 @@ impl AvatarTrainer {
                 let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: Default::default(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: self.mesh.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;
             }
-            let mut fwd = self.renderer.record_frame(&mut rec, &gpu.posed, &cam, &self.settings)?;
+            let mut fwd = self.renderer.record_frame_over(&mut rec, &gpu.posed, &cam, &self.settings, Some(&ps.background))?;
             let seam_settings = SeamSettings { threshold: self.cfg.seam_threshold, ratio: self.cfg.seam_dilation, low: self.cfg.seam_image_weight, aux: AUX, canonical: CANONICAL };
             match seam_map {
                 Some((s, true)) => s.record_map(&mut rec, &fwd, &self.mesh, &self.face_tris, self.face_t, &cam, &seam_settings)?,
@@ -468,6 +495,10 @@ impl AvatarTrainer {
                     s.record_term(&mut rec, &fwd, &ps.cot, &seam_settings, lp)?;
                 }
                 _ => {}
+            }
+            if let (Some(term), true) = (&ps.albedo, ps.albedo_on) {
+                let lp = ps.lpips.as_ref().map(|l| (l, self.cfg.lpips_weight * self.cfg.albedo_weight));
+                term.record(&mut rec, &fwd, &ps.rgb, &ps.cot, lp)?;
             }
             // The image's LPIPS last: its value is the one `value()` reports. (The release
             // weighs it by the seam weight's mean on the photo; here it is not.)
@@ -489,7 +520,7 @@ impl AvatarTrainer {
                 rec.dispatch(&push, n)?;
                 // The refined render shares the base's packed features: only its colours are
                 // scored (image and mask terms), so the geometry channels' cotangents stay 0.
-                let f = r.renderer.record_frame(&mut rec, &r.posed, &cam, &self.settings)?;
+                let f = r.renderer.record_frame_over(&mut rec, &r.posed, &cam, &self.settings, Some(&ps.background))?;
                 ps.loss_ref.record(&mut rec, &f, &ps.cot_ref)?;
                 if let Some(lp) = &ps.lpips {
                     let wt = self.cfg.lpips_weight * self.cfg.image_weight * self.cfg.refined_image_weight;
@@ -663,10 +694,13 @@ impl AvatarTrainer {
         if let Some(bad) = parts.iter().position(|x| !x.is_finite()) {
             return Err(Error::NonFinite { tensor: ["hand mask", "hand total variation", "eye mask"][bad].into(), count: 1, step: self.adam.steps() });
         }
-        let seam = match &ps.seams {
+        let mut seam = match &ps.seams {
             Some(s) if !split.starts_with("generated") && self.cfg.seam_weight != 0.0 => s.total()?,
             _ => 0.0,
         };
+        if let (Some(term), true) = (&ps.albedo, ps.albedo_on) {
+            seam += term.total()?;
+        }
         let cfg = &self.cfg;
         let generated = split.starts_with("generated");
         let hw = part_weights(cfg, PartKind::Hand, generated);

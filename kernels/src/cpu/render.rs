@@ -60,6 +60,27 @@ pub fn render_reference<T: Copy + Into<f64>>(
     channels: usize,
     background: &[f32],
 ) -> Rendered {
+    render_over(view, means, sigmas, opacities, features, channels, background, None)
+}
+
+/// The background pixel `i` sees: its own from `image` [H,W,C] where given, else `background`.
+fn pixel_background<'a>(background: &'a [f32], image: Option<&'a [f32]>, i: usize, channels: usize) -> &'a [f32] {
+    image.map_or(background, |b| &b[i * channels..(i + 1) * channels])
+}
+
+/// `render_reference` composited over a per-pixel background [H,W,C] where given
+/// (`Renderer::record_frame_over`).
+#[allow(clippy::too_many_arguments)]
+pub fn render_over<T: Copy + Into<f64>>(
+    view: &View,
+    means: &[T],
+    sigmas: &[T],
+    opacities: &[T],
+    features: &[T],
+    channels: usize,
+    background: &[f32],
+    background_image: Option<&[f32]>,
+) -> Rendered {
     let splats = project_all(view, means, sigmas, opacities);
     let (tx, _) = view.tiles();
     let lists = tile_lists(view, &splats);
@@ -81,8 +102,8 @@ pub fn render_reference<T: Copy + Into<f64>>(
     for py in 0..h {
         for px in 0..w {
             let list = &lists[((py / TILE) * tx + px / TILE) as usize];
-            let p = rasterize_pixel(px, py, list, &splats, features, channels, background);
             let i = (py * w + px) as usize;
+            let p = rasterize_pixel(px, py, list, &splats, features, channels, pixel_background(background, background_image, i, channels));
             out.features[i * channels..(i + 1) * channels].copy_from_slice(&p.features);
             out.alpha[i] = p.alpha;
             out.depth[i] = p.depth;
@@ -121,11 +142,12 @@ pub fn render_backward_reference<T: Copy + Into<f64>>(
     g_alpha: &[f32],
     g_depth: &[f32],
 ) -> Gradients {
-    render_backward_detached(view, means, sigmas, opacities, features, channels, channels, background, g_features, g_alpha, g_depth)
+    render_backward_detached(view, means, sigmas, opacities, features, channels, channels, background, None, g_features, g_alpha, g_depth)
 }
 
 /// `render_backward_reference` where only the first `geometry_channels` channels' cotangents
-/// reach the geometry (`rasterize_pixel_bwd_detached`).
+/// reach the geometry (`rasterize_pixel_bwd_detached`), over a per-pixel background [H,W,C]
+/// where given.
 #[allow(clippy::too_many_arguments)]
 pub fn render_backward_detached<T: Copy + Into<f64>>(
     view: &View,
@@ -136,6 +158,7 @@ pub fn render_backward_detached<T: Copy + Into<f64>>(
     channels: usize,
     geometry_channels: usize,
     background: &[f32],
+    background_image: Option<&[f32]>,
     g_features: &[f32],
     g_alpha: &[f32],
     g_depth: &[f32],
@@ -151,8 +174,9 @@ pub fn render_backward_detached<T: Copy + Into<f64>>(
     for py in 0..view.height {
         for px in 0..view.width {
             let list = &lists[((py / TILE) * tx + px / TILE) as usize];
-            let out = rasterize_pixel(px, py, list, &splats, features, channels, background);
             let i = (py * view.width + px) as usize;
+            let background = pixel_background(background, background_image, i, channels);
+            let out = rasterize_pixel(px, py, list, &splats, features, channels, background);
             let gf: Vec<f64> = g_features[i * channels..(i + 1) * channels].iter().map(|&x| x as f64).collect();
             rasterize_pixel_bwd_detached(px, py, list, &splats, features, channels, geometry_channels, background, &out, &gf, g_alpha[i] as f64, g_depth[i] as f64, &mut grads);
         }

@@ -1,6 +1,7 @@
 //! CPU twins of the seam map's kernels (the release's `get_boundary` and `img_boundary`):
 //! `seam_edges` (Sobel on the canonical positions rendered as colours, the face left out, the
-//! opaque box), `seam_dilate` (a square of ones, the photo's image weight) and `seam_images`.
+//! opaque box), `seam_dilate` (a square of ones, the photo's image weight), `seam_images` and
+//! `composite_over` (the albedo term's colour over the albedo).
 
 /// The mean over three channels of the normalised Sobel gradient's norm at every pixel of
 /// `image` [H,W,stride] (channels `offset..offset + 3`), replicate border.
@@ -74,4 +75,21 @@ pub fn seam_images(image: &[f64], stride: usize, aux: usize, boundary: &[f64]) -
     let px = boundary.len();
     let pick = |first: usize| (0..3 * px).map(|e| image[(e / 3) * stride + first + e % 3] * boundary[e / 3]).collect();
     (pick(0), pick(aux))
+}
+
+/// `composite_over`: the colour of `image` [H,W,stride] (channels 0..3) with alpha [H,W] moved
+/// from background `old` to `new` (each [H,W,3]), and the cotangents of the image's colour and
+/// of alpha for x's cotangent `v_x` [H,W,3].
+pub fn composite_over(image: &[f64], stride: usize, alpha: &[f64], old: &[f64], new: &[f64], v_x: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let px = alpha.len();
+    let (mut x, mut v_img, mut v_a) = (vec![0.0; 3 * px], vec![0.0; 3 * px], vec![0.0; px]);
+    for p in 0..px {
+        for c in 0..3 {
+            let d = new[3 * p + c] - old[3 * p + c];
+            x[3 * p + c] = image[p * stride + c] + (1.0 - alpha[p]) * d;
+            v_img[3 * p + c] = v_x[3 * p + c];
+            v_a[p] -= v_x[3 * p + c] * d;
+        }
+    }
+    (x, v_img, v_a)
 }
