@@ -136,6 +136,7 @@ impl Loss {
     }
 
     /// Records every term on a forward render's images: zeroes `cot`, then adds each gradient.
+    /// Terms at weight 0 other than L2 are skipped (value 0).
     pub fn record(&self, rec: &mut Recorder, pp: &Forward, cot: &Cotangents) -> Result<()> {
         self.record_images(rec, &Images { width: pp.width, height: pp.height, channels: pp.channels, features: &pp.features, alpha: &pp.alpha, depth: &pp.depth }, cot)
     }
@@ -152,6 +153,12 @@ impl Loss {
         rec.fill(&cot.depth, 0);
         let px = w * h;
         for (i, t) in self.terms.iter().enumerate() {
+            // A term at weight 0 changes nothing (the photo's auxiliary terms, a missing map's
+            // geometry term): skipped, its value 0. The MSE kept for PSNR is the exception.
+            if t.weight == 0.0 && !matches!(t.kind, LossKind::L2 { .. }) {
+                rec.update(&self.values, 4 * i as u64, bytemuck::bytes_of(&0f32));
+                continue;
+            }
             let (image, v_image, view) = match t.channels {
                 Channels::Features { first, count } => {
                     if first + count > c || count == 0 {
