@@ -29,6 +29,9 @@ pub struct BenchReport {
     pub submits: f64,
     pub barriers: f64,
     pub commands: f64,
+    /// Work counted in the last frame, for holding a figure against the machine (name, count):
+    /// tile intersections, (pixel, Gaussian) evaluations, nanoseconds per evaluation.
+    pub work: Vec<(String, f64)>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -61,14 +64,32 @@ impl BenchReport {
             submits: (now.submits - since.submits) as f64 / per,
             barriers: (now.barriers - since.barriers) as f64 / per,
             commands: (now.commands - since.commands) as f64 / per,
+            work: Vec::new(),
         }
+    }
+
+    /// Adds the rasterizer's work from a timed frame's forward: its tile intersections, its
+    /// (pixel, Gaussian) evaluations (each pixel walks its tile's list up to where its
+    /// transmittance ran out: the sum of `last`; the backward walks the same) and the median
+    /// stage time per evaluation.
+    fn with_raster_work(mut self, fwd: &crate::Forward) -> Result<BenchReport> {
+        let evals = fwd.evaluations()? as f64;
+        self.work.push(("intersections".into(), fwd.stats.n_isects as f64));
+        self.work.push(("evaluations".into(), evals));
+        for stage in ["rasterize_fwd", "rasterize_bwd"] {
+            if let Some((_, ms)) = self.stages_ms.iter().find(|(n, _)| n == stage) {
+                self.work.push((format!("{stage}_ns_per_evaluation"), if evals > 0.0 { ms * 1e6 / evals } else { 0.0 }));
+            }
+        }
+        Ok(self)
     }
 
     /// One JSON object: device, gaussians, width, height, frames, stages_ms, total_ms, fps.
     pub fn to_json(&self) -> String {
         let stages: Vec<String> = self.stages_ms.iter().map(|(n, t)| format!("{}: {t:.4}", json_str(n))).collect();
+        let work: Vec<String> = self.work.iter().map(|(n, v)| format!("{}: {v:.4}", json_str(n))).collect();
         format!(
-            "{{\"device\": {}, \"driver\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}, \"submits\": {:.2}, \"barriers\": {:.2}, \"commands\": {:.2}}}",
+            "{{\"device\": {}, \"driver\": {}, \"gaussians\": {}, \"width\": {}, \"height\": {}, \"frames\": {}, \"stages_ms\": {{{}}}, \"total_ms\": {:.4}, \"fps\": {:.3}, \"wall_ms\": {:.4}, \"submits\": {:.2}, \"barriers\": {:.2}, \"commands\": {:.2}, \"work\": {{{}}}}}",
             json_str(&self.device),
             json_str(&self.driver),
             self.gaussians,
@@ -81,7 +102,8 @@ impl BenchReport {
             self.wall_ms,
             self.submits,
             self.barriers,
-            self.commands
+            self.commands,
+            work.join(", ")
         )
     }
 
@@ -93,6 +115,9 @@ impl BenchReport {
         }
         s += &format!("  {:<16} {:>9.3} ms  ({:.1} FPS; wall clock {:.3} ms)\n", "total", self.total_ms, self.fps, self.wall_ms);
         s += &format!("  per frame: {:.1} submits, {:.1} barriers, {:.1} commands\n", self.submits, self.barriers, self.commands);
+        for (n, v) in &self.work {
+            s += &format!("  {n}: {}\n", if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.3}") });
+        }
         s
     }
 }
@@ -129,13 +154,19 @@ pub fn bench_scene(dev: &Device, cloud: &crate::scene::Gaussians, cam: &Camera, 
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let c0 = dev.counts();
+    let mut last = None;
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
         let st = r.render(&g, cam, settings, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
-        times.push(st.stats.stages);
+        times.push(st.stats.stages.clone());
+        last = Some(st);
     }
-    Ok(BenchReport::from_frames(dev, c0, gaussians as u64, width, height, &times, walls))
+    let report = BenchReport::from_frames(dev, c0, gaussians as u64, width, height, &times, walls);
+    match last {
+        Some(f) => report.with_raster_work(&f),
+        None => Ok(report),
+    }
 }
 
 /// One training step on the body-shaped cloud: activation, forward, L1 + SSIM loss, backward,
@@ -234,6 +265,7 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let mut c0 = dev.counts();
+    let mut last = None;
     for (i, f) in motion.frames.iter().enumerate() {
         if i == 3 {
             c0 = dev.counts();
@@ -243,11 +275,15 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
         if i >= 3 {
             walls.push(t0.elapsed().as_secs_f64() * 1e3);
             let mut st = StageTimes(vec![("fk".into(), fk_ms)]);
-            st.0.extend(stats.stats.stages.0);
+            st.0.extend(stats.stats.stages.0.clone());
             times.push(st);
+            last = Some(stats);
         }
     }
-    let r = BenchReport::from_frames(dev, c0, n, width, height, &times, walls);
+    let mut r = BenchReport::from_frames(dev, c0, n, width, height, &times, walls);
+    if let Some(f) = &last {
+        r = r.with_raster_work(f)?;
+    }
     let gflops = player.network().and_then(|net| r.stages_ms.iter().find(|(s, _)| s == "deform_mlp").map(|(_, ms)| net.frame_flops(n) / (ms * 1e-3) / 1e9));
     Ok((r, gflops))
 }

@@ -157,6 +157,13 @@ impl Forward {
     }
 
     /// Replaces the feature image [H,W,C] (to evaluate losses on given images).
+    /// The (pixel, Gaussian) evaluations the forward made: each pixel's list entries consumed
+    /// (`last`), summed (a readback, for benchmarks).
+    pub fn evaluations(&self) -> Result<u64> {
+        let last: Vec<u32> = self.last.read_vec(&self.dev, (self.width * self.height) as usize)?;
+        Ok(last.iter().map(|&x| x as u64).sum())
+    }
+
     pub fn overwrite_features(&self, features: &[f32]) -> Result<()> {
         let (w, h, c) = (self.width, self.height, self.channels);
         if features.len() != (w * h * c) as usize {
