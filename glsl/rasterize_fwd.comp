@@ -1,14 +1,23 @@
 #version 460
-//! rasterize_fwd: one workgroup renders one 16x16 tile, one invocation per pixel. Batches of the
-//! tile's depth-sorted splats are staged in shared memory; each pixel blends them front to back
-//! (conventions.md, "Blending") into every feature channel, alpha and depth, and keeps its final
-//! transmittance and the count of list entries it consumed for the backward pass.
+//! rasterize_fwd: one workgroup renders one 16x16 tile, one invocation per column of eight
+//! pixels (x, 8 r .. 8 r + 7). Batches of the tile's depth-sorted splats are staged in shared
+//! memory; each pixel blends them front to back (conventions.md, "Blending") into every feature
+//! channel, alpha and depth, and keeps its final transmittance and the count of list entries it
+//! consumed for the backward pass. Eight pixels per invocation: one staged splat's loads (and
+//! its x offset) serve eight evaluations, since llvmpipe pays every shared-memory load once per
+//! lane (one pixel per invocation: 713 ms for `bench splat`, four: 382 ms, eight: 342 ms; at
+//! sixteen channels 1231, 657 and 572 ms). The evaluations (pixel, list entry) are counted
+//! into `stats[1]`.
+#extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 
-layout(local_size_x = 16, local_size_y = 16) in;
+layout(local_size_x = 16, local_size_y = 2) in;
 const uint ITEMS_PER_GROUP = TILE;   // one workgroup per 16x16 tile of pixels
 const uint ITEMS_PER_GROUP_Y = TILE;
+const uint PIX = 8u;                 // pixels per invocation, down a column
+const uint LANES = 32u;              // invocations per workgroup
+const uint BATCH = 256u;             // splats staged at a time
 
 // Feature channels per Gaussian (1..16), fixed per pipeline so the loops unroll.
 layout(constant_id = 0) const uint CHANNELS = 3u;
@@ -24,96 +33,135 @@ layout(push_constant, scalar) uniform Push {
     F32Buf out_depth;           // out [H,W] f32
     F32Buf out_transmittance;   // out [H,W] f32 final T
     U32Buf out_last;            // out [H,W] u32 entries of the tile list consumed
-    U32Buf stats;               // [1] u32 longest tile list (atomic max; zeroed per frame)
+    U32Buf stats;               // [2] u32 longest tile list (atomic max), evaluations (atomic add); zeroed per frame
     F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
 } pc;
 
-shared vec4 sh_a[256];                 // u, v, conic xx, conic xy
-shared vec4 sh_b[256];                 // conic yy, opacity, z, _
+shared vec4 sh_a[BATCH];               // u, v, conic xx, conic xy
+shared vec4 sh_b[BATCH];               // conic yy, opacity, z, _
 // Features as vec4s: fewer (and wider) shared-memory reads in the inner loop.
 const uint C4 = (CHANNELS + 3u) / 4u;
-shared vec4 sh_feat[256 * C4];
+shared vec4 sh_feat[BATCH * C4];
 shared uint sh_done;
+shared uint sh_evals;
 
 void main() {
     Frame f = pc.frame.f;
     uvec2 tile = gl_WorkGroupID.xy;
     uint lid = gl_LocalInvocationIndex;
-    uvec2 pix = tile * TILE + gl_LocalInvocationID.xy;
-    bool inside = pix.x < f.width && pix.y < f.height;
-    vec2 centre = vec2(pix) + 0.5;
+    uint px = tile.x * TILE + gl_LocalInvocationID.x;
+    uint py0 = tile.y * TILE + gl_LocalInvocationID.y * PIX;
+    float cx = float(px) + 0.5;
     uint tile_id = tile.y * f.tiles_x + tile.x;
     uint start = pc.tile_ranges.v[2u * tile_id];
     uint end = pc.tile_ranges.v[2u * tile_id + 1u];
 
-    float T = 1.0;
-    vec4 acc[C4];
-    for (uint c = 0u; c < C4; c++) acc[c] = vec4(0.0);
-    float depth = 0.0;
-    uint last = 0u;
-    bool done = !inside;
+    // Per pixel of the column; indexed only by unrolled loops, so it stays in registers.
+    float T[PIX], depth[PIX];
+    vec4 acc[PIX * C4];
+    uint last[PIX];
+    bool done[PIX];
+    uint live = 0u;
+    [[unroll]] for (uint k = 0u; k < PIX; k++) {
+        T[k] = 1.0;
+        depth[k] = 0.0;
+        last[k] = 0u;
+        done[k] = !(px < f.width && py0 + k < f.height);
+        live += done[k] ? 0u : 1u;
+        [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) acc[k * C4 + c4] = vec4(0.0);
+    }
+    uint evals = 0u;
 
     if (lid == 0u) {
         sh_done = 0u;
+        sh_evals = 0u;
         // The host checks this after the frame: software Vulkan caps an invocation's loop
         // iterations, which a long enough list would pass.
         atomicMax(pc.stats.v[0], end - start);
     }
     barrier();
-    if (done) atomicAdd(sh_done, 1u);
+    atomicAdd(sh_done, PIX - live);
 
-    for (uint batch = start; batch < end; batch += 256u) {
+    for (uint batch = start; batch < end; batch += BATCH) {
         barrier();
         // Every invocation reads sh_done after the same barrier: the break is uniform.
-        if (sh_done == 256u) break;
-        uint idx = batch + lid;
-        if (idx < end) {
-            uint g = pc.gaussian_from_isect.v[idx];
-            sh_a[lid] = pc.splat2d.v[2u * g];
-            sh_b[lid] = pc.splat2d.v[2u * g + 1u];
-            for (uint c4 = 0u; c4 < C4; c4++) {
-                vec4 f4 = vec4(0.0);
-                for (uint k = 0u; k < 4u; k++) {
-                    uint c = 4u * c4 + k;
-                    if (c < CHANNELS) f4[k] = pc.features.v[g * CHANNELS + c];
+        if (sh_done == TILE * TILE) break;
+        [[unroll]] for (uint s = 0u; s < BATCH / LANES; s++) {
+            uint slot = s * LANES + lid;
+            uint idx = batch + slot;
+            if (idx < end) {
+                uint g = pc.gaussian_from_isect.v[idx];
+                sh_a[slot] = pc.splat2d.v[2u * g];
+                sh_b[slot] = pc.splat2d.v[2u * g + 1u];
+                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) {
+                    vec4 f4 = vec4(0.0);
+                    [[unroll]] for (uint k = 0u; k < 4u; k++) {
+                        uint c = 4u * c4 + k;
+                        if (c < CHANNELS) f4[k] = pc.features.v[g * CHANNELS + c];
+                    }
+                    sh_feat[slot * C4 + c4] = f4;
                 }
-                sh_feat[lid * C4 + c4] = f4;
             }
         }
         barrier();
-        if (done) continue;
-        uint n = min(256u, end - batch);
+        if (live == 0u) continue;
+        uint n = min(BATCH, end - batch);
         for (uint j = 0u; j < n; j++) {
             vec4 a = sh_a[j];
             vec4 b = sh_b[j];
-            vec2 d = a.xy - centre;
-            float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
-            if (power > 0.0) continue;
-            float alpha = min(0.99, b.y * exp(power));
-            if (alpha < 1.0 / 255.0) continue;
-            float next_T = T * (1.0 - alpha);
-            if (next_T <= 1e-4) {
-                done = true;
-                atomicAdd(sh_done, 1u);
-                break;
+            float dx = a.x - cx;
+            float px_term = -0.5 * a.z * dx * dx;
+            bool any = false;
+            float alpha[PIX];
+            [[unroll]] for (uint k = 0u; k < PIX; k++) {
+                float dy = a.y - (float(py0 + k) + 0.5);
+                float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
+                alpha[k] = (done[k] || power > 0.0) ? 0.0 : min(0.99, b.y * exp(power));
+                evals += done[k] ? 0u : 1u;
+                if (alpha[k] >= 1.0 / 255.0) {
+                    float next_T = T[k] * (1.0 - alpha[k]);
+                    if (next_T <= 1e-4) {
+                        done[k] = true;
+                        live -= 1u;
+                        atomicAdd(sh_done, 1u);
+                        alpha[k] = 0.0;
+                    } else {
+                        any = true;
+                    }
+                } else {
+                    alpha[k] = 0.0;
+                }
             }
-            float w = alpha * T;
-            for (uint c4 = 0u; c4 < C4; c4++) acc[c4] += w * sh_feat[j * C4 + c4];
-            depth += w * b.z;
-            T = next_T;
-            last = batch + j - start + 1u;
+            if (live == 0u) break;
+            if (!any) continue;
+            vec4 feat[C4];
+            [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) feat[c4] = sh_feat[j * C4 + c4];
+            [[unroll]] for (uint k = 0u; k < PIX; k++) {
+                if (alpha[k] == 0.0) continue;
+                float w = alpha[k] * T[k];
+                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) acc[k * C4 + c4] += w * feat[c4];
+                depth[k] += w * b.z;
+                T[k] *= 1.0 - alpha[k];
+                last[k] = batch + j - start + 1u;
+            }
         }
     }
 
-    if (!inside) return;
-    uint p = pix.y * f.width + pix.x;
+    atomicAdd(sh_evals, evals);
+    barrier();
+    if (lid == 0u) atomicAdd(pc.stats.v[1], sh_evals);
     bool per_pixel = uint64_t(pc.background) != 0ul;
-    for (uint c = 0u; c < CHANNELS; c++) {
-        float bg = per_pixel ? pc.background.v[p * CHANNELS + c] : f.background[c];
-        pc.out_features.v[p * CHANNELS + c] = acc[c / 4u][c % 4u] + T * bg;
+    [[unroll]] for (uint k = 0u; k < PIX; k++) {
+        uint py = py0 + k;
+        if (px >= f.width || py >= f.height) continue;
+        uint p = py * f.width + px;
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+            float bg = per_pixel ? pc.background.v[p * CHANNELS + c] : f.background[c];
+            pc.out_features.v[p * CHANNELS + c] = acc[k * C4 + c / 4u][c % 4u] + T[k] * bg;
+        }
+        pc.out_alpha.v[p] = 1.0 - T[k];
+        pc.out_depth.v[p] = depth[k];
+        pc.out_transmittance.v[p] = T[k];
+        pc.out_last.v[p] = last[k];
     }
-    pc.out_alpha.v[p] = 1.0 - T;
-    pc.out_depth.v[p] = depth;
-    pc.out_transmittance.v[p] = T;
-    pc.out_last.v[p] = last;
 }

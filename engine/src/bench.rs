@@ -69,16 +69,17 @@ impl BenchReport {
     }
 
     /// Adds the rasterizer's work from a timed frame's forward: its tile intersections, its
-    /// (pixel, Gaussian) evaluations (each pixel walks its tile's list up to where its
-    /// transmittance ran out: the sum of `last`; the backward walks the same) and the median
-    /// stage time per evaluation.
+    /// (pixel, list entry) evaluations (`Forward::evaluations`: the forward's until each
+    /// pixel's transmittance ran out, the backward's up to each pixel's last blended entry)
+    /// and each stage's median time per evaluation.
     fn with_raster_work(mut self, fwd: &crate::Forward) -> Result<BenchReport> {
-        let evals = fwd.evaluations()? as f64;
+        let (ef, eb) = fwd.evaluations()?;
         self.work.push(("intersections".into(), fwd.stats.n_isects as f64));
-        self.work.push(("evaluations".into(), evals));
-        for stage in ["rasterize_fwd", "rasterize_bwd"] {
+        self.work.push(("evaluations_fwd".into(), ef as f64));
+        self.work.push(("evaluations_bwd".into(), eb as f64));
+        for (stage, evals) in [("rasterize_fwd", ef), ("rasterize_bwd", eb)] {
             if let Some((_, ms)) = self.stages_ms.iter().find(|(n, _)| n == stage) {
-                self.work.push((format!("{stage}_ns_per_evaluation"), if evals > 0.0 { ms * 1e6 / evals } else { 0.0 }));
+                self.work.push((format!("{stage}_ns_per_evaluation"), if evals > 0 { ms * 1e6 / evals as f64 } else { 0.0 }));
             }
         }
         Ok(self)

@@ -157,11 +157,14 @@ impl Forward {
     }
 
     /// Replaces the feature image [H,W,C] (to evaluate losses on given images).
-    /// The (pixel, Gaussian) evaluations the forward made: each pixel's list entries consumed
-    /// (`last`), summed (a readback, for benchmarks).
-    pub fn evaluations(&self) -> Result<u64> {
+    /// The (pixel, list entry) evaluations the forward made (counted by `rasterize_fwd`: each
+    /// pixel walks its tile's list until its transmittance runs out), and those the backward
+    /// makes (each pixel's entries up to its last blended one, the sum of `last`). Readbacks,
+    /// for benchmarks.
+    pub fn evaluations(&self) -> Result<(u64, u64)> {
+        let fwd = self.longest.read_vec::<u32>(&self.dev, 2)?[1] as u64;
         let last: Vec<u32> = self.last.read_vec(&self.dev, (self.width * self.height) as usize)?;
-        Ok(last.iter().map(|&x| x as u64).sum())
+        Ok((fwd, last.iter().map(|&x| x as u64).sum()))
     }
 
     pub fn overwrite_features(&self, features: &[f32]) -> Result<()> {
