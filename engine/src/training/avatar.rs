@@ -1,7 +1,7 @@
 //! Training an avatar on a subject, one frame per step, in one recording and one fence: the
 //! static learnables activated, the frame's expression added, the base avatar skinned to the
-//! frame's (refined) camera-space pose and rendered with ten channels (colour, normal,
-//! segmentation, depth), the image loss (0.8 L1 + 0.2 (1 - SSIM), + LPIPS-VGG when its weights
+//! frame's (refined) camera-space pose and rendered over the frame with sixteen channels
+//! (colour, normal, segmentation, depth; the auxiliary colour and the seam map), the image loss (0.8 L1 + 0.2 (1 - SSIM), + LPIPS-VGG when its weights
 //! are given), the mask loss and the geometry losses (depth, normal, segmentation; 1 on
 //! generated frames, 0.1 on the photo), the render's backward, the packed features' backward
 //! (normals included), the Laplacian regularisers and the hands' colours towards `rgb_aux`
@@ -15,8 +15,9 @@
 //! hand TV). With seams (`passes::seam`), the render also carries the auxiliary colour
 //! (`rgb_aux`, its geometry detached: learnt from generated frames) and the canonical
 //! positions; on the photo their seam map lowers the image weight and pulls the colour under
-//! the seams towards the auxiliary colour. What the step does not do yet (albedo, face
-//! patches, the inner mouth's colour) is listed in the README's Training section.
+//! the seams towards the auxiliary colour, and its albedo (where the subject has it) is a
+//! colour target (`passes::albedo`). What the step does not do yet (face patches, the inner
+//! mouth's colour) is listed in the README's Training section.
 use super::adam::{Adam, GroupConfig, Schedule};
 use super::fit::psnr;
 use crate::avatar::file::Learnables;
