@@ -59,6 +59,7 @@ runs=(
   "deform_bwd_152k|bench deform --backward --frames $steps"
   "train_step|bench train-step --frames $steps"
   "train_step_avatar|bench train-step --avatar --frames $steps"
+  "train_step_avatar_photo|bench train-step --avatar --photo --frames $steps"
   "sort_10M|bench sort --keys 10000000 --frames $frames"
   "lpips_vgg_512|bench lpips --net vgg --frames $steps"
   "lpips_alex_512|bench lpips --net alex --frames $steps"

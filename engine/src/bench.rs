@@ -346,8 +346,10 @@ pub fn bench_lpips(dev: &Device, weights: &crate::passes::lpips::LpipsWeights, w
 /// Gaussians) at `width x height`: the base render (colour, normal, segmentation, depth), with
 /// `deform` the refined render through the network too, every loss but LPIPS (image, mask,
 /// depth, normal, segmentation), backward, pose refinement, Adam. The target is the same
-/// avatar with other colours, posed from the dance.
-pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, deform: bool) -> Result<BenchReport> {
+/// avatar with other colours, posed from the dance. A generated frame (the auxiliary colour's
+/// loss), or with `photo` the photo (the seam map, the seam and albedo terms; its albedo is
+/// the target's colours).
+pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, deform: bool, photo: bool) -> Result<BenchReport> {
     use crate::animation::builtin::builtin;
     use crate::avatar::Avatar;
     use crate::body::procedural::procedural_body;
@@ -366,18 +368,22 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     let pose = crate::data::synth::to_camera_space(&world, &cam, avatar.rest_joints[0]);
     let maps = MapRenderer::new(dev, avatar.clone(), Some(&target), [1.0, 1.0, 1.0])?.render(&pose, &render_camera(&cam))?;
     let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose } };
-    let data = maps.frame_data(&maps.rgb);
+    let mut data = maps.frame_data(&maps.rgb);
+    if photo {
+        data.albedo = Some(maps.rgb.clone());
+    }
+    let split = if photo { "captured" } else { "generated_0" };
     let cfg = TrainConfig { deform, steps: Some(frames + 2), ..Default::default() };
     let mut t = AvatarTrainer::new(dev, avatar, learn, &cfg, frames + 2, None)?;
     for _ in 0..2 {
-        t.step("generated_0", &frame, &data, false)?;
+        t.step(split, &frame, &data, false)?;
     }
     let mut times = Vec::new();
     let mut walls = Vec::new();
     let c0 = dev.counts();
     for _ in 0..frames {
         let t0 = std::time::Instant::now();
-        let (_, st) = t.step("generated_0", &frame, &data, true)?;
+        let (_, st) = t.step(split, &frame, &data, true)?;
         walls.push(t0.elapsed().as_secs_f64() * 1e3);
         times.push(st);
     }

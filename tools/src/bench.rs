@@ -35,6 +35,10 @@ pub enum Which {
         avatar: bool,
         #[arg(long)]
         deform: bool,
+        /// With --avatar: a step on the photo (seam map, seam and albedo terms) instead of a
+        /// generated frame
+        #[arg(long)]
+        photo: bool,
         #[arg(long, default_value_t = 167_000)]
         gaussians: usize,
         #[arg(long, default_value_t = 512)]
@@ -156,10 +160,11 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_splat(dev, gaussians, width, height, frames, 3)?, json)
         }
-        Which::TrainStep { avatar: true, deform, width, height, frames, json, .. } => {
+        Which::TrainStep { avatar: true, deform, photo, width, height, frames, json, .. } => {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
-            print(&persona_engine::bench::bench_avatar_step(dev, width, height, frames, deform)?, json)
+            print(&persona_engine::bench::bench_avatar_step(dev, width, height, frames, deform, photo)?, json)
         }
+        Which::TrainStep { photo: true, .. } => anyhow::bail!("--photo is for --avatar (the cloud's train step has no photo)"),
         Which::TrainStep { gaussians, width, height, frames, deterministic, json, .. } => {
             anyhow::ensure!(frames > 0 && width > 0 && height > 0, "frames, width and height must be positive");
             print(&bench_train_step(dev, gaussians, width, height, frames, deterministic)?, json)
