@@ -3,7 +3,9 @@
 //! images' feature vectors over channels (u = f / (|f| + 1e-10)), applies the linear head to
 //! the squared difference and divides by the layer's pixel count (its share of the spatial
 //! mean), and writes grad_scale times the gradient of that share with respect to image 0's
-//! features, times the ReLU mask when nothing downstream applies it (the deepest tap).
+//! features, times the ReLU mask when nothing downstream applies it (the deepest tap), and
+//! times `factor[0]` where a factor is given (a scale the step computes on the GPU: the mean
+//! of the photo's seam weights, by which the release's weighted ImgLoss scales LPIPS).
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
@@ -13,6 +15,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  lin;        // [C] f32 the linear head's weights
     F32Buf terms;      // out [P] f32 this pixel's share of the distance
     F32Buf grad;       // out [C, P] f32 grad_scale * d share / d feat[0]
+    F32In  factor;     // [1] f32 multiplies grad_scale, or 0 for none
     uint channels;
     uint pixels;
     float grad_scale;
@@ -47,10 +50,11 @@ void main() {
     if (pc.want_grad == 0u) return;
     // d u_c / d f_j = delta_cj n0 - f_c f_j / (r0 (r0 + eps)^2).
     float k = r0 > 0.0 ? dot_ * n0 * n0 / r0 : 0.0;
+    float scale = pc.grad_scale * (uint64_t(pc.factor) != 0ul ? pc.factor.v[0] : 1.0);
     for (uint c = 0u; c < C; c++) {
         float a = pc.feat.v[c * P + p], d = a * n0 - pc.feat.v[other + c * P + p] * n1;
         float g = 2.0 * pc.lin.v[c] * d * inv_p * n0 - a * k;
         if (pc.mask != 0u && !(a > 0.0)) g = 0.0;
-        pc.grad.v[c * P + p] = pc.grad_scale * g;
+        pc.grad.v[c * P + p] = scale * g;
     }
 }

@@ -81,6 +81,33 @@ fn gpu_matches_the_cpu_twin_at_sizes_off_the_tile_grid() {
     assert_clean(&dev);
 }
 
+/// A factor on the GPU (`record_scaled`: the photo's seam weights' mean in training) scales
+/// the gradient with the weight and leaves the distance alone.
+#[test]
+fn a_gpu_factor_scales_the_gradient() {
+    let dev = device();
+    let mut rng = Rng::new(12);
+    let (h, w) = (37u32, 45u32);
+    let wt = LpipsWeights::random(LpipsNet::Alex, 6);
+    let (a, b) = random_pair(&mut rng, h, w);
+    let (v1, g1) = gpu(&dev, &wt, &a, &b, h, w);
+    let lp = Lpips::new(&dev, &wt, w, h).unwrap();
+    let (hu, wu) = (h as usize, w as usize);
+    let img = Buffer::from_slice(&dev, "a", &chw_to_hwc(&a, hu, wu)).unwrap();
+    let target = Buffer::from_slice(&dev, "b", &chw_to_hwc(&b, hu, wu)).unwrap();
+    let v = Buffer::from_slice(&dev, "v", &vec![0f32; 3 * hu * wu]).unwrap();
+    let factor = Buffer::from_slice(&dev, "factor", &[0.25f32]).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    let view = ImageView { stride: 3, offset: 0, channels: 3, pixels: h * w };
+    lp.record_scaled(&mut rec, &img, view, &target, Some((&v, 2.0)), Some(&factor)).unwrap();
+    rec.submit().unwrap();
+    let g: Vec<f64> = hwc_to_chw(&v.read_vec::<f32>(&dev, 3 * hu * wu).unwrap(), hu, wu);
+    let half: Vec<f64> = g1.iter().map(|x| 0.5 * x).collect();
+    assert!((lp.value().unwrap() as f64 - v1).abs() < 1e-7 * v1.abs().max(1.0), "the distance is not scaled");
+    assert!(rel_err_norm(&g, &half) < 1e-6, "weight 2 x factor 0.25 halves the gradient ({:.3e})", rel_err_norm(&g, &half));
+    assert_clean(&dev);
+}
+
 /// The twin's gradient along random directions against central differences (f64).
 #[test]
 fn cpu_twin_gradient_matches_finite_differences() {

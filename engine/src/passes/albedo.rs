@@ -40,8 +40,9 @@ impl AlbedoTerm {
 
     /// Records the term on the render `fwd` composited over `old_bg` [H,W,3], after the
     /// render's own loss (which zeroes `cot`): its gradient added to `cot`'s colour and alpha.
-    /// With `lpips` (and its weight), LPIPS joins it, as in the release's ImgLoss.
-    pub fn record(&self, rec: &mut Recorder, fwd: &Forward, old_bg: &Buffer, cot: &Cotangents, lpips: Option<(&Lpips, f32)>) -> Result<()> {
+    /// With `lpips` (its weight, and a [1] factor on the GPU: the seam weights' mean), LPIPS
+    /// joins it, as in the release's ImgLoss.
+    pub fn record(&self, rec: &mut Recorder, fwd: &Forward, old_bg: &Buffer, cot: &Cotangents, lpips: Option<(&Lpips, f32, Option<&Buffer>)>) -> Result<()> {
         rec.stage("composite_over");
         let px = self.width * self.height;
         let push = |mode: u32| CompositeOverPush {
@@ -61,8 +62,8 @@ impl AlbedoTerm {
         rec.dispatch(&push(0), px as u64)?;
         let img = Images { width: self.width, height: self.height, channels: 3, features: &self.x, alpha: &fwd.alpha, depth: &fwd.depth };
         self.loss.record_images(rec, &img, &self.cot)?;
-        if let Some((lp, wt)) = lpips {
-            lp.record(rec, &self.x, ImageView { stride: 3, offset: 0, channels: 3, pixels: px }, &self.target, Some((&self.cot.features, wt)))?;
+        if let Some((lp, wt, factor)) = lpips {
+            lp.record_scaled(rec, &self.x, ImageView { stride: 3, offset: 0, channels: 3, pixels: px }, &self.target, Some((&self.cot.features, wt)), factor)?;
         }
         rec.stage("composite_over");
         rec.dispatch(&push(1), px as u64)

@@ -189,6 +189,12 @@ impl Lpips {
     /// Records LPIPS(image at `view`, target [H,W,3]); with `grad = Some((v_image, weight))`
     /// also adds weight * d LPIPS / d image into `v_image` (the image's layout).
     pub fn record(&self, rec: &mut Recorder, image: &Buffer, view: ImageView, target: &Buffer, grad: Option<(&Buffer, f32)>) -> Result<()> {
+        self.record_scaled(rec, image, view, target, grad, None)
+    }
+
+    /// `record` with the gradient's weight also multiplied by `factor[0]` ([1] f32, written
+    /// earlier in the recording) where given.
+    pub fn record_scaled(&self, rec: &mut Recorder, image: &Buffer, view: ImageView, target: &Buffer, grad: Option<(&Buffer, f32)>, factor: Option<&Buffer>) -> Result<()> {
         let px = self.width * self.height;
         if view.pixels != px || view.channels != 3 || view.offset + 3 > view.stride {
             return Err(Error::Invalid(format!("LPIPS for {}x{} RGB, given {} pixels of {} channels", self.width, self.height, view.pixels, view.channels)));
@@ -228,7 +234,7 @@ impl Lpips {
                     let p = h * w;
                     let grad = if li + 1 == n { &self.top } else { self.layers[li + 1].grad_in.as_ref().unwrap() };
                     let push = LpipsHeadPush {
-                        feat: x.gpu(), lin: self.lins[l.tap].gpu(), terms: self.terms.gpu_at(tap_offset * 4), grad: grad.gpu(),
+                        feat: x.gpu(), lin: self.lins[l.tap].gpu(), terms: self.terms.gpu_at(tap_offset * 4), grad: grad.gpu(), factor: factor.map_or(Default::default(), |b| b.gpu()),
                         channels: ci, pixels: p, grad_scale: weight, mask: (li + 1 == n) as u32, want_grad: want_grad as u32, _pad: 0,
                     };
                     rec.stage("lpips_head");

@@ -7,7 +7,7 @@
 //! seams towards the auxiliary colour (`rgb_aux`, learnt from generated frames only) with the
 //! geometry detached: ImgLoss(colour * b, aux * b), its gradient handed to the render's
 //! auxiliary channels (`seam_images`), which reach no geometry and go to the colour.
-use super::loss::{image_terms, Channels, Images, Loss};
+use super::loss::{image_terms, record_sum, Channels, Images, Loss};
 use super::lpips::Lpips;
 use super::part_mask::record_mesh_mask;
 use super::render::Forward;
@@ -42,6 +42,10 @@ pub struct Seams {
     weight: Buffer,
     /// [4] u32 the alpha > 0.9 box.
     bbox: Buffer,
+    /// [1] f32 the image weight's mean (what the release's weighted ImgLoss scales LPIPS by),
+    /// and its reduction's scratch.
+    mean: Buffer,
+    partial: Buffer,
     /// [H,W,3] f32 colour * b and aux * b.
     x: Buffer,
     y: Buffer,
@@ -64,6 +68,8 @@ impl Seams {
             boundary: b("boundary", 1)?,
             weight: b("weight", 1)?,
             bbox: Buffer::new(dev, "seam.box", 16)?,
+            mean: Buffer::new(dev, "seam.mean_weight", 16)?,
+            partial: Buffer::new(dev, "seam.partial", 2 * (px.div_ceil(4096) * 4).next_multiple_of(16))?,
             x: b("colour", 3)?,
             loss: Loss::new(dev, width, height, image_terms(Channels::Features { first: 0, count: 3 }, &y, weight, None))?,
             y,
@@ -77,9 +83,20 @@ impl Seams {
         &self.weight
     }
 
+    /// [1] f32 the image weight's mean (after `record_map` or `record_ones`).
+    pub fn mean_weight(&self) -> &Buffer {
+        &self.mean
+    }
+
+    /// The last step's mean image weight.
+    pub fn mean_weight_value(&self, dev: &Device) -> Result<f32> {
+        Ok(self.mean.read_vec::<f32>(dev, 1)?[0])
+    }
+
     /// A frame without seams (a generated one): weight 1 everywhere, no boundary.
     pub fn record_ones(&self, rec: &mut Recorder) {
         rec.fill(&self.weight, 1f32.to_bits());
+        rec.fill(&self.mean, 1f32.to_bits());
         rec.fill(&self.boundary, 0);
     }
 
@@ -103,7 +120,7 @@ impl Seams {
             let push = SeamDilatePush { src: src.gpu(), bbox: self.bbox.gpu(), dst: dst.gpu(), weight: self.weight.gpu(), width: w, height: h, axis, ratio: s.ratio, low: s.low, _pad: 0 };
             rec.dispatch(&push, px)?;
         }
-        Ok(())
+        record_sum(rec, &self.weight, px as u32, 1.0 / px as f32, &self.partial, &self.mean, 0)
     }
 
     /// The seam term on the photo, after the render's own loss (which zeroes `cot`): its

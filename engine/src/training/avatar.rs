@@ -497,14 +497,15 @@ impl AvatarTrainer {
                 }
                 _ => {}
             }
+            // The release's weighted ImgLoss scales LPIPS by the weight map's mean (the seams').
+            let factor = ps.seams.as_ref().map(|s| s.mean_weight());
             if let (Some(term), true) = (&ps.albedo, ps.albedo_on) {
-                let lp = ps.lpips.as_ref().map(|l| (l, self.cfg.lpips_weight * self.cfg.albedo_weight));
+                let lp = ps.lpips.as_ref().map(|l| (l, self.cfg.lpips_weight * self.cfg.albedo_weight, factor));
                 term.record(&mut rec, &fwd, &ps.rgb, &ps.cot, lp)?;
             }
-            // The image's LPIPS last: its value is the one `value()` reports. (The release
-            // weighs it by the seam weight's mean on the photo; here it is not.)
+            // The image's LPIPS last: its value is the one `value()` reports.
             if let Some(lp) = &ps.lpips {
-                lp.record(&mut rec, &fwd.features, view, &ps.rgb, Some((&ps.cot.features, lpips_wt)))?;
+                lp.record_scaled(&mut rec, &fwd.features, view, &ps.rgb, Some((&ps.cot.features, lpips_wt)), factor)?;
             }
             self.renderer.record_backward(&mut rec, &fwd, &gpu.posed, &ps.cot, &mut self.grads, self.deterministic)?;
             let mut fwd_ref = None;
@@ -525,7 +526,7 @@ impl AvatarTrainer {
                 ps.loss_ref.record(&mut rec, &f, &ps.cot_ref)?;
                 if let Some(lp) = &ps.lpips {
                     let wt = self.cfg.lpips_weight * self.cfg.image_weight * self.cfg.refined_image_weight;
-                    lp.record(&mut rec, &f.features, view, &ps.rgb, Some((&ps.cot_ref.features, wt)))?;
+                    lp.record_scaled(&mut rec, &f.features, view, &ps.rgb, Some((&ps.cot_ref.features, wt)), ps.seams.as_ref().map(|s| s.mean_weight()))?;
                 }
                 r.renderer.record_backward(&mut rec, &f, &r.posed, &ps.cot_ref, &mut r.render_grads, self.deterministic)?;
                 // The refined means' Laplacian (`lap_mean_refined`) on the posed means: a rigid
@@ -684,7 +685,10 @@ impl AvatarTrainer {
             return Err(Error::NonFinite { tensor: format!("loss term {bad}"), count: 1, step: self.adam.steps() });
         }
         let lpips = match &ps.lpips {
-            Some(lp) => (self.cfg.lpips_weight * self.cfg.image_weight) as f64 * lp.value()? as f64,
+            Some(lp) => {
+                let factor = ps.seams.as_ref().map_or(Ok(1.0), |s| s.mean_weight_value(&self.dev))?;
+                (self.cfg.lpips_weight * self.cfg.image_weight * factor) as f64 * lp.value()? as f64
+            }
             None => 0.0,
         };
         let r = self.regularizers()?;
