@@ -45,7 +45,9 @@ use crate::passes::part_mask::PartWeights;
 use persona_kernels::GuardOrPush;
 pub use super::config::{schedule, TrainConfig, TrainStep};
 
+mod report;
 mod state;
+mod targets;
 use crate::passes::render::GpuGaussians;
 use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
@@ -289,125 +291,6 @@ impl AvatarTrainer {
 
     pub fn steps(&self) -> u32 {
         self.adam.steps()
-    }
-
-    fn per_size(&mut self, w: u32, h: u32) -> Result<()> {
-        if !self.sizes.contains_key(&(w, h)) {
-            let dev = &self.dev;
-            let px = (w * h) as u64;
-            let rgb = Buffer::new(dev, "train.target_rgb", px * 12)?;
-            let mask = Buffer::new(dev, "train.target_mask", px * 4)?;
-            let normal = Buffer::new(dev, "train.target_normal", px * 12)?;
-            let seg = Buffer::new(dev, "train.target_seg", px * 12)?;
-            let seg_fg = Buffer::new(dev, "train.target_seg_fg", px * 4)?;
-            let depth = Buffer::new(dev, "train.target_depth", px * 4)?;
-            let seams = if self.seams_on() { Some(Seams::new(dev, w, h, self.cfg.seam_weight)?) } else { None };
-            let pixel_weight = seams.as_ref().map(|s| s.weight());
-            let terms = |iw: f32| {
-                let mut t = image_and_mask_terms(&rgb, &mask, iw, self.cfg.mask_weight, pixel_weight);
-                t.push(LossTerm { kind: LossKind::L2 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight: 0.0 });
-                t
-            };
-            let mut base_terms = terms(self.cfg.image_weight);
-            if self.cfg.geometry {
-                // Weights are set per frame (its split and which maps it has).
-                base_terms.push(LossTerm { kind: LossKind::DepthSilog, channels: Channels::Features { first: 9, count: 1 }, target: depth.clone(), weight: 0.0 });
-                base_terms.push(LossTerm { kind: LossKind::Normal, channels: Channels::Features { first: 3, count: 3 }, target: normal.clone(), weight: 0.0 });
-                base_terms.push(LossTerm { kind: LossKind::L1 { weight: None, mask: Some(seg_fg.clone()) }, channels: Channels::Features { first: 6, count: 3 }, target: seg.clone(), weight: 0.0 });
-            }
-            if seams.is_some() {
-                // The auxiliary colour against the frame (weights set per frame: generated only).
-                base_terms.extend(image_terms(Channels::Features { first: AUX, count: 3 }, &rgb, 0.0, None));
-            }
-            let loss = Loss::new(dev, w, h, base_terms)?;
-            let loss_ref = Loss::new(dev, w, h, terms(self.cfg.image_weight * self.cfg.refined_image_weight))?;
-            let lpips = match &self.lpips {
-                Some(wt) if self.cfg.lpips_weight != 0.0 && wt.net.sizes(h, w).is_some() => Some(Lpips::new(dev, wt, w, h)?),
-                _ => None,
-            };
-            let c = self.channels;
-            // The auxiliary channels and the seam map are rendered with the geometry detached.
-            let cot = |c: u32| -> Result<Cotangents> {
-                let mut t = Cotangents::new(dev, w, h, c)?;
-                t.geometry_channels = c.min(GEOMETRY_CHANNELS);
-                Ok(t)
-            };
-            let background = Buffer::new(dev, "train.background", px * c as u64 * 4)?;
-            let albedo = if self.cfg.albedo_weight != 0.0 { Some(AlbedoTerm::new(dev, w, h, self.cfg.albedo_weight, seams.as_ref().map(|s| s.weight()))?) } else { None };
-            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: cot(c)?, lpips, rgb, mask, cot: cot(c)?, normal, seg, seg_fg, depth, seams, background, albedo, albedo_on: false });
-        }
-        Ok(())
-    }
-
-    /// The refined pose of frame `id` of `split`, with its refined expression where those are
-    /// refined (None before its first step).
-    pub fn pose(&self, split: &str, id: u64) -> Option<crate::animation::MotionFrame> {
-        let key = format!("{split}/{id}");
-        let mut f = self.poses.get(&key).map(|p| p.pose.to_frame(&crate::animation::MotionFrame::rest()))?;
-        if let Some(e) = self.exprs.get(&key) {
-            f.expression = e.values.clone();
-        }
-        Some(f)
-    }
-
-    /// Writes the frame's targets and sets its geometry terms' weights: 1 on generated
-    /// frames, `geometry_photo_weight` on the photo, 0 for a map the frame lacks.
-    fn write_targets(&mut self, split: &str, frame: &FrameInfo, data: &FrameData) -> Result<()> {
-        let (w, h) = (frame.width, frame.height);
-        self.per_size(w, h)?;
-        let px = (w * h) as usize;
-        if data.rgb.len() != 3 * px || data.mask.len() != px {
-            return Err(Error::Invalid(format!("frame {}: {} colour and {} mask values for {w}x{h}", frame.id, data.rgb.len(), data.mask.len())));
-        }
-        let (dev, cfg) = (&self.dev, &self.cfg);
-        let ps = self.sizes.get_mut(&(w, h)).expect("made above");
-        ps.rgb.write(dev, 0, bytemuck::cast_slice(&data.rgb))?;
-        ps.mask.write(dev, 0, bytemuck::cast_slice(&data.mask))?;
-        let c = self.channels as usize;
-        // Which colour a channel's background is: the colour's own, or the auxiliary colour's.
-        let colour = |k: usize| match k {
-            0..3 => Some(k),
-            _ if cfg.geometry && (AUX as usize..AUX as usize + 3).contains(&k) => Some(k - AUX as usize),
-            _ => None,
-        };
-        let bg: Vec<f32> = (0..px * c).map(|e| colour(e % c).map_or(self.settings.background[e % c], |k| data.rgb[3 * (e / c) + k])).collect();
-        ps.background.write(dev, 0, bytemuck::cast_slice(&bg))?;
-        ps.albedo_on = false;
-        if let (Some(term), Some(albedo), false) = (&ps.albedo, &data.albedo, split.starts_with("generated")) {
-            if albedo.len() != 3 * px {
-                return Err(Error::Invalid(format!("frame {}: {} albedo values for {w}x{h}", frame.id, albedo.len())));
-            }
-            term.target.write(dev, 0, bytemuck::cast_slice(albedo))?;
-            ps.albedo_on = true;
-        }
-        if !cfg.geometry {
-            return Ok(());
-        }
-        let geo = if split.starts_with("generated") { 1.0 } else { cfg.geometry_photo_weight };
-        if let Some((depth, valid)) = &data.depth {
-            let t: Vec<f32> = depth.iter().zip(valid).map(|(d, v)| if *v > 0.5 && d.is_finite() { *d } else { 0.0 }).collect();
-            ps.depth.write(dev, 0, bytemuck::cast_slice(&t))?;
-        }
-        if let Some((normal, valid)) = &data.normal {
-            let t: Vec<f32> = (0..3 * px).map(|k| if valid[k / 3] > 0.5 { (normal[k] + 1.0) / 2.0 } else { 0.0 }).collect();
-            ps.normal.write(dev, 0, bytemuck::cast_slice(&t))?;
-        }
-        if let Some((seg, valid)) = &data.seg {
-            let t: Vec<f32> = (0..3 * px).map(|k| if valid[k / 3] > 0.5 { seg[k] } else { 0.0 }).collect();
-            let fg: Vec<f32> = (0..px).map(|p| t[3 * p..3 * p + 3].iter().any(|&x| x != 0.0) as u8 as f32).collect();
-            ps.seg.write(dev, 0, bytemuck::cast_slice(&t))?;
-            ps.seg_fg.write(dev, 0, bytemuck::cast_slice(&fg))?;
-        }
-        let on = |b: bool| if b { geo } else { 0.0 };
-        ps.loss.set_weight(DEPTH_TERM, on(data.depth.is_some()) * cfg.depth_weight);
-        ps.loss.set_weight(NORMAL_TERM, on(data.normal.is_some()));
-        ps.loss.set_weight(SEG_TERM, on(data.seg.is_some()));
-        if ps.seams.is_some() {
-            let aux = if split.starts_with("generated") { cfg.aux_weight } else { 0.0 };
-            ps.loss.set_weight(AUX_TERM, 0.8 * aux);
-            ps.loss.set_weight(AUX_TERM + 1, 0.2 * aux);
-        }
-        Ok(())
     }
 
     /// One step on one frame of split `split` (its pixels and maps, `data`).
@@ -715,75 +598,4 @@ impl AvatarTrainer {
         Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + seam + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
 
-    /// Whether the step renders the seam map and learns `rgb_aux` (seams need the geometry's
-    /// sixteen-channel render).
-    fn seams_on(&self) -> bool {
-        self.cfg.seams && self.cfg.geometry
-    }
-
-    /// The last step's seam boundary and image weight at `w` x `h` (None without seams).
-    pub fn seam_maps(&self, w: u32, h: u32) -> Result<Option<(Vec<f32>, Vec<f32>)>> {
-        match self.sizes.get(&(w, h)).and_then(|ps| ps.seams.as_ref()) {
-            Some(s) => Ok(Some((s.boundary(&self.dev)?, s.weights(&self.dev)?))),
-            None => Ok(None),
-        }
-    }
-
-    /// The mean offsets' Laplacian weight at this avatar's subdivision level.
-    pub fn lap_mean_weight(&self) -> f32 {
-        self.cfg.lap_mean_weight * level_scale(self.avatar.subdivisions)
-    }
-
-    /// The last step's unweighted regulariser values: the Laplacians of the mean offsets, the
-    /// scales (both meshes) and the colours, the hands' colour term, and the refined means'
-    /// Laplacian (0 without the refined render).
-    pub fn regularizers(&self) -> Result<[f64; 5]> {
-        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 6)?;
-        let refined = if self.refined.is_some() { v[5] as f64 } else { 0.0 };
-        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64, refined])
-    }
-
-    /// The last step's unweighted part terms at size `w` x `h`: the hands' mask L1 and their
-    /// colours' TV (each the mean of the two hands', as the release's over [2,H,W]), and the
-    /// eyes' mask L1 (0 where a part is absent or off).
-    pub fn part_losses(&self, w: u32, h: u32) -> Result<[f32; 3]> {
-        let mut out = [0.0f32; 3];
-        if let Some(parts) = &self.parts {
-            for (kind, p) in &parts.list {
-                let (m, tv) = p.values(w, h)?;
-                match kind {
-                    PartKind::Hand => {
-                        out[0] += m / 2.0;
-                        out[1] += tv / 2.0;
-                    }
-                    PartKind::Eyes => out[2] = m,
-                }
-            }
-        }
-        Ok(out)
-    }
-
-    /// The parts' renders (name, Gaussians), for figures and tests.
-    pub fn parts(&self) -> Vec<(String, usize)> {
-        self.parts.as_ref().map_or(Vec::new(), |p| p.list.iter().map(|(_, r)| (r.name.clone(), r.len())).collect())
-    }
-
-    /// The last step's mesh coverage of part `name` at `w` x `h`.
-    pub fn part_target(&self, name: &str, w: u32, h: u32) -> Result<Option<Vec<f32>>> {
-        match self.parts.as_ref().and_then(|p| p.list.iter().find(|(_, r)| r.name == name)) {
-            Some((_, r)) => r.target(&self.dev, w, h),
-            None => Ok(None),
-        }
-    }
-
-    /// The last step's unweighted geometry terms (depth, normal, segmentation), with geometry.
-    pub fn geometry_losses(&self, w: u32, h: u32) -> Result<Option<[f32; 3]>> {
-        match self.sizes.get(&(w, h)) {
-            Some(ps) if self.cfg.geometry => {
-                let v = ps.loss.values()?;
-                Ok(Some([v[DEPTH_TERM], v[NORMAL_TERM], v[SEG_TERM]]))
-            }
-            _ => Ok(None),
-        }
-    }
 }
