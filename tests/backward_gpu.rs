@@ -2,7 +2,7 @@
 //! atomics, with the compare-and-swap fallback, and in deterministic mode (bitwise repeatable).
 use persona_engine::io::npz::Dim;
 use persona_engine::io::scene::SceneFile;
-use persona_engine::kernels::cpu::render::render_backward_reference;
+use persona_engine::kernels::cpu::render::{render_backward_reference, Gradients};
 use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
 use persona_engine::{Buffer, Device, DeviceOptions, GpuGaussians, Renderer};
 use persona_tests::{assert_clean, device, fixture, merge_ties, random_scene, rel_err_norm, settings, tie_groups, Rng, SceneKind};
@@ -64,6 +64,22 @@ fn gpu_backward_matches_the_fixtures_in_deterministic_mode() {
     assert_clean(&dev);
 }
 
+/// The GPU backward of `fwd` with cotangents `cot`, with float atomics and deterministic,
+/// against the twin's gradients `want` (tied Gaussians merged), each to 1e-3.
+#[allow(clippy::too_many_arguments)]
+fn backward_matches(dev: &Device, renderer: &Renderer, fwd: &persona_engine::Forward, gpu: &GpuGaussians, cot: &Cotangents, want: &Gradients, groups: &[usize], what: &str) {
+    let channels = gpu.channels as usize;
+    for deterministic in [false, true] {
+        let mut grads = GpuGradients::new(dev, gpu.n, gpu.channels).unwrap();
+        renderer.backward(fwd, gpu, cot, &mut grads, deterministic).unwrap();
+        let (dm, ds, dop, dc) = grads.read(dev).unwrap();
+        for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
+            let e = rel_err_norm(&merge_ties(&to64(got), w, groups), &merge_ties(r, w, groups));
+            assert!(e <= 1e-3, "{what} deterministic={deterministic} {name}: {e:.3e}");
+        }
+    }
+}
+
 #[test]
 fn gpu_backward_matches_the_cpu_on_random_scenes() {
     let dev = device();
@@ -85,15 +101,7 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
             let cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
             let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
             let groups = tie_groups(&g);
-            for deterministic in [false, true] {
-                let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
-                renderer.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
-                let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
-                for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
-                    let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
-                    assert!(e <= 1e-3, "case {case} C={channels} rotated={rotated} deterministic={deterministic} {name}: {e:.3e}");
-                }
-            }
+            backward_matches(&dev, &renderer, &fwd, &gpu, &cot, &want, &groups, &format!("case {case} C={channels} rotated={rotated}"));
         }
     }
     assert_clean(&dev);
@@ -145,15 +153,7 @@ fn detached_channels_and_per_pixel_backgrounds_match_the_twins() {
         assert!(e < 1e-4, "per_pixel={per_pixel}: forward features {e:.3e}");
         let mut cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
         cot.geometry_channels = geo as u32;
-        for deterministic in [false, true] {
-            let mut grads = GpuGradients::new(&dev, gpu.n, channels as u32).unwrap();
-            renderer.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
-            let (dm, ds, dop, dc) = grads.read(&dev).unwrap();
-            for (name, got, w, r) in [("means", &dm, 3, &want.means), ("sigmas", &ds, 1, &want.sigmas), ("opacities", &dop, 1, &want.opacities), ("features", &dc, channels, &want.features)] {
-                let e = rel_err_norm(&merge_ties(&to64(got), w, &groups), &merge_ties(r, w, &groups));
-                assert!(e <= 1e-3, "per_pixel={per_pixel} deterministic={deterministic} {name}: {e:.3e}");
-            }
-        }
+        backward_matches(&dev, &renderer, &fwd, &gpu, &cot, &want, &groups, &format!("per_pixel={per_pixel}"));
     }
     assert_clean(&dev);
 }
