@@ -122,7 +122,10 @@ void main() {
                 vec2 d = a.xy - vec2(float(tile.x * TILE + x) + 0.5, float(py) + 0.5);
                 float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
                 if (power > 0.0) continue;
-                float G = exp(power);
+                // Clamped: no pixel below e^-12 is blended (alpha < 1/255 for any opacity), and
+                // lanes masked off still compute, so an underflowing exp() would make denormals
+                // (microcode assists on x86 CPUs where the driver keeps them; device/fpenv.rs).
+                float G = exp(max(power, -12.0));
                 float raw = b.y * G;
                 float alpha = min(0.99, raw);
                 if (alpha < 1.0 / 255.0) continue;

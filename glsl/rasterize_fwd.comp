@@ -116,7 +116,9 @@ void main() {
             [[unroll]] for (uint k = 0u; k < PIX; k++) {
                 float dy = a.y - (float(py0 + k) + 0.5);
                 float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
-                alpha[k] = (done[k] || power > 0.0) ? 0.0 : min(0.99, b.y * exp(power));
+                // exp clamped: nothing below e^-12 is blended (alpha < 1/255), and an underflow
+                // would make denormals, slow on x86 CPUs (see rasterize_bwd).
+                alpha[k] = (done[k] || power > 0.0) ? 0.0 : min(0.99, b.y * exp(max(power, -12.0)));
                 evals += done[k] ? 0u : 1u;
                 if (alpha[k] >= 1.0 / 255.0) {
                     float next_T = T[k] * (1.0 - alpha[k]);
