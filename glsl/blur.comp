@@ -1,9 +1,16 @@
 #version 460
-//! blur: one invocation writes one pixel of one plane: the 11-tap Gaussian (sigma 1.5,
-//! normalised) along x or y, zero padded, the separable half of SSIM's window.
+//! blur: one invocation writes a run of RUN consecutive pixels of one plane along x or y: the
+//! 11-tap Gaussian (sigma 1.5, normalised), zero padded, the separable half of SSIM's window.
+//! The RUN + 10 inputs the run needs are loaded once (llvmpipe 22.3 pays every storage load
+//! once per lane: eleven loads per output before, 2.25 now), and the taps are summed in the
+//! same order as one pixel per invocation did (out-of-image taps add an exact zero), so the
+//! result is the same bits.
+#extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+
+const uint RUN = 8u;       // outputs per invocation, along the axis
 
 layout(push_constant, scalar) uniform Push {
     F32In  src;      // [planes,H,W] f32
@@ -20,17 +27,31 @@ const float WINDOW[11] = float[](1.028380084e-03, 7.598758135e-03, 3.600077213e-
 
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    uint P = pc.width * pc.height;
-    if (i >= P * pc.planes) return;
-    uint pl = i / P, p = i % P;
-    int x = int(p % pc.width), y = int(p / pc.width);
-    float s = 0.0;
-    for (int t = 0; t < 11; t++) {
-        int xx = pc.axis == 0u ? x + t - 5 : x;
-        int yy = pc.axis == 0u ? y : y + t - 5;
-        if (xx >= 0 && xx < int(pc.width) && yy >= 0 && yy < int(pc.height)) {
-            s += WINDOW[t] * pc.src.v[pl * P + uint(yy) * pc.width + uint(xx)];
-        }
+    bool along_x = pc.axis == 0u;
+    uint len = along_x ? pc.width : pc.height;        // pixels along the axis
+    uint lines = along_x ? pc.height : pc.width;      // lines across it
+    uint runs = (len + RUN - 1u) / RUN;
+    if (i >= pc.planes * lines * runs) return;
+    // Along y, neighbouring invocations take neighbouring columns (the same rows of memory).
+    uint pl = i / (lines * runs), rest = i % (lines * runs);
+    uint line = along_x ? rest / runs : rest % lines;
+    uint r = along_x ? rest % runs : rest / lines;
+    uint base = pl * pc.width * pc.height + (along_x ? line * pc.width : line);
+    uint step = along_x ? 1u : pc.width;
+    int first = int(r * RUN) - 5;
+
+    float v[RUN + 10u];
+    [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
+        int at = first + int(t);
+        bool inside = at >= 0 && at < int(len);
+        float s = pc.src.v[base + uint(clamp(at, 0, int(len) - 1)) * step];
+        v[t] = inside ? s : 0.0;
     }
-    pc.dst.v[i] = s;
+    [[unroll]] for (uint o = 0u; o < RUN; o++) {
+        uint at = r * RUN + o;
+        if (at >= len) break;
+        float s = 0.0;
+        [[unroll]] for (uint t = 0u; t < 11u; t++) s += WINDOW[t] * v[o + t];
+        pc.dst.v[base + at * step] = s;
+    }
 }

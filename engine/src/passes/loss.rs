@@ -263,11 +263,12 @@ impl Loss {
 
     /// Blurs `planes` planes of `self.planes` in place (through `self.blurred`).
     fn blur(&self, rec: &mut Recorder, planes: u32) -> Result<()> {
-        let n = planes as u64 * self.width as u64 * self.height as u64;
+        // One invocation per run of `RUN` pixels along the axis (blur.comp).
+        let (w, h, p) = (self.width as u64, self.height as u64, planes as u64);
         let along_x = BlurPush { src: self.planes.gpu(), dst: self.blurred.gpu(), planes, width: self.width, height: self.height, axis: 0 };
-        rec.dispatch(&along_x, n)?;
+        rec.dispatch(&along_x, p * h * w.div_ceil(k::consts::blur::RUN as u64))?;
         let along_y = BlurPush { src: self.blurred.gpu(), dst: self.planes.gpu(), planes, width: self.width, height: self.height, axis: 1 };
-        rec.dispatch(&along_y, n)?;
+        rec.dispatch(&along_y, p * w * h.div_ceil(k::consts::blur::RUN as u64))?;
         Ok(())
     }
 
