@@ -111,6 +111,8 @@ void main() {
             uint pos = j - start;
             vec4 a = sh_a[jj];
             vec4 b = sh_b[jj];
+            float feat[CHANNELS];
+            [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = sh_feat[jj * CHANNELS + c];
             float part[8];      // uv, conic, opacity, z, unused
             float part_f[CHANNELS];
             for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
@@ -134,7 +136,7 @@ void main() {
                 float w = alpha * T[x];
                 float v_alpha = 0.0;
                 [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-                    float fc = sh_feat[jj * CHANNELS + c];
+                    float fc = feat[c];
                     float gc = g_feat[x * CHANNELS + c];
                     part_f[c] += w * gc;
                     if (c < GEOMETRY_CHANNELS) {
