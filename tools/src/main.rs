@@ -106,7 +106,22 @@ fn devices() -> Result<()> {
     Ok(())
 }
 
+/// A reader that closes stdout early (`persona devices | head -n 1`) ends the command quietly,
+/// as it would for any Unix tool: Rust ignores SIGPIPE, so `println!` would otherwise panic
+/// with "failed printing to stdout: Broken pipe". Every other panic keeps the default report.
+fn quiet_on_closed_stdout() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let msg = info.payload().downcast_ref::<String>().map(String::as_str).or_else(|| info.payload().downcast_ref::<&str>().copied()).unwrap_or("");
+        if msg.starts_with("failed printing to stdout") && msg.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default(info);
+    }));
+}
+
 fn main() {
+    quiet_on_closed_stdout();
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Devices => devices(),

@@ -319,3 +319,15 @@ fn no_vulkan_driver_is_explained() {
         assert!(!d.join("demo").exists());
     }
 }
+
+#[test]
+fn a_reader_that_closes_early_ends_the_command_quietly() {
+    // `persona devices | head -n 1`: the reader may be gone before the command writes. Here it
+    // is gone for sure (the read end is closed before the command starts).
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = persona().arg("devices").stdout(writer).stderr(std::process::Stdio::piped()).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "status {:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
