@@ -1,12 +1,13 @@
 #version 460
-//! rasterize_bwd: one workgroup takes one 16x16 tile, one invocation per pixel row. Batches of
-//! the tile's list are staged in shared memory back to front; each row walks its 16 pixels
-//! through every splat they blended, rebuilding transmittance from the final one (saved by
-//! rasterize_fwd), and sums the splat's gradient over the row (uv, conic, effective opacity,
-//! depth, features). Default: rows reduce within the subgroup, one float atomic per value.
-//! DETERMINISTIC: rows are summed in a fixed order in shared memory and written per
-//! intersection (emission index); accumulate_isects then sums each Gaussian's intersections
-//! in order, so the result is bitwise reproducible.
+//! rasterize_bwd: one workgroup takes one 16x16 tile, one invocation per pixel row (two rows,
+//! r and r + 8, in the `_wide` build for CPU devices). Batches of the tile's list are staged
+//! in shared memory back to front; each invocation walks its pixels through every splat they
+//! blended, rebuilding transmittance from the final one (saved by rasterize_fwd), and sums the
+//! splat's gradient over them (uv, conic, effective opacity, depth, features). Default:
+//! invocations reduce within the subgroup, one float atomic per value.
+//! DETERMINISTIC: invocations' sums are added in a fixed order in shared memory and written
+//! per intersection (emission index); accumulate_isects then sums each Gaussian's
+//! intersections in order, so the result is bitwise reproducible.
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
@@ -14,7 +15,21 @@
 #include "common/frame.glsl"
 #include "common/atomic.glsl"
 
+#ifdef WIDE
+// CPU devices (rasterize_bwd_wide): eight invocations, each two rows (r and r + 8). Software
+// Vulkan runs a subgroup's invocations as SIMD lanes and pays each shared-memory load, subgroup
+// reduction and atomic once per lane, per list entry: one subgroup per tile pays them once for
+// 256 pixels instead of twice (the 167k cloud's backward 805 -> 600 ms, the sixteen-channel
+// avatar's 1,830 -> 1,290 ms on Mesa 22.3.6). A GPU would hold twice the registers per
+// invocation at a quarter of a warp; it takes the narrow layout.
+layout(local_size_x = 8) in;
+const uint LANES = 8u;
+#else
 layout(local_size_x = 16) in;
+const uint LANES = 16u;
+#endif
+const uint ROWS = 16u / LANES;      // rows per invocation: r, r + LANES, ...
+const uint PX = 16u * ROWS;         // pixels per invocation
 const uint ITEMS_PER_GROUP = TILE;   // one workgroup per 16x16 tile of pixels
 const uint ITEMS_PER_GROUP_Y = TILE;
 
@@ -52,24 +67,24 @@ shared float sh_feat[BATCH * CHANNELS];
 shared uint sh_gauss[BATCH];
 shared uint sh_emit[BATCH];
 shared uint sh_max_last;
-shared float sh_rows[DETERMINISTIC ? 16u * BATCH * GRAD : 1u];
+shared float sh_rows[DETERMINISTIC ? LANES * BATCH * GRAD : 1u];
 
 void main() {
     Frame f = pc.frame.f;
     uvec2 tile = gl_WorkGroupID.xy;
     uint row = gl_LocalInvocationID.x;
-    uint py = tile.y * TILE + row;
     uint tile_id = tile.y * f.tiles_x + tile.x;
     uint start = pc.tile_ranges.v[2u * tile_id];
     uint end = pc.tile_ranges.v[2u * tile_id + 1u];
 
     // Per pixel of this row: its state, walking back to front.
-    float T[16], T_final[16], g_alpha[16], g_depth[16], behind_z[16];
-    float g_feat[16 * CHANNELS], behind[16 * CHANNELS];
-    uint my_last[16];
+    float T[PX], T_final[PX], g_alpha[PX], g_depth[PX], behind_z[PX];
+    float g_feat[PX * CHANNELS], behind[PX * CHANNELS];
+    uint my_last[PX];
     uint row_max = 0u;
-    [[unroll]] for (uint x = 0u; x < 16u; x++) {
-        uint px = tile.x * TILE + x;
+    [[unroll]] for (uint x = 0u; x < PX; x++) {
+        uint px = tile.x * TILE + x % 16u;
+        uint py = tile.y * TILE + row + LANES * (x / 16u);
         bool inside = px < f.width && py < f.height;
         uint p = py * f.width + px;
         T_final[x] = inside ? pc.transmittance.v[p] : 1.0;
@@ -95,14 +110,14 @@ void main() {
     for (uint batch_end = stop; batch_end > start; ) {
         uint batch_lo = batch_end - min(BATCH, batch_end - start);
         barrier();
-        uint j_load = batch_lo + row;
-        if (j_load < batch_end) {
+        for (uint j_load = batch_lo + row; j_load < batch_end; j_load += LANES) {
+            uint slot = j_load - batch_lo;
             uint g = pc.gaussian_from_isect.v[j_load];
-            sh_gauss[row] = g;
-            sh_emit[row] = DETERMINISTIC ? pc.emit_from_isect.v[j_load] : 0u;
-            sh_a[row] = pc.splat2d.v[2u * g];
-            sh_b[row] = pc.splat2d.v[2u * g + 1u];
-            for (uint c = 0u; c < CHANNELS; c++) sh_feat[row * CHANNELS + c] = pc.features.v[g * CHANNELS + c];
+            sh_gauss[slot] = g;
+            sh_emit[slot] = DETERMINISTIC ? pc.emit_from_isect.v[j_load] : 0u;
+            sh_a[slot] = pc.splat2d.v[2u * g];
+            sh_b[slot] = pc.splat2d.v[2u * g + 1u];
+            for (uint c = 0u; c < CHANNELS; c++) sh_feat[slot * CHANNELS + c] = pc.features.v[g * CHANNELS + c];
         }
         barrier();
         for (uint j = batch_end; j > batch_lo; ) {
@@ -119,9 +134,9 @@ void main() {
             for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
             // Unrolled: the row's per-pixel state stays in registers (indexing it with a loop
             // variable would put it in scratch memory, a loop over lanes per access on lavapipe).
-            [[unroll]] for (uint x = 0u; x < 16u; x++) {
+            [[unroll]] for (uint x = 0u; x < PX; x++) {
                 if (pos >= my_last[x]) continue;
-                vec2 d = a.xy - vec2(float(tile.x * TILE + x) + 0.5, float(py) + 0.5);
+                vec2 d = a.xy - vec2(float(tile.x * TILE + x % 16u) + 0.5, float(tile.y * TILE + row + LANES * (x / 16u)) + 0.5);
                 float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
                 if (power > 0.0) continue;
                 // Clamped: no pixel below e^-12 is blended (alpha < 1/255 for any opacity), and
@@ -178,10 +193,10 @@ void main() {
             barrier();
             // Rows summed in row order: the same bits on every run.
             uint n = batch_end - batch_lo;
-            for (uint q = row; q < n * GRAD; q += 16u) {
+            for (uint q = row; q < n * GRAD; q += LANES) {
                 uint jj = q / GRAD, k = q % GRAD;
                 float s = 0.0;
-                for (uint r = 0u; r < 16u; r++) s += sh_rows[(r * BATCH + jj) * GRAD + k];
+                for (uint r = 0u; r < LANES; r++) s += sh_rows[(r * BATCH + jj) * GRAD + k];
                 pc.v_isect.v[sh_emit[jj] * GRAD + k] = s;
             }
         }

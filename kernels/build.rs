@@ -15,9 +15,11 @@ mod gen;
 #[path = "build/reflect.rs"]
 mod reflect;
 
-/// Extra builds of a kernel with a macro defined: (kernel, variant name, macro).
+/// Extra builds of a kernel with macros defined: (kernel, variant name, macros joined by commas).
 const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
+    ("rasterize_bwd", "rasterize_bwd_wide", "WIDE"),
+    ("rasterize_bwd", "rasterize_bwd_wide_cas", "WIDE,NO_FLOAT_ATOMICS"),
     ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd_triplane", "deform_bwd_triplane_cas", "NO_FLOAT_ATOMICS"),
     ("write_image", "write_image_rgba16f", "RGBA16F"),
@@ -70,7 +72,9 @@ fn main() {
         let compile = |level: shaderc::OptimizationLevel| {
             let mut opts = shaderc::CompileOptions::new().unwrap();
             if let Some((_, d)) = variant {
-                opts.add_macro_definition(d, Some("1"));
+                for d in d.split(',') {
+                    opts.add_macro_definition(d, Some("1"));
+                }
             }
             opts.set_target_env(shaderc::TargetEnv::Vulkan, shaderc::EnvVersion::Vulkan1_2 as u32);
             opts.set_optimization_level(level);
@@ -93,7 +97,7 @@ fn main() {
         let spv = out.join(format!("{name}.spv"));
         fs::write(&spv, shipped.as_binary_u8()).unwrap();
 
-        let defines: Vec<&str> = variant.map(|(_, d)| d).into_iter().collect();
+        let defines: Vec<&str> = variant.map(|(_, d)| d.split(',').collect()).unwrap_or_default();
         let own = consts::parse(&src, &shared_consts, Some(&defines));
         let items = (own.get("ITEMS_PER_GROUP").copied(), own.get("ITEMS_PER_GROUP_Y").copied());
         let (entry, layout) = gen::kernel(&module, &name, variant.map(|v| v.0), spv.to_str().unwrap(), items, &mut shared);

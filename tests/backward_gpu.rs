@@ -81,9 +81,28 @@ fn backward_matches(dev: &Device, renderer: &Renderer, fwd: &persona_engine::For
 }
 
 #[test]
+fn gpu_backward_matches_the_fixtures_in_the_gpu_layout() {
+    // On a CPU device the backward takes its wide layout (two rows per invocation); the
+    // GPU's (one row) runs here too when asked.
+    let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).unwrap();
+    assert!(!dev.info().cpu_layouts);
+    check_fixtures(&dev, false);
+    check_fixtures(&dev, true);
+    assert_clean(&dev);
+}
+
+#[test]
 fn gpu_backward_matches_the_cpu_on_random_scenes() {
-    let dev = device();
-    let mut renderer = Renderer::new(&dev).unwrap();
+    // Both layouts of rasterize_bwd (the CPU device's wide one, and the GPU's).
+    for gpu_layouts in [false, true] {
+        let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts, ..Default::default() }).unwrap();
+        random_scenes_match(&dev);
+        assert_clean(&dev);
+    }
+}
+
+fn random_scenes_match(dev: &Device) {
+    let mut renderer = Renderer::new(dev).unwrap();
     let mut rng = Rng::new(99);
     let mut case = 0;
     for channels in [1usize, 3, 16] {
@@ -96,15 +115,15 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
             let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-            let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+            let gpu = GpuGaussians::upload(dev, &g).unwrap();
             let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
-            let cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
+            let cot = Cotangents::upload(dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
             let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
             let groups = tie_groups(&g);
-            backward_matches(&dev, &renderer, &fwd, &gpu, &cot, &want, &groups, &format!("case {case} C={channels} rotated={rotated}"));
+            let layout = if dev.info().cpu_layouts { "cpu" } else { "gpu" };
+            backward_matches(dev, &renderer, &fwd, &gpu, &cot, &want, &groups, &format!("{layout} layout, case {case} C={channels} rotated={rotated}"));
         }
     }
-    assert_clean(&dev);
 }
 
 /// Channels past `geometry_channels` (the training render's auxiliary colour and seam map)

@@ -32,6 +32,9 @@ pub struct DeviceOptions {
     /// With validation, also the layer's synchronisation validation (also with
     /// `PERSONA_VALIDATION=sync`).
     pub sync_validation: bool,
+    /// Use the GPU layouts of kernels even on a CPU device (to test them on lavapipe; also
+    /// with `PERSONA_GPU_LAYOUTS=1`).
+    pub gpu_layouts: bool,
 }
 
 /// Vulkan handles of a host application the engine runs inside, without owning them.
@@ -66,6 +69,10 @@ pub struct DeviceInfo {
     pub subgroup_size: u32,
     /// Float atomic add on buffers is enabled (VK_EXT_shader_atomic_float).
     pub float_atomics: bool,
+    /// Kernels that have one take their layout for CPU devices (software Vulkan: invocations
+    /// are SIMD lanes, so more pixels per invocation pay off; `rasterize_bwd_wide`): true on a
+    /// CPU device unless `DeviceOptions::gpu_layouts` or `PERSONA_GPU_LAYOUTS=1`.
+    pub cpu_layouts: bool,
 }
 
 /// Work counters of a device.
@@ -189,6 +196,9 @@ impl Device {
         let queue = unsafe { device.get_device_queue(family, 0) };
         let mut shared = Shared::build(entry, instance, physical, device, queue, family, validation, true)?;
         shared.info.float_atomics = float_atomics;
+        if options.gpu_layouts || std::env::var("PERSONA_GPU_LAYOUTS").is_ok_and(|v| v != "0" && !v.is_empty()) {
+            shared.info.cpu_layouts = false;
+        }
         shared.messenger = messenger.map(|(loader, m)| (loader, m, messages));
         Ok(Device { shared: Arc::new(shared) })
     }

@@ -68,6 +68,7 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         max_allocation: maint3.max_memory_allocation_size,
         subgroup_size: subgroup.subgroup_size,
         float_atomics: false,
+        cpu_layouts: p.device_type == vk::PhysicalDeviceType::CPU,
     }
 }
 

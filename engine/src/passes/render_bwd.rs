@@ -136,7 +136,13 @@ impl Renderer {
             v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
             background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
         };
-        let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
+        let info = self.dev.info();
+        let kernel = match (info.cpu_layouts, info.float_atomics) {
+            (false, true) => &k::RASTERIZE_BWD,
+            (false, false) => &k::RASTERIZE_BWD_CAS,
+            (true, true) => &k::RASTERIZE_BWD_WIDE,
+            (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
+        };
         rec.dispatch_kernel(kernel, &push, &RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) }, (w, h))?;
         if deterministic {
             rec.stage("accumulate_isects");
