@@ -2,15 +2,16 @@
 //! blur: one invocation writes a run of RUN consecutive pixels of one plane along x or y: the
 //! 11-tap Gaussian (sigma 1.5, normalised), zero padded, the separable half of SSIM's window.
 //! The RUN + 10 inputs the run needs are loaded once (llvmpipe 22.3 pays every storage load
-//! once per lane: eleven loads per output before, 2.25 now), and the taps are summed in the
-//! same order as one pixel per invocation did (out-of-image taps add an exact zero), so the
-//! result is the same bits.
+//! once per lane: eleven loads per output before, 1.3 now; runs of 8, 16 and 32 took 444, 366
+//! and 337 ms of the avatar step's blurs), and the taps are summed in the same order as one
+//! pixel per invocation did (out-of-image taps add an exact zero), so the result is the same
+//! bits.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
 
-const uint RUN = 8u;       // outputs per invocation, along the axis
+const uint RUN = 32u;      // outputs per invocation, along the axis
 
 layout(push_constant, scalar) uniform Push {
     F32In  src;      // [planes,H,W] f32
