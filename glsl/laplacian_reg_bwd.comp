@@ -1,8 +1,10 @@
 #version 460
-//! laplacian_reg_bwd: one invocation takes one (vertex, channel) of the regulariser's gradient,
+//! laplacian_reg_bwd: one invocation takes one vertex, all its channels (1 to 3; each
+//! transposed entry loaded once for them) of the regulariser's gradient,
 //! lap^T (2 r vertex_weight) times the scale, gathered through the transposed neighbour lists
 //! (every (v, k) with idx[v,k] = u), so no two invocations write one value; it adds it into
 //! the gradient of x's source.
+#extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -25,13 +27,22 @@ layout(push_constant, scalar) uniform Push {
 float vw(uint v) { return uint64_t(pc.vertex_weight) != 0ul ? pc.vertex_weight.v[v] : 1.0; }
 
 void main() {
-    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    if (i >= pc.n * pc.c) return;
-    uint u = i / pc.c, ch = i % pc.c;
-    float g = pc.res.v[i] * vw(u);
+    uint u = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    if (u >= pc.n) return;
+    float g[3];
+    float wu = vw(u);
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) g[ch] = ch < pc.c ? pc.res.v[u * pc.c + ch] * wu : 0.0;
     for (uint e = pc.t_offsets.v[u]; e < pc.t_offsets.v[u + 1u]; e++) {
         uint v = pc.t_rows.v[e];
-        g += pc.t_weights.v[e] * pc.res.v[v * pc.c + ch] * vw(v);
+        float w = pc.t_weights.v[e];
+        float wv = vw(v);
+        [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
+            if (ch >= pc.c) break;
+            g[ch] += w * pc.res.v[v * pc.c + ch] * wv;
+        }
     }
-    pc.v_out.v[u * pc.out_stride + pc.out_offset + ch] += pc.scale * g;
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
+        if (ch >= pc.c) break;
+        pc.v_out.v[u * pc.out_stride + pc.out_offset + ch] += pc.scale * g[ch];
+    }
 }

@@ -110,7 +110,8 @@ impl MeshLaplacian {
             a_stride: term.a.stride,
             a_offset: term.a.offset,
         };
-        let items = n as u64 * c as u64;
+        // One invocation per vertex, all of its channels (laplacian_reg.comp).
+        let items = n as u64;
         rec.dispatch(&push, items)?;
         record_sum(rec, &self.terms, n * c, 1.0 / (n * c) as f32, &self.partial, values, slot)?;
         let push = LaplacianRegBwdPush {
