@@ -69,6 +69,12 @@ shared uint sh_emit[BATCH];
 shared uint sh_max_last;
 shared float sh_rows[DETERMINISTIC ? LANES * BATCH * GRAD : 1u];
 
+// The pixel of the tile that invocation `lane` holds as its `x`-th: column x % 16 of row
+// lane + LANES * (x / 16).
+uvec2 pixel_of(uvec2 tile, uint lane, uint x) {
+    return uvec2(tile.x * TILE + x % 16u, tile.y * TILE + lane + LANES * (x / 16u));
+}
+
 void main() {
     Frame f = pc.frame.f;
     uvec2 tile = gl_WorkGroupID.xy;
@@ -77,14 +83,14 @@ void main() {
     uint start = pc.tile_ranges.v[2u * tile_id];
     uint end = pc.tile_ranges.v[2u * tile_id + 1u];
 
-    // Per pixel of this row: its state, walking back to front.
+    // Per pixel of this invocation: its state, walking back to front.
     float T[PX], T_final[PX], g_alpha[PX], g_depth[PX], behind_z[PX];
     float g_feat[PX * CHANNELS], behind[PX * CHANNELS];
     uint my_last[PX];
     uint row_max = 0u;
     [[unroll]] for (uint x = 0u; x < PX; x++) {
-        uint px = tile.x * TILE + x % 16u;
-        uint py = tile.y * TILE + row + LANES * (x / 16u);
+        uvec2 q = pixel_of(tile, row, x);
+        uint px = q.x, py = q.y;
         bool inside = px < f.width && py < f.height;
         uint p = py * f.width + px;
         T_final[x] = inside ? pc.transmittance.v[p] : 1.0;
@@ -132,16 +138,17 @@ void main() {
             float part_f[CHANNELS];
             for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
             for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
-            // Unrolled: the row's per-pixel state stays in registers (indexing it with a loop
+            // Unrolled: the per-pixel state stays in registers (indexing it with a loop
             // variable would put it in scratch memory, a loop over lanes per access on lavapipe).
             [[unroll]] for (uint x = 0u; x < PX; x++) {
                 if (pos >= my_last[x]) continue;
-                vec2 d = a.xy - vec2(float(tile.x * TILE + x % 16u) + 0.5, float(tile.y * TILE + row + LANES * (x / 16u)) + 0.5);
+                vec2 d = a.xy - (vec2(pixel_of(tile, row, x)) + 0.5);
                 float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
                 if (power > 0.0) continue;
                 // Clamped: no pixel below e^-12 is blended (alpha < 1/255 for any opacity), and
                 // lanes masked off still compute, so an underflowing exp() would make denormals
-                // (microcode assists on x86 CPUs where the driver keeps them; device/fpenv.rs).
+                // (microcode assists on x86 CPUs where the driver keeps them; benches/README,
+                // session 8).
                 float G = exp(max(power, -12.0));
                 float raw = b.y * G;
                 float alpha = min(0.99, raw);

@@ -159,7 +159,7 @@ impl Device {
     /// Opens the best device, or the one `options`/`PERSONA_DEVICE` names.
     pub fn new(options: &DeviceOptions) -> Result<Device> {
         let validation = options.validation
-            || std::env::var("PERSONA_VALIDATION").is_ok_and(|v| v != "0" && !v.is_empty());
+            || env_flag("PERSONA_VALIDATION");
         let entry = load_entry()?;
         // PERSONA_VALIDATION=sync adds the layer's synchronisation validation (hazards between
         // recorded passes that the declared-access barriers would have missed).
@@ -179,7 +179,7 @@ impl Device {
         };
         let wanted = options.device.clone().or_else(|| std::env::var("PERSONA_DEVICE").ok());
         let no_float_atomics = options.no_float_atomics
-            || std::env::var("PERSONA_NO_FLOAT_ATOMICS").is_ok_and(|v| v != "0" && !v.is_empty());
+            || env_flag("PERSONA_NO_FLOAT_ATOMICS");
         let opened = select::pick(&instance, wanted.as_deref()).and_then(|physical| {
             let family = select::compute_queue_family(&instance, physical).ok_or(Error::NoDevice)?;
             let atomics = !no_float_atomics && select::has_float_atomics(&instance, physical);
@@ -196,7 +196,7 @@ impl Device {
         let queue = unsafe { device.get_device_queue(family, 0) };
         let mut shared = Shared::build(entry, instance, physical, device, queue, family, validation, true)?;
         shared.info.float_atomics = float_atomics;
-        if options.gpu_layouts || std::env::var("PERSONA_GPU_LAYOUTS").is_ok_and(|v| v != "0" && !v.is_empty()) {
+        if options.gpu_layouts || env_flag("PERSONA_GPU_LAYOUTS") {
             shared.info.cpu_layouts = false;
         }
         shared.messenger = messenger.map(|(loader, m)| (loader, m, messages));
@@ -328,6 +328,11 @@ impl Drop for Shared {
 fn load_entry() -> Result<ash::Entry> {
     // SAFETY: loading the system Vulkan loader runs its initialisers, as any Vulkan app does.
     unsafe { ash::Entry::load() }.map_err(|e| Error::Loader(e.to_string()))
+}
+
+/// An on/off environment setting: on when set to anything but "" or "0".
+fn env_flag(name: &str) -> bool {
+    std::env::var(name).is_ok_and(|v| v != "0" && !v.is_empty())
 }
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
