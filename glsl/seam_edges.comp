@@ -3,15 +3,16 @@
 //! positions as colours, the release's `get_boundary`): kornia's normalised Sobel (kernels / 8,
 //! replicate border) on each of its three channels, the norm of (d/dx, d/dy) per channel, and
 //! their mean above `threshold` marks an edge, except where the face mesh covers the pixel.
-//! Pixels whose alpha is above 0.9 also widen the mask's bounding box, which sizes the
-//! dilation (seam_dilate); integer max atomics, so the order does not matter.
+//! Pixels whose coverage is above 0.9 also widen the mask's bounding box, which sizes the
+//! dilation (seam_dilate); integer max atomics, so the order does not matter. The coverage is
+//! the render's alpha, or a feature channel (the face patch's: the face's own coverage).
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 the render's features
-    F32In  alpha;       // [H,W] f32 its alpha
+    F32In  alpha;       // [H,W,alpha_stride] f32 its coverage at alpha_offset
     F32In  face;        // [H,W] f32 1 where the face mesh covers the pixel
     F32Buf edges;       // out [H,W] f32 0 / 1
     U32Buf bbox;        // [4] u32 max of (~x, ~y, x, y) over alpha > 0.9 (zeroed before)
@@ -20,6 +21,8 @@ layout(push_constant, scalar) uniform Push {
     uint stride;
     uint offset;        // the seam map's first channel
     float threshold;
+    uint alpha_stride;  // 1 for the render's alpha
+    uint alpha_offset;
     uint _pad;
 } pc;
 
@@ -40,7 +43,7 @@ void main() {
     }
     bool edge = mag / 3.0 > pc.threshold && pc.face.v[p] == 0.0;
     pc.edges.v[p] = edge ? 1.0 : 0.0;
-    if (pc.alpha.v[p] > 0.9) {
+    if (pc.alpha.v[p * pc.alpha_stride + pc.alpha_offset] > 0.9) {
         atomicMax(pc.bbox.v[0], ~uint(x));
         atomicMax(pc.bbox.v[1], ~uint(y));
         atomicMax(pc.bbox.v[2], uint(x));

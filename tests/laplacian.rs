@@ -196,3 +196,64 @@ fn refined_means_laplacian_matches_the_fixtures() {
     }
     assert_clean(&dev);
 }
+
+/// `mouth_rgb_reg_*`: the inner mouth's colours towards the ring's mean colour (detached):
+/// the twin to 1e-9, the GPU (`MouthReg`, the ring's mean computed in the recording) to
+/// float32, and the ring as the release finds it: one ring of neighbours around the inner
+/// mouth (`parts::grow` on the fixture's mesh).
+#[test]
+fn mouth_colour_regulariser_matches_the_fixtures() {
+    use persona_engine::kernels::cpu::color_reg::color_reg;
+    use persona_engine::passes::color_reg::MouthReg;
+    use persona_engine::training::parts::grow;
+    let dev = device();
+    for mesh in ["ico42", "uv242"] {
+        let Some(z) = read(&format!("mouth_rgb_reg_{mesh}")) else { return };
+        let rgb = all(&z, "rgb_f64");
+        let n = rgb.len() / 3;
+        let list = |key: &str| all(&z, key).iter().enumerate().filter(|(_, &h)| h != 0.0).map(|(i, _)| i as u32).collect::<Vec<u32>>();
+        let (inner, ring) = (list("is_mouth_in"), list("is_mouth_out"));
+        assert!(!inner.is_empty() && !ring.is_empty() && inner.len() + ring.len() < n, "{mesh}: proper subsets");
+        let target: Vec<f64> = (0..3).map(|c| ring.iter().map(|&i| rgb[3 * i as usize + c]).sum::<f64>() / ring.len() as f64).collect();
+        assert!(rel_err_norm(&target, &all(&z, "target")) < 1e-12, "{mesh}: target");
+        let want = z.scalar_f64("loss").unwrap();
+        let (loss, grad) = color_reg(&rgb, &(0..3 * n).map(|k| target[k % 3]).collect::<Vec<f64>>(), &inner);
+        assert!((loss - want).abs() <= 1e-9 * want.abs() + 1e-15, "{mesh}: {loss} vs {want}");
+        assert!(rel_err_norm(&grad, &all(&z, "d_rgb")) < 1e-9, "{mesh}: gradient");
+        // The ring: one neighbour ring around the inner mouth, less the inner mouth.
+        if let Some(lap) = read(&format!("lap_mean_{mesh}")) {
+            let faces: Vec<u32> = all(&lap, "faces").iter().map(|&f| f as u32).collect();
+            if faces.iter().all(|&f| (f as usize) < n) {
+                let mut is_in = vec![false; n];
+                inner.iter().for_each(|&i| is_in[i as usize] = true);
+                let g = grow(&faces, &is_in);
+                let ours: Vec<u32> = (0..n as u32).filter(|&v| g[v as usize] && !is_in[v as usize]).collect();
+                assert_eq!(ours, ring, "{mesh}: the ring around the inner mouth");
+            }
+        }
+        let stride = 4usize;
+        let mut packed = vec![7.0f32; n * stride];
+        for i in 0..n {
+            for c in 0..3 {
+                packed[i * stride + c] = rgb[3 * i + c] as f32;
+            }
+        }
+        let reg = MouthReg::new(&dev, &inner, &ring).unwrap().unwrap();
+        let rgb_buf = Buffer::from_slice(&dev, "rgb", &packed).unwrap();
+        let grad_buf = Buffer::from_slice(&dev, "v_rgb", &vec![1.0f32; n * stride]).unwrap();
+        let values = Buffer::from_slice(&dev, "values", &[0.0f32; 8]).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        reg.record(&mut rec, &rgb_buf, stride as u32, &grad_buf, 2.0, &values, 24).unwrap();
+        rec.submit().unwrap();
+        let t: Vec<f64> = reg.target(&dev).unwrap().iter().map(|&x| x as f64).collect();
+        assert!(rel_err_norm(&t, &target) < 1e-6, "{mesh}: GPU target {t:?}");
+        let v: Vec<f32> = values.read_vec(&dev, 8).unwrap();
+        assert!((v[6] as f64 - want).abs() < 1e-5 * want.abs() + 1e-9, "{mesh}: GPU value {} vs {want}", v[6]);
+        assert!(v.iter().enumerate().all(|(k, &x)| k == 6 || x == 0.0), "other slots untouched");
+        let g: Vec<f32> = grad_buf.read_vec(&dev, n * stride).unwrap();
+        let got: Vec<f64> = (0..3 * n).map(|e| (g[(e / 3) * stride + e % 3] - 1.0) as f64 / 2.0).collect();
+        assert!(rel_err_norm(&got, &all(&z, "d_rgb")) < 1e-5, "{mesh}: GPU gradient");
+        assert!((0..n).all(|i| g[i * stride + 3] == 1.0), "the fourth channel is not touched");
+    }
+    assert_clean(&dev);
+}

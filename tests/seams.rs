@@ -41,8 +41,15 @@ fn seam_map_matches_its_twin() {
     // (size, opaque box, ratio): no opaque pixel (no dilation), a box of 400 (side 7), a wide
     // ratio (side 21), a box one pixel wide.
     let cases = [((120usize, 90usize), None, 0.015f32), ((430, 310), Some((10, 5, 410, 300)), 0.015), ((200, 150), Some((20, 10, 180, 140)), 0.12), ((64, 48), Some((30, 0, 31, 48)), 0.1)];
-    for ((w, h), opaque, ratio) in cases {
-        let (image, alpha, face) = case(&mut rng, w, h, opaque);
+    // The coverage from the alpha image, and (the face patch's seams) from a feature channel.
+    for (k, ((w, h), opaque, ratio)) in cases.into_iter().enumerate() {
+        let (mut image, alpha, face) = case(&mut rng, w, h, opaque);
+        let coverage = (k % 2 == 1).then_some(3usize);
+        if let Some(c) = coverage {
+            for p in 0..w * h {
+                image[p * STRIDE + c] = alpha[p];
+            }
+        }
         let mag = sobel_magnitude(&image, STRIDE, OFFSET, w, h);
         assert!(mag.iter().all(|&m| (m - thr as f64).abs() > 1e-4), "the case sits clear of the threshold");
         let (want_b, want_w) = seam_boundary(&image, STRIDE, OFFSET, &alpha, &face, w, h, thr as f64, ratio, low as f64);
@@ -54,7 +61,7 @@ fn seam_map_matches_its_twin() {
         let bbox = Buffer::new(&dev, "box", 16).unwrap();
         let mut rec = dev.recorder().unwrap();
         rec.fill(&bbox, 0);
-        let push = SeamEdgesPush { image: bi.gpu(), alpha: ba.gpu(), face: bf.gpu(), edges: edges.gpu(), bbox: bbox.gpu(), width: w as u32, height: h as u32, stride: STRIDE as u32, offset: OFFSET as u32, threshold: thr, _pad: 0 };
+        let push = SeamEdgesPush { image: bi.gpu(), alpha: if coverage.is_some() { bi.gpu() } else { ba.gpu() }, face: bf.gpu(), edges: edges.gpu(), bbox: bbox.gpu(), width: w as u32, height: h as u32, stride: STRIDE as u32, offset: OFFSET as u32, threshold: thr, alpha_stride: if coverage.is_some() { STRIDE as u32 } else { 1 }, alpha_offset: coverage.unwrap_or(0) as u32, _pad: 0 };
         rec.dispatch(&push, px).unwrap();
         for (axis, src, dst) in [(0u32, &edges, &tmp), (1, &tmp, &boundary)] {
             let push = SeamDilatePush { src: src.gpu(), bbox: bbox.gpu(), dst: dst.gpu(), weight: weight.gpu(), width: w as u32, height: h as u32, axis, ratio, low, _pad: 0 };
@@ -163,6 +170,110 @@ fn composite_over_matches_its_twin() {
         i2[p * STRIDE + 1] -= 2.0 * h;
         let fd = (up - loss(&i2, &al)) / (2.0 * h);
         assert!((fd - wvi[3 * p + 1]).abs() < 1e-6, "colour {p}: fd {fd}");
+    }
+    assert_clean(&dev);
+}
+
+#[test]
+fn face_features_match_their_twin() {
+    use persona_engine::kernels::cpu::features::{face_features, face_features_bwd, AUX, CANONICAL, FACE_CHANNELS};
+    use persona_engine::kernels::FaceFeaturesPush;
+    let dev = device();
+    let mut rng = Rng::new(11);
+    let n = 1000;
+    let mut r = |k: usize, lo: f64, hi: f64| (0..k).map(|_| rng.range(lo, hi) as f32).collect::<Vec<f32>>();
+    let (features, init, v_face, v0) = (r(n * STRIDE, 0.0, 1.0), r(3 * n, 0.0, 1.0), r(n * FACE_CHANNELS, -1.0, 1.0), r(n * STRIDE, -1.0, 1.0));
+    let face: Vec<f32> = (0..n).map(|i| (i % 3 == 0) as u8 as f32).collect();
+    let b = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
+    let (bf, bface, binit, bv, bv0) = (b("features", &features), b("face", &face), b("init", &init), b("v_face", &v_face), b("v_features", &v0));
+    let out = Buffer::new(&dev, "out", (n * FACE_CHANNELS * 4) as u64).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    for mode in [0u32, 1] {
+        let push = FaceFeaturesPush { features: bf.gpu(), face: bface.gpu(), init: binit.gpu(), v_face: bv.gpu(), out_: out.gpu(), v_features: bv0.gpu(), n: n as u32, stride: STRIDE as u32, aux: AUX as u32, canonical: CANONICAL as u32, mode, _pad: 0 };
+        rec.dispatch(&push, n as u64).unwrap();
+    }
+    rec.submit().unwrap();
+    let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let want = face_features(&f64s(&features), STRIDE, &f64s(&face), &f64s(&init));
+    let got: Vec<f32> = out.read_vec(&dev, n * FACE_CHANNELS).unwrap();
+    assert!(got.iter().zip(&want).all(|(a, b)| (*a as f64 - b).abs() < 1e-7), "features");
+    let v_col = face_features_bwd(&f64s(&face), &f64s(&v_face));
+    let got: Vec<f32> = bv0.read_vec(&dev, n * STRIDE).unwrap();
+    for i in 0..n {
+        for c in 0..STRIDE {
+            let add = if c < 3 { v_col[3 * i + c] } else { 0.0 };
+            assert!((got[i * STRIDE + c] as f64 - (v0[i * STRIDE + c] as f64 + add)).abs() < 1e-6, "Gaussian {i} channel {c}");
+        }
+    }
+    // The twin's colour gradient against central differences of sum(v_face * features).
+    let (fe, fa, ini, vf) = (f64s(&features), f64s(&face), f64s(&init), f64s(&v_face));
+    let loss = |fe: &[f64]| face_features(fe, STRIDE, &fa, &ini).iter().zip(&vf).map(|(a, b)| a * b).sum::<f64>();
+    for (i, c) in [(0usize, 0usize), (1, 2), (999, 1)] {
+        let mut x = fe.clone();
+        x[i * STRIDE + c] += 1e-6;
+        let up = loss(&x);
+        x[i * STRIDE + c] -= 2e-6;
+        let fd = (up - loss(&x)) / 2e-6;
+        assert!((fd - v_col[3 * i + c]).abs() < 1e-6, "Gaussian {i} colour {c}: fd {fd} vs {}", v_col[3 * i + c]);
+    }
+    assert_clean(&dev);
+}
+
+#[test]
+fn face_composite_matches_its_twin() {
+    use persona_engine::kernels::cpu::seam::{face_composite, face_composite_bwd};
+    use persona_engine::kernels::FaceCompositePush;
+    let dev = device();
+    let mut rng = Rng::new(12);
+    let px = 37 * 23;
+    for (full, stride) in [(false, 4usize), (true, 16)] {
+        let k = if full { 9 } else { 3 };
+        let mut r = |n: usize, lo: f64, hi: f64| (0..n).map(|_| rng.range(lo, hi) as f32).collect::<Vec<f32>>();
+        let (render, bg, v_x, v_m) = (r(px * stride, 0.0, 1.0), r(3 * px, 0.0, 1.0), r(k * px, -1.0, 1.0), r(px, -1.0, 1.0));
+        let boundary: Vec<f32> = (0..px).map(|p| (p % 5 == 0) as u8 as f32).collect();
+        let b = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
+        let (br, bb, bbd, bvx, bvm) = (b("render", &render), b("bg", &bg), b("boundary", &boundary), b("v_x", &v_x), b("v_m", &v_m));
+        let (x, y, m, v_r) = (Buffer::new(&dev, "x", (4 * k * px) as u64).unwrap(), Buffer::new(&dev, "y", 12 * px as u64).unwrap(), Buffer::new(&dev, "m", 4 * px as u64).unwrap(), Buffer::new(&dev, "v_render", (4 * stride * px) as u64).unwrap());
+        let mut rec = dev.recorder().unwrap();
+        for mode in [0u32, 1] {
+            let push = FaceCompositePush { render: br.gpu(), bg: bb.gpu(), boundary: bbd.gpu(), v_x: bvx.gpu(), v_m: bvm.gpu(), x: x.gpu(), y: y.gpu(), m: m.gpu(), v_render: v_r.gpu(), pixels: px as u32, stride: stride as u32, full: full as u32, mode };
+            rec.dispatch(&push, px as u64).unwrap();
+        }
+        rec.submit().unwrap();
+        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+        let (rd, bgd, bd, vxd, vmd) = (f64s(&render), f64s(&bg), f64s(&boundary), f64s(&v_x), f64s(&v_m));
+        let (wx, wy, wm) = face_composite(&rd, stride, &bgd, &bd, full);
+        let wv = face_composite_bwd(stride, &bgd, &bd, full, &vxd, &vmd);
+        let close = |a: &[f32], b: &[f64], what: &str| assert!(a.iter().zip(b).all(|(a, b)| (*a as f64 - b).abs() < 1e-6), "full={full}: {what}");
+        close(&x.read_vec::<f32>(&dev, k * px).unwrap(), &wx, "x");
+        close(&m.read_vec::<f32>(&dev, px).unwrap(), &wm, "m");
+        if full {
+            close(&y.read_vec::<f32>(&dev, 3 * px).unwrap(), &wy, "y");
+        }
+        close(&v_r.read_vec::<f32>(&dev, stride * px).unwrap(), &wv, "v_render");
+        // The twin's cotangent against central differences of sum(v_x * x) + sum(v_m * m),
+        // with m held fixed inside the seam pair (detached, as the release's) and y a constant.
+        let loss = |rd: &[f64]| {
+            let (x, _, m) = face_composite(rd, stride, &bgd, &bd, full);
+            let mut l: f64 = x.iter().zip(&vxd).map(|(a, b)| a * b).sum();
+            if full {
+                l += m.iter().zip(&vmd).map(|(a, b)| a * b).sum::<f64>();
+                // Take back the seam pair's dependence on m: it is detached.
+                let (x0, _, _) = face_composite(&rd.iter().enumerate().map(|(e, &v)| if e % stride == 3 { render[e] as f64 } else { v }).collect::<Vec<_>>(), stride, &bgd, &bd, full);
+                l += (0..px).flat_map(|p| (6..9).map(move |c| (p, c))).map(|(p, c)| (x0[k * p + c] - x[k * p + c]) * vxd[k * p + c]).sum::<f64>();
+            }
+            l
+        };
+        for p in [0usize, 5, px - 1] {
+            for c in 0..stride {
+                let mut r2 = rd.clone();
+                r2[p * stride + c] += 1e-6;
+                let up = loss(&r2);
+                r2[p * stride + c] -= 2e-6;
+                let fd = (up - loss(&r2)) / 2e-6;
+                assert!((fd - wv[p * stride + c]).abs() < 1e-5, "full={full} pixel {p} channel {c}: fd {fd} vs {}", wv[p * stride + c]);
+            }
+        }
     }
     assert_clean(&dev);
 }

@@ -268,3 +268,66 @@ fn seams_join_the_photo_steps() {
     }
     assert_clean(&dev);
 }
+
+/// The face's terms on the photo (the release's `face_geo` and face-patch terms): the photo's
+/// step renders the face at the patch's camera (the face covers part of the patch, not all of
+/// it), every term is finite and positive, and they move the avatar (the same step without
+/// them gives other mean offsets and colours); generated frames run none of them.
+#[test]
+fn face_terms_join_the_photo_steps() {
+    let dev = device();
+    let s = tiny_subject_at(&dev, "train-face", 12);
+    let a = avatar();
+    let cfg = TrainConfig { steps: Some(2), deform: false, deterministic: true, hand_mask_weight: 0.0, hand_tv_weight: 0.0, eye_mask_weight: 0.0, ..Default::default() };
+    let start = a.initial_learnables(Default::default(), 1);
+    let photo = s.splits.iter().find(|sp| sp.name == "captured").unwrap();
+    let frame = &photo.frames[0];
+    let data = photo.load(0).unwrap();
+    let patch = data.face.as_ref().expect("the tiny subject's photo has a face patch");
+    let sizes = ((frame.width, frame.height), (patch.width, patch.height));
+    let mut t = AvatarTrainer::new(&dev, a.clone(), start.clone(), &cfg, 2, None).unwrap();
+    t.step(&photo.name, frame, &data, false).unwrap();
+    let (geo, values, images) = t.face_terms(sizes.0, sizes.1).unwrap().expect("face terms on by default");
+    eprintln!("face_geo {geo:.5}, patch terms {values:?}");
+    assert!(geo.is_finite() && geo > 0.0, "face_geo {geo}");
+    assert_eq!(values.len(), 6);
+    assert!(values.iter().all(|v| v.is_finite()), "{values:?}");
+    // L1 terms positive, SSIMs in (0, 1].
+    for i in [0, 2, 3, 5] {
+        assert!(values[i] > 0.0, "term {i}: {values:?}");
+    }
+    assert!(values[1] > 0.0 && values[1] <= 1.0 && values[4] > 0.0 && values[4] <= 1.0, "{values:?}");
+    let [_, m, mesh] = images.unwrap();
+    let covered = m.iter().filter(|&&x| x > 0.5).count();
+    let both = m.iter().zip(&mesh).filter(|(&a, &b)| a > 0.5 && b > 0.5).count();
+    eprintln!("the face covers {covered} of {} patch pixels, its mesh {}, both {both}", m.len(), mesh.iter().filter(|&&x| x > 0.5).count());
+    if let Ok(dir) = std::env::var("PERSONA_TEST_FIGURES") {
+        let px = m.len();
+        let side = (px as f64).sqrt() as u32;
+        let img: Vec<f32> = (0..px).flat_map(|p| [m[p], mesh[p], 0.0]).collect();
+        persona_engine::io::image::write_png(&std::path::Path::new(&dir).join("face_patch_coverage.png"), side, side, &img, None).unwrap();
+    }
+    assert!(covered > m.len() / 20 && covered < m.len() * 9 / 10, "{covered} of {}", m.len());
+    let (inner, ring) = t.mouth();
+    eprintln!("inner mouth: {} Gaussians, ring {}", inner.len(), ring.len());
+    // The procedural body's face has no inside: no inner mouth (its eyes face backwards
+    // behind the face's front but are never the mouth).
+    assert!(inner.is_empty() && ring.is_empty());
+    let with = t.learnables().unwrap();
+    let off = TrainConfig { face_geo_weight: 0.0, face_patch_weight: 0.0, ..cfg.clone() };
+    let mut t2 = AvatarTrainer::new(&dev, a.clone(), start.clone(), &off, 2, None).unwrap();
+    assert!(t2.face_terms(sizes.0, sizes.1).unwrap().is_none());
+    t2.step(&photo.name, frame, &data, false).unwrap();
+    let without = t2.learnables().unwrap();
+    assert_ne!(with.mean_offsets, without.mean_offsets, "the face terms move the geometry");
+    assert_ne!(with.color_logits, without.color_logits, "the face patch moves the colours");
+    // A generated frame runs no face term: its step equals one with the face terms off.
+    let gen = s.splits.iter().find(|sp| sp.name.starts_with("generated")).unwrap();
+    let gd = gen.load(0).unwrap();
+    let mut t3 = AvatarTrainer::new(&dev, a.clone(), start.clone(), &cfg, 2, None).unwrap();
+    let mut t4 = AvatarTrainer::new(&dev, a.clone(), start.clone(), &off, 2, None).unwrap();
+    t3.step(&gen.name, &gen.frames[0], &gd, false).unwrap();
+    t4.step(&gen.name, &gen.frames[0], &gd, false).unwrap();
+    assert_eq!(t3.learnables().unwrap().mean_offsets, t4.learnables().unwrap().mean_offsets);
+    assert_clean(&dev);
+}

@@ -27,6 +27,9 @@ pub struct SeamSettings {
     /// The first channel of the auxiliary colour and of the canonical positions.
     pub aux: u32,
     pub canonical: u32,
+    /// The feature channel whose value above 0.9 sizes the dilation (None: the render's alpha;
+    /// the face patch's seams use the face's own coverage).
+    pub coverage: Option<u32>,
 }
 
 /// One image size's seam map and term.
@@ -77,6 +80,16 @@ impl Seams {
         })
     }
 
+    /// [H,W] the face mesh's coverage (after `record_map`).
+    pub fn face_mask(&self) -> &Buffer {
+        &self.face
+    }
+
+    /// [H,W] the boundary, 0 / 1 (after `record_map` or `record_ones`).
+    pub fn boundary_map(&self) -> &Buffer {
+        &self.boundary
+    }
+
     /// [H,W] the image weight the base and refined image terms read (`record_map` or
     /// `record_ones` writes it).
     pub fn weight(&self) -> &Buffer {
@@ -114,7 +127,11 @@ impl Seams {
         rec.stage("seam_edges");
         rec.fill(&self.bbox, 0);
         let px = w as u64 * h as u64;
-        let push = SeamEdgesPush { image: fwd.features.gpu(), alpha: fwd.alpha.gpu(), face: self.face.gpu(), edges: self.edges.gpu(), bbox: self.bbox.gpu(), width: w, height: h, stride: fwd.channels, offset: s.canonical, threshold: s.threshold, _pad: 0 };
+        let (alpha, alpha_stride, alpha_offset) = match s.coverage {
+            Some(c) => (&fwd.features, fwd.channels, c),
+            None => (&fwd.alpha, 1, 0),
+        };
+        let push = SeamEdgesPush { image: fwd.features.gpu(), alpha: alpha.gpu(), face: self.face.gpu(), edges: self.edges.gpu(), bbox: self.bbox.gpu(), width: w, height: h, stride: fwd.channels, offset: s.canonical, threshold: s.threshold, alpha_stride, alpha_offset, _pad: 0 };
         rec.dispatch(&push, px)?;
         for (axis, src, dst) in [(0, &self.edges, &self.tmp), (1, &self.tmp, &self.boundary)] {
             let push = SeamDilatePush { src: src.gpu(), bbox: self.bbox.gpu(), dst: dst.gpu(), weight: self.weight.gpu(), width: w, height: h, axis, ratio: s.ratio, low: s.low, _pad: 0 };

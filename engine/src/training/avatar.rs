@@ -16,8 +16,10 @@
 //! (`rgb_aux`, its geometry detached: learnt from generated frames) and the canonical
 //! positions; on the photo their seam map lowers the image weight and pulls the colour under
 //! the seams towards the auxiliary colour, and its albedo (where the subject has it) is a
-//! colour target (`passes::albedo`). What the step does not do yet (face patches, the inner
-//! mouth's colour) is listed in the README's Training section.
+//! colour target (`passes::albedo`). On the photo the face is rendered again with face-only
+//! channels (`passes::face`): `face_geo` at the photo's camera and, where the photo has a face
+//! patch, the four patch terms at the patch's camera. The inner mouth's colours are pulled
+//! towards the ring around it (`MouthReg`) where the body has an inner mouth.
 use super::adam::{Adam, GroupConfig, Schedule};
 use super::fit::psnr;
 use crate::avatar::file::Learnables;
@@ -28,6 +30,7 @@ use crate::device::{Buffer, Device, StageTimes};
 use crate::passes::loss::{image_and_mask_terms, image_terms, Channels, Loss, LossKind, LossTerm};
 use crate::passes::seam::{SeamSettings, Seams};
 use crate::passes::albedo::AlbedoTerm;
+use crate::passes::face::{FaceTerms, FaceWeights};
 use crate::passes::render::Renderer;
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::passes::skin::GpuAvatar;
@@ -173,6 +176,10 @@ pub struct AvatarTrainer {
     face_t: u32,
     /// The seam map's origin (the template's mean).
     seam_centre: [f32; 3],
+    /// The face's terms on the photo (`face_geo`, the face patch's), and this step's patch
+    /// camera when the frame has a patch.
+    face: Option<FaceTerms>,
+    patch_cam: Option<crate::scene::Camera>,
 }
 
 /// The refined render: the network's offsets on top of the mean offsets, its own render and
@@ -255,6 +262,19 @@ impl AvatarTrainer {
         // White behind the auxiliary colour, black behind the seam map (the release's).
         settings.background = if cfg.geometry { vec![1.0, 1.0, 1.0, -1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0] } else { vec![1.0; 3] };
         let face = super::parts::face_triangles(&avatar);
+        let face_terms = if cfg.geometry && (cfg.face_geo_weight != 0.0 || cfg.face_patch_weight != 0.0) {
+            let mut flags = vec![0f32; n];
+            for i in super::parts::face_set(&avatar) {
+                flags[i as usize] = 1.0;
+            }
+            // The release's `rgb_orig`: the colours the trainer starts from.
+            let init: Vec<f32> = learn.color_logits.iter().map(|&l| crate::math::sigmoid(l)).collect();
+            let seams = cfg.seams.then_some(SeamSettings { threshold: cfg.seam_threshold, ratio: cfg.face_patch_dilation, low: cfg.seam_image_weight, aux: 10, canonical: 13, coverage: Some(3) });
+            let weights = FaceWeights { geo: cfg.face_geo_weight, patch: cfg.face_patch_weight, lpips: cfg.lpips_weight * cfg.image_weight, seams };
+            FaceTerms::new(dev, &gpu.posed, (AUX, CANONICAL), &flags, &init, weights, lpips.as_ref())?
+        } else {
+            None
+        };
         let tp = &avatar.template_positions;
         let count = (tp.len() / 3).max(1) as f64;
         let seam_centre = [0, 1, 2].map(|c| (tp.iter().skip(c).step_by(3).map(|&x| x as f64).sum::<f64>() / count) as f32);
@@ -269,6 +289,8 @@ impl AvatarTrainer {
             face_tris: Buffer::from_slice(dev, "train.face_tris", if face.is_empty() { &[0u32; 3][..] } else { &face })?,
             face_t: (face.len() / 3) as u32,
             seam_centre,
+            face: face_terms,
+            patch_cam: None,
             grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
@@ -354,13 +376,14 @@ impl AvatarTrainer {
             // The body mesh posed without offsets: the part masks' and the face's meshes.
             let photo = !split.starts_with("generated");
             let seam_map = ps.seams.as_ref().map(|s| (s, photo));
-            if self.parts.is_some() || matches!(seam_map, Some((_, true))) {
+            let patch = self.face.is_some() && photo && self.patch_cam.is_some();
+            if self.parts.is_some() || matches!(seam_map, Some((_, true))) || patch {
                 rec.stage("lbs_fwd");
                 let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: Default::default(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: self.mesh.gpu(), n: nn, _pad: 0 };
                 rec.dispatch(&push, n)?;
             }
             let mut fwd = self.renderer.record_frame_over(&mut rec, &gpu.posed, &cam, &self.settings, Some(&ps.background))?;
-            let seam_settings = SeamSettings { threshold: self.cfg.seam_threshold, ratio: self.cfg.seam_dilation, low: self.cfg.seam_image_weight, aux: AUX, canonical: CANONICAL };
+            let seam_settings = SeamSettings { threshold: self.cfg.seam_threshold, ratio: self.cfg.seam_dilation, low: self.cfg.seam_image_weight, aux: AUX, canonical: CANONICAL, coverage: None };
             match seam_map {
                 Some((s, true)) => s.record_map(&mut rec, &fwd, &self.mesh, &self.face_tris, self.face_t, &cam, &seam_settings)?,
                 Some((s, false)) => s.record_ones(&mut rec),
@@ -442,6 +465,16 @@ impl AvatarTrainer {
                     part_fwds.push(p.record(&mut rec, &gpu.posed, &self.mesh, &cam, &self.grads, wt, self.deterministic)?);
                 }
             }
+            // The face's terms on the photo: `face_geo`, and the face patch's where it has one.
+            let mut face_fwds = (None, None);
+            if let (Some(face), true) = (&mut self.face, photo) {
+                if self.cfg.face_geo_weight != 0.0 {
+                    face_fwds.0 = Some(face.record_geo(&mut rec, &cam, &ps.rgb, &self.grads, self.deterministic)?);
+                }
+                if let (Some(pc), true) = (&self.patch_cam, patch) {
+                    face_fwds.1 = Some(face.record_patch(&mut rec, pc, &self.mesh, &self.face_tris, self.face_t, &self.grads, self.deterministic)?);
+                }
+            }
             // The colour and scale Laplacians, on the activated values, into their gradients.
             let regs = &self.regs;
             if self.cfg.lap_rgb_weight != 0.0 {
@@ -455,6 +488,9 @@ impl AvatarTrainer {
                 } else {
                     h.record(&mut rec, &gpu.posed.features, c, &self.grads.features, self.cfg.hand_rgb_weight, &regs.values, 16)?;
                 }
+            }
+            if let (Some(m), true) = (&regs.mouth_rgb, self.cfg.mouth_rgb_weight != 0.0) {
+                m.record(&mut rec, &gpu.posed.features, c, &self.grads.features, self.cfg.mouth_rgb_weight, &regs.values, 24)?;
             }
             if self.cfg.lap_scale_weight != 0.0 {
                 for (mesh, slot) in [(&regs.fine, 4u64), (&regs.coarse, 8)] {
@@ -516,7 +552,7 @@ impl AvatarTrainer {
             // Nothing moves when any render's intersections overflowed.
             rec.stage("guard_or");
             rec.fill(&self.guard, 0);
-            let states = [Some(&fwd), fwd_ref.as_ref()].into_iter().chain(part_fwds.iter().map(|f| f.as_ref())).flatten();
+            let states = [Some(&fwd), fwd_ref.as_ref(), face_fwds.0.as_ref(), face_fwds.1.as_ref()].into_iter().chain(part_fwds.iter().map(|f| f.as_ref())).flatten();
             for f in states {
                 rec.dispatch(&GuardOrPush { state: f.isect_state.gpu(), guard: self.guard.gpu() }, 1u64)?;
             }
@@ -531,6 +567,14 @@ impl AvatarTrainer {
                     if let Some(mut f) = f {
                         done &= p.finish(&mut f, times.clone())?;
                     }
+                }
+            }
+            if let Some(face) = &mut self.face {
+                if let Some(mut f) = face_fwds.0 {
+                    done &= face.finish_geo(&mut f, times.clone())?;
+                }
+                if let Some(mut f) = face_fwds.1 {
+                    done &= face.finish_patch(&mut f, times.clone())?;
                 }
             }
             if done {
@@ -576,7 +620,7 @@ impl AvatarTrainer {
         };
         let r = self.regularizers()?;
         if let Some(bad) = r.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours", "hand colour regulariser", "Laplacian of the refined means"][bad].into(), count: 1, step: self.adam.steps() });
+            return Err(Error::NonFinite { tensor: ["Laplacian of the mean offsets", "Laplacian of the scales", "Laplacian of the colours", "hand colour regulariser", "Laplacian of the refined means", "inner-mouth colour regulariser"][bad].into(), count: 1, step: self.adam.steps() });
         }
         let parts = self.part_losses(w, h)?;
         if let Some(bad) = parts.iter().position(|x| !x.is_finite()) {
@@ -589,12 +633,20 @@ impl AvatarTrainer {
         if let (Some(term), true) = (&ps.albedo, ps.albedo_on) {
             seam += term.total()?;
         }
-        let cfg = &self.cfg;
         let generated = split.starts_with("generated");
+        if let (Some(face), false) = (&self.face, generated) {
+            let geo = if self.cfg.face_geo_weight != 0.0 { face.geo_total(w, h)? } else { 0.0 };
+            let patch = self.patch_cam.as_ref().map_or(Ok(0.0), |c| face.patch_total(c.width, c.height))?;
+            if !(geo + patch).is_finite() {
+                return Err(Error::NonFinite { tensor: if geo.is_finite() { "face patch terms" } else { "face_geo" }.into(), count: 1, step: self.adam.steps() });
+            }
+            seam += geo + patch;
+        }
+        let cfg = &self.cfg;
         let hw = part_weights(cfg, PartKind::Hand, generated);
         let parts = (hw.mask * parts[0] + hw.tv * parts[1] + part_weights(cfg, PartKind::Eyes, generated).mask * parts[2]) as f64;
         let reg = parts + self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
-            + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4];
+            + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4] + cfg.mouth_rgb_weight as f64 * r[5];
         Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + seam + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
 

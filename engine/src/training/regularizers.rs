@@ -3,7 +3,7 @@
 //! template's shape, the release's vertex weights, and the hands' colour targets.
 use crate::avatar::Avatar;
 use crate::device::{Buffer, Device};
-use crate::passes::color_reg::ColorReg;
+use crate::passes::color_reg::{ColorReg, MouthReg};
 use crate::passes::laplacian::MeshLaplacian;
 use crate::Result;
 
@@ -19,8 +19,10 @@ pub(super) struct Regularizers {
     pub refined_weight: Buffer,
     /// The hands towards their `rgb_aux` colours (none when the body has no hands).
     pub hand_rgb: Option<ColorReg>,
+    /// The inner mouth towards the ring around it (none when the body has no inner mouth).
+    pub mouth_rgb: Option<MouthReg>,
     /// [8] f32 lap_mean, lap_scale (fine + coarse as two slots), lap_rgb, hand_rgb,
-    /// lap_mean_refined.
+    /// lap_mean_refined, mouth_in_rgb.
     pub values: Buffer,
 }
 
@@ -59,6 +61,10 @@ impl Regularizers {
         let aux: Vec<f32> = rgb_aux_logits.iter().map(|&l| crate::math::sigmoid(l)).collect();
         Ok(Regularizers {
             hand_rgb: ColorReg::new(dev, "reg.hand_rgb", &hands, &aux)?,
+            mouth_rgb: {
+                let (inner, ring) = super::parts::mouth_sets(avatar);
+                MouthReg::new(dev, &inner, &ring)?
+            },
             fine,
             coarse,
             use_template: Buffer::from_slice(dev, "reg.use_template", &use_t)?,

@@ -64,3 +64,35 @@ pub fn unpack_features_bwd(features: &[f64], v_features: &[f64], aux_to_color: b
     }
     out
 }
+
+/// Channels of the face patch's render (`face_features`): the initial colour * f, f, the
+/// colour * f (these reach the geometry), the colour, the auxiliary colour * f, the canonical
+/// position's colour * f.
+pub const FACE_CHANNELS: usize = 16;
+pub const FACE_GEOMETRY_CHANNELS: usize = 7;
+
+/// `face_features` mode 0: [N,16] from the training render's features [N,stride] (colour at
+/// 0, the auxiliary colour at `AUX`, the canonical positions at `CANONICAL`), the face flags
+/// [N] and the initial colours [N,3].
+pub fn face_features(features: &[f64], stride: usize, face: &[f64], init: &[f64]) -> Vec<f64> {
+    let n = face.len();
+    let mut out = vec![0.0; FACE_CHANNELS * n];
+    for i in 0..n {
+        let (s, f, o) = (&features[stride * i..], face[i], &mut out[FACE_CHANNELS * i..FACE_CHANNELS * (i + 1)]);
+        for c in 0..3 {
+            o[c] = init[3 * i + c] * f;
+            o[4 + c] = s[c] * f;
+            o[7 + c] = s[c];
+            o[10 + c] = s[AUX + c] * f;
+            o[13 + c] = s[CANONICAL + c] * f;
+        }
+        o[3] = f;
+    }
+    out
+}
+
+/// `face_features` mode 1: the colour channels' gradient [N,3] from the face render's
+/// feature gradient [N,16] (the auxiliary and canonical channels are treated as constants).
+pub fn face_features_bwd(face: &[f64], v_face: &[f64]) -> Vec<f64> {
+    (0..3 * face.len()).map(|k| face[k / 3] * v_face[FACE_CHANNELS * (k / 3) + 4 + k % 3] + v_face[FACE_CHANNELS * (k / 3) + 7 + k % 3]).collect()
+}

@@ -93,3 +93,53 @@ pub fn composite_over(image: &[f64], stride: usize, alpha: &[f64], old: &[f64], 
     }
     (x, v_img, v_a)
 }
+
+/// `face_composite` mode 0: a face render [H,W,stride] (`face_features`' channels, 4 or 16)
+/// over `bg` [H,W,3] by its coverage m (channel 3). Returns x ([H,W,3]: the initial colour's;
+/// with `patch`, [H,W,9]: also the colour's and (colour, detached, over bg) * b), y ([H,W,3],
+/// patch: (auxiliary colour over bg) * b) and m [H,W].
+pub fn face_composite(render: &[f64], stride: usize, bg: &[f64], boundary: &[f64], patch: bool) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let px = bg.len() / 3;
+    let k = if patch { 9 } else { 3 };
+    let (mut x, mut y, mut m) = (vec![0.0; k * px], vec![0.0; 3 * px], vec![0.0; px]);
+    for p in 0..px {
+        let r = &render[p * stride..];
+        m[p] = r[3];
+        for c in 0..3 {
+            let behind = bg[3 * p + c] * (1.0 - r[3]);
+            x[k * p + c] = r[c] + behind;
+            if patch {
+                let b = boundary[p];
+                x[k * p + 3 + c] = r[4 + c] + behind;
+                x[k * p + 6 + c] = (r[7 + c] + behind) * b;
+                y[3 * p + c] = (r[10 + c] + behind) * b;
+            }
+        }
+    }
+    (x, y, m)
+}
+
+/// `face_composite` mode 1: the render's cotangent [H,W,stride] from x's and m's (`v_m` only
+/// with `patch`; m is detached inside the seam pair, and y is a constant).
+pub fn face_composite_bwd(stride: usize, bg: &[f64], boundary: &[f64], patch: bool, v_x: &[f64], v_m: &[f64]) -> Vec<f64> {
+    let px = bg.len() / 3;
+    let k = if patch { 9 } else { 3 };
+    let mut v = vec![0.0; stride * px];
+    for p in 0..px {
+        let r = &mut v[p * stride..(p + 1) * stride];
+        let mut g_m = if patch { v_m[p] } else { 0.0 };
+        for c in 0..3 {
+            let mut g = v_x[k * p + c];
+            r[c] = g;
+            if patch {
+                let gc = v_x[k * p + 3 + c];
+                r[4 + c] = gc;
+                r[7 + c] = v_x[k * p + 6 + c] * boundary[p];
+                g += gc;
+            }
+            g_m -= g * bg[3 * p + c];
+        }
+        r[3] = g_m;
+    }
+    v
+}

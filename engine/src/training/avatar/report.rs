@@ -28,11 +28,18 @@ impl AvatarTrainer {
 
     /// The last step's unweighted regulariser values: the Laplacians of the mean offsets, the
     /// scales (both meshes) and the colours, the hands' colour term, and the refined means'
-    /// Laplacian (0 without the refined render).
-    pub fn regularizers(&self) -> Result<[f64; 5]> {
-        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 6)?;
+    /// Laplacian (0 without the refined render), and the inner mouth's colour term (0 without
+    /// an inner mouth).
+    pub fn regularizers(&self) -> Result<[f64; 6]> {
+        let v: Vec<f32> = self.regs.values.read_vec(&self.dev, 7)?;
         let refined = if self.refined.is_some() { v[5] as f64 } else { 0.0 };
-        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64, refined])
+        let mouth = if self.regs.mouth_rgb.is_some() { v[6] as f64 } else { 0.0 };
+        Ok([v[0] as f64, (v[1] + v[2]) as f64, v[3] as f64, v[4] as f64, refined, mouth])
+    }
+
+    /// The inner mouth's and its ring's Gaussians (empty without an inner mouth).
+    pub fn mouth(&self) -> (Vec<u32>, Vec<u32>) {
+        if self.regs.mouth_rgb.is_some() { super::super::parts::mouth_sets(&self.avatar) } else { (Vec::new(), Vec::new()) }
     }
 
     /// The last step's unweighted part terms at size `w` x `h`: the hands' mask L1 and their
@@ -76,6 +83,19 @@ impl AvatarTrainer {
                 Ok(Some([v[DEPTH_TERM], v[NORMAL_TERM], v[SEG_TERM]]))
             }
             _ => Ok(None),
+        }
+    }
+
+    /// The face's terms after the last photo step: `face_geo` (weighted) at the frame size
+    /// `w` x `h`, and the patch terms' unweighted values (face colour L1, its SSIM, initial
+    /// colour L1, seam L1, seam SSIM, coverage L1) with the patch's composite x [P,9], the
+    /// face's coverage m [P] and the face mesh's [P] at `patch` = (width, height). None with
+    /// the face terms off.
+    #[allow(clippy::type_complexity)]
+    pub fn face_terms(&self, (w, h): (u32, u32), (pw, ph): (u32, u32)) -> Result<Option<(f64, Vec<f32>, Option<[Vec<f32>; 3]>)>> {
+        match &self.face {
+            Some(f) => Ok(Some((f.geo_total(w, h)?, f.patch_values(pw, ph)?, f.patch_images(pw, ph)?))),
+            None => Ok(None),
         }
     }
 }

@@ -68,6 +68,14 @@ impl AvatarTrainer {
             return Err(Error::Invalid(format!("frame {}: {} colour and {} mask values for {w}x{h}", frame.id, data.rgb.len(), data.mask.len())));
         }
         let (dev, cfg) = (&self.dev, &self.cfg);
+        self.patch_cam = None;
+        if let (Some(face), Some(p), false, true) = (&mut self.face, &data.face, split.starts_with("generated"), self.cfg.face_patch_weight != 0.0) {
+            if p.rgb.len() != 3 * (p.width * p.height) as usize {
+                return Err(Error::Invalid(format!("frame {}: {} face patch values for {}x{}", frame.id, p.rgb.len(), p.width, p.height)));
+            }
+            face.write_patch(p.width, p.height, &p.rgb)?;
+            self.patch_cam = Some(p.camera(&render_camera(&frame.camera)));
+        }
         let ps = self.sizes.get_mut(&(w, h)).expect("made above");
         ps.rgb.write(dev, 0, bytemuck::cast_slice(&data.rgb))?;
         ps.mask.write(dev, 0, bytemuck::cast_slice(&data.mask))?;
