@@ -440,3 +440,44 @@ fn pose_backward_matches_finite_differences() {
     let e = back.values.iter().zip(&PoseParams::from_frame(&frame).values).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     assert!(e < 1e-9, "{e}");
 }
+
+/// Skinning weights follow the means (`Avatar::reskin`, the paper's rule): zero offsets keep
+/// the built weights bit for bit; a thigh Gaussian moved onto the chest takes the chest's
+/// weights (its 16 nearest template vertices are the chest's) while the others keep theirs;
+/// hands and face never change.
+#[test]
+fn skinning_weights_follow_the_means() {
+    use persona_engine::avatar::INFLUENCES;
+    let b = procedural_body();
+    let built = Avatar::build_with(&b.model, &b.parts, &[], 1).unwrap();
+    let mut a = built.clone();
+    assert_eq!(a.reskin(&vec![0.0; 3 * a.n]), 0);
+    assert_eq!((&a.skin_joints, &a.skin_weights, &a.dominant_joint), (&built.skin_joints, &built.skin_weights, &built.dominant_joint));
+    // A body Gaussian whose strongest joint is a knee, and one whose strongest is spine3.
+    let strongest = |a: &Avatar, i: usize| a.skin_joints[i * INFLUENCES];
+    let body: Vec<usize> = (0..a.n).filter(|&i| a.parts[i] == PART_BODY).collect();
+    let thigh = *body.iter().find(|&&i| strongest(&a, i) == 4).expect("a left-knee Gaussian");
+    // The spine3 Gaussian with the largest weight on it: well inside the chest's region.
+    let chest = *body.iter().filter(|&&i| strongest(&a, i) == 9).max_by(|&&x, &&y| a.skin_weights[x * INFLUENCES].total_cmp(&a.skin_weights[y * INFLUENCES])).expect("a spine3 Gaussian");
+    let mut offsets = vec![0.0f32; 3 * a.n];
+    for k in 0..3 {
+        offsets[3 * thigh + k] = a.canonical_means[3 * chest + k] - a.canonical_means[3 * thigh + k];
+    }
+    let t0 = std::time::Instant::now();
+    assert_eq!(a.reskin(&offsets), 1, "only the moved Gaussian's weights change");
+    eprintln!("reskin of {} Gaussians: {:.3} s", a.n, t0.elapsed().as_secs_f64());
+    assert_eq!(strongest(&a, thigh), 9, "the moved Gaussian hangs from the chest now");
+    assert_eq!(a.dominant_joint[thigh], built.dominant_joint[chest]);
+    // The whole avatar (twice subdivided): timed, and the face and hands untouched.
+    let full = Avatar::build(&b.model, &b.parts, &[]).unwrap();
+    let mut f = full.clone();
+    let mut rng = Rng::new(3);
+    let offsets: Vec<f32> = (0..3 * f.n).map(|_| rng.range(-0.01, 0.01) as f32).collect();
+    let t0 = std::time::Instant::now();
+    let changed = f.reskin(&offsets);
+    eprintln!("reskin of {} Gaussians moved up to 1 cm: {changed} changed, {:.3} s", f.n, t0.elapsed().as_secs_f64());
+    assert!(changed > 0);
+    for i in (0..f.n).filter(|&i| f.parts[i] != PART_BODY) {
+        assert_eq!(f.skin_weights[i * INFLUENCES..(i + 1) * INFLUENCES], full.skin_weights[i * INFLUENCES..(i + 1) * INFLUENCES], "Gaussian {i} (not body) changed");
+    }
+}

@@ -75,8 +75,9 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     eprintln!("held-out PSNR {:.2} -> {:.2} dB, normal error {nb:.2} -> {na:.2} degrees", before.psnr, after.psnr);
     assert!(na < nb, "normal angle error {nb:.2} -> {na:.2} degrees");
 
-    // Deterministic mode: two runs of the same steps give the same bits.
-    let cfg = TrainConfig { steps: Some(6), deterministic: true, deform: false, ..Default::default() };
+    // Deterministic mode: two runs of the same steps give the same bits (the skinning weights
+    // recomputed every second step, so the resumed run below must restore them).
+    let cfg = TrainConfig { steps: Some(6), deterministic: true, deform: false, reskin_every: 2, ..Default::default() };
     let (tx, ty) = (train(&dev, &s, &cfg), train(&dev, &s, &cfg));
     let (x, y) = (tx.learnables().unwrap(), ty.learnables().unwrap());
     assert!(x.mean_offsets.iter().zip(&y.mean_offsets).all(|(a, b)| a.to_bits() == b.to_bits()));
@@ -91,6 +92,13 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     assert!(x.color_logits.iter().zip(&z.color_logits).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed colours differ");
     // The refined poses: moved from the recorded ones, and resumed bit for bit.
     let zt = train_part(&dev, &s, &cfg, Some(&state), 6);
+    // The recomputed skinning weights: moved by the offsets, and resumed bit for bit.
+    let built = avatar();
+    let moved_w = (0..built.n).filter(|&i| tx.avatar.skin_weights[i * 8..(i + 1) * 8] != built.skin_weights[i * 8..(i + 1) * 8]).count();
+    eprintln!("skinning weights recomputed: {moved_w} of {} Gaussians changed in 6 steps", built.n);
+    assert!(moved_w > 0, "no Gaussian's weights followed its mean");
+    assert_eq!(zt.avatar.skin_weights, tx.avatar.skin_weights, "resumed skinning weights differ");
+    assert_eq!(zt.avatar.skin_joints, tx.avatar.skin_joints);
     let (first, fi) = s.splits.iter().enumerate().find_map(|(si, sp)| (sp.name != "test").then_some((si, 0))).unwrap();
     let recorded = &s.splits[first].frames[fi].smplx.pose;
     let (mut moved, mut moved_expr) = (0, 0);
@@ -131,6 +139,27 @@ fn refined_render_trains_the_network() {
     assert!(l.net.triplane.iter().chain(&l.mean_offsets).chain(&l.color_logits).all(|x| x.is_finite()));
     let init = avatar().initial_learnables(small_net(), 1);
     assert!(l.net.triplane != init.net.triplane, "the triplane did not move");
+    // The refined render has its own geometry: its depth, normal and segmentation terms run
+    // (the release's `geo_refined`), on the photo on its own seam map; on a generated frame the
+    // auxiliary colour learns from it (`img_aux_refined`).
+    let mut t = t;
+    for sp in s.splits.iter().filter(|sp| sp.name != "test") {
+        let (frame, data) = (&sp.frames[0], sp.load(0).unwrap());
+        let aux_before = t.learnables().unwrap().rgb_aux_logits;
+        t.step(&sp.name, frame, &data, false).unwrap();
+        let (v, boundary) = t.refined_terms(frame.width, frame.height).unwrap().expect("a refined render");
+        eprintln!("{}: refined terms {v:?}", sp.name);
+        assert!(v.iter().all(|x| x.is_finite()) && v[4] > 0.0 && v[5] > 0.0 && v[6] > 0.0, "{}: {v:?}", sp.name);
+        let generated = sp.name.starts_with("generated");
+        if !generated {
+            let b = boundary.expect("the photo's refined seam map");
+            let on = b.iter().filter(|&&x| x == 1.0).count();
+            assert!(on > 0 && on < b.len() / 2, "{on} refined seam pixels");
+        }
+        if generated {
+            assert_ne!(t.learnables().unwrap().rgb_aux_logits, aux_before, "{}: rgb_aux learns from the generated frame", sp.name);
+        }
+    }
     assert_clean(&dev);
 }
 

@@ -41,6 +41,9 @@ impl Player {
     /// the deformation network, whose offsets are applied before skinning every frame.
     pub fn with_learnables(dev: &Device, mut avatar: Avatar, learn: Option<&Learnables>, background: [f32; 3]) -> Result<Player> {
         if let Some(l) = learn {
+            // The body's weights follow the moved means (the paper's rule; none move for an
+            // untrained avatar).
+            avatar.reskin(&l.mean_offsets);
             for (m, o) in avatar.canonical_means.iter_mut().zip(&l.mean_offsets) {
                 *m += o;
             }

@@ -6,6 +6,7 @@
 pub mod file;
 pub mod knn;
 pub mod network;
+pub mod skin;
 pub mod subdivide;
 pub mod texture;
 
@@ -109,6 +110,8 @@ pub struct Avatar {
     /// The subdivided mesh's texture layout (faces parallel to `faces`), when the body model
     /// has one.
     pub uv: Option<UvMesh>,
+    /// What `reskin` recomputes the weights from (None for an avatar assembled by hand).
+    pub skin_source: Option<std::sync::Arc<skin::SkinSource>>,
 }
 
 /// The star pose: SMPL-X axis-angles with the hips turned +-1/3 rad about z.
@@ -259,35 +262,20 @@ impl Avatar {
         let n = fine.num_vertices();
 
         // Skinning weights: body Gaussians average their 16 nearest template vertices.
-        let grid = Grid::new(&shaped, 0.02);
-        let mut dense = fine.weights.clone();
-        for i in 0..n {
-            if fine.parts[i] != PART_BODY {
-                continue;
-            }
-            let q = [fine.positions[3 * i], fine.positions[3 * i + 1], fine.positions[3 * i + 2]];
-            let nn = grid.nearest(q, 16, None);
-            let row = &mut dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
-            row.iter_mut().for_each(|w| *w = 0.0);
-            for &(_, v) in &nn {
-                for j in 0..NUM_JOINTS {
-                    row[j] += model.weights[v as usize * NUM_JOINTS + j] / nn.len() as f64;
-                }
-            }
-        }
+        let grid = Grid::new(&shaped, skin::GRID_CELL);
         let mut skin_joints = vec![0u32; n * INFLUENCES];
         let mut skin_weights = vec![0.0f32; n * INFLUENCES];
         let mut dominant_joint = vec![0u8; n];
         for i in 0..n {
-            let row = &dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
-            let mut order: Vec<usize> = (0..NUM_JOINTS).collect();
-            order.sort_by(|&a, &b| row[b].total_cmp(&row[a]).then(a.cmp(&b)));
-            let total: f64 = order[..INFLUENCES].iter().map(|&j| row[j]).sum();
-            for (k, &j) in order[..INFLUENCES].iter().enumerate() {
-                skin_joints[i * INFLUENCES + k] = j as u32;
-                skin_weights[i * INFLUENCES + k] = (row[j] / total.max(1e-12)) as f32;
-            }
-            dominant_joint[i] = body_ancestor(&model.parents, order[0]) as u8;
+            let (j, w, dom) = if fine.parts[i] == PART_BODY {
+                let q = [fine.positions[3 * i], fine.positions[3 * i + 1], fine.positions[3 * i + 2]];
+                skin::strongest(&skin::average_weights(&grid, &model.weights, q), &model.parents)
+            } else {
+                skin::strongest(&fine.weights[i * NUM_JOINTS..(i + 1) * NUM_JOINTS], &model.parents)
+            };
+            skin_joints[i * INFLUENCES..(i + 1) * INFLUENCES].copy_from_slice(&j);
+            skin_weights[i * INFLUENCES..(i + 1) * INFLUENCES].copy_from_slice(&w);
+            dominant_joint[i] = dom;
         }
 
         // Canonical star pose.
@@ -321,6 +309,16 @@ impl Avatar {
             .collect();
         let expression = expression_basis(model, &fine, &canonical, &skin_joints, &skin_weights);
         let template_positions: Vec<f32> = fine.positions.iter().map(|&v| v as f32).collect();
+        let to_rest = (0..n)
+            .map(|i| {
+                let mut lin = crate::math::DMat3::ZERO;
+                for k in 0..INFLUENCES {
+                    lin += canonical[skin_joints[i * INFLUENCES + k] as usize].r * skin_weights[i * INFLUENCES + k] as f64;
+                }
+                lin.inverse()
+            })
+            .collect();
+        let skin_source = Some(std::sync::Arc::new(skin::SkinSource { template: shaped.clone(), weights: model.weights.clone(), rest: fine.positions.clone(), to_rest }));
         let colors = texture::procedural_colors(&template_positions, &fine.parts);
         Ok(Avatar {
             n,
@@ -342,6 +340,7 @@ impl Avatar {
             shape: shape.clone(),
             expression,
             uv,
+            skin_source,
         })
     }
 

@@ -186,14 +186,20 @@ impl GpuAvatar {
 
     /// Records `normals_fwd` on the posed means.
     pub fn record_normals(&self, rec: &mut Recorder) -> Result<()> {
+        self.record_normals_of(rec, &self.posed.means, &self.normals, &self.normals_raw)
+    }
+
+    /// `record_normals` of other positions of the same mesh (the refined render's posed
+    /// means): unit normals and the raw sums [N,3] into `normals` and `raw`.
+    pub fn record_normals_of(&self, rec: &mut Recorder, positions: &Buffer, normals: &Buffer, raw: &Buffer) -> Result<()> {
         rec.stage("normals_fwd");
         let push = NormalsFwdPush {
-            positions: self.posed.means.gpu(),
+            positions: positions.gpu(),
             faces: self.faces.gpu(),
             adj_offsets: self.adj_offsets.gpu(),
             adj_faces: self.adj_faces.gpu(),
-            normals: self.normals.gpu(),
-            raw: self.normals_raw.gpu(),
+            normals: normals.gpu(),
+            raw: raw.gpu(),
             n: self.n,
             _pad: 0,
         };
@@ -202,10 +208,15 @@ impl GpuAvatar {
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
     pub fn record_normals_bwd(&self, rec: &mut Recorder, v_normals: &Buffer, v_posed: &Buffer) -> Result<()> {
+        self.record_normals_bwd_of(rec, &self.posed.means, &self.normals_raw, v_normals, v_posed)
+    }
+
+    /// `record_normals_bwd` for `record_normals_of`'s positions and raw sums.
+    pub fn record_normals_bwd_of(&self, rec: &mut Recorder, positions: &Buffer, raw: &Buffer, v_normals: &Buffer, v_posed: &Buffer) -> Result<()> {
         rec.stage("normals_bwd");
         let push = NormalsBwdFacesPush {
             v_normals: v_normals.gpu(),
-            raw: self.normals_raw.gpu(),
+            raw: raw.gpu(),
             faces: self.faces.gpu(),
             v_cross: self.v_cross.gpu(),
             faces_count: self.faces_count,
@@ -213,7 +224,7 @@ impl GpuAvatar {
         };
         rec.dispatch(&push, self.faces_count as u64)?;
         let push = NormalsBwdVertsPush {
-            positions: self.posed.means.gpu(),
+            positions: positions.gpu(),
             faces: self.faces.gpu(),
             adj_offsets: self.adj_offsets.gpu(),
             adj_faces: self.adj_faces.gpu(),

@@ -8,9 +8,11 @@
 //! (`hand_rgb_reg`), the skinning's backward to the mean offsets
 //! and the joint transforms, and Adam with the release's groups, eps 1e-15 and learning rates
 //! / 10 at 75%; after the fence the frame's pose takes its Adam step on the CPU. With `deform`
-//! a second, refined render adds the pose-driven network's offsets, with image weight 0.1 and
-//! the same mask weight; its gradients reach the shared learnables and the network and its
-//! triplane through `deform_bwd`, and its posed means get the refined Laplacian. Each hand and
+//! a second, refined render (`refined`) adds the pose-driven network's offsets, with its own
+//! geometry channels, image weight 0.1 and the base's other weights; its gradients reach the
+//! shared learnables and the network and its triplane through `deform_bwd`, and its posed
+//! means get the refined Laplacian. Every `reskin_every` steps the body's skinning weights
+//! are recomputed at the moved means (`Avatar::reskin`). Each hand and
 //! the eyes are rendered alone against their meshes (`training::parts`: hand and eye masks,
 //! hand TV). With seams (`passes::seam`), the render also carries the auxiliary colour
 //! (`rgb_aux`, its geometry detached: learnt from generated frames) and the canonical
@@ -48,9 +50,11 @@ use crate::passes::part_mask::PartWeights;
 use persona_kernels::GuardOrPush;
 pub use super::config::{schedule, TrainConfig, TrainStep};
 
+mod refined;
 mod report;
 mod state;
 mod targets;
+use refined::{Refined, RefinedStep};
 use crate::passes::render::GpuGaussians;
 use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
@@ -125,8 +129,10 @@ struct PerSize {
     seg: Buffer,
     seg_fg: Buffer,
     depth: Buffer,
-    /// The photo's seam map and term (with seams).
+    /// The photo's seam map and term (with seams), and the refined render's own (with the
+    /// refined render).
     seams: Option<Seams>,
+    seams_ref: Option<Seams>,
     /// [H,W,C] what the renders are composited over: the frame behind the colours (and the
     /// auxiliary colours), the settings' constants behind the other channels (the release's
     /// `img_w_bg`: background pixels score nothing but the mask).
@@ -182,26 +188,6 @@ pub struct AvatarTrainer {
     patch_cam: Option<crate::scene::Camera>,
 }
 
-/// The refined render: the network's offsets on top of the mean offsets, its own render and
-/// gradients; the network's parameters are Adam's ("network": packed in `deform_bwd`'s order,
-/// "triplane"), copied into the forward's layouts each step.
-struct Refined {
-    net: GpuDeformNet,
-    grads: GpuDeformGrads,
-    points: Buffer,
-    dominant: Buffer,
-    h_tri: Buffer,
-    /// [N,3] network offsets, then mean offsets + network offsets.
-    net_offsets: Buffer,
-    offsets: Buffer,
-    /// The refined posed Gaussians (sigmas and colours shared with the base render).
-    posed: GpuGaussians,
-    renderer: Renderer,
-    render_grads: GpuGradients,
-    /// [N,3] d loss / d (refined canonical offsets).
-    d_offsets: Buffer,
-}
-
 impl AvatarTrainer {
     /// Starts from `learn` (an avatar's current or initial learnables) for `total_steps`.
     /// With `lpips` (VGG weights), LPIPS-VGG joins the image loss at `cfg.lpips_weight`.
@@ -229,32 +215,7 @@ impl AvatarTrainer {
             gpu.posed.features = Buffer::new(dev, "train.features", n as u64 * channels as u64 * 4)?;
             gpu.posed.channels = channels;
         }
-        let refined = if cfg.deform {
-            let mut gnet = GpuDeformNet::upload(dev, &net, &avatar.ring_mask)?;
-            gnet.params = adam.group("network").param.clone();
-            gnet.triplane = adam.group("triplane").param.clone();
-            let mut grads = gnet.gradients(dev, n as u32)?;
-            grads.params = adam.group("network").grad.clone();
-            grads.triplane = adam.group("triplane").grad.clone();
-            // Hands and face get no offset: their dominant joint reads as 0 for the network.
-            let dom: Vec<u32> = avatar.dominant_joint.iter().zip(&avatar.parts).map(|(&d, &p)| if p == PART_BODY { d as u32 } else { 0 }).collect();
-            let posed_means = Buffer::new(dev, "refined.posed_means", n as u64 * 12)?;
-            Some(Refined {
-                points: Buffer::from_slice(dev, "refined.points", &triplane_points(&avatar.template_positions))?,
-                dominant: Buffer::from_slice(dev, "refined.dominant", &dom)?,
-                h_tri: Buffer::new(dev, "refined.h_tri", n as u64 * gnet.hidden as u64 * 4)?,
-                net_offsets: Buffer::new(dev, "refined.net_offsets", n as u64 * 12)?,
-                offsets: Buffer::new(dev, "refined.offsets", n as u64 * 12)?,
-                posed: GpuGaussians { n: n as u32, channels, means: posed_means, sigmas: gpu.posed.sigmas.clone(), opacities: gpu.posed.opacities.clone(), features: gpu.posed.features.clone() },
-                renderer: Renderer::new(dev)?,
-                render_grads: GpuGradients::new(dev, n as u32, channels)?,
-                d_offsets: Buffer::new(dev, "refined.d_offsets", n as u64 * 12)?,
-                net: gnet,
-                grads,
-            })
-        } else {
-            None
-        };
+        let refined = if cfg.deform { Some(Refined::new(dev, &avatar, &gpu, &adam, &net, cfg.geometry)?) } else { None };
         let gpu_expr_count = gpu.expression_count();
         let mut settings = RenderSettings::persona(channels as usize);
         // White behind the colours, -1 behind the normals (the release's), 0 behind the
@@ -393,7 +354,9 @@ impl AvatarTrainer {
             let view = ImageView { stride: c, offset: 0, channels: 3, pixels: w * h };
             let lpips_wt = self.cfg.lpips_weight * self.cfg.image_weight;
             match (seam_map, &ps.lpips) {
-                (Some((_, false)), Some(lp)) if self.cfg.aux_weight != 0.0 => {
+                // With the refined render the auxiliary colour learns from it (the release's
+                // `img_aux_refined`).
+                (Some((_, false)), Some(lp)) if self.cfg.aux_weight != 0.0 && self.refined.is_none() => {
                     let aux_view = ImageView { offset: AUX, ..view };
                     lp.record(&mut rec, &fwd.features, aux_view, &ps.rgb, Some((&ps.cot.features, self.cfg.lpips_weight * self.cfg.aux_weight)))?;
                 }
@@ -416,46 +379,25 @@ impl AvatarTrainer {
             self.renderer.record_backward(&mut rec, &fwd, &gpu.posed, &ps.cot, &mut self.grads, self.deterministic)?;
             let mut fwd_ref = None;
             if let Some(r) = &mut self.refined {
-                rec.stage("deform");
-                r.net.record_sync_from_params(&mut rec);
-                r.net.record_triplane(&mut rec, &r.points, &r.h_tri, nn)?;
-                r.net.record_pose(&mut rec, &pose6d);
-                r.net.record_frame(&mut rec, &r.h_tri, &r.dominant, &r.net_offsets, nn)?;
-                // The base render's offsets (mean offsets and the expression) plus the network's.
-                rec.dispatch(&AddVectorsPush { a: gpu.offsets.gpu(), b: r.net_offsets.gpu(), out_: r.offsets.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
-                rec.stage("lbs_fwd");
-                let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: r.offsets.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: r.posed.means.gpu(), n: nn, _pad: 0 };
-                rec.dispatch(&push, n)?;
-                // The refined render shares the base's packed features: only its colours are
-                // scored (image and mask terms), so the geometry channels' cotangents stay 0.
-                let f = r.renderer.record_frame_over(&mut rec, &r.posed, &cam, &self.settings, Some(&ps.background))?;
-                ps.loss_ref.record(&mut rec, &f, &ps.cot_ref)?;
-                if let Some(lp) = &ps.lpips {
-                    let wt = self.cfg.lpips_weight * self.cfg.image_weight * self.cfg.refined_image_weight;
-                    lp.record_scaled(&mut rec, &f.features, view, &ps.rgb, Some((&ps.cot_ref.features, wt)), ps.seams.as_ref().map(|s| s.mean_weight()))?;
-                }
-                r.renderer.record_backward(&mut rec, &f, &r.posed, &ps.cot_ref, &mut r.render_grads, self.deterministic)?;
-                // The refined means' Laplacian (`lap_mean_refined`) on the posed means: a rigid
-                // motion leaves its value alone, so camera space serves as well as world space.
-                if self.cfg.lap_mean_refined_weight != 0.0 {
-                    let regs = &self.regs;
-                    let weight = self.cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions);
-                    let term = LapTerm { a: Strided { buf: &r.posed.means, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: Some(&regs.refined_weight), channels: 3, weight, grad: Strided { buf: &r.render_grads.means, stride: 3, offset: 0 } };
-                    regs.fine.record(&mut rec, &term, &regs.values, 20)?;
-                }
-                rec.stage("lbs_bwd");
-                let push = LbsBwdPush { v_posed: r.render_grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: r.d_offsets.gpu(), n: nn, _pad: 0 };
-                rec.dispatch(&push, n)?;
-                if self.cfg.refine_poses {
-                    gpu.record_transforms_bwd(&mut rec, &r.render_grads.means, &r.offsets, &self.v_transforms_ref)?;
-                }
-                r.net.record_backward(&mut rec, &r.points, &r.dominant, &r.d_offsets, &r.grads, self.dev.info().float_atomics)?;
-                // The two renders' gradients meet in the shared parameters.
-                rec.stage("sum_grads");
-                for (x, y, len) in [(&self.grads.sigmas, &r.render_grads.sigmas, n), (&self.grads.features, &r.render_grads.features, c as u64 * n)] {
-                    rec.dispatch(&AddVectorsPush { a: x.gpu(), b: y.gpu(), out_: x.gpu(), n: len as u32, _pad: 0 }, len)?;
-                }
-                fwd_ref = Some(f);
+                let seams = ps.seams_ref.as_ref().map(|_| (&self.mesh, &self.face_tris, self.face_t, &seam_settings));
+                let st = RefinedStep {
+                    gpu,
+                    adam: a,
+                    ps,
+                    cam: &cam,
+                    settings: &self.settings,
+                    cfg: &self.cfg,
+                    regs: &self.regs,
+                    pose6d: &pose6d,
+                    photo,
+                    seams,
+                    centre: self.seam_centre,
+                    subdivisions: self.avatar.subdivisions,
+                    deterministic: self.deterministic,
+                    float_atomics: self.dev.info().float_atomics,
+                    v_transforms: &self.v_transforms_ref,
+                };
+                fwd_ref = Some(r.record(&mut rec, &st, &self.grads)?);
             }
             // Each hand and the eyes alone, against their meshes (posed without offsets).
             let mut part_fwds = Vec::new();
@@ -515,6 +457,9 @@ impl AvatarTrainer {
                 };
                 rec.dispatch(&push, n)?;
                 gpu.record_normals_bwd(&mut rec, &self.v_normals, &self.grads.means)?;
+                if let Some(r) = &self.refined {
+                    r.record_add_logits(&mut rec, a)?;
+                }
             } else {
                 rec.dispatch(&ActivateBwdPush { activated: gpu.posed.features.gpu(), v_out: self.grads.features.gpu(), v_raw: a.group("color_logits").grad.gpu(), n: 3 * nn, mode: SIGMOID }, 3 * n)?;
             }
@@ -583,6 +528,9 @@ impl AvatarTrainer {
         };
         self.adam.finish_step();
         self.adam.check()?;
+        if self.cfg.reskin_every != 0 && self.adam.steps().is_multiple_of(self.cfg.reskin_every) {
+            self.reskin()?;
+        }
         if self.cfg.refine_poses {
             let mut v: Vec<f64> = self.v_transforms.read_vec::<f32>(&self.dev, 660)?.iter().map(|&x| x as f64).collect();
             if self.refined.is_some() {
@@ -647,7 +595,33 @@ impl AvatarTrainer {
         let parts = (hw.mask * parts[0] + hw.tv * parts[1] + part_weights(cfg, PartKind::Eyes, generated).mask * parts[2]) as f64;
         let reg = parts + self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
             + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4] + cfg.mouth_rgb_weight as f64 * r[5];
-        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + seam + reg, psnr: psnr(v[MSE_TERM] as f64) }, times))
+        let refined = if self.refined.is_some() { ps.loss_ref.total()? + ps.seams_ref.as_ref().filter(|_| !generated && cfg.seam_weight != 0.0).map_or(Ok(0.0), |s| s.total())? } else { 0.0 };
+        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + seam + reg + refined, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
 
+    /// The body's skinning weights recomputed at the current mean offsets (`Avatar::reskin`)
+    /// and uploaded, with the network's dominant joints; between steps, after the fence.
+    fn reskin(&mut self) -> Result<()> {
+        let offsets: Vec<f32> = self.adam.group("mean_offsets").param.read_vec(&self.dev, 3 * self.avatar.n)?;
+        if self.avatar.reskin(&offsets) > 0 {
+            self.upload_skin()?;
+        }
+        Ok(())
+    }
+
+    /// The avatar's skinning weights and dominant joints onto the GPU.
+    fn upload_skin(&mut self) -> Result<()> {
+        let dev = &self.dev;
+        self.gpu.joints.write(dev, 0, bytemuck::cast_slice(&self.avatar.skin_joints))?;
+        self.gpu.weights.write(dev, 0, bytemuck::cast_slice(&self.avatar.skin_weights))?;
+        if let Some(r) = &self.refined {
+            r.dominant.write(dev, 0, bytemuck::cast_slice(&network_dominant(&self.avatar)))?;
+        }
+        Ok(())
+    }
+}
+
+/// The network's dominant joint per Gaussian: hands and face read as 0 (they get no offset).
+fn network_dominant(avatar: &Avatar) -> Vec<u32> {
+    avatar.dominant_joint.iter().zip(&avatar.parts).map(|(&d, &p)| if p == PART_BODY { d as u32 } else { 0 }).collect()
 }

@@ -96,6 +96,12 @@ pub struct TrainConfig {
     /// the initial colours' L1), the face's seams dilated by `face_patch_dilation` (0.06) of
     /// the face's box.
     pub face_geo_weight: f32,
+    /// Every this many steps the body Gaussians' skinning weights are recomputed at their
+    /// moved means (`Avatar::reskin`: the average of the 16 nearest template vertices', the
+    /// paper's rule; the release re-samples a field every step), 100 by default: on the CPU,
+    /// about 1.4 s for the 152k-Gaussian avatar on two cores; 0 keeps the initial weights. An
+    /// avatar file's weights are recomputed the same way when it is loaded.
+    pub reskin_every: u32,
     /// The release's `mouth_in_rgb_reg` (1): the inner mouth's colours (`parts::mouth_sets`)
     /// towards the mean colour of the ring around it; off where the body has no inner mouth.
     pub mouth_rgb_weight: f32,
@@ -105,7 +111,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0, albedo_weight: 1.0, face_geo_weight: 1.0, mouth_rgb_weight: 1.0, face_patch_weight: 0.1, face_patch_dilation: 0.06 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0, albedo_weight: 1.0, face_geo_weight: 1.0, reskin_every: 100, mouth_rgb_weight: 1.0, face_patch_weight: 0.1, face_patch_dilation: 0.06 }
     }
 }
 
@@ -189,7 +195,7 @@ settings!(
     epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network,
     refine_poses, lr_pose, lr_hands, refine_expressions, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
     hand_mask_weight, hand_tv_weight, eye_mask_weight, seams, aux_weight, seam_threshold, seam_dilation, seam_image_weight, seam_weight, albedo_weight,
-    face_geo_weight, face_patch_weight, face_patch_dilation, mouth_rgb_weight,
+    face_geo_weight, face_patch_weight, face_patch_dilation, mouth_rgb_weight, reskin_every,
 );
 
 /// `persona train --config`'s help: every setting by name.

@@ -98,4 +98,15 @@ impl AvatarTrainer {
             None => Ok(None),
         }
     }
+
+    /// The refined render's last terms at `w` x `h` (the base's order: image L1, SSIM, mask,
+    /// MSE, then with geometry depth, normal, segmentation, then the auxiliary colour's L1 and
+    /// SSIM) and its seam boundary (on the photo, with seams). None without the refined render.
+    #[allow(clippy::type_complexity)]
+    pub fn refined_terms(&self, w: u32, h: u32) -> Result<Option<(Vec<f32>, Option<Vec<f32>>)>> {
+        match (self.sizes.get(&(w, h)), &self.refined) {
+            (Some(ps), Some(_)) => Ok(Some((ps.loss_ref.values()?, ps.seams_ref.as_ref().map(|s| s.boundary(&self.dev)).transpose()?))),
+            _ => Ok(None),
+        }
+    }
 }

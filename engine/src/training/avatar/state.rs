@@ -14,6 +14,10 @@ impl AvatarTrainer {
                 st.insert(&format!("{name}.{suffix}"), &[x.len()], x);
             }
         }
+        // The weights in use since the last reskin (a function of the offsets back then).
+        st.insert("skin_joints", &[self.avatar.skin_joints.len()], self.avatar.skin_joints.iter().map(|&j| j as f32).collect());
+        st.insert("skin_weights", &[self.avatar.skin_weights.len()], self.avatar.skin_weights.clone());
+        st.insert("skin_dominant", &[self.avatar.n], self.avatar.dominant_joint.iter().map(|&d| d as f32).collect());
         st.metadata.insert("format".into(), "persona-train-state".into());
         st.metadata.insert("step".into(), self.adam.steps().to_string());
         st.metadata.insert("total_steps".into(), total_steps.to_string());
@@ -49,6 +53,22 @@ impl AvatarTrainer {
             state.push((name.clone(), get("param")?, get("m")?, get("v")?));
         }
         self.adam.restore(step, &state)?;
+        // Checkpoints from before weights were recomputed have none: the initial ones then.
+        let len = self.avatar.skin_weights.len();
+        if st.tensors.contains_key("skin_weights") {
+            let n = self.avatar.n;
+            let index = |name: &str, len: usize, below: usize| -> Result<Vec<u32>> {
+                let v = st.get(&file, name, &[len])?;
+                if let Some(bad) = v.iter().find(|&&j| !(j >= 0.0 && j < below as f32 && j.fract() == 0.0)) {
+                    return Err(Error::input(&file, name, format!("expected joint indices below {below}, found {bad}")));
+                }
+                Ok(v.iter().map(|&j| j as u32).collect())
+            };
+            self.avatar.skin_joints = index("skin_joints", len, crate::body::NUM_JOINTS)?;
+            self.avatar.dominant_joint = index("skin_dominant", n, crate::body::NUM_BODY_JOINTS + 1)?.into_iter().map(|d| d as u8).collect();
+            self.avatar.skin_weights = st.get(&file, "skin_weights", &[len])?.to_vec();
+            self.upload_skin()?;
+        }
         self.poses.clear();
         for (k, values, m, v, steps) in read_states(&file, &st.metadata, "poses", POSE_VALUES)? {
             let mut o = PoseOptimizer::new(PoseParams { values }, self.cfg.lr_pose, self.cfg.lr_hands);

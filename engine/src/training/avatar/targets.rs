@@ -27,19 +27,25 @@ impl AvatarTrainer {
                 t.push(LossTerm { kind: LossKind::L2 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: rgb.clone(), weight: 0.0 });
                 t
             };
-            let mut base_terms = terms(self.cfg.image_weight);
-            if self.cfg.geometry {
-                // Weights are set per frame (its split and which maps it has).
-                base_terms.push(LossTerm { kind: LossKind::DepthSilog, channels: Channels::Features { first: 9, count: 1 }, target: depth.clone(), weight: 0.0 });
-                base_terms.push(LossTerm { kind: LossKind::Normal, channels: Channels::Features { first: 3, count: 3 }, target: normal.clone(), weight: 0.0 });
-                base_terms.push(LossTerm { kind: LossKind::L1 { weight: None, mask: Some(seg_fg.clone()) }, channels: Channels::Features { first: 6, count: 3 }, target: seg.clone(), weight: 0.0 });
-            }
-            if seams.is_some() {
-                // The auxiliary colour against the frame (weights set per frame: generated only).
-                base_terms.extend(image_terms(Channels::Features { first: AUX, count: 3 }, &rgb, 0.0, None));
-            }
-            let loss = Loss::new(dev, w, h, base_terms)?;
-            let loss_ref = Loss::new(dev, w, h, terms(self.cfg.image_weight * self.cfg.refined_image_weight))?;
+            // The base and the refined render's terms: the same, the refined's image weight
+            // scaled (the release's `img_refined`, `geo_refined`, `img_aux_refined`).
+            let all_terms = |iw: f32| {
+                let mut t = terms(iw);
+                if self.cfg.geometry {
+                    // Weights are set per frame (its split and which maps it has).
+                    t.push(LossTerm { kind: LossKind::DepthSilog, channels: Channels::Features { first: 9, count: 1 }, target: depth.clone(), weight: 0.0 });
+                    t.push(LossTerm { kind: LossKind::Normal, channels: Channels::Features { first: 3, count: 3 }, target: normal.clone(), weight: 0.0 });
+                    t.push(LossTerm { kind: LossKind::L1 { weight: None, mask: Some(seg_fg.clone()) }, channels: Channels::Features { first: 6, count: 3 }, target: seg.clone(), weight: 0.0 });
+                }
+                if seams.is_some() {
+                    // The auxiliary colour against the frame (weights set per frame: generated only).
+                    t.extend(image_terms(Channels::Features { first: AUX, count: 3 }, &rgb, 0.0, None));
+                }
+                t
+            };
+            let loss = Loss::new(dev, w, h, all_terms(self.cfg.image_weight))?;
+            let loss_ref = Loss::new(dev, w, h, all_terms(self.cfg.image_weight * self.cfg.refined_image_weight))?;
+            let seams_ref = if seams.is_some() && self.cfg.deform { Some(Seams::new(dev, w, h, self.cfg.seam_weight)?) } else { None };
             let lpips = match &self.lpips {
                 Some(wt) if self.cfg.lpips_weight != 0.0 && wt.net.sizes(h, w).is_some() => Some(Lpips::new(dev, wt, w, h)?),
                 _ => None,
@@ -53,7 +59,7 @@ impl AvatarTrainer {
             };
             let background = Buffer::new(dev, "train.background", px * c as u64 * 4)?;
             let albedo = if self.cfg.albedo_weight != 0.0 { Some(AlbedoTerm::new(dev, w, h, self.cfg.albedo_weight, seams.as_ref().map(|s| s.weight()))?) } else { None };
-            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: cot(c)?, lpips, rgb, mask, cot: cot(c)?, normal, seg, seg_fg, depth, seams, background, albedo, albedo_on: false });
+            self.sizes.insert((w, h), PerSize { loss, loss_ref, cot_ref: cot(c)?, lpips, rgb, mask, cot: cot(c)?, normal, seg, seg_fg, depth, seams, seams_ref, background, albedo, albedo_on: false });
         }
         Ok(())
     }
@@ -115,13 +121,20 @@ impl AvatarTrainer {
             ps.seg_fg.write(dev, 0, bytemuck::cast_slice(&fg))?;
         }
         let on = |b: bool| if b { geo } else { 0.0 };
-        ps.loss.set_weight(DEPTH_TERM, on(data.depth.is_some()) * cfg.depth_weight);
-        ps.loss.set_weight(NORMAL_TERM, on(data.normal.is_some()));
-        ps.loss.set_weight(SEG_TERM, on(data.seg.is_some()));
+        for loss in [&mut ps.loss, &mut ps.loss_ref] {
+            loss.set_weight(DEPTH_TERM, on(data.depth.is_some()) * cfg.depth_weight);
+            loss.set_weight(NORMAL_TERM, on(data.normal.is_some()));
+            loss.set_weight(SEG_TERM, on(data.seg.is_some()));
+        }
         if ps.seams.is_some() {
+            // The auxiliary colour learns from the refined render where there is one (the
+            // release's `img_aux_refined`), else from the base render.
             let aux = if split.starts_with("generated") { cfg.aux_weight } else { 0.0 };
-            ps.loss.set_weight(AUX_TERM, 0.8 * aux);
-            ps.loss.set_weight(AUX_TERM + 1, 0.2 * aux);
+            let (base, refined) = if cfg.deform { (0.0, aux) } else { (aux, 0.0) };
+            for (loss, wt) in [(&mut ps.loss, base), (&mut ps.loss_ref, refined)] {
+                loss.set_weight(AUX_TERM, 0.8 * wt);
+                loss.set_weight(AUX_TERM + 1, 0.2 * wt);
+            }
         }
         Ok(())
     }
