@@ -347,8 +347,8 @@ pub fn bench_lpips(dev: &Device, weights: &crate::passes::lpips::LpipsWeights, w
 /// `deform` the refined render through the network too, every loss but LPIPS (image, mask,
 /// depth, normal, segmentation), backward, pose refinement, Adam. The target is the same
 /// avatar with other colours, posed from the dance. A generated frame (the auxiliary colour's
-/// loss), or with `photo` the photo (the seam map, the seam and albedo terms; its albedo is
-/// the target's colours).
+/// loss), or with `photo` the photo (the seam map, the seam and albedo terms, `face_geo` and the
+/// 256x256 face patch's terms; its albedo is the target's colours).
 pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, deform: bool, photo: bool) -> Result<BenchReport> {
     use crate::animation::builtin::builtin;
     use crate::avatar::Avatar;
@@ -366,12 +366,14 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
     let cam = Camera::framing(width, height);
     let world = builtin("dance", 8).expect("dance").frames[3].clone();
     let pose = crate::data::synth::to_camera_space(&world, &cam, avatar.rest_joints[0]);
-    let maps = MapRenderer::new(dev, avatar.clone(), Some(&target), [1.0, 1.0, 1.0])?.render(&pose, &render_camera(&cam))?;
-    let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose } };
+    let mut renderer = MapRenderer::new(dev, avatar.clone(), Some(&target), [1.0, 1.0, 1.0])?;
+    let maps = renderer.render(&pose, &render_camera(&cam))?;
     let mut data = maps.frame_data(&maps.rgb);
     if photo {
         data.albedo = Some(maps.rgb.clone());
+        data.face = Some(crate::data::synth::face_patch(&mut renderer, &pose, &cam)?);
     }
+    let frame = FrameInfo { id: 0, width, height, camera: cam, smplx: SmplxFrame { pose } };
     let split = if photo { "captured" } else { "generated_0" };
     let cfg = TrainConfig { deform, steps: Some(frames + 2), ..Default::default() };
     let mut t = AvatarTrainer::new(dev, avatar, learn, &cfg, frames + 2, None)?;

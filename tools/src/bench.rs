@@ -35,7 +35,8 @@ pub enum Which {
         avatar: bool,
         #[arg(long)]
         deform: bool,
-        /// With --avatar: a step on the photo (seam map, seam and albedo terms) instead of a
+        /// With --avatar: a step on the photo (seam map, seam and albedo terms, face_geo and the
+        /// 256x256 face patch's terms) instead of a
         /// generated frame
         #[arg(long)]
         photo: bool,

@@ -205,7 +205,7 @@ const FACE_PATCH: u32 = 256;
 
 /// The photo's face patch: a square box around the projected head joint, rendered through
 /// the box's camera (a sharp close-up, as the release crops from the photo).
-fn write_face_patch(dir: &Path, id: usize, maps: &mut MapRenderer, pose: &MotionFrame, cam: &Camera) -> Result<()> {
+pub fn face_patch(maps: &mut MapRenderer, pose: &MotionFrame, cam: &Camera) -> Result<super::subject::FacePatch> {
     let t = maps.player.avatar.frame_transforms(&pose.full_pose, pose.transl);
     let head = DVec3::from_array(maps.player.avatar.rest_joints[15]);
     let canon = maps.player.avatar.canonical[15].apply(head);
@@ -215,8 +215,13 @@ fn write_face_patch(dir: &Path, id: usize, maps: &mut MapRenderer, pose: &Motion
     let bbox = [u - side / 2.0, v - 0.69 * side, side, side];
     let face_cam = super::subject::face_camera(cam, bbox, FACE_PATCH, FACE_PATCH);
     let m = maps.render(pose, &render_camera(&face_cam))?;
-    write_png(&dir.join(format!("face_patches/images/{id}.png")), FACE_PATCH, FACE_PATCH, &m.rgb, None)?;
-    write_json(&dir.join(format!("face_patches/bbox/{id}.json")), serde_json::json!(bbox))
+    Ok(super::subject::FacePatch { width: FACE_PATCH, height: FACE_PATCH, rgb: m.rgb, bbox })
+}
+
+fn write_face_patch(dir: &Path, id: usize, maps: &mut MapRenderer, pose: &MotionFrame, cam: &Camera) -> Result<()> {
+    let f = face_patch(maps, pose, cam)?;
+    write_png(&dir.join(format!("face_patches/images/{id}.png")), f.width, f.height, &f.rgb, None)?;
+    write_json(&dir.join(format!("face_patches/bbox/{id}.json")), serde_json::json!(f.bbox))
 }
 
 /// Writes a synthetic subject to `out` (which must not exist yet); returns its frame count.
