@@ -316,7 +316,7 @@ fn face_terms_join_the_photo_steps() {
     let sizes = ((frame.width, frame.height), (patch.width, patch.height));
     let mut t = AvatarTrainer::new(&dev, a.clone(), start.clone(), &cfg, 2, None).unwrap();
     t.step(&photo.name, frame, &data, false).unwrap();
-    let (geo, values, images) = t.face_terms(sizes.0, sizes.1).unwrap().expect("face terms on by default");
+    let (geo, values, images) = t.face_terms(sizes.1).unwrap().expect("face terms on by default");
     eprintln!("face_geo {geo:.5}, patch terms {values:?}");
     assert!(geo.is_finite() && geo > 0.0, "face_geo {geo}");
     assert_eq!(values.len(), 6);
@@ -342,10 +342,21 @@ fn face_terms_join_the_photo_steps() {
     // The procedural body's face has no inside: no inner mouth (its eyes face backwards
     // behind the face's front but are never the mouth).
     assert!(inner.is_empty() && ring.is_empty());
+    // `face_geo` over a crop around the face (the patch's box) equals the whole photo's.
+    let geo_only = TrainConfig { face_patch_weight: 0.0, ..cfg.clone() };
+    let no_patch = persona_engine::data::subject::FrameData { face: None, ..data.clone() };
+    let mut geos = Vec::new();
+    for d in [&data, &no_patch] {
+        let mut tg = AvatarTrainer::new(&dev, a.clone(), start.clone(), &geo_only, 2, None).unwrap();
+        tg.step(&photo.name, frame, d, false).unwrap();
+        geos.push(tg.face_terms(sizes.1).unwrap().unwrap().0);
+    }
+    eprintln!("face_geo over the crop {:.8}, over the photo {:.8}", geos[0], geos[1]);
+    assert!((geos[0] - geos[1]).abs() <= 1e-5 * geos[1].abs(), "{geos:?}");
     let with = t.learnables().unwrap();
     let off = TrainConfig { face_geo_weight: 0.0, face_patch_weight: 0.0, ..cfg.clone() };
     let mut t2 = AvatarTrainer::new(&dev, a.clone(), start.clone(), &off, 2, None).unwrap();
-    assert!(t2.face_terms(sizes.0, sizes.1).unwrap().is_none());
+    assert!(t2.face_terms(sizes.1).unwrap().is_none());
     t2.step(&photo.name, frame, &data, false).unwrap();
     let without = t2.learnables().unwrap();
     assert_ne!(with.mean_offsets, without.mean_offsets, "the face terms move the geometry");

@@ -3,8 +3,9 @@
 //! behind by the face's own coverage m (`face_composite`, the release's `render_face_img`), so
 //! other Gaussians in front of the face hide it and its gradient reaches every Gaussian's
 //! geometry.
-//! - `face_geo` (at the frame's camera): the face in its initial colours, L1 against the photo;
-//!   only the geometry learns from it (the colours are constants).
+//! - `face_geo` (at the frame's camera, over a crop around the face: the term is 0 elsewhere):
+//!   the face in its initial colours, L1 against the photo; only the geometry learns from it
+//!   (the colours are constants).
 //! - The face patch (at the patch's camera, a close-up of the face, 256x256 in the release):
 //!   ImgLoss of the face's colour against the patch with the face's seams at image weight 0.1
 //!   (`patch_face`), the seam term (the colour, geometry detached, against the auxiliary colour
@@ -46,6 +47,8 @@ const PATCH_BOUNDARY: usize = 3;
 const PATCH_MASK: usize = 5;
 
 struct GeoSize {
+    /// [H,W,3] the photo's pixels in the crop.
+    target: Buffer,
     x: Buffer,
     m: Buffer,
     loss: Loss,
@@ -90,6 +93,8 @@ pub struct FaceTerms {
     geo_grads: GpuGradients,
     patch_grads: GpuGradients,
     geo_sizes: HashMap<(u32, u32), GeoSize>,
+    /// The crop the last `write_geo` chose.
+    last_geo: Option<(u32, u32)>,
     patch_sizes: HashMap<(u32, u32), PatchSize>,
     lpips_weights: Option<LpipsWeights>,
 }
@@ -121,25 +126,51 @@ impl FaceTerms {
             geo_grads: GpuGradients::new(dev, n, 4)?,
             patch_grads: GpuGradients::new(dev, n, FACE_CHANNELS as u32)?,
             geo_sizes: HashMap::new(),
+            last_geo: None,
             patch_sizes: HashMap::new(),
             lpips_weights: lpips.cloned(),
         }))
     }
 
-    /// Records `face_geo` on the photo `image` [H,W,3] seen by `cam`, its gradient added to
-    /// `grads` (the training render's). The forward goes to `finish` after the fence.
-    pub fn record_geo(&mut self, rec: &mut Recorder, cam: &Camera, image: &Buffer, grads: &GpuGradients, deterministic: bool) -> Result<Forward> {
-        let (w, h) = (cam.width, cam.height);
+    /// Writes `face_geo`'s target for the photo `rgb` [H,W,3] seen by `cam` and returns the
+    /// camera `record_geo` renders through: the box `face` [x, y, w, h] (the face patch's, in
+    /// the photo's pixels) widened by a fifth on each side, or the whole photo. Outside the face's
+    /// coverage the composite is the photo itself, so its L1 there is 0 and a crop that holds
+    /// the face gives the whole photo's term (the mean keeps the whole photo's pixel count).
+    pub fn write_geo(&mut self, cam: &Camera, rgb: &[f32], face: Option<[f64; 4]>) -> Result<Camera> {
+        let (fw, fh) = (cam.width as f64, cam.height as f64);
+        let [x0, y0, x1, y1] = match face {
+            Some([x, y, w, h]) => [x - 0.2 * w, y - 0.2 * h, x + 1.2 * w, y + 1.2 * h],
+            None => [0.0, 0.0, fw, fh],
+        };
+        let (x0, y0) = (x0.floor().clamp(0.0, fw - 1.0) as u32, y0.floor().clamp(0.0, fh - 1.0) as u32);
+        let (x1, y1) = (x1.ceil().clamp(x0 as f64 + 1.0, fw) as u32, y1.ceil().clamp(y0 as f64 + 1.0, fh) as u32);
+        let (w, h) = (x1 - x0, y1 - y0);
+        let crop = crate::data::subject::face_camera(cam, [x0 as f64, y0 as f64, w as f64, h as f64], w, h);
         if !self.geo_sizes.contains_key(&(w, h)) {
             let dev = &self.dev;
             let px = w as u64 * h as u64;
-            let term = LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: image.clone(), weight: self.weights.geo };
-            let size = GeoSize { x: Buffer::new(dev, "face.geo_x", px * 12)?, m: Buffer::new(dev, "face.geo_m", px * 4)?, loss: Loss::new(dev, w, h, vec![term])?, cot_x: Cotangents::new(dev, w, h, 3)?, cot: Cotangents::new(dev, w, h, 4)? };
+            let target = Buffer::new(dev, "face.geo_target", px * 12)?;
+            let term = LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: target.clone(), weight: 0.0 };
+            let size = GeoSize { target, x: Buffer::new(dev, "face.geo_x", px * 12)?, m: Buffer::new(dev, "face.geo_m", px * 4)?, loss: Loss::new(dev, w, h, vec![term])?, cot_x: Cotangents::new(dev, w, h, 3)?, cot: Cotangents::new(dev, w, h, 4)? };
             self.geo_sizes.insert((w, h), size);
         }
-        let s = &self.geo_sizes[&(w, h)];
+        let s = self.geo_sizes.get_mut(&(w, h)).expect("made above");
+        let pixels: Vec<f32> = (y0..y1).flat_map(|y| (x0..x1).flat_map(move |x| (0..3).map(move |c| (y, x, c)))).map(|(y, x, c)| rgb[3 * (y * cam.width + x) as usize + c]).collect();
+        s.target.write(&self.dev, 0, bytemuck::cast_slice(&pixels))?;
+        s.loss.set_weight(0, self.weights.geo * (w * h) as f32 / (cam.width * cam.height) as f32);
+        self.last_geo = Some((w, h));
+        Ok(crop)
+    }
+
+    /// Records `face_geo` seen by `cam` (`write_geo`'s camera), its gradient added to `grads`
+    /// (the training render's). The forward goes to `finish` after the fence.
+    pub fn record_geo(&mut self, rec: &mut Recorder, cam: &Camera, grads: &GpuGradients, deterministic: bool) -> Result<Forward> {
+        let (w, h) = (cam.width, cam.height);
+        let s = self.geo_sizes.get(&(w, h)).ok_or_else(|| crate::Error::Invalid(format!("face_geo at {w}x{h} before its target was written")))?;
         let fwd = self.geo_renderer.record_frame(rec, &self.geo, cam, &RenderSettings::persona(4))?;
         let px = w * h;
+        let image = &s.target;
         let push = |mode: u32| FaceCompositePush { render: fwd.features.gpu(), bg: image.gpu(), boundary: image.gpu(), v_x: s.cot_x.features.gpu(), v_m: s.cot_x.alpha.gpu(), x: s.x.gpu(), y: s.x.gpu(), m: s.m.gpu(), v_render: s.cot.features.gpu(), pixels: px, stride: 4, full: 0, mode };
         rec.stage("face_composite");
         rec.dispatch(&push(0), px as u64)?;
@@ -234,9 +265,9 @@ impl FaceTerms {
         self.patch_renderer.finish(fwd, stages)
     }
 
-    /// The last `face_geo` at this frame size (weighted), 0 before any.
-    pub fn geo_total(&self, w: u32, h: u32) -> Result<f64> {
-        self.geo_sizes.get(&(w, h)).map_or(Ok(0.0), |s| s.loss.total())
+    /// The last `face_geo` (weighted, as a mean over the whole photo), 0 before any.
+    pub fn geo_total(&self) -> Result<f64> {
+        self.last_geo.and_then(|k| self.geo_sizes.get(&k)).map_or(Ok(0.0), |s| s.loss.total())
     }
 
     /// The last patch terms at this size (weighted; LPIPS not included), 0 before any.

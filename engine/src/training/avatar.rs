@@ -186,6 +186,8 @@ pub struct AvatarTrainer {
     /// camera when the frame has a patch.
     face: Option<FaceTerms>,
     patch_cam: Option<crate::scene::Camera>,
+    /// This step's `face_geo` camera (a crop of the photo around its face).
+    geo_cam: Option<crate::scene::Camera>,
 }
 
 impl AvatarTrainer {
@@ -252,6 +254,7 @@ impl AvatarTrainer {
             seam_centre,
             face: face_terms,
             patch_cam: None,
+            geo_cam: None,
             grads: GpuGradients::new(dev, n as u32, channels)?,
             renderer: Renderer::new(dev)?,
             avatar,
@@ -410,8 +413,8 @@ impl AvatarTrainer {
             // The face's terms on the photo: `face_geo`, and the face patch's where it has one.
             let mut face_fwds = (None, None);
             if let (Some(face), true) = (&mut self.face, photo) {
-                if self.cfg.face_geo_weight != 0.0 {
-                    face_fwds.0 = Some(face.record_geo(&mut rec, &cam, &ps.rgb, &self.grads, self.deterministic)?);
+                if let Some(gc) = &self.geo_cam {
+                    face_fwds.0 = Some(face.record_geo(&mut rec, gc, &self.grads, self.deterministic)?);
                 }
                 if let (Some(pc), true) = (&self.patch_cam, patch) {
                     face_fwds.1 = Some(face.record_patch(&mut rec, pc, &self.mesh, &self.face_tris, self.face_t, &self.grads, self.deterministic)?);
@@ -583,7 +586,7 @@ impl AvatarTrainer {
         }
         let generated = split.starts_with("generated");
         if let (Some(face), false) = (&self.face, generated) {
-            let geo = if self.cfg.face_geo_weight != 0.0 { face.geo_total(w, h)? } else { 0.0 };
+            let geo = if self.geo_cam.is_some() { face.geo_total()? } else { 0.0 };
             let patch = self.patch_cam.as_ref().map_or(Ok(0.0), |c| face.patch_total(c.width, c.height))?;
             if !(geo + patch).is_finite() {
                 return Err(Error::NonFinite { tensor: if geo.is_finite() { "face patch terms" } else { "face_geo" }.into(), count: 1, step: self.adam.steps() });

@@ -86,15 +86,14 @@ impl AvatarTrainer {
         }
     }
 
-    /// The face's terms after the last photo step: `face_geo` (weighted) at the frame size
-    /// `w` x `h`, and the patch terms' unweighted values (face colour L1, its SSIM, initial
+    /// The face's terms after the last photo step: `face_geo` (weighted), and the patch terms' unweighted values (face colour L1, its SSIM, initial
     /// colour L1, seam L1, seam SSIM, coverage L1) with the patch's composite x [P,9], the
     /// face's coverage m [P] and the face mesh's [P] at `patch` = (width, height). None with
     /// the face terms off.
     #[allow(clippy::type_complexity)]
-    pub fn face_terms(&self, (w, h): (u32, u32), (pw, ph): (u32, u32)) -> Result<Option<(f64, Vec<f32>, Option<[Vec<f32>; 3]>)>> {
+    pub fn face_terms(&self, (pw, ph): (u32, u32)) -> Result<Option<(f64, Vec<f32>, Option<[Vec<f32>; 3]>)>> {
         match &self.face {
-            Some(f) => Ok(Some((f.geo_total(w, h)?, f.patch_values(pw, ph)?, f.patch_images(pw, ph)?))),
+            Some(f) => Ok(Some((f.geo_total()?, f.patch_values(pw, ph)?, f.patch_images(pw, ph)?))),
             None => Ok(None),
         }
     }

@@ -75,6 +75,10 @@ impl AvatarTrainer {
         }
         let (dev, cfg) = (&self.dev, &self.cfg);
         self.patch_cam = None;
+        self.geo_cam = None;
+        if let (Some(face), false, true) = (&mut self.face, split.starts_with("generated"), self.cfg.face_geo_weight != 0.0) {
+            self.geo_cam = Some(face.write_geo(&render_camera(&frame.camera), &data.rgb, data.face.as_ref().map(|p| p.bbox))?);
+        }
         if let (Some(face), Some(p), false, true) = (&mut self.face, &data.face, split.starts_with("generated"), self.cfg.face_patch_weight != 0.0) {
             if p.rgb.len() != 3 * (p.width * p.height) as usize {
                 return Err(Error::Invalid(format!("frame {}: {} face patch values for {}x{}", frame.id, p.rgb.len(), p.width, p.height)));
