@@ -38,7 +38,8 @@ pub struct Args {
 
 /// The variants: a name, what the paper compares, and the settings.
 fn variants(a: &Args) -> Vec<(&'static str, &'static str, TrainConfig)> {
-    let base = TrainConfig { steps: Some(a.steps), seed: a.seed, ..Default::default() };
+    // The base render only unless --with-deform asks for the refined render's variants.
+    let base = TrainConfig { steps: Some(a.steps), seed: a.seed, deform: false, ..Default::default() };
     let mut v = vec![
         ("default", "the release's settings (balanced, geometry losses, mean and scale offsets)", base.clone()),
         ("no-balance", "each frame once per epoch instead of the photo as often as all generated frames", TrainConfig { balance: false, ..base.clone() }),

@@ -50,10 +50,11 @@ pub struct Args {
     /// A JSON file overriding training settings (--help lists them)
     #[arg(long, long_help = persona_engine::training::config::settings_help())]
     config: Option<PathBuf>,
-    /// Add the paper's refined render through the pose-driven deformation network (image weight
-    /// 0.1); its backward is slow for now (about 5 s a step on lavapipe for a tiny subject)
+    /// Train the base render only, without the paper's refined render through the pose-driven
+    /// deformation network (on by default; its backward makes a step about ten times slower on
+    /// software Vulkan)
     #[arg(long)]
-    deform: bool,
+    no_deform: bool,
     /// Train without LPIPS-VGG (on by default when its weights are installed; costly on lavapipe)
     #[arg(long)]
     no_lpips: bool,
@@ -115,9 +116,12 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     if subject.splits.iter().flat_map(|s| &s.frames).any(|f| avatar.expression.ignores(&f.smplx.pose.expression)) {
         eprintln!("warning: the subject's frames have expression coefficients beyond the body model's {}; those are ignored (train with the SMPL-X model they were fitted with: --smplx)", avatar.expression.count);
     }
-    let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: a.deform, ..Default::default() };
+    let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: !a.no_deform, ..Default::default() };
     if let Some(c) = &a.config {
         cfg.apply_json(c)?;
+    }
+    if cfg.deform && dev.info().kind == "CPU" {
+        eprintln!("note: the refined render through the deformation network is on (the paper's); on a CPU Vulkan device its backward dominates each step (--no-deform trains the base render only)");
     }
     let lpips = if a.no_lpips || cfg.lpips_weight == 0.0 {
         None

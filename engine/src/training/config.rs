@@ -23,10 +23,10 @@ pub struct TrainConfig {
     /// LPIPS weights.
     pub lpips_weight: f32,
     /// The refined render through the pose-driven deformation network (the paper's second
-    /// render, image weight `refined_image_weight`, mask weight as the base's). Off by default
-    /// for now: the network's backward (`deform_bwd_chain`: each Gaussian through the network
-    /// again and back, at 3% of lavapipe's ceiling) makes a step about 5 s on lavapipe for the
-    /// tiny subject's 9,540 Gaussians (0.55 s without it).
+    /// render, image weight `refined_image_weight`, the base's other weights): on by default,
+    /// as in the paper. On lavapipe its backward (`deform_bwd_chain`: each Gaussian through the
+    /// network again and back, at 3% of the machine's ceiling) makes a step about ten times
+    /// slower (about 5 s for the tiny subject's 9,540 Gaussians against 0.55 s without).
     pub deform: bool,
     pub refined_image_weight: f32,
     pub lr_network: f64,
@@ -111,7 +111,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: false, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0, albedo_weight: 1.0, face_geo_weight: 1.0, reskin_every: 100, mouth_rgb_weight: 1.0, face_patch_weight: 0.1, face_patch_dilation: 0.06 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: true, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0, albedo_weight: 1.0, face_geo_weight: 1.0, reskin_every: 100, mouth_rgb_weight: 1.0, face_patch_weight: 0.1, face_patch_dilation: 0.06 }
     }
 }
 
