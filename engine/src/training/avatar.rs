@@ -319,23 +319,7 @@ impl AvatarTrainer {
             gpu.record_skin(&mut rec)?;
             if geometry {
                 gpu.record_normals(&mut rec)?;
-                rec.stage("pack_features");
-                let push = PackFeaturesPush {
-                    color_logits: a.group("color_logits").param.gpu(),
-                    seg_logits: a.group("seg_logits").param.gpu(),
-                    aux_logits: a.group("rgb_aux_logits").param.gpu(),
-                    normals: gpu.normals.gpu(),
-                    means: gpu.posed.means.gpu(),
-                    canonical: gpu.canonical.gpu(),
-                    offsets: gpu.offsets.gpu(),
-                    features: gpu.posed.features.gpu(),
-                    centre: self.seam_centre,
-                    // The release's triplane extent: 2 m on each axis.
-                    inv_half_extent: 1.0,
-                    n: nn,
-                    _pad: 0,
-                };
-                rec.dispatch(&push, n)?;
+                record_pack_features(&mut rec, a, gpu, (&gpu.normals, &gpu.posed.means, &gpu.offsets), &gpu.posed.features, self.seam_centre)?;
             }
             // The body mesh posed without offsets: the part masks' and the face's meshes.
             let photo = !split.starts_with("generated");
@@ -622,6 +606,28 @@ impl AvatarTrainer {
         }
         Ok(())
     }
+}
+
+/// Records `pack_features` for the avatar posed at `means` with `normals` and canonical
+/// `offsets` (the seam map's positions), into `features` [N,16]; the logits are Adam's.
+fn record_pack_features(rec: &mut crate::device::Recorder, a: &Adam, gpu: &GpuAvatar, (normals, means, offsets): (&Buffer, &Buffer, &Buffer), features: &Buffer, centre: [f32; 3]) -> Result<()> {
+    rec.stage("pack_features");
+    let push = PackFeaturesPush {
+        color_logits: a.group("color_logits").param.gpu(),
+        seg_logits: a.group("seg_logits").param.gpu(),
+        aux_logits: a.group("rgb_aux_logits").param.gpu(),
+        normals: normals.gpu(),
+        means: means.gpu(),
+        canonical: gpu.canonical.gpu(),
+        offsets: offsets.gpu(),
+        features: features.gpu(),
+        centre,
+        // The release's triplane extent: 2 m on each axis.
+        inv_half_extent: 1.0,
+        n: gpu.n,
+        _pad: 0,
+    };
+    rec.dispatch(&push, gpu.n as u64)
 }
 
 /// The network's dominant joint per Gaussian: hands and face read as 0 (they get no offset).

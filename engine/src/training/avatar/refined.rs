@@ -114,22 +114,7 @@ impl Refined {
         rec.dispatch(&push, n)?;
         if let Some(g) = &self.geo {
             gpu.record_normals_of(rec, &self.posed.means, &g.normals, &g.raw)?;
-            rec.stage("pack_features");
-            let push = PackFeaturesPush {
-                color_logits: a.group("color_logits").param.gpu(),
-                seg_logits: a.group("seg_logits").param.gpu(),
-                aux_logits: a.group("rgb_aux_logits").param.gpu(),
-                normals: g.normals.gpu(),
-                means: self.posed.means.gpu(),
-                canonical: gpu.canonical.gpu(),
-                offsets: self.offsets.gpu(),
-                features: self.posed.features.gpu(),
-                centre: s.centre,
-                inv_half_extent: 1.0,
-                n: nn,
-                _pad: 0,
-            };
-            rec.dispatch(&push, n)?;
+            record_pack_features(rec, a, gpu, (&g.normals, &self.posed.means, &self.offsets), &self.posed.features, s.centre)?;
         }
         let f = self.renderer.record_frame_over(rec, &self.posed, s.cam, s.settings, Some(&ps.background))?;
         // The image terms weigh the base render's seams (the release's); the seam term below
