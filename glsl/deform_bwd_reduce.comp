@@ -1,63 +1,89 @@
 #version 460
-//! deform_bwd_reduce: one invocation sums an 8x8 block of one outer-product reduction over one
-//! chunk of CHUNK batch rows (`deform_bwd_chain`'s): P[chunk, r, c] = sum over the chunk's rows
-//! b of A(b, r) B(b, c), where A and B are column ranges of the rows, or B is ones (a column
-//! sum) or the one-hot of the row's dominant joint (a per-joint sum). A weight gradient is
-//! such a sum (dz_l^T y_{l-1}); `deform_bwd_sum` adds the chunks in a fixed order, so the
+//! deform_bwd_reduce: one invocation sums MR rows of one outer-product reduction over one chunk
+//! of CHUNK Gaussians of a batch, for every column: P[chunk, r, c] = sum over the chunk's
+//! Gaussians b of A(r, b) B(c, b), where A and B are feature ranges of the backward's
+//! feature-major arrays (`record_backward`'s layout), or B is ones (a feature sum) or the one-hot
+//! of the Gaussian's dominant joint (a per-joint sum). A weight gradient is such a sum
+//! (dz_l y_{l-1}^T). As in `deform_dense`, the invocation's MR x CHUNK values of A are loaded once
+//! and stay in registers (constant-indexed), and each B value, the same for every invocation of
+//! the chunk, serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
 //! result does not depend on scheduling.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
 
-const uint CHUNK = 256u;
+const uint CHUNK = 128u;
+const uint C4 = CHUNK / 4u;
+// 0: B is features b_off.., 1: ones (b_n = 1), 2: one-hot of the dominant joint (b_n = 22).
+layout(constant_id = 0) const uint MODE = 0u;
+layout(constant_id = 1) const uint MR = 8u;         // rows of A per invocation, 1..8
 
 layout(push_constant, scalar) uniform Push {
-    F32In  rows;        // [B, row_len] f32 the batch's rows
+    F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
     U32In  dominant;    // [N] u32 (one-hot mode)
     F32Buf partial;     // out [chunks, a_n, b_n] f32
     uint first;         // the batch's first Gaussian (one-hot mode)
     uint count;         // B
-    uint row_len;
     uint a_off;
     uint a_n;
     uint b_off;
     uint b_n;
-    uint b_mode;        // 0: columns b_off.., 1: ones (b_n = 1), 2: one-hot dominant joint (b_n = 22)
 } pc;
 
-float b_value(uint row, uint b, uint c) {
-    if (c >= pc.b_n) return 0.0;
-    if (pc.b_mode == 1u) return 1.0;
-    if (pc.b_mode == 2u) return pc.dominant.v[pc.first + b] == c ? 1.0 : 0.0;
-    return pc.rows.v[row + pc.b_off + c];
+// B = ones or the one-hot of the dominant joint: no reuse to win, so a plain loop over the
+// chunk (per-joint sums in a local array: 22 MR floats).
+void sums(uint chunk, uint r0, uint b0) {
+    uint end = min(pc.count, b0 + CHUNK);
+    float acc[8u * 22u];
+    for (uint e = 0u; e < MR * pc.b_n; e++) acc[e] = 0.0;
+    for (uint b = b0; b < end; b++) {
+        uint c = MODE == 2u ? pc.dominant.v[pc.first + b] : 0u;
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            uint r = min(r0 + m, pc.a_n - 1u);
+            acc[c * MR + m] += pc.rows.v[(pc.a_off + r) * pc.count + b];
+        }
+    }
+    for (uint c = 0u; c < pc.b_n; c++) {
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            if (r0 + m < pc.a_n) pc.partial.v[(chunk * pc.a_n + r0 + m) * pc.b_n + c] = acc[c * MR + m];
+        }
+    }
 }
 
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
-    uint rb = (pc.a_n + 7u) / 8u, cb = (pc.b_n + 7u) / 8u;
+    uint groups = (pc.a_n + MR - 1u) / MR;
     uint chunks = (pc.count + CHUNK - 1u) / CHUNK;
-    if (t >= chunks * rb * cb) return;
-    uint chunk = t / (rb * cb), blk = t % (rb * cb);
-    uint r0 = 8u * (blk / cb), c0 = 8u * (blk % cb);
-    // 8 rows of A by 8 columns of B: 64 sums from 16 loads per batch row.
-    vec4 lo[8], hi[8];
-    [[unroll]] for (uint k = 0u; k < 8u; k++) { lo[k] = vec4(0.0); hi[k] = vec4(0.0); }
-    uint end = min(pc.count, (chunk + 1u) * CHUNK);
-    for (uint b = chunk * CHUNK; b < end; b++) {
-        uint row = b * pc.row_len;
-        vec4 bl = vec4(b_value(row, b, c0), b_value(row, b, c0 + 1u), b_value(row, b, c0 + 2u), b_value(row, b, c0 + 3u));
-        vec4 bh = vec4(b_value(row, b, c0 + 4u), b_value(row, b, c0 + 5u), b_value(row, b, c0 + 6u), b_value(row, b, c0 + 7u));
-        [[unroll]] for (uint k = 0u; k < 8u; k++) {
-            float a = r0 + k < pc.a_n ? pc.rows.v[row + pc.a_off + r0 + k] : 0.0;
-            lo[k] += a * bl;
-            hi[k] += a * bh;
+    if (t >= chunks * groups) return;
+    uint chunk = t / groups, r0 = MR * (t % groups), b0 = chunk * CHUNK;
+    if (MODE != 0u) {
+        sums(chunk, r0, b0);
+        return;
+    }
+    // Past the batch's end the Gaussian index is clamped (the load stays in bounds) and A is 0.
+    uint last = pc.count - 1u;
+    vec4 a[MR][C4];
+    [[unroll]] for (uint m = 0u; m < MR; m++) {
+        uint base = (pc.a_off + min(r0 + m, pc.a_n - 1u)) * pc.count;
+        [[unroll]] for (uint k = 0u; k < C4; k++) {
+            uvec4 b = uvec4(b0 + 4u * k) + uvec4(0u, 1u, 2u, 3u);
+            uvec4 q = min(b, uvec4(last)) + base;
+            vec4 v = vec4(pc.rows.v[q.x], pc.rows.v[q.y], pc.rows.v[q.z], pc.rows.v[q.w]);
+            a[m][k] = mix(vec4(0.0), v, lessThanEqual(b, uvec4(last)));
         }
     }
-    [[unroll]] for (uint k = 0u; k < 8u; k++) {
-        [[unroll]] for (uint j = 0u; j < 8u; j++) {
-            uint r = r0 + k, c = c0 + j;
-            if (r < pc.a_n && c < pc.b_n) pc.partial.v[(chunk * pc.a_n + r) * pc.b_n + c] = j < 4u ? lo[k][j] : hi[k][j - 4u];
+    for (uint c = 0u; c < pc.b_n; c++) {
+        vec4 acc[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = vec4(0.0);
+        uint base = (pc.b_off + c) * pc.count;
+        [[unroll]] for (uint k = 0u; k < C4; k++) {
+            uint b = b0 + 4u * k;
+            vec4 bv = vec4(pc.rows.v[base + min(b, last)], pc.rows.v[base + min(b + 1u, last)], pc.rows.v[base + min(b + 2u, last)], pc.rows.v[base + min(b + 3u, last)]);
+            [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] += bv * a[m][k];
+        }
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            if (r0 + m < pc.a_n) pc.partial.v[(chunk * pc.a_n + r0 + m) * pc.b_n + c] = acc[m].x + acc[m].y + acc[m].z + acc[m].w;
         }
     }
 }

@@ -95,27 +95,11 @@ fn pose_gradient_matches_finite_differences() {
 
 #[test]
 fn gpu_fast_path_matches_the_plain_cpu_evaluation() {
-    use persona_engine::passes::deform::GpuDeformNet;
-    use persona_engine::Buffer;
     let dev = persona_tests::device();
     for name in ["small_n64_res8_c4.npz", "persona_n2000.npz"] {
         let Some(c) = load(name) else { return };
-        let n = c.dominant.len();
-        let pose6 = pose_6d(&c.body_pose);
-        let want = c.net.forward(&c.points, &c.dominant, &pose6, &c.ring);
-        let g = GpuDeformNet::upload(&dev, &c.net, &c.ring).unwrap();
-        let pts: Vec<f32> = c.points.iter().map(|&x| x as f32).collect();
-        let points = Buffer::from_slice(&dev, "points", &pts).unwrap();
-        let dom: Vec<u32> = c.dominant.iter().map(|&d| d as u32).collect();
-        let dominant = Buffer::from_slice(&dev, "dominant", &dom).unwrap();
-        let h_tri = Buffer::new(&dev, "h_tri", (n * g.hidden as usize * 4) as u64).unwrap();
-        let offsets = Buffer::new(&dev, "offsets", (n * 12) as u64).unwrap();
-        g.set_pose(&dev, &pose6).unwrap();
-        let mut rec = dev.recorder().unwrap();
-        g.record_triplane(&mut rec, &points, &h_tri, n as u32).unwrap();
-        g.record_frame(&mut rec, &h_tri, &dominant, &offsets, n as u32).unwrap();
-        rec.submit().unwrap();
-        let got: Vec<f64> = offsets.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| x as f64).collect();
+        let want = c.net.forward(&c.points, &c.dominant, &pose_6d(&c.body_pose), &c.ring);
+        let got = gpu_forward(&dev, &c, &c.net, None);
         let e = rel_err_norm(&got, &want);
         println!("{name}: GPU fast path vs CPU {e:.2e}");
         assert!(e < 1e-4, "{name}: {e:.3e}");
@@ -127,11 +111,33 @@ fn gpu_fast_path_matches_the_plain_cpu_evaluation() {
 
 /// The GPU backward of `net` on the case's points, as host tensors: the batched path, or with
 /// `plain` the first kernel (atomics per parameter).
-fn gpu_backward(dev: &persona_engine::Device, c: &Case, net: &DeformNet) -> persona_engine::passes::deform::DeformGradsHost {
-    gpu_backward_by(dev, c, net, false, &c.z.arrays["g_offset"].to_f64())
+fn gpu_backward_by(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plain: bool, g_offset: &[f64]) -> persona_engine::passes::deform::DeformGradsHost {
+    gpu_backward_with(dev, c, net, plain, g_offset, None)
 }
 
-fn gpu_backward_by(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plain: bool, g_offset: &[f64]) -> persona_engine::passes::deform::DeformGradsHost {
+/// The GPU's offsets for the case's points (`record_triplane`, `record_frame`), with `items`
+/// items per dense invocation (the device's default without).
+fn gpu_forward(dev: &persona_engine::Device, c: &Case, net: &DeformNet, items: Option<u32>) -> Vec<f64> {
+    use persona_engine::passes::deform::GpuDeformNet;
+    use persona_engine::Buffer;
+    let n = c.dominant.len();
+    let mut g = GpuDeformNet::upload(dev, net, &c.ring).unwrap();
+    if let Some(m) = items {
+        g = g.with_items_per_invocation(m);
+    }
+    let points = Buffer::from_slice(dev, "points", &c.points.iter().map(|&x| x as f32).collect::<Vec<f32>>()).unwrap();
+    let dominant = Buffer::from_slice(dev, "dominant", &c.dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
+    let h_tri = Buffer::new(dev, "h_tri", (n * g.hidden as usize * 4) as u64).unwrap();
+    let offsets = Buffer::new(dev, "offsets", (n * 12) as u64).unwrap();
+    g.set_pose(dev, &pose_6d(&c.body_pose)).unwrap();
+    let mut rec = dev.recorder().unwrap();
+    g.record_triplane(&mut rec, &points, &h_tri, n as u32).unwrap();
+    g.record_frame(&mut rec, &h_tri, &dominant, &offsets, n as u32).unwrap();
+    rec.submit().unwrap();
+    offsets.read_vec::<f32>(dev, 3 * n).unwrap().iter().map(|&x| x as f64).collect()
+}
+
+fn gpu_backward_with(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plain: bool, g_offset: &[f64], items: Option<u32>) -> persona_engine::passes::deform::DeformGradsHost {
     use persona_engine::passes::deform::GpuDeformNet;
     use persona_engine::Buffer;
     let n = c.dominant.len();
@@ -141,6 +147,10 @@ fn gpu_backward_by(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plai
     let points = Buffer::from_slice(dev, "points", &c.points.iter().map(|&x| x as f32).collect::<Vec<f32>>()).unwrap();
     let dominant = Buffer::from_slice(dev, "dominant", &c.dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
     let go = Buffer::from_slice(dev, "g_offset", &g_off).unwrap();
+    let g = match items {
+        Some(m) => g.with_items_per_invocation(m),
+        None => g,
+    };
     g.set_pose(dev, &pose6).unwrap();
     let grads = g.gradients(dev, n as u32).unwrap();
     let mut rec = dev.recorder().unwrap();
@@ -198,23 +208,36 @@ fn gpu_backward_matches_the_cpu_twin_and_the_fixtures() {
     persona_tests::assert_clean(&dev);
 }
 
+/// Forward and backward at every width, depth and triplane size the shaders take (the input's
+/// 3C not a multiple of 4 too), with one item per dense invocation (a GPU's default) and eight
+/// (a CPU device's), against the CPU twin.
 #[test]
 fn gpu_backward_at_every_size() {
     use persona_engine::avatar::network::{init_network, DeformConfig};
     let dev = persona_tests::device();
     let Some(c) = load("small_n64_res8_c4.npz") else { return };
-    for (hidden, hidden_layers) in [(16usize, 1usize), (16, 3), (32, 2), (128, 2), (128, 4)] {
-        let mut net = init_network(DeformConfig { channels: 4, res: 8, hidden, hidden_layers }, 5);
+    for (hidden, hidden_layers, channels) in [(16usize, 1usize, 4usize), (16, 3, 3), (32, 2, 1), (128, 2, 4), (128, 4, 32)] {
+        let mut net = init_network(DeformConfig { channels, res: 8, hidden, hidden_layers }, 5);
         // A non-zero output layer, or every gradient below it is zero.
         let last = net.layers.len() - 1;
         net.layers[last].0.iter_mut().enumerate().for_each(|(i, w)| *w = ((i % 7) as f64 - 3.0) * 0.1);
-        let want = net.backward(&c.points, &c.dominant, &pose_6d(&c.body_pose), &c.ring, &c.z.arrays["g_offset"].to_f64());
-        let got = gpu_backward(&dev, &c, &net);
-        for (l, ((gw, gb), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
-            assert!(rel_err_norm(&f64s(gw), ww) < 1e-4 && rel_err_norm(&f64s(gb), wb) < 1e-4, "H {hidden} L {hidden_layers}: layer {l}");
+        let pose6 = pose_6d(&c.body_pose);
+        let want_offsets = net.forward(&c.points, &c.dominant, &pose6, &c.ring);
+        let want = net.backward(&c.points, &c.dominant, &pose6, &c.ring, &c.z.arrays["g_offset"].to_f64());
+        for items in [1, 8] {
+            let at = format!("H {hidden} L {hidden_layers} C {channels}, {items} items");
+            let e = rel_err_norm(&gpu_forward(&dev, &c, &net, Some(items)), &want_offsets);
+            assert!(e < 1e-4, "{at}: offsets {e:.2e}");
+            let got = gpu_backward_with(&dev, &c, &net, false, &c.z.arrays["g_offset"].to_f64(), Some(items));
+            for (l, ((gw, gb), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
+                assert!(rel_err_norm(&f64s(gw), ww) < 1e-4 && rel_err_norm(&f64s(gb), wb) < 1e-4, "{at}: layer {l}");
+            }
+            for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
+                assert!(rel_err_norm(&f64s(gg), wg) < 1e-4 && rel_err_norm(&f64s(gbt), wbt) < 1e-4, "{at}: norm {l}");
+            }
+            assert!(rel_err_norm(&f64s(&got.triplane), &want.triplane) < 1e-4, "{at}: triplane");
+            assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "{at}: pose");
         }
-        assert!(rel_err_norm(&f64s(&got.triplane), &want.triplane) < 1e-4, "H {hidden} L {hidden_layers}: triplane");
-        assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "H {hidden} L {hidden_layers}: pose");
     }
     persona_tests::assert_clean(&dev);
 }

@@ -194,13 +194,13 @@ fn network_sync_restores_the_fast_path_layouts() {
     }
     let net = GpuDeformNet::upload(&dev, &learn.net.to_net(), &a.ring_mask).unwrap();
     let mut bufs = vec![net.w0.clone(), net.b0.clone(), net.misc.clone()];
-    bufs.extend(net.hidden_w.iter().cloned());
+    bufs.push(net.dense_w.clone());
     let before: Vec<Vec<u8>> = bufs.iter().map(|b| b.read(&dev, 0, b.size()).unwrap()).collect();
     let mut rec = dev.recorder().unwrap();
     for b in &bufs {
         rec.fill(b, 0);
     }
-    net.record_sync_from_params(&mut rec);
+    net.record_sync_from_params(&mut rec).unwrap();
     rec.submit().unwrap();
     for (i, b) in bufs.iter().enumerate() {
         assert!(b.read(&dev, 0, b.size()).unwrap() == before[i], "buffer {} differs after the sync", b.name());

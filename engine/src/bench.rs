@@ -285,7 +285,8 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
     if let Some(f) = &last {
         r = r.with_raster_work(f)?;
     }
-    let gflops = player.network().and_then(|net| r.stages_ms.iter().find(|(s, _)| s == "deform_mlp").map(|(_, ms)| net.frame_flops(n) / (ms * 1e-3) / 1e9));
+    let net_ms: f64 = r.stages_ms.iter().filter(|(s, _)| crate::passes::deform::FRAME_STAGES.contains(&s.as_str())).map(|(_, ms)| ms).sum();
+    let gflops = player.network().filter(|_| net_ms > 0.0).map(|net| net.frame_flops(n) / (net_ms * 1e-3) / 1e9);
     Ok((r, gflops))
 }
 
@@ -393,7 +394,7 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
 }
 
 /// The deformation network alone on `gaussians` points (the default network, a non-zero output
-/// layer, every dominant joint but 0): the forward (`deform_triplane`, `deform_mlp`) or, with
+/// layer, every dominant joint but 0): the forward (`record_triplane`, `record_frame`) or, with
 /// `backward`, its backward (the batched path, or with `plain` the first per-parameter-atomics
 /// kernel). Returns the report and the GFLOP one frame does.
 pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool, plain: bool) -> Result<(BenchReport, f64)> {

@@ -57,7 +57,8 @@ pub enum Which {
     /// A whole avatar frame: forward kinematics, skinning, normals and the render of the
     /// procedural avatar (at 512x512 and 1024x576 unless a size is given)
     Frame {
-        /// Include the pose-driven deformation network (stage deform_mlp, with GFLOP/s)
+        /// Include the pose-driven deformation network (stages deform_pose, deform_norm and
+        /// deform_dense, with their GFLOP/s)
         #[arg(long)]
         deform: bool,
         #[arg(long)]
@@ -198,7 +199,7 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
                     }
                     (Some(g), false) => {
                         print!("{}", r.to_table());
-                        println!("  deform_mlp: {g:.1} GFLOP/s");
+                        println!("  the network (deform_pose, deform_norm, deform_dense): {g:.1} GFLOP/s");
                     }
                     (None, _) => print(&r, json),
                 }

@@ -164,6 +164,12 @@ impl Recorder {
         Some(q)
     }
 
+    /// The device this recording is for (to allocate buffers a pass grows as it meets larger
+    /// inputs).
+    pub fn device(&self) -> Device {
+        Device { shared: self.shared.clone() }
+    }
+
     /// Dispatches `push`'s kernel over `items` work items (the kernel's items per workgroup,
     /// from its SPIR-V, give the workgroups; past 65,535 they spread over y and kernels flatten
     /// them with `flat_workgroup`).

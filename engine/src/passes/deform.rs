@@ -1,19 +1,46 @@
-//! The pose-driven deformation network on the GPU, fast path: the first layer splits into a
-//! triplane half computed once per avatar (`deform_triplane`) and a pose half that depends only
-//! on the dominant joint, 22 vectors a frame (`deform_pose`); the rest runs fused per Gaussian
-//! with weights in uniform buffers (`deform_mlp`). The backward runs in batches of
-//! Gaussians: `deform_bwd_chain` takes each through the network and back and keeps per-layer
-//! rows, `deform_bwd_reduce` and `deform_bwd_sum` turn them into the weight gradients (outer
-//! products summed in chunks, in a fixed order), `deform_bwd_pose` the first layer's pose half,
-//! `deform_bwd_triplane` the triplane's gradient (the only atomics), all in `deform_bwd.rs`;
-//! `record_backward_plain` keeps the first, plain kernel (every parameter by atomics) as a
-//! reference.
+//! The pose-driven deformation network on the GPU: the first layer splits into a triplane half
+//! computed once per avatar (`record_triplane`: `deform_sample`, then `deform_dense` on W0's
+//! triplane columns) and a pose half that depends only on the dominant joint, 22 vectors a
+//! frame (`deform_pose`); the hidden layers run as dense blocks (`deform_dense`: one block of
+//! 16 outputs per dispatch, its weights a uniform buffer at constant offsets) between GroupNorm
+//! and ReLU (`deform_norm`, which also applies the output layer), over feature-major arrays.
+//! `deform_pack` lays the weights out in blocks after each optimiser step. The backward (in
+//! `deform_bwd.rs`) runs in batches of Gaussians through the same kernels, the transposed
+//! layers and `deform_norm_bwd`, then sums the weight gradients (`deform_bwd_reduce`,
+//! `deform_bwd_sum`, in a fixed order), the first layer's pose half (`deform_bwd_pose`) and the
+//! triplane's gradient (`deform_bwd_triplane`, the only atomics); `record_backward_plain` keeps
+//! the first, plain kernel (every parameter by atomics) as a reference.
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
-use persona_kernels::consts::{deform_mlp::MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
-use persona_kernels::{DeformMlpPush, DeformMlpSpec, DeformPosePush, DeformTriplanePush};
+use persona_kernels::consts::{deform_norm::MISC_VEC4, DENSE_W_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
+use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackPush, DeformPosePush, DeformSamplePush, F32Buf, F32In};
+use std::sync::Mutex;
 pub use super::deform_bwd::{DeformGradsHost, GpuDeformGrads, BWD_BATCH};
+
+/// The stages `record_frame` records (the network's share of a frame).
+pub const FRAME_STAGES: [&str; 3] = ["deform_pose", "deform_norm", "deform_dense"];
+
+/// Items one `deform_dense` and `deform_bwd_reduce` invocation takes on a CPU device (on a GPU,
+/// 1: its registers hold one item's inputs, and the weights come through the constant cache).
+const CPU_ITEMS: u32 = 8;
+/// Bytes of a packed layer's weights and of its biases (multiples of 256).
+const W_BYTES: u64 = DENSE_W_VEC4 as u64 * 16;
+const B_BYTES: u64 = DEFORM_MAX_HIDDEN as u64 * 4;
+const LAYER_BYTES: u64 = W_BYTES + B_BYTES;
+pub(super) const MISC_BYTES: u64 = MISC_VEC4 as u64 * 16;
+
+/// One dense layer as `deform_pack` reads it: W[r, k] at `w_off + r rs + k cs` of the packed
+/// parameters, `rows` outputs of `k` inputs; it is layer `index` of `GpuDeformNet::dense_w`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Dense {
+    pub w_off: u32,
+    pub rs: u32,
+    pub cs: u32,
+    pub bias: Option<u32>,
+    pub rows: u32,
+    pub k: u32,
+}
 
 /// A network's parameters on the GPU.
 pub struct GpuDeformNet {
@@ -24,9 +51,9 @@ pub struct GpuDeformNet {
     pub triplane: Buffer,
     pub w0: Buffer,
     pub b0: Buffer,
-    /// Hidden layers 1.. as 64 KiB uniform buffers (unused ones zero).
-    pub hidden_w: Vec<Buffer>,
-    /// GroupNorm parameters, hidden biases, the output layer (`deform_mlp`'s `Misc`).
+    /// The dense layers as `deform_dense` reads them (`dense`, in that order).
+    pub dense_w: Buffer,
+    /// GroupNorm parameters, hidden biases, the output layer (`deform_norm`'s `Misc`).
     pub misc: Buffer,
     /// Every parameter but the triplane, packed in `deform_bwd`'s order (`pack_params`).
     pub params: Buffer,
@@ -36,9 +63,14 @@ pub struct GpuDeformNet {
     pub pose6d: Buffer,
     /// [22,H] f32
     pub h_pose: Buffer,
+    /// The forward's dense layers: W0's triplane columns, then the hidden layers 1..; the
+    /// backward's: the hidden layers transposed, then W0's triplane columns transposed.
+    pub(super) dense: Vec<Dense>,
+    /// The forward's feature-major arrays, grown to the largest count seen.
+    scratch: Mutex<Option<Buffer>>,
+    /// Items per invocation of `deform_dense` and `deform_bwd_reduce`.
+    pub(super) items: u32,
 }
-
-pub(super) const UBO_BYTES: u64 = 65536;
 
 /// `deform_bwd`'s order: W0 b0, (W_l b_l) for the hidden layers, W_out b_out, then (gamma_l
 /// beta_l) for every hidden layer.
@@ -54,7 +86,7 @@ pub fn pack_params(net: &DeformNet) -> Vec<f32> {
 }
 
 
-/// `deform_mlp`'s `Misc` block: per hidden layer gamma, beta, bias (layer 0's bias is in the
+/// `deform_norm`'s `Misc` block: per hidden layer gamma, beta, bias (layer 0's bias is in the
 /// pose half), then the output weights and bias (padded to a vec4).
 pub fn pack_misc(net: &DeformNet) -> Vec<f32> {
     let l = net.norms.len();
@@ -102,7 +134,8 @@ impl GpuDeformNet {
         }
         let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
         let ring_u32: Vec<u32> = ring.iter().flatten().map(|&x| x as u32).collect();
-        Ok(GpuDeformNet {
+        let dense = dense_layers(hidden as u32, layers as u32, net.channels as u32);
+        let g = GpuDeformNet {
             channels: net.channels as u32,
             res: net.res as u32,
             hidden: hidden as u32,
@@ -110,25 +143,76 @@ impl GpuDeformNet {
             triplane: Buffer::from_slice(dev, "deform.triplane", &f32s(&net.triplane))?,
             w0: Buffer::from_slice(dev, "deform.w0", &f32s(&net.layers[0].0))?,
             b0: Buffer::from_slice(dev, "deform.b0", &f32s(&net.layers[0].1))?,
-            hidden_w: (1..=3)
-                .map(|l| {
-                    let mut w = if l < layers { f32s(&net.layers[l].0) } else { Vec::new() };
-                    w.resize((UBO_BYTES / 4) as usize, 0.0);
-                    Buffer::from_slice(dev, &format!("deform.w{l}"), &w)
-                })
-                .collect::<Result<_>>()?,
+            dense_w: Buffer::new(dev, "deform.dense_w", dense.len() as u64 * LAYER_BYTES)?,
             misc: Buffer::from_slice(dev, "deform.misc", &pack_misc(net))?,
             params: Buffer::from_slice(dev, "deform.params", &pack_params(net))?,
             ring: Buffer::from_slice(dev, "deform.ring", &ring_u32)?,
             pose6d: Buffer::new(dev, "deform.pose6d", (6 * POSE_JOINTS * 4) as u64)?,
             h_pose: Buffer::new(dev, "deform.h_pose", 22 * hidden as u64 * 4)?,
-        })
+            dense,
+            scratch: Mutex::new(None),
+            items: if dev.info().kind == "CPU" { CPU_ITEMS } else { 1 },
+        };
+        let mut rec = dev.recorder()?;
+        g.record_pack(&mut rec)?;
+        rec.submit()?;
+        Ok(g)
+    }
+
+    /// The same network with `items` items per invocation of the dense layers and the weight
+    /// reductions (1 to 8; the default is 8 on a CPU device, 1 on a GPU): both paths give the
+    /// same values, so tests run the GPU's on a CPU device too.
+    pub fn with_items_per_invocation(mut self, items: u32) -> GpuDeformNet {
+        self.items = items.clamp(1, CPU_ITEMS);
+        self
+    }
+
+    /// Records `deform_pack` for every dense layer from `params` into `dense_w`.
+    pub fn record_pack(&self, rec: &mut Recorder) -> Result<()> {
+        rec.stage("deform_pack");
+        for (i, d) in self.dense.iter().enumerate() {
+            let push = DeformPackPush {
+                params: self.params.gpu(),
+                packed: self.dense_w.gpu_at(i as u64 * LAYER_BYTES),
+                w_off: d.w_off,
+                rs: d.rs,
+                cs: d.cs,
+                b_off: d.bias.unwrap_or(0),
+                has_bias: d.bias.is_some() as u32,
+                rows: d.rows,
+                k: d.k,
+                _pad: 0,
+            };
+            rec.dispatch(&push, LAYER_BYTES / 4)?;
+        }
+        Ok(())
+    }
+
+    /// Records `deform_dense` for dense layer `which` (an index into `dense`): `x` [k, count]
+    /// in, `out` [rows, count] written.
+    pub(super) fn record_dense(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32) -> Result<()> {
+        let d = self.dense[which];
+        let spec = DeformDenseSpec { k: d.k, mr: self.items };
+        let push = DeformDensePush { x, out_: out, count, rows: d.rows };
+        let at = which as u64 * LAYER_BYTES;
+        let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES)];
+        rec.dispatch_uniform(&push, &spec, &uniforms, count.div_ceil(self.items))
+    }
+
+    /// The forward's scratch for `n` Gaussians: [max(3C, 2H), n] f32 (grown when needed).
+    fn scratch(&self, dev_rec: &Recorder, n: u32) -> Result<Buffer> {
+        let need = (3 * self.channels).max(2 * self.hidden) as u64 * n.max(1) as u64 * 4;
+        let mut s = self.scratch.lock().unwrap();
+        if s.as_ref().is_none_or(|b| b.size() < need) {
+            *s = Some(Buffer::new(&dev_rec.device(), "deform.scratch", need)?);
+        }
+        Ok(s.as_ref().unwrap().clone())
     }
 
     /// Records copies from `params` (the packed parameters, `deform_bwd`'s order) into the fast
-    /// path's buffers (`w0`, `b0`, the hidden layers' uniform buffers, `misc`): after an
+    /// path's buffers (`w0`, `b0`, `misc`, the dense blocks): after an
     /// optimiser stepped `params`, the forward sees the new values.
-    pub fn record_sync_from_params(&self, rec: &mut Recorder) {
+    pub fn record_sync_from_params(&self, rec: &mut Recorder) -> Result<()> {
         let (h, l) = (self.hidden as u64, self.layers as u64);
         let input = 3 * self.channels as u64 + 6 * POSE_JOINTS as u64;
         let mut at = 0u64;
@@ -145,7 +229,6 @@ impl GpuDeformNet {
         rec.copy(&self.params, (w0_at + w0_len) * f, &self.b0, 0, h * f);
         for i in 1..l {
             let (w_at, w_len, rows) = layer_at[i as usize];
-            rec.copy(&self.params, w_at * f, &self.hidden_w[i as usize - 1], 0, w_len * f);
             // The hidden biases live in `misc` after each layer's gamma and beta.
             rec.copy(&self.params, (w_at + w_len) * f, &self.misc, (3 * h * i + 2 * h) * f, rows * f);
         }
@@ -155,22 +238,18 @@ impl GpuDeformNet {
         }
         let (out_at, out_len, _) = layer_at[l as usize];
         rec.copy(&self.params, out_at * f, &self.misc, 3 * h * l * f, (out_len + 3) * f);
+        self.record_pack(rec)
     }
 
-    /// Records the pose-independent half of the first layer for `n` points [N,3] into `h_tri` [N,H].
+    /// Records the pose-independent half of the first layer for `n` points [N,3] into `h_tri`
+    /// [H,N] (feature-major).
     pub fn record_triplane(&self, rec: &mut Recorder, points: &Buffer, h_tri: &Buffer, n: u32) -> Result<()> {
-        rec.stage("deform_triplane");
-        let push = DeformTriplanePush {
-            triplane: self.triplane.gpu(),
-            points: points.gpu(),
-            w0: self.w0.gpu(),
-            h_tri: h_tri.gpu(),
-            n,
-            channels: self.channels,
-            res: self.res,
-            hidden: self.hidden,
-        };
-        rec.dispatch(&push, n as u64)
+        let tri = self.scratch(rec, n)?;
+        rec.stage("deform_sample");
+        let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri: tri.gpu(), first: 0, count: n, channels: self.channels, res: self.res };
+        rec.dispatch(&push, n as u64)?;
+        rec.stage("deform_dense");
+        self.record_dense(rec, 0, tri.gpu(), h_tri.gpu(), n)
     }
 
     /// Records the upload of the frame's 6D pose ([21,6]) into the command stream.
@@ -185,14 +264,37 @@ impl GpuDeformNet {
         self.pose6d.write(dev, 0, bytemuck::cast_slice(&v))
     }
 
-    /// Records the per-frame network: offsets [N,3] from `h_tri` and the dominant joints [N] u32.
+    /// Records the per-frame network: offsets [N,3] from `h_tri` ([H,N], `record_triplane`) and
+    /// the dominant joints [N] u32.
     pub fn record_frame(&self, rec: &mut Recorder, h_tri: &Buffer, dominant: &Buffer, offsets: &Buffer, n: u32) -> Result<()> {
-        rec.stage("deform_mlp");
+        rec.stage("deform_pose");
         self.record_pose_half(rec)?;
-        let mlp = DeformMlpPush { h_tri: h_tri.gpu(), h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), offsets: offsets.gpu(), n, _pad: 0 };
-        let w = &self.hidden_w;
-        let uniforms = [(&w[0], 0, UBO_BYTES), (&w[1], 0, UBO_BYTES), (&w[2], 0, UBO_BYTES), (&self.misc, 0, MISC_VEC4 as u64 * 16)];
-        rec.dispatch_uniform(&mlp, &DeformMlpSpec { hidden: self.hidden, layers: self.layers }, &uniforms, n)
+        let s = self.scratch(rec, n)?;
+        let (y, z) = (s.gpu_at::<F32Buf>(0), s.gpu_at::<F32Buf>(self.hidden as u64 * n as u64 * 4));
+        let nobody = F32Buf::from_address(0);
+        for l in 0..self.layers {
+            let head = l + 1 == self.layers;
+            let input: F32In = if l == 0 { h_tri.gpu() } else { F32In::from_address(z.address()) };
+            let push = DeformNormPush {
+                z: input,
+                h_pose: self.h_pose.gpu(),
+                dominant: dominant.gpu(),
+                y: if head { nobody } else { y },
+                xhat: nobody,
+                sigma: nobody,
+                offsets: if head { offsets.gpu() } else { nobody },
+                first: 0,
+                count: n,
+            };
+            rec.stage("deform_norm");
+            let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: l, first: (l == 0) as u32, save: 0, head: head as u32 };
+            rec.dispatch_uniform(&push, &spec, &[(&self.misc, 0, MISC_BYTES)], n)?;
+            if !head {
+                rec.stage("deform_dense");
+                self.record_dense(rec, l as usize + 1, F32In::from_address(y.address()), z, n)?;
+            }
+        }
+        Ok(())
     }
 
     /// Records the first layer's pose half for the frame's pose (`deform_pose`: h_pose).
@@ -209,10 +311,29 @@ impl GpuDeformNet {
         rec.dispatch(&pose, 22 * self.hidden as u64)
     }
 
-    /// Floating-point operations of one frame for `n` Gaussians (multiply-adds count 2).
+    /// Floating-point operations of one frame for `n` Gaussians (multiply-adds count 2):
+    /// the hidden layers, the output layer, GroupNorm about 10 per unit, the pose half.
     pub fn frame_flops(&self, n: u64) -> f64 {
         let h = self.hidden as f64;
         let per = (self.layers as f64 - 1.0) * 2.0 * h * h + 2.0 * 3.0 * h + 10.0 * h * self.layers as f64 + h;
         per * n as f64 + 22.0 * h * 2.0 * 126.0
     }
+}
+
+/// Where each dense layer's weights sit in the packed parameters (`pack_params`) and in the
+/// blocks: the forward's W0 triplane columns and hidden layers 1.., then the backward's
+/// transposed hidden layers and transposed W0 triplane columns (see `GpuDeformNet::dense`).
+fn dense_layers(h: u32, l: u32, c: u32) -> Vec<Dense> {
+    let input = 3 * c + 6 * POSE_JOINTS as u32;
+    let w_at = |i: u32| if i == 0 { 0 } else { h * input + h + (i - 1) * (h * h + h) };
+    let mut out = Vec::new();
+    out.push(Dense { w_off: 0, rs: input, cs: 1, bias: None, rows: h, k: 3 * c });
+    for i in 1..l {
+        out.push(Dense { w_off: w_at(i), rs: h, cs: 1, bias: Some(w_at(i) + h * h), rows: h, k: h });
+    }
+    for i in 1..l {
+        out.push(Dense { w_off: w_at(i), rs: 1, cs: h, bias: None, rows: h, k: h });
+    }
+    out.push(Dense { w_off: 0, rs: 1, cs: input, bias: None, rows: 3 * c, k: h });
+    out
 }

@@ -1,12 +1,14 @@
 //! The deformation network's backward (`passes::deform`'s second half): gradient buffers,
-//! the batched path (`deform_bwd_chain`, `deform_bwd_reduce`, `deform_bwd_sum`,
-//! `deform_bwd_pose`, `deform_bwd_triplane`) and the first, plain kernel kept as a reference.
-use super::deform::{GpuDeformNet, UBO_BYTES};
+//! the batched path (per batch: the forward again through `deform_sample`, `deform_dense` and
+//! `deform_norm`, back through `deform_norm_bwd` and the transposed dense layers, then
+//! `deform_bwd_triplane`, `deform_bwd_reduce` and `deform_bwd_sum`; `deform_bwd_pose` once) and
+//! the first, plain kernel kept as a reference.
+use super::deform::{GpuDeformNet, MISC_BYTES};
 use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
-use persona_kernels::consts::{self, deform_mlp::MISC_VEC4};
+use persona_kernels::consts;
 use persona_kernels::net::POSE_JOINTS;
-use persona_kernels::{self as k, DeformBwdChainPush, DeformBwdChainSpec, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdSumPush, DeformBwdTriplanePush, NoSpec};
+use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdReduceSpec, DeformBwdSumPush, DeformBwdTriplanePush, DeformNormBwdPush, DeformNormBwdSpec, DeformNormPush, DeformNormSpec, DeformSamplePush, F32Buf, F32In, NoSpec};
 
 /// Gaussians one backward batch takes (its rows: about 61 MB at the default network).
 pub const BWD_BATCH: u32 = 8192;
@@ -25,15 +27,19 @@ pub struct GpuDeformGrads {
     pub params: Buffer,
     pub triplane: Buffer,
     pub pose6d: Buffer,
-    /// [min(n, BWD_BATCH), row] `deform_bwd_chain`'s rows; chunk sums; [22,H] per-joint dz_0.
+    /// [row, min(n, BWD_BATCH)] the batch's feature-major arrays; chunk sums; [22,H] per-joint dz_0.
     rows: Buffer,
     partial: Buffer,
     s_joint: Buffer,
     n: u32,
 }
 
-/// Where things sit in a `deform_bwd_chain` row and in the packed parameters (the shaders'
-/// `*_at` functions).
+/// Where the batch's arrays start (in features: feature f of Gaussian b at f count + b) and
+/// where things sit in the packed parameters. Per hidden layer: y (its output), dz (its
+/// pre-norm value in the forward, its gradient in the backward), d (the ReLU-masked output
+/// gradient), gx (xhat in the forward, d xhat in the backward), sigma (4 groups); then the
+/// triplane samples, the output's cotangent, the gradient dy of the layer being taken back and
+/// the triplane features' gradient.
 #[derive(Clone, Copy)]
 struct Layout {
     h: u32,
@@ -48,8 +54,14 @@ impl Layout {
     fn row_len(&self) -> u32 {
         4 * self.l * self.h + 6 * self.c + 4 + self.h + 4 * self.l
     }
+    fn dy(&self) -> u32 {
+        self.dout() + 4
+    }
+    fn sig(&self, l: u32) -> u32 {
+        self.dy() + self.h + 4 * l
+    }
     fn dtri(&self) -> u32 {
-        self.dout() + 4 + self.h + 4 * self.l
+        self.sig(self.l)
     }
     fn y(&self, l: u32) -> u32 {
         l * self.h
@@ -120,26 +132,66 @@ impl GpuDeformNet {
         let lay = self.layout();
         let (h, l, c) = (lay.h, lay.l, lay.c);
         let triplane_kernel = if float_atomics { &k::DEFORM_BWD_TRIPLANE } else { &k::DEFORM_BWD_TRIPLANE_CAS };
+        let nobody = F32Buf::from_address(0);
+        let misc = [(&self.misc, 0, MISC_BYTES)];
         let mut first = 0;
         while first < grads.n {
             let count = (grads.n - first).min(BWD_BATCH);
-            let push = DeformBwdChainPush {
-                triplane: self.triplane.gpu(),
-                points: points.gpu(),
-                dominant: dominant.gpu(),
-                h_pose: self.h_pose.gpu(),
-                w0: self.w0.gpu(),
-                g_offset: g_offset.gpu(),
-                rows: grads.rows.gpu(),
-                first,
-                count,
-                channels: c,
-                res: self.res,
-            };
-            rec.stage("deform_bwd_chain");
-            let w = &self.hidden_w;
-            let uniforms = [(&w[0], 0, UBO_BYTES), (&w[1], 0, UBO_BYTES), (&w[2], 0, UBO_BYTES), (&self.misc, 0, MISC_VEC4 as u64 * 16)];
-            rec.dispatch_uniform(&push, &DeformBwdChainSpec { hidden: h, layers: l, tri4: (3 * c).div_ceil(4) }, &uniforms, count)?;
+            let at = |f: u32| grads.rows.address() + f as u64 * count as u64 * 4;
+            let buf = |f: u32| F32Buf::from_address(at(f));
+            let inp = |f: u32| F32In::from_address(at(f));
+            // The forward again, keeping what the backward needs.
+            rec.stage("deform_sample");
+            let sample = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri: buf(lay.tri()), first, count, channels: c, res: self.res };
+            rec.dispatch(&sample, count as u64)?;
+            rec.stage("deform_dense");
+            self.record_dense(rec, 0, inp(lay.tri()), buf(lay.dz(0)), count)?;
+            for i in 0..l {
+                rec.stage("deform_norm");
+                let push = DeformNormPush {
+                    z: inp(lay.dz(i)),
+                    h_pose: self.h_pose.gpu(),
+                    dominant: dominant.gpu(),
+                    y: buf(lay.y(i)),
+                    xhat: buf(lay.gx(i)),
+                    sigma: buf(lay.sig(i)),
+                    offsets: nobody,
+                    first,
+                    count,
+                };
+                let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0 };
+                rec.dispatch_uniform(&push, &spec, &misc, count)?;
+                if i + 1 < l {
+                    rec.stage("deform_dense");
+                    self.record_dense(rec, i as usize + 1, inp(lay.y(i)), buf(lay.dz(i + 1)), count)?;
+                }
+            }
+            // Back: the output layer, then each hidden layer's norm and its transposed weights.
+            for i in (0..l).rev() {
+                rec.stage("deform_norm_bwd");
+                let push = DeformNormBwdPush {
+                    dy: inp(lay.dy()),
+                    g_offset: g_offset.gpu(),
+                    dominant: dominant.gpu(),
+                    y: inp(lay.y(i)),
+                    sigma: inp(lay.sig(i)),
+                    xhat: buf(lay.gx(i)),
+                    d: buf(lay.d(i)),
+                    dz: buf(lay.dz(i)),
+                    dout: buf(lay.dout()),
+                    first,
+                    count,
+                };
+                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32 };
+                rec.dispatch_uniform(&push, &spec, &misc, count)?;
+                rec.stage("deform_dense");
+                if i > 0 {
+                    self.record_dense(rec, (l + i - 1) as usize, inp(lay.dz(i)), buf(lay.dy()), count)?;
+                } else {
+                    // The triplane features' gradient: W0's triplane columns transposed times dz_0.
+                    self.record_dense(rec, 2 * l as usize - 1, inp(lay.dz(0)), buf(lay.dtri()), count)?;
+                }
+            }
             let tri = DeformBwdTriplanePush {
                 points: points.gpu(),
                 dominant: dominant.gpu(),
@@ -147,10 +199,10 @@ impl GpuDeformNet {
                 d_triplane: grads.triplane.gpu(),
                 first,
                 count,
-                row_len: lay.row_len(),
                 dtri_at: lay.dtri(),
                 channels: c,
                 res: self.res,
+                _pad: 0,
             };
             rec.stage("deform_bwd_triplane");
             rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3 * c as u64)?;
@@ -177,14 +229,12 @@ impl GpuDeformNet {
                     partial: grads.partial.gpu(),
                     first,
                     count,
-                    row_len: lay.row_len(),
                     a_off: j.a.0,
                     a_n: j.a.1,
                     b_off: j.b.0,
                     b_n: j.b.1,
-                    b_mode: j.b.2,
                 };
-                rec.dispatch(&red, chunks as u64 * j.a.1.div_ceil(8) as u64 * j.b.1.div_ceil(8) as u64)?;
+                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr: self.items }, chunks as u64 * j.a.1.div_ceil(self.items) as u64)?;
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
             }
@@ -262,7 +312,7 @@ impl GpuDeformNet {
     }
 
     /// Floating-point operations of the batched backward for `n` Gaussians (multiply-adds
-    /// count 2): the chain's forward again (the first layer's triplane half, the hidden layers,
+    /// count 2): the forward again (the first layer's triplane half, the hidden layers,
     /// the output) and its backward (the output, the hidden layers, the triplane columns), the
     /// reductions' outer products (the same matrices once more), GroupNorm about 10 per unit.
     pub fn backward_flops(&self, n: u64) -> f64 {

@@ -24,9 +24,9 @@ pub struct TrainConfig {
     pub lpips_weight: f32,
     /// The refined render through the pose-driven deformation network (the paper's second
     /// render, image weight `refined_image_weight`, the base's other weights): on by default,
-    /// as in the paper. On lavapipe its backward (`deform_bwd_chain`: each Gaussian through the
-    /// network again and back, at 3% of the machine's ceiling) makes a step about ten times
-    /// slower (about 5 s for the tiny subject's 9,540 Gaussians against 0.55 s without).
+    /// as in the paper. On lavapipe the network's forward and backward (`record_backward`: the
+    /// forward again and back in batches, at about 10% of the machine's ceiling) make a step
+    /// several times slower than the base render alone.
     pub deform: bool,
     pub refined_image_weight: f32,
     pub lr_network: f64,

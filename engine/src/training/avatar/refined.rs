@@ -103,7 +103,7 @@ impl Refined {
         let (gpu, a, ps, cfg) = (s.gpu, s.adam, s.ps, s.cfg);
         let (nn, n) = (gpu.n, gpu.n as u64);
         rec.stage("deform");
-        self.net.record_sync_from_params(rec);
+        self.net.record_sync_from_params(rec)?;
         self.net.record_triplane(rec, &self.points, &self.h_tri, nn)?;
         self.net.record_pose(rec, s.pose6d);
         self.net.record_frame(rec, &self.h_tri, &self.dominant, &self.net_offsets, nn)?;

@@ -1,0 +1,59 @@
+#version 460
+//! deform_dense: one invocation computes a dense layer for MR items: out[o, i] = sum_k W[o, k]
+//! x[k, i] + b[o] for every output o. Its MR items' inputs are loaded once and stay in
+//! registers (the item and input loops unroll, so they are constant-indexed; a CPU device keeps
+//! what does not fit on its own stack, which is far cheaper than the device memory a shader
+//! reads); each weight load then serves MR multiply-adds. On lavapipe every shader-level load
+//! costs about as much as twenty multiply-adds, so this reuse is what sets the speed. W (as
+//! `deform_pack` lays it out: row o's K weights from vec4 o K4) and the biases are uniform
+//! buffers read at the same address by every invocation. x and out are feature-major (feature f
+//! of item i at f * count + i).
+#extension GL_EXT_control_flow_attributes : require
+#include "common/buffers.glsl"
+#include "common/deform.glsl"
+
+layout(local_size_x = 64) in;
+
+layout(constant_id = 0) const uint K = 128u;        // inputs, 1..MAX_HIDDEN
+layout(constant_id = 1) const uint MR = 8u;         // items per invocation
+const uint K4 = (K + 3u) / 4u;
+
+// [rows, K4] vec4 (zero past K); the biases [rows] as vec4s (zero without).
+layout(set = 0, binding = 0, std140) uniform Weights { vec4 v[DENSE_W_VEC4]; } w;
+layout(set = 0, binding = 1, std140) uniform Bias { vec4 v[MAX_HIDDEN / 4u]; } bias;
+
+layout(push_constant, scalar) uniform Push {
+    F32In  x;          // [K, count] f32 feature-major
+    F32Buf out_;       // out [rows, count] f32 feature-major
+    uint count;        // items
+    uint rows;         // outputs, at most MAX_HIDDEN
+} pc;
+
+void main() {
+    uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
+    uint n = pc.count, i0 = t * MR;
+    if (i0 >= n) return;
+    vec4 x[MR][K4];
+    [[unroll]] for (uint m = 0u; m < MR; m++) {
+        uint i = min(i0 + m, n - 1u);
+        [[unroll]] for (uint k = 0u; k < K4; k++) {
+            uint f = 4u * k;
+            x[m][k] = vec4(pc.x.v[f * n + i], f + 1u < K ? pc.x.v[(f + 1u) * n + i] : 0.0,
+                           f + 2u < K ? pc.x.v[(f + 2u) * n + i] : 0.0, f + 3u < K ? pc.x.v[(f + 3u) * n + i] : 0.0);
+        }
+    }
+    for (uint o = 0u; o < pc.rows; o++) {
+        vec4 acc[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = vec4(0.0);
+        [[unroll]] for (uint k = 0u; k < K4; k++) {
+            vec4 wk = w.v[o * K4 + k];
+            [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] += wk * x[m][k];
+        }
+        float b = bias.v[o / 4u][o % 4u];
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            if (i0 + m < n) {
+                pc.out_.v[o * n + i0 + m] = acc[m].x + acc[m].y + acc[m].z + acc[m].w + b;
+            }
+        }
+    }
+}
