@@ -13,11 +13,11 @@
 
 layout(local_size_x = 64) in;
 
-const uint CHUNK = 128u;
+const uint CHUNK = 64u;
 const uint C4 = CHUNK / 4u;
 // 0: B is features b_off.., 1: ones (b_n = 1), 2: one-hot of the dominant joint (b_n = 22).
 layout(constant_id = 0) const uint MODE = 0u;
-layout(constant_id = 1) const uint MR = 8u;         // rows of A per invocation, 1..8
+layout(constant_id = 1) const uint MR = 16u;        // rows of A per invocation, 1..16
 
 layout(push_constant, scalar) uniform Push {
     F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
@@ -35,7 +35,7 @@ layout(push_constant, scalar) uniform Push {
 // chunk (per-joint sums in a local array: 22 MR floats).
 void sums(uint chunk, uint r0, uint b0) {
     uint end = min(pc.count, b0 + CHUNK);
-    float acc[8u * 22u];
+    float acc[16u * 22u];
     for (uint e = 0u; e < MR * pc.b_n; e++) acc[e] = 0.0;
     for (uint b = b0; b < end; b++) {
         uint c = MODE == 2u ? pc.dominant.v[pc.first + b] : 0u;

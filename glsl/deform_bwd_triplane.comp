@@ -1,9 +1,10 @@
 #version 460
-//! deform_bwd_triplane: one invocation takes one (Gaussian of a batch, plane, channel) of the
-//! triplane's gradient: the feature's gradient from the backward's feature-major arrays (W0's triplane columns
-//! transposed times dz_0, `deform_dense`), added at the
-//! four bilinear taps with float atomics (Gaussians share texels). A Gaussian whose dominant
-//! joint is 0 adds nothing.
+//! deform_bwd_triplane: one invocation takes one (Gaussian of a batch, plane) of the triplane's
+//! gradient: its bilinear taps once, then each channel's feature gradient (from the backward's
+//! feature-major arrays: W0's triplane columns transposed times dz_0, `deform_dense`) added at
+//! the four taps with float atomics (Gaussians share texels). A Gaussian whose dominant joint is
+//! 0 adds nothing.
+#extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 #include "common/atomic.glsl"
 
@@ -25,20 +26,29 @@ layout(push_constant, scalar) uniform Push {
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
     uint C = pc.channels, R = pc.res;
-    if (t >= pc.count * 3u * C) return;
-    uint b = t / (3u * C), col = t % (3u * C), k = col / C, c = col % C;
+    if (t >= pc.count * 3u) return;
+    uint b = t / 3u, k = t % 3u;
     uint i = pc.first + b;
     if (pc.dominant.v[i] == 0u) return;
-    float s = pc.rows.v[(pc.dtri_at + col) * pc.count + b];
     vec3 p = vec3(pc.points.v[3u * i], pc.points.v[3u * i + 1u], pc.points.v[3u * i + 2u]);
     vec2 uv = k == 0u ? p.xy : (k == 1u ? p.xz : p.yz);
     vec2 ij = ((uv + 1.0) * float(R) - 1.0) * 0.5;
     vec2 f0 = floor(ij), fr = ij - f0;
     ivec2 c0 = ivec2(f0);
-    for (int tap = 0; tap < 4; tap++) {
+    // The taps inside the plane: texel offsets within a channel and weights (0 outside).
+    uvec4 at = uvec4(0u);
+    vec4 w = vec4(0.0);
+    [[unroll]] for (int tap = 0; tap < 4; tap++) {
         ivec2 q = c0 + ivec2(tap & 1, tap >> 1);
         if (q.x < 0 || q.y < 0 || q.x >= int(R) || q.y >= int(R)) continue;
-        float w = ((tap & 1) == 0 ? 1.0 - fr.x : fr.x) * ((tap >> 1) == 0 ? 1.0 - fr.y : fr.y);
-        atomic_add_f32(pc.d_triplane, ((k * C + c) * R + uint(q.y)) * R + uint(q.x), w * s);
+        at[tap] = uint(q.y) * R + uint(q.x);
+        w[tap] = ((tap & 1) == 0 ? 1.0 - fr.x : fr.x) * ((tap >> 1) == 0 ? 1.0 - fr.y : fr.y);
+    }
+    for (uint c = 0u; c < C; c++) {
+        float s = pc.rows.v[(pc.dtri_at + k * C + c) * pc.count + b];
+        uint plane = (k * C + c) * R * R;
+        [[unroll]] for (int tap = 0; tap < 4; tap++) {
+            if (w[tap] != 0.0) atomic_add_f32(pc.d_triplane, plane + at[tap], w[tap] * s);
+        }
     }
 }

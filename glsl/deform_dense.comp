@@ -6,8 +6,10 @@
 //! reads); each weight load then serves MR multiply-adds. On lavapipe every shader-level load
 //! costs about as much as twenty multiply-adds, so this reuse is what sets the speed. W (as
 //! `deform_pack` lays it out: row o's K weights from vec4 o K4) and the biases are uniform
-//! buffers read at the same address by every invocation. x and out are feature-major (feature f
-//! of item i at f * count + i).
+//! buffers read at the same address by every invocation. With NORM, x is a hidden layer's
+//! pre-norm value and goes through its GroupNorm and ReLU first (`deform_norm`'s forward, with
+//! FIRST the pose half of the item's dominant joint added before), so a frame's forward needs no
+//! pass of its own per layer. x and out are feature-major (feature f of item i at f * count + i).
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
@@ -16,18 +18,30 @@ layout(local_size_x = 64) in;
 
 layout(constant_id = 0) const uint K = 128u;        // inputs, 1..MAX_HIDDEN
 layout(constant_id = 1) const uint MR = 8u;         // items per invocation
+layout(constant_id = 2) const uint NORM = 0u;       // 1: GroupNorm and ReLU of layer LAYER first (K = its width)
+layout(constant_id = 3) const uint LAYER = 0u;
+layout(constant_id = 4) const uint FIRST = 0u;      // 1 (with NORM): x plus h_pose[dominant]
 const uint K4 = (K + 3u) / 4u;
+const uint PER = K4 / 4u;                           // vec4s per GroupNorm group (4 groups)
 
 // [rows, K4] vec4 (zero past K); the biases [rows] as vec4s (zero without).
 layout(set = 0, binding = 0, std140) uniform Weights { vec4 v[DENSE_W_VEC4]; } w;
 layout(set = 0, binding = 1, std140) uniform Bias { vec4 v[MAX_HIDDEN / 4u]; } bias;
+// `deform_norm`'s parameters (NORM).
+layout(set = 0, binding = 2, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 
 layout(push_constant, scalar) uniform Push {
     F32In  x;          // [K, count] f32 feature-major
+    F32In  h_pose;     // [22, K] f32 the first layer's pose half (FIRST)
+    U32In  dominant;   // [N] u32 (FIRST)
     F32Buf out_;       // out [rows, count] f32 feature-major
     uint count;        // items
     uint rows;         // outputs, at most MAX_HIDDEN
+    uint first;        // the Gaussian of item 0 (FIRST)
+    uint _pad;
 } pc;
+
+float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
@@ -40,6 +54,30 @@ void main() {
             uint f = 4u * k;
             x[m][k] = vec4(pc.x.v[f * n + i], f + 1u < K ? pc.x.v[(f + 1u) * n + i] : 0.0,
                            f + 2u < K ? pc.x.v[(f + 2u) * n + i] : 0.0, f + 3u < K ? pc.x.v[(f + 3u) * n + i] : 0.0);
+        }
+    }
+    if (NORM == 1u) {
+        uint gb = 3u * K4 * LAYER;
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            if (FIRST == 1u) {
+                uint d = pc.dominant.v[pc.first + min(i0 + m, n - 1u)] * K;
+                [[unroll]] for (uint k = 0u; k < K4; k++) {
+                    uint a = d + 4u * k;
+                    x[m][k] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
+                }
+            }
+            [[unroll]] for (uint g = 0u; g < 4u; g++) {
+                vec4 s = vec4(0.0);
+                [[unroll]] for (uint k = 0u; k < PER; k++) s += x[m][g * PER + k];
+                float mean = sum4(s) / float(4u * PER);
+                vec4 q = vec4(0.0);
+                [[unroll]] for (uint k = 0u; k < PER; k++) { vec4 e = x[m][g * PER + k] - mean; q += e * e; }
+                float sig = sqrt(sum4(q) / float(4u * PER) + 1e-5);
+                [[unroll]] for (uint k = 0u; k < PER; k++) {
+                    uint o = g * PER + k;
+                    x[m][o] = max(vec4(0.0), (x[m][o] - mean) / sig * misc.v[gb + o] + misc.v[gb + K4 + o]);
+                }
+            }
         }
     }
     for (uint o = 0u; o < pc.rows; o++) {

@@ -9,6 +9,7 @@
 //! `deform_dense`); z, y and xhat are feature-major.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
+#include "common/deform.glsl"
 
 layout(local_size_x = 64) in;
 
@@ -22,7 +23,6 @@ const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;                           // vec4s per group
 
 // Per hidden layer l: gamma (H4), beta (H4), bias (H4); then W_out (3 x H4) and b_out (one vec4).
-const uint MISC_VEC4 = 1600u;
 layout(set = 0, binding = 0, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 
 layout(push_constant, scalar) uniform Push {

@@ -7,6 +7,7 @@
 //! and the pre-norm gradient dz, for `deform_dense` (W^T dz) and the weight reductions.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
+#include "common/deform.glsl"
 
 layout(local_size_x = 64) in;
 
@@ -17,7 +18,6 @@ layout(constant_id = 3) const uint TOP = 0u;        // 1: dy from g_offset throu
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;
 
-const uint MISC_VEC4 = 1600u;
 layout(set = 0, binding = 0, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 
 layout(push_constant, scalar) uniform Push {

@@ -13,8 +13,8 @@
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
-use persona_kernels::consts::{deform_norm::MISC_VEC4, DENSE_W_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
-use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackPush, DeformPosePush, DeformSamplePush, F32Buf, F32In};
+use persona_kernels::consts::{DENSE_W_VEC4, MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
+use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackPush, DeformPosePush, DeformSamplePush, F32Buf, F32In, U32In};
 use std::sync::Mutex;
 pub use super::deform_bwd::{DeformGradsHost, GpuDeformGrads, BWD_BATCH};
 
@@ -29,6 +29,15 @@ const W_BYTES: u64 = DENSE_W_VEC4 as u64 * 16;
 const B_BYTES: u64 = DEFORM_MAX_HIDDEN as u64 * 4;
 const LAYER_BYTES: u64 = W_BYTES + B_BYTES;
 pub(super) const MISC_BYTES: u64 = MISC_VEC4 as u64 * 16;
+
+/// A dense layer's input as a hidden layer's pre-norm value (`record_dense`): its GroupNorm and
+/// ReLU first, with the first layer's pose half of each Gaussian's dominant joint added for
+/// layer 0.
+#[derive(Clone, Copy)]
+pub(super) struct DenseNorm<'a> {
+    pub layer: u32,
+    pub dominant: Option<&'a Buffer>,
+}
 
 /// One dense layer as `deform_pack` reads it: W[r, k] at `w_off + r rs + k cs` of the packed
 /// parameters, `rows` outputs of `k` inputs; it is layer `index` of `GpuDeformNet::dense_w`.
@@ -189,13 +198,24 @@ impl GpuDeformNet {
     }
 
     /// Records `deform_dense` for dense layer `which` (an index into `dense`): `x` [k, count]
-    /// in, `out` [rows, count] written.
-    pub(super) fn record_dense(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32) -> Result<()> {
+    /// in, `out` [rows, count] written. With `norm`, x is hidden layer `norm.layer`'s pre-norm
+    /// value, taken through its GroupNorm and ReLU first.
+    pub(super) fn record_dense(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>) -> Result<()> {
         let d = self.dense[which];
-        let spec = DeformDenseSpec { k: d.k, mr: self.items };
-        let push = DeformDensePush { x, out_: out, count, rows: d.rows };
+        let n = norm.unwrap_or(DenseNorm { layer: 0, dominant: None });
+        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32 };
+        let push = DeformDensePush {
+            x,
+            h_pose: self.h_pose.gpu(),
+            dominant: n.dominant.map_or(U32In::from_address(0), |b| b.gpu()),
+            out_: out,
+            count,
+            rows: d.rows,
+            first: 0,
+            _pad: 0,
+        };
         let at = which as u64 * LAYER_BYTES;
-        let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES)];
+        let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES), (&self.misc, 0, MISC_BYTES)];
         rec.dispatch_uniform(&push, &spec, &uniforms, count.div_ceil(self.items))
     }
 
@@ -249,7 +269,7 @@ impl GpuDeformNet {
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri: tri.gpu(), first: 0, count: n, channels: self.channels, res: self.res };
         rec.dispatch(&push, n as u64)?;
         rec.stage("deform_dense");
-        self.record_dense(rec, 0, tri.gpu(), h_tri.gpu(), n)
+        self.record_dense(rec, 0, tri.gpu(), h_tri.gpu(), n, None)
     }
 
     /// Records the upload of the frame's 6D pose ([21,6]) into the command stream.
@@ -265,36 +285,26 @@ impl GpuDeformNet {
     }
 
     /// Records the per-frame network: offsets [N,3] from `h_tri` ([H,N], `record_triplane`) and
-    /// the dominant joints [N] u32.
+    /// the dominant joints [N] u32: each hidden layer's GroupNorm and ReLU inside the next dense
+    /// layer, the last one's with the output layer (`deform_norm`).
     pub fn record_frame(&self, rec: &mut Recorder, h_tri: &Buffer, dominant: &Buffer, offsets: &Buffer, n: u32) -> Result<()> {
         rec.stage("deform_pose");
         self.record_pose_half(rec)?;
         let s = self.scratch(rec, n)?;
-        let (y, z) = (s.gpu_at::<F32Buf>(0), s.gpu_at::<F32Buf>(self.hidden as u64 * n as u64 * 4));
-        let nobody = F32Buf::from_address(0);
-        for l in 0..self.layers {
-            let head = l + 1 == self.layers;
-            let input: F32In = if l == 0 { h_tri.gpu() } else { F32In::from_address(z.address()) };
-            let push = DeformNormPush {
-                z: input,
-                h_pose: self.h_pose.gpu(),
-                dominant: dominant.gpu(),
-                y: if head { nobody } else { y },
-                xhat: nobody,
-                sigma: nobody,
-                offsets: if head { offsets.gpu() } else { nobody },
-                first: 0,
-                count: n,
-            };
-            rec.stage("deform_norm");
-            let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: l, first: (l == 0) as u32, save: 0, head: head as u32 };
-            rec.dispatch_uniform(&push, &spec, &[(&self.misc, 0, MISC_BYTES)], n)?;
-            if !head {
-                rec.stage("deform_dense");
-                self.record_dense(rec, l as usize + 1, F32In::from_address(y.address()), z, n)?;
-            }
+        let halves = [s.gpu_at::<F32Buf>(0), s.gpu_at::<F32Buf>(self.hidden as u64 * n as u64 * 4)];
+        let mut z: F32In = h_tri.gpu();
+        for l in 0..self.layers - 1 {
+            rec.stage("deform_dense");
+            let out = halves[l as usize % 2];
+            self.record_dense(rec, l as usize + 1, z, out, n, Some(DenseNorm { layer: l, dominant: (l == 0).then_some(dominant) }))?;
+            z = F32In::from_address(out.address());
         }
-        Ok(())
+        let nobody = F32Buf::from_address(0);
+        let last = self.layers - 1;
+        let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, xhat: nobody, sigma: nobody, offsets: offsets.gpu(), first: 0, count: n };
+        rec.stage("deform_norm");
+        let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1 };
+        rec.dispatch_uniform(&push, &spec, &[(&self.misc, 0, MISC_BYTES)], n)
     }
 
     /// Records the first layer's pose half for the frame's pose (`deform_pose`: h_pose).

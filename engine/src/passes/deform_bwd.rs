@@ -145,7 +145,7 @@ impl GpuDeformNet {
             let sample = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri: buf(lay.tri()), first, count, channels: c, res: self.res };
             rec.dispatch(&sample, count as u64)?;
             rec.stage("deform_dense");
-            self.record_dense(rec, 0, inp(lay.tri()), buf(lay.dz(0)), count)?;
+            self.record_dense(rec, 0, inp(lay.tri()), buf(lay.dz(0)), count, None)?;
             for i in 0..l {
                 rec.stage("deform_norm");
                 let push = DeformNormPush {
@@ -163,7 +163,7 @@ impl GpuDeformNet {
                 rec.dispatch_uniform(&push, &spec, &misc, count)?;
                 if i + 1 < l {
                     rec.stage("deform_dense");
-                    self.record_dense(rec, i as usize + 1, inp(lay.y(i)), buf(lay.dz(i + 1)), count)?;
+                    self.record_dense(rec, i as usize + 1, inp(lay.y(i)), buf(lay.dz(i + 1)), count, None)?;
                 }
             }
             // Back: the output layer, then each hidden layer's norm and its transposed weights.
@@ -186,10 +186,10 @@ impl GpuDeformNet {
                 rec.dispatch_uniform(&push, &spec, &misc, count)?;
                 rec.stage("deform_dense");
                 if i > 0 {
-                    self.record_dense(rec, (l + i - 1) as usize, inp(lay.dz(i)), buf(lay.dy()), count)?;
+                    self.record_dense(rec, (l + i - 1) as usize, inp(lay.dz(i)), buf(lay.dy()), count, None)?;
                 } else {
                     // The triplane features' gradient: W0's triplane columns transposed times dz_0.
-                    self.record_dense(rec, 2 * l as usize - 1, inp(lay.dz(0)), buf(lay.dtri()), count)?;
+                    self.record_dense(rec, 2 * l as usize - 1, inp(lay.dz(0)), buf(lay.dtri()), count, None)?;
                 }
             }
             let tri = DeformBwdTriplanePush {
@@ -205,7 +205,7 @@ impl GpuDeformNet {
                 _pad: 0,
             };
             rec.stage("deform_bwd_triplane");
-            rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3 * c as u64)?;
+            rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
             rec.stage("deform_bwd_reduce");
             let p = &grads.params;
             let mut jobs = Vec::new();
@@ -234,7 +234,8 @@ impl GpuDeformNet {
                     b_off: j.b.0,
                     b_n: j.b.1,
                 };
-                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr: self.items }, chunks as u64 * j.a.1.div_ceil(self.items) as u64)?;
+                let mr = 2 * self.items;
+                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr }, chunks as u64 * j.a.1.div_ceil(mr) as u64)?;
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
             }
