@@ -51,8 +51,8 @@ pub struct Args {
     #[arg(long, long_help = persona_engine::training::config::settings_help())]
     config: Option<PathBuf>,
     /// Train the base render only, without the paper's refined render through the pose-driven
-    /// deformation network (on by default; its backward makes a step about ten times slower on
-    /// software Vulkan)
+    /// deformation network (on by default; on software Vulkan the network makes an avatar step
+    /// three to five times slower)
     #[arg(long)]
     no_deform: bool,
     /// Train without LPIPS-VGG (on by default when its weights are installed; costly on lavapipe)
