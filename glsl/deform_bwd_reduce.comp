@@ -5,19 +5,20 @@
 //! feature-major arrays (`record_backward`'s layout), or B is ones (a feature sum) or the one-hot
 //! of the Gaussian's dominant joint (a per-joint sum). A weight gradient is such a sum
 //! (dz_l y_{l-1}^T). As in `deform_dense`, the invocation's MR x CHUNK values of A are loaded once
-//! and stay in registers (constant-indexed), and each B value, the same for every invocation of
-//! the chunk, serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
+//! and stay in registers (constant-indexed), and each B value, the same for every lane of the
+//! workgroup (its address depends on the workgroup and loop counters only, so a CPU device loads
+//! it once for all lanes), serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
 //! result does not depend on scheduling.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
-layout(local_size_x = 64) in;
+layout(local_size_x = 8) in;
 
-const uint CHUNK = 64u;
+const uint CHUNK = 256u;
 const uint C4 = CHUNK / 4u;
 // 0: B is features b_off.., 1: ones (b_n = 1), 2: one-hot of the dominant joint (b_n = 22).
 layout(constant_id = 0) const uint MODE = 0u;
-layout(constant_id = 1) const uint MR = 16u;        // rows of A per invocation, 1..16
+layout(constant_id = 1) const uint MR = 16u;        // rows of A per invocation, 1..16 (the one-hot mode's sums hold 16 x 22)
 
 layout(push_constant, scalar) uniform Push {
     F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
@@ -31,14 +32,14 @@ layout(push_constant, scalar) uniform Push {
     uint b_n;
 } pc;
 
-// B = ones or the one-hot of the dominant joint: no reuse to win, so a plain loop over the
-// chunk (per-joint sums in a local array: 22 MR floats).
+// B = the one-hot of the dominant joint: a plain loop over the chunk (per-joint sums in a local
+// array: 22 MR floats).
 void sums(uint chunk, uint r0, uint b0) {
     uint end = min(pc.count, b0 + CHUNK);
     float acc[16u * 22u];
-    for (uint e = 0u; e < MR * pc.b_n; e++) acc[e] = 0.0;
+    for (uint e = 0u; e < MR * 22u; e++) acc[e] = 0.0;
     for (uint b = b0; b < end; b++) {
-        uint c = MODE == 2u ? pc.dominant.v[pc.first + b] : 0u;
+        uint c = pc.dominant.v[pc.first + b];
         [[unroll]] for (uint m = 0u; m < MR; m++) {
             uint r = min(r0 + m, pc.a_n - 1u);
             acc[c * MR + m] += pc.rows.v[(pc.a_off + r) * pc.count + b];
@@ -52,12 +53,14 @@ void sums(uint chunk, uint r0, uint b0) {
 }
 
 void main() {
-    uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
-    uint groups = (pc.a_n + MR - 1u) / MR;
-    uint chunks = (pc.count + CHUNK - 1u) / CHUNK;
-    if (t >= chunks * groups) return;
-    uint chunk = t / groups, r0 = MR * (t % groups), b0 = chunk * CHUNK;
-    if (MODE != 0u) {
+    // A workgroup takes one chunk and eight row groups: B's addresses are the same for every
+    // lane (they depend on the workgroup and loop counters only), so a CPU device can load
+    // each once for all lanes. No early exit, for the same reason: lanes past the rows read the
+    // last row and write nothing.
+    uint groups = (pc.a_n + MR - 1u) / MR, blocks = (groups + 7u) / 8u;
+    uint wg = flat_workgroup(), chunk = wg / blocks;
+    uint r0 = MR * ((wg % blocks) * 8u + gl_LocalInvocationID.x), b0 = chunk * CHUNK;
+    if (MODE == 2u) {
         sums(chunk, r0, b0);
         return;
     }
@@ -79,7 +82,8 @@ void main() {
         uint base = (pc.b_off + c) * pc.count;
         [[unroll]] for (uint k = 0u; k < C4; k++) {
             uint b = b0 + 4u * k;
-            vec4 bv = vec4(pc.rows.v[base + min(b, last)], pc.rows.v[base + min(b + 1u, last)], pc.rows.v[base + min(b + 2u, last)], pc.rows.v[base + min(b + 3u, last)]);
+            vec4 bv = vec4(1.0);
+            if (MODE == 0u) bv = vec4(pc.rows.v[base + min(b, last)], pc.rows.v[base + min(b + 1u, last)], pc.rows.v[base + min(b + 2u, last)], pc.rows.v[base + min(b + 3u, last)]);
             [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] += bv * a[m][k];
         }
         [[unroll]] for (uint m = 0u; m < MR; m++) {

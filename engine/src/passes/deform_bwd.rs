@@ -219,7 +219,9 @@ impl GpuDeformNet {
                 jobs.push(Job { a: (lay.d(i), h), b: (0, 1, 1), dst: p, at: (lay.gn_at(i) + h, 1, 0) });
             }
             jobs.push(Job { a: (lay.dz(0), h), b: (0, 22, 2), dst: &grads.s_joint, at: (0, 1, h) });
-            jobs.push(Job { a: (lay.dout(), 3), b: (lay.y(l - 1), h, 0), dst: p, at: (lay.w_at(l), h, 1) });
+            // The output layer's weights: y rows against the 3 cotangents (a_n = 3 would leave most
+            // of an invocation's rows idle), written transposed.
+            jobs.push(Job { a: (lay.y(l - 1), h), b: (lay.dout(), 3, 0), dst: p, at: (lay.w_at(l), 1, h) });
             jobs.push(Job { a: (lay.dout(), 3), b: (0, 1, 1), dst: p, at: (lay.b_at(l), 1, 0) });
             let chunks = count.div_ceil(consts::deform_bwd_reduce::CHUNK);
             for j in &jobs {
@@ -234,8 +236,10 @@ impl GpuDeformNet {
                     b_off: j.b.0,
                     b_n: j.b.1,
                 };
+                // Rows per invocation: 16 on a CPU device (each shared B load serves 16
+                // multiply-adds), 2 on a GPU.
                 let mr = 2 * self.items;
-                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr }, chunks as u64 * j.a.1.div_ceil(mr) as u64)?;
+                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
             }
