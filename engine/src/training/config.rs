@@ -25,7 +25,7 @@ pub struct TrainConfig {
     /// The refined render through the pose-driven deformation network (the paper's second
     /// render, image weight `refined_image_weight`, the base's other weights): on by default,
     /// as in the paper. On lavapipe the network's forward and backward (`record_backward`: the
-    /// forward again and back in batches, at about 10% of the machine's ceiling) make a step
+    /// forward again and back in batches, at 17-31% of the machine's ceiling) make a step
     /// several times slower than the base render alone.
     pub deform: bool,
     pub refined_image_weight: f32,
