@@ -33,12 +33,10 @@ layout(set = 0, binding = 2, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 layout(push_constant, scalar) uniform Push {
     F32In  x;          // [K, count] f32 feature-major
     F32In  h_pose;     // [22, K] f32 the first layer's pose half (FIRST)
-    U32In  dominant;   // [N] u32 (FIRST)
+    U32In  dominant;   // [count] u32 (FIRST)
     F32Buf out_;       // out [rows, count] f32 feature-major
     uint count;        // items
     uint rows;         // outputs, at most MAX_HIDDEN
-    uint first;        // the Gaussian of item 0 (FIRST)
-    uint _pad;
 } pc;
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
@@ -57,10 +55,10 @@ void main() {
         }
     }
     if (NORM == 1u) {
-        uint gb = 3u * K4 * LAYER;
+        uint gb = 2u * K4 * LAYER;
         [[unroll]] for (uint m = 0u; m < MR; m++) {
             if (FIRST == 1u) {
-                uint d = pc.dominant.v[pc.first + min(i0 + m, n - 1u)] * K;
+                uint d = pc.dominant.v[min(i0 + m, n - 1u)] * K;
                 [[unroll]] for (uint k = 0u; k < K4; k++) {
                     uint a = d + 4u * k;
                     x[m][k] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);

@@ -22,7 +22,7 @@ layout(constant_id = 5) const uint HEAD = 0u;       // 1: write the offsets inst
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;                           // vec4s per group
 
-// Per hidden layer l: gamma (H4), beta (H4), bias (H4); then W_out (3 x H4) and b_out (one vec4).
+// Per hidden layer l: gamma (H4), beta (H4); then W_out (3 x H4) and b_out (one vec4).
 layout(set = 0, binding = 0, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 
 layout(push_constant, scalar) uniform Push {
@@ -53,7 +53,7 @@ void main() {
             x[k] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
         }
     }
-    uint gb = 3u * H4 * LAYER;
+    uint gb = 2u * H4 * LAYER;
     [[unroll]] for (uint g = 0u; g < 4u; g++) {
         vec4 s = vec4(0.0);
         [[unroll]] for (uint k = 0u; k < PER; k++) s += x[g * PER + k];
@@ -74,7 +74,7 @@ void main() {
         }
     }
     if (HEAD == 1u) {
-        uint wo = 3u * H4 * LAYERS;
+        uint wo = 2u * H4 * LAYERS;
         float gate = dom > 0u ? 0.01 : 0.0;
         vec4 bo = misc.v[wo + 3u * H4];
         [[unroll]] for (uint c = 0u; c < 3u; c++) {

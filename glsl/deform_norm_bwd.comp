@@ -49,7 +49,7 @@ void main() {
         float gate = pc.dominant.v[i] > 0u ? 0.01 : 0.0;
         vec3 g = gate * vec3(pc.g_offset.v[3u * i], pc.g_offset.v[3u * i + 1u], pc.g_offset.v[3u * i + 2u]);
         [[unroll]] for (uint c = 0u; c < 3u; c++) pc.dout.v[c * n + b] = g[c];
-        uint wo = 3u * H4 * LAYERS;
+        uint wo = 2u * H4 * LAYERS;
         [[unroll]] for (uint k = 0u; k < H4; k++) dy[k] = misc.v[wo + k] * g.x + misc.v[wo + H4 + k] * g.y + misc.v[wo + 2u * H4 + k] * g.z;
     } else {
         [[unroll]] for (uint k = 0u; k < H4; k++) {
@@ -57,7 +57,7 @@ void main() {
             dy[k] = vec4(pc.dy.v[f * n + b], pc.dy.v[(f + 1u) * n + b], pc.dy.v[(f + 2u) * n + b], pc.dy.v[(f + 3u) * n + b]);
         }
     }
-    uint gb = 3u * H4 * LAYER;
+    uint gb = 2u * H4 * LAYER;
     [[unroll]] for (uint g = 0u; g < 4u; g++) {
         vec4 m1 = vec4(0.0), m2 = vec4(0.0);
         vec4 xh[PER];

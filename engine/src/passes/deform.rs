@@ -1,10 +1,11 @@
 //! The pose-driven deformation network on the GPU: the first layer splits into a triplane half
 //! computed once per avatar (`record_triplane`: `deform_sample`, then `deform_dense` on W0's
 //! triplane columns) and a pose half that depends only on the dominant joint, 22 vectors a
-//! frame (`deform_pose`); the hidden layers run as dense blocks (`deform_dense`: one block of
-//! 16 outputs per dispatch, its weights a uniform buffer at constant offsets) between GroupNorm
-//! and ReLU (`deform_norm`, which also applies the output layer), over feature-major arrays.
-//! `deform_pack` lays the weights out in blocks after each optimiser step. The backward (in
+//! frame (`deform_pose`); the hidden layers run as dense layers (`deform_dense`: several
+//! Gaussians per invocation on a CPU device, their inputs in registers, the weights in uniform
+//! buffers, each layer taking the previous one's GroupNorm and ReLU on its input) and the
+//! output layer (`deform_norm`), over feature-major arrays. `deform_pack` lays the weights out
+//! for `deform_dense` after each optimiser step. The backward (in
 //! `deform_bwd.rs`) runs in batches of Gaussians through the same kernels, the transposed
 //! layers and `deform_norm_bwd`, then sums the weight gradients (`deform_bwd_reduce`,
 //! `deform_bwd_sum`, in a fixed order), the first layer's pose half (`deform_bwd_pose`) and the
@@ -40,7 +41,8 @@ pub(super) struct DenseNorm<'a> {
 }
 
 /// One dense layer as `deform_pack` reads it: W[r, k] at `w_off + r rs + k cs` of the packed
-/// parameters, `rows` outputs of `k` inputs; it is layer `index` of `GpuDeformNet::dense_w`.
+/// parameters, `rows` outputs of `k` inputs; the i-th entry of `GpuDeformNet::dense` is packed
+/// at `i LAYER_BYTES` of `dense_w`.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Dense {
     pub w_off: u32,
@@ -95,20 +97,14 @@ pub fn pack_params(net: &DeformNet) -> Vec<f32> {
 }
 
 
-/// `deform_norm`'s `Misc` block: per hidden layer gamma, beta, bias (layer 0's bias is in the
-/// pose half), then the output weights and bias (padded to a vec4).
+/// `deform_norm`'s `Misc` block: per hidden layer gamma and beta, then the output weights and
+/// bias (padded to a vec4). The hidden biases are in `dense_w` (layer 0's in the pose half).
 pub fn pack_misc(net: &DeformNet) -> Vec<f32> {
     let l = net.norms.len();
-    let h = net.layers[0].1.len();
     let mut out = Vec::new();
-    for (i, (g, b)) in net.norms.iter().enumerate() {
+    for (g, b) in &net.norms {
         out.extend(g.iter().map(|&x| x as f32));
         out.extend(b.iter().map(|&x| x as f32));
-        if i == 0 {
-            out.extend(std::iter::repeat_n(0.0, h));
-        } else {
-            out.extend(net.layers[i].1.iter().map(|&x| x as f32));
-        }
     }
     let (w, b) = &net.layers[l];
     out.extend(w.iter().map(|&x| x as f32));
@@ -211,8 +207,6 @@ impl GpuDeformNet {
             out_: out,
             count,
             rows: d.rows,
-            first: 0,
-            _pad: 0,
         };
         let at = which as u64 * LAYER_BYTES;
         let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES), (&self.misc, 0, MISC_BYTES)];
@@ -229,8 +223,8 @@ impl GpuDeformNet {
         Ok(s.as_ref().unwrap().clone())
     }
 
-    /// Records copies from `params` (the packed parameters, `deform_bwd`'s order) into the fast
-    /// path's buffers (`w0`, `b0`, `misc`, the dense blocks): after an
+    /// Records copies from `params` (the packed parameters, `deform_bwd`'s order) into the
+    /// forward's buffers (`w0`, `b0`, `misc`) and the dense layers' pack (`dense_w`): after an
     /// optimiser stepped `params`, the forward sees the new values.
     pub fn record_sync_from_params(&self, rec: &mut Recorder) -> Result<()> {
         let (h, l) = (self.hidden as u64, self.layers as u64);
@@ -239,25 +233,18 @@ impl GpuDeformNet {
         let mut layer_at = Vec::new();
         for i in 0..=l {
             let (rows, fan) = if i == l { (3, h) } else { (h, if i == 0 { input } else { h }) };
-            layer_at.push((at, rows * fan, rows));
+            layer_at.push((at, rows * fan));
             at += rows * fan + rows;
         }
         let norms_at = at;
         let f = 4u64;
-        let (w0_at, w0_len, _) = layer_at[0];
+        let (w0_at, w0_len) = layer_at[0];
         rec.copy(&self.params, w0_at * f, &self.w0, 0, w0_len * f);
         rec.copy(&self.params, (w0_at + w0_len) * f, &self.b0, 0, h * f);
-        for i in 1..l {
-            let (w_at, w_len, rows) = layer_at[i as usize];
-            // The hidden biases live in `misc` after each layer's gamma and beta.
-            rec.copy(&self.params, (w_at + w_len) * f, &self.misc, (3 * h * i + 2 * h) * f, rows * f);
-        }
-        for i in 0..l {
-            // gamma_i, beta_i are adjacent in both layouts.
-            rec.copy(&self.params, (norms_at + 2 * h * i) * f, &self.misc, 3 * h * i * f, 2 * h * f);
-        }
-        let (out_at, out_len, _) = layer_at[l as usize];
-        rec.copy(&self.params, out_at * f, &self.misc, 3 * h * l * f, (out_len + 3) * f);
+        // The gammas and betas are laid out alike in both, and the output layer follows them.
+        rec.copy(&self.params, norms_at * f, &self.misc, 0, 2 * h * l * f);
+        let (out_at, out_len) = layer_at[l as usize];
+        rec.copy(&self.params, out_at * f, &self.misc, 2 * h * l * f, (out_len + 3) * f);
         self.record_pack(rec)
     }
 
@@ -265,11 +252,17 @@ impl GpuDeformNet {
     /// [H,N] (feature-major).
     pub fn record_triplane(&self, rec: &mut Recorder, points: &Buffer, h_tri: &Buffer, n: u32) -> Result<()> {
         let tri = self.scratch(rec, n)?;
-        rec.stage("deform_sample");
-        let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri: tri.gpu(), first: 0, count: n, channels: self.channels, res: self.res };
-        rec.dispatch(&push, n as u64)?;
+        self.record_sample(rec, points, tri.gpu(), 0, n)?;
         rec.stage("deform_dense");
         self.record_dense(rec, 0, tri.gpu(), h_tri.gpu(), n, None)
+    }
+
+    /// Records `deform_sample`: the triplane samples of Gaussians `first..first + count` into
+    /// `tri` [3C, count].
+    pub(super) fn record_sample(&self, rec: &mut Recorder, points: &Buffer, tri: F32Buf, first: u32, count: u32) -> Result<()> {
+        rec.stage("deform_sample");
+        let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
+        rec.dispatch(&push, count as u64)
     }
 
     /// Records the upload of the frame's 6D pose ([21,6]) into the command stream.
@@ -330,8 +323,8 @@ impl GpuDeformNet {
     }
 }
 
-/// Where each dense layer's weights sit in the packed parameters (`pack_params`) and in the
-/// blocks: the forward's W0 triplane columns and hidden layers 1.., then the backward's
+/// Where each dense layer's weights sit in the packed parameters (`pack_params`), in
+/// `dense_w`'s order: the forward's W0 triplane columns and hidden layers 1.., then the backward's
 /// transposed hidden layers and transposed W0 triplane columns (see `GpuDeformNet::dense`).
 fn dense_layers(h: u32, l: u32, c: u32) -> Vec<Dense> {
     let input = 3 * c + 6 * POSE_JOINTS as u32;

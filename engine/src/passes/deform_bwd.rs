@@ -8,7 +8,7 @@ use crate::device::{Buffer, Device, Recorder};
 use crate::Result;
 use persona_kernels::consts;
 use persona_kernels::net::POSE_JOINTS;
-use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdReduceSpec, DeformBwdSumPush, DeformBwdTriplanePush, DeformNormBwdPush, DeformNormBwdSpec, DeformNormPush, DeformNormSpec, DeformSamplePush, F32Buf, F32In, NoSpec};
+use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdReduceSpec, DeformBwdSumPush, DeformBwdTriplanePush, DeformNormBwdPush, DeformNormBwdSpec, DeformNormPush, DeformNormSpec, F32Buf, F32In, NoSpec};
 
 /// Gaussians one backward batch takes (its rows: about 61 MB at the default network).
 pub const BWD_BATCH: u32 = 8192;
@@ -141,9 +141,7 @@ impl GpuDeformNet {
             let buf = |f: u32| F32Buf::from_address(at(f));
             let inp = |f: u32| F32In::from_address(at(f));
             // The forward again, keeping what the backward needs.
-            rec.stage("deform_sample");
-            let sample = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri: buf(lay.tri()), first, count, channels: c, res: self.res };
-            rec.dispatch(&sample, count as u64)?;
+            self.record_sample(rec, points, buf(lay.tri()), first, count)?;
             rec.stage("deform_dense");
             self.record_dense(rec, 0, inp(lay.tri()), buf(lay.dz(0)), count, None)?;
             for i in 0..l {
