@@ -45,7 +45,10 @@ fn hwc_to_chw(v: &[f32], h: usize, w: usize) -> Vec<f64> {
 
 /// LPIPS(a, b) and d/da on the GPU, images [3,H,W]; the gradient with the term weight 1.
 fn gpu(dev: &Device, wt: &LpipsWeights, a: &[f64], b: &[f64], h: u32, w: u32) -> (f64, Vec<f64>) {
-    let lp = Lpips::new(dev, wt, w, h).unwrap();
+    gpu_with(Lpips::new(dev, wt, w, h).unwrap(), dev, a, b, h, w)
+}
+
+fn gpu_with(lp: Lpips, dev: &Device, a: &[f64], b: &[f64], h: u32, w: u32) -> (f64, Vec<f64>) {
     let (hu, wu) = (h as usize, w as usize);
     let img = Buffer::from_slice(dev, "a", &chw_to_hwc(a, hu, wu)).unwrap();
     let target = Buffer::from_slice(dev, "b", &chw_to_hwc(b, hu, wu)).unwrap();
@@ -64,19 +67,23 @@ fn random_pair(rng: &mut Rng, h: u32, w: u32) -> (Vec<f64>, Vec<f64>) {
     (a, b)
 }
 
+/// Both convolution paths (the shared-memory tile, a GPU's, and `conv_rows`, a CPU device's):
+/// widths that leave partial row segments and tiles, layers narrower than a workgroup's lanes.
 #[test]
 fn gpu_matches_the_cpu_twin_at_sizes_off_the_tile_grid() {
     let dev = device();
     let mut rng = Rng::new(11);
-    for (net, h, w) in [(LpipsNet::Vgg, 37, 53), (LpipsNet::Alex, 47, 63), (LpipsNet::Vgg, 16, 16)] {
+    for (net, h, w) in [(LpipsNet::Vgg, 37, 53), (LpipsNet::Alex, 47, 63), (LpipsNet::Vgg, 16, 16), (LpipsNet::Vgg, 21, 70)] {
         let wt = LpipsWeights::random(net, 5);
         let (a, b) = random_pair(&mut rng, h, w);
         let (v_cpu, g_cpu) = lpips(&wt.to_cpu(), &a, &b, h, w);
-        let (v_gpu, g_gpu) = gpu(&dev, &wt, &a, &b, h, w);
         assert!(v_cpu > 1e-3, "{net:?}: a distance of {v_cpu} tests nothing");
-        assert!(((v_gpu - v_cpu) / v_cpu).abs() < 1e-4, "{net:?} {h}x{w}: {v_gpu} vs {v_cpu}");
-        let e = rel_err_norm(&g_gpu, &g_cpu);
-        assert!(e < 1e-3, "{net:?} {h}x{w}: gradient error {e:.3e}");
+        for rows in [false, true] {
+            let (v_gpu, g_gpu) = gpu_with(Lpips::new(&dev, &wt, w, h).unwrap().with_row_kernel(rows), &dev, &a, &b, h, w);
+            assert!(((v_gpu - v_cpu) / v_cpu).abs() < 1e-4, "{net:?} {h}x{w} rows {rows}: {v_gpu} vs {v_cpu}");
+            let e = rel_err_norm(&g_gpu, &g_cpu);
+            assert!(e < 1e-3, "{net:?} {h}x{w} rows {rows}: gradient error {e:.3e}");
+        }
     }
     assert_clean(&dev);
 }

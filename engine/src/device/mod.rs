@@ -67,6 +67,8 @@ pub struct DeviceInfo {
     pub max_shared_memory: u32,
     pub max_allocation: u64,
     pub subgroup_size: u32,
+    /// Subgroup broadcasts and votes (ballot and vote operations) in compute shaders.
+    pub subgroup_broadcast: bool,
     /// Float atomic add on buffers is enabled (VK_EXT_shader_atomic_float).
     pub float_atomics: bool,
     /// Kernels that have one take their layout for CPU devices (software Vulkan: invocations

@@ -67,6 +67,8 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         max_shared_memory: p.limits.max_compute_shared_memory_size,
         max_allocation: maint3.max_memory_allocation_size,
         subgroup_size: subgroup.subgroup_size,
+        subgroup_broadcast: subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
+            && subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::BALLOT | vk::SubgroupFeatureFlags::VOTE),
         float_atomics: false,
         cpu_layouts: p.device_type == vk::PhysicalDeviceType::CPU,
     }

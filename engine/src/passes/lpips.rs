@@ -8,7 +8,7 @@ use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::lpips::{Layer, LpipsNet};
 use persona_kernels::{
-    self as k, ConvBwdPush, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
+    self as k, ConvBwdPush, ConvRowsPush, ConvRowsSpec, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
 };
 
 pub use super::lpips_weights::LpipsWeights;
@@ -54,6 +54,9 @@ pub struct Lpips {
     partial: Buffer,
     /// [1] f32 the distance, after the recording ran.
     value: Buffer,
+    /// Stride-1 "same" convolutions (forward and input gradient) through `conv_rows`, the
+    /// register tile for CPU devices, instead of the shared-memory tile.
+    rows: bool,
 }
 
 /// The wide tile (128 rows) for products of more than 64 rows, else the narrow one (32): a
@@ -141,7 +144,35 @@ impl Lpips {
             partial: Buffer::new(dev, "lpips.partial", 2 * (tap_px.div_ceil(4096) * 4).next_multiple_of(16))?,
             value: Buffer::new(dev, "lpips.value", 16)?,
             layers,
+            rows: dev.info().cpu_layouts,
         })
+    }
+
+    /// The same LPIPS with the stride-1 convolutions on `conv_rows` (the default on a CPU
+    /// device) or on the shared-memory tile (a GPU's): both give the same values, so tests run
+    /// both on any device.
+    pub fn with_row_kernel(mut self, rows: bool) -> Lpips {
+        self.rows = rows;
+        self
+    }
+
+    /// Whether `conv_rows` takes a convolution of this shape producing `channels` channels:
+    /// stride 1, output the input's size, channels in whole workgroups, and a device whose
+    /// subgroups broadcast and divide a workgroup's channels (each lane loads one weight in
+    /// SG).
+    fn rows_take(&self, c: &persona_kernels::lpips::ConvShape, channels: u32) -> bool {
+        let i = self.dev.info();
+        let mr = k::CONV_ROWS.items_per_group[1];
+        self.rows && i.subgroup_broadcast && i.subgroup_size > 0 && mr % i.subgroup_size == 0
+            && c.stride == 1 && 2 * c.pad + 1 == c.ksize && channels % mr == 0
+    }
+
+    /// Records `conv_rows` over `push.batch` images (`new` has checked that the layer's
+    /// dispatch fits: the shared-memory tile needs more workgroups than this one).
+    fn record_rows(&self, rec: &mut Recorder, push: ConvRowsPush, ksize: u32) -> Result<()> {
+        let segs = push.width.div_ceil(k::consts::conv_rows::NP) * push.height * push.batch;
+        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size };
+        rec.dispatch_kernel(&k::CONV_ROWS, &push, &spec, (segs, push.cout))
     }
 
     pub fn net(&self) -> LpipsNet {
@@ -220,7 +251,15 @@ impl Lpips {
                         batch: 2, cin: ci, cout: co, height: h, width: w, out_h: ho, out_w: wo, ksize: c.ksize, stride: c.stride, pad: c.pad,
                     };
                     rec.stage("conv_fwd");
-                    rec.dispatch_kernel(conv_kernel(co, &k::CONV_FWD, &k::CONV_FWD_NARROW), &push, &Default::default(), (2 * ho * wo, co))?;
+                    if self.rows_take(&c, co) {
+                        let push = ConvRowsPush {
+                            input_: x.gpu(), weight: g.weight.gpu(), bias: g.bias.gpu(), act: Default::default(), output_: out.gpu(),
+                            batch: 2, cin: ci, cout: co, height: h, width: w, pad: c.pad, flip: 0, bias_relu: 1, accumulate: 0, mask: 0,
+                        };
+                        self.record_rows(rec, push, c.ksize)?;
+                    } else {
+                        rec.dispatch_kernel(conv_kernel(co, &k::CONV_FWD, &k::CONV_FWD_NARROW), &push, &Default::default(), (2 * ho * wo, co))?;
+                    }
                     x = out;
                 }
                 Layer::Pool { ksize, stride } => {
@@ -267,9 +306,19 @@ impl Lpips {
                         accumulate: after_tap as u32, mask: relu_input as u32, _pad: 0,
                     };
                     rec.stage("conv_bwd");
-                    // The first layer (3 channels) without a tile; the others on the tile.
-                    let kernel = if ci <= 4 { &k::CONV_BWD_DIRECT } else { conv_kernel(ci, &k::CONV_BWD, &k::CONV_BWD_NARROW) };
-                    rec.dispatch_kernel(kernel, &push, &Default::default(), (h * w, ci))?;
+                    if ci > 4 && self.rows_take(&c, ci) {
+                        // The transposed convolution: the output's gradient convolved with the
+                        // flipped taps, channels swapped (weight_t's layout).
+                        let push = ConvRowsPush {
+                            input_: grad_of_output(li).gpu(), weight: self.convs[l.conv].weight_t.gpu(), bias: Default::default(), act: input.gpu(), output_: grad_in.gpu(),
+                            batch: 1, cin: co, cout: ci, height: h, width: w, pad: c.ksize - 1 - c.pad, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32,
+                        };
+                        self.record_rows(rec, push, c.ksize)?;
+                    } else {
+                        // The first layer (3 channels) without a tile; the others on the tile.
+                        let kernel = if ci <= 4 { &k::CONV_BWD_DIRECT } else { conv_kernel(ci, &k::CONV_BWD, &k::CONV_BWD_NARROW) };
+                        rec.dispatch_kernel(kernel, &push, &Default::default(), (h * w, ci))?;
+                    }
                 }
                 Layer::Pool { ksize, stride } => {
                     let push = MaxpoolBwdPush {

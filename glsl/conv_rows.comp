@@ -1,0 +1,121 @@
+#version 460
+//! conv_rows: one invocation computes a stride-1 convolution for NP (16) consecutive pixels of
+//! one output row and MR (32) channels, out[co, y, x] = sum over (ci, ky, kx) of
+//! W[co, ci, ky, kx] in[ci, y + ky - pad, x + kx - pad] (zero padding), then, as asked, the
+//! bias and a ReLU (LPIPS's forward) or the value already in `out` and a ReLU mask (LPIPS's
+//! backward: the input gradient of a stride-1 layer is this convolution of the output's
+//! gradient with the taps flipped, `flip`, and the channels swapped, which `weight_t` already is).
+//! The register tile for CPU devices (llvmpipe), where every load whose address is not built
+//! from constants and push constants alone is a loop over the lanes (Mesa 22.3), about as
+//! costly as forty multiply-adds: every invocation of a workgroup works on the same channels,
+//! so per (ci, ky) each lane loads one of the KS x MR weights in SG and the subgroup shares
+//! them by broadcasts at constant lanes (one load serves SG lanes), and one row of NP + KS - 1
+//! input values serves KS x NP x MR multiply-adds from registers. A GPU keeps the
+//! shared-memory tile (`conv_fwd`, `conv_bwd`): 512 accumulators per invocation would spill there.
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_KHR_shader_subgroup_ballot : require
+#extension GL_KHR_shader_subgroup_vote : require
+#include "common/buffers.glsl"
+
+layout(local_size_x = 64) in;
+
+layout(constant_id = 0) const uint KS = 3u;   // kernel size (taps per row)
+layout(constant_id = 1) const uint SG = 8u;   // subgroup size, dividing MR
+
+const uint NP = 16u;                          // output pixels of a row per invocation
+const uint MR = 32u;                          // output channels per workgroup
+const uint MQ = MR / 4u;
+const uint ITEMS_PER_GROUP = 64u;             // row segments of NP pixels per workgroup
+const uint ITEMS_PER_GROUP_Y = MR;
+
+layout(push_constant, scalar) uniform Push {
+    F32In  input_;     // [B, Cin, H, W] f32
+    F32In  weight;     // [Cin*KS*KS, Cout] f32: W[co, ci, ky, kx] at ((ci*KS + ky)*KS + kx)*Cout + co
+    F32In  bias;       // [Cout] f32 (bias = 1)
+    F32In  act;        // [B, Cout, H, W] f32 (mask = 1): where it is <= 0 the result is 0
+    F32Buf output_;    // out [B, Cout, H, W] f32
+    uint batch;
+    uint cin;
+    uint cout;         // a multiple of MR
+    uint height;       // of the input and the output (stride 1, same padding)
+    uint width;
+    uint pad;
+    uint flip;         // 1: tap (ky, kx) reads weight (KS-1-ky, KS-1-kx)
+    uint bias_relu;    // 1: out = max(0, acc + bias)
+    uint accumulate;   // 1: acc plus the value already in out
+    uint mask;         // 1: zero where act <= 0
+} pc;
+
+void main() {
+    uint segs = (pc.width + NP - 1u) / NP;
+    uint s = gl_WorkGroupID.x * 64u + gl_LocalInvocationID.x;
+    uint total = pc.batch * pc.height * segs;
+    // Lanes past the end compute a clamped segment and store nothing: their subgroup's other
+    // lanes need their share of the weights.
+    bool live = s < total;
+    // A subgroup with no live lane leaves as a whole (the broadcasts need only their own
+    // subgroup's lanes): the deepest layers have fewer segments than a workgroup has lanes.
+    if (subgroupAll(!live)) return;
+    s = min(s, total - 1u);
+    uint b = s / (pc.height * segs), r = s % (pc.height * segs);
+    uint y = r / segs, x0 = (r % segs) * NP;
+    uint m0 = gl_WorkGroupID.y * MR;
+    uint plane = pc.height * pc.width;
+    uint in_base = b * pc.cin * plane;
+
+    vec4 acc[NP * MQ];
+    [[unroll]] for (uint j = 0u; j < NP * MQ; j++) acc[j] = vec4(0.0);
+
+    // The input columns this segment reads: x0 - pad .. x0 - pad + NP + KS - 2, clamped for a
+    // safe address and weighted 0 outside the image.
+    uint cols[NP + KS - 1u];
+    float inside[NP + KS - 1u];
+    [[unroll]] for (uint p = 0u; p < NP + KS - 1u; p++) {
+        int ix = int(x0 + p) - int(pc.pad);
+        inside[p] = (ix >= 0 && ix < int(pc.width)) ? 1.0 : 0.0;
+        cols[p] = uint(clamp(ix, 0, int(pc.width) - 1));
+    }
+    for (uint ci = 0u; ci < pc.cin; ci++) {
+        for (uint ky = 0u; ky < KS; ky++) {
+            int iy = int(y + ky) - int(pc.pad);
+            float row_in = (iy >= 0 && iy < int(pc.height)) ? 1.0 : 0.0;
+            uint row = in_base + ci * plane + uint(clamp(iy, 0, int(pc.height) - 1)) * pc.width;
+            float v[NP + KS - 1u];
+            [[unroll]] for (uint p = 0u; p < NP + KS - 1u; p++) v[p] = pc.input_.v[row + cols[p]] * (inside[p] * row_in);
+            // The KS x MR weights of (ci, ky): each lane loads one in SG (one load serves
+            // the subgroup) and broadcasts them at constant lanes.
+            uint wy = pc.flip != 0u ? KS - 1u - ky : ky;
+            float wl[KS * MR / SG];
+            [[unroll]] for (uint j = 0u; j < KS * MR / SG; j++) {
+                uint kx = (j * SG) / MR, wx = pc.flip != 0u ? KS - 1u - kx : kx;
+                wl[j] = pc.weight.v[((ci * KS + wy) * KS + wx) * pc.cout + m0 + (j * SG) % MR + gl_SubgroupInvocationID];
+            }
+            [[unroll]] for (uint kx = 0u; kx < KS; kx++) {
+                [[unroll]] for (uint q = 0u; q < MQ; q++) {
+                    uint e = kx * MR + 4u * q;
+                    vec4 w = vec4(subgroupBroadcast(wl[e / SG], e % SG), subgroupBroadcast(wl[(e + 1u) / SG], (e + 1u) % SG),
+                                  subgroupBroadcast(wl[(e + 2u) / SG], (e + 2u) % SG), subgroupBroadcast(wl[(e + 3u) / SG], (e + 3u) % SG));
+                    [[unroll]] for (uint p = 0u; p < NP; p++) acc[p * MQ + q] = fma(w, vec4(v[p + kx]), acc[p * MQ + q]);
+                }
+            }
+        }
+    }
+
+    if (!live) return;
+    [[unroll]] for (uint q = 0u; q < MQ; q++) {
+        [[unroll]] for (uint c = 0u; c < 4u; c++) {
+            uint co = m0 + 4u * q + c;
+            float bias = 0.0;
+            if (pc.bias_relu != 0u) bias = pc.bias.v[co];
+            uint at = (b * pc.cout + co) * plane + y * pc.width + x0;
+            [[unroll]] for (uint p = 0u; p < NP; p++) {
+                if (x0 + p >= pc.width) break;
+                float o = acc[p * MQ + q][c];
+                if (pc.bias_relu != 0u) o = max(0.0, o + bias);
+                if (pc.accumulate != 0u) o += pc.output_.v[at + p];
+                if (pc.mask != 0u && !(pc.act.v[at + p] > 0.0)) o = 0.0;
+                pc.output_.v[at + p] = o;
+            }
+        }
+    }
+}
