@@ -20,10 +20,15 @@
 layout(local_size_x = 64) in;
 
 layout(constant_id = 0) const uint KS = 3u;   // kernel size (taps per row)
-layout(constant_id = 1) const uint SG = 8u;   // subgroup size, dividing MR
+layout(constant_id = 1) const uint SG = 8u;   // subgroup size
 
 const uint NP = 16u;                          // output pixels of a row per invocation
-const uint MR = 32u;                          // output channels per workgroup
+#ifdef CONV_NARROW
+const uint MR = 4u;                           // output channels per workgroup
+#else
+const uint MR = 32u;
+#endif
+const uint WL = (KS * MR + SG - 1u) / SG;     // weight loads per lane per (ci, ky)
 const uint MQ = MR / 4u;
 const uint ITEMS_PER_GROUP = 64u;             // row segments of NP pixels per workgroup
 const uint ITEMS_PER_GROUP_Y = MR;
@@ -36,7 +41,7 @@ layout(push_constant, scalar) uniform Push {
     F32Buf output_;    // out [B, Cout, H, W] f32
     uint batch;
     uint cin;
-    uint cout;         // a multiple of MR
+    uint cout;
     uint height;       // of the input and the output (stride 1, same padding)
     uint width;
     uint pad;
@@ -82,13 +87,16 @@ void main() {
             uint row = in_base + ci * plane + uint(clamp(iy, 0, int(pc.height) - 1)) * pc.width;
             float v[NP + KS - 1u];
             [[unroll]] for (uint p = 0u; p < NP + KS - 1u; p++) v[p] = pc.input_.v[row + cols[p]] * (inside[p] * row_in);
-            // The KS x MR weights of (ci, ky): each lane loads one in SG (one load serves
-            // the subgroup) and broadcasts them at constant lanes.
+            // The KS x MR weights of (ci, ky): each lane loads one in SG (weight e = tap * MR
+            // + channel at lane e % SG of load e / SG; one load serves the subgroup) and the
+            // subgroup shares them by broadcasts at constant lanes. Channels past cout are
+            // read clamped and never stored.
             uint wy = pc.flip != 0u ? KS - 1u - ky : ky;
-            float wl[KS * MR / SG];
-            [[unroll]] for (uint j = 0u; j < KS * MR / SG; j++) {
-                uint kx = (j * SG) / MR, wx = pc.flip != 0u ? KS - 1u - kx : kx;
-                wl[j] = pc.weight.v[((ci * KS + wy) * KS + wx) * pc.cout + m0 + (j * SG) % MR + gl_SubgroupInvocationID];
+            float wl[WL];
+            [[unroll]] for (uint j = 0u; j < WL; j++) {
+                uint e = min(j * SG + gl_SubgroupInvocationID, KS * MR - 1u);
+                uint kx = e / MR, wx = pc.flip != 0u ? KS - 1u - kx : kx;
+                wl[j] = pc.weight.v[((ci * KS + wy) * KS + wx) * pc.cout + min(m0 + e % MR, pc.cout - 1u)];
             }
             [[unroll]] for (uint kx = 0u; kx < KS; kx++) {
                 [[unroll]] for (uint q = 0u; q < MQ; q++) {
@@ -105,6 +113,7 @@ void main() {
     [[unroll]] for (uint q = 0u; q < MQ; q++) {
         [[unroll]] for (uint c = 0u; c < 4u; c++) {
             uint co = m0 + 4u * q + c;
+            if (co >= pc.cout) break;
             float bias = 0.0;
             if (pc.bias_relu != 0u) bias = pc.bias.v[co];
             uint at = (b * pc.cout + co) * plane + y * pc.width + x0;

@@ -26,6 +26,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("conv_fwd", "conv_fwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_direct", "CONV_DIRECT"),
+    ("conv_rows", "conv_rows_narrow", "CONV_NARROW"),
 ];
 
 fn main() {

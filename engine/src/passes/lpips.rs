@@ -156,23 +156,23 @@ impl Lpips {
         self
     }
 
-    /// Whether `conv_rows` takes a convolution of this shape producing `channels` channels:
-    /// stride 1, output the input's size, channels in whole workgroups, and a device whose
-    /// subgroups broadcast and divide a workgroup's channels (each lane loads one weight in
-    /// SG).
-    fn rows_take(&self, c: &persona_kernels::lpips::ConvShape, channels: u32) -> bool {
+    /// The `conv_rows` kernel for a convolution of this shape producing `channels` channels,
+    /// if it takes it: stride 1, output the input's size, on a device whose subgroups
+    /// broadcast; the narrow variant (4 channels per workgroup) for channel counts that are
+    /// not whole workgroups of 32 (the first layer's input gradient: 3).
+    fn rows_kernel(&self, c: &persona_kernels::lpips::ConvShape, channels: u32) -> Option<&'static Kernel> {
         let i = self.dev.info();
-        let mr = k::CONV_ROWS.items_per_group[1];
-        self.rows && i.subgroup_broadcast && i.subgroup_size > 0 && mr % i.subgroup_size == 0
-            && c.stride == 1 && 2 * c.pad + 1 == c.ksize && channels % mr == 0
+        let fits = self.rows && i.subgroup_broadcast && i.subgroup_size > 0 && c.stride == 1 && 2 * c.pad + 1 == c.ksize;
+        let wide = channels % k::CONV_ROWS.items_per_group[1] == 0;
+        fits.then_some(if wide { &k::CONV_ROWS } else { &k::CONV_ROWS_NARROW })
     }
 
-    /// Records `conv_rows` over `push.batch` images (`new` has checked that the layer's
-    /// dispatch fits: the shared-memory tile needs more workgroups than this one).
-    fn record_rows(&self, rec: &mut Recorder, push: ConvRowsPush, ksize: u32) -> Result<()> {
+    /// Records a `conv_rows` kernel over `push.batch` images (`new` has checked that the
+    /// layer's dispatch fits: the shared-memory tile needs more workgroups than this one).
+    fn record_rows(&self, rec: &mut Recorder, kernel: &Kernel, push: ConvRowsPush, ksize: u32) -> Result<()> {
         let segs = push.width.div_ceil(k::consts::conv_rows::NP) * push.height * push.batch;
         let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size };
-        rec.dispatch_kernel(&k::CONV_ROWS, &push, &spec, (segs, push.cout))
+        rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
 
     pub fn net(&self) -> LpipsNet {
@@ -251,12 +251,12 @@ impl Lpips {
                         batch: 2, cin: ci, cout: co, height: h, width: w, out_h: ho, out_w: wo, ksize: c.ksize, stride: c.stride, pad: c.pad,
                     };
                     rec.stage("conv_fwd");
-                    if self.rows_take(&c, co) {
+                    if let Some(kernel) = self.rows_kernel(&c, co) {
                         let push = ConvRowsPush {
                             input_: x.gpu(), weight: g.weight.gpu(), bias: g.bias.gpu(), act: Default::default(), output_: out.gpu(),
                             batch: 2, cin: ci, cout: co, height: h, width: w, pad: c.pad, flip: 0, bias_relu: 1, accumulate: 0, mask: 0,
                         };
-                        self.record_rows(rec, push, c.ksize)?;
+                        self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
                         rec.dispatch_kernel(conv_kernel(co, &k::CONV_FWD, &k::CONV_FWD_NARROW), &push, &Default::default(), (2 * ho * wo, co))?;
                     }
@@ -306,16 +306,16 @@ impl Lpips {
                         accumulate: after_tap as u32, mask: relu_input as u32, _pad: 0,
                     };
                     rec.stage("conv_bwd");
-                    if ci > 4 && self.rows_take(&c, ci) {
+                    if let Some(kernel) = self.rows_kernel(&c, ci) {
                         // The transposed convolution: the output's gradient convolved with the
                         // flipped taps, channels swapped (weight_t's layout).
                         let push = ConvRowsPush {
                             input_: grad_of_output(li).gpu(), weight: self.convs[l.conv].weight_t.gpu(), bias: Default::default(), act: input.gpu(), output_: grad_in.gpu(),
                             batch: 1, cin: co, cout: ci, height: h, width: w, pad: c.ksize - 1 - c.pad, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32,
                         };
-                        self.record_rows(rec, push, c.ksize)?;
+                        self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
-                        // The first layer (3 channels) without a tile; the others on the tile.
+                        // A first layer (3 channels) without a tile; the others on the tile.
                         let kernel = if ci <= 4 { &k::CONV_BWD_DIRECT } else { conv_kernel(ci, &k::CONV_BWD, &k::CONV_BWD_NARROW) };
                         rec.dispatch_kernel(kernel, &push, &Default::default(), (h * w, ci))?;
                     }
