@@ -21,6 +21,8 @@ layout(local_size_x = 64) in;
 
 layout(constant_id = 0) const uint KS = 3u;   // kernel size (taps per row)
 layout(constant_id = 1) const uint SG = 8u;   // subgroup size
+layout(constant_id = 2) const uint PAIRS = 0u; // 1: the width is even; inputs are loaded two at a time
+layout(constant_id = 3) const uint WPAIRS = 0u; // 1: cout is even; weights are loaded two at a time
 
 const uint NP = 16u;                          // output pixels of a row per invocation
 #ifdef CONV_NARROW
@@ -29,6 +31,15 @@ const uint MR = 4u;                           // output channels per workgroup
 const uint MR = 32u;
 #endif
 const uint WL = (KS * MR + SG - 1u) / SG;     // weight loads per lane per (ci, ky)
+const uint WL2 = (KS * MR / 2u + SG - 1u) / SG; // the same, two weights a load (MR is even)
+const uint PAD = (KS - 1u) / 2u;              // "same" padding
+const uint NV = NP + KS - 1u;                 // input values per (ci, ky)
+const uint ODD = PAD % 2u;                    // the first value's place in its pair
+const uint NPAIR = (ODD + NV + 1u) / 2u;
+
+// Two floats as one 64-bit load: Mesa 22.3's lavapipe loads per lane and component, so this
+// halves the input's loads.
+layout(buffer_reference, scalar, buffer_reference_align = 8) readonly buffer Pairs { uint64_t v[]; };
 const uint MQ = MR / 4u;
 const uint ITEMS_PER_GROUP = 64u;             // row segments of NP pixels per workgroup
 const uint ITEMS_PER_GROUP_Y = MR;
@@ -44,12 +55,26 @@ layout(push_constant, scalar) uniform Push {
     uint cout;
     uint height;       // of the input and the output (stride 1, same padding)
     uint width;
-    uint pad;
+    uint pad;          // (KS - 1) / 2
     uint flip;         // 1: tap (ky, kx) reads weight (KS-1-ky, KS-1-kx)
     uint bias_relu;    // 1: out = max(0, acc + bias)
     uint accumulate;   // 1: acc plus the value already in out
     uint mask;         // 1: zero where act <= 0
 } pc;
+
+// This lane's share of the weights of one (ci, ky).
+float wl[WL];
+float wa[WL2], wb[WL2];
+
+// Weight e (= tap * MR + channel) of the current (ci, ky), from the lane that loaded it (e is
+// a constant once the loops unroll).
+float weight(uint e) {
+    if (WPAIRS == 1u) {
+        uint h = e / 2u;
+        return subgroupBroadcast(e % 2u == 0u ? wa[h / SG] : wb[h / SG], h % SG);
+    }
+    return subgroupBroadcast(wl[e / SG], e % SG);
+}
 
 void main() {
     uint segs = (pc.width + NP - 1u) / NP;
@@ -71,38 +96,60 @@ void main() {
     vec4 acc[NP * MQ];
     [[unroll]] for (uint j = 0u; j < NP * MQ; j++) acc[j] = vec4(0.0);
 
-    // The input columns this segment reads: x0 - pad .. x0 - pad + NP + KS - 2, clamped for a
-    // safe address and weighted 0 outside the image.
-    uint cols[NP + KS - 1u];
-    float inside[NP + KS - 1u];
-    [[unroll]] for (uint p = 0u; p < NP + KS - 1u; p++) {
-        int ix = int(x0 + p) - int(pc.pad);
+    // The input columns this segment reads: x0 - PAD .. x0 - PAD + NV - 1 (with PAIRS, the
+    // pairs from the even column at or before x0 - PAD), clamped for a safe address and
+    // weighted 0 outside the image (with an even width a pair is all inside or all outside).
+    const uint NC = PAIRS == 1u ? NPAIR : NV;
+    uint cols[NC];
+    float inside[NC];
+    [[unroll]] for (uint p = 0u; p < NC; p++) {
+        int ix = PAIRS == 1u ? int(x0) - int(PAD + ODD) + 2 * int(p) : int(x0 + p) - int(PAD);
         inside[p] = (ix >= 0 && ix < int(pc.width)) ? 1.0 : 0.0;
         cols[p] = uint(clamp(ix, 0, int(pc.width) - 1));
     }
+    Pairs pairs = Pairs(uint64_t(pc.input_));
+    Pairs wpairs = Pairs(uint64_t(pc.weight));
     for (uint ci = 0u; ci < pc.cin; ci++) {
         for (uint ky = 0u; ky < KS; ky++) {
-            int iy = int(y + ky) - int(pc.pad);
+            int iy = int(y + ky) - int(PAD);
             float row_in = (iy >= 0 && iy < int(pc.height)) ? 1.0 : 0.0;
             uint row = in_base + ci * plane + uint(clamp(iy, 0, int(pc.height) - 1)) * pc.width;
-            float v[NP + KS - 1u];
-            [[unroll]] for (uint p = 0u; p < NP + KS - 1u; p++) v[p] = pc.input_.v[row + cols[p]] * (inside[p] * row_in);
+            float v[NV];
+            if (PAIRS == 1u) {
+                [[unroll]] for (uint p = 0u; p < NPAIR; p++) {
+                    uvec2 u = unpackUint2x32(pairs.v[(row + cols[p]) / 2u]);
+                    float m = inside[p] * row_in;
+                    if (2u * p >= ODD && 2u * p - ODD < NV) v[2u * p - ODD] = uintBitsToFloat(u.x) * m;
+                    if (2u * p + 1u - ODD < NV) v[2u * p + 1u - ODD] = uintBitsToFloat(u.y) * m;
+                }
+            } else {
+                [[unroll]] for (uint p = 0u; p < NV; p++) v[p] = pc.input_.v[row + cols[p]] * (inside[p] * row_in);
+            }
             // The KS x MR weights of (ci, ky): each lane loads one in SG (weight e = tap * MR
-            // + channel at lane e % SG of load e / SG; one load serves the subgroup) and the
-            // subgroup shares them by broadcasts at constant lanes. Channels past cout are
-            // read clamped and never stored.
+            // + channel at lane e % SG of load e / SG; with WPAIRS, pair e / 2 at lane
+            // (e / 2) % SG of load e / 2 / SG), so one load serves the subgroup, which shares
+            // them by broadcasts at constant lanes. Channels past cout are read clamped and
+            // never stored.
             uint wy = pc.flip != 0u ? KS - 1u - ky : ky;
-            float wl[WL];
-            [[unroll]] for (uint j = 0u; j < WL; j++) {
-                uint e = min(j * SG + gl_SubgroupInvocationID, KS * MR - 1u);
-                uint kx = e / MR, wx = pc.flip != 0u ? KS - 1u - kx : kx;
-                wl[j] = pc.weight.v[((ci * KS + wy) * KS + wx) * pc.cout + min(m0 + e % MR, pc.cout - 1u)];
+            if (WPAIRS == 1u) {
+                [[unroll]] for (uint j = 0u; j < WL2; j++) {
+                    uint e = 2u * min(j * SG + gl_SubgroupInvocationID, KS * MR / 2u - 1u);
+                    uint kx = e / MR, wx = pc.flip != 0u ? KS - 1u - kx : kx;
+                    uvec2 u = unpackUint2x32(wpairs.v[(((ci * KS + wy) * KS + wx) * pc.cout + m0 + e % MR) / 2u]);
+                    wa[j] = uintBitsToFloat(u.x);
+                    wb[j] = uintBitsToFloat(u.y);
+                }
+            } else {
+                [[unroll]] for (uint j = 0u; j < WL; j++) {
+                    uint e = min(j * SG + gl_SubgroupInvocationID, KS * MR - 1u);
+                    uint kx = e / MR, wx = pc.flip != 0u ? KS - 1u - kx : kx;
+                    wl[j] = pc.weight.v[((ci * KS + wy) * KS + wx) * pc.cout + min(m0 + e % MR, pc.cout - 1u)];
+                }
             }
             [[unroll]] for (uint kx = 0u; kx < KS; kx++) {
                 [[unroll]] for (uint q = 0u; q < MQ; q++) {
                     uint e = kx * MR + 4u * q;
-                    vec4 w = vec4(subgroupBroadcast(wl[e / SG], e % SG), subgroupBroadcast(wl[(e + 1u) / SG], (e + 1u) % SG),
-                                  subgroupBroadcast(wl[(e + 2u) / SG], (e + 2u) % SG), subgroupBroadcast(wl[(e + 3u) / SG], (e + 3u) % SG));
+                    vec4 w = vec4(weight(e), weight(e + 1u), weight(e + 2u), weight(e + 3u));
                     [[unroll]] for (uint p = 0u; p < NP; p++) acc[p * MQ + q] = fma(w, vec4(v[p + kx]), acc[p * MQ + q]);
                 }
             }

@@ -171,7 +171,7 @@ impl Lpips {
     /// layer's dispatch fits: the shared-memory tile needs more workgroups than this one).
     fn record_rows(&self, rec: &mut Recorder, kernel: &Kernel, push: ConvRowsPush, ksize: u32) -> Result<()> {
         let segs = push.width.div_ceil(k::consts::conv_rows::NP) * push.height * push.batch;
-        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size };
+        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs: (push.width % 2 == 0) as u32, wpairs: (push.cout % 2 == 0) as u32 };
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
 
