@@ -1,17 +1,19 @@
 #version 460
 //! conv_rows: one invocation computes a stride-1 convolution for NP (16) consecutive pixels of
-//! one output row and MR (32) channels, out[co, y, x] = sum over (ci, ky, kx) of
-//! W[co, ci, ky, kx] in[ci, y + ky - pad, x + kx - pad] (zero padding), then, as asked, the
-//! bias and a ReLU (LPIPS's forward) or the value already in `out` and a ReLU mask (LPIPS's
-//! backward: the input gradient of a stride-1 layer is this convolution of the output's
-//! gradient with the taps flipped, `flip`, and the channels swapped, which `weight_t` already is).
+//! one output row and MR (32; 4 in conv_rows_narrow) channels, out[co, y, x] = sum over
+//! (ci, ky, kx) of W[co, ci, ky, kx] in[ci, y + ky - PAD, x + kx - PAD] (zero padding,
+//! PAD = (KS - 1) / 2: the output has the input's size), then, as asked, the bias and a ReLU
+//! (LPIPS's forward) or the value already in `out` and a ReLU mask (LPIPS's backward: the input
+//! gradient of a stride-1 layer is this convolution of the output's gradient with the taps
+//! flipped, `flip`, and the channels swapped, which `weight_t` already is).
 //! The register tile for CPU devices (llvmpipe), where every load whose address is not built
 //! from constants and push constants alone is a loop over the lanes (Mesa 22.3), about as
 //! costly as forty multiply-adds: every invocation of a workgroup works on the same channels,
-//! so per (ci, ky) each lane loads one of the KS x MR weights in SG and the subgroup shares
+//! so per (ci, ky) each lane loads its share of the KS x MR weights and the subgroup shares
 //! them by broadcasts at constant lanes (one load serves SG lanes), and one row of NP + KS - 1
-//! input values serves KS x NP x MR multiply-adds from registers. A GPU keeps the
-//! shared-memory tile (`conv_fwd`, `conv_bwd`): 512 accumulators per invocation would spill there.
+//! input values serves KS x NP x MR multiply-adds from registers; where widths and channel
+//! counts are even, two floats come in one 64-bit load. A GPU keeps the shared-memory tile
+//! (`conv_fwd`, `conv_bwd`): 512 accumulators per invocation would spill there.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_ballot : require
 #extension GL_KHR_shader_subgroup_vote : require
@@ -55,11 +57,11 @@ layout(push_constant, scalar) uniform Push {
     uint cout;
     uint height;       // of the input and the output (stride 1, same padding)
     uint width;
-    uint pad;          // (KS - 1) / 2
     uint flip;         // 1: tap (ky, kx) reads weight (KS-1-ky, KS-1-kx)
     uint bias_relu;    // 1: out = max(0, acc + bias)
     uint accumulate;   // 1: acc plus the value already in out
     uint mask;         // 1: zero where act <= 0
+    uint _pad;
 } pc;
 
 // This lane's share of the weights of one (ci, ky).

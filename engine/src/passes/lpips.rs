@@ -254,7 +254,7 @@ impl Lpips {
                     if let Some(kernel) = self.rows_kernel(&c, co) {
                         let push = ConvRowsPush {
                             input_: x.gpu(), weight: g.weight.gpu(), bias: g.bias.gpu(), act: Default::default(), output_: out.gpu(),
-                            batch: 2, cin: ci, cout: co, height: h, width: w, pad: c.pad, flip: 0, bias_relu: 1, accumulate: 0, mask: 0,
+                            batch: 2, cin: ci, cout: co, height: h, width: w, flip: 0, bias_relu: 1, accumulate: 0, mask: 0, _pad: 0,
                         };
                         self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
@@ -311,7 +311,7 @@ impl Lpips {
                         // flipped taps, channels swapped (weight_t's layout).
                         let push = ConvRowsPush {
                             input_: grad_of_output(li).gpu(), weight: self.convs[l.conv].weight_t.gpu(), bias: Default::default(), act: input.gpu(), output_: grad_in.gpu(),
-                            batch: 1, cin: co, cout: ci, height: h, width: w, pad: c.ksize - 1 - c.pad, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32,
+                            batch: 1, cin: co, cout: ci, height: h, width: w, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32, _pad: 0,
                         };
                         self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
