@@ -19,11 +19,6 @@ const uint C4 = CHUNK / 4u;
 // 0: B is features b_off.., 1: ones (b_n = 1), 2: one-hot of the dominant joint (b_n = 22).
 layout(constant_id = 0) const uint MODE = 0u;
 layout(constant_id = 1) const uint MR = 16u;        // rows of A per invocation, 1..16 (the one-hot mode's sums hold 16 x 22)
-// 1: the batch has an even count; B is read two values at a time (one 64-bit load: Mesa 22.3's
-// lavapipe loads per lane and component, so this halves B's loads).
-layout(constant_id = 2) const uint PAIRS = 0u;
-
-layout(buffer_reference, scalar, buffer_reference_align = 8) readonly buffer Pairs { uint64_t v[]; };
 
 layout(push_constant, scalar) uniform Push {
     F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
@@ -88,16 +83,7 @@ void main() {
         [[unroll]] for (uint k = 0u; k < C4; k++) {
             uint b = b0 + 4u * k;
             vec4 bv = vec4(1.0);
-            if (MODE == 0u && PAIRS == 1u) {
-                // base and b are even; past the end A is 0, so B may be read clamped to the
-                // last pair.
-                Pairs pairs = Pairs(uint64_t(pc.rows));
-                uvec2 lo = unpackUint2x32(pairs.v[(base + min(b, last - 1u)) / 2u]);
-                uvec2 hi = unpackUint2x32(pairs.v[(base + min(b + 2u, last - 1u)) / 2u]);
-                bv = uintBitsToFloat(uvec4(lo, hi));
-            } else if (MODE == 0u) {
-                bv = vec4(pc.rows.v[base + min(b, last)], pc.rows.v[base + min(b + 1u, last)], pc.rows.v[base + min(b + 2u, last)], pc.rows.v[base + min(b + 3u, last)]);
-            }
+            if (MODE == 0u) bv = vec4(pc.rows.v[base + min(b, last)], pc.rows.v[base + min(b + 1u, last)], pc.rows.v[base + min(b + 2u, last)], pc.rows.v[base + min(b + 3u, last)]);
             [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] += bv * a[m][k];
         }
         [[unroll]] for (uint m = 0u; m < MR; m++) {

@@ -237,8 +237,7 @@ impl GpuDeformNet {
                 // Rows per invocation: 16 on a CPU device (each shared B load serves 16
                 // multiply-adds), 2 on a GPU.
                 let mr = 2 * self.items;
-                let pairs = (count % 2 == 0) as u32;
-                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr, pairs }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
+                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
             }
