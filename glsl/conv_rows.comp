@@ -24,7 +24,7 @@ layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint KS = 3u;   // kernel size (taps per row)
 layout(constant_id = 1) const uint SG = 8u;   // subgroup size
 layout(constant_id = 2) const uint PAIRS = 0u; // 1: the width is even; inputs are loaded two at a time
-layout(constant_id = 3) const uint WPAIRS = 0u; // 1: cout is even; weights are loaded two at a time
+layout(constant_id = 3) const uint WPAIRS = 0u; // 1: cout is a multiple of MR; weights are loaded two at a time
 
 const uint NP = 16u;                          // output pixels of a row per invocation
 #ifdef CONV_NARROW

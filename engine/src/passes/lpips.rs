@@ -162,7 +162,8 @@ impl Lpips {
     /// not whole workgroups of 32 (the first layer's input gradient: 3).
     fn rows_kernel(&self, c: &persona_kernels::lpips::ConvShape, channels: u32) -> Option<&'static Kernel> {
         let i = self.dev.info();
-        let fits = self.rows && i.subgroup_broadcast && i.subgroup_size > 0 && c.stride == 1 && 2 * c.pad + 1 == c.ksize;
+        // A subgroup within a workgroup (64 invocations): the broadcasts read only its lanes.
+        let fits = self.rows && i.subgroup_broadcast && (1..=64).contains(&i.subgroup_size) && c.stride == 1 && 2 * c.pad + 1 == c.ksize;
         let wide = channels % k::CONV_ROWS.items_per_group[1] == 0;
         fits.then_some(if wide { &k::CONV_ROWS } else { &k::CONV_ROWS_NARROW })
     }
@@ -171,7 +172,11 @@ impl Lpips {
     /// layer's dispatch fits: the shared-memory tile needs more workgroups than this one).
     fn record_rows(&self, rec: &mut Recorder, kernel: &Kernel, push: ConvRowsPush, ksize: u32) -> Result<()> {
         let segs = push.width.div_ceil(k::consts::conv_rows::NP) * push.height * push.batch;
-        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs: (push.width % 2 == 0) as u32, wpairs: (push.cout % 2 == 0) as u32 };
+        // Pairs of inputs where rows start at even offsets, pairs of weights where no
+        // workgroup's channels pass cout (channel counts in whole workgroups: MR is even).
+        let pairs = (push.width % 2 == 0) as u32;
+        let wpairs = (push.cout % kernel.items_per_group[1] == 0) as u32;
+        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs };
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
 
