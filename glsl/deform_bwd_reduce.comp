@@ -6,8 +6,8 @@
 //! of the Gaussian's dominant joint (a per-joint sum). A weight gradient is such a sum
 //! (dz_l y_{l-1}^T). As in `deform_dense`, the invocation's MR x CHUNK values of A are loaded once
 //! and stay in registers (constant-indexed), and each B value, the same for every lane of the
-//! workgroup (its address depends on the workgroup and loop counters only, so a CPU device loads
-//! it once for all lanes), serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
+//! workgroup (its address depends on the workgroup and loop counters only: lavapipe still loads
+//! it per lane, but every lane reads the same cache line), serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
 //! result does not depend on scheduling.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
@@ -54,9 +54,8 @@ void sums(uint chunk, uint r0, uint b0) {
 
 void main() {
     // A workgroup takes one chunk and eight row groups: B's addresses are the same for every
-    // lane (they depend on the workgroup and loop counters only), so a CPU device can load
-    // each once for all lanes. No early exit, for the same reason: lanes past the rows read the
-    // last row and write nothing.
+    // lane (they depend on the workgroup and loop counters only; 3x faster on lavapipe than a
+    // chunk per lane). Lanes past the rows read the last row and write nothing.
     uint groups = (pc.a_n + MR - 1u) / MR, blocks = (groups + 7u) / 8u;
     uint wg = flat_workgroup(), chunk = wg / blocks;
     uint r0 = MR * ((wg % blocks) * 8u + gl_LocalInvocationID.x), b0 = chunk * CHUNK;

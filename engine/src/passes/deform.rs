@@ -22,8 +22,9 @@ pub use super::deform_bwd::{DeformGradsHost, GpuDeformGrads, BWD_BATCH};
 /// The stages `record_frame` records (the network's share of a frame).
 pub const FRAME_STAGES: [&str; 3] = ["deform_pose", "deform_norm", "deform_dense"];
 
-/// Items one `deform_dense` and `deform_bwd_reduce` invocation takes on a CPU device (on a GPU,
-/// 1: its registers hold one item's inputs, and the weights come through the constant cache).
+/// Items one `deform_dense` and `deform_bwd_reduce` invocation takes in a CPU device's layout
+/// (`DeviceInfo::cpu_layouts`; in a GPU's, 1: its registers hold one item's inputs, and the
+/// weights come through the constant cache).
 const CPU_ITEMS: u32 = 8;
 /// Bytes of a packed layer's weights and of its biases (multiples of 256).
 const W_BYTES: u64 = DENSE_W_VEC4 as u64 * 16;
@@ -156,7 +157,7 @@ impl GpuDeformNet {
             h_pose: Buffer::new(dev, "deform.h_pose", 22 * hidden as u64 * 4)?,
             dense,
             scratch: Mutex::new(None),
-            items: if dev.info().kind == "CPU" { CPU_ITEMS } else { 1 },
+            items: if dev.info().cpu_layouts { CPU_ITEMS } else { 1 },
         };
         let mut rec = dev.recorder()?;
         g.record_pack(&mut rec)?;
