@@ -39,9 +39,6 @@ const uint NV = NP + KS - 1u;                 // input values per (ci, ky)
 const uint ODD = PAD % 2u;                    // the first value's place in its pair
 const uint NPAIR = (ODD + NV + 1u) / 2u;
 
-// Two floats as one 64-bit load: Mesa 22.3's lavapipe loads per lane and component, so this
-// halves the input's loads.
-layout(buffer_reference, scalar, buffer_reference_align = 8) readonly buffer Pairs { uint64_t v[]; };
 const uint MQ = MR / 4u;
 const uint ITEMS_PER_GROUP = 64u;             // row segments of NP pixels per workgroup
 const uint ITEMS_PER_GROUP_Y = MR;
@@ -109,8 +106,9 @@ void main() {
         inside[p] = (ix >= 0 && ix < int(pc.width)) ? 1.0 : 0.0;
         cols[p] = uint(clamp(ix, 0, int(pc.width) - 1));
     }
-    Pairs pairs = Pairs(uint64_t(pc.input_));
-    Pairs wpairs = Pairs(uint64_t(pc.weight));
+    // Two floats per 64-bit load (`PairsIn`) halve the input's loads.
+    PairsIn pairs = PairsIn(uint64_t(pc.input_));
+    PairsIn wpairs = PairsIn(uint64_t(pc.weight));
     for (uint ci = 0u; ci < pc.cin; ci++) {
         for (uint ky = 0u; ky < KS; ky++) {
             int iy = int(y + ky) - int(PAD);

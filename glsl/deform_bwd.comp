@@ -27,7 +27,7 @@ const uint OFF_DPREV = OFF_DZ + MAX_HIDDEN;
 const uint SCRATCH = OFF_DPREV + MAXIN;
 
 layout(push_constant, scalar) uniform Push {
-    F32In  triplane;    // [3, C, R, R] f32
+    F32In  triplane;    // [3, R, R, C] f32 texel-major
     F32In  points;      // [N,3] f32 normalised
     U32In  dominant;    // [N] u32 in 0..21
     U32In  ring;        // [22,21] u32
@@ -35,7 +35,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  params;      // packed W0 b0 (W_l b_l)... W_out b_out, then (gamma_l beta_l)...
     F32In  g_offset;    // [N,3] f32 cotangent
     F32Buf d_params;    // out, same layout, accumulated
-    F32Buf d_triplane;  // out [3, C, R, R], accumulated
+    F32Buf d_triplane;  // out [3, R, R, C], accumulated
     F32Buf d_pose6d;    // out [21,6], accumulated
     F32Buf scratch;     // [N, SCRATCH] f32 per-invocation working arrays
     uint n;
@@ -84,7 +84,7 @@ void main() {
         taps(uv, q, w);
         for (uint c = 0u; c < C; c++) {
             float s = 0.0;
-            for (int t = 0; t < 4; t++) if (w[t] != 0.0) s += w[t] * pc.triplane.v[((k * C + c) * R + uint(q[t].y)) * R + uint(q[t].x)];
+            for (int t = 0; t < 4; t++) if (w[t] != 0.0) s += w[t] * pc.triplane.v[((k * R + uint(q[t].y)) * R + uint(q[t].x)) * C + c];
             pc.scratch.v[sbase + OFF_X0 + (k * C + c)] = s;
         }
     }
@@ -176,7 +176,7 @@ void main() {
                 taps(uv, q, w);
                 for (uint c = 0u; c < C; c++) {
                     for (int t = 0; t < 4; t++) {
-                        if (w[t] != 0.0) atomic_add_f32(pc.d_triplane, ((k * C + c) * R + uint(q[t].y)) * R + uint(q[t].x), w[t] * pc.scratch.v[sbase + OFF_DPREV + (k * C + c)]);
+                        if (w[t] != 0.0) atomic_add_f32(pc.d_triplane, ((k * R + uint(q[t].y)) * R + uint(q[t].x)) * C + c, w[t] * pc.scratch.v[sbase + OFF_DPREV + (k * C + c)]);
                     }
                 }
             }

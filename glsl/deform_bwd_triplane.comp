@@ -14,7 +14,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  points;      // [N,3] f32 normalised
     U32In  dominant;    // [N] u32
     F32In  rows;        // [row_len, B] f32 (the features' gradient from feature dtri_at)
-    F32Buf d_triplane;  // [3, C, R, R] f32, accumulated
+    F32Buf d_triplane;  // [3, R, R, C] f32 texel-major, accumulated
     uint first;
     uint count;
     uint dtri_at;
@@ -35,20 +35,20 @@ void main() {
     vec2 ij = ((uv + 1.0) * float(R) - 1.0) * 0.5;
     vec2 f0 = floor(ij), fr = ij - f0;
     ivec2 c0 = ivec2(f0);
-    // The taps inside the plane: texel offsets within a channel and weights (0 outside).
+    // The taps inside the plane: their first channel's index (texel-major) and weights (0
+    // outside).
     uvec4 at = uvec4(0u);
     vec4 w = vec4(0.0);
     [[unroll]] for (int tap = 0; tap < 4; tap++) {
         ivec2 q = c0 + ivec2(tap & 1, tap >> 1);
         if (q.x < 0 || q.y < 0 || q.x >= int(R) || q.y >= int(R)) continue;
-        at[tap] = uint(q.y) * R + uint(q.x);
+        at[tap] = ((k * R + uint(q.y)) * R + uint(q.x)) * C;
         w[tap] = ((tap & 1) == 0 ? 1.0 - fr.x : fr.x) * ((tap >> 1) == 0 ? 1.0 - fr.y : fr.y);
     }
     for (uint c = 0u; c < C; c++) {
         float s = pc.rows.v[(pc.dtri_at + k * C + c) * pc.count + b];
-        uint plane = (k * C + c) * R * R;
         [[unroll]] for (int tap = 0; tap < 4; tap++) {
-            if (w[tap] != 0.0) atomic_add_f32(pc.d_triplane, plane + at[tap], w[tap] * s);
+            if (w[tap] != 0.0) atomic_add_f32(pc.d_triplane, at[tap] + c, w[tap] * s);
         }
     }
 }

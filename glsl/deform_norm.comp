@@ -1,12 +1,14 @@
 #version 460
-//! deform_norm: one invocation takes one Gaussian through one hidden layer's GroupNorm (4 groups,
-//! affine, eps 1e-5) and ReLU: y = max(0, xhat gamma + beta) from the layer's pre-norm values z
-//! (`deform_dense`'s output; with FIRST, z plus the first layer's pose half of the Gaussian's
-//! dominant joint). With SAVE it also keeps what the backward needs (xhat and the groups'
-//! sigma); with HEAD it applies the output layer instead of writing y: the canonical mean offset,
-//! divided by 100, zero where the dominant joint is 0. gamma, beta and the output layer come from
-//! `Misc` at offsets fixed by the specialization constants (the scalar path, as in
-//! `deform_dense`); z, y and xhat are feature-major.
+//! deform_norm: one invocation takes MR adjacent Gaussians (1, or 2 with PAIRS) through one
+//! hidden layer's GroupNorm (4 groups, affine, eps 1e-5) and ReLU: y = max(0, xhat gamma + beta)
+//! from the layer's pre-norm values z (`deform_dense`'s output; with FIRST, z plus the first
+//! layer's pose half of the Gaussian's dominant joint). With SAVE it also keeps what the backward
+//! needs (xhat and the groups' sigma); with HEAD it applies the output layer instead of writing
+//! y: the canonical mean offset, divided by 100, zero where the dominant joint is 0. gamma, beta
+//! and the output layer come from `Misc` at offsets fixed by the specialization constants (the
+//! scalar path, as in `deform_dense`); z, y and xhat are feature-major, so with PAIRS (an even
+//! count) a feature of the two Gaussians is one 64-bit load or store (lavapipe loads and stores
+//! per lane and component: half the memory operations).
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
@@ -19,6 +21,8 @@ layout(constant_id = 2) const uint LAYER = 0u;      // this one
 layout(constant_id = 3) const uint FIRST = 0u;      // 1: add h_pose[dominant]
 layout(constant_id = 4) const uint SAVE = 0u;       // 1: write xhat and sigma too
 layout(constant_id = 5) const uint HEAD = 0u;       // 1: write the offsets instead of y
+layout(constant_id = 6) const uint PAIRS = 0u;      // 1: two Gaussians per invocation (count even)
+const uint MR = PAIRS + 1u;
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;                           // vec4s per group
 
@@ -39,48 +43,69 @@ layout(push_constant, scalar) uniform Push {
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
+// Feature f of the invocation's items (item m in component m) of the f32 array at address a.
+vec2 load_f(uint64_t a, uint f, uint b) {
+    uint at = f * pc.count + b;
+    return PAIRS == 1u ? load_pair(a, at) : vec2(F32In(a).v[at], 0.0);
+}
+void store_f(uint64_t a, uint f, uint b, vec2 v) {
+    uint at = f * pc.count + b;
+    if (PAIRS == 1u) store_pair(a, at, v);
+    else F32Buf(a).v[at] = v.x;
+}
+
 void main() {
-    uint b = flat_workgroup() * 64u + gl_LocalInvocationID.x;
+    uint b = (flat_workgroup() * 64u + gl_LocalInvocationID.x) * MR;
     if (b >= pc.count) return;
-    uint n = pc.count, i = pc.first + b;
-    uint dom = pc.dominant.v[i];
-    vec4 x[H4];
+    uint dom[MR];
+    [[unroll]] for (uint m = 0u; m < MR; m++) dom[m] = pc.dominant.v[pc.first + b + m];
+    vec4 x[MR][H4];
     [[unroll]] for (uint k = 0u; k < H4; k++) {
-        uint f = 4u * k;
-        x[k] = vec4(pc.z.v[f * n + b], pc.z.v[(f + 1u) * n + b], pc.z.v[(f + 2u) * n + b], pc.z.v[(f + 3u) * n + b]);
-        if (FIRST == 1u) {
-            uint a = dom * HIDDEN + f;
-            x[k] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
+        vec2 v[4];
+        [[unroll]] for (uint j = 0u; j < 4u; j++) v[j] = load_f(uint64_t(pc.z), 4u * k + j, b);
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            x[m][k] = vec4(v[0][m], v[1][m], v[2][m], v[3][m]);
+            if (FIRST == 1u) {
+                uint a = dom[m] * HIDDEN + 4u * k;
+                x[m][k] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
+            }
         }
     }
     uint gb = 2u * H4 * LAYER;
     [[unroll]] for (uint g = 0u; g < 4u; g++) {
-        vec4 s = vec4(0.0);
-        [[unroll]] for (uint k = 0u; k < PER; k++) s += x[g * PER + k];
-        float mean = sum4(s) / float(4u * PER);
-        vec4 q = vec4(0.0);
-        [[unroll]] for (uint k = 0u; k < PER; k++) { vec4 d = x[g * PER + k] - mean; q += d * d; }
-        float sig = sqrt(sum4(q) / float(4u * PER) + 1e-5);
-        if (SAVE == 1u) pc.sigma.v[g * n + b] = sig;
+        float mean[MR], sig[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            vec4 s = vec4(0.0);
+            [[unroll]] for (uint k = 0u; k < PER; k++) s += x[m][g * PER + k];
+            mean[m] = sum4(s) / float(4u * PER);
+            vec4 q = vec4(0.0);
+            [[unroll]] for (uint k = 0u; k < PER; k++) { vec4 d = x[m][g * PER + k] - mean[m]; q += d * d; }
+            sig[m] = sqrt(sum4(q) / float(4u * PER) + 1e-5);
+        }
+        if (SAVE == 1u) store_f(uint64_t(pc.sigma), g, b, vec2(sig[0], sig[MR - 1u]));
         [[unroll]] for (uint k = 0u; k < PER; k++) {
             uint o = g * PER + k;
-            vec4 xh = (x[o] - mean) / sig;
-            x[o] = max(vec4(0.0), xh * misc.v[gb + o] + misc.v[gb + H4 + o]);
+            vec4 xh[MR];
+            [[unroll]] for (uint m = 0u; m < MR; m++) {
+                xh[m] = (x[m][o] - mean[m]) / sig[m];
+                x[m][o] = max(vec4(0.0), xh[m] * misc.v[gb + o] + misc.v[gb + H4 + o]);
+            }
             [[unroll]] for (uint j = 0u; j < 4u; j++) {
-                uint at = (4u * o + j) * n + b;
-                if (SAVE == 1u) pc.xhat.v[at] = xh[j];
-                if (HEAD == 0u) pc.y.v[at] = x[o][j];
+                if (SAVE == 1u) store_f(uint64_t(pc.xhat), 4u * o + j, b, vec2(xh[0][j], xh[MR - 1u][j]));
+                if (HEAD == 0u) store_f(uint64_t(pc.y), 4u * o + j, b, vec2(x[0][o][j], x[MR - 1u][o][j]));
             }
         }
     }
     if (HEAD == 1u) {
         uint wo = 2u * H4 * LAYERS;
-        float gate = dom > 0u ? 0.01 : 0.0;
         vec4 bo = misc.v[wo + 3u * H4];
-        [[unroll]] for (uint c = 0u; c < 3u; c++) {
-            vec4 acc = vec4(0.0);
-            [[unroll]] for (uint k = 0u; k < H4; k++) acc += misc.v[wo + c * H4 + k] * x[k];
-            pc.offsets.v[3u * i + c] = (sum4(acc) + bo[c]) * gate;
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            float gate = dom[m] > 0u ? 0.01 : 0.0;
+            [[unroll]] for (uint c = 0u; c < 3u; c++) {
+                vec4 acc = vec4(0.0);
+                [[unroll]] for (uint k = 0u; k < H4; k++) acc += misc.v[wo + c * H4 + k] * x[m][k];
+                pc.offsets.v[3u * (pc.first + b + m) + c] = (sum4(acc) + bo[c]) * gate;
+            }
         }
     }
 }

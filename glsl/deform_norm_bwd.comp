@@ -1,10 +1,12 @@
 #version 460
-//! deform_norm_bwd: one invocation takes one Gaussian of a batch back through one hidden layer's
-//! ReLU and GroupNorm (`deform_norm` with SAVE kept y, xhat and sigma): from the gradient dy of
-//! the layer's output (with TOP, from the offsets' cotangent through the output layer, x 0.01
-//! and zero where the dominant joint is 0, keeping that cotangent for the output layer's weight
-//! gradient) it writes d = dy [y > 0] (beta's gradient rows), d xhat over xhat's place (gamma's)
-//! and the pre-norm gradient dz, for `deform_dense` (W^T dz) and the weight reductions.
+//! deform_norm_bwd: one invocation takes MR adjacent Gaussians of a batch (1, or 2 with PAIRS)
+//! back through one hidden layer's ReLU and GroupNorm (`deform_norm` with SAVE kept y, xhat and
+//! sigma): from the gradient dy of the layer's output (with TOP, from the offsets' cotangent
+//! through the output layer, x 0.01 and zero where the dominant joint is 0, keeping that
+//! cotangent for the output layer's weight gradient) it writes d = dy [y > 0] (beta's gradient
+//! rows), d xhat over xhat's place (gamma's) and the pre-norm gradient dz, for `deform_dense`
+//! (W^T dz) and the weight reductions. With PAIRS (an even count) a feature of the two
+//! Gaussians is one 64-bit load or store, as in `deform_norm`.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
@@ -15,6 +17,8 @@ layout(constant_id = 0) const uint HIDDEN = 128u;
 layout(constant_id = 1) const uint LAYERS = 3u;
 layout(constant_id = 2) const uint LAYER = 0u;
 layout(constant_id = 3) const uint TOP = 0u;        // 1: dy from g_offset through the output layer
+layout(constant_id = 4) const uint PAIRS = 0u;      // 1: two Gaussians per invocation (count even)
+const uint MR = PAIRS + 1u;
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;
 
@@ -36,51 +40,75 @@ layout(push_constant, scalar) uniform Push {
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
-vec4 load4(F32Buf a, uint f, uint n, uint b) {
-    return vec4(a.v[f * n + b], a.v[(f + 1u) * n + b], a.v[(f + 2u) * n + b], a.v[(f + 3u) * n + b]);
+// Feature f of the invocation's items (item m in component m) of the f32 array at address a.
+vec2 load_f(uint64_t a, uint f, uint b) {
+    uint at = f * pc.count + b;
+    return PAIRS == 1u ? load_pair(a, at) : vec2(F32In(a).v[at], 0.0);
+}
+void store_f(uint64_t a, uint f, uint b, vec2 v) {
+    uint at = f * pc.count + b;
+    if (PAIRS == 1u) store_pair(a, at, v);
+    else F32Buf(a).v[at] = v.x;
+}
+// Features 4k..4k+3 of the items as one vec4 per item.
+void load4(uint64_t a, uint k, uint b, out vec4 v[MR]) {
+    vec2 p[4];
+    [[unroll]] for (uint j = 0u; j < 4u; j++) p[j] = load_f(a, 4u * k + j, b);
+    [[unroll]] for (uint m = 0u; m < MR; m++) v[m] = vec4(p[0][m], p[1][m], p[2][m], p[3][m]);
+}
+void store4(uint64_t a, uint k, uint b, vec4 v[MR]) {
+    [[unroll]] for (uint j = 0u; j < 4u; j++) store_f(a, 4u * k + j, b, vec2(v[0][j], v[MR - 1u][j]));
 }
 
 void main() {
-    uint b = flat_workgroup() * 64u + gl_LocalInvocationID.x;
+    uint b = (flat_workgroup() * 64u + gl_LocalInvocationID.x) * MR;
     if (b >= pc.count) return;
-    uint n = pc.count, i = pc.first + b;
-    vec4 dy[H4];
+    vec4 dy[H4][MR];
     if (TOP == 1u) {
-        float gate = pc.dominant.v[i] > 0u ? 0.01 : 0.0;
-        vec3 g = gate * vec3(pc.g_offset.v[3u * i], pc.g_offset.v[3u * i + 1u], pc.g_offset.v[3u * i + 2u]);
-        [[unroll]] for (uint c = 0u; c < 3u; c++) pc.dout.v[c * n + b] = g[c];
         uint wo = 2u * H4 * LAYERS;
-        [[unroll]] for (uint k = 0u; k < H4; k++) dy[k] = misc.v[wo + k] * g.x + misc.v[wo + H4 + k] * g.y + misc.v[wo + 2u * H4 + k] * g.z;
-    } else {
-        [[unroll]] for (uint k = 0u; k < H4; k++) {
-            uint f = 4u * k;
-            dy[k] = vec4(pc.dy.v[f * n + b], pc.dy.v[(f + 1u) * n + b], pc.dy.v[(f + 2u) * n + b], pc.dy.v[(f + 3u) * n + b]);
+        vec3 g[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) {
+            uint i = pc.first + b + m;
+            float gate = pc.dominant.v[i] > 0u ? 0.01 : 0.0;
+            g[m] = gate * vec3(pc.g_offset.v[3u * i], pc.g_offset.v[3u * i + 1u], pc.g_offset.v[3u * i + 2u]);
         }
+        [[unroll]] for (uint c = 0u; c < 3u; c++) store_f(uint64_t(pc.dout), c, b, vec2(g[0][c], g[MR - 1u][c]));
+        [[unroll]] for (uint k = 0u; k < H4; k++) {
+            [[unroll]] for (uint m = 0u; m < MR; m++) dy[k][m] = misc.v[wo + k] * g[m].x + misc.v[wo + H4 + k] * g[m].y + misc.v[wo + 2u * H4 + k] * g[m].z;
+        }
+    } else {
+        [[unroll]] for (uint k = 0u; k < H4; k++) load4(uint64_t(pc.dy), k, b, dy[k]);
     }
     uint gb = 2u * H4 * LAYER;
     [[unroll]] for (uint g = 0u; g < 4u; g++) {
-        vec4 m1 = vec4(0.0), m2 = vec4(0.0);
-        vec4 xh[PER];
-        [[unroll]] for (uint k = 0u; k < PER; k++) {
-            uint o = g * PER + k, f = 4u * o;
-            vec4 yv = vec4(pc.y.v[f * n + b], pc.y.v[(f + 1u) * n + b], pc.y.v[(f + 2u) * n + b], pc.y.v[(f + 3u) * n + b]);
-            xh[k] = load4(pc.xhat, f, n, b);
-            vec4 dd = mix(vec4(0.0), dy[o], greaterThan(yv, vec4(0.0)));
-            [[unroll]] for (uint j = 0u; j < 4u; j++) {
-                pc.d.v[(f + j) * n + b] = dd[j];
-                pc.xhat.v[(f + j) * n + b] = dd[j] * xh[k][j];
-            }
-            vec4 dh = dd * misc.v[gb + o];
-            m1 += dh;
-            m2 += dh * xh[k];
-            dy[o] = dh;
-        }
-        float mean1 = sum4(m1) / float(4u * PER), mean2 = sum4(m2) / float(4u * PER);
-        float sig = pc.sigma.v[g * n + b];
+        vec4 m1[MR], m2[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) { m1[m] = vec4(0.0); m2[m] = vec4(0.0); }
+        vec4 xh[PER][MR];
         [[unroll]] for (uint k = 0u; k < PER; k++) {
             uint o = g * PER + k;
-            vec4 dzv = (dy[o] - mean1 - xh[k] * mean2) / sig;
-            [[unroll]] for (uint j = 0u; j < 4u; j++) pc.dz.v[(4u * o + j) * n + b] = dzv[j];
+            vec4 yv[MR], dd[MR], dx[MR];
+            load4(uint64_t(pc.y), o, b, yv);
+            load4(uint64_t(pc.xhat), o, b, xh[k]);
+            [[unroll]] for (uint m = 0u; m < MR; m++) {
+                dd[m] = mix(vec4(0.0), dy[o][m], greaterThan(yv[m], vec4(0.0)));
+                dx[m] = dd[m] * xh[k][m];
+                vec4 dh = dd[m] * misc.v[gb + o];
+                m1[m] += dh;
+                m2[m] += dh * xh[k][m];
+                dy[o][m] = dh;
+            }
+            store4(uint64_t(pc.d), o, b, dd);
+            store4(uint64_t(pc.xhat), o, b, dx);
+        }
+        vec2 sig = load_f(uint64_t(pc.sigma), g, b);
+        [[unroll]] for (uint k = 0u; k < PER; k++) {
+            uint o = g * PER + k;
+            vec4 dzv[MR];
+            [[unroll]] for (uint m = 0u; m < MR; m++) {
+                float mean1 = sum4(m1[m]) / float(4u * PER), mean2 = sum4(m2[m]) / float(4u * PER);
+                dzv[m] = (dy[o][m] - mean1 - xh[k][m] * mean2) / sig[m];
+            }
+            store4(uint64_t(pc.dz), o, b, dzv);
         }
     }
 }

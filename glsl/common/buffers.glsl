@@ -18,6 +18,15 @@ layout(buffer_reference, scalar, buffer_reference_align = 4) readonly buffer F32
 layout(buffer_reference, scalar, buffer_reference_align = 4) readonly buffer U32In { uint v[]; };
 layout(buffer_reference, scalar, buffer_reference_align = 16) readonly buffer Vec4In { vec4 v[]; };
 layout(buffer_reference, scalar, buffer_reference_align = 16) readonly buffer UVec4In { uvec4 v[]; };
+// An f32 input read two floats at a time (a kernel casts an F32In's address; the index and the
+// base must be even): lavapipe loads per lane and component, so one 64-bit load brings two.
+layout(buffer_reference, scalar, buffer_reference_align = 8) readonly buffer PairsIn { uint64_t v[]; };
+layout(buffer_reference, scalar, buffer_reference_align = 8) buffer PairsBuf { uint64_t v[]; };
+
+// Floats at and after an even index `at` of the f32 array at address `a` (an F32In's or F32Buf's
+// `uint64_t(...)`) as one 64-bit load or store.
+vec2 load_pair(uint64_t a, uint at) { return uintBitsToFloat(unpackUint2x32(PairsIn(a).v[at >> 1u])); }
+void store_pair(uint64_t a, uint at, vec2 v) { PairsBuf(a).v[at >> 1u] = packUint2x32(floatBitsToUint(v)); }
 
 // Workgroups of a 1D launch may be spread over y when x would pass 65,535 (see `dispatch_1d`).
 uint flat_workgroup() {

@@ -15,7 +15,7 @@ use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
 use persona_kernels::consts::{DENSE_W_VEC4, MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
-use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackPush, DeformPosePush, DeformSamplePush, F32Buf, F32In, U32In};
+use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackPush, DeformPosePush, DeformSamplePush, DeformSampleSpec, F32Buf, F32In, U32In};
 use std::sync::Mutex;
 pub use super::deform_bwd::{DeformGradsHost, GpuDeformGrads, BWD_BATCH};
 
@@ -54,12 +54,33 @@ pub(super) struct Dense {
     pub k: u32,
 }
 
+/// The triplane as the kernels hold it, texel-major [3, R, R, C] (a texel's channels side by
+/// side: one or two cache lines per bilinear tap), from the avatar file's channel-major
+/// [3, C, R, R]. `channel_major` is the inverse.
+pub fn texel_major<T: Copy>(t: &[T], c: usize, r: usize) -> Vec<T> {
+    let rr = r * r;
+    (0..t.len()).map(|i| {
+        let (k, texel, ch) = (i / (rr * c), i / c % rr, i % c);
+        t[(k * c + ch) * rr + texel]
+    }).collect()
+}
+
+/// The avatar file's channel-major triplane [3, C, R, R] from the kernels' texel-major one.
+pub fn channel_major<T: Copy>(t: &[T], c: usize, r: usize) -> Vec<T> {
+    let rr = r * r;
+    (0..t.len()).map(|i| {
+        let (k, ch, texel) = (i / (c * rr), i / rr % c, i % rr);
+        t[(k * rr + texel) * c + ch]
+    }).collect()
+}
+
 /// A network's parameters on the GPU.
 pub struct GpuDeformNet {
     pub channels: u32,
     pub res: u32,
     pub hidden: u32,
     pub layers: u32,
+    /// Texel-major (`texel_major`).
     pub triplane: Buffer,
     pub w0: Buffer,
     pub b0: Buffer,
@@ -146,7 +167,7 @@ impl GpuDeformNet {
             res: net.res as u32,
             hidden: hidden as u32,
             layers: layers as u32,
-            triplane: Buffer::from_slice(dev, "deform.triplane", &f32s(&net.triplane))?,
+            triplane: Buffer::from_slice(dev, "deform.triplane", &texel_major(&f32s(&net.triplane), net.channels, net.res))?,
             w0: Buffer::from_slice(dev, "deform.w0", &f32s(&net.layers[0].0))?,
             b0: Buffer::from_slice(dev, "deform.b0", &f32s(&net.layers[0].1))?,
             dense_w: Buffer::new(dev, "deform.dense_w", dense.len() as u64 * LAYER_BYTES)?,
@@ -263,7 +284,7 @@ impl GpuDeformNet {
     pub(super) fn record_sample(&self, rec: &mut Recorder, points: &Buffer, tri: F32Buf, first: u32, count: u32) -> Result<()> {
         rec.stage("deform_sample");
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
-        rec.dispatch(&push, count as u64)
+        rec.dispatch_spec(&push, &DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32 }, count as u64)
     }
 
     /// Records the upload of the frame's 6D pose ([21,6]) into the command stream.
@@ -297,8 +318,16 @@ impl GpuDeformNet {
         let last = self.layers - 1;
         let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, xhat: nobody, sigma: nobody, offsets: offsets.gpu(), first: 0, count: n };
         rec.stage("deform_norm");
-        let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1 };
-        rec.dispatch_uniform(&push, &spec, &[(&self.misc, 0, MISC_BYTES)], n)
+        let pairs = self.norm_pairs(n);
+        let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };
+        rec.dispatch_uniform(&push, &spec, &[(&self.misc, 0, MISC_BYTES)], n.div_ceil(pairs + 1))
+    }
+
+    /// Whether `deform_norm` and `deform_norm_bwd` take two Gaussians per invocation (their
+    /// PAIRS) for a batch of `count`: in a CPU device's layout, where they halve its loads and
+    /// stores, and for an even count.
+    pub(super) fn norm_pairs(&self, count: u32) -> u32 {
+        (self.items > 1 && count.is_multiple_of(2)) as u32
     }
 
     /// Records the first layer's pose half for the frame's pose (`deform_pose`: h_pose).

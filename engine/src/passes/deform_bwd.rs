@@ -140,6 +140,7 @@ impl GpuDeformNet {
             let at = |f: u32| grads.rows.address() + f as u64 * count as u64 * 4;
             let buf = |f: u32| F32Buf::from_address(at(f));
             let inp = |f: u32| F32In::from_address(at(f));
+            let pairs = self.norm_pairs(count);
             // The forward again, keeping what the backward needs.
             self.record_sample(rec, points, buf(lay.tri()), first, count)?;
             rec.stage("deform_dense");
@@ -157,8 +158,8 @@ impl GpuDeformNet {
                     first,
                     count,
                 };
-                let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0 };
-                rec.dispatch_uniform(&push, &spec, &misc, count)?;
+                let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs };
+                rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
                 if i + 1 < l {
                     rec.stage("deform_dense");
                     self.record_dense(rec, i as usize + 1, inp(lay.y(i)), buf(lay.dz(i + 1)), count, None)?;
@@ -180,8 +181,8 @@ impl GpuDeformNet {
                     first,
                     count,
                 };
-                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32 };
-                rec.dispatch_uniform(&push, &spec, &misc, count)?;
+                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs };
+                rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
                 rec.stage("deform_dense");
                 if i > 0 {
                     self.record_dense(rec, (l + i - 1) as usize, inp(lay.dz(i)), buf(lay.dy()), count, None)?;
@@ -311,7 +312,8 @@ impl GpuDeformNet {
         }
         let norms = (0..l).map(|_| (take(h), take(h))).collect();
         let tn = (3 * self.channels * self.res * self.res) as usize;
-        Ok(DeformGradsHost { triplane: grads.triplane.read_vec(dev, tn)?, layers, norms, pose6d: grads.pose6d.read_vec(dev, 6 * POSE_JOINTS)? })
+        let triplane = super::deform::channel_major(&grads.triplane.read_vec::<f32>(dev, tn)?, self.channels as usize, self.res as usize);
+        Ok(DeformGradsHost { triplane, layers, norms, pose6d: grads.pose6d.read_vec(dev, 6 * POSE_JOINTS)? })
     }
 
     /// Floating-point operations of the batched backward for `n` Gaussians (multiply-adds

@@ -207,7 +207,8 @@ impl AvatarTrainer {
         }
         if cfg.deform {
             groups.push((GroupConfig::new("network", cfg.lr_network), pack_params(&net)));
-            groups.push((GroupConfig::new("triplane", cfg.lr_network), learn.net.triplane.clone()));
+            let (c, r) = (learn.net.config.channels, learn.net.config.res);
+            groups.push((GroupConfig::new("triplane", cfg.lr_network), crate::passes::deform::texel_major(&learn.net.triplane, c, r)));
         }
         let mut adam = Adam::new(dev, groups)?;
         adam.schedule = Some(Schedule { total_steps: total_steps.max(1), at_fraction: 0.75, factor: 0.1 });

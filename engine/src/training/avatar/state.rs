@@ -5,6 +5,9 @@ use crate::avatar::file::Learnables;
 use crate::body::pose::{PoseOptimizer, PoseParams, POSE_VALUES};
 use crate::{Error, Result};
 
+/// How a checkpoint holds the triplane's optimiser state (`passes::deform::texel_major`).
+const TRIPLANE_LAYOUT: &str = "texel-major [3,R,R,C]";
+
 impl AvatarTrainer {
     /// Writes the optimiser's state (values, moments, step) to `path` atomically, for `resume`.
     pub fn save_state(&self, path: &std::path::Path, total_steps: u32) -> Result<()> {
@@ -19,6 +22,8 @@ impl AvatarTrainer {
         st.insert("skin_weights", &[self.avatar.skin_weights.len()], self.avatar.skin_weights.clone());
         st.insert("skin_dominant", &[self.avatar.n], self.avatar.dominant_joint.iter().map(|&d| d as f32).collect());
         st.metadata.insert("format".into(), "persona-train-state".into());
+        // The optimiser's triplane values and moments are the kernels' layout, not the file's.
+        st.metadata.insert("triplane_layout".into(), TRIPLANE_LAYOUT.into());
         st.metadata.insert("step".into(), self.adam.steps().to_string());
         st.metadata.insert("total_steps".into(), total_steps.to_string());
         st.metadata.insert("seed".into(), self.cfg.seed.to_string());
@@ -46,6 +51,9 @@ impl AvatarTrainer {
             }
         }
         let step: u32 = meta("step")?.parse().map_err(|_| Error::input(&file, "__metadata__.step", "expected a step count"))?;
+        if self.adam.groups().iter().any(|g| g.config.name == "triplane") && st.metadata.get("triplane_layout").map(String::as_str) != Some(TRIPLANE_LAYOUT) {
+            return Err(Error::input(&file, "__metadata__.triplane_layout", format!("expected {TRIPLANE_LAYOUT} (a checkpoint from an older persona holds the triplane channel-major): train again without --resume")));
+        }
         let mut state = Vec::new();
         for g in self.adam.groups() {
             let name = &g.config.name;
@@ -112,7 +120,8 @@ impl AvatarTrainer {
                 *bt = take(bt.len());
             }
             let t = self.adam.group("triplane");
-            l.net.triplane = t.param.read_vec(&self.dev, t.n as usize)?;
+            let (c, r) = (l.net.config.channels, l.net.config.res);
+            l.net.triplane = crate::passes::deform::channel_major(&t.param.read_vec::<f32>(&self.dev, t.n as usize)?, c, r);
         }
         Ok(l)
     }
