@@ -6,19 +6,27 @@
 //! of the Gaussian's dominant joint (a per-joint sum). A weight gradient is such a sum
 //! (dz_l y_{l-1}^T). As in `deform_dense`, the invocation's MR x CHUNK values of A are loaded once
 //! and stay in registers (constant-indexed), and each B value, the same for every lane of the
-//! workgroup (its address depends on the workgroup and loop counters only: lavapipe still loads
-//! it per lane, but every lane reads the same cache line), serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
+//! workgroup, serves MR multiply-adds. `deform_bwd_sum` adds the chunks in a fixed order, so the
 //! result does not depend on scheduling.
+//!
+//! With TILES (`deform_bwd_reduce_tiles`, a CPU device's layout, modes 0 and 1): one invocation
+//! sums a tile of RT rows x CT columns over its own chunk instead, a Gaussian at a time: RT
+//! values of A and CT of B, each lane its own, read from a texel buffer (a gather of eight lanes
+//! on lavapipe), then RT CT multiply-adds on accumulators that stay in the first-level cache
+//! (A's 16 x 256 values per lane above do not: 128 KiB per eight lanes). The eight lanes of a
+//! workgroup take the Gaussians of eight chunks in turn, so one gather reads one cache line.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
-layout(local_size_x = 8) in;
+layout(local_size_x = 8) in;  // TILES: the eight chunks of a group
 
 const uint CHUNK = 256u;
 const uint C4 = CHUNK / 4u;
 // 0: B is features b_off.., 1: ones (b_n = 1), 2: one-hot of the dominant joint (b_n = 22).
 layout(constant_id = 0) const uint MODE = 0u;
 layout(constant_id = 1) const uint MR = 16u;        // rows of A per invocation, 1..16 (the one-hot mode's sums hold 16 x 22)
+layout(constant_id = 2) const uint RT = 16u;        // TILES: a tile's rows, 1..16
+layout(constant_id = 3) const uint CT = 32u;        // TILES: a tile's columns, 1..32
 
 layout(push_constant, scalar) uniform Push {
     F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
@@ -52,6 +60,39 @@ void sums(uint chunk, uint r0, uint b0) {
     }
 }
 
+#ifdef TILES
+// The same rows as pc.rows, read as texels: on lavapipe a texel fetch of eight lanes is one
+// gather, a storage load a loop over the lanes (one load each).
+layout(set = 0, binding = 0) uniform samplerBuffer rows_t;  // [row_len, B] f32
+
+void main() {
+    // Workgroup (tile row, tile column, group of eight chunks); lane l takes Gaussians l, l + 8,
+    // ... of the group's 8 CHUNK and writes chunk 8 group + l. Rows and columns past the tile's
+    // end read the last one and write nothing.
+    uint tr = (pc.a_n + RT - 1u) / RT, tc = (pc.b_n + CT - 1u) / CT;
+    uint wg = flat_workgroup(), r0 = RT * (wg % tr), c0 = CT * (wg / tr % tc), group = wg / (tr * tc);
+    uint lane = gl_LocalInvocationID.x, chunk = 8u * group + lane, n = pc.count;
+    uint end = min(n, (group + 1u) * 8u * CHUNK);
+    int a_at[RT], b_at[CT];
+    [[unroll]] for (uint r = 0u; r < RT; r++) a_at[r] = int((pc.a_off + min(r0 + r, pc.a_n - 1u)) * n);
+    [[unroll]] for (uint c = 0u; c < CT; c++) b_at[c] = int((pc.b_off + min(c0 + c, pc.b_n - 1u)) * n);
+    float acc[RT][CT];
+    [[unroll]] for (uint r = 0u; r < RT; r++) [[unroll]] for (uint c = 0u; c < CT; c++) acc[r][c] = 0.0;
+    for (uint b = group * 8u * CHUNK + lane; b < end; b += 8u) {
+        float av[RT], bv[CT];
+        [[unroll]] for (uint r = 0u; r < RT; r++) av[r] = texelFetch(rows_t, a_at[r] + int(b)).x;
+        [[unroll]] for (uint c = 0u; c < CT; c++) bv[c] = MODE == 0u ? texelFetch(rows_t, b_at[c] + int(b)).x : 1.0;
+        [[unroll]] for (uint r = 0u; r < RT; r++) {
+            [[unroll]] for (uint c = 0u; c < CT; c++) acc[r][c] = fma(av[r], bv[c], acc[r][c]);
+        }
+    }
+    [[unroll]] for (uint r = 0u; r < RT; r++) {
+        [[unroll]] for (uint c = 0u; c < CT; c++) {
+            if (r0 + r < pc.a_n && c0 + c < pc.b_n) pc.partial.v[(chunk * pc.a_n + r0 + r) * pc.b_n + c0 + c] = acc[r][c];
+        }
+    }
+}
+#else
 void main() {
     // A workgroup takes one chunk and eight row groups: B's addresses are the same for every
     // lane (they depend on the workgroup and loop counters only; 3x faster on lavapipe than a
@@ -90,3 +131,4 @@ void main() {
         }
     }
 }
+#endif

@@ -27,6 +27,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_direct", "CONV_DIRECT"),
     ("conv_rows", "conv_rows_narrow", "CONV_NARROW"),
+    ("deform_bwd_reduce", "deform_bwd_reduce_tiles", "TILES"),
 ];
 
 fn main() {

@@ -162,7 +162,7 @@ pub fn kernel(m: &Module, name: &str, variant_of: Option<&str>, spirv_path: &str
         (None, _) => [local[0] * local[2], 1],
     };
     let push_type = if m.push_block.is_some() { push_name.clone() } else { String::new() };
-    writeln!(out, "/// `glsl/{base}.comp`{}.\npub const {id}: crate::Kernel = crate::Kernel {{ name: {name:?}, spirv: include_bytes!({spirv_path:?}), push_size: {push_size}, push_type: {push_type:?}, local_size: {local:?}, items_per_group: {per_group:?}, uniform_buffers: {}, storage_images: {} }};",
-        if variant_of.is_some() { " built with a macro defined" } else { "" }, m.uniform_buffers, m.storage_images).unwrap();
+    writeln!(out, "/// `glsl/{base}.comp`{}.\npub const {id}: crate::Kernel = crate::Kernel {{ name: {name:?}, spirv: include_bytes!({spirv_path:?}), push_size: {push_size}, push_type: {push_type:?}, local_size: {local:?}, items_per_group: {per_group:?}, uniform_buffers: {}, storage_images: {}, texel_buffers: {} }};",
+        if variant_of.is_some() { " built with a macro defined" } else { "" }, m.uniform_buffers, m.storage_images, m.texel_buffers).unwrap();
     (out, layout)
 }

@@ -37,6 +37,8 @@ pub struct Module {
     pub uniform_buffers: u32,
     /// Storage images at set 0 (after any uniform buffers).
     pub storage_images: u32,
+    /// Uniform texel buffers (`samplerBuffer` or `textureBuffer`) at set 0 (after the images).
+    pub texel_buffers: u32,
 }
 
 pub fn parse(w: &[u32]) -> Module {
@@ -51,8 +53,10 @@ pub fn parse(w: &[u32]) -> Module {
         local_size: [0; 3],
         uniform_buffers: 0,
         storage_images: 0,
+        texel_buffers: 0,
     };
-    let mut images: std::collections::HashSet<u32> = std::collections::HashSet::new();
+    let mut images: HashMap<u32, (u32, u32)> = HashMap::new(); // OpTypeImage -> (dim, sampled)
+    let mut sampled_images: HashMap<u32, u32> = HashMap::new(); // OpTypeSampledImage -> image
     let mut uniform_constants: Vec<u32> = Vec::new(); // pointer types of UniformConstant variables
     let mut constants: HashMap<u32, u32> = HashMap::new();
     let mut spec_ids: HashMap<u32, u32> = HashMap::new();
@@ -83,7 +87,8 @@ pub fn parse(w: &[u32]) -> Module {
             59 if a[2] == 9 => push_var = Some(a[0]),
             59 if a[2] == 2 => m.uniform_buffers += 1,
             59 if a[2] == 0 => uniform_constants.push(a[0]),
-            25 => { images.insert(a[0]); } // OpTypeImage
+            25 => { images.insert(a[0], (a[2], a[6])); } // OpTypeImage
+            27 => { sampled_images.insert(a[0], a[1]); } // OpTypeSampledImage
             71 if a[1] == 1 => { spec_ids.insert(a[0], a[2]); }
             72 if a[2] == 35 => { m.offsets.insert((a[0], a[1]), a[3]); }
             72 if a[2] == 24 => { m.non_writable.insert((a[0], a[1]), true); }
@@ -91,7 +96,15 @@ pub fn parse(w: &[u32]) -> Module {
         }
         i += n.max(1);
     }
-    m.storage_images = uniform_constants.iter().filter(|t| pointers.get(t).is_some_and(|(_, p)| images.contains(p))).count() as u32;
+    // What each UniformConstant variable points at: (dim, sampled) of its image.
+    let kinds: Vec<(u32, u32)> = uniform_constants
+        .iter()
+        .filter_map(|t| pointers.get(t))
+        .filter_map(|(_, p)| images.get(p).or_else(|| sampled_images.get(p).and_then(|i| images.get(i))).copied())
+        .collect();
+    m.storage_images = kinds.iter().filter(|k| k.1 == 2).count() as u32;
+    m.texel_buffers = kinds.iter().filter(|k| **k == (5, 1)).count() as u32;
+    assert_eq!(m.storage_images + m.texel_buffers, kinds.len() as u32, "only storage images and uniform texel buffers are bound");
     for (id, elem, len) in arrays {
         // A length from a specialization constant (a shared array) never reaches a push block.
         let ty = constants.get(&len).map_or(Ty::Other, |&len| Ty::Array { elem, len });

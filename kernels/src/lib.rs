@@ -33,6 +33,8 @@ pub struct Kernel {
     pub uniform_buffers: u32,
     /// Storage images at set 0, bindings after the uniform buffers (pushed too).
     pub storage_images: u32,
+    /// Uniform texel buffers (R32_SFLOAT views) at set 0, bindings after the storage images.
+    pub texel_buffers: u32,
 }
 
 impl Kernel {

@@ -41,6 +41,8 @@ pub struct BufferInner {
     size: u64,
     address: u64,
     name: String,
+    /// The buffer as R32_SFLOAT texels, made on first use (`texel_view`).
+    texel_view: std::sync::OnceLock<vk::BufferView>,
 }
 
 impl Buffer {
@@ -62,6 +64,7 @@ impl Buffer {
             | vk::BufferUsageFlags::TRANSFER_DST
             | vk::BufferUsageFlags::INDIRECT_BUFFER
             | vk::BufferUsageFlags::UNIFORM_BUFFER
+            | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
             | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
         let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
         let d = &shared.device;
@@ -94,7 +97,7 @@ impl Buffer {
             // SAFETY: naming a live object.
             let _ = unsafe { du.set_debug_utils_object_name(&ni) };
         }
-        let inner = Arc::new(BufferInner { shared: shared.clone(), raw, allocation: Some(allocation), size, address, name: name.into() });
+        let inner = Arc::new(BufferInner { shared: shared.clone(), raw, allocation: Some(allocation), size, address, name: name.into(), texel_view: std::sync::OnceLock::new() });
         shared.buffers.lock().unwrap().insert(address, (address + size, Arc::downgrade(&inner)));
         Ok(Buffer(inner))
     }
@@ -183,8 +186,41 @@ impl Buffer {
     }
 }
 
+impl BufferInner {
+    /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT), for kernels that read
+    /// it with `texelFetch` (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight
+    /// lanes is one gather, where a storage load is a loop over the lanes. Errors when the
+    /// buffer holds more floats than the device's `maxTexelBufferElements`.
+    pub fn texel_view(&self) -> Result<vk::BufferView> {
+        if let Some(v) = self.texel_view.get() {
+            return Ok(*v);
+        }
+        let limit = self.shared.info.max_texel_elements as u64 * 4;
+        if self.size > limit {
+            return Err(Error::Limit { what: format!("texel buffer {}", self.name), size: self.size, limit });
+        }
+        let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk::Format::R32_SFLOAT).offset(0).range(self.size);
+        // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; R32_SFLOAT uniform texel
+        // buffers are required of every device; the range is inside the buffer and the limit.
+        let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
+        match self.texel_view.set(view) {
+            Ok(()) => Ok(view),
+            Err(view) => {
+                // Another thread made one first: keep that.
+                // SAFETY: this view was just made and never used.
+                unsafe { self.shared.device.destroy_buffer_view(view, None) };
+                Ok(*self.texel_view.get().unwrap())
+            }
+        }
+    }
+}
+
 impl Drop for BufferInner {
     fn drop(&mut self) {
+        if let Some(v) = self.texel_view.take() {
+            // SAFETY: as for the buffer below: no recording uses it once the last clone is gone.
+            unsafe { self.shared.device.destroy_buffer_view(v, None) };
+        }
         self.shared.buffers.lock().unwrap().remove(&self.address);
         if let Some(a) = self.allocation.take() {
             let _ = self.shared.allocator.lock().unwrap().free(a);

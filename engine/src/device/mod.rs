@@ -67,6 +67,9 @@ pub struct DeviceInfo {
     pub max_shared_memory: u32,
     pub max_allocation: u64,
     pub subgroup_size: u32,
+    /// `maxTexelBufferElements`: the largest buffer (in floats) a kernel may read as a texel
+    /// buffer (`Buffer::texel_view`).
+    pub max_texel_elements: u32,
     /// Subgroup broadcasts and votes (ballot and vote operations) in compute shaders.
     pub subgroup_broadcast: bool,
     /// Float atomic add on buffers is enabled (VK_EXT_shader_atomic_float).

@@ -30,12 +30,18 @@ impl Cache {
             .stage_flags(vk::ShaderStageFlags::COMPUTE)
             .offset(0)
             .size(kernel.push_size)];
-        let ubos = kernel.uniform_buffers + kernel.storage_images;
+        let ubos = kernel.uniform_buffers + kernel.storage_images + kernel.texel_buffers;
         let mut set_layout = vk::DescriptorSetLayout::null();
         if ubos > 0 {
             let bindings: Vec<vk::DescriptorSetLayoutBinding> = (0..ubos)
                 .map(|b| {
-                    let ty = if b < kernel.uniform_buffers { vk::DescriptorType::UNIFORM_BUFFER } else { vk::DescriptorType::STORAGE_IMAGE };
+                    let ty = if b < kernel.uniform_buffers {
+                        vk::DescriptorType::UNIFORM_BUFFER
+                    } else if b < kernel.uniform_buffers + kernel.storage_images {
+                        vk::DescriptorType::STORAGE_IMAGE
+                    } else {
+                        vk::DescriptorType::UNIFORM_TEXEL_BUFFER
+                    };
                     vk::DescriptorSetLayoutBinding::default()
                         .binding(b)
                         .descriptor_type(ty)

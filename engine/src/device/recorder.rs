@@ -21,7 +21,10 @@ impl StageTimes {
     }
 }
 
-const MAX_QUERIES: u32 = 512;
+/// Timestamps per recording (a batched network backward at 152k Gaussians takes about 800
+/// stage changes). The last is kept for the end, so a recording with more stage changes still
+/// has its times: the stages past the limit count in the last one stamped.
+const MAX_QUERIES: u32 = 4096;
 
 /// How much work a dispatch covers: work items along x, or a 2D extent (pixels).
 #[derive(Clone, Copy, Debug)]
@@ -137,8 +140,10 @@ impl Recorder {
             unsafe { du.cmd_begin_debug_utils_label(self.cmd, &vk::DebugUtilsLabelEXT::default().label_name(&n)) };
             self.label_open = true;
         }
-        if let Some(q) = self.stamp() {
-            self.stages.push((name.to_string(), q));
+        if self.next_query + 1 < MAX_QUERIES {
+            if let Some(q) = self.stamp() {
+                self.stages.push((name.to_string(), q));
+            }
         }
     }
 
@@ -220,6 +225,38 @@ impl Recorder {
         // these bindings, and the buffers outlive the submission (the caller holds them).
         unsafe {
             pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
+            self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
+        }
+        Ok(())
+    }
+
+    /// Dispatches `kernel` (`push`'s or a variant of it) with uniform texel buffers (set 0,
+    /// bindings after any uniform buffers and images, in order): each buffer read whole as
+    /// floats (`Buffer::texel_view`), ordered and kept alive like the push constants' buffers.
+    pub fn dispatch_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[&Buffer], items: impl Into<Items>) -> Result<()> {
+        assert_eq!(kernel.push_type, P::KERNEL.push_type, "{} takes other push constants", kernel.name());
+        assert!(kernel.uniform_buffers == 0 && kernel.storage_images == 0, "{} binds more than texel buffers", kernel.name());
+        assert_eq!(texels.len() as u32, kernel.texel_buffers, "texel buffers of {}", kernel.name());
+        let groups = items.into().groups(kernel);
+        if groups.contains(&0) {
+            return Ok(());
+        }
+        let views = texels.iter().map(|b| b.texel_view()).collect::<Result<Vec<_>>>()?;
+        let spec = spec.values();
+        let reads: Vec<u64> = texels.iter().map(|b| b.address()).collect();
+        self.order(&push_access(push, &reads));
+        self.bind(kernel, &spec, push)?;
+        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;
+        let infos: Vec<[vk::BufferView; 1]> = views.iter().map(|&v| [v]).collect();
+        let writes: Vec<vk::WriteDescriptorSet> = infos
+            .iter()
+            .enumerate()
+            .map(|(i, v)| vk::WriteDescriptorSet::default().dst_binding(i as u32).descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER).texel_buffer_view(v))
+            .collect();
+        // SAFETY: recording state; set 0 of the layout was made for push descriptors with these
+        // bindings; each view belongs to a buffer this recording keeps until its fence.
+        unsafe {
+            self.shared.push_descriptor.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
             self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
         }
         Ok(())

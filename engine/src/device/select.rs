@@ -67,6 +67,7 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         max_shared_memory: p.limits.max_compute_shared_memory_size,
         max_allocation: maint3.max_memory_allocation_size,
         subgroup_size: subgroup.subgroup_size,
+        max_texel_elements: p.limits.max_texel_buffer_elements,
         subgroup_broadcast: subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
             && subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::BALLOT | vk::SubgroupFeatureFlags::VOTE),
         float_atomics: false,

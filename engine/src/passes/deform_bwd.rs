@@ -32,6 +32,9 @@ pub struct GpuDeformGrads {
     partial: Buffer,
     s_joint: Buffer,
     n: u32,
+    /// The weight reductions read `rows` as texels (`deform_bwd_reduce_tiles`): a CPU device's
+    /// layout, where `rows` fits the device's texel buffer limit.
+    texels: bool,
 }
 
 /// Where the batch's arrays start (in features: feature f of Gaussian b at f count + b) and
@@ -104,14 +107,16 @@ struct Job<'a> {
 impl GpuDeformNet {
     /// Gradient buffers sized for this network and `n` Gaussians.
     pub fn gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
+        let rows_floats = n.clamp(1, BWD_BATCH) as u64 * self.layout().row_len() as u64;
         Ok(GpuDeformGrads {
             params: Buffer::new(dev, "deform.d_params", self.params.size())?,
             triplane: Buffer::new(dev, "deform.d_triplane", self.triplane.size())?,
             pose6d: Buffer::new(dev, "deform.d_pose6d", (6 * POSE_JOINTS * 4) as u64)?,
-            rows: Buffer::new(dev, "deform.bwd_rows", n.clamp(1, BWD_BATCH) as u64 * self.layout().row_len() as u64 * 4)?,
+            rows: Buffer::new(dev, "deform.bwd_rows", rows_floats * 4)?,
             partial: Buffer::new(dev, "deform.bwd_partial", (BWD_BATCH.div_ceil(consts::deform_bwd_reduce::CHUNK) * self.hidden * self.hidden.max(3 * self.channels).max(22)) as u64 * 4)?,
             s_joint: Buffer::new(dev, "deform.bwd_s_joint", 22 * self.hidden as u64 * 4)?,
             n,
+            texels: self.items > 1 && rows_floats + 4 <= dev.info().max_texel_elements as u64,
         })
     }
 
@@ -205,7 +210,6 @@ impl GpuDeformNet {
             };
             rec.stage("deform_bwd_triplane");
             rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
-            rec.stage("deform_bwd_reduce");
             let p = &grads.params;
             let mut jobs = Vec::new();
             for i in 0..l {
@@ -222,7 +226,7 @@ impl GpuDeformNet {
             // of an invocation's rows idle), written transposed.
             jobs.push(Job { a: (lay.y(l - 1), h), b: (lay.dout(), 3, 0), dst: p, at: (lay.w_at(l), 1, h) });
             jobs.push(Job { a: (lay.dout(), 3), b: (0, 1, 1), dst: p, at: (lay.b_at(l), 1, 0) });
-            let chunks = count.div_ceil(consts::deform_bwd_reduce::CHUNK);
+            let chunk = consts::deform_bwd_reduce::CHUNK;
             for j in &jobs {
                 let red = DeformBwdReducePush {
                     rows: grads.rows.gpu(),
@@ -235,10 +239,25 @@ impl GpuDeformNet {
                     b_off: j.b.0,
                     b_n: j.b.1,
                 };
-                // Rows per invocation: 16 on a CPU device (each shared B load serves 16
-                // multiply-adds), 2 on a GPU.
-                let mr = 2 * self.items;
-                rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
+                // A CPU device's layout: tiles of 16 x 32 over each lane's own chunk, read as texels
+                // (the one-hot sums keep the row kernel). A GPU's: 2 rows per invocation, the
+                // workgroup's lanes sharing B's loads.
+                rec.stage("deform_bwd_reduce");
+                let chunks = if grads.texels && j.b.2 != 2 {
+                    let spec = DeformBwdReduceSpec { mode: j.b.2, mr: 16, rt: j.a.1.min(16), ct: j.b.1.min(32) };
+                    let groups = count.div_ceil(8 * chunk);
+                    let tiles = j.a.1.div_ceil(spec.rt) * j.b.1.div_ceil(spec.ct);
+                    rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[&grads.rows], (groups * tiles * 8) as u64)?;
+                    8 * groups
+                } else {
+                    // Rows per invocation: 16 on a CPU device (each shared B load serves 16
+                    // multiply-adds), 2 on a GPU.
+                    let mr = 2 * self.items;
+                    let chunks = count.div_ceil(chunk);
+                    rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr, rt: 16, ct: 32 }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
+                    chunks
+                };
+                rec.stage("deform_bwd_sum");
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
             }
