@@ -16,11 +16,20 @@ layout(push_constant, scalar) uniform Push {
     uint cs;
 } pc;
 
+#ifdef TEXELS
+// The chunk sums as texels (`deform_bwd_sum_texels`, a CPU device's layout): on lavapipe 22.3 a
+// texel fetch of eight lanes is one gather, a storage load a loop over the lanes.
+layout(set = 0, binding = 0) uniform samplerBuffer partial_t;
+float partial(uint at) { return texelFetch(partial_t, int(at)).x; }
+#else
+float partial(uint at) { return pc.partial.v[at]; }
+#endif
+
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
     if (t >= pc.a_n * pc.b_n) return;
     uint r = t / pc.b_n, c = t % pc.b_n;
     float s = 0.0;
-    for (uint k = 0u; k < pc.chunks; k++) s += pc.partial.v[(k * pc.a_n + r) * pc.b_n + c];
+    for (uint k = 0u; k < pc.chunks; k++) s += partial((k * pc.a_n + r) * pc.b_n + c);
     pc.out_.v[pc.dst_off + r * pc.rs + c * pc.cs] += s;
 }

@@ -37,7 +37,18 @@ layout(push_constant, scalar) uniform Push {
     F32Buf out_;       // out [rows, count] f32 feature-major
     uint count;        // items
     uint rows;         // outputs, at most MAX_HIDDEN
+    uint x_at;         // TEXELS: x's offset in floats in the texel buffer
 } pc;
+
+#ifdef TEXELS
+// x's buffer as texels (`deform_dense_texels`, a CPU device's layout): on lavapipe 22.3 a texel
+// fetch of eight lanes is one gather, a storage load a loop over the lanes; the items' inputs
+// were half of this kernel's time.
+layout(set = 0, binding = 3) uniform samplerBuffer x_t;
+float load_x(uint at) { return texelFetch(x_t, int(pc.x_at + at)).x; }
+#else
+float load_x(uint at) { return pc.x.v[at]; }
+#endif
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
@@ -50,8 +61,8 @@ void main() {
         uint i = min(i0 + m, n - 1u);
         [[unroll]] for (uint k = 0u; k < K4; k++) {
             uint f = 4u * k;
-            x[m][k] = vec4(pc.x.v[f * n + i], f + 1u < K ? pc.x.v[(f + 1u) * n + i] : 0.0,
-                           f + 2u < K ? pc.x.v[(f + 2u) * n + i] : 0.0, f + 3u < K ? pc.x.v[(f + 3u) * n + i] : 0.0);
+            x[m][k] = vec4(load_x(f * n + i), f + 1u < K ? load_x((f + 1u) * n + i) : 0.0,
+                           f + 2u < K ? load_x((f + 2u) * n + i) : 0.0, f + 3u < K ? load_x((f + 3u) * n + i) : 0.0);
         }
     }
     if (NORM == 1u) {

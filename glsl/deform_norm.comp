@@ -39,15 +39,27 @@ layout(push_constant, scalar) uniform Push {
     F32Buf offsets;    // out [N,3] f32 (HEAD)
     uint first;        // Gaussian of item 0
     uint count;
+    uint64_t texels;   // TEXELS: the device address of the texel buffer's first float
 } pc;
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
 // Feature f of the invocation's items (item m in component m) of the f32 array at address a.
+#ifdef TEXELS
+// The arrays this kernel reads are inside one buffer, bound as texels (the `_texels` variant, a
+// CPU device's layout): on lavapipe 22.3 a texel fetch of eight lanes is one gather, a storage
+// load a loop over the lanes.
+layout(set = 0, binding = 1) uniform samplerBuffer rows_t;
+vec2 load_f(uint64_t a, uint f, uint b) {
+    int at = int(uint(a - pc.texels) / 4u + f * pc.count + b);
+    return vec2(texelFetch(rows_t, at).x, PAIRS == 1u ? texelFetch(rows_t, at + 1).x : 0.0);
+}
+#else
 vec2 load_f(uint64_t a, uint f, uint b) {
     uint at = f * pc.count + b;
     return PAIRS == 1u ? load_pair(a, at) : vec2(F32In(a).v[at], 0.0);
 }
+#endif
 void store_f(uint64_t a, uint f, uint b, vec2 v) {
     uint at = f * pc.count + b;
     if (PAIRS == 1u) store_pair(a, at, v);

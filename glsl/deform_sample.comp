@@ -11,7 +11,13 @@
 
 layout(local_size_x = 64) in;
 
-layout(constant_id = 0) const uint PAIRS = 0u;  // 1: C is even
+layout(constant_id = 0) const uint PAIRS = 0u;  // 1: C is even (not with TEXELS)
+
+#ifdef TEXELS
+// The triplane as texels (`deform_sample_texels`, a CPU device's layout): on lavapipe 22.3 a
+// texel fetch of eight lanes is one gather, a storage load a loop over the lanes.
+layout(set = 0, binding = 0) uniform samplerBuffer triplane_t;
+#endif
 
 layout(push_constant, scalar) uniform Push {
     F32In  triplane;   // [3, R, R, C] f32 texel-major
@@ -45,6 +51,13 @@ void main() {
             w[t] = ((t & 1) == 0 ? 1.0 - fr.x : fr.x) * ((t >> 1) == 0 ? 1.0 - fr.y : fr.y);
         }
         uint out0 = k * C * pc.count + b;
+#ifdef TEXELS
+        for (uint c = 0u; c < C; c++) {
+            float s = 0.0;
+            [[unroll]] for (int t = 0; t < 4; t++) s += w[t] * texelFetch(triplane_t, int(at[t] + c)).x;
+            pc.tri.v[out0 + c * pc.count] = s;
+        }
+#else
         if (PAIRS == 1u) {
             for (uint c = 0u; c < C; c += 2u) {
                 vec2 s = vec2(0.0);
@@ -59,5 +72,6 @@ void main() {
                 pc.tri.v[out0 + c * pc.count] = s;
             }
         }
+#endif
     }
 }

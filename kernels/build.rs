@@ -28,6 +28,11 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("conv_bwd", "conv_bwd_direct", "CONV_DIRECT"),
     ("conv_rows", "conv_rows_narrow", "CONV_NARROW"),
     ("deform_bwd_reduce", "deform_bwd_reduce_tiles", "TILES"),
+    ("deform_dense", "deform_dense_texels", "TEXELS"),
+    ("deform_norm", "deform_norm_texels", "TEXELS"),
+    ("deform_sample", "deform_sample_texels", "TEXELS"),
+    ("deform_bwd_sum", "deform_bwd_sum_texels", "TEXELS"),
+    ("deform_norm_bwd", "deform_norm_bwd_texels", "TEXELS"),
 ];
 
 fn main() {

@@ -203,39 +203,22 @@ impl Recorder {
     /// Dispatches a kernel that also reads uniform buffers (set 0, bindings in order): each is a
     /// buffer and a byte range (at most 64 KiB, as `maxUniformBufferRange` allows everywhere).
     pub fn dispatch_uniform<P: Push>(&mut self, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], items: impl Into<Items>) -> Result<()> {
-        let kernel = &P::KERNEL;
-        assert_eq!(uniforms.len() as u32, kernel.uniform_buffers, "uniform buffers of {}", kernel.name());
-        let groups = items.into().groups(kernel);
-        if groups.contains(&0) {
-            return Ok(());
-        }
-        let spec = spec.values();
-        let uniform_reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).collect();
-        self.order(&push_access(push, &uniform_reads));
-        self.bind(kernel, &spec, push)?;
-        let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;
-        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = uniforms.iter().map(|(b, off, range)| [vk::DescriptorBufferInfo { buffer: b.raw(), offset: *off, range: *range }]).collect();
-        let writes: Vec<vk::WriteDescriptorSet> = infos
-            .iter()
-            .enumerate()
-            .map(|(i, info)| vk::WriteDescriptorSet::default().dst_binding(i as u32).descriptor_type(vk::DescriptorType::UNIFORM_BUFFER).buffer_info(info))
-            .collect();
-        let pd = &self.shared.push_descriptor;
-        // SAFETY: recording state; the layout's set 0 was created for push descriptors with
-        // these bindings, and the buffers outlive the submission (the caller holds them).
-        unsafe {
-            pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
-            self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
-        }
-        Ok(())
+        self.dispatch_bound(&P::KERNEL, push, spec, uniforms, &[], items)
     }
 
     /// Dispatches `kernel` (`push`'s or a variant of it) with uniform texel buffers (set 0,
-    /// bindings after any uniform buffers and images, in order): each buffer read whole as
-    /// floats (`Buffer::texel_view`), ordered and kept alive like the push constants' buffers.
+    /// bindings after any uniform buffers, in order): each buffer read whole as floats
+    /// (`Buffer::texel_view`), ordered and kept alive like the push constants' buffers.
     pub fn dispatch_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[&Buffer], items: impl Into<Items>) -> Result<()> {
+        self.dispatch_bound(kernel, push, spec, &[], texels, items)
+    }
+
+    /// `dispatch_uniform` and `dispatch_texels` in one: `kernel`'s uniform buffers, then its
+    /// texel buffers.
+    pub fn dispatch_bound<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], texels: &[&Buffer], items: impl Into<Items>) -> Result<()> {
         assert_eq!(kernel.push_type, P::KERNEL.push_type, "{} takes other push constants", kernel.name());
-        assert!(kernel.uniform_buffers == 0 && kernel.storage_images == 0, "{} binds more than texel buffers", kernel.name());
+        assert_eq!(uniforms.len() as u32, kernel.uniform_buffers, "uniform buffers of {}", kernel.name());
+        assert_eq!(kernel.storage_images, 0, "{} writes images (dispatch_images)", kernel.name());
         assert_eq!(texels.len() as u32, kernel.texel_buffers, "texel buffers of {}", kernel.name());
         let groups = items.into().groups(kernel);
         if groups.contains(&0) {
@@ -243,23 +226,36 @@ impl Recorder {
         }
         let views = texels.iter().map(|b| b.texel_view()).collect::<Result<Vec<_>>>()?;
         let spec = spec.values();
-        let reads: Vec<u64> = texels.iter().map(|b| b.address()).collect();
+        let reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).chain(texels.iter().map(|b| b.address())).collect();
         self.order(&push_access(push, &reads));
         self.bind(kernel, &spec, push)?;
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;
-        let infos: Vec<[vk::BufferView; 1]> = views.iter().map(|&v| [v]).collect();
-        let writes: Vec<vk::WriteDescriptorSet> = infos
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = uniforms.iter().map(|(b, off, range)| [vk::DescriptorBufferInfo { buffer: b.raw(), offset: *off, range: *range }]).collect();
+        let view_infos: Vec<[vk::BufferView; 1]> = views.iter().map(|&v| [v]).collect();
+        let mut writes: Vec<vk::WriteDescriptorSet> = infos
             .iter()
             .enumerate()
-            .map(|(i, v)| vk::WriteDescriptorSet::default().dst_binding(i as u32).descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER).texel_buffer_view(v))
+            .map(|(i, info)| vk::WriteDescriptorSet::default().dst_binding(i as u32).descriptor_type(vk::DescriptorType::UNIFORM_BUFFER).buffer_info(info))
             .collect();
-        // SAFETY: recording state; set 0 of the layout was made for push descriptors with these
-        // bindings; each view belongs to a buffer this recording keeps until its fence.
+        let at = uniforms.len() as u32;
+        writes.extend(view_infos.iter().enumerate().map(|(i, v)| {
+            vk::WriteDescriptorSet::default().dst_binding(at + i as u32).descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER).texel_buffer_view(v)
+        }));
+        let pd = &self.shared.push_descriptor;
+        // SAFETY: recording state; the layout's set 0 was created for push descriptors with
+        // these bindings, and the buffers (and with them the views) outlive the submission:
+        // the caller holds the uniform buffers, this recording keeps the texel buffers.
         unsafe {
-            self.shared.push_descriptor.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
+            pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
             self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
         }
         Ok(())
+    }
+
+    /// The live engine buffer that holds device address `address` (to read a push constant's
+    /// array as texels: its buffer and the array's offset in it).
+    pub fn buffer_at(&self, address: u64) -> Option<Buffer> {
+        Buffer::at_address(&self.shared, address)
     }
 
     /// Dispatches a kernel that writes storage images (set 0, bindings in order): each a view

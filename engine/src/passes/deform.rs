@@ -229,10 +229,25 @@ impl GpuDeformNet {
             out_: out,
             count,
             rows: d.rows,
+            x_at: 0,
+            _tail: [0; 4],
         };
         let at = which as u64 * LAYER_BYTES;
         let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES), (&self.misc, 0, MISC_BYTES)];
-        rec.dispatch_uniform(&push, &spec, &uniforms, count.div_ceil(self.items))
+        let items = count.div_ceil(self.items);
+        if let Some(buf) = self.texels_at(rec, x.address()) {
+            let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, ..push };
+            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[&buf], items);
+        }
+        rec.dispatch_uniform(&push, &spec, &uniforms, items)
+    }
+
+    /// The buffer holding device address `at`, where a CPU device's layout reads it as texels
+    /// (the `_texels` variants: a gather per eight lanes on lavapipe instead of a loop over
+    /// them): when it fits the device's texel buffer limit.
+    pub(super) fn texels_at(&self, rec: &Recorder, at: u64) -> Option<Buffer> {
+        let limit = rec.device().info().max_texel_elements as u64;
+        rec.buffer_at(at).filter(|b| self.items > 1 && b.size() / 4 <= limit)
     }
 
     /// The forward's scratch for `n` Gaussians: [max(3C, 2H), n] f32 (grown when needed).
@@ -284,7 +299,11 @@ impl GpuDeformNet {
     pub(super) fn record_sample(&self, rec: &mut Recorder, points: &Buffer, tri: F32Buf, first: u32, count: u32) -> Result<()> {
         rec.stage("deform_sample");
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
-        rec.dispatch_spec(&push, &DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32 }, count as u64)
+        let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32 };
+        match self.texels_at(rec, self.triplane.address()) {
+            Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[&buf], count as u64),
+            None => rec.dispatch_spec(&push, &spec, count as u64),
+        }
     }
 
     /// Records the upload of the frame's 6D pose ([21,6]) into the command stream.
@@ -316,11 +335,15 @@ impl GpuDeformNet {
         }
         let nobody = F32Buf::from_address(0);
         let last = self.layers - 1;
-        let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, xhat: nobody, sigma: nobody, offsets: offsets.gpu(), first: 0, count: n };
+        let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, xhat: nobody, sigma: nobody, offsets: offsets.gpu(), first: 0, count: n, texels: 0 };
         rec.stage("deform_norm");
         let pairs = self.norm_pairs(n);
         let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };
-        rec.dispatch_uniform(&push, &spec, &[(&self.misc, 0, MISC_BYTES)], n.div_ceil(pairs + 1))
+        let misc = [(&self.misc, 0, MISC_BYTES)];
+        match self.texels_at(rec, z.address()) {
+            Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[&buf], n.div_ceil(pairs + 1)),
+            None => rec.dispatch_uniform(&push, &spec, &misc, n.div_ceil(pairs + 1)),
+        }
     }
 
     /// Whether `deform_norm` and `deform_norm_bwd` take two Gaussians per invocation (their

@@ -162,9 +162,14 @@ impl GpuDeformNet {
                     offsets: nobody,
                     first,
                     count,
+                    texels: grads.rows.address(),
                 };
                 let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs };
-                rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
+                if grads.texels {
+                    rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[&grads.rows], count.div_ceil(pairs + 1))?;
+                } else {
+                    rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
+                }
                 if i + 1 < l {
                     rec.stage("deform_dense");
                     self.record_dense(rec, i as usize + 1, inp(lay.y(i)), buf(lay.dz(i + 1)), count, None)?;
@@ -185,9 +190,14 @@ impl GpuDeformNet {
                     dout: buf(lay.dout()),
                     first,
                     count,
+                    texels: grads.rows.address(),
                 };
                 let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs };
-                rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
+                if grads.texels {
+                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[&grads.rows], count.div_ceil(pairs + 1))?;
+                } else {
+                    rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
+                }
                 rec.stage("deform_dense");
                 if i > 0 {
                     self.record_dense(rec, (l + i - 1) as usize, inp(lay.dz(i)), buf(lay.dy()), count, None)?;
@@ -259,7 +269,10 @@ impl GpuDeformNet {
                 };
                 rec.stage("deform_bwd_sum");
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
-                rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?;
+                match self.texels_at(rec, grads.partial.address()) {
+                    Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[&buf], j.a.1 as u64 * j.b.1 as u64)?,
+                    None => rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?,
+                }
             }
             first += count;
         }
