@@ -17,6 +17,7 @@
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_ballot : require
 #extension GL_KHR_shader_subgroup_vote : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
@@ -58,8 +59,17 @@ layout(push_constant, scalar) uniform Push {
     uint bias_relu;    // 1: out = max(0, acc + bias)
     uint accumulate;   // 1: acc plus the value already in out
     uint mask;         // 1: zero where act <= 0
-    uint _pad;
+    uint in_at;        // TEXELS: input_'s offset in floats in the texel buffer
 } pc;
+
+#ifdef TEXELS
+// input_'s buffer as texels (the `_texels` variants): on lavapipe 22.3 a texel fetch of eight
+// lanes is one gather, a storage load (even a 64-bit pair) a loop over the lanes.
+layout(set = 0, binding = 0) uniform textureBuffer input_t;
+uvec2 input_pair(PairsIn pairs, uint at) { return floatBitsToUint(vec2(texelFetch(input_t, int(pc.in_at + at)).x, texelFetch(input_t, int(pc.in_at + at + 1u)).x)); }
+#else
+uvec2 input_pair(PairsIn pairs, uint at) { return unpackUint2x32(pairs.v[at / 2u]); }
+#endif
 
 // This lane's share of the weights of one (ci, ky).
 float wl[WL];
@@ -117,13 +127,17 @@ void main() {
             float v[NV];
             if (PAIRS == 1u) {
                 [[unroll]] for (uint p = 0u; p < NPAIR; p++) {
-                    uvec2 u = unpackUint2x32(pairs.v[(row + cols[p]) / 2u]);
+                    uvec2 u = input_pair(pairs, row + cols[p]);
                     float m = inside[p] * row_in;
                     if (2u * p >= ODD && 2u * p - ODD < NV) v[2u * p - ODD] = uintBitsToFloat(u.x) * m;
                     if (2u * p + 1u - ODD < NV) v[2u * p + 1u - ODD] = uintBitsToFloat(u.y) * m;
                 }
             } else {
+#ifdef TEXELS
+                [[unroll]] for (uint p = 0u; p < NV; p++) v[p] = texelFetch(input_t, int(pc.in_at + row + cols[p])).x * (inside[p] * row_in);
+#else
                 [[unroll]] for (uint p = 0u; p < NV; p++) v[p] = pc.input_.v[row + cols[p]] * (inside[p] * row_in);
+#endif
             }
             // The KS x MR weights of (ci, ky): each lane loads one in SG (weight e = tap * MR
             // + channel at lane e % SG of load e / SG; with WPAIRS, pair e / 2 at lane

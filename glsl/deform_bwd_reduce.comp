@@ -16,6 +16,7 @@
 //! (A's 16 x 256 values per lane above do not: 128 KiB per eight lanes). The eight lanes of a
 //! workgroup take the Gaussians of eight chunks in turn, so one gather reads one cache line.
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 8) in;  // TILES: the eight chunks of a group
@@ -63,7 +64,7 @@ void sums(uint chunk, uint r0, uint b0) {
 #ifdef TILES
 // The same rows as pc.rows, read as texels: on lavapipe a texel fetch of eight lanes is one
 // gather, a storage load a loop over the lanes (one load each).
-layout(set = 0, binding = 0) uniform samplerBuffer rows_t;  // [row_len, B] f32
+layout(set = 0, binding = 0) uniform textureBuffer rows_t;  // [row_len, B] f32
 
 void main() {
     // Workgroup (tile row, tile column, group of eight chunks); lane l takes Gaussians l, l + 8,

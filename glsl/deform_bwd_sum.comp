@@ -1,6 +1,7 @@
 #version 460
 //! deform_bwd_sum: one invocation adds one entry of a reduction's chunk sums, in chunk order,
 //! into its gradient: out[dst_off + r rs + c cs] += sum over chunks of P[chunk, r, c].
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
@@ -19,7 +20,7 @@ layout(push_constant, scalar) uniform Push {
 #ifdef TEXELS
 // The chunk sums as texels (`deform_bwd_sum_texels`, a CPU device's layout): on lavapipe 22.3 a
 // texel fetch of eight lanes is one gather, a storage load a loop over the lanes.
-layout(set = 0, binding = 0) uniform samplerBuffer partial_t;
+layout(set = 0, binding = 0) uniform textureBuffer partial_t;
 float partial(uint at) { return texelFetch(partial_t, int(at)).x; }
 #else
 float partial(uint at) { return pc.partial.v[at]; }

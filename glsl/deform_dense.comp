@@ -11,6 +11,7 @@
 //! FIRST the pose half of the item's dominant joint added before), so a frame's forward needs no
 //! pass of its own per layer. x and out are feature-major (feature f of item i at f * count + i).
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
 
@@ -44,7 +45,7 @@ layout(push_constant, scalar) uniform Push {
 // x's buffer as texels (`deform_dense_texels`, a CPU device's layout): on lavapipe 22.3 a texel
 // fetch of eight lanes is one gather, a storage load a loop over the lanes; the items' inputs
 // were half of this kernel's time.
-layout(set = 0, binding = 3) uniform samplerBuffer x_t;
+layout(set = 0, binding = 3) uniform textureBuffer x_t;
 float load_x(uint at) { return texelFetch(x_t, int(pc.x_at + at)).x; }
 #else
 float load_x(uint at) { return pc.x.v[at]; }

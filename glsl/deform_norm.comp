@@ -10,6 +10,7 @@
 //! count) a feature of the two Gaussians is one 64-bit load or store (lavapipe loads and stores
 //! per lane and component: half the memory operations).
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
 
@@ -49,7 +50,7 @@ float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 // The arrays this kernel reads are inside one buffer, bound as texels (the `_texels` variant, a
 // CPU device's layout): on lavapipe 22.3 a texel fetch of eight lanes is one gather, a storage
 // load a loop over the lanes.
-layout(set = 0, binding = 1) uniform samplerBuffer rows_t;
+layout(set = 0, binding = 1) uniform textureBuffer rows_t;
 vec2 load_f(uint64_t a, uint f, uint b) {
     int at = int(uint(a - pc.texels) / 4u + f * pc.count + b);
     return vec2(texelFetch(rows_t, at).x, PAIRS == 1u ? texelFetch(rows_t, at + 1).x : 0.0);

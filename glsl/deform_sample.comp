@@ -7,6 +7,7 @@
 //! set on a CPU for every channel. With PAIRS (C even) the channels come two at a time in
 //! 64-bit loads (lavapipe loads per lane and 32/64-bit component).
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
@@ -16,7 +17,7 @@ layout(constant_id = 0) const uint PAIRS = 0u;  // 1: C is even (not with TEXELS
 #ifdef TEXELS
 // The triplane as texels (`deform_sample_texels`, a CPU device's layout): on lavapipe 22.3 a
 // texel fetch of eight lanes is one gather, a storage load a loop over the lanes.
-layout(set = 0, binding = 0) uniform samplerBuffer triplane_t;
+layout(set = 0, binding = 0) uniform textureBuffer triplane_t;
 #endif
 
 layout(push_constant, scalar) uniform Push {

@@ -27,6 +27,8 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_direct", "CONV_DIRECT"),
     ("conv_rows", "conv_rows_narrow", "CONV_NARROW"),
+    ("conv_rows", "conv_rows_texels", "TEXELS"),
+    ("conv_rows", "conv_rows_narrow_texels", "CONV_NARROW,TEXELS"),
     ("deform_bwd_reduce", "deform_bwd_reduce_tiles", "TILES"),
     ("deform_dense", "deform_dense_texels", "TEXELS"),
     ("deform_norm", "deform_norm_texels", "TEXELS"),

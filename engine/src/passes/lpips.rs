@@ -7,7 +7,7 @@ use super::loss::record_sum;
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::lpips::{Layer, LpipsNet};
-use persona_kernels::{
+use persona_kernels::{BufferRef, 
     self as k, ConvBwdPush, ConvRowsPush, ConvRowsSpec, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
 };
 
@@ -177,6 +177,14 @@ impl Lpips {
         let pairs = (push.width % 2 == 0) as u32;
         let wpairs = (push.cout % kernel.items_per_group[1] == 0) as u32;
         let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs };
+        // The input as texels where its buffer fits the device's texel limit (a gather per
+        // eight lanes on lavapipe instead of a loop over them).
+        let limit = self.dev.info().max_texel_elements as u64;
+        if let Some(buf) = rec.buffer_at(push.input_.address()).filter(|b| b.size() / 4 <= limit) {
+            let texels = if kernel.name() == k::CONV_ROWS_NARROW.name() { &k::CONV_ROWS_NARROW_TEXELS } else { &k::CONV_ROWS_TEXELS };
+            let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, ..push };
+            return rec.dispatch_texels(texels, &push, &spec, &[&buf], (segs, push.cout));
+        }
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
 
@@ -259,7 +267,7 @@ impl Lpips {
                     if let Some(kernel) = self.rows_kernel(&c, co) {
                         let push = ConvRowsPush {
                             input_: x.gpu(), weight: g.weight.gpu(), bias: g.bias.gpu(), act: Default::default(), output_: out.gpu(),
-                            batch: 2, cin: ci, cout: co, height: h, width: w, flip: 0, bias_relu: 1, accumulate: 0, mask: 0, _pad: 0,
+                            batch: 2, cin: ci, cout: co, height: h, width: w, flip: 0, bias_relu: 1, accumulate: 0, mask: 0, in_at: 0,
                         };
                         self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
@@ -316,7 +324,7 @@ impl Lpips {
                         // flipped taps, channels swapped (weight_t's layout).
                         let push = ConvRowsPush {
                             input_: grad_of_output(li).gpu(), weight: self.convs[l.conv].weight_t.gpu(), bias: Default::default(), act: input.gpu(), output_: grad_in.gpu(),
-                            batch: 1, cin: co, cout: ci, height: h, width: w, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32, _pad: 0,
+                            batch: 1, cin: co, cout: ci, height: h, width: w, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32, in_at: 0,
                         };
                         self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
