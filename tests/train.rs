@@ -125,6 +125,28 @@ fn tiny_subject_trains_and_held_out_psnr_rises() {
     assert_clean(&dev);
 }
 
+/// The triplane goes to the GPU texel-major and comes back in the file's channel-major layout
+/// unchanged (no step taken); a checkpoint that does not say how it holds the triplane's
+/// optimiser state (an older persona's) is refused rather than resumed scrambled.
+#[test]
+fn triplane_keeps_its_layout_through_the_optimiser_and_checkpoints() {
+    use persona_engine::io::safetensors::SafeTensors;
+    let dev = device();
+    let learn = avatar().initial_learnables(small_net(), 1);
+    let cfg = TrainConfig { steps: Some(1), deform: true, ..Default::default() };
+    let t = AvatarTrainer::new(&dev, avatar(), learn.clone(), &cfg, 1, None).unwrap();
+    assert_eq!(t.learnables().unwrap().net.triplane, learn.net.triplane, "the triplane came back in another layout");
+    let state = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-state-layout.safetensors");
+    t.save_state(&state, 1).unwrap();
+    let mut st = SafeTensors::read(&state).unwrap();
+    assert!(st.metadata.remove("triplane_layout").is_some(), "the checkpoint names the triplane's layout");
+    st.write(&state).unwrap();
+    let mut t = AvatarTrainer::new(&dev, avatar(), learn, &cfg, 1, None).unwrap();
+    let e = t.resume(&state, 1).unwrap_err().to_string();
+    assert!(e.contains("triplane_layout"), "{e}");
+    assert_clean(&dev);
+}
+
 /// The refined render: a few steps move the network (its output layer starts at zero, so the
 /// first offsets are zero) as well as the static learnables, and keep every value finite.
 #[test]
