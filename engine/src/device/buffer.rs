@@ -187,6 +187,11 @@ impl Buffer {
 }
 
 impl BufferInner {
+    /// Whether `texel_view` can cover the whole buffer (`maxTexelBufferElements` floats).
+    pub fn fits_texel_view(&self) -> bool {
+        self.size <= self.shared.info.max_texel_elements as u64 * 4
+    }
+
     /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT), for kernels that read
     /// it with `texelFetch` (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight
     /// lanes is one gather, where a storage load is a loop over the lanes. Errors when the
@@ -195,8 +200,8 @@ impl BufferInner {
         if let Some(v) = self.texel_view.get() {
             return Ok(*v);
         }
-        let limit = self.shared.info.max_texel_elements as u64 * 4;
-        if self.size > limit {
+        if !self.fits_texel_view() {
+            let limit = self.shared.info.max_texel_elements as u64 * 4;
             return Err(Error::Limit { what: format!("texel buffer {}", self.name), size: self.size, limit });
         }
         let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk::Format::R32_SFLOAT).offset(0).range(self.size);

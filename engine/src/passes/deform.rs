@@ -246,8 +246,7 @@ impl GpuDeformNet {
     /// (the `_texels` variants: a gather per eight lanes on lavapipe instead of a loop over
     /// them): when it fits the device's texel buffer limit.
     pub(super) fn texels_at(&self, rec: &Recorder, at: u64) -> Option<Buffer> {
-        let limit = rec.device().info().max_texel_elements as u64;
-        rec.buffer_at(at).filter(|b| self.items > 1 && b.size() / 4 <= limit)
+        rec.buffer_at(at).filter(|b| self.items > 1 && b.fits_texel_view())
     }
 
     /// The forward's scratch for `n` Gaussians: [max(3C, 2H), n] f32 (grown when needed).

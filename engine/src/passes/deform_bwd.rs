@@ -107,16 +107,16 @@ struct Job<'a> {
 impl GpuDeformNet {
     /// Gradient buffers sized for this network and `n` Gaussians.
     pub fn gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
-        let rows_floats = n.clamp(1, BWD_BATCH) as u64 * self.layout().row_len() as u64;
+        let rows = Buffer::new(dev, "deform.bwd_rows", n.clamp(1, BWD_BATCH) as u64 * self.layout().row_len() as u64 * 4)?;
         Ok(GpuDeformGrads {
             params: Buffer::new(dev, "deform.d_params", self.params.size())?,
             triplane: Buffer::new(dev, "deform.d_triplane", self.triplane.size())?,
             pose6d: Buffer::new(dev, "deform.d_pose6d", (6 * POSE_JOINTS * 4) as u64)?,
-            rows: Buffer::new(dev, "deform.bwd_rows", rows_floats * 4)?,
+            texels: self.items > 1 && rows.fits_texel_view(),
+            rows,
             partial: Buffer::new(dev, "deform.bwd_partial", (BWD_BATCH.div_ceil(consts::deform_bwd_reduce::CHUNK) * self.hidden * self.hidden.max(3 * self.channels).max(22)) as u64 * 4)?,
             s_joint: Buffer::new(dev, "deform.bwd_s_joint", 22 * self.hidden as u64 * 4)?,
             n,
-            texels: self.items > 1 && rows_floats + 4 <= dev.info().max_texel_elements as u64,
         })
     }
 

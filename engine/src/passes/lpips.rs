@@ -7,8 +7,8 @@ use super::loss::record_sum;
 use crate::device::{Buffer, Device, Recorder};
 use crate::{Error, Result};
 use persona_kernels::lpips::{Layer, LpipsNet};
-use persona_kernels::{BufferRef, 
-    self as k, ConvBwdPush, ConvRowsPush, ConvRowsSpec, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
+use persona_kernels::{
+    self as k, BufferRef, ConvBwdPush, ConvRowsPush, ConvRowsSpec, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
 };
 
 pub use super::lpips_weights::LpipsWeights;
@@ -179,8 +179,7 @@ impl Lpips {
         let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs };
         // The input as texels where its buffer fits the device's texel limit (a gather per
         // eight lanes on lavapipe instead of a loop over them).
-        let limit = self.dev.info().max_texel_elements as u64;
-        if let Some(buf) = rec.buffer_at(push.input_.address()).filter(|b| b.size() / 4 <= limit) {
+        if let Some(buf) = rec.buffer_at(push.input_.address()).filter(|b| b.fits_texel_view()) {
             let texels = if kernel.name() == k::CONV_ROWS_NARROW.name() { &k::CONV_ROWS_NARROW_TEXELS } else { &k::CONV_ROWS_TEXELS };
             let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, ..push };
             return rec.dispatch_texels(texels, &push, &spec, &[&buf], (segs, push.cout));
