@@ -90,18 +90,24 @@ void main() {
             }
         }
     }
+    // One float accumulator per item, not a vec4: on a CPU device every float of a lane is a
+    // vector register, and MR vec4s (32) would not fit AVX2's sixteen, so each multiply-add
+    // would load and store its accumulator on the stack.
     for (uint o = 0u; o < pc.rows; o++) {
-        vec4 acc[MR];
-        [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = vec4(0.0);
+        float acc[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = 0.0;
         [[unroll]] for (uint k = 0u; k < K4; k++) {
             vec4 wk = w.v[o * K4 + k];
-            [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] += wk * x[m][k];
+            [[unroll]] for (uint m = 0u; m < MR; m++) {
+                acc[m] = fma(wk.x, x[m][k].x, acc[m]);
+                acc[m] = fma(wk.y, x[m][k].y, acc[m]);
+                acc[m] = fma(wk.z, x[m][k].z, acc[m]);
+                acc[m] = fma(wk.w, x[m][k].w, acc[m]);
+            }
         }
         float b = bias.v[o / 4u][o % 4u];
         [[unroll]] for (uint m = 0u; m < MR; m++) {
-            if (i0 + m < n) {
-                pc.out_.v[o * n + i0 + m] = acc[m].x + acc[m].y + acc[m].z + acc[m].w + b;
-            }
+            if (i0 + m < n) pc.out_.v[o * n + i0 + m] = acc[m] + b;
         }
     }
 }
