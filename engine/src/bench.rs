@@ -228,14 +228,14 @@ fn timed_recordings(dev: &Device, frames: u32, width: u32, height: u32, mut reco
 pub fn bench_ceiling(dev: &Device, frames: u32) -> Result<(BenchReport, f64)> {
     use persona_kernels::PeakFmaPush;
     let invocations: u64 = 64 * 1024;
-    // A multiple of three: `peak_fma` runs iterations / 3 rounds of 24 vec4 multiply-adds.
-    let iterations = 2046u32;
+    // 96 flops a round (`peak_fma`).
+    let rounds = 1365u32;
     let out = Buffer::new(dev, "ceiling.out", invocations * 4)?;
     let r = timed_recordings(dev, frames, 0, 0, |rec, i| {
         rec.stage("peak_fma");
-        rec.dispatch(&PeakFmaPush { out_: out.gpu(), iterations, seed: 1.0 + i as f32 }, invocations)
+        rec.dispatch(&PeakFmaPush { out_: out.gpu(), rounds, seed: 1.0 + i as f32 }, invocations)
     })?;
-    let flops = invocations as f64 * (iterations / 3) as f64 * 24.0 * 8.0;
+    let flops = invocations as f64 * rounds as f64 * 96.0;
     let gflops = flops / (r.total_ms * 1e-3) / 1e9;
     Ok((r, gflops))
 }
