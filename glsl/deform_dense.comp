@@ -39,6 +39,7 @@ layout(push_constant, scalar) uniform Push {
     uint count;        // items
     uint rows;         // outputs, at most MAX_HIDDEN
     uint x_at;         // TEXELS: x's offset in floats in the texel buffer
+    uint w_at;         // TEXELS: the layer's W in w_t, in vec4s
 } pc;
 
 #ifdef TEXELS
@@ -47,6 +48,11 @@ layout(push_constant, scalar) uniform Push {
 // were half of this kernel's time.
 layout(set = 0, binding = 3) uniform textureBuffer x_t;
 float load_x(uint at) { return texelFetch(x_t, int(pc.x_at + at)).x; }
+// The packed weights again, as vec4 texels (`w_at` = the layer's first): lavapipe 22.3 reads a
+// uniform buffer once for all lanes only at a constant offset; at one built from the row
+// counter it loads and inserts every lane's copy (about twenty instructions a weight, most of
+// this kernel's time), where a vec4 texel is eight 16-byte loads and a transpose for four.
+layout(set = 0, binding = 4) uniform textureBuffer w_t;
 #else
 float load_x(uint at) { return pc.x.v[at]; }
 #endif
@@ -93,11 +99,16 @@ void main() {
     // One float accumulator per item, not a vec4: on a CPU device every float of a lane is a
     // vector register, and MR vec4s (32) would not fit AVX2's sixteen, so each multiply-add
     // would load and store its accumulator on the stack.
-    for (uint o = 0u; o < pc.rows; o++) {
+    uint rows = pc.rows;
+    for (uint o = 0u; o < rows; o++) {
         float acc[MR];
         [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = 0.0;
         [[unroll]] for (uint k = 0u; k < K4; k++) {
+#ifdef TEXELS
+            vec4 wk = texelFetch(w_t, int(pc.w_at + o * K4 + k));
+#else
             vec4 wk = w.v[o * K4 + k];
+#endif
             [[unroll]] for (uint m = 0u; m < MR; m++) {
                 acc[m] = fma(wk.x, x[m][k].x, acc[m]);
                 acc[m] = fma(wk.y, x[m][k].y, acc[m]);

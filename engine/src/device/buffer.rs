@@ -41,8 +41,9 @@ pub struct BufferInner {
     size: u64,
     address: u64,
     name: String,
-    /// The buffer as R32_SFLOAT texels, made on first use (`texel_view`).
-    texel_view: std::sync::OnceLock<vk::BufferView>,
+    /// The buffer as R32_SFLOAT and as R32G32B32A32_SFLOAT texels, each made on first use
+    /// (`texel_view`).
+    texel_views: [std::sync::OnceLock<vk::BufferView>; 2],
 }
 
 impl Buffer {
@@ -97,7 +98,7 @@ impl Buffer {
             // SAFETY: naming a live object.
             let _ = unsafe { du.set_debug_utils_object_name(&ni) };
         }
-        let inner = Arc::new(BufferInner { shared: shared.clone(), raw, allocation: Some(allocation), size, address, name: name.into(), texel_view: std::sync::OnceLock::new() });
+        let inner = Arc::new(BufferInner { shared: shared.clone(), raw, allocation: Some(allocation), size, address, name: name.into(), texel_views: Default::default() });
         shared.buffers.lock().unwrap().insert(address, (address + size, Arc::downgrade(&inner)));
         Ok(Buffer(inner))
     }
@@ -192,39 +193,80 @@ impl BufferInner {
         self.size <= self.shared.info.max_texel_elements as u64 * 4
     }
 
-    /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT), for kernels that read
-    /// it with `texelFetch` (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight
-    /// lanes is one gather, where a storage load is a loop over the lanes. Errors when the
-    /// buffer holds more floats than the device's `maxTexelBufferElements`.
-    pub fn texel_view(&self) -> Result<vk::BufferView> {
-        if let Some(v) = self.texel_view.get() {
+    /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT) or of vec4s
+    /// (R32G32B32A32_SFLOAT), for kernels that read it with `texelFetch`
+    /// (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight lanes is one gather (a
+    /// vec4 texel eight 16-byte loads and a transpose), where a storage load is a loop over the
+    /// lanes. Errors when the buffer holds more floats than the device's
+    /// `maxTexelBufferElements`.
+    pub fn texel_view(&self, format: TexelFormat) -> Result<vk::BufferView> {
+        let slot = &self.texel_views[format as usize];
+        if let Some(v) = slot.get() {
             return Ok(*v);
         }
         if !self.fits_texel_view() {
             let limit = self.shared.info.max_texel_elements as u64 * 4;
             return Err(Error::Limit { what: format!("texel buffer {}", self.name), size: self.size, limit });
         }
-        let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk::Format::R32_SFLOAT).offset(0).range(self.size);
-        // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; R32_SFLOAT uniform texel
-        // buffers are required of every device; the range is inside the buffer and the limit.
+        let (vk_format, texel) = match format {
+            TexelFormat::F32 => (vk::Format::R32_SFLOAT, 4),
+            TexelFormat::Vec4 => (vk::Format::R32G32B32A32_SFLOAT, 16),
+        };
+        // A vec4 view covers whole texels only (a buffer's size is a multiple of 4 bytes).
+        let range = self.size / texel * texel;
+        let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk_format).offset(0).range(range);
+        // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; both formats' uniform
+        // texel buffers are required of every device; the range is inside the buffer and the
+        // limit (a vec4 view has a quarter of the float view's texels).
         let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
-        match self.texel_view.set(view) {
+        match slot.set(view) {
             Ok(()) => Ok(view),
             Err(view) => {
                 // Another thread made one first: keep that.
                 // SAFETY: this view was just made and never used.
                 unsafe { self.shared.device.destroy_buffer_view(view, None) };
-                Ok(*self.texel_view.get().unwrap())
+                Ok(*slot.get().unwrap())
             }
         }
     }
 }
 
+/// How a kernel reads a buffer as texels (`Texels`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TexelFormat {
+    /// One float per texel (R32_SFLOAT).
+    F32 = 0,
+    /// Four floats per texel (R32G32B32A32_SFLOAT): texel i is floats 4i..4i + 4.
+    Vec4 = 1,
+}
+
+/// A buffer bound as a uniform texel buffer (`Recorder::dispatch_texels`), read whole.
+#[derive(Clone, Copy)]
+pub struct Texels<'a> {
+    pub buffer: &'a Buffer,
+    pub format: TexelFormat,
+}
+
+impl<'a> Texels<'a> {
+    /// `buffer` as floats.
+    pub fn floats(buffer: &'a Buffer) -> Self {
+        Texels { buffer, format: TexelFormat::F32 }
+    }
+
+    /// `buffer` as vec4s.
+    pub fn vec4s(buffer: &'a Buffer) -> Self {
+        Texels { buffer, format: TexelFormat::Vec4 }
+    }
+}
+
 impl Drop for BufferInner {
     fn drop(&mut self) {
-        if let Some(v) = self.texel_view.take() {
-            // SAFETY: as for the buffer below: no recording uses it once the last clone is gone.
-            unsafe { self.shared.device.destroy_buffer_view(v, None) };
+        for slot in &mut self.texel_views {
+            if let Some(v) = slot.take() {
+                // SAFETY: as for the buffer below: no recording uses it once the last clone is
+                // gone.
+                unsafe { self.shared.device.destroy_buffer_view(v, None) };
+            }
         }
         self.shared.buffers.lock().unwrap().remove(&self.address);
         if let Some(a) = self.allocation.take() {

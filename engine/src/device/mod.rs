@@ -5,7 +5,7 @@ mod pipeline;
 mod recorder;
 mod select;
 
-pub use buffer::Buffer;
+pub use buffer::{Buffer, TexelFormat, Texels};
 pub use recorder::{InFlight, Items, Recorder, StageTimes};
 
 pub use select::{list_devices, DeviceReport};
@@ -68,7 +68,7 @@ pub struct DeviceInfo {
     pub max_allocation: u64,
     pub subgroup_size: u32,
     /// `maxTexelBufferElements`: the largest buffer (in floats) a kernel may read as a texel
-    /// buffer (`Buffer::texel_view`).
+    /// buffer (`BufferInner::texel_view`).
     pub max_texel_elements: u32,
     /// Subgroup broadcasts and votes (ballot and vote operations) in compute shaders.
     pub subgroup_broadcast: bool,

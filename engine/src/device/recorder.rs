@@ -1,7 +1,7 @@
 //! Recording is separate from execution: a `Recorder` collects dispatches, fills and copies
 //! into one command buffer, with a barrier after each and optional GPU timestamps per named
 //! stage; `submit` runs it and waits.
-use super::{c_name, Buffer, Device, Shared};
+use super::{c_name, Buffer, Device, Shared, Texels};
 use crate::Result;
 use ash::vk;
 use persona_kernels::{Kernel, Push, Spec as _};
@@ -207,15 +207,16 @@ impl Recorder {
     }
 
     /// Dispatches `kernel` (`push`'s or a variant of it) with uniform texel buffers (set 0,
-    /// bindings after any uniform buffers, in order): each buffer read whole as floats
-    /// (`Buffer::texel_view`), ordered and kept alive like the push constants' buffers.
-    pub fn dispatch_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[&Buffer], items: impl Into<Items>) -> Result<()> {
+    /// bindings after any uniform buffers, in order): each buffer read whole as floats or vec4s
+    /// (`Texels`, `BufferInner::texel_view`), ordered and kept alive like the push constants'
+    /// buffers.
+    pub fn dispatch_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
         self.dispatch_bound(kernel, push, spec, &[], texels, items)
     }
 
     /// `dispatch_uniform` and `dispatch_texels` in one: `kernel`'s uniform buffers, then its
     /// texel buffers.
-    pub fn dispatch_bound<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], texels: &[&Buffer], items: impl Into<Items>) -> Result<()> {
+    pub fn dispatch_bound<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], texels: &[Texels], items: impl Into<Items>) -> Result<()> {
         assert_eq!(kernel.push_type, P::KERNEL.push_type, "{} takes other push constants", kernel.name());
         assert_eq!(uniforms.len() as u32, kernel.uniform_buffers, "uniform buffers of {}", kernel.name());
         assert_eq!(kernel.storage_images, 0, "{} writes images (dispatch_images)", kernel.name());
@@ -224,9 +225,9 @@ impl Recorder {
         if groups.contains(&0) {
             return Ok(());
         }
-        let views = texels.iter().map(|b| b.texel_view()).collect::<Result<Vec<_>>>()?;
+        let views = texels.iter().map(|t| t.buffer.texel_view(t.format)).collect::<Result<Vec<_>>>()?;
         let spec = spec.values();
-        let reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).chain(texels.iter().map(|b| b.address())).collect();
+        let reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).chain(texels.iter().map(|t| t.buffer.address())).collect();
         self.order(&push_access(push, &reads));
         self.bind(kernel, &spec, push)?;
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;

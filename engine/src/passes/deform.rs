@@ -11,7 +11,7 @@
 //! `deform_bwd_sum`, in a fixed order), the first layer's pose half (`deform_bwd_pose`) and the
 //! triplane's gradient (`deform_bwd_triplane`, the only atomics); `record_backward_plain` keeps
 //! the first, plain kernel (every parameter by atomics) as a reference.
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
 use persona_kernels::consts::{DENSE_W_VEC4, MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
@@ -230,14 +230,15 @@ impl GpuDeformNet {
             count,
             rows: d.rows,
             x_at: 0,
-            _tail: [0; 4],
+            w_at: 0,
         };
         let at = which as u64 * LAYER_BYTES;
         let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES), (&self.misc, 0, MISC_BYTES)];
         let items = count.div_ceil(self.items);
         if let Some(buf) = self.texels_at(rec, x.address()) {
-            let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, ..push };
-            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[&buf], items);
+            debug_assert_eq!(at % 16, 0, "a layer starts on a vec4");
+            let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, w_at: (at / 16) as u32, ..push };
+            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[Texels::floats(&buf), Texels::vec4s(&self.dense_w)], items);
         }
         rec.dispatch_uniform(&push, &spec, &uniforms, items)
     }
@@ -300,7 +301,7 @@ impl GpuDeformNet {
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
         let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32 };
         match self.texels_at(rec, self.triplane.address()) {
-            Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[&buf], count as u64),
+            Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[Texels::floats(&buf)], count as u64),
             None => rec.dispatch_spec(&push, &spec, count as u64),
         }
     }
@@ -340,7 +341,7 @@ impl GpuDeformNet {
         let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };
         let misc = [(&self.misc, 0, MISC_BYTES)];
         match self.texels_at(rec, z.address()) {
-            Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[&buf], n.div_ceil(pairs + 1)),
+            Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[Texels::floats(&buf)], n.div_ceil(pairs + 1)),
             None => rec.dispatch_uniform(&push, &spec, &misc, n.div_ceil(pairs + 1)),
         }
     }

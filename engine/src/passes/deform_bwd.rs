@@ -4,7 +4,7 @@
 //! `deform_bwd_triplane`, `deform_bwd_reduce` and `deform_bwd_sum`; `deform_bwd_pose` once) and
 //! the first, plain kernel kept as a reference.
 use super::deform::{GpuDeformNet, MISC_BYTES};
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::consts;
 use persona_kernels::net::POSE_JOINTS;
@@ -166,7 +166,7 @@ impl GpuDeformNet {
                 };
                 let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs };
                 if grads.texels {
-                    rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[&grads.rows], count.div_ceil(pairs + 1))?;
+                    rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
                 }
@@ -194,7 +194,7 @@ impl GpuDeformNet {
                 };
                 let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs };
                 if grads.texels {
-                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[&grads.rows], count.div_ceil(pairs + 1))?;
+                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
                 }
@@ -257,7 +257,7 @@ impl GpuDeformNet {
                     let spec = DeformBwdReduceSpec { mode: j.b.2, mr: 16, rt: j.a.1.min(16), ct: j.b.1.min(32) };
                     let groups = count.div_ceil(8 * chunk);
                     let tiles = j.a.1.div_ceil(spec.rt) * j.b.1.div_ceil(spec.ct);
-                    rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[&grads.rows], (groups * tiles * 8) as u64)?;
+                    rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[Texels::floats(&grads.rows)], (groups * tiles * 8) as u64)?;
                     8 * groups
                 } else {
                     // Rows per invocation: 16 on a CPU device (each shared B load serves 16
@@ -270,7 +270,7 @@ impl GpuDeformNet {
                 rec.stage("deform_bwd_sum");
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
                 match self.texels_at(rec, grads.partial.address()) {
-                    Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[&buf], j.a.1 as u64 * j.b.1 as u64)?,
+                    Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[Texels::floats(&buf)], j.a.1 as u64 * j.b.1 as u64)?,
                     None => rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?,
                 }
             }

@@ -4,7 +4,7 @@
 //! means, and the gradient back to the rendered image (`conv_bwd`, `maxpool_bwd`,
 //! `lpips_input_bwd`), added to its cotangent with the term's weight.
 use super::loss::record_sum;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::lpips::{Layer, LpipsNet};
 use persona_kernels::{
@@ -182,7 +182,7 @@ impl Lpips {
         if let Some(buf) = rec.buffer_at(push.input_.address()).filter(|b| b.fits_texel_view()) {
             let texels = if kernel.name() == k::CONV_ROWS_NARROW.name() { &k::CONV_ROWS_NARROW_TEXELS } else { &k::CONV_ROWS_TEXELS };
             let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, ..push };
-            return rec.dispatch_texels(texels, &push, &spec, &[&buf], (segs, push.cout));
+            return rec.dispatch_texels(texels, &push, &spec, &[Texels::floats(&buf)], (segs, push.cout));
         }
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
