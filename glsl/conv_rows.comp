@@ -12,7 +12,9 @@
 //! so per (ci, ky) each lane loads its share of the KS x MR weights and the subgroup shares
 //! them by broadcasts at constant lanes (one load serves SG lanes), and one row of NP + KS - 1
 //! input values serves KS x NP x MR multiply-adds from registers; where widths and channel
-//! counts are even, two floats come in one 64-bit load. A GPU keeps the shared-memory tile
+//! counts are even, two floats come in one 64-bit load. The `_texels` variants read the input
+//! as texels and, with WVEC4, the weights as vec4 texels instead of the broadcasts (on lavapipe
+//! 22.3 a broadcast is a loop over the lanes: LPIPS twice as fast). A GPU keeps the shared-memory tile
 //! (`conv_fwd`, `conv_bwd`): 512 accumulators per invocation would spill there.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_ballot : require
@@ -26,6 +28,7 @@ layout(constant_id = 0) const uint KS = 3u;   // kernel size (taps per row)
 layout(constant_id = 1) const uint SG = 8u;   // subgroup size
 layout(constant_id = 2) const uint PAIRS = 0u; // 1: the width is even; inputs are loaded two at a time
 layout(constant_id = 3) const uint WPAIRS = 0u; // 1: cout is a multiple of MR; weights are loaded two at a time
+layout(constant_id = 4) const uint WVEC4 = 0u;  // TEXELS: 1: the weights come as vec4 texels (w_t; cout a multiple of 4)
 
 const uint NP = 16u;                          // output pixels of a row per invocation
 #ifdef CONV_NARROW
@@ -60,6 +63,7 @@ layout(push_constant, scalar) uniform Push {
     uint accumulate;   // 1: acc plus the value already in out
     uint mask;         // 1: zero where act <= 0
     uint in_at;        // TEXELS: input_'s offset in floats in the texel buffer
+    uint w_at;         // TEXELS with WVEC4: weight's offset in vec4s in w_t
 } pc;
 
 #ifdef TEXELS
@@ -67,6 +71,11 @@ layout(push_constant, scalar) uniform Push {
 // lanes is one gather, a storage load (even a 64-bit pair) a loop over the lanes.
 layout(set = 0, binding = 0) uniform textureBuffer input_t;
 uvec2 input_pair(PairsIn pairs, uint at) { return floatBitsToUint(vec2(texelFetch(input_t, int(pc.in_at + at)).x, texelFetch(input_t, int(pc.in_at + at + 1u)).x)); }
+// The weights as vec4 texels (WVEC4): four channels of a tap in one fetch at an address every
+// lane shares, eight 16-byte loads and a transpose on lavapipe 22.3, where a broadcast from
+// another lane is a loop over the lanes, and a uniform buffer read at an offset built from the
+// loop counters loads every lane's copy.
+layout(set = 0, binding = 1) uniform textureBuffer w_t;
 #else
 uvec2 input_pair(PairsIn pairs, uint at) { return unpackUint2x32(pairs.v[at / 2u]); }
 #endif
@@ -145,6 +154,27 @@ void main() {
             // them by broadcasts at constant lanes. Channels past cout are read clamped and
             // never stored.
             uint wy = pc.flip != 0u ? KS - 1u - ky : ky;
+#ifdef TEXELS
+            if (WVEC4 == 1u) {
+                // Each accumulator is loaded and stored once per (ci, ky), for its KS taps:
+                // llvmpipe keeps the tile on the stack (512 floats), so a load and a store per
+                // multiply-add would bound this loop by the stores.
+                [[unroll]] for (uint q = 0u; q < MQ; q++) {
+                    vec4 w[KS];
+                    [[unroll]] for (uint kx = 0u; kx < KS; kx++) {
+                        uint wx = pc.flip != 0u ? KS - 1u - kx : kx;
+                        uint co = min(m0 + 4u * q, pc.cout - 4u);
+                        w[kx] = texelFetch(w_t, int(pc.w_at + (((ci * KS + wy) * KS + wx) * pc.cout + co) / 4u));
+                    }
+                    [[unroll]] for (uint p = 0u; p < NP; p++) {
+                        vec4 a = acc[p * MQ + q];
+                        [[unroll]] for (uint kx = 0u; kx < KS; kx++) a = fma(w[kx], vec4(v[p + kx]), a);
+                        acc[p * MQ + q] = a;
+                    }
+                }
+                continue;
+            }
+#endif
             if (WPAIRS == 1u) {
                 [[unroll]] for (uint j = 0u; j < WL2; j++) {
                     uint e = 2u * min(j * SG + gl_SubgroupInvocationID, KS * MR / 2u - 1u);

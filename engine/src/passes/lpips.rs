@@ -176,13 +176,19 @@ impl Lpips {
         // workgroup's channels pass cout (channel counts in whole workgroups: MR is even).
         let pairs = (push.width % 2 == 0) as u32;
         let wpairs = (push.cout % kernel.items_per_group[1] == 0) as u32;
-        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs };
+        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs, wvec4: 0 };
         // The input as texels where its buffer fits the device's texel limit (a gather per
-        // eight lanes on lavapipe instead of a loop over them).
-        if let Some(buf) = rec.buffer_at(push.input_.address()).filter(|b| b.fits_texel_view()) {
+        // eight lanes on lavapipe instead of a loop over them), and the weights as vec4 texels
+        // where a tap's four channels are one (cout a multiple of 4, the array on a vec4).
+        let input = rec.buffer_at(push.input_.address()).filter(|b| b.fits_texel_view());
+        let weights = rec.buffer_at(push.weight.address()).filter(|b| b.fits_texel_view());
+        if let (Some(buf), Some(wbuf)) = (input, weights) {
             let texels = if kernel.name() == k::CONV_ROWS_NARROW.name() { &k::CONV_ROWS_NARROW_TEXELS } else { &k::CONV_ROWS_TEXELS };
-            let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, ..push };
-            return rec.dispatch_texels(texels, &push, &spec, &[Texels::floats(&buf)], (segs, push.cout));
+            let w_off = push.weight.address() - wbuf.address();
+            let wvec4 = (push.cout % 4 == 0 && w_off % 16 == 0) as u32;
+            let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, w_at: (w_off / 16) as u32, ..push };
+            let spec = ConvRowsSpec { wvec4, ..spec };
+            return rec.dispatch_texels(texels, &push, &spec, &[Texels::floats(&buf), Texels::vec4s(&wbuf)], (segs, push.cout));
         }
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
@@ -266,7 +272,7 @@ impl Lpips {
                     if let Some(kernel) = self.rows_kernel(&c, co) {
                         let push = ConvRowsPush {
                             input_: x.gpu(), weight: g.weight.gpu(), bias: g.bias.gpu(), act: Default::default(), output_: out.gpu(),
-                            batch: 2, cin: ci, cout: co, height: h, width: w, flip: 0, bias_relu: 1, accumulate: 0, mask: 0, in_at: 0,
+                            batch: 2, cin: ci, cout: co, height: h, width: w, flip: 0, bias_relu: 1, accumulate: 0, mask: 0, in_at: 0, w_at: 0, _tail: [0; 4],
                         };
                         self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
@@ -323,7 +329,7 @@ impl Lpips {
                         // flipped taps, channels swapped (weight_t's layout).
                         let push = ConvRowsPush {
                             input_: grad_of_output(li).gpu(), weight: self.convs[l.conv].weight_t.gpu(), bias: Default::default(), act: input.gpu(), output_: grad_in.gpu(),
-                            batch: 1, cin: co, cout: ci, height: h, width: w, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32, in_at: 0,
+                            batch: 1, cin: co, cout: ci, height: h, width: w, flip: 1, bias_relu: 0, accumulate: after_tap as u32, mask: relu_input as u32, in_at: 0, w_at: 0, _tail: [0; 4],
                         };
                         self.record_rows(rec, kernel, push, c.ksize)?;
                     } else {
