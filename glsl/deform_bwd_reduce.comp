@@ -15,6 +15,8 @@
 //! on lavapipe), then RT CT multiply-adds on accumulators that stay in the first-level cache
 //! (A's 16 x 256 values per lane above do not: 128 KiB per eight lanes). The eight lanes of a
 //! workgroup take the Gaussians of eight chunks in turn, so one gather reads one cache line.
+//! Four of its Gaussians a step, so that each accumulator is loaded and stored once per four
+//! multiply-adds (llvmpipe spills the 512 of them to the stack).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -79,7 +81,24 @@ void main() {
     [[unroll]] for (uint c = 0u; c < CT; c++) b_at[c] = int((pc.b_off + min(c0 + c, pc.b_n - 1u)) * n);
     float acc[RT][CT];
     [[unroll]] for (uint r = 0u; r < RT; r++) [[unroll]] for (uint c = 0u; c < CT; c++) acc[r][c] = 0.0;
-    for (uint b = group * 8u * CHUNK + lane; b < end; b += 8u) {
+    // Four Gaussians a step: llvmpipe keeps the RT x CT accumulators on the stack, so each is
+    // loaded and stored once for four multiply-adds (a store per multiply-add bounded the loop).
+    uint b = group * 8u * CHUNK + lane;
+    for (; b + 24u < end; b += 32u) {
+        float av[4][RT], bv[4][CT];
+        [[unroll]] for (uint j = 0u; j < 4u; j++) {
+            [[unroll]] for (uint r = 0u; r < RT; r++) av[j][r] = texelFetch(rows_t, a_at[r] + int(b + 8u * j)).x;
+            [[unroll]] for (uint c = 0u; c < CT; c++) bv[j][c] = MODE == 0u ? texelFetch(rows_t, b_at[c] + int(b + 8u * j)).x : 1.0;
+        }
+        [[unroll]] for (uint r = 0u; r < RT; r++) {
+            [[unroll]] for (uint c = 0u; c < CT; c++) {
+                float a = acc[r][c];
+                [[unroll]] for (uint j = 0u; j < 4u; j++) a = fma(av[j][r], bv[j][c], a);
+                acc[r][c] = a;
+            }
+        }
+    }
+    for (; b < end; b += 8u) {
         float av[RT], bv[CT];
         [[unroll]] for (uint r = 0u; r < RT; r++) av[r] = texelFetch(rows_t, a_at[r] + int(b)).x;
         [[unroll]] for (uint c = 0u; c < CT; c++) bv[c] = MODE == 0u ? texelFetch(rows_t, b_at[c] + int(b)).x : 1.0;
