@@ -7,8 +7,11 @@
 //! its x offset) serve eight evaluations, since llvmpipe pays every shared-memory load once per
 //! lane (one pixel per invocation: 713 ms for `bench splat`, four: 382 ms, eight: 342 ms; at
 //! sixteen channels 1231, 657 and 572 ms). The evaluations (pixel, list entry) are counted
-//! into `stats[1]`.
+//! into `stats[1]`. TEXELS (`rasterize_fwd_texels`, a CPU device's layout) reads each entry's
+//! splat from texel buffers instead of shared memory, and the per-pixel work is branch-free
+//! (`bench splat`'s raster 411-425 -> 120-129 ms on lavapipe 22.3).
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 
@@ -36,6 +39,23 @@ layout(push_constant, scalar) uniform Push {
     U32Buf stats;               // [2] u32 longest tile list (atomic max), evaluations (atomic add); zeroed per frame
     F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
 } pc;
+
+#ifdef TEXELS
+// The inputs as texels (`rasterize_fwd_texels`, a CPU device's layout), read per list entry
+// without staging: on lavapipe 22.3 a storage or shared-memory load at an index that is not a
+// constant is a loop over the lanes that builds its vector through the stack (a stall per
+// lane), most of this kernel's time; a texel fetch is one gather (a vec4 eight loads).
+layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
+layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
+layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats
+uint load_gaussian(uint idx) { return texelFetch(isect_t, int(idx)).x; }
+vec4 load_splat(uint at) { return texelFetch(splat_t, int(at)); }
+float load_feature(uint at) { return texelFetch(feat_t, int(at)).x; }
+#else
+uint load_gaussian(uint idx) { return pc.gaussian_from_isect.v[idx]; }
+vec4 load_splat(uint at) { return pc.splat2d.v[at]; }
+float load_feature(uint at) { return pc.features.v[at]; }
+#endif
 
 shared vec4 sh_a[BATCH];               // u, v, conic xx, conic xy
 shared vec4 sh_b[BATCH];               // conic yy, opacity, z, _
@@ -86,69 +106,91 @@ void main() {
         barrier();
         // Every invocation reads sh_done after the same barrier: the break is uniform.
         if (sh_done == TILE * TILE) break;
+#ifndef TEXELS
         [[unroll]] for (uint s = 0u; s < BATCH / LANES; s++) {
             uint slot = s * LANES + lid;
             uint idx = batch + slot;
             if (idx < end) {
-                uint g = pc.gaussian_from_isect.v[idx];
-                sh_a[slot] = pc.splat2d.v[2u * g];
-                sh_b[slot] = pc.splat2d.v[2u * g + 1u];
+                uint g = load_gaussian(idx);
+                sh_a[slot] = load_splat(2u * g);
+                sh_b[slot] = load_splat(2u * g + 1u);
                 [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) {
                     vec4 f4 = vec4(0.0);
                     [[unroll]] for (uint k = 0u; k < 4u; k++) {
                         uint c = 4u * c4 + k;
-                        if (c < CHANNELS) f4[k] = pc.features.v[g * CHANNELS + c];
+                        if (c < CHANNELS) f4[k] = load_feature(g * CHANNELS + c);
                     }
                     sh_feat[slot * C4 + c4] = f4;
                 }
             }
         }
         barrier();
+#endif
         if (live == 0u) continue;
         uint n = min(BATCH, end - batch);
         for (uint j = 0u; j < n; j++) {
+#ifdef TEXELS
+            // Read per entry, not staged: a shared-memory load at a loop counter's index is a
+            // loop over the lanes on lavapipe 22.3 (and a store-forwarding stall per lane).
+            uint g = load_gaussian(batch + j);
+            vec4 a = load_splat(2u * g);
+            vec4 b = load_splat(2u * g + 1u);
+#else
             vec4 a = sh_a[j];
             vec4 b = sh_b[j];
+#endif
             float dx = a.x - cx;
             float px_term = -0.5 * a.z * dx * dx;
+            // Branch-free per pixel: llvmpipe runs a divergent branch with its lanes masked
+            // and every assignment under a mask as a load, blend and store of the spilled
+            // per-pixel state; selects cost one blend. Same operations, same results.
             bool any = false;
+            uint stops = 0u;
             float alpha[PIX];
             [[unroll]] for (uint k = 0u; k < PIX; k++) {
                 float dy = a.y - (float(py0 + k) + 0.5);
                 float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
                 // exp clamped: nothing below e^-12 is blended (alpha < 1/255), and an underflow
                 // would make denormals, slow on x86 CPUs (see rasterize_bwd).
-                alpha[k] = (done[k] || power > 0.0) ? 0.0 : min(0.99, b.y * exp(max(power, -12.0)));
+                float al = min(0.99, b.y * exp(clamp(power, -12.0, 0.0)));
                 evals += done[k] ? 0u : 1u;
-                if (alpha[k] >= 1.0 / 255.0) {
-                    float next_T = T[k] * (1.0 - alpha[k]);
-                    if (next_T <= 1e-4) {
-                        done[k] = true;
-                        live -= 1u;
-                        atomicAdd(sh_done, 1u);
-                        alpha[k] = 0.0;
-                    } else {
-                        any = true;
-                    }
-                } else {
-                    alpha[k] = 0.0;
-                }
+                bool blend = !done[k] && power <= 0.0 && al >= 1.0 / 255.0;
+                // A splat that would take the pixel's transmittance to 1e-4 or below ends it
+                // and is not blended.
+                bool stop = blend && T[k] * (1.0 - al) <= 1e-4;
+                done[k] = done[k] || stop;
+                stops += stop ? 1u : 0u;
+                blend = blend && !stop;
+                alpha[k] = blend ? al : 0.0;
+                any = any || blend;
+            }
+            if (stops > 0u) {
+                live -= stops;
+                atomicAdd(sh_done, stops);
             }
             if (live == 0u) break;
             if (!any) continue;
             vec4 feat[C4];
+#ifdef TEXELS
+            [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) {
+                feat[c4] = vec4(0.0);
+                [[unroll]] for (uint k = 0u; k < 4u; k++) {
+                    if (4u * c4 + k < CHANNELS) feat[c4][k] = load_feature(g * CHANNELS + 4u * c4 + k);
+                }
+            }
+#else
             [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) feat[c4] = sh_feat[j * C4 + c4];
+#endif
             [[unroll]] for (uint k = 0u; k < PIX; k++) {
-                if (alpha[k] == 0.0) continue;
+                bool blend = alpha[k] > 0.0;
                 float w = alpha[k] * T[k];
-                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) acc[k * C4 + c4] += w * feat[c4];
-                depth[k] += w * b.z;
-                T[k] *= 1.0 - alpha[k];
-                last[k] = batch + j - start + 1u;
+                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) acc[k * C4 + c4] = blend ? acc[k * C4 + c4] + w * feat[c4] : acc[k * C4 + c4];
+                depth[k] = blend ? depth[k] + w * b.z : depth[k];
+                T[k] = blend ? T[k] * (1.0 - alpha[k]) : T[k];
+                last[k] = blend ? batch + j - start + 1u : last[k];
             }
         }
     }
-
     atomicAdd(sh_evals, evals);
     barrier();
     if (lid == 0u) atomicAdd(pc.stats.v[1], sh_evals);

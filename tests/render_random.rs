@@ -3,13 +3,21 @@
 //! screen, sub-pixel, depth ties).
 use persona_engine::kernels::cpu::project::project_splat;
 use persona_engine::kernels::cpu::render::render_reference;
-use persona_engine::{GpuGaussians, Renderer};
+use persona_engine::{Device, DeviceOptions, GpuGaussians, Renderer};
 use persona_tests::{assert_clean, device, max_abs_diff, random_scene, settings, Rng, SceneKind};
 
 #[test]
 fn random_scenes_match_the_cpu_reference() {
-    let dev = device();
-    let mut renderer = Renderer::new(&dev).unwrap();
+    // Both layouts of rasterize_fwd: a CPU device's (texels read per list entry) and the
+    // GPU's (the splats staged in shared memory).
+    random_scenes_match(&device());
+    let gpu_layout = Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).unwrap();
+    assert!(!gpu_layout.info().cpu_layouts);
+    random_scenes_match(&gpu_layout);
+}
+
+fn random_scenes_match(dev: &Device) {
+    let mut renderer = Renderer::new(dev).unwrap();
     let mut rng = Rng::new(2024);
     let mut case = 0;
     for channels in [1usize, 3, 4, 7, 16] {
@@ -19,7 +27,7 @@ fn random_scenes_match_the_cpu_reference() {
                 let (g, cam) = random_scene(&mut rng, kind);
                 let s = settings(case, channels, &mut rng);
                 case += 1;
-                let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+                let gpu = GpuGaussians::upload(dev, &g).unwrap();
                 let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
                 let img = fwd.images().unwrap();
                 let r = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background);
@@ -32,7 +40,7 @@ fn random_scenes_match_the_cpu_reference() {
             }
         }
     }
-    assert_clean(&dev);
+    assert_clean(dev);
 }
 
 #[test]

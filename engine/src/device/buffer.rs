@@ -41,9 +41,9 @@ pub struct BufferInner {
     size: u64,
     address: u64,
     name: String,
-    /// The buffer as R32_SFLOAT and as R32G32B32A32_SFLOAT texels, each made on first use
-    /// (`texel_view`).
-    texel_views: [std::sync::OnceLock<vk::BufferView>; 2],
+    /// The buffer as R32_SFLOAT, R32G32B32A32_SFLOAT and R32_UINT texels, each made on first
+    /// use (`texel_view`).
+    texel_views: [std::sync::OnceLock<vk::BufferView>; 3],
 }
 
 impl Buffer {
@@ -211,12 +211,13 @@ impl BufferInner {
         let (vk_format, texel) = match format {
             TexelFormat::F32 => (vk::Format::R32_SFLOAT, 4),
             TexelFormat::Vec4 => (vk::Format::R32G32B32A32_SFLOAT, 16),
+            TexelFormat::U32 => (vk::Format::R32_UINT, 4),
         };
         // A vec4 view covers whole texels only (a buffer's size is a multiple of 4 bytes).
         let range = self.size / texel * texel;
         let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk_format).offset(0).range(range);
-        // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; both formats' uniform
-        // texel buffers are required of every device; the range is inside the buffer and the
+        // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; uniform texel buffers of
+        // these three formats are required of every device; the range is inside the buffer and the
         // limit (a vec4 view has a quarter of the float view's texels).
         let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
         match slot.set(view) {
@@ -238,6 +239,8 @@ pub enum TexelFormat {
     F32 = 0,
     /// Four floats per texel (R32G32B32A32_SFLOAT): texel i is floats 4i..4i + 4.
     Vec4 = 1,
+    /// One 32-bit unsigned integer per texel (R32_UINT, a `utextureBuffer`).
+    U32 = 2,
 }
 
 /// A buffer bound as a uniform texel buffer (`Recorder::dispatch_texels`), read whole.
@@ -256,6 +259,11 @@ impl<'a> Texels<'a> {
     /// `buffer` as vec4s.
     pub fn vec4s(buffer: &'a Buffer) -> Self {
         Texels { buffer, format: TexelFormat::Vec4 }
+    }
+
+    /// `buffer` as 32-bit unsigned integers.
+    pub fn u32s(buffer: &'a Buffer) -> Self {
+        Texels { buffer, format: TexelFormat::U32 }
     }
 }
 

@@ -3,7 +3,7 @@
 //! After the frame one u32 (the intersections requested) is read: when it passed the capacity
 //! the buffers grow and the frame is rendered again.
 use super::sort::{RadixSort, Scan};
-use crate::device::{Buffer, Device, Recorder, StageTimes};
+use crate::device::{Buffer, Device, Recorder, StageTimes, Texels};
 use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
 use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
@@ -491,7 +491,16 @@ impl Renderer {
             stats: pp.longest.gpu(),
             background: background.map_or(Default::default(), |b| b.gpu()),
         };
-        rec.dispatch_spec(&raster, &RasterizeFwdSpec { channels: g.channels }, (cam.width, cam.height))?;
+        let spec = RasterizeFwdSpec { channels: g.channels };
+        let (isects, splats, features) = (&pi.gaussian_from_isect, &pg.splat2d, &g.features);
+        // A CPU device's layout stages the splats from texels (a gather, not a loop over the
+        // lanes), where every buffer fits the texel limit.
+        if rec.device().info().cpu_layouts && [isects, splats, features].iter().all(|b| b.fits_texel_view()) {
+            let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::floats(features)];
+            rec.dispatch_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, (cam.width, cam.height))?;
+        } else {
+            rec.dispatch_spec(&raster, &spec, (cam.width, cam.height))?;
+        }
         if self.in_flight > 1 {
             rec.copy(&by_tile.state, 0, &pp.state, 0, 32);
         }
