@@ -1,7 +1,8 @@
 #version 460
 //! rasterize_bwd: one workgroup takes one 16x16 tile, one invocation per pixel row (two rows,
 //! r and r + 8, in the `_wide` build for CPU devices). Batches of the tile's list are staged
-//! in shared memory back to front; each invocation walks its pixels through every splat they
+//! in shared memory back to front (the wide build reads each entry from texel buffers instead,
+//! and its per-pixel terms are branch-free: the 167k cloud's backward 489 -> 334-340 ms); each invocation walks its pixels through every splat they
 //! blended, rebuilding transmittance from the final one (saved by rasterize_fwd), and sums the
 //! splat's gradient over them (uv, conic, effective opacity, depth, features). Default:
 //! invocations reduce within the subgroup, one float atomic per value.
@@ -11,6 +12,7 @@
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 #include "common/atomic.glsl"
@@ -60,6 +62,16 @@ layout(push_constant, scalar) uniform Push {
     F32Buf v_isect;             // out [capacity, GRAD] f32 by emission index (deterministic mode)
     F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
 } pc;
+
+#ifdef WIDE
+// The list's entries as texels, read per entry instead of staged in shared memory: on lavapipe
+// 22.3 a shared or storage load at an index that is not a constant is a loop over the lanes
+// that builds its vector through the stack (a stall per lane); a texel fetch is one gather.
+layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
+layout(set = 0, binding = 1) uniform utextureBuffer emit_t;    // emit_from_isect
+layout(set = 0, binding = 2) uniform textureBuffer splat_t;    // splat2d as vec4s
+layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features as floats
+#endif
 
 shared vec4 sh_a[BATCH];
 shared vec4 sh_b[BATCH];
@@ -116,6 +128,7 @@ void main() {
     for (uint batch_end = stop; batch_end > start; ) {
         uint batch_lo = batch_end - min(BATCH, batch_end - start);
         barrier();
+#ifndef WIDE
         for (uint j_load = batch_lo + row; j_load < batch_end; j_load += LANES) {
             uint slot = j_load - batch_lo;
             uint g = pc.gaussian_from_isect.v[j_load];
@@ -126,66 +139,80 @@ void main() {
             for (uint c = 0u; c < CHANNELS; c++) sh_feat[slot * CHANNELS + c] = pc.features.v[g * CHANNELS + c];
         }
         barrier();
+#endif
         for (uint j = batch_end; j > batch_lo; ) {
             j--;
             uint jj = j - batch_lo;
             uint pos = j - start;
+            float feat[CHANNELS];
+#ifdef WIDE
+            uint g = texelFetch(isect_t, int(j)).x;
+            vec4 a = texelFetch(splat_t, int(2u * g));
+            vec4 b = texelFetch(splat_t, int(2u * g + 1u));
+            [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
+#else
+            uint g = sh_gauss[jj];
             vec4 a = sh_a[jj];
             vec4 b = sh_b[jj];
-            float feat[CHANNELS];
             [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = sh_feat[jj * CHANNELS + c];
+#endif
             float part[8];      // uv, conic, opacity, z, unused
             float part_f[CHANNELS];
             for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
             for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
             // Unrolled: the per-pixel state stays in registers (indexing it with a loop
             // variable would put it in scratch memory, a loop over lanes per access on lavapipe).
+            // The pixel's terms with selects, not branches, in the wide (CPU) layout: llvmpipe
+            // runs a divergent branch with its lanes masked, every assignment under a mask a
+            // load, blend and store of the spilled per-pixel state. A GPU skips instead.
             [[unroll]] for (uint x = 0u; x < PX; x++) {
+#ifndef WIDE
                 if (pos >= my_last[x]) continue;
+#endif
                 vec2 d = a.xy - (vec2(pixel_of(tile, row, x)) + 0.5);
                 float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
-                if (power > 0.0) continue;
                 // Clamped: no pixel below e^-12 is blended (alpha < 1/255 for any opacity), and
                 // lanes masked off still compute, so an underflowing exp() would make denormals
                 // (microcode assists on x86 CPUs where the driver keeps them; benches/README,
                 // session 8).
-                float G = exp(max(power, -12.0));
+                float G = exp(clamp(power, -12.0, 0.0));
                 float raw = b.y * G;
                 float alpha = min(0.99, raw);
-                if (alpha < 1.0 / 255.0) continue;
-                float ra = 1.0 / (1.0 - alpha);
-                T[x] *= ra;
+                bool use = pos < my_last[x] && power <= 0.0 && alpha >= 1.0 / 255.0;
+#ifndef WIDE
+                if (!use) continue;
+#endif
+                float ra = use ? 1.0 / (1.0 - alpha) : 1.0;
+                T[x] = use ? T[x] * ra : T[x];
                 float w = alpha * T[x];
                 float v_alpha = 0.0;
                 [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
                     float fc = feat[c];
                     float gc = g_feat[x * CHANNELS + c];
-                    part_f[c] += w * gc;
+                    part_f[c] = use ? part_f[c] + w * gc : part_f[c];
                     if (c < GEOMETRY_CHANNELS) {
                         v_alpha += gc * (T[x] * fc - behind[x * CHANNELS + c] * ra);
-                        behind[x * CHANNELS + c] += w * fc;
+                        behind[x * CHANNELS + c] = use ? behind[x * CHANNELS + c] + w * fc : behind[x * CHANNELS + c];
                     }
                 }
                 v_alpha += g_alpha[x] * T_final[x] * ra;
                 v_alpha += g_depth[x] * (T[x] * b.z - behind_z[x] * ra);
-                part[6] += w * g_depth[x];
-                behind_z[x] += w * b.z;
-                if (raw < 0.99) {
-                    part[5] += v_alpha * G;
-                    float v_power = v_alpha * b.y * G;
-                    part[2] += v_power * -0.5 * d.x * d.x;
-                    part[3] += v_power * -d.x * d.y;
-                    part[4] += v_power * -0.5 * d.y * d.y;
-                    part[0] += v_power * -(a.z * d.x + a.w * d.y);
-                    part[1] += v_power * -(b.x * d.y + a.w * d.x);
-                }
+                part[6] = use ? part[6] + w * g_depth[x] : part[6];
+                behind_z[x] = use ? behind_z[x] + w * b.z : behind_z[x];
+                bool geo = use && raw < 0.99;
+                float v_power = v_alpha * b.y * G;
+                part[5] = geo ? part[5] + v_alpha * G : part[5];
+                part[2] = geo ? part[2] + v_power * -0.5 * d.x * d.x : part[2];
+                part[3] = geo ? part[3] + v_power * -d.x * d.y : part[3];
+                part[4] = geo ? part[4] + v_power * -0.5 * d.y * d.y : part[4];
+                part[0] = geo ? part[0] + v_power * -(a.z * d.x + a.w * d.y) : part[0];
+                part[1] = geo ? part[1] + v_power * -(b.x * d.y + a.w * d.x) : part[1];
             }
             if (DETERMINISTIC) {
                 uint at = (row * BATCH + jj) * GRAD;
                 for (uint k = 0u; k < 8u; k++) sh_rows[at + k] = part[k];
                 for (uint c = 0u; c < CHANNELS; c++) sh_rows[at + 8u + c] = part_f[c];
             } else {
-                uint g = sh_gauss[jj];
                 for (uint k = 0u; k < 7u; k++) {
                     float s = subgroupAdd(part[k]);
                     if (subgroupElect() && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
@@ -204,7 +231,12 @@ void main() {
                 uint jj = q / GRAD, k = q % GRAD;
                 float s = 0.0;
                 for (uint r = 0u; r < LANES; r++) s += sh_rows[(r * BATCH + jj) * GRAD + k];
-                pc.v_isect.v[sh_emit[jj] * GRAD + k] = s;
+#ifdef WIDE
+                uint emit = texelFetch(emit_t, int(batch_lo + jj)).x;
+#else
+                uint emit = sh_emit[jj];
+#endif
+                pc.v_isect.v[emit * GRAD + k] = s;
             }
         }
         batch_end = batch_lo;

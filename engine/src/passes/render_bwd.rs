@@ -4,7 +4,7 @@
 //! Default: float atomics after a subgroup reduction. Deterministic: per-intersection partial
 //! sums, then each Gaussian's in a fixed order (`accumulate_isects`): bitwise reproducible.
 use super::render::{Forward, GpuGaussians, Renderer};
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdPush, RasterizeBwdSpec};
 
@@ -143,7 +143,21 @@ impl Renderer {
             (true, true) => &k::RASTERIZE_BWD_WIDE,
             (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
         };
-        rec.dispatch_kernel(kernel, &push, &RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) }, (w, h))?;
+        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) };
+        let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
+        if info.cpu_layouts {
+            // The wide layout reads the list's entries as texels; past the device's texel
+            // limit (a list or cloud too large) the narrow layout stages them instead.
+            if [isects, emits, splats, &g.features].iter().all(|b| b.fits_texel_view()) {
+                let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::floats(&g.features)];
+                rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
+            } else {
+                let narrow = if info.float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
+                rec.dispatch_kernel(narrow, &push, &spec, (w, h))?;
+            }
+        } else {
+            rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
+        }
         if deterministic {
             rec.stage("accumulate_isects");
             let acc = AccumulateIsectsPush {
