@@ -7,6 +7,7 @@
 //! pixel per invocation did (out-of-image taps add an exact zero), so the result is the same
 //! bits.
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -21,6 +22,16 @@ layout(push_constant, scalar) uniform Push {
     uint height;
     uint axis;       // 0: along x, 1: along y
 } pc;
+
+#ifdef TEXELS
+// src's buffer as texels (`blur_texels`, a CPU device's layout; src is the whole buffer): on
+// lavapipe 22.3 a storage load is a loop over the lanes building its vector through the stack
+// (a stall per lane), a texel fetch one gather.
+layout(set = 0, binding = 0) uniform textureBuffer src_t;
+float load_src(uint at) { return texelFetch(src_t, int(at)).x; }
+#else
+float load_src(uint at) { return pc.src.v[at]; }
+#endif
 
 const float WINDOW[11] = float[](1.028380084e-03, 7.598758135e-03, 3.600077213e-02, 1.093606895e-01,
     2.130055377e-01, 2.660117249e-01, 2.130055377e-01, 1.093606895e-01, 3.600077213e-02,
@@ -45,7 +56,7 @@ void main() {
     [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
         int at = first + int(t);
         bool inside = at >= 0 && at < int(len);
-        float s = pc.src.v[base + uint(clamp(at, 0, int(len) - 1)) * step];
+        float s = load_src(base + uint(clamp(at, 0, int(len) - 1)) * step);
         v[t] = inside ? s : 0.0;
     }
     [[unroll]] for (uint o = 0u; o < RUN; o++) {

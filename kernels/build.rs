@@ -18,6 +18,7 @@ mod reflect;
 /// Extra builds of a kernel with macros defined: (kernel, variant name, macros joined by commas).
 const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_fwd", "rasterize_fwd_texels", "TEXELS"),
+    ("blur", "blur_texels", "TEXELS"),
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("rasterize_bwd", "rasterize_bwd_wide", "WIDE"),
     ("rasterize_bwd", "rasterize_bwd_wide_cas", "WIDE,NO_FLOAT_ATOMICS"),

@@ -4,7 +4,7 @@
 //! and 3DGS's SSIM (as the loss 1 - SSIM). Any term may read any rendered channel.
 use super::render::Forward;
 use super::render_bwd::Cotangents;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush, TvLossPush};
 
@@ -266,9 +266,17 @@ impl Loss {
         // One invocation per run of `RUN` pixels along the axis (blur.comp).
         let (w, h, p) = (self.width as u64, self.height as u64, planes as u64);
         let along_x = BlurPush { src: self.planes.gpu(), dst: self.blurred.gpu(), planes, width: self.width, height: self.height, axis: 0 };
-        rec.dispatch(&along_x, p * h * w.div_ceil(k::consts::blur::RUN as u64))?;
         let along_y = BlurPush { src: self.blurred.gpu(), dst: self.planes.gpu(), planes, width: self.width, height: self.height, axis: 1 };
-        rec.dispatch(&along_y, p * w * h.div_ceil(k::consts::blur::RUN as u64))?;
+        // A CPU device's layout reads the source as texels (a gather instead of a loop over the
+        // lanes), where both buffers fit the texel limit.
+        let texels = rec.device().info().cpu_layouts && self.planes.fits_texel_view() && self.blurred.fits_texel_view();
+        for (push, src, items) in [(along_x, &self.planes, p * h * w.div_ceil(k::consts::blur::RUN as u64)), (along_y, &self.blurred, p * w * h.div_ceil(k::consts::blur::RUN as u64))] {
+            if texels {
+                rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)?;
+            } else {
+                rec.dispatch(&push, items)?;
+            }
+        }
         Ok(())
     }
 
