@@ -78,6 +78,10 @@ pub struct DeviceInfo {
     /// are SIMD lanes, so more pixels per invocation pay off; `rasterize_bwd_wide`): true on a
     /// CPU device unless `DeviceOptions::gpu_layouts` or `PERSONA_GPU_LAYOUTS=1`.
     pub cpu_layouts: bool,
+    /// The driver runs a load at an address it cannot prove uniform, and a subgroup broadcast,
+    /// as a loop over the lanes: lavapipe before Mesa 25 (measured on 22.3.6; 25.0.7 gathers).
+    /// Kernels whose texel path pays only there (`conv_rows`' vec4 weights) follow it.
+    pub lane_loops: bool,
 }
 
 /// Work counters of a device.

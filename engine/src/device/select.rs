@@ -72,7 +72,15 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
             && subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::BALLOT | vk::SubgroupFeatureFlags::VOTE),
         float_atomics: false,
         cpu_layouts: p.device_type == vk::PhysicalDeviceType::CPU,
+        lane_loops: driver.driver_id == vk::DriverId::MESA_LLVMPIPE && driver.driver_info_as_c_str().is_ok_and(|c| mesa_major(&c.to_string_lossy()).is_some_and(|m| m < 25)),
     }
+}
+
+/// The major version in a Mesa driver's info string ("Mesa 22.3.6", "Mesa 25.0.7-2~bpo12+1
+/// (LLVM 15.0.6)").
+fn mesa_major(info: &str) -> Option<u32> {
+    let rest = &info[info.find("Mesa ")? + 5..];
+    rest.split('.').next()?.parse().ok()
 }
 
 pub(crate) fn compute_queue_family(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Option<u32> {
@@ -208,4 +216,16 @@ pub fn list_devices() -> Result<Vec<DeviceReport>> {
     // SAFETY: nothing else was created from this instance.
     unsafe { instance.destroy_instance(None) };
     Ok(r?.into_iter().map(|(_, r)| r).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::mesa_major;
+
+    #[test]
+    fn mesa_major_reads_the_driver_info() {
+        assert_eq!(mesa_major("Mesa 22.3.6 (LLVM 15.0.6)"), Some(22));
+        assert_eq!(mesa_major("Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)"), Some(25));
+        assert_eq!(mesa_major("535.104.05"), None);
+    }
 }

@@ -185,7 +185,9 @@ impl Lpips {
         if let (Some(buf), Some(wbuf)) = (input, weights) {
             let texels = if kernel.name() == k::CONV_ROWS_NARROW.name() { &k::CONV_ROWS_NARROW_TEXELS } else { &k::CONV_ROWS_TEXELS };
             let w_off = push.weight.address() - wbuf.address();
-            let wvec4 = (push.cout % 4 == 0 && w_off % 16 == 0) as u32;
+            // Where broadcasts are loops over the lanes (Mesa 22.3: LPIPS twice as fast);
+            // Mesa 25's broadcasts beat the vec4 fetches (4.9 against 7.5 s for `bench lpips`).
+            let wvec4 = (self.dev.info().lane_loops && push.cout % 4 == 0 && w_off % 16 == 0) as u32;
             let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, w_at: (w_off / 16) as u32, ..push };
             let spec = ConvRowsSpec { wvec4, ..spec };
             return rec.dispatch_texels(texels, &push, &spec, &[Texels::floats(&buf), Texels::vec4s(&wbuf)], (segs, push.cout));
