@@ -80,7 +80,8 @@ pub struct DeviceInfo {
     pub cpu_layouts: bool,
     /// The driver runs a load at an address it cannot prove uniform, and a subgroup broadcast,
     /// as a loop over the lanes: lavapipe before Mesa 25 (measured on 22.3.6; 25.0.7 gathers).
-    /// Kernels whose texel path pays only there (`conv_rows`' vec4 weights) follow it.
+    /// Kernels whose texel path pays only there (`conv_rows`' vec4 weights: `deform_dense`'s
+    /// measured no worse on Mesa 25) follow it; `PERSONA_LANE_LOOPS=0` or `1` overrides it.
     pub lane_loops: bool,
 }
 
@@ -207,6 +208,11 @@ impl Device {
         shared.info.float_atomics = float_atomics;
         if options.gpu_layouts || env_flag("PERSONA_GPU_LAYOUTS") {
             shared.info.cpu_layouts = false;
+        }
+        // PERSONA_LANE_LOOPS=0 or 1 overrides the driver check (to time both paths on one
+        // driver).
+        if let Ok(v) = std::env::var("PERSONA_LANE_LOOPS") {
+            shared.info.lane_loops = v != "0" && !v.is_empty();
         }
         shared.messenger = messenger.map(|(loader, m)| (loader, m, messages));
         Ok(Device { shared: Arc::new(shared) })
