@@ -57,6 +57,16 @@ vec4 load_splat(uint at) { return pc.splat2d.v[at]; }
 float load_feature(uint at) { return pc.features.v[at]; }
 #endif
 
+// Features 4 c4 .. 4 c4 + 3 of Gaussian g (zero past CHANNELS).
+vec4 features4(uint g, uint c4) {
+    vec4 f4 = vec4(0.0);
+    [[unroll]] for (uint k = 0u; k < 4u; k++) {
+        uint c = 4u * c4 + k;
+        if (c < CHANNELS) f4[k] = load_feature(g * CHANNELS + c);
+    }
+    return f4;
+}
+
 shared vec4 sh_a[BATCH];               // u, v, conic xx, conic xy
 shared vec4 sh_b[BATCH];               // conic yy, opacity, z, _
 // Features as vec4s: fewer (and wider) shared-memory reads in the inner loop.
@@ -114,14 +124,7 @@ void main() {
                 uint g = load_gaussian(idx);
                 sh_a[slot] = load_splat(2u * g);
                 sh_b[slot] = load_splat(2u * g + 1u);
-                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) {
-                    vec4 f4 = vec4(0.0);
-                    [[unroll]] for (uint k = 0u; k < 4u; k++) {
-                        uint c = 4u * c4 + k;
-                        if (c < CHANNELS) f4[k] = load_feature(g * CHANNELS + c);
-                    }
-                    sh_feat[slot * C4 + c4] = f4;
-                }
+                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) sh_feat[slot * C4 + c4] = features4(g, c4);
             }
         }
         barrier();
@@ -172,12 +175,7 @@ void main() {
             if (!any) continue;
             vec4 feat[C4];
 #ifdef TEXELS
-            [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) {
-                feat[c4] = vec4(0.0);
-                [[unroll]] for (uint k = 0u; k < 4u; k++) {
-                    if (4u * c4 + k < CHANNELS) feat[c4][k] = load_feature(g * CHANNELS + 4u * c4 + k);
-                }
-            }
+            [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) feat[c4] = features4(g, c4);
 #else
             [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) feat[c4] = sh_feat[j * C4 + c4];
 #endif

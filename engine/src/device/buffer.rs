@@ -193,8 +193,8 @@ impl BufferInner {
         self.size <= self.shared.info.max_texel_elements as u64 * 4
     }
 
-    /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT) or of vec4s
-    /// (R32G32B32A32_SFLOAT), for kernels that read it with `texelFetch`
+    /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT), vec4s
+    /// (R32G32B32A32_SFLOAT) or u32s (R32_UINT), for kernels that read it with `texelFetch`
     /// (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight lanes is one gather (a
     /// vec4 texel eight 16-byte loads and a transpose), where a storage load is a loop over the
     /// lanes. Errors when the buffer holds more floats than the device's

@@ -169,6 +169,13 @@ impl Recorder {
         Some(q)
     }
 
+    /// Whether a kernel with a texel variant reads `buffers` as texels: in a CPU device's
+    /// layout (a texel fetch is a gather there, a storage load a loop over the lanes), when
+    /// every one of them fits the device's texel limit.
+    pub fn texel_layout(&self, buffers: &[&Buffer]) -> bool {
+        self.shared.info.cpu_layouts && buffers.iter().all(|b| b.fits_texel_view())
+    }
+
     /// The device this recording is for (to allocate buffers a pass grows as it meets larger
     /// inputs).
     pub fn device(&self) -> Device {
@@ -207,9 +214,9 @@ impl Recorder {
     }
 
     /// Dispatches `kernel` (`push`'s or a variant of it) with uniform texel buffers (set 0,
-    /// bindings after any uniform buffers, in order): each buffer read whole as floats or vec4s
-    /// (`Texels`, `BufferInner::texel_view`), ordered and kept alive like the push constants'
-    /// buffers.
+    /// bindings after any uniform buffers, in order): each buffer read whole as floats, vec4s or
+    /// u32s (`Texels`, `BufferInner::texel_view`), ordered and kept alive like the push
+    /// constants' buffers.
     pub fn dispatch_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
         self.dispatch_bound(kernel, push, spec, &[], texels, items)
     }

@@ -267,9 +267,7 @@ impl Loss {
         let (w, h, p) = (self.width as u64, self.height as u64, planes as u64);
         let along_x = BlurPush { src: self.planes.gpu(), dst: self.blurred.gpu(), planes, width: self.width, height: self.height, axis: 0 };
         let along_y = BlurPush { src: self.blurred.gpu(), dst: self.planes.gpu(), planes, width: self.width, height: self.height, axis: 1 };
-        // A CPU device's layout reads the source as texels (a gather instead of a loop over the
-        // lanes), where both buffers fit the texel limit.
-        let texels = rec.device().info().cpu_layouts && self.planes.fits_texel_view() && self.blurred.fits_texel_view();
+        let texels = rec.texel_layout(&[&self.planes, &self.blurred]);
         for (push, src, items) in [(along_x, &self.planes, p * h * w.div_ceil(k::consts::blur::RUN as u64)), (along_y, &self.blurred, p * w * h.div_ceil(k::consts::blur::RUN as u64))] {
             if texels {
                 rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)?;

@@ -493,10 +493,9 @@ impl Renderer {
         };
         let spec = RasterizeFwdSpec { channels: g.channels };
         let (isects, splats, features) = (&pi.gaussian_from_isect, &pg.splat2d, &g.features);
-        // A CPU device's layout reads each list entry's splat from texels (a gather, where a
-        // shared or storage load is a loop over the lanes), where every buffer fits the texel
-        // limit; a GPU stages them in shared memory.
-        if rec.device().info().cpu_layouts && [isects, splats, features].iter().all(|b| b.fits_texel_view()) {
+        // A CPU device's layout reads each list entry's splat from texels; a GPU stages them in
+        // shared memory.
+        if rec.texel_layout(&[isects, splats, features]) {
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::floats(features)];
             rec.dispatch_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, (cam.width, cam.height))?;
         } else {

@@ -136,25 +136,20 @@ impl Renderer {
             v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
             background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
         };
-        let info = self.dev.info();
-        let kernel = match (info.cpu_layouts, info.float_atomics) {
+        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) };
+        // The wide layout (a CPU device's) reads the list's entries as texels; past the texel
+        // limit (a list or cloud too large) the narrow layout stages them instead.
+        let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
+        let wide = rec.texel_layout(&[isects, emits, splats, &g.features]);
+        let kernel = match (wide, self.dev.info().float_atomics) {
             (false, true) => &k::RASTERIZE_BWD,
             (false, false) => &k::RASTERIZE_BWD_CAS,
             (true, true) => &k::RASTERIZE_BWD_WIDE,
             (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
         };
-        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) };
-        let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
-        if info.cpu_layouts {
-            // The wide layout reads the list's entries as texels; past the device's texel
-            // limit (a list or cloud too large) the narrow layout stages them instead.
-            if [isects, emits, splats, &g.features].iter().all(|b| b.fits_texel_view()) {
-                let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::floats(&g.features)];
-                rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
-            } else {
-                let narrow = if info.float_atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
-                rec.dispatch_kernel(narrow, &push, &spec, (w, h))?;
-            }
+        if wide {
+            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::floats(&g.features)];
+            rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
         } else {
             rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
         }
