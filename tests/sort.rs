@@ -1,9 +1,21 @@
 //! The GPU radix sort against a stable CPU sort: random, all-equal, sorted and reversed keys,
-//! sizes 0, 1, 2^k +- 1 and 10 million; the CPU twin against `sort_by_key`.
-use persona_engine::kernels::cpu::sort::{exclusive_scan, radix_sort};
+//! sizes 0, 1, 2^k +- 1 and 10 million, in both layouts (a CPU device's serial passes and the
+//! GPU's block passes); the CPU twins against `sort_by_key`.
+use persona_engine::kernels::cpu::sort::{exclusive_scan, radix_sort, serial_pass, serial_segment};
 use persona_engine::passes::sort::{sort_pairs, sort_pairs_with_capacity, Scan};
-use persona_engine::Buffer;
+use persona_engine::{Buffer, Device, DeviceOptions};
 use persona_tests::{assert_clean, device, Rng};
+
+/// The test device in its own layout, and again in the GPU's (the block sort), on lavapipe.
+fn devices() -> Vec<Device> {
+    let dev = device();
+    let mut all = vec![];
+    if dev.info().cpu_layouts {
+        all.push(Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).unwrap());
+    }
+    all.insert(0, dev);
+    all
+}
 
 fn expected(keys: &[u32]) -> (Vec<u32>, Vec<u32>) {
     let mut idx: Vec<u32> = (0..keys.len() as u32).collect();
@@ -21,7 +33,13 @@ fn check(dev: &persona_engine::Device, keys: &[u32], bits: u32, what: &str) {
 
 #[test]
 fn sorts_like_a_stable_cpu_sort() {
-    let dev = device();
+    for dev in devices() {
+        sorts_like_a_stable_cpu_sort_on(&dev);
+    }
+}
+
+fn sorts_like_a_stable_cpu_sort_on(dev: &Device) {
+    let what = if dev.info().cpu_layouts { "serial" } else { "block" };
     let mut rng = Rng::new(7);
     let mut sizes = vec![0usize, 1, 2, 3, 255, 4095, 4096, 4097];
     for k in [13, 16, 17] {
@@ -31,42 +49,62 @@ fn sorts_like_a_stable_cpu_sort() {
         for bits in [4u32, 10, 21, 32] {
             let mask = if bits == 32 { u32::MAX } else { (1 << bits) - 1 };
             let random: Vec<u32> = (0..n).map(|_| rng.u32() & mask).collect();
-            check(&dev, &random, bits, &format!("random {bits}-bit"));
+            check(dev, &random, bits, &format!("{what}: random {bits}-bit"));
         }
-        check(&dev, &vec![5u32; n], 32, "all equal");
+        check(dev, &vec![5u32; n], 32, &format!("{what}: all equal"));
         let sorted: Vec<u32> = (0..n as u32).collect();
-        check(&dev, &sorted, 32, "sorted");
+        check(dev, &sorted, 32, &format!("{what}: sorted"));
         let reversed: Vec<u32> = (0..n as u32).rev().collect();
-        check(&dev, &reversed, 32, "reversed");
+        check(dev, &reversed, 32, &format!("{what}: reversed"));
     }
-    assert_clean(&dev);
+    assert_clean(dev);
 }
 
 #[test]
 fn sorts_a_gpu_count_below_capacity() {
-    // A frame's sort is sized ahead and sorts however many keys the GPU produced.
-    let dev = device();
-    let mut rng = Rng::new(9);
-    for (n, capacity) in [(0usize, 5000u32), (465, 65536), (5000, 70_000), (100_000, 1 << 20)] {
-        for bits in [5u32, 10, 32] {
-            let mask = if bits == 32 { u32::MAX } else { (1 << bits) - 1 };
-            let keys: Vec<u32> = (0..n).map(|_| rng.u32() & mask).collect();
-            let vals: Vec<u32> = (0..n as u32).collect();
-            let (k, v) = sort_pairs_with_capacity(&dev, &keys, &vals, bits, capacity).unwrap();
-            let (ek, ev) = expected(&keys);
-            assert!(k == ek && v == ev, "n {n} capacity {capacity} bits {bits}");
+    // A frame's sort is sized ahead and sorts however many keys the GPU produced; 3 million
+    // keys make the serial layout's segments longer than the shortest.
+    for dev in devices() {
+        let mut rng = Rng::new(9);
+        for (n, capacity) in [(0usize, 5000u32), (465, 65536), (5000, 70_000), (100_000, 1 << 20), (3_000_000, 3_000_001)] {
+            for bits in [5u32, 10, 32] {
+                let mask = if bits == 32 { u32::MAX } else { (1 << bits) - 1 };
+                let keys: Vec<u32> = (0..n).map(|_| rng.u32() & mask).collect();
+                let vals: Vec<u32> = (0..n as u32).collect();
+                let (k, v) = sort_pairs_with_capacity(&dev, &keys, &vals, bits, capacity).unwrap();
+                let (ek, ev) = expected(&keys);
+                assert!(k == ek && v == ev, "n {n} capacity {capacity} bits {bits} (cpu layouts: {})", dev.info().cpu_layouts);
+            }
         }
+        assert_clean(&dev);
     }
-    assert_clean(&dev);
 }
 
 #[test]
 fn sorts_ten_million_keys() {
-    let dev = device();
     let mut rng = Rng::new(11);
     let keys: Vec<u32> = (0..10_000_000).map(|_| rng.u32()).collect();
-    check(&dev, &keys, 32, "10M random");
-    assert_clean(&dev);
+    for dev in devices() {
+        check(&dev, &keys, 32, &format!("10M random (cpu layouts: {})", dev.info().cpu_layouts));
+        assert_clean(&dev);
+    }
+}
+
+#[test]
+fn serial_twin_is_a_stable_sort() {
+    // Segment lengths that leave a short last segment, one segment, and sort_setup's choice.
+    let mut rng = Rng::new(13);
+    for n in [0usize, 1, 1000, 5000, 70_000] {
+        let keys0: Vec<u32> = (0..n).map(|_| rng.u32() & 0xfff).collect();
+        let (ek, ev) = expected(&keys0);
+        for len in [1u32, 7, 1024, serial_segment(n as u32)] {
+            let (mut keys, mut vals) = (keys0.clone(), (0..n as u32).collect::<Vec<u32>>());
+            for shift in [0u32, 8] {
+                (keys, vals) = serial_pass(&keys, &vals, shift, len);
+            }
+            assert!(keys == ek && vals == ev, "n {n} segment {len}");
+        }
+    }
 }
 
 #[test]

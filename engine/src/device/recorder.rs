@@ -224,17 +224,29 @@ impl Recorder {
     /// `dispatch_uniform` and `dispatch_texels` in one: `kernel`'s uniform buffers, then its
     /// texel buffers.
     pub fn dispatch_bound<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], texels: &[Texels], items: impl Into<Items>) -> Result<()> {
-        assert_eq!(kernel.push_type, P::KERNEL.push_type, "{} takes other push constants", kernel.name());
-        assert_eq!(uniforms.len() as u32, kernel.uniform_buffers, "uniform buffers of {}", kernel.name());
-        assert_eq!(kernel.storage_images, 0, "{} writes images (dispatch_images)", kernel.name());
-        assert_eq!(texels.len() as u32, kernel.texel_buffers, "texel buffers of {}", kernel.name());
         let groups = items.into().groups(kernel);
         if groups.contains(&0) {
             return Ok(());
         }
+        self.bound(kernel, push, spec, uniforms, texels, Launch::Groups(groups))
+    }
+
+    /// `dispatch_texels` with workgroup counts a kernel wrote to `args` at `offset`.
+    pub fn dispatch_indirect_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], args: &Buffer, offset: u64) -> Result<()> {
+        self.bound(kernel, push, spec, &[], texels, Launch::Indirect(args, offset))
+    }
+
+    fn bound<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, uniforms: &[(&Buffer, u64, u64)], texels: &[Texels], launch: Launch) -> Result<()> {
+        assert_eq!(kernel.push_type, P::KERNEL.push_type, "{} takes other push constants", kernel.name());
+        assert_eq!(uniforms.len() as u32, kernel.uniform_buffers, "uniform buffers of {}", kernel.name());
+        assert_eq!(kernel.storage_images, 0, "{} writes images (dispatch_images)", kernel.name());
+        assert_eq!(texels.len() as u32, kernel.texel_buffers, "texel buffers of {}", kernel.name());
         let views = texels.iter().map(|t| t.buffer.texel_view(t.format)).collect::<Result<Vec<_>>>()?;
         let spec = spec.values();
-        let reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).chain(texels.iter().map(|t| t.buffer.address())).collect();
+        let mut reads: Vec<u64> = uniforms.iter().map(|(b, _, _)| b.address()).chain(texels.iter().map(|t| t.buffer.address())).collect();
+        if let Launch::Indirect(args, _) = launch {
+            reads.push(args.address());
+        }
         self.order(&push_access(push, &reads));
         self.bind(kernel, &spec, push)?;
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, &spec)?;
@@ -255,7 +267,12 @@ impl Recorder {
         // the caller holds the uniform buffers, this recording keeps the texel buffers.
         unsafe {
             pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
-            self.shared.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
+        }
+        match launch {
+            // SAFETY: recording state with the pipeline and its descriptors bound.
+            Launch::Groups(g) => unsafe { self.shared.device.cmd_dispatch(self.cmd, g[0], g[1], g[2]) },
+            // SAFETY: as above; `args` has INDIRECT_BUFFER usage and room for 3 u32 at `offset`.
+            Launch::Indirect(args, offset) => unsafe { self.shared.device.cmd_dispatch_indirect(self.cmd, args.raw(), offset) },
         }
         Ok(())
     }
@@ -619,4 +636,11 @@ mod tests {
         let m = dev.validation_messages();
         assert!(m.iter().any(|x| x.contains("SYNC-HAZARD-WRITE-AFTER-WRITE")), "{m:?}");
     }
+}
+
+/// How a bound dispatch launches: workgroup counts known when recording, or written by a kernel.
+#[derive(Clone, Copy)]
+enum Launch<'a> {
+    Groups([u32; 3]),
+    Indirect(&'a Buffer, u64),
 }

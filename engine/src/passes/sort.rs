@@ -6,10 +6,19 @@
 //! operations, no inter-workgroup forward progress (no decoupled look-back): each pass is three
 //! dependent dispatches. The key count may come from the GPU
 //! (`sort_setup` turns it into indirect dispatches), so a frame never reads it back.
-use crate::device::{Buffer, Device, Recorder};
+//!
+//! On a CPU device (`DeviceInfo::cpu_layouts`) the passes run in the serial layout instead:
+//! `sort_count_serial`, `sort_scan_serial`, `sort_scatter_serial`, one invocation walking one
+//! segment of consecutive keys with its own counters, as a CPU radix sort does. The block
+//! sort's local ranking is shared-memory traffic, and on lavapipe every shared access at a
+//! computed index is a loop over the lanes (~900 cycles a key and pass on Mesa 22.3); the
+//! serial pass costs a gather, a counter update and two stores a key.
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
-use persona_kernels::{ScanAddPush, ScanBlocksPush, SortCountPush, SortScanPush, SortScatterPush, SortSetupPush};
+use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS, SORT_SEG_MIN};
+use persona_kernels::{
+    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortScanPush, SortScanSerialPush, SortScatterPush, SortScatterSerialPush, SortSetupPush,
+};
 
 /// In-place exclusive scan of `n` u32 values, any length.
 pub struct Scan {
@@ -71,8 +80,8 @@ impl Scan {
 pub struct Sorted {
     pub keys: Buffer,
     pub vals: Buffer,
-    /// [8] u32: sorted count (clamped to capacity) at 0, requested count at 1, the indirect
-    /// dispatch of its 4096-key blocks at 2..5.
+    /// [16] u32: sorted count (clamped to capacity) at 0, requested count at 1, the indirect
+    /// dispatch of its 4096-key blocks at 2..5 (the serial layout's at 8..11).
     pub state: Buffer,
 }
 
@@ -81,21 +90,25 @@ pub struct RadixSort {
     capacity: u32,
     keys_scratch: Buffer,
     vals_scratch: Buffer,
-    /// [256, blocks] u32 digit-major histogram, scanned in place each pass.
+    /// [256, blocks] u32 digit-major histogram, scanned in place each pass (in the serial
+    /// layout [segments, 256], segment-major).
     hist: Buffer,
-    /// [8] u32: count, requested count, indirect dispatch (x, y, z), blocks.
+    /// [16] u32: count, requested count, indirect dispatch (x, y, z), blocks, overflowed, 0,
+    /// the serial layout's dispatch (x, y, z), segments and segment length.
     state: Buffer,
 }
 
 impl RadixSort {
     pub fn new(dev: &Device, name: &str, capacity: u32) -> Result<RadixSort> {
         let blocks = capacity.div_ceil(SORT_BLOCK).max(1);
+        // The serial layout's segments hold at least SORT_SEG_MIN keys (sort_setup).
+        let segments = if dev.info().cpu_layouts { capacity.div_ceil(SORT_SEG_MIN).max(1) } else { 0 };
         Ok(RadixSort {
             capacity,
             keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * 4)?,
             vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * 4)?,
-            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS * blocks) as u64 * 4)?,
-            state: Buffer::new(dev, &format!("{name}.state"), 32)?,
+            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS as u64 * blocks.max(segments) as u64) * 4)?,
+            state: Buffer::new(dev, &format!("{name}.state"), 64)?,
         })
     }
 
@@ -115,9 +128,16 @@ impl RadixSort {
         rec.dispatch(&setup, 1u32)?;
         let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
         let passes = bits.div_ceil(SORT_RADIX_BITS).max(1);
+        // `new` sized the table for the serial layout on a CPU device, which texel_layout requires.
+        let serial = rec.texel_layout(&[keys, vals, &self.keys_scratch, &self.vals_scratch]);
+        debug_assert!(!serial || self.hist.size() >= SORT_BINS as u64 * 4 * self.capacity.div_ceil(SORT_SEG_MIN) as u64);
         for pass in 0..passes {
             let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
             let shift = pass * SORT_RADIX_BITS;
+            if serial {
+                self.record_serial_pass(rec, src, dst, shift)?;
+                continue;
+            }
             // Three dependent dispatches: every block's digit counts, one workgroup's scan of
             // the digit-major table (its length is the GPU's block count: no gaps to clear),
             // the stable scatter.
@@ -141,6 +161,17 @@ impl RadixSort {
         }
         let (keys, vals) = bufs[(passes % 2) as usize];
         Ok(Sorted { keys: keys.clone(), vals: vals.clone(), state: self.state.clone() })
+    }
+
+    /// One pass in the serial layout: each segment's counts, one workgroup's scan of them into
+    /// starts, each segment's stable scatter.
+    fn record_serial_pass(&self, rec: &mut Recorder, src: (&Buffer, &Buffer), dst: (&Buffer, &Buffer), shift: u32) -> Result<()> {
+        let count = SortCountSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), shift, _pad: 0 };
+        rec.dispatch_indirect_texels(&persona_kernels::SORT_COUNT_SERIAL, &count, &Default::default(), &[Texels::u32s(src.0)], &self.state, 32)?;
+        rec.dispatch(&SortScanSerialPush { state: self.state.gpu(), hist: self.hist.gpu() }, 1u32)?;
+        let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out: dst.0.gpu(), vals_out: dst.1.gpu(), shift, _pad: 0 };
+        let texels = [Texels::u32s(src.0), Texels::u32s(src.1)];
+        rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &Default::default(), &texels, &self.state, 32)
     }
 }
 

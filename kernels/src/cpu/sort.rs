@@ -1,6 +1,7 @@
 //! CPU twin of the radix sort (`sort_count`, `sort_scan`, `sort_scatter`): 8-bit digits,
-//! stable, the same passes the GPU runs.
-use crate::consts::{SORT_BINS, SORT_RADIX_BITS};
+//! stable, the same passes the GPU runs; `serial_pass` is the serial layout's pass
+//! (`sort_setup`'s segments, `sort_count_serial`, `sort_scan_serial`, `sort_scatter_serial`).
+use crate::consts::{SORT_BINS, SORT_RADIX_BITS, SORT_SEGMENTS, SORT_SEG_MAX, SORT_SEG_MIN};
 
 /// Passes needed for keys below `2^bits`.
 pub fn sort_passes(bits: u32) -> u32 {
@@ -35,6 +36,54 @@ pub fn radix_sort(keys: &mut Vec<u32>, vals: &mut Vec<u32>, bits: u32) {
         std::mem::swap(keys, &mut keys_out);
         std::mem::swap(vals, &mut vals_out);
     }
+}
+
+/// The serial layout's segment length for `count` keys (`sort_setup`).
+pub fn serial_segment(count: u32) -> u32 {
+    count.div_ceil(SORT_SEGMENTS).clamp(SORT_SEG_MIN, SORT_SEG_MAX)
+}
+
+/// One stable pass over the digit at `shift` in the serial layout, with segments of `len` keys:
+/// each segment's counts, their digit-major scan into starts, each segment's walk in order.
+pub fn serial_pass(keys: &[u32], vals: &[u32], shift: u32, len: u32) -> (Vec<u32>, Vec<u32>) {
+    let count = keys.len();
+    let len = len as usize;
+    let segments = count.div_ceil(len);
+    let bins = SORT_BINS as usize;
+    let digit = |k: u32| ((k >> shift) & (SORT_BINS - 1)) as usize;
+    // sort_count_serial: hist[segment * 256 + digit].
+    let mut hist = vec![0u32; segments * bins];
+    for seg in 0..segments {
+        for &k in &keys[seg * len..((seg + 1) * len).min(count)] {
+            hist[seg * bins + digit(k)] += 1;
+        }
+    }
+    // sort_scan_serial: digit d's total, the digits' exclusive scan, then the running starts.
+    let mut start = [0u32; SORT_BINS as usize];
+    for (d, s) in start.iter_mut().enumerate() {
+        *s = (0..segments).map(|g| hist[g * bins + d]).sum();
+    }
+    exclusive_scan(&mut start);
+    for (d, &s) in start.iter().enumerate() {
+        let mut run = s;
+        for g in 0..segments {
+            let x = hist[g * bins + d];
+            hist[g * bins + d] = run;
+            run += x;
+        }
+    }
+    // sort_scatter_serial.
+    let (mut keys_out, mut vals_out) = (vec![0u32; count], vec![0u32; count]);
+    for seg in 0..segments {
+        for i in seg * len..((seg + 1) * len).min(count) {
+            let c = seg * bins + digit(keys[i]);
+            let dst = hist[c] as usize;
+            hist[c] += 1;
+            keys_out[dst] = keys[i];
+            vals_out[dst] = vals[i];
+        }
+    }
+    (keys_out, vals_out)
 }
 
 /// Exclusive prefix sum (twin of `scan_blocks` + `scan_add`); returns the total.

@@ -1,0 +1,42 @@
+#version 460
+//! sort_scatter_serial: one invocation walks its segment's keys in order (the serial layout,
+//! common/sort.glsl) and moves each key and value to its digit's next place, its counter in
+//! hist (sort_scan_serial's starts, bumped in place) read and bumped by this invocation alone:
+//! a stable pass with no shared memory, no barrier and no local sort. Keys and values come as
+//! u32 texels (one gather for eight lanes on lavapipe).
+#include "common/buffers.glsl"
+#include "common/sort.glsl"
+
+layout(local_size_x = SORT_SERIAL_WG) in;
+
+layout(set = 0, binding = 0) uniform utextureBuffer keys_t;   // [count] u32
+layout(set = 0, binding = 1) uniform utextureBuffer vals_t;   // [count] u32
+
+layout(push_constant, scalar) uniform Push {
+    U32In  state;      // [16] u32 from sort_setup: count at 0, segments at 11, segment length at 12
+    U32Buf hist;       // [segments, 256] u32 next place of each (segment, digit), bumped
+    U32Buf keys_out;   // out [count] u32
+    U32Buf vals_out;   // out [count] u32
+    uint shift;
+    uint _pad;
+} pc;
+
+void main() {
+    uint seg = flat_workgroup() * SORT_SERIAL_WG + gl_LocalInvocationID.x;
+    if (seg >= pc.state.v[11]) return;
+    uint count = pc.state.v[0];
+    uint len = pc.state.v[12];
+    uint row = seg * SORT_BINS;
+    uint begin = seg * len;
+    uint end = min(begin + len, count);
+    uint shift = pc.shift;
+    for (uint i = begin; i < end; i++) {
+        uint key = texelFetch(keys_t, int(i)).x;
+        uint val = texelFetch(vals_t, int(i)).x;
+        uint c = row + ((key >> shift) & (SORT_BINS - 1u));
+        uint dst = pc.hist.v[c];
+        pc.hist.v[c] = dst + 1u;
+        pc.keys_out.v[dst] = key;
+        pc.vals_out.v[dst] = val;
+    }
+}
