@@ -2,6 +2,7 @@
 //! normals_fwd: one invocation gives one vertex (one Gaussian) its area-weighted normal: the
 //! sum of its incident triangles' edge cross products (twice their areas along their normals),
 //! normalised. The unnormalised sum is kept for the backward.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -17,15 +18,32 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout): the mesh read as texels (one gather for eight
+// lanes on lavapipe 22.3, where a storage load loops over the lanes).
+layout(set = 0, binding = 0) uniform textureBuffer positions_t;  // [N,3] f32
+layout(set = 0, binding = 1) uniform utextureBuffer faces_t;     // [F,3] u32
+layout(set = 0, binding = 2) uniform utextureBuffer adj_t;       // [N+1] u32 offsets
+layout(set = 0, binding = 3) uniform utextureBuffer adj_faces_t; // [sum of degrees] u32
+vec3 pos(uint i) { return vec3(texelFetch(positions_t, int(3u * i)).x, texelFetch(positions_t, int(3u * i + 1u)).x, texelFetch(positions_t, int(3u * i + 2u)).x); }
+uint face_vertex(uint at) { return texelFetch(faces_t, int(at)).x; }
+uint adj_offset(uint i) { return texelFetch(adj_t, int(i)).x; }
+uint adj_face(uint k) { return texelFetch(adj_faces_t, int(k)).x; }
+#else
 vec3 pos(uint i) { return vec3(pc.positions.v[3u * i], pc.positions.v[3u * i + 1u], pc.positions.v[3u * i + 2u]); }
+uint face_vertex(uint at) { return pc.faces.v[at]; }
+uint adj_offset(uint i) { return pc.adj_offsets.v[i]; }
+uint adj_face(uint k) { return pc.adj_faces.v[k]; }
+#endif
 
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (i >= pc.n) return;
     vec3 u = vec3(0.0);
-    for (uint k = pc.adj_offsets.v[i]; k < pc.adj_offsets.v[i + 1u]; k++) {
-        uint f = pc.adj_faces.v[k];
-        vec3 a = pos(pc.faces.v[3u * f]), b = pos(pc.faces.v[3u * f + 1u]), c = pos(pc.faces.v[3u * f + 2u]);
+    uint end = adj_offset(i + 1u);
+    for (uint k = adj_offset(i); k < end; k++) {
+        uint f = adj_face(k);
+        vec3 a = pos(face_vertex(3u * f)), b = pos(face_vertex(3u * f + 1u)), c = pos(face_vertex(3u * f + 2u));
         u += cross(b - a, c - a);
     }
     float len = length(u);

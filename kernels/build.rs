@@ -19,6 +19,8 @@ mod reflect;
 const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_fwd", "rasterize_fwd_texels", "TEXELS"),
     ("blur", "blur_texels", "TEXELS"),
+    ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
+    ("normals_fwd", "normals_fwd_texels", "TEXELS"),
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("rasterize_bwd", "rasterize_bwd_wide", "WIDE"),
     ("rasterize_bwd", "rasterize_bwd_wide_cas", "WIDE,NO_FLOAT_ATOMICS"),

@@ -8,7 +8,7 @@ use persona_engine::io::npz::{Dim, Npz};
 use persona_engine::kernels::cpu::lbs::{lbs_bwd, lbs_fwd};
 use persona_engine::passes::skin::GpuAvatar;
 use persona_engine::Buffer;
-use persona_tests::{assert_clean, device, fixture, rel_err_norm, Rng};
+use persona_tests::{assert_clean, device, fixture, layouts, rel_err_norm, Rng};
 
 #[test]
 fn procedural_body_is_deterministic_closed_and_exports_as_smplx() {
@@ -94,7 +94,13 @@ fn avatar_construction_follows_persona() {
 
 #[test]
 fn skinning_on_the_gpu_matches_its_twin() {
-    let dev = device();
+    for dev in layouts() {
+        skinning_matches_its_twin_on(&dev);
+    }
+}
+
+fn skinning_matches_its_twin_on(dev: &persona_engine::Device) {
+    let dev = dev.clone();
     let body = procedural_body();
     let a = Avatar::build(&body.model, &body.parts, &[]).unwrap();
     let mut rng = Rng::new(12);
@@ -166,8 +172,14 @@ fn lbs_twin_backward_matches_finite_differences() {
 
 #[test]
 fn posed_normals_on_the_gpu_match_their_twin() {
+    for dev in layouts() {
+        posed_normals_match_their_twin_on(&dev);
+    }
+}
+
+fn posed_normals_match_their_twin_on(dev: &persona_engine::Device) {
     use persona_engine::kernels::cpu::normals::{normals_bwd, normals_fwd};
-    let dev = device();
+    let dev = dev.clone();
     let body = procedural_body();
     let a = Avatar::build(&body.model, &body.parts, &[]).unwrap();
     let ga = GpuAvatar::upload(&dev, &a).unwrap();

@@ -3,19 +3,8 @@
 //! GPU's block passes); the CPU twins against `sort_by_key`.
 use persona_engine::kernels::cpu::sort::{exclusive_scan, radix_sort, serial_pass, serial_segment};
 use persona_engine::passes::sort::{sort_pairs, sort_pairs_with_capacity, Scan};
-use persona_engine::{Buffer, Device, DeviceOptions};
-use persona_tests::{assert_clean, device, Rng};
-
-/// The test device in its own layout, and again in the GPU's (the block sort), on lavapipe.
-fn devices() -> Vec<Device> {
-    let dev = device();
-    let mut all = vec![];
-    if dev.info().cpu_layouts {
-        all.push(Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).unwrap());
-    }
-    all.insert(0, dev);
-    all
-}
+use persona_engine::{Buffer, Device};
+use persona_tests::{assert_clean, device, layouts, Rng};
 
 fn expected(keys: &[u32]) -> (Vec<u32>, Vec<u32>) {
     let mut idx: Vec<u32> = (0..keys.len() as u32).collect();
@@ -33,7 +22,7 @@ fn check(dev: &persona_engine::Device, keys: &[u32], bits: u32, what: &str) {
 
 #[test]
 fn sorts_like_a_stable_cpu_sort() {
-    for dev in devices() {
+    for dev in layouts() {
         sorts_like_a_stable_cpu_sort_on(&dev);
     }
 }
@@ -64,7 +53,7 @@ fn sorts_like_a_stable_cpu_sort_on(dev: &Device) {
 fn sorts_a_gpu_count_below_capacity() {
     // A frame's sort is sized ahead and sorts however many keys the GPU produced; 3 million
     // keys make the serial layout's segments longer than the shortest.
-    for dev in devices() {
+    for dev in layouts() {
         let mut rng = Rng::new(9);
         for (n, capacity) in [(0usize, 5000u32), (465, 65536), (5000, 70_000), (100_000, 1 << 20), (3_000_000, 3_000_001)] {
             for bits in [5u32, 10, 32] {
@@ -84,7 +73,7 @@ fn sorts_a_gpu_count_below_capacity() {
 fn sorts_ten_million_keys() {
     let mut rng = Rng::new(11);
     let keys: Vec<u32> = (0..10_000_000).map(|_| rng.u32()).collect();
-    for dev in devices() {
+    for dev in layouts() {
         check(&dev, &keys, 32, &format!("10M random (cpu layouts: {})", dev.info().cpu_layouts));
         assert_clean(&dev);
     }

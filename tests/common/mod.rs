@@ -10,6 +10,14 @@ pub fn device() -> Device {
     dev
 }
 
+/// `device()`, and on a CPU device (lavapipe) the same device again in the GPU's layouts
+/// (`DeviceOptions::gpu_layouts`), so that both kernel paths run: a test loops over these.
+pub fn layouts() -> Vec<Device> {
+    let dev = device();
+    let gpu = dev.info().cpu_layouts.then(|| Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).expect("open a validated device in the GPU's layouts"));
+    std::iter::once(dev).chain(gpu).collect()
+}
+
 /// Fails the test on any validation warning or error seen so far.
 pub fn assert_clean(dev: &Device) {
     let m = dev.validation_messages();

@@ -43,7 +43,7 @@ pub struct BufferInner {
     name: String,
     /// The buffer as R32_SFLOAT, R32G32B32A32_SFLOAT and R32_UINT texels, each made on first
     /// use (`texel_view`).
-    texel_views: [std::sync::OnceLock<vk::BufferView>; 3],
+    texel_views: [std::sync::OnceLock<vk::BufferView>; 4],
 }
 
 impl Buffer {
@@ -194,7 +194,7 @@ impl BufferInner {
     }
 
     /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT), vec4s
-    /// (R32G32B32A32_SFLOAT) or u32s (R32_UINT), for kernels that read it with `texelFetch`
+    /// (R32G32B32A32_SFLOAT), u32s (R32_UINT) or uvec4s (R32G32B32A32_UINT), for kernels that read it with `texelFetch`
     /// (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight lanes is one gather (a
     /// vec4 texel eight 16-byte loads and a transpose), where a storage load is a loop over the
     /// lanes. Errors when the buffer holds more floats than the device's
@@ -212,12 +212,13 @@ impl BufferInner {
             TexelFormat::F32 => (vk::Format::R32_SFLOAT, 4),
             TexelFormat::Vec4 => (vk::Format::R32G32B32A32_SFLOAT, 16),
             TexelFormat::U32 => (vk::Format::R32_UINT, 4),
+            TexelFormat::UVec4 => (vk::Format::R32G32B32A32_UINT, 16),
         };
         // A vec4 view covers whole texels only (a buffer's size is a multiple of 4 bytes).
         let range = self.size / texel * texel;
         let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk_format).offset(0).range(range);
         // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; uniform texel buffers of
-        // these three formats are required of every device; the range is inside the buffer and the
+        // these four formats are required of every device; the range is inside the buffer and the
         // limit (a vec4 view has a quarter of the float view's texels).
         let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
         match slot.set(view) {
@@ -241,6 +242,8 @@ pub enum TexelFormat {
     Vec4 = 1,
     /// One 32-bit unsigned integer per texel (R32_UINT, a `utextureBuffer`).
     U32 = 2,
+    /// Four 32-bit unsigned integers per texel (R32G32B32A32_UINT, a `utextureBuffer`).
+    UVec4 = 3,
 }
 
 /// A buffer bound as a uniform texel buffer (`Recorder::dispatch_texels`), read whole.
@@ -264,6 +267,11 @@ impl<'a> Texels<'a> {
     /// `buffer` as 32-bit unsigned integers.
     pub fn u32s(buffer: &'a Buffer) -> Self {
         Texels { buffer, format: TexelFormat::U32 }
+    }
+
+    /// `buffer` as uvec4s of 32-bit unsigned integers.
+    pub fn uvec4s(buffer: &'a Buffer) -> Self {
+        Texels { buffer, format: TexelFormat::UVec4 }
     }
 }
 

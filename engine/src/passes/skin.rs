@@ -6,7 +6,7 @@ use super::render::GpuGaussians;
 use crate::avatar::Avatar;
 use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
 
@@ -171,17 +171,29 @@ impl GpuAvatar {
     /// Records `lbs_fwd`: canonical means + offsets to `posed.means`.
     pub fn record_skin(&self, rec: &mut Recorder) -> Result<()> {
         rec.stage("lbs_fwd");
+        self.record_skin_of(rec, Some(&self.offsets), &self.posed.means, self.n)
+    }
+
+    /// `lbs_fwd` of the first `n` canonical means plus `offsets` (none: the bare mesh) into
+    /// `posed` [n,3] (the refined render's means, the body mesh posed without offsets).
+    pub fn record_skin_of(&self, rec: &mut Recorder, offsets: Option<&Buffer>, posed: &Buffer, n: u32) -> Result<()> {
         let push = LbsFwdPush {
             means: self.canonical.gpu(),
-            offsets: self.offsets.gpu(),
+            offsets: offsets.map(|o| o.gpu()).unwrap_or_default(),
             joints: self.joints.gpu(),
             weights: self.weights.gpu(),
             transforms: self.transforms.gpu(),
-            posed: self.posed.means.gpu(),
-            n: self.n,
+            posed: posed.gpu(),
+            n,
             _pad: 0,
         };
-        rec.dispatch(&push, self.n as u64)
+        // Without offsets the kernel reads none; the means stand in for the binding.
+        let inputs = [&self.canonical, offsets.unwrap_or(&self.canonical), &self.joints, &self.weights, &self.transforms];
+        if rec.texel_layout(&inputs) {
+            let texels = [Texels::floats(inputs[0]), Texels::floats(inputs[1]), Texels::uvec4s(inputs[2]), Texels::vec4s(inputs[3]), Texels::vec4s(inputs[4])];
+            return rec.dispatch_texels(&persona_kernels::LBS_FWD_TEXELS, &push, &Default::default(), &texels, n as u64);
+        }
+        rec.dispatch(&push, n as u64)
     }
 
     /// Records `normals_fwd` on the posed means.
@@ -203,6 +215,11 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
+        let inputs = [positions, &self.faces, &self.adj_offsets, &self.adj_faces];
+        if rec.texel_layout(&inputs) {
+            let texels = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
+            return rec.dispatch_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &Default::default(), &texels, self.n as u64);
+        }
         rec.dispatch(&push, self.n as u64)
     }
 

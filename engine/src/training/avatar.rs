@@ -56,7 +56,7 @@ mod state;
 mod targets;
 use refined::{Refined, RefinedStep};
 use crate::passes::render::GpuGaussians;
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, LbsFwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
 use std::collections::{BTreeMap, HashMap};
 
@@ -328,8 +328,7 @@ impl AvatarTrainer {
             let patch = self.face.is_some() && photo && self.patch_cam.is_some();
             if self.parts.is_some() || matches!(seam_map, Some((_, true))) || patch {
                 rec.stage("lbs_fwd");
-                let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: Default::default(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: self.mesh.gpu(), n: nn, _pad: 0 };
-                rec.dispatch(&push, n)?;
+                gpu.record_skin_of(&mut rec, None, &self.mesh, nn)?;
             }
             let mut fwd = self.renderer.record_frame_over(&mut rec, &gpu.posed, &cam, &self.settings, Some(&ps.background))?;
             let seam_settings = SeamSettings { threshold: self.cfg.seam_threshold, ratio: self.cfg.seam_dilation, low: self.cfg.seam_image_weight, aux: AUX, canonical: CANONICAL, coverage: None };

@@ -110,8 +110,7 @@ impl Refined {
         // The base render's offsets (mean offsets and the expression) plus the network's.
         rec.dispatch(&AddVectorsPush { a: gpu.offsets.gpu(), b: self.net_offsets.gpu(), out_: self.offsets.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
         rec.stage("lbs_fwd");
-        let push = LbsFwdPush { means: gpu.canonical.gpu(), offsets: self.offsets.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), posed: self.posed.means.gpu(), n: nn, _pad: 0 };
-        rec.dispatch(&push, n)?;
+        gpu.record_skin_of(rec, Some(&self.offsets), &self.posed.means, nn)?;
         if let Some(g) = &self.geo {
             gpu.record_normals_of(rec, &self.posed.means, &g.normals, &g.raw)?;
             record_pack_features(rec, a, gpu, (&g.normals, &self.posed.means, &self.offsets), &self.posed.features, s.centre)?;
