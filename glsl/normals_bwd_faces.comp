@@ -1,6 +1,7 @@
 #version 460
 //! normals_bwd_faces: one invocation sums, for one triangle, the gradients of the unnormalised
 //! normals of its three vertices: the gradient of its edge cross product.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -14,18 +15,32 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout): inputs as texels (one gather for eight lanes on
+// lavapipe 22.3, where a storage load loops over the lanes), no branch.
+layout(set = 0, binding = 0) uniform textureBuffer v_normals_t;  // [N,3] f32
+layout(set = 0, binding = 1) uniform textureBuffer raw_t;        // [N,3] f32
+layout(set = 0, binding = 2) uniform utextureBuffer faces_t;     // [F,3] u32
+vec3 raw3(uint i) { return vec3(texelFetch(raw_t, int(3u * i)).x, texelFetch(raw_t, int(3u * i + 1u)).x, texelFetch(raw_t, int(3u * i + 2u)).x); }
+vec3 grad3(uint i) { return vec3(texelFetch(v_normals_t, int(3u * i)).x, texelFetch(v_normals_t, int(3u * i + 1u)).x, texelFetch(v_normals_t, int(3u * i + 2u)).x); }
+uint face_vertex(uint at) { return texelFetch(faces_t, int(at)).x; }
+#else
+vec3 raw3(uint i) { return vec3(pc.raw.v[3u * i], pc.raw.v[3u * i + 1u], pc.raw.v[3u * i + 2u]); }
+vec3 grad3(uint i) { return vec3(pc.v_normals.v[3u * i], pc.v_normals.v[3u * i + 1u], pc.v_normals.v[3u * i + 2u]); }
+uint face_vertex(uint at) { return pc.faces.v[at]; }
+#endif
+
 vec3 v_raw(uint i) {
-    vec3 u = vec3(pc.raw.v[3u * i], pc.raw.v[3u * i + 1u], pc.raw.v[3u * i + 2u]);
-    vec3 g = vec3(pc.v_normals.v[3u * i], pc.v_normals.v[3u * i + 1u], pc.v_normals.v[3u * i + 2u]);
+    vec3 u = raw3(i);
+    vec3 g = grad3(i);
     float len = length(u);
-    if (len == 0.0) return vec3(0.0);
     vec3 n = u / len;
-    return (g - n * dot(n, g)) / len;
+    return len == 0.0 ? vec3(0.0) : (g - n * dot(n, g)) / len;
 }
 
 void main() {
     uint f = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (f >= pc.faces_count) return;
-    vec3 s = v_raw(pc.faces.v[3u * f]) + v_raw(pc.faces.v[3u * f + 1u]) + v_raw(pc.faces.v[3u * f + 2u]);
+    vec3 s = v_raw(face_vertex(3u * f)) + v_raw(face_vertex(3u * f + 1u)) + v_raw(face_vertex(3u * f + 2u));
     for (uint k = 0u; k < 3u; k++) pc.v_cross.v[3u * f + k] = s[k];
 }

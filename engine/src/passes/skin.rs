@@ -239,7 +239,13 @@ impl GpuAvatar {
             faces_count: self.faces_count,
             _pad: 0,
         };
-        rec.dispatch(&push, self.faces_count as u64)?;
+        let texels = rec.texel_layout(&[v_normals, raw, &self.faces, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross]);
+        if texels {
+            let t = [Texels::floats(v_normals), Texels::floats(raw), Texels::u32s(&self.faces)];
+            rec.dispatch_texels(&persona_kernels::NORMALS_BWD_FACES_TEXELS, &push, &Default::default(), &t, self.faces_count as u64)?;
+        } else {
+            rec.dispatch(&push, self.faces_count as u64)?;
+        }
         let push = NormalsBwdVertsPush {
             positions: positions.gpu(),
             faces: self.faces.gpu(),
@@ -250,6 +256,10 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
+        if texels {
+            let t = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces), Texels::floats(&self.v_cross)];
+            return rec.dispatch_texels(&persona_kernels::NORMALS_BWD_VERTS_TEXELS, &push, &Default::default(), &t, self.n as u64);
+        }
         rec.dispatch(&push, self.n as u64)
     }
 
@@ -257,17 +267,19 @@ impl GpuAvatar {
     /// and `v_transforms` [55,12].
     pub fn record_skin_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, v_means: &Buffer, v_transforms: &Buffer) -> Result<()> {
         rec.stage("lbs_bwd");
-        let push = LbsBwdPush {
-            v_posed: v_posed.gpu(),
-            joints: self.joints.gpu(),
-            weights: self.weights.gpu(),
-            transforms: self.transforms.gpu(),
-            v_means: v_means.gpu(),
-            n: self.n,
-            _pad: 0,
-        };
-        rec.dispatch(&push, self.n as u64)?;
+        self.record_means_bwd(rec, v_posed, v_means, self.n)?;
         self.record_transforms_bwd(rec, v_posed, &self.offsets, v_transforms)
+    }
+
+    /// `lbs_bwd` alone: the first `n` Gaussians' posed-mean gradient `v_posed` [n,3] back to
+    /// their canonical means (and offsets) into `v_means` [n,3].
+    pub fn record_means_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, v_means: &Buffer, n: u32) -> Result<()> {
+        let push = LbsBwdPush { v_posed: v_posed.gpu(), joints: self.joints.gpu(), weights: self.weights.gpu(), transforms: self.transforms.gpu(), v_means: v_means.gpu(), n, _pad: 0 };
+        if rec.texel_layout(&[v_posed, &self.joints, &self.weights, &self.transforms]) {
+            let texels = [Texels::floats(v_posed), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
+            return rec.dispatch_texels(&persona_kernels::LBS_BWD_TEXELS, &push, &Default::default(), &texels, n as u64);
+        }
+        rec.dispatch(&push, n as u64)
     }
 
     /// Records `lbs_bwd_transforms` alone: `v_posed` [N,3] of Gaussians skinned from the

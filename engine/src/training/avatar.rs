@@ -56,7 +56,7 @@ mod state;
 mod targets;
 use refined::{Refined, RefinedStep};
 use crate::passes::render::GpuGaussians;
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, LbsBwdPush, PackFeaturesPush, UnpackFeaturesBwdPush};
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, PackFeaturesPush, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
 use std::collections::{BTreeMap, HashMap};
 
@@ -454,8 +454,7 @@ impl AvatarTrainer {
             // To the mean offsets; the joint transforms' gradient (`lbs_bwd_transforms`, a
             // reduction over every Gaussian) only when poses are refined.
             rec.stage("lbs_bwd");
-            let push = LbsBwdPush { v_posed: self.grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: a.group("mean_offsets").grad.gpu(), n: nn, _pad: 0 };
-            rec.dispatch(&push, n)?;
+            gpu.record_means_bwd(&mut rec, &self.grads.means, &a.group("mean_offsets").grad, nn)?;
             if self.cfg.refine_poses {
                 gpu.record_transforms_bwd(&mut rec, &self.grads.means, &gpu.offsets, &self.v_transforms)?;
             }

@@ -165,8 +165,7 @@ impl Refined {
             regs.fine.record(rec, &term, &regs.values, 20)?;
         }
         rec.stage("lbs_bwd");
-        let push = LbsBwdPush { v_posed: self.render_grads.means.gpu(), joints: gpu.joints.gpu(), weights: gpu.weights.gpu(), transforms: gpu.transforms.gpu(), v_means: self.d_offsets.gpu(), n: nn, _pad: 0 };
-        rec.dispatch(&push, n)?;
+        gpu.record_means_bwd(rec, &self.render_grads.means, &self.d_offsets, nn)?;
         if cfg.refine_poses {
             gpu.record_transforms_bwd(rec, &self.render_grads.means, &self.offsets, s.v_transforms)?;
         }
