@@ -1,18 +1,18 @@
 #version 460
-//! mesh_mask: one invocation takes one (triangle, block of ROWS pixel rows) of a mesh
+//! mesh_mask: one invocation takes one (triangle, block of `rows` pixel rows) of a mesh
 //! rasterised as a coverage mask (the release's `pix_to_face != -1` for the SMPL-X hand and
 //! eye meshes): it projects the triangle's three vertices through the camera (x_cam = R x + t,
 //! pinhole) and sets mask = 1 on each pixel of its rows whose centre lies inside it, edges
 //! included, either winding. Every writer writes the same 1, so overlapping triangles need no
 //! order. A triangle with a vertex at z <= near, or of no area, covers nothing. Blocks of rows
 //! rather than single rows: most triangles span a row or two, and each invocation's cost is
-//! mostly the projection (one per row before: 2.2 s of a 152k-Gaussian training step on
-//! lavapipe). A block is at most ROWS x `width` iterations (lavapipe stops an invocation's loops
-//! after 65,535: widths up to 8,191).
+//! mostly the projection. The host picks `rows` so that a block's loops stay within lavapipe's
+//! 65,535 iterations (rows x (width + 1)); invocations go block-major, so the lanes of a
+//! vector share a block and leave together when none of their triangles reaches it.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
-const uint ROWS = 8u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  verts;        // [V,3] f32 vertices
@@ -28,10 +28,24 @@ layout(push_constant, scalar) uniform Push {
     uint t;
     uint width;
     uint height;
+    uint rows;           // pixel rows a block
+    uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout): the mesh read as texels (one gather for eight
+// lanes on lavapipe 22.3, where a storage load loops over the lanes).
+layout(set = 0, binding = 0) uniform textureBuffer verts_t;   // [V,3] f32
+layout(set = 0, binding = 1) uniform utextureBuffer tris_t;   // [T,3] u32
+vec3 vertex(uint v) { return vec3(texelFetch(verts_t, int(3u * v)).x, texelFetch(verts_t, int(3u * v + 1u)).x, texelFetch(verts_t, int(3u * v + 2u)).x); }
+uint corner(uint at) { return texelFetch(tris_t, int(at)).x; }
+#else
+vec3 vertex(uint v) { return vec3(pc.verts.v[3u * v], pc.verts.v[3u * v + 1u], pc.verts.v[3u * v + 2u]); }
+uint corner(uint at) { return pc.tris.v[at]; }
+#endif
+
 vec2 project(uint v, out bool ok) {
-    vec3 x = vec3(pc.verts.v[3u * v], pc.verts.v[3u * v + 1u], pc.verts.v[3u * v + 2u]);
+    vec3 x = vertex(v);
     vec3 p = vec3(pc.rot[0] * x.x + pc.rot[1] * x.y + pc.rot[2] * x.z + pc.trans[0],
                   pc.rot[3] * x.x + pc.rot[4] * x.y + pc.rot[5] * x.z + pc.trans[1],
                   pc.rot[6] * x.x + pc.rot[7] * x.y + pc.rot[8] * x.z + pc.trans[2]);
@@ -46,13 +60,13 @@ float edge(vec2 a, vec2 b, vec2 p) {
 
 void main() {
     uint e = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    uint blocks = (pc.height + ROWS - 1u) / ROWS;
+    uint blocks = (pc.height + pc.rows - 1u) / pc.rows;
     if (e >= pc.t * blocks) return;
-    uint tri = e / blocks, block = e % blocks;
+    uint tri = e % pc.t, block = e / pc.t;
     bool ok0, ok1, ok2;
-    vec2 a = project(pc.tris.v[3u * tri], ok0);
-    vec2 b = project(pc.tris.v[3u * tri + 1u], ok1);
-    vec2 c = project(pc.tris.v[3u * tri + 2u], ok2);
+    vec2 a = project(corner(3u * tri), ok0);
+    vec2 b = project(corner(3u * tri + 1u), ok1);
+    vec2 c = project(corner(3u * tri + 2u), ok2);
     float area = edge(a, b, c);
     if (!(ok0 && ok1 && ok2) || area == 0.0) return;
     // Pixel centres x + 0.5 within the triangle's box, clipped to the image.
@@ -61,8 +75,10 @@ void main() {
     if (hi < lo) return;
     float y_lo = min(a.y, min(b.y, c.y)), y_hi = max(a.y, max(b.y, c.y));
     float s = sign(area);
-    uint last = min(block * ROWS + ROWS, pc.height);
-    for (uint row = block * ROWS; row < last; row++) {
+    uint first = block * pc.rows;
+    uint last = min(first + pc.rows, pc.height);
+    if (float(last) - 0.5 < y_lo || float(first) + 0.5 > y_hi) return;
+    for (uint row = first; row < last; row++) {
         float y = float(row) + 0.5;
         if (y < y_lo || y > y_hi) continue;
         for (uint x = uint(lo); x <= uint(hi); x++) {

@@ -21,6 +21,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("blur", "blur_texels", "TEXELS"),
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),
+    ("mesh_mask", "mesh_mask_texels", "TEXELS"),
     ("normals_fwd", "normals_fwd_texels", "TEXELS"),
     ("normals_bwd_faces", "normals_bwd_faces_texels", "TEXELS"),
     ("normals_bwd_verts", "normals_bwd_verts_texels", "TEXELS"),

@@ -8,7 +8,7 @@ use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::part_mask::{PartRender, PartWeights};
 use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
 use persona_engine::{Buffer, Camera, Device, Forward, GpuGaussians, Renderer, RenderSettings};
-use persona_tests::{assert_clean, device, fixture, random_scene, rel_err_norm, Rng, SceneKind};
+use persona_tests::{assert_clean, device, fixture, layouts, random_scene, rel_err_norm, Rng, SceneKind};
 
 fn read(case: &str) -> Option<Npz> {
     Some(Npz::read(&fixture(&format!("losses/{case}.npz"))?).unwrap())
@@ -103,7 +103,13 @@ fn hand_tv_and_mask_match_the_fixtures() {
 /// windings, degenerate; the GPU's coverage equals the twin's except within 1e-3 px of an edge.
 #[test]
 fn mesh_mask_matches_its_twin() {
-    let dev = device();
+    for dev in layouts() {
+        mesh_mask_matches_its_twin_on(&dev);
+    }
+}
+
+fn mesh_mask_matches_its_twin_on(dev: &persona_engine::Device) {
+    let dev = dev.clone();
     let mut rng = Rng::new(31);
     for (w, h, t) in [(37u32, 23u32, 40usize), (160, 90, 300), (2100, 7, 20)] {
         let cam = Camera { rot: [[0.96, -0.28, 0.0], [0.28, 0.96, 0.0], [0.0, 0.0, 1.0]], trans: [0.05, -0.1, 2.5], fx: 1.1 * w as f64, fy: 1.0 * w as f64, cx: 0.45 * w as f64, cy: 0.55 * h as f64, width: w, height: h };

@@ -8,7 +8,7 @@
 use super::loss::{Channels, Loss, LossKind, LossTerm};
 use super::render::{Forward, GpuGaussians, Renderer};
 use super::render_bwd::{Cotangents, GpuGradients};
-use crate::device::{Buffer, Device, Recorder, StageTimes};
+use crate::device::{Buffer, Device, Recorder, StageTimes, Texels};
 use crate::scene::{Camera, RenderSettings, NEAR};
 use crate::Result;
 use persona_kernels::{GatherRowsPush, MeshMaskPush};
@@ -40,8 +40,9 @@ pub struct PartRender {
     sizes: HashMap<(u32, u32), PartSize>,
 }
 
-/// Pixel rows one `mesh_mask` invocation takes (the shader's ROWS).
-const MESH_MASK_ROWS: u32 = 8;
+/// Pixel rows one `mesh_mask` invocation takes at most: a block's loops run rows x (width + 1)
+/// iterations, which lavapipe stops after 65,535.
+const MESH_MASK_ROWS: u32 = 32;
 
 /// Records `mesh_mask`: triangles `tris` [t,3] of `verts` [V,3] seen through `cam`, as a
 /// coverage mask into `target` [H,W] (zeroed first).
@@ -62,8 +63,15 @@ pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u3
         t,
         width: cam.width,
         height: cam.height,
+        rows: (65_535 / (cam.width + 1)).clamp(1, MESH_MASK_ROWS),
+        _pad: 0,
     };
-    rec.dispatch(&push, t as u64 * cam.height.div_ceil(MESH_MASK_ROWS) as u64)
+    let items = t as u64 * cam.height.div_ceil(push.rows) as u64;
+    if rec.texel_layout(&[verts, tris]) {
+        let texels = [Texels::floats(verts), Texels::u32s(tris)];
+        return rec.dispatch_texels(&persona_kernels::MESH_MASK_TEXELS, &push, &Default::default(), &texels, items);
+    }
+    rec.dispatch(&push, items)
 }
 
 /// What one part adds to a step: its terms' weights (0 leaves a term out).
