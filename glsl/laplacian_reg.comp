@@ -5,6 +5,7 @@
 //! lap(x)_v = x_v + sum_k w[v,k] x_{idx[v,k]} over at most 10 neighbours and x = a (+ b); it
 //! keeps r for the backward and r^2 vertex_weight for the reduction.
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -25,31 +26,59 @@ layout(push_constant, scalar) uniform Push {
     uint a_offset;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout): every input read as texels (one gather for
+// eight lanes on lavapipe 22.3, where a storage load loops over the lanes); an absent input's
+// binding holds some other buffer, never read.
+layout(set = 0, binding = 0) uniform textureBuffer a_t;          // [N,stride] f32
+layout(set = 0, binding = 1) uniform textureBuffer b_t;          // [N,C] f32
+layout(set = 0, binding = 2) uniform textureBuffer templ_t;      // [N,C] f32
+layout(set = 0, binding = 3) uniform utextureBuffer use_t_t;     // [N] u32
+layout(set = 0, binding = 4) uniform textureBuffer vw_t;         // [N] f32
+layout(set = 0, binding = 5) uniform utextureBuffer nbr_idx_t;   // [N,10] u32
+layout(set = 0, binding = 6) uniform textureBuffer nbr_w_t;      // [N,10] f32
+float a_at(uint at) { return texelFetch(a_t, int(at)).x; }
+float b_at(uint at) { return texelFetch(b_t, int(at)).x; }
+float templ_at(uint at) { return texelFetch(templ_t, int(at)).x; }
+uint use_template_at(uint v) { return texelFetch(use_t_t, int(v)).x; }
+float vertex_weight_at(uint v) { return texelFetch(vw_t, int(v)).x; }
+uint nbr_idx_at(uint at) { return texelFetch(nbr_idx_t, int(at)).x; }
+float nbr_w_at(uint at) { return texelFetch(nbr_w_t, int(at)).x; }
+#else
+float a_at(uint at) { return pc.a.v[at]; }
+float b_at(uint at) { return pc.b.v[at]; }
+float templ_at(uint at) { return pc.templ.v[at]; }
+uint use_template_at(uint v) { return pc.use_template.v[v]; }
+float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
+uint nbr_idx_at(uint at) { return pc.nbr_idx.v[at]; }
+float nbr_w_at(uint at) { return pc.nbr_w.v[at]; }
+#endif
+
 float x_at(uint v, uint ch) {
-    float x = pc.a.v[v * pc.a_stride + pc.a_offset + ch];
-    if (uint64_t(pc.b) != 0ul) x += pc.b.v[v * pc.c + ch];
+    float x = a_at(v * pc.a_stride + pc.a_offset + ch);
+    if (uint64_t(pc.b) != 0ul) x += b_at(v * pc.c + ch);
     return x;
 }
 
 void main() {
     uint v = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (v >= pc.n) return;
-    bool use_t = uint64_t(pc.templ) != 0ul && (uint64_t(pc.use_template) == 0ul || pc.use_template.v[v] != 0u);
+    bool use_t = uint64_t(pc.templ) != 0ul && (uint64_t(pc.use_template) == 0ul || use_template_at(v) != 0u);
     float r[3], rt[3];
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
         r[ch] = ch < pc.c ? x_at(v, ch) : 0.0;
-        rt[ch] = use_t && ch < pc.c ? pc.templ.v[v * pc.c + ch] : 0.0;
+        rt[ch] = use_t && ch < pc.c ? templ_at(v * pc.c + ch) : 0.0;
     }
     for (uint k = 0u; k < 10u; k++) {
-        uint u = pc.nbr_idx.v[10u * v + k];
-        float w = pc.nbr_w.v[10u * v + k];
+        uint u = nbr_idx_at(10u * v + k);
+        float w = nbr_w_at(10u * v + k);
         [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
             if (ch >= pc.c) break;
             r[ch] += w * x_at(u, ch);
-            if (use_t) rt[ch] += w * pc.templ.v[u * pc.c + ch];
+            if (use_t) rt[ch] += w * templ_at(u * pc.c + ch);
         }
     }
-    float vw = uint64_t(pc.vertex_weight) != 0ul ? pc.vertex_weight.v[v] : 1.0;
+    float vw = uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0;
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
         if (ch >= pc.c) break;
         float d = r[ch] - rt[ch];

@@ -5,6 +5,7 @@
 //! (every (v, k) with idx[v,k] = u), so no two invocations write one value; it adds it into
 //! the gradient of x's source.
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -24,21 +25,44 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
-float vw(uint v) { return uint64_t(pc.vertex_weight) != 0ul ? pc.vertex_weight.v[v] : 1.0; }
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout): inputs as texels (one gather for eight lanes on
+// lavapipe 22.3, where a storage load loops over the lanes); without vertex weights their
+// binding holds another buffer, never read.
+layout(set = 0, binding = 0) uniform textureBuffer res_t;        // [N,C] f32
+layout(set = 0, binding = 1) uniform textureBuffer vw_t;         // [N] f32
+layout(set = 0, binding = 2) uniform utextureBuffer t_offsets_t; // [N+1] u32
+layout(set = 0, binding = 3) uniform utextureBuffer t_rows_t;    // [E] u32
+layout(set = 0, binding = 4) uniform textureBuffer t_weights_t;  // [E] f32
+float res_at(uint at) { return texelFetch(res_t, int(at)).x; }
+float vertex_weight_at(uint v) { return texelFetch(vw_t, int(v)).x; }
+uint t_offset(uint u) { return texelFetch(t_offsets_t, int(u)).x; }
+uint t_row(uint e) { return texelFetch(t_rows_t, int(e)).x; }
+float t_weight(uint e) { return texelFetch(t_weights_t, int(e)).x; }
+#else
+float res_at(uint at) { return pc.res.v[at]; }
+float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
+uint t_offset(uint u) { return pc.t_offsets.v[u]; }
+uint t_row(uint e) { return pc.t_rows.v[e]; }
+float t_weight(uint e) { return pc.t_weights.v[e]; }
+#endif
+
+float vw(uint v) { return uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0; }
 
 void main() {
     uint u = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (u >= pc.n) return;
     float g[3];
     float wu = vw(u);
-    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) g[ch] = ch < pc.c ? pc.res.v[u * pc.c + ch] * wu : 0.0;
-    for (uint e = pc.t_offsets.v[u]; e < pc.t_offsets.v[u + 1u]; e++) {
-        uint v = pc.t_rows.v[e];
-        float w = pc.t_weights.v[e];
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) g[ch] = ch < pc.c ? res_at(u * pc.c + ch) * wu : 0.0;
+    uint end = t_offset(u + 1u);
+    for (uint e = t_offset(u); e < end; e++) {
+        uint v = t_row(e);
+        float w = t_weight(e);
         float wv = vw(v);
         [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
             if (ch >= pc.c) break;
-            g[ch] += w * pc.res.v[v * pc.c + ch] * wv;
+            g[ch] += w * res_at(v * pc.c + ch) * wv;
         }
     }
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {

@@ -22,6 +22,8 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),
     ("mesh_mask", "mesh_mask_texels", "TEXELS"),
+    ("laplacian_reg", "laplacian_reg_texels", "TEXELS"),
+    ("laplacian_reg_bwd", "laplacian_reg_bwd_texels", "TEXELS"),
     ("normals_fwd", "normals_fwd_texels", "TEXELS"),
     ("normals_bwd_faces", "normals_bwd_faces_texels", "TEXELS"),
     ("normals_bwd_verts", "normals_bwd_verts_texels", "TEXELS"),

@@ -6,7 +6,7 @@ use persona_engine::io::npz::{Dim, Npz};
 use persona_engine::kernels::cpu::laplacian::{laplacian_reg, neighbors};
 use persona_engine::passes::laplacian::{LapTerm, MeshLaplacian, Strided};
 use persona_engine::Buffer;
-use persona_tests::{assert_clean, device, fixture, rel_err_norm};
+use persona_tests::{assert_clean, device, fixture, layouts, rel_err_norm};
 
 fn read(case: &str) -> Option<Npz> {
     Some(Npz::read(&fixture(&format!("losses/{case}.npz"))?).unwrap())
@@ -73,7 +73,13 @@ fn cpu_regularisers_match_the_fixtures_and_neighbour_lists_agree() {
 
 #[test]
 fn gpu_regularisers_match_the_fixtures() {
-    let dev = device();
+    for dev in layouts() {
+        gpu_regularisers_match_the_fixtures_on(&dev);
+    }
+}
+
+fn gpu_regularisers_match_the_fixtures_on(dev: &persona_engine::Device) {
+    let dev = dev.clone();
     for mesh in ["ico42", "uv242"] {
         let Some(z) = read(&format!("lap_mean_{mesh}")) else { return };
         let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
@@ -164,7 +170,13 @@ fn hand_colour_regulariser_matches_the_fixtures() {
 /// GPU to float32 (its gradient added to a posed-means gradient that is not zero).
 #[test]
 fn refined_means_laplacian_matches_the_fixtures() {
-    let dev = device();
+    for dev in layouts() {
+        refined_means_laplacian_matches_the_fixtures_on(&dev);
+    }
+}
+
+fn refined_means_laplacian_matches_the_fixtures_on(dev: &persona_engine::Device) {
+    let dev = dev.clone();
     for mesh in ["ico42", "uv242"] {
         let Some(z) = read(&format!("lap_mean_refined_{mesh}")) else { return };
         let (idx, w) = lists(&z, "");

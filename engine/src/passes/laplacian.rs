@@ -3,7 +3,7 @@
 //! backward gathers instead of scattering; one call records a term's value (a mean into a
 //! slot of the caller's values) and adds its weighted gradient into the source's gradient.
 use super::loss::record_sum;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::cpu::laplacian::{neighbors, MAX_NEIGHBORS};
 use persona_kernels::{LaplacianRegBwdPush, LaplacianRegPush};
@@ -110,9 +110,19 @@ impl MeshLaplacian {
             a_stride: term.a.stride,
             a_offset: term.a.offset,
         };
-        // One invocation per vertex, all of its channels (laplacian_reg.comp).
+        // One invocation per vertex, all of its channels (laplacian_reg.comp). In the texel
+        // layout an absent input's binding holds `a`'s buffer (the kernel never reads it).
         let items = n as u64;
-        rec.dispatch(&push, items)?;
+        let a = term.a.buf;
+        let (b, templ) = (term.b.unwrap_or(a), term.template.map_or(a, |t| t.0));
+        let (use_t, vw) = (term.template.and_then(|t| t.1).unwrap_or(a), term.vertex_weight.unwrap_or(a));
+        let texels = rec.texel_layout(&[a, b, templ, use_t, vw, &self.idx, &self.w, &self.res, &self.t_offsets, &self.t_rows, &self.t_weights]);
+        if texels {
+            let t = [Texels::floats(a), Texels::floats(b), Texels::floats(templ), Texels::u32s(use_t), Texels::floats(vw), Texels::u32s(&self.idx), Texels::floats(&self.w)];
+            rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &Default::default(), &t, items)?;
+        } else {
+            rec.dispatch(&push, items)?;
+        }
         record_sum(rec, &self.terms, n * c, 1.0 / (n * c) as f32, &self.partial, values, slot)?;
         let push = LaplacianRegBwdPush {
             res: self.res.gpu(),
@@ -128,6 +138,10 @@ impl MeshLaplacian {
             scale: 2.0 * term.weight / (n * c) as f32,
             _pad: 0,
         };
+        if texels {
+            let t = [Texels::floats(&self.res), Texels::floats(vw), Texels::u32s(&self.t_offsets), Texels::u32s(&self.t_rows), Texels::floats(&self.t_weights)];
+            return rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_BWD_TEXELS, &push, &Default::default(), &t, items);
+        }
         rec.dispatch(&push, items)
     }
 }
