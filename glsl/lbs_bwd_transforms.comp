@@ -6,9 +6,22 @@
 //! those are reduced; each reduction has a fixed order, deterministic without float
 //! atomics. Untouched joints get zeros. (One workgroup per joint walking all Gaussians read
 //! every Gaussian's influences 55 times.)
+//!
+//! The `_texels` variant (a CPU device's layout) turns the reduction around: the chunk's
+//! touched joints are listed first (each invocation ORs 16 Gaussians' joints into a private
+//! mask, then one shared OR), and invocation k walks the chunk's Gaussians in order for the
+//! k-th touched joint, reading each one's inputs as texels (the same texel in every lane: one
+//! gather on lavapipe 22.3, where storage and shared loads are loops over the lanes) and
+//! keeping the joint's 12 sums in registers. A chunk in mesh order touches a few joints, so
+//! one or two vectors of lanes do the walking; no shared-memory reduction.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
+#ifdef TEXELS
+layout(local_size_x = 64) in;
+#else
 layout(local_size_x = 256) in;
+#endif
 const uint ITEMS_PER_GROUP = 1024u;
 const uint JOINTS = 55u;
 
@@ -23,6 +36,74 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+layout(set = 0, binding = 0) uniform textureBuffer v_posed_t;   // [N,3] f32
+layout(set = 0, binding = 1) uniform textureBuffer means_t;     // [N,3] f32
+layout(set = 0, binding = 2) uniform textureBuffer offsets_t;   // [N,3] f32 (means again for none)
+layout(set = 0, binding = 3) uniform utextureBuffer joints_t;   // [N,2] uvec4
+layout(set = 0, binding = 4) uniform textureBuffer weights_t;   // [N,2] vec4
+
+vec3 fetch3(textureBuffer t, uint i) { return vec3(texelFetch(t, int(3u * i)).x, texelFetch(t, int(3u * i + 1u)).x, texelFetch(t, int(3u * i + 2u)).x); }
+
+shared uint touched[2];
+shared uint listed[64];
+
+void main() {
+    uint chunk = gl_WorkGroupID.x;
+    uint t = gl_LocalInvocationID.x;
+    uint begin = chunk * ITEMS_PER_GROUP;
+    uint end = min(begin + ITEMS_PER_GROUP, pc.n);
+    if (t < 2u) touched[t] = 0u;
+    barrier();
+    uvec2 m = uvec2(0u);
+    for (uint i = begin + t; i < end; i += 64u) {
+        for (uint h = 0u; h < 2u; h++) {
+            uvec4 j = texelFetch(joints_t, int(2u * i + h));
+            vec4 w = texelFetch(weights_t, int(2u * i + h));
+            for (uint k = 0u; k < 4u; k++) {
+                bool on = w[k] != 0.0 && j[k] < JOINTS;
+                m.x |= on && j[k] < 32u ? 1u << j[k] : 0u;
+                m.y |= on && j[k] >= 32u ? 1u << (j[k] - 32u) : 0u;
+            }
+        }
+    }
+    if (m.x != 0u) atomicOr(touched[0], m.x);
+    if (m.y != 0u) atomicOr(touched[1], m.y);
+    barrier();
+    uvec2 all_ = uvec2(touched[0], touched[1]);
+    uint count = uint(bitCount(all_.x) + bitCount(all_.y));
+    if (t < JOINTS) {
+        // Joint t's place among the touched ones; an untouched joint's sums are zeros.
+        uint below = t < 32u ? uint(bitCount(all_.x & ((1u << t) - 1u))) : uint(bitCount(all_.x) + bitCount(all_.y & ((1u << (t - 32u)) - 1u)));
+        bool on = ((t < 32u ? all_.x >> t : all_.y >> (t - 32u)) & 1u) != 0u;
+        if (on) listed[below] = t;
+        else for (uint k = 0u; k < 12u; k++) pc.partial.v[(chunk * JOINTS + t) * 12u + k] = 0.0;
+    }
+    barrier();
+    if (t >= count) return;
+    uint joint = listed[t];
+    bool offsets = uint64_t(pc.offsets) != 0ul;
+    // Row r of the joint's [3,4] gradient: sum of (w g_r) (x, 1).
+    vec4 acc[3] = vec4[3](vec4(0.0), vec4(0.0), vec4(0.0));
+    for (uint i = begin; i < end; i++) {
+        vec4 w0 = texelFetch(weights_t, int(2u * i)), w1 = texelFetch(weights_t, int(2u * i + 1u));
+        uvec4 j0 = texelFetch(joints_t, int(2u * i)), j1 = texelFetch(joints_t, int(2u * i + 1u));
+        // This joint's weight in the Gaussian (0 for most: a sum of zeros, no branch).
+        float wq = dot(w0, vec4(equal(j0, uvec4(joint)))) + dot(w1, vec4(equal(j1, uvec4(joint))));
+        vec3 x = fetch3(means_t, i);
+        if (offsets) x += fetch3(offsets_t, i);
+        vec3 gw = wq * fetch3(v_posed_t, i);
+        vec4 xh = vec4(x, 1.0);
+        acc[0] += gw.x * xh;
+        acc[1] += gw.y * xh;
+        acc[2] += gw.z * xh;
+    }
+    uint out0 = (chunk * JOINTS + joint) * 12u;
+    for (uint r = 0u; r < 3u; r++) {
+        for (uint c = 0u; c < 4u; c++) pc.partial.v[out0 + 4u * r + c] = acc[r][c];
+    }
+}
+#else
 shared uint mask[2];
 shared float sh[12][256];
 shared float part[12][16];
@@ -103,3 +184,4 @@ void main() {
         barrier();
     }
 }
+#endif

@@ -21,6 +21,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("blur", "blur_texels", "TEXELS"),
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),
+    ("lbs_bwd_transforms", "lbs_bwd_transforms_texels", "TEXELS"),
     ("mesh_mask", "mesh_mask_texels", "TEXELS"),
     ("laplacian_reg", "laplacian_reg_texels", "TEXELS"),
     ("laplacian_reg_bwd", "laplacian_reg_bwd_texels", "TEXELS"),

@@ -297,7 +297,13 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        rec.dispatch(&push, self.n.max(1) as u64)?;
+        let inputs = [v_posed, &self.canonical, offsets, &self.joints, &self.weights];
+        if rec.texel_layout(&inputs) {
+            let texels = [Texels::floats(v_posed), Texels::floats(&self.canonical), Texels::floats(offsets), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
+            rec.dispatch_texels(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &Default::default(), &texels, self.n.max(1) as u64)?;
+        } else {
+            rec.dispatch(&push, self.n.max(1) as u64)?;
+        }
         let sum = LbsBwdTransformsSumPush { partial: self.transforms_partial.gpu(), v_transforms: v_transforms.gpu(), chunks: transform_chunks(self.n), _pad: 0 };
         rec.dispatch(&sum, NUM_JOINTS)
     }
