@@ -19,6 +19,8 @@ mod reflect;
 const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_fwd", "rasterize_fwd_texels", "TEXELS"),
     ("blur", "blur_texels", "TEXELS"),
+    ("l1_loss", "l1_loss_texels", "TEXELS"),
+    ("reduce_sum", "reduce_sum_texels", "TEXELS"),
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),
     ("lbs_bwd_transforms", "lbs_bwd_transforms_texels", "TEXELS"),

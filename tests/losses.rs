@@ -2,10 +2,10 @@
 //! SSIM value, map and gradient; weighted, masked L1; a weighted sum on several channels.
 use persona_engine::io::npz::{Dim, Npz};
 use persona_engine::kernels::cpu::loss::{l1, l2, ssim, ssim_weighted};
-use persona_engine::passes::loss::{Channels, Loss, LossKind, LossTerm};
+use persona_engine::passes::loss::{record_sum, Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::render_bwd::Cotangents;
 use persona_engine::{Buffer, Device, Forward, GpuGaussians, Renderer};
-use persona_tests::{assert_clean, device, fixture, random_scene, rel_err_norm, settings, Rng, SceneKind};
+use persona_tests::{assert_clean, device, fixture, layouts, random_scene, rel_err_norm, settings, Rng, SceneKind};
 
 /// [C,H,W] to [H,W,C].
 fn hwc(v: &[f64], c: usize, h: usize, w: usize) -> Vec<f64> {
@@ -191,5 +191,27 @@ fn weighted_ssim_twin_is_the_release_form() {
         let down = ssim_weighted(&xp, &y, Some(&wt), h, w, c).0;
         let fd = (up - down) / (2.0 * e);
         assert!((fd - g[i]).abs() < 1e-7 * g[i].abs().max(1.0), "entry {i}: fd {fd} vs {}", g[i]);
+    }
+}
+
+/// `record_sum` at lengths of one, two and three levels (past 4096^2 values the last level reads
+/// the second half of its scratch), in both layouts: exact sums of halves and of small integers.
+#[test]
+fn record_sum_reduces_any_length() {
+    for dev in layouts() {
+        let values = Buffer::new(&dev, "sum.values", 16).unwrap();
+        for n in [1u32, 4095, 4097, 70_001, (1 << 24) + 4099] {
+            // Integers 0..7 scaled by 1/2: every partial sum is exact in f32 up to 2^24.
+            let data: Vec<f32> = (0..n).map(|i| ((i * 7 + i / 4096) % 8) as f32 * 0.5).collect();
+            let want: f64 = data.iter().map(|&x| x as f64).sum();
+            let src = Buffer::from_slice(&dev, "sum.src", &data).unwrap();
+            let partial = Buffer::new(&dev, "sum.partial", 2 * (n.div_ceil(4096) as u64 * 4).next_multiple_of(16)).unwrap();
+            let mut rec = dev.recorder().unwrap();
+            record_sum(&mut rec, &src, n, 0.25, &partial, &values, 8).unwrap();
+            rec.submit().unwrap();
+            let got = values.read_vec::<f32>(&dev, 4).unwrap()[2] as f64;
+            assert_eq!(got, 0.25 * want, "sum of {n} (cpu layouts: {})", dev.info().cpu_layouts);
+        }
+        assert_clean(&dev);
     }
 }

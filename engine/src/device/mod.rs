@@ -80,8 +80,9 @@ pub struct DeviceInfo {
     pub cpu_layouts: bool,
     /// The driver runs a load at an address it cannot prove uniform, and a subgroup broadcast,
     /// as a loop over the lanes: lavapipe before Mesa 25 (measured on 22.3.6; 25.0.7 gathers).
-    /// Kernels whose texel path pays only there (`conv_rows`' vec4 weights: `deform_dense`'s
-    /// measured no worse on Mesa 25) follow it; `PERSONA_LANE_LOOPS=0` or `1` overrides it.
+    /// Kernels whose texel path pays only there (`conv_rows`' vec4 weights, the texel variants
+    /// behind `Recorder::lane_texels`; `deform_dense`'s measured no worse on Mesa 25) follow
+    /// it; `PERSONA_LANE_LOOPS=0` or `1` overrides it.
     pub lane_loops: bool,
 }
 

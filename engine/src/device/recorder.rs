@@ -176,6 +176,14 @@ impl Recorder {
         self.shared.info.cpu_layouts && buffers.iter().all(|b| b.fits_texel_view())
     }
 
+    /// `texel_layout` where the driver also loops over the lanes for storage loads
+    /// (`DeviceInfo::lane_loops`): the texel variants that pay on Mesa 22.3 and cost on Mesa
+    /// 25.0.7, whose storage loads gather and whose texel fetches are a function call each
+    /// (the skinning, normals, Laplacian and L1 kernels measured 20-50% slower there).
+    pub fn lane_texels(&self, buffers: &[&Buffer]) -> bool {
+        self.shared.info.lane_loops && self.texel_layout(buffers)
+    }
+
     /// The device this recording is for (to allocate buffers a pass grows as it meets larger
     /// inputs).
     pub fn device(&self) -> Device {

@@ -116,7 +116,7 @@ impl MeshLaplacian {
         let a = term.a.buf;
         let (b, templ) = (term.b.unwrap_or(a), term.template.map_or(a, |t| t.0));
         let (use_t, vw) = (term.template.and_then(|t| t.1).unwrap_or(a), term.vertex_weight.unwrap_or(a));
-        let texels = rec.texel_layout(&[a, b, templ, use_t, vw, &self.idx, &self.w, &self.res, &self.t_offsets, &self.t_rows, &self.t_weights]);
+        let texels = rec.lane_texels(&[a, b, templ, use_t, vw, &self.idx, &self.w, &self.res, &self.t_offsets, &self.t_rows, &self.t_weights]);
         if texels {
             let t = [Texels::floats(a), Texels::floats(b), Texels::floats(templ), Texels::u32s(use_t), Texels::floats(vw), Texels::u32s(&self.idx), Texels::floats(&self.w)];
             rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &Default::default(), &t, items)?;

@@ -184,7 +184,14 @@ impl Loss {
                         grad_scale: scale,
                         squared: matches!(t.kind, LossKind::L2 { .. }) as u32,
                     };
-                    rec.dispatch(&push, n)?;
+                    // In the texel layout an absent weight or mask binding holds the image.
+                    let (wt, mk) = (weight.as_ref().unwrap_or(image), mask.as_ref().unwrap_or(image));
+                    if rec.lane_texels(&[image, &t.target, wt, mk]) {
+                        let texels = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(wt), Texels::floats(mk)];
+                        rec.dispatch_texels(&k::L1_LOSS_TEXELS, &push, &Default::default(), &texels, n)?;
+                    } else {
+                        rec.dispatch(&push, n)?;
+                    }
                     self.reduce(rec, &self.elems, n as u32, i)?;
                 }
                 LossKind::Normal => {
@@ -298,7 +305,12 @@ pub fn record_sum(rec: &mut Recorder, src: &Buffer, n: u32, scale: f32, partial:
         let blocks = from.2.div_ceil(k::REDUCE_SUM.items_per_group[0]);
         let last = blocks <= 1;
         let to = if last { (dst, dst_offset) } else { (partial, ping) };
-        rec.dispatch(&ReduceSumPush { src: from.0.gpu_at(from.1), dst: to.0.gpu_at(to.1), n: from.2, scale }, from.2.max(1))?;
+        let push = ReduceSumPush { src: from.0.gpu_at(from.1), dst: to.0.gpu_at(to.1), n: from.2, scale, src_at: (from.1 / 4) as u32, _pad: 0 };
+        if rec.lane_texels(&[from.0]) {
+            rec.dispatch_texels(&k::REDUCE_SUM_TEXELS, &push, &Default::default(), &[Texels::floats(from.0)], from.2.max(1))?;
+        } else {
+            rec.dispatch(&push, from.2.max(1))?;
+        }
         if last {
             return Ok(());
         }

@@ -67,7 +67,7 @@ pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u3
         _pad: 0,
     };
     let items = t as u64 * cam.height.div_ceil(push.rows) as u64;
-    if rec.texel_layout(&[verts, tris]) {
+    if rec.lane_texels(&[verts, tris]) {
         let texels = [Texels::floats(verts), Texels::u32s(tris)];
         return rec.dispatch_texels(&persona_kernels::MESH_MASK_TEXELS, &push, &Default::default(), &texels, items);
     }

@@ -189,7 +189,7 @@ impl GpuAvatar {
         };
         // Without offsets the kernel reads none; the means stand in for the binding.
         let inputs = [&self.canonical, offsets.unwrap_or(&self.canonical), &self.joints, &self.weights, &self.transforms];
-        if rec.texel_layout(&inputs) {
+        if rec.lane_texels(&inputs) {
             let texels = [Texels::floats(inputs[0]), Texels::floats(inputs[1]), Texels::uvec4s(inputs[2]), Texels::vec4s(inputs[3]), Texels::vec4s(inputs[4])];
             return rec.dispatch_texels(&persona_kernels::LBS_FWD_TEXELS, &push, &Default::default(), &texels, n as u64);
         }
@@ -216,7 +216,7 @@ impl GpuAvatar {
             _pad: 0,
         };
         let inputs = [positions, &self.faces, &self.adj_offsets, &self.adj_faces];
-        if rec.texel_layout(&inputs) {
+        if rec.lane_texels(&inputs) {
             let texels = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
             return rec.dispatch_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &Default::default(), &texels, self.n as u64);
         }
@@ -239,7 +239,7 @@ impl GpuAvatar {
             faces_count: self.faces_count,
             _pad: 0,
         };
-        let texels = rec.texel_layout(&[v_normals, raw, &self.faces, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross]);
+        let texels = rec.lane_texels(&[v_normals, raw, &self.faces, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross]);
         if texels {
             let t = [Texels::floats(v_normals), Texels::floats(raw), Texels::u32s(&self.faces)];
             rec.dispatch_texels(&persona_kernels::NORMALS_BWD_FACES_TEXELS, &push, &Default::default(), &t, self.faces_count as u64)?;
@@ -275,7 +275,7 @@ impl GpuAvatar {
     /// their canonical means (and offsets) into `v_means` [n,3].
     pub fn record_means_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, v_means: &Buffer, n: u32) -> Result<()> {
         let push = LbsBwdPush { v_posed: v_posed.gpu(), joints: self.joints.gpu(), weights: self.weights.gpu(), transforms: self.transforms.gpu(), v_means: v_means.gpu(), n, _pad: 0 };
-        if rec.texel_layout(&[v_posed, &self.joints, &self.weights, &self.transforms]) {
+        if rec.lane_texels(&[v_posed, &self.joints, &self.weights, &self.transforms]) {
             let texels = [Texels::floats(v_posed), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
             return rec.dispatch_texels(&persona_kernels::LBS_BWD_TEXELS, &push, &Default::default(), &texels, n as u64);
         }
@@ -298,7 +298,7 @@ impl GpuAvatar {
             _pad: 0,
         };
         let inputs = [v_posed, &self.canonical, offsets, &self.joints, &self.weights];
-        if rec.texel_layout(&inputs) {
+        if rec.lane_texels(&inputs) {
             let texels = [Texels::floats(v_posed), Texels::floats(&self.canonical), Texels::floats(offsets), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
             rec.dispatch_texels(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &Default::default(), &texels, self.n.max(1) as u64)?;
         } else {
