@@ -5,6 +5,7 @@
 //! nothing moves when the guard's flag is set (a frame whose intersections overflowed: the
 //! step is redone with grown buffers, from the same parameters); a step over several renders
 //! folds their flags into one guard first (`guard_or`).
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -26,18 +27,38 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout on a driver that loops over the lanes for
+// storage loads): the four inputs read as texels, one gather each for eight lanes. Each
+// invocation reads its own parameter and moments before it writes them, and no other
+// invocation touches them, so reading through the texel views is ordered by the data.
+layout(set = 0, binding = 0) uniform textureBuffer param_t;  // [n] f32
+layout(set = 0, binding = 1) uniform textureBuffer grad_t;   // [n] f32
+layout(set = 0, binding = 2) uniform textureBuffer m_t;      // [n] f32
+layout(set = 0, binding = 3) uniform textureBuffer v_t;      // [n] f32
+float param_at(uint i) { return texelFetch(param_t, int(i)).x; }
+float grad_at(uint i) { return texelFetch(grad_t, int(i)).x; }
+float m_at(uint i) { return texelFetch(m_t, int(i)).x; }
+float v_at(uint i) { return texelFetch(v_t, int(i)).x; }
+#else
+float param_at(uint i) { return pc.param.v[i]; }
+float grad_at(uint i) { return pc.grad.v[i]; }
+float m_at(uint i) { return pc.m.v[i]; }
+float v_at(uint i) { return pc.v.v[i]; }
+#endif
+
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (i >= pc.n) return;
     if (uint64_t(pc.guard) != 0ul && pc.guard.v[6] != 0u) return;
-    float g = pc.grad.v[i];
+    float g = grad_at(i);
     if (isnan(g) || isinf(g)) {
         atomicAdd(pc.bad.v[0], 1u);
         return;
     }
-    float m = pc.beta1 * pc.m.v[i] + (1.0 - pc.beta1) * g;
-    float v = pc.beta2 * pc.v.v[i] + (1.0 - pc.beta2) * g * g;
+    float m = pc.beta1 * m_at(i) + (1.0 - pc.beta1) * g;
+    float v = pc.beta2 * v_at(i) + (1.0 - pc.beta2) * g * g;
     pc.m.v[i] = m;
     pc.v.v[i] = v;
-    pc.param.v[i] -= pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
+    pc.param.v[i] = param_at(i) - pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
 }

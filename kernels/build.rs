@@ -20,6 +20,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_fwd", "rasterize_fwd_texels", "TEXELS"),
     ("blur", "blur_texels", "TEXELS"),
     ("l1_loss", "l1_loss_texels", "TEXELS"),
+    ("adam_step", "adam_step_texels", "TEXELS"),
     ("reduce_sum", "reduce_sum_texels", "TEXELS"),
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),

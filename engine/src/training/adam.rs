@@ -1,7 +1,7 @@
 //! Adam on the GPU: parameter groups with their own learning rate, betas and eps (PERSONA uses
 //! eps 1e-15), a step schedule (learning rates scaled by a factor from a fraction of the steps
 //! on), and a count of non-finite gradients per group, reported by name after the step.
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::AdamStepPush;
 
@@ -113,7 +113,12 @@ impl Adam {
                 bias2: (1.0 - c.beta2.powi(t as i32)) as f32,
                 _pad: 0,
             };
-            rec.dispatch(&push, g.n as u64)?;
+            if rec.lane_texels(&[&g.param, &g.grad, &g.m, &g.v]) {
+                let texels = [Texels::floats(&g.param), Texels::floats(&g.grad), Texels::floats(&g.m), Texels::floats(&g.v)];
+                rec.dispatch_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &Default::default(), &texels, g.n as u64)?;
+            } else {
+                rec.dispatch(&push, g.n as u64)?;
+            }
         }
         Ok(())
     }
