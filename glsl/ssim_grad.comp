@@ -1,6 +1,7 @@
 #version 460
 //! ssim_grad: one invocation takes one (pixel, channel): d SSIM / d x from the blurred partial
 //! derivatives, scaled by the term's weight and added to the image's cotangent.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
@@ -16,14 +17,29 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (where storage loads loop over the lanes): inputs as texels; the
+// cotangent stays a storage read-modify-write.
+layout(set = 0, binding = 0) uniform textureBuffer image_t;      // [H,W,stride] f32
+layout(set = 0, binding = 1) uniform textureBuffer target_t;     // [H,W,K] f32
+layout(set = 0, binding = 2) uniform textureBuffer partials_t;   // [K,3,H,W] f32
+float image_at(uint at) { return texelFetch(image_t, int(at)).x; }
+float target_at(uint i) { return texelFetch(target_t, int(i)).x; }
+float partial_at(uint at) { return texelFetch(partials_t, int(at)).x; }
+#else
+float image_at(uint at) { return pc.image.v[at]; }
+float target_at(uint i) { return pc.target.v[i]; }
+float partial_at(uint at) { return pc.partials.v[at]; }
+#endif
+
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     uint K = pc.view.channels, P = pc.view.pixels;
     if (i >= P * K) return;
     uint p = i / K, k = i % K;
     uint at = p * pc.view.stride + pc.view.offset + k;
-    float x = pc.image.v[at], y = pc.target.v[i];
+    float x = image_at(at), y = target_at(i);
     uint o = k * 3u * P + p;
-    float g = pc.partials.v[o] + 2.0 * x * pc.partials.v[o + P] + y * pc.partials.v[o + 2u * P];
+    float g = partial_at(o) + 2.0 * x * partial_at(o + P) + y * partial_at(o + 2u * P);
     pc.v_image.v[at] += pc.grad_scale * g;
 }

@@ -234,7 +234,14 @@ impl Loss {
                 }
                 LossKind::Ssim { weight } => {
                     let prep = SsimPreparePush { image: image.gpu(), target: t.target.gpu(), planes: self.planes.gpu(), view };
-                    rec.dispatch(&prep, n)?;
+                    // Without a weight map its binding holds the statistics (never read).
+                    let wt = weight.as_ref().unwrap_or(&self.planes);
+                    let texels = rec.lane_texels(&[image, &t.target, &self.planes, wt]);
+                    if texels {
+                        rec.dispatch_texels(&k::SSIM_PREPARE_TEXELS, &prep, &Default::default(), &[Texels::floats(image), Texels::floats(&t.target)], n)?;
+                    } else {
+                        rec.dispatch(&prep, n)?;
+                    }
                     self.blur(rec, 5 * view.channels)?;
                     let map = SsimMapPush {
                         stats: self.planes.gpu(),
@@ -246,7 +253,11 @@ impl Loss {
                         weighted: weight.is_some() as u32,
                         _pad: 0,
                     };
-                    rec.dispatch(&map, n)?;
+                    if texels {
+                        rec.dispatch_texels(&k::SSIM_MAP_TEXELS, &map, &Default::default(), &[Texels::floats(&self.planes), Texels::floats(wt)], n)?;
+                    } else {
+                        rec.dispatch(&map, n)?;
+                    }
                     self.reduce(rec, &self.elems, n as u32, i)?;
                     // Blur the partial derivatives (now in `blurred`) the same way.
                     let copy = 3 * n * 4;
@@ -261,7 +272,12 @@ impl Loss {
                         grad_scale: -scale,
                         _pad: 0,
                     };
-                    rec.dispatch(&grad, n)?;
+                    if texels {
+                        let t3 = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(&self.planes)];
+                        rec.dispatch_texels(&k::SSIM_GRAD_TEXELS, &grad, &Default::default(), &t3, n)?;
+                    } else {
+                        rec.dispatch(&grad, n)?;
+                    }
                 }
             }
         }
