@@ -4,6 +4,7 @@
 //! terms (I_p - I_right)^2 m_p m_right / n_x + (I_p - I_below)^2 m_p m_below / n_y for the
 //! reduction, and adds to v_image the gradient of the four differences it takes part in (its
 //! own two and its left and upper neighbours'), so no two invocations write one entry.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
@@ -23,12 +24,23 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (where storage loads loop over the lanes): inputs as texels.
+layout(set = 0, binding = 0) uniform textureBuffer image_t;   // [H,W,stride] f32
+layout(set = 0, binding = 1) uniform textureBuffer alpha_t;   // [H,W] f32
+float image_at(uint at) { return texelFetch(image_t, int(at)).x; }
+float alpha_at(uint p) { return texelFetch(alpha_t, int(p)).x; }
+#else
+float image_at(uint at) { return pc.image.v[at]; }
+float alpha_at(uint p) { return pc.alpha.v[p]; }
+#endif
+
 float value(uint p, uint k) {
-    return pc.image.v[p * pc.view.stride + pc.view.offset + k];
+    return image_at(p * pc.view.stride + pc.view.offset + k);
 }
 
 float m(uint p) {
-    return pc.alpha.v[p] > pc.threshold ? 1.0 : 0.0;
+    return alpha_at(p) > pc.threshold ? 1.0 : 0.0;
 }
 
 void main() {

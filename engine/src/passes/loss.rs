@@ -229,7 +229,11 @@ impl Loss {
                         weight: t.weight,
                         _pad: 0,
                     };
-                    rec.dispatch(&push, n)?;
+                    if rec.lane_texels(&[image, &pp.alpha]) {
+                        rec.dispatch_texels(&k::TV_LOSS_TEXELS, &push, &Default::default(), &[Texels::floats(image), Texels::floats(pp.alpha)], n)?;
+                    } else {
+                        rec.dispatch(&push, n)?;
+                    }
                     record_sum(rec, &self.elems, n as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
                 LossKind::Ssim { weight } => {
