@@ -3,6 +3,7 @@
 //! opacity, depth) back to its mean, sigma and opacity, through the opacity compensation, the
 //! 2D and 3D filters and the clamped EWA Jacobian; features pass through. The f64 twin is
 //! `persona_kernels::cpu::project::project_bwd`.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 #include "common/project.glsl"
@@ -23,25 +24,42 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (where storage loads loop over the lanes): inputs as texels.
+layout(set = 0, binding = 0) uniform textureBuffer means_t;      // [N,3] f32
+layout(set = 0, binding = 1) uniform textureBuffer sigmas_t;     // [N] f32
+layout(set = 0, binding = 2) uniform textureBuffer opacities_t;  // [N] f32
+layout(set = 0, binding = 3) uniform textureBuffer v_splat_t;    // [N, stride] f32
+float mean_at(uint at) { return texelFetch(means_t, int(at)).x; }
+float sigma_at(uint i) { return texelFetch(sigmas_t, int(i)).x; }
+float opacity_at(uint i) { return texelFetch(opacities_t, int(i)).x; }
+float v_splat_at(uint at) { return texelFetch(v_splat_t, int(at)).x; }
+#else
+float mean_at(uint at) { return pc.means.v[at]; }
+float sigma_at(uint i) { return pc.sigmas.v[i]; }
+float opacity_at(uint i) { return pc.opacities.v[i]; }
+float v_splat_at(uint at) { return pc.v_splat.v[at]; }
+#endif
+
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     Frame f = pc.frame.f;
     if (i >= f.n_gaussians) return;
     uint C = f.channels;
     uint base = i * pc.stride;
-    for (uint c = 0u; c < C; c++) pc.v_features.v[i * C + c] = pc.v_splat.v[base + 8u + c];
+    for (uint c = 0u; c < C; c++) pc.v_features.v[i * C + c] = v_splat_at(base + 8u + c);
 
-    vec3 mean = vec3(pc.means.v[3u * i], pc.means.v[3u * i + 1u], pc.means.v[3u * i + 2u]);
-    float sigma = pc.sigmas.v[i];
-    float opacity = pc.opacities.v[i];
+    vec3 mean = vec3(mean_at(3u * i), mean_at(3u * i + 1u), mean_at(3u * i + 2u));
+    float sigma = sigma_at(i);
+    float opacity = opacity_at(i);
     Splat s = project_splat(f, mean, sigma, opacity);
     vec3 v_mean = vec3(0.0);
     float v_sigma = 0.0, v_opacity = 0.0;
     if (s.visible) {
-        vec2 v_uv = vec2(pc.v_splat.v[base], pc.v_splat.v[base + 1u]);
-        vec3 v_conic = vec3(pc.v_splat.v[base + 2u], pc.v_splat.v[base + 3u], pc.v_splat.v[base + 4u]);
-        float v_o = pc.v_splat.v[base + 5u];
-        float v_z = pc.v_splat.v[base + 6u];
+        vec2 v_uv = vec2(v_splat_at(base), v_splat_at(base + 1u));
+        vec3 v_conic = vec3(v_splat_at(base + 2u), v_splat_at(base + 3u), v_splat_at(base + 4u));
+        float v_o = v_splat_at(base + 5u);
+        float v_z = v_splat_at(base + 6u);
 
         vec3 p = vec3(
             f.rot[0] * mean.x + f.rot[1] * mean.y + f.rot[2] * mean.z + f.trans[0],

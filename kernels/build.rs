@@ -24,6 +24,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("ssim_map", "ssim_map_texels", "TEXELS"),
     ("ssim_grad", "ssim_grad_texels", "TEXELS"),
     ("tv_loss", "tv_loss_texels", "TEXELS"),
+    ("project_bwd", "project_bwd_texels", "TEXELS"),
     ("adam_step", "adam_step_texels", "TEXELS"),
     ("reduce_sum", "reduce_sum_texels", "TEXELS"),
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
