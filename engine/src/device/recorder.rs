@@ -184,6 +184,17 @@ impl Recorder {
         self.shared.info.lane_loops && self.texel_layout(buffers)
     }
 
+    /// `kernel` (the `_texels` variant of `push`'s kernel) reading `texels` where `lane_texels`
+    /// holds for their buffers, else `push`'s own kernel with its storage loads.
+    pub fn dispatch_lane_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
+        let buffers: Vec<&Buffer> = texels.iter().map(|t| t.buffer).collect();
+        if self.lane_texels(&buffers) {
+            self.dispatch_texels(kernel, push, &Default::default(), texels, items)
+        } else {
+            self.dispatch(push, items)
+        }
+    }
+
     /// The device this recording is for (to allocate buffers a pass grows as it meets larger
     /// inputs).
     pub fn device(&self) -> Device {

@@ -186,12 +186,8 @@ impl Loss {
                     };
                     // In the texel layout an absent weight or mask binding holds the image.
                     let (wt, mk) = (weight.as_ref().unwrap_or(image), mask.as_ref().unwrap_or(image));
-                    if rec.lane_texels(&[image, &t.target, wt, mk]) {
-                        let texels = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(wt), Texels::floats(mk)];
-                        rec.dispatch_texels(&k::L1_LOSS_TEXELS, &push, &Default::default(), &texels, n)?;
-                    } else {
-                        rec.dispatch(&push, n)?;
-                    }
+                    let texels = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(wt), Texels::floats(mk)];
+                    rec.dispatch_lane_texels(&k::L1_LOSS_TEXELS, &push, &texels, n)?;
                     self.reduce(rec, &self.elems, n as u32, i)?;
                 }
                 LossKind::Normal => {
@@ -229,11 +225,7 @@ impl Loss {
                         weight: t.weight,
                         _pad: 0,
                     };
-                    if rec.lane_texels(&[image, &pp.alpha]) {
-                        rec.dispatch_texels(&k::TV_LOSS_TEXELS, &push, &Default::default(), &[Texels::floats(image), Texels::floats(pp.alpha)], n)?;
-                    } else {
-                        rec.dispatch(&push, n)?;
-                    }
+                    rec.dispatch_lane_texels(&k::TV_LOSS_TEXELS, &push, &[Texels::floats(image), Texels::floats(pp.alpha)], n)?;
                     record_sum(rec, &self.elems, n as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
                 LossKind::Ssim { weight } => {
@@ -326,11 +318,7 @@ pub fn record_sum(rec: &mut Recorder, src: &Buffer, n: u32, scale: f32, partial:
         let last = blocks <= 1;
         let to = if last { (dst, dst_offset) } else { (partial, ping) };
         let push = ReduceSumPush { src: from.0.gpu_at(from.1), dst: to.0.gpu_at(to.1), n: from.2, scale, src_at: (from.1 / 4) as u32, _pad: 0 };
-        if rec.lane_texels(&[from.0]) {
-            rec.dispatch_texels(&k::REDUCE_SUM_TEXELS, &push, &Default::default(), &[Texels::floats(from.0)], from.2.max(1))?;
-        } else {
-            rec.dispatch(&push, from.2.max(1))?;
-        }
+        rec.dispatch_lane_texels(&k::REDUCE_SUM_TEXELS, &push, &[Texels::floats(from.0)], from.2.max(1))?;
         if last {
             return Ok(());
         }

@@ -67,11 +67,7 @@ pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u3
         _pad: 0,
     };
     let items = t as u64 * cam.height.div_ceil(push.rows) as u64;
-    if rec.lane_texels(&[verts, tris]) {
-        let texels = [Texels::floats(verts), Texels::u32s(tris)];
-        return rec.dispatch_texels(&persona_kernels::MESH_MASK_TEXELS, &push, &Default::default(), &texels, items);
-    }
-    rec.dispatch(&push, items)
+    rec.dispatch_lane_texels(&persona_kernels::MESH_MASK_TEXELS, &push, &[Texels::floats(verts), Texels::u32s(tris)], items)
 }
 
 /// What one part adds to a step: its terms' weights (0 leaves a term out).

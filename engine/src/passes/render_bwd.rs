@@ -180,12 +180,8 @@ impl Renderer {
             stride,
             _pad: 0,
         };
-        if rec.lane_texels(&[&g.means, &g.sigmas, &g.opacities, &grads.splat]) {
-            let texels = [Texels::floats(&g.means), Texels::floats(&g.sigmas), Texels::floats(&g.opacities), Texels::floats(&grads.splat)];
-            rec.dispatch_texels(&persona_kernels::PROJECT_BWD_TEXELS, &pb, &Default::default(), &texels, g.n as u64)?;
-        } else {
-            rec.dispatch(&pb, g.n as u64)?;
-        }
+        let texels = [Texels::floats(&g.means), Texels::floats(&g.sigmas), Texels::floats(&g.opacities), Texels::floats(&grads.splat)];
+        rec.dispatch_lane_texels(&persona_kernels::PROJECT_BWD_TEXELS, &pb, &texels, g.n as u64)?;
         Ok(())
     }
 

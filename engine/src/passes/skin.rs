@@ -188,12 +188,8 @@ impl GpuAvatar {
             _pad: 0,
         };
         // Without offsets the kernel reads none; the means stand in for the binding.
-        let inputs = [&self.canonical, offsets.unwrap_or(&self.canonical), &self.joints, &self.weights, &self.transforms];
-        if rec.lane_texels(&inputs) {
-            let texels = [Texels::floats(inputs[0]), Texels::floats(inputs[1]), Texels::uvec4s(inputs[2]), Texels::vec4s(inputs[3]), Texels::vec4s(inputs[4])];
-            return rec.dispatch_texels(&persona_kernels::LBS_FWD_TEXELS, &push, &Default::default(), &texels, n as u64);
-        }
-        rec.dispatch(&push, n as u64)
+        let texels = [Texels::floats(&self.canonical), Texels::floats(offsets.unwrap_or(&self.canonical)), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
+        rec.dispatch_lane_texels(&persona_kernels::LBS_FWD_TEXELS, &push, &texels, n as u64)
     }
 
     /// Records `normals_fwd` on the posed means.
@@ -215,12 +211,8 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        let inputs = [positions, &self.faces, &self.adj_offsets, &self.adj_faces];
-        if rec.lane_texels(&inputs) {
-            let texels = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
-            return rec.dispatch_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &Default::default(), &texels, self.n as u64);
-        }
-        rec.dispatch(&push, self.n as u64)
+        let texels = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
+        rec.dispatch_lane_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &texels, self.n as u64)
     }
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
@@ -275,11 +267,8 @@ impl GpuAvatar {
     /// their canonical means (and offsets) into `v_means` [n,3].
     pub fn record_means_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, v_means: &Buffer, n: u32) -> Result<()> {
         let push = LbsBwdPush { v_posed: v_posed.gpu(), joints: self.joints.gpu(), weights: self.weights.gpu(), transforms: self.transforms.gpu(), v_means: v_means.gpu(), n, _pad: 0 };
-        if rec.lane_texels(&[v_posed, &self.joints, &self.weights, &self.transforms]) {
-            let texels = [Texels::floats(v_posed), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
-            return rec.dispatch_texels(&persona_kernels::LBS_BWD_TEXELS, &push, &Default::default(), &texels, n as u64);
-        }
-        rec.dispatch(&push, n as u64)
+        let texels = [Texels::floats(v_posed), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
+        rec.dispatch_lane_texels(&persona_kernels::LBS_BWD_TEXELS, &push, &texels, n as u64)
     }
 
     /// Records `lbs_bwd_transforms` alone: `v_posed` [N,3] of Gaussians skinned from the
@@ -297,13 +286,8 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        let inputs = [v_posed, &self.canonical, offsets, &self.joints, &self.weights];
-        if rec.lane_texels(&inputs) {
-            let texels = [Texels::floats(v_posed), Texels::floats(&self.canonical), Texels::floats(offsets), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
-            rec.dispatch_texels(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &Default::default(), &texels, self.n.max(1) as u64)?;
-        } else {
-            rec.dispatch(&push, self.n.max(1) as u64)?;
-        }
+        let texels = [Texels::floats(v_posed), Texels::floats(&self.canonical), Texels::floats(offsets), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
+        rec.dispatch_lane_texels(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &texels, self.n.max(1) as u64)?;
         let sum = LbsBwdTransformsSumPush { partial: self.transforms_partial.gpu(), v_transforms: v_transforms.gpu(), chunks: transform_chunks(self.n), _pad: 0 };
         rec.dispatch(&sum, NUM_JOINTS)
     }

@@ -113,12 +113,8 @@ impl Adam {
                 bias2: (1.0 - c.beta2.powi(t as i32)) as f32,
                 _pad: 0,
             };
-            if rec.lane_texels(&[&g.param, &g.grad, &g.m, &g.v]) {
-                let texels = [Texels::floats(&g.param), Texels::floats(&g.grad), Texels::floats(&g.m), Texels::floats(&g.v)];
-                rec.dispatch_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &Default::default(), &texels, g.n as u64)?;
-            } else {
-                rec.dispatch(&push, g.n as u64)?;
-            }
+            let texels = [Texels::floats(&g.param), Texels::floats(&g.grad), Texels::floats(&g.m), Texels::floats(&g.v)];
+            rec.dispatch_lane_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &texels, g.n as u64)?;
         }
         Ok(())
     }
