@@ -71,7 +71,18 @@ layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_
 layout(set = 0, binding = 1) uniform utextureBuffer emit_t;    // emit_from_isect
 layout(set = 0, binding = 2) uniform textureBuffer splat_t;    // splat2d as vec4s
 layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features as floats
+layout(set = 0, binding = 4) uniform utextureBuffer last_t;    // last
 #endif
+
+// Barriers only where invocations share memory: the narrow layout's staging and the
+// deterministic mode's rows. llvmpipe runs a shader with barriers as coroutines and keeps
+// every value live across one, here all of the per-pixel state, in the coroutine's frame in
+// memory, loaded and stored around each use; the wide atomic build has none.
+const bool SHARED = DETERMINISTIC
+#ifndef WIDE
+    || true
+#endif
+    ;
 
 shared vec4 sh_a[BATCH];
 shared vec4 sh_b[BATCH];
@@ -119,15 +130,30 @@ void main() {
         }
         row_max = max(row_max, my_last[x]);
     }
-    if (row == 0u) sh_max_last = 0u;
-    barrier();
-    atomicMax(sh_max_last, row_max);
-    barrier();
-    uint stop = start + sh_max_last;
+    uint tile_max = 0u;
+    if (SHARED) {
+        if (row == 0u) sh_max_last = 0u;
+        barrier();
+        atomicMax(sh_max_last, row_max);
+        barrier();
+        tile_max = sh_max_last;
+    } else {
+#ifdef WIDE
+        // Every invocation reads the whole tile's counts (256 texel fetches) instead of
+        // meeting the others at a barrier: all of them walk the same entries, which their
+        // subgroup sums need.
+        uint rows = min(TILE, f.height - tile.y * TILE), cols = min(TILE, f.width - tile.x * TILE);
+        for (uint i = 0u; i < rows * cols; i++) {
+            uint p = (tile.y * TILE + i / cols) * f.width + tile.x * TILE + i % cols;
+            tile_max = max(tile_max, texelFetch(last_t, int(p)).x);
+        }
+#endif
+    }
+    uint stop = start + tile_max;
 
     for (uint batch_end = stop; batch_end > start; ) {
         uint batch_lo = batch_end - min(BATCH, batch_end - start);
-        barrier();
+        if (SHARED) barrier();
 #ifndef WIDE
         for (uint j_load = batch_lo + row; j_load < batch_end; j_load += LANES) {
             uint slot = j_load - batch_lo;

@@ -67,6 +67,7 @@ vec4 features4(uint g, uint c4) {
     return f4;
 }
 
+#ifndef TEXELS
 shared vec4 sh_a[BATCH];               // u, v, conic xx, conic xy
 shared vec4 sh_b[BATCH];               // conic yy, opacity, z, _
 // Features as vec4s: fewer (and wider) shared-memory reads in the inner loop.
@@ -74,6 +75,7 @@ const uint C4 = (CHANNELS + 3u) / 4u;
 shared vec4 sh_feat[BATCH * C4];
 shared uint sh_done;
 shared uint sh_evals;
+#endif
 
 void main() {
     Frame f = pc.frame.f;
@@ -88,7 +90,7 @@ void main() {
 
     // Per pixel of the column; indexed only by unrolled loops, so it stays in registers.
     float T[PIX], depth[PIX];
-    vec4 acc[PIX * C4];
+    float acc[PIX * CHANNELS];
     uint last[PIX];
     bool done[PIX];
     uint live = 0u;
@@ -98,25 +100,60 @@ void main() {
         last[k] = 0u;
         done[k] = !(px < f.width && py0 + k < f.height);
         live += done[k] ? 0u : 1u;
-        [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) acc[k * C4 + c4] = vec4(0.0);
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] = 0.0;
     }
     uint evals = 0u;
 
+    // The host checks this after the frame: software Vulkan caps an invocation's loop
+    // iterations, which a long enough list would pass.
+    if (lid == 0u) atomicMax(pc.stats.v[0], end - start);
+
+#ifdef TEXELS
+    // No barrier and no shared memory in this variant: llvmpipe runs a shader with barriers as
+    // coroutines, and every value live across a barrier, here all of the per-pixel state,
+    // then lives in the coroutine's frame in memory, loaded and stored around each use.
+    // No staging, so no workgroup-wide agreement is needed: each invocation walks the list
+    // until its own pixels are done. llvmpipe runs every branch body with its lanes masked (a
+    // skipped branch costs what a taken one does), so the body has no branches: no per-entry
+    // atomic on the tile's count of finished pixels (a loop over the lanes), no early
+    // `continue`, only selects.
+    for (uint j = start; j < end && live > 0u; j++) {
+        uint g = load_gaussian(j);
+        vec4 a = load_splat(2u * g);
+        vec4 b = load_splat(2u * g + 1u);
+        float feat[CHANNELS];
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = load_feature(g * CHANNELS + c);
+        float dx = a.x - cx;
+        float px_term = -0.5 * a.z * dx * dx;
+        evals += live;
+        [[unroll]] for (uint k = 0u; k < PIX; k++) {
+            float dy = a.y - (float(py0 + k) + 0.5);
+            float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
+            float al = min(0.99, b.y * exp(clamp(power, -12.0, 0.0)));
+            bool blend = !done[k] && power <= 0.0 && al >= 1.0 / 255.0;
+            bool stop = blend && T[k] * (1.0 - al) <= 1e-4;
+            done[k] = done[k] || stop;
+            live -= stop ? 1u : 0u;
+            blend = blend && !stop;
+            float w = blend ? al * T[k] : 0.0;
+            [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] += w * feat[c];
+            depth[k] += w * b.z;
+            T[k] = blend ? T[k] * (1.0 - al) : T[k];
+            last[k] = blend ? j - start + 1u : last[k];
+        }
+    }
+    atomicAdd(pc.stats.v[1], evals);
+#else
     if (lid == 0u) {
         sh_done = 0u;
         sh_evals = 0u;
-        // The host checks this after the frame: software Vulkan caps an invocation's loop
-        // iterations, which a long enough list would pass.
-        atomicMax(pc.stats.v[0], end - start);
     }
     barrier();
     atomicAdd(sh_done, PIX - live);
-
     for (uint batch = start; batch < end; batch += BATCH) {
         barrier();
         // Every invocation reads sh_done after the same barrier: the break is uniform.
         if (sh_done == TILE * TILE) break;
-#ifndef TEXELS
         [[unroll]] for (uint s = 0u; s < BATCH / LANES; s++) {
             uint slot = s * LANES + lid;
             uint idx = batch + slot;
@@ -128,20 +165,11 @@ void main() {
             }
         }
         barrier();
-#endif
         if (live == 0u) continue;
         uint n = min(BATCH, end - batch);
         for (uint j = 0u; j < n; j++) {
-#ifdef TEXELS
-            // Read per entry, not staged: a shared-memory load at a loop counter's index is a
-            // loop over the lanes on lavapipe 22.3 (and a store-forwarding stall per lane).
-            uint g = load_gaussian(batch + j);
-            vec4 a = load_splat(2u * g);
-            vec4 b = load_splat(2u * g + 1u);
-#else
             vec4 a = sh_a[j];
             vec4 b = sh_b[j];
-#endif
             float dx = a.x - cx;
             float px_term = -0.5 * a.z * dx * dx;
             // Branch-free per pixel: llvmpipe runs a divergent branch with its lanes masked
@@ -174,15 +202,11 @@ void main() {
             if (live == 0u) break;
             if (!any) continue;
             vec4 feat[C4];
-#ifdef TEXELS
-            [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) feat[c4] = features4(g, c4);
-#else
             [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) feat[c4] = sh_feat[j * C4 + c4];
-#endif
             [[unroll]] for (uint k = 0u; k < PIX; k++) {
                 bool blend = alpha[k] > 0.0;
                 float w = alpha[k] * T[k];
-                [[unroll]] for (uint c4 = 0u; c4 < C4; c4++) acc[k * C4 + c4] = blend ? acc[k * C4 + c4] + w * feat[c4] : acc[k * C4 + c4];
+                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] = blend ? acc[k * CHANNELS + c] + w * feat[c / 4u][c % 4u] : acc[k * CHANNELS + c];
                 depth[k] = blend ? depth[k] + w * b.z : depth[k];
                 T[k] = blend ? T[k] * (1.0 - alpha[k]) : T[k];
                 last[k] = blend ? batch + j - start + 1u : last[k];
@@ -192,6 +216,7 @@ void main() {
     atomicAdd(sh_evals, evals);
     barrier();
     if (lid == 0u) atomicAdd(pc.stats.v[1], sh_evals);
+#endif
     bool per_pixel = uint64_t(pc.background) != 0ul;
     [[unroll]] for (uint k = 0u; k < PIX; k++) {
         uint py = py0 + k;
@@ -199,7 +224,7 @@ void main() {
         uint p = py * f.width + px;
         [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
             float bg = per_pixel ? pc.background.v[p * CHANNELS + c] : f.background[c];
-            pc.out_features.v[p * CHANNELS + c] = acc[k * C4 + c / 4u][c % 4u] + T[k] * bg;
+            pc.out_features.v[p * CHANNELS + c] = acc[k * CHANNELS + c] + T[k] * bg;
         }
         pc.out_alpha.v[p] = 1.0 - T[k];
         pc.out_depth.v[p] = depth[k];

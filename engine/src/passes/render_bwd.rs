@@ -140,7 +140,7 @@ impl Renderer {
         // The wide layout (a CPU device's) reads the list's entries as texels; past the texel
         // limit (a list or cloud too large) the narrow layout stages them instead.
         let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
-        let wide = rec.texel_layout(&[isects, emits, splats, &g.features]);
+        let wide = rec.texel_layout(&[isects, emits, splats, &g.features, &fwd.last]);
         let kernel = match (wide, self.dev.info().float_atomics) {
             (false, true) => &k::RASTERIZE_BWD,
             (false, false) => &k::RASTERIZE_BWD_CAS,
@@ -148,7 +148,7 @@ impl Renderer {
             (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
         };
         if wide {
-            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::floats(&g.features)];
+            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::floats(&g.features), Texels::u32s(&fwd.last)];
             rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
         } else {
             rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
