@@ -9,9 +9,11 @@
 //! sixteen channels 1231, 657 and 572 ms). The evaluations (pixel, list entry) are counted
 //! into `stats[1]`. TEXELS (`rasterize_fwd_texels`, a CPU device's layout) reads each entry's
 //! splat from texel buffers instead of shared memory, and the per-pixel work is branch-free
-//! (`bench splat`'s raster 411-425 -> 120-129 ms on lavapipe 22.3).
+//! (`bench splat`'s raster 411-425 -> 120-129 ms on lavapipe 22.3); it has no barrier and no
+//! shared memory, and culls by 8x8 block (see below): 239 -> 157 ms on a slower machine.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
+#extension GL_KHR_shader_subgroup_basic : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 
@@ -111,16 +113,42 @@ void main() {
 #ifdef TEXELS
     // No barrier and no shared memory in this variant: llvmpipe runs a shader with barriers as
     // coroutines, and every value live across a barrier, here all of the per-pixel state,
-    // then lives in the coroutine's frame in memory, loaded and stored around each use.
-    // No staging, so no workgroup-wide agreement is needed: each invocation walks the list
-    // until its own pixels are done. llvmpipe runs every branch body with its lanes masked (a
-    // skipped branch costs what a taken one does), so the body has no branches: no per-entry
-    // atomic on the tile's count of finished pixels (a loop over the lanes), no early
-    // `continue`, only selects.
-    for (uint j = start; j < end && live > 0u; j++) {
-        uint g = load_gaussian(j);
-        vec4 a = load_splat(2u * g);
-        vec4 b = load_splat(2u * g + 1u);
+    // then lives in the coroutine's frame in memory, loaded and stored around each use. With
+    // no staging each invocation walks the list until its own pixels are done.
+    // llvmpipe runs a branch's body even when no lane takes it (masked), but leaves a loop
+    // once no lane goes on. So the blend has no branches (selects; no per-entry atomic, a loop
+    // over the lanes), and the culling is a loop: each entry is first tested against a block
+    // of the tile that holds this invocation's pixels, by the splat's extent, and only the
+    // entries that reach the block are evaluated. The lanes must agree to leave that loop
+    // together: the block is the same for every invocation of a subgroup (llvmpipe's subgroup
+    // is one SIMD vector of consecutive x, so of 4 or 8 lanes an 8x8 block, of 16 both blocks
+    // of the row; a wider subgroup culls by the whole tile). About 60% of the entries miss
+    // their block (the 167k cloud's evaluations 37.1 -> 13.2 million). Any block that holds
+    // the invocation's pixels gives the same image. (A pixel that does not blend adds 0 times
+    // the features: the same sums for finite features.)
+    uint span = clamp(gl_SubgroupSize, 8u, 16u);
+    uint bx = gl_LocalInvocationID.x & ~(span - 1u);
+    uint by = gl_SubgroupSize > 16u ? 0u : gl_LocalInvocationID.y * PIX;
+    vec2 block_lo = vec2(float(tile.x * TILE + bx), float(tile.y * TILE + by)) + 0.5;
+    vec2 block_hi = block_lo + vec2(float(span - 1u), gl_SubgroupSize > 16u ? float(TILE - 1u) : float(PIX - 1u));
+    uint rounds = 0u;    // this invocation's loop iterations, for the host's check
+    uint j = start;
+    while (live > 0u) {
+        uint g = 0u;
+        vec4 a = vec4(0.0), b = vec4(0.0);
+        bool hit = false;
+        for (; j < end; j++) {
+            rounds++;
+            g = load_gaussian(j);
+            a = load_splat(2u * g);
+            b = load_splat(2u * g + 1u);
+            if (all(lessThanEqual(a.xy - b.w, block_hi)) && all(greaterThanEqual(a.xy + b.w, block_lo))) {
+                hit = true;
+                break;
+            }
+        }
+        rounds++;
+        if (!hit) break;
         float feat[CHANNELS];
         [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = load_feature(g * CHANNELS + c);
         float dx = a.x - cx;
@@ -141,8 +169,11 @@ void main() {
             T[k] = blend ? T[k] * (1.0 - al) : T[k];
             last[k] = blend ? j - start + 1u : last[k];
         }
+        j++;
     }
     atomicAdd(pc.stats.v[1], evals);
+    // Up to twice the list's length: the host's check is on the larger.
+    atomicMax(pc.stats.v[0], rounds);
 #else
     if (lid == 0u) {
         sh_done = 0u;

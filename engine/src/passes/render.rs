@@ -8,9 +8,11 @@ use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
 use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
 
-/// Longest tile list a CPU Vulkan device (lavapipe) renders correctly: each pixel's loops run
-/// once per entry (plus once per 256-entry batch), and llvmpipe ends an invocation's loops after
-/// 65,535 iterations in all.
+/// Longest tile walk a CPU Vulkan device (lavapipe) renders correctly: llvmpipe ends an
+/// invocation's loops after 65,535 iterations in all. The forward reports the larger of its
+/// tile's list length and its loop rounds (one per entry its culling skips, two per entry it
+/// blends); the backward walks at most the entries the forward reached, once each, plus one
+/// round per 16-entry batch and 256 for the tile's longest walk.
 pub const LAVAPIPE_MAX_LIST: u32 = 60_000;
 
 /// Refuses `n` Gaussians of `channels` features before anything is built for them: the largest
