@@ -2,7 +2,8 @@
 //! rasterize_bwd: one workgroup takes one 16x16 tile, one invocation per pixel row (two rows,
 //! r and r + 8, in the `_wide` build for CPU devices). Batches of the tile's list are staged
 //! in shared memory back to front (the wide build reads each entry from texel buffers instead,
-//! and its per-pixel terms are branch-free: the 167k cloud's backward 489 -> 334-340 ms); each invocation walks its pixels through every splat they
+//! and its per-pixel terms are branch-free: the 167k cloud's backward 489 -> 334-340 ms; its
+//! atomic build has no barrier: 654 -> 526 ms on a slower machine); each invocation walks its pixels through every splat they
 //! blended, rebuilding transmittance from the final one (saved by rasterize_fwd), and sums the
 //! splat's gradient over them (uv, conic, effective opacity, depth, features). Default:
 //! invocations reduce within the subgroup, one float atomic per value.
@@ -70,7 +71,7 @@ layout(push_constant, scalar) uniform Push {
 layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
 layout(set = 0, binding = 1) uniform utextureBuffer emit_t;    // emit_from_isect
 layout(set = 0, binding = 2) uniform textureBuffer splat_t;    // splat2d as vec4s
-layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features as floats
+layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
 layout(set = 0, binding = 4) uniform utextureBuffer last_t;    // last
 #endif
 
@@ -175,7 +176,14 @@ void main() {
             uint g = texelFetch(isect_t, int(j)).x;
             vec4 a = texelFetch(splat_t, int(2u * g));
             vec4 b = texelFetch(splat_t, int(2u * g + 1u));
-            [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
+            if (CHANNELS % 4u == 0u) {
+                [[unroll]] for (uint q = 0u; q < CHANNELS / 4u; q++) {
+                    vec4 v = texelFetch(feat_t, int(g * (CHANNELS / 4u) + q));
+                    [[unroll]] for (uint k = 0u; k < 4u; k++) feat[4u * q + k] = v[k];
+                }
+            } else {
+                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
+            }
 #else
             uint g = sh_gauss[jj];
             vec4 a = sh_a[jj];

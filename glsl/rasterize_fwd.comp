@@ -23,6 +23,9 @@ const uint ITEMS_PER_GROUP_Y = TILE;
 const uint PIX = 8u;                 // pixels per invocation, down a column
 const uint LANES = 32u;              // invocations per workgroup
 const uint BATCH = 256u;             // splats staged at a time
+// Longest list the texel variant culls: its culled walk takes up to 2 x 29,999 + 1 loop
+// rounds, within the 60,000 the host allows.
+const uint CULL_MAX = 29999u;
 
 // Feature channels per Gaussian (1..16), fixed per pipeline so the loops unroll.
 layout(constant_id = 0) const uint CHANNELS = 3u;
@@ -49,7 +52,7 @@ layout(push_constant, scalar) uniform Push {
 // lane), most of this kernel's time; a texel fetch is one gather (a vec4 eight loads).
 layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
 layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
-layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats
+layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
 uint load_gaussian(uint idx) { return texelFetch(isect_t, int(idx)).x; }
 vec4 load_splat(uint at) { return texelFetch(splat_t, int(at)); }
 float load_feature(uint at) { return texelFetch(feat_t, int(at)).x; }
@@ -79,6 +82,53 @@ shared uint sh_done;
 shared uint sh_evals;
 #endif
 
+// Per pixel of this invocation's column; indexed only by unrolled loops, so it stays in
+// registers (private to the invocation).
+float T[PIX], depth[PIX];
+float acc[PIX * CHANNELS];
+uint last[PIX];
+bool done[PIX];
+uint live;       // pixels not done
+uint evals;      // (pixel, entry) evaluations
+
+#ifdef TEXELS
+// Blends list entry `j` (Gaussian `g`, splat `a`, `b`) into the column at x centre `cx`, whose
+// first row is `py0`, branch-free: llvmpipe runs a branch's body masked whether or not a lane
+// takes it, so selects cost no more, and a per-entry atomic on a shared count of finished
+// pixels was a loop over the lanes. (A pixel that does not blend adds 0 times the features:
+// the same sums for finite features.)
+void blend_entry(uint j, uint start, uint g, vec4 a, vec4 b, float cx, uint py0) {
+    float feat[CHANNELS];
+    if (CHANNELS % 4u == 0u) {
+        // A quarter of the fetches (each a gather and, on Mesa 25, a call).
+        [[unroll]] for (uint q = 0u; q < CHANNELS / 4u; q++) {
+            vec4 v = texelFetch(feat_t, int(g * (CHANNELS / 4u) + q));
+            [[unroll]] for (uint k = 0u; k < 4u; k++) feat[4u * q + k] = v[k];
+        }
+    } else {
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = load_feature(g * CHANNELS + c);
+    }
+    float dx = a.x - cx;
+    float px_term = -0.5 * a.z * dx * dx;
+    evals += live;
+    [[unroll]] for (uint k = 0u; k < PIX; k++) {
+        float dy = a.y - (float(py0 + k) + 0.5);
+        float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
+        float al = min(0.99, b.y * exp(clamp(power, -12.0, 0.0)));
+        bool blend = !done[k] && power <= 0.0 && al >= 1.0 / 255.0;
+        bool stop = blend && T[k] * (1.0 - al) <= 1e-4;
+        done[k] = done[k] || stop;
+        live -= stop ? 1u : 0u;
+        blend = blend && !stop;
+        float w = blend ? al * T[k] : 0.0;
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] += w * feat[c];
+        depth[k] += w * b.z;
+        T[k] = blend ? T[k] * (1.0 - al) : T[k];
+        last[k] = blend ? j - start + 1u : last[k];
+    }
+}
+#endif
+
 void main() {
     Frame f = pc.frame.f;
     uvec2 tile = gl_WorkGroupID.xy;
@@ -90,12 +140,7 @@ void main() {
     uint start = pc.tile_ranges.v[2u * tile_id];
     uint end = pc.tile_ranges.v[2u * tile_id + 1u];
 
-    // Per pixel of the column; indexed only by unrolled loops, so it stays in registers.
-    float T[PIX], depth[PIX];
-    float acc[PIX * CHANNELS];
-    uint last[PIX];
-    bool done[PIX];
-    uint live = 0u;
+    live = 0u;
     [[unroll]] for (uint k = 0u; k < PIX; k++) {
         T[k] = 1.0;
         depth[k] = 0.0;
@@ -104,7 +149,7 @@ void main() {
         live += done[k] ? 0u : 1u;
         [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] = 0.0;
     }
-    uint evals = 0u;
+    evals = 0u;
 
     // The host checks this after the frame: software Vulkan caps an invocation's loop
     // iterations, which a long enough list would pass.
@@ -115,64 +160,53 @@ void main() {
     // coroutines, and every value live across a barrier, here all of the per-pixel state,
     // then lives in the coroutine's frame in memory, loaded and stored around each use. With
     // no staging each invocation walks the list until its own pixels are done.
-    // llvmpipe runs a branch's body even when no lane takes it (masked), but leaves a loop
-    // once no lane goes on. So the blend has no branches (selects; no per-entry atomic, a loop
-    // over the lanes), and the culling is a loop: each entry is first tested against a block
-    // of the tile that holds this invocation's pixels, by the splat's extent, and only the
-    // entries that reach the block are evaluated. The lanes must agree to leave that loop
-    // together: the block is the same for every invocation of a subgroup (llvmpipe's subgroup
-    // is one SIMD vector of consecutive x, so of 4 or 8 lanes an 8x8 block, of 16 both blocks
-    // of the row; a wider subgroup culls by the whole tile). About 60% of the entries miss
-    // their block (the 167k cloud's evaluations 37.1 -> 13.2 million). Any block that holds
-    // the invocation's pixels gives the same image. (A pixel that does not blend adds 0 times
-    // the features: the same sums for finite features.)
+    // llvmpipe leaves a loop once no lane goes on (a branch it runs masked), so the culling is
+    // a loop: each entry is first tested against a block of the tile that holds this
+    // invocation's pixels, by the splat's extent, and only the entries that reach the block
+    // are blended. The lanes must agree to leave that loop together: the block is the same
+    // for every invocation of a subgroup (llvmpipe's subgroup is one SIMD vector of
+    // consecutive x, so of 4 or 8 lanes an 8x8 block, of 16 both blocks of the row; a wider
+    // subgroup culls by the whole tile). About 60% of the entries miss their block (the 167k
+    // cloud's evaluations 37.1 -> 13.2 million). Any block that holds the invocation's pixels
+    // gives the same image. The culled walk takes two loop rounds for an entry it blends, so
+    // lists longer than CULL_MAX take the plain walk (one round an entry) within lavapipe's
+    // 65,535; the branch not taken costs one masked round.
     uint span = clamp(gl_SubgroupSize, 8u, 16u);
     uint bx = gl_LocalInvocationID.x & ~(span - 1u);
     uint by = gl_SubgroupSize > 16u ? 0u : gl_LocalInvocationID.y * PIX;
     vec2 block_lo = vec2(float(tile.x * TILE + bx), float(tile.y * TILE + by)) + 0.5;
     vec2 block_hi = block_lo + vec2(float(span - 1u), gl_SubgroupSize > 16u ? float(TILE - 1u) : float(PIX - 1u));
     uint rounds = 0u;    // this invocation's loop iterations, for the host's check
-    uint j = start;
-    while (live > 0u) {
-        uint g = 0u;
-        vec4 a = vec4(0.0), b = vec4(0.0);
-        bool hit = false;
-        for (; j < end; j++) {
-            rounds++;
-            g = load_gaussian(j);
-            a = load_splat(2u * g);
-            b = load_splat(2u * g + 1u);
-            if (all(lessThanEqual(a.xy - b.w, block_hi)) && all(greaterThanEqual(a.xy + b.w, block_lo))) {
-                hit = true;
-                break;
+    if (end - start <= CULL_MAX) {
+        uint j = start;
+        while (live > 0u) {
+            uint g = 0u;
+            vec4 a = vec4(0.0), b = vec4(0.0);
+            bool hit = false;
+            for (; j < end; j++) {
+                rounds++;
+                g = load_gaussian(j);
+                a = load_splat(2u * g);
+                b = load_splat(2u * g + 1u);
+                if (all(lessThanEqual(a.xy - b.w, block_hi)) && all(greaterThanEqual(a.xy + b.w, block_lo))) {
+                    hit = true;
+                    break;
+                }
             }
+            rounds++;
+            if (!hit) break;
+            blend_entry(j, start, g, a, b, cx, py0);
+            j++;
         }
-        rounds++;
-        if (!hit) break;
-        float feat[CHANNELS];
-        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = load_feature(g * CHANNELS + c);
-        float dx = a.x - cx;
-        float px_term = -0.5 * a.z * dx * dx;
-        evals += live;
-        [[unroll]] for (uint k = 0u; k < PIX; k++) {
-            float dy = a.y - (float(py0 + k) + 0.5);
-            float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
-            float al = min(0.99, b.y * exp(clamp(power, -12.0, 0.0)));
-            bool blend = !done[k] && power <= 0.0 && al >= 1.0 / 255.0;
-            bool stop = blend && T[k] * (1.0 - al) <= 1e-4;
-            done[k] = done[k] || stop;
-            live -= stop ? 1u : 0u;
-            blend = blend && !stop;
-            float w = blend ? al * T[k] : 0.0;
-            [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] += w * feat[c];
-            depth[k] += w * b.z;
-            T[k] = blend ? T[k] * (1.0 - al) : T[k];
-            last[k] = blend ? j - start + 1u : last[k];
+    } else {
+        for (uint j = start; j < end && live > 0u; j++) {
+            rounds++;
+            uint g = load_gaussian(j);
+            blend_entry(j, start, g, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
         }
-        j++;
     }
     atomicAdd(pc.stats.v[1], evals);
-    // Up to twice the list's length: the host's check is on the larger.
+    // The host checks the larger of this and the list's length.
     atomicMax(pc.stats.v[0], rounds);
 #else
     if (lid == 0u) {

@@ -112,9 +112,9 @@ fn long_tile_lists_render_or_fail_clearly() {
         assert!(e.to_string().contains("65,535"), "{e}");
     }
     // All in the tile's top-left 8x8 block (pixels 2-5), which never fills: the CPU layout's
-    // forward then spends two loop rounds on every entry (its culling test, then the blend),
-    // so 25,000 entries render and 34,000 (68,001 rounds) pass the limit, which must be an
-    // error, not a silently truncated image.
+    // culled walk then spends two loop rounds on every entry (its test, then the blend), so
+    // it takes lists up to 29,999 (here 25,000: 50,001 rounds) and a longer one the plain
+    // walk (34,000 would be 68,001 rounds culled, past lavapipe's 65,535: a truncated image).
     let corner = |n: usize, rng: &mut Rng| {
         let mut g = scene(n, rng);
         for i in 0..n {
@@ -123,19 +123,12 @@ fn long_tile_lists_render_or_fail_clearly() {
         }
         g
     };
-    let g = corner(25_000, &mut rng);
-    let img = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false).unwrap().images().unwrap();
-    let want = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, 3, &s.background);
-    assert!(max_abs_diff(&img.features, &want.features) < 1e-4, "a 25,000-entry list in one block renders exactly");
-    assert!(img.alpha[16 * 7 + 7] == 0.0 && img.alpha[16 * 3 + 3] > 0.5, "the block's far corner stays empty");
-    let g = corner(34_000, &mut rng);
-    let got = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false);
-    if dev.info().kind == "CPU" {
-        let e = got.unwrap_err();
-        assert!(e.to_string().contains("65,535"), "{e}");
-    } else {
+    for n in [25_000, 34_000] {
+        let g = corner(n, &mut rng);
+        let img = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false).unwrap().images().unwrap();
         let want = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, 3, &s.background);
-        assert!(max_abs_diff(&got.unwrap().images().unwrap().features, &want.features) < 1e-4);
+        assert!(max_abs_diff(&img.features, &want.features) < 1e-4, "a {n}-entry list in one block renders exactly");
+        assert!(img.alpha[16 * 7 + 7] == 0.0 && img.alpha[16 * 3 + 3] > 0.5, "the block's far corner stays empty");
     }
     assert_clean(&dev);
 }

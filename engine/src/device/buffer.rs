@@ -264,6 +264,12 @@ impl<'a> Texels<'a> {
         Texels { buffer, format: TexelFormat::Vec4 }
     }
 
+    /// A [N, channels] feature buffer as the rasterizers read it: vec4s where `channels` is a
+    /// multiple of four (a quarter of the fetches), else floats.
+    pub fn features(buffer: &'a Buffer, channels: u32) -> Self {
+        if channels % 4 == 0 { Self::vec4s(buffer) } else { Self::floats(buffer) }
+    }
+
     /// `buffer` as 32-bit unsigned integers.
     pub fn u32s(buffer: &'a Buffer) -> Self {
         Texels { buffer, format: TexelFormat::U32 }

@@ -498,7 +498,7 @@ impl Renderer {
         // A CPU device's layout reads each list entry's splat from texels; a GPU stages them in
         // shared memory.
         if rec.texel_layout(&[isects, splats, features]) {
-            let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::floats(features)];
+            let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::features(features, g.channels)];
             rec.dispatch_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, (cam.width, cam.height))?;
         } else {
             rec.dispatch_spec(&raster, &spec, (cam.width, cam.height))?;

@@ -148,7 +148,7 @@ impl Renderer {
             (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
         };
         if wide {
-            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::floats(&g.features), Texels::u32s(&fwd.last)];
+            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::features(&g.features, c), Texels::u32s(&fwd.last)];
             rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
         } else {
             rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
