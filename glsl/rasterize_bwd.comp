@@ -151,6 +151,9 @@ void main() {
 #endif
     }
     uint stop = start + tile_max;
+    // The invocation that adds its subgroup's sums, chosen once: every invocation of the
+    // subgroup walks every entry (a subgroupElect per value was a loop over the lanes each).
+    bool leader = subgroupElect();
 
     for (uint batch_end = stop; batch_end > start; ) {
         uint batch_lo = batch_end - min(BATCH, batch_end - start);
@@ -249,11 +252,11 @@ void main() {
             } else {
                 for (uint k = 0u; k < 7u; k++) {
                     float s = subgroupAdd(part[k]);
-                    if (subgroupElect() && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
+                    if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
                 }
                 for (uint c = 0u; c < CHANNELS; c++) {
                     float s = subgroupAdd(part_f[c]);
-                    if (subgroupElect() && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
+                    if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
                 }
             }
         }
