@@ -10,10 +10,14 @@
 //! into `stats[1]`. TEXELS (`rasterize_fwd_texels`, a CPU device's layout) reads each entry's
 //! splat from texel buffers instead of shared memory, and the per-pixel work is branch-free
 //! (`bench splat`'s raster 411-425 -> 120-129 ms on lavapipe 22.3); it has no barrier and no
-//! shared memory, and culls by 8x8 block (see below): 239 -> 157 ms on a slower machine.
+//! shared memory, and culls by 8x8 block, the tests shared by a subgroup's lanes (see below):
+//! 239 -> 148 ms on a slower machine.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_ballot : require
+#extension GL_KHR_shader_subgroup_vote : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 
@@ -23,8 +27,9 @@ const uint ITEMS_PER_GROUP_Y = TILE;
 const uint PIX = 8u;                 // pixels per invocation, down a column
 const uint LANES = 32u;              // invocations per workgroup
 const uint BATCH = 256u;             // splats staged at a time
-// Longest list the texel variant culls: its culled walk takes up to 2 x 29,999 + 1 loop
-// rounds, within the 60,000 the host allows.
+// Longest list the texel variant culls: its culled walk takes up to E + 2 E / S + 2 loop
+// rounds for E entries and a subgroup of S lanes (4 or more on lavapipe): 45,000 at 29,999,
+// within the 60,000 the host allows (and checks, from the rounds the kernel reports).
 const uint CULL_MAX = 29999u;
 
 // Feature channels per Gaussian (1..16), fixed per pipeline so the loops unroll.
@@ -160,43 +165,41 @@ void main() {
     // coroutines, and every value live across a barrier, here all of the per-pixel state,
     // then lives in the coroutine's frame in memory, loaded and stored around each use. With
     // no staging each invocation walks the list until its own pixels are done.
-    // llvmpipe leaves a loop once no lane goes on (a branch it runs masked), so the culling is
-    // a loop: each entry is first tested against a block of the tile that holds this
-    // invocation's pixels, by the splat's extent, and only the entries that reach the block
-    // are blended. The lanes must agree to leave that loop together: the block is the same
-    // for every invocation of a subgroup (llvmpipe's subgroup is one SIMD vector of
-    // consecutive x, so of 4 or 8 lanes an 8x8 block, of 16 both blocks of the row; a wider
-    // subgroup culls by the whole tile). About 60% of the entries miss their block (the 167k
-    // cloud's evaluations 37.1 -> 13.2 million). Any block that holds the invocation's pixels
-    // gives the same image. The culled walk takes two loop rounds for an entry it blends, so
-    // lists longer than CULL_MAX take the plain walk (one round an entry) within lavapipe's
-    // 65,535; the branch not taken costs one masked round.
-    uint span = clamp(gl_SubgroupSize, 8u, 16u);
-    uint bx = gl_LocalInvocationID.x & ~(span - 1u);
-    uint by = gl_SubgroupSize > 16u ? 0u : gl_LocalInvocationID.y * PIX;
-    vec2 block_lo = vec2(float(tile.x * TILE + bx), float(tile.y * TILE + by)) + 0.5;
-    vec2 block_hi = block_lo + vec2(float(span - 1u), gl_SubgroupSize > 16u ? float(TILE - 1u) : float(PIX - 1u));
+    // Culling: llvmpipe leaves a loop once no lane goes on (a branch it runs masked), so only
+    // the entries that reach a box holding the subgroup's pixels (by the splat's extent) are
+    // blended, each in a round of an inner loop. The box is the bounding box of the
+    // subgroup's pixel centres, the same for every lane whatever lanes the driver groups
+    // (llvmpipe's subgroup is one SIMD vector of consecutive x: of 8 lanes an 8x8 block, of
+    // 16 a 16x8 one). Any box that holds the pixels gives the same image; about 60% of the
+    // entries miss it (the 167k cloud's evaluations 37.1 -> 13.2 million).
+    vec2 block_lo = subgroupMin(vec2(float(px), float(py0))) + 0.5;
+    vec2 block_hi = subgroupMax(vec2(float(px), float(py0 + PIX - 1u))) + 0.5;
     uint rounds = 0u;    // this invocation's loop iterations, for the host's check
     if (end - start <= CULL_MAX) {
-        uint j = start;
-        while (live > 0u) {
-            uint g = 0u;
-            vec4 a = vec4(0.0), b = vec4(0.0);
-            bool hit = false;
-            for (; j < end; j++) {
+        // Each round of the outer loop tests one entry a lane, the next gl_SubgroupSize
+        // entries (at most 32, one word of the ballot), then blends those that reach the box
+        // in order. The tests' fetches (an isect and two splat texels an entry, most of the
+        // walk when each lane tested every entry) are shared by the lanes: `bench splat`'s
+        // raster 166 -> 148 ms. The outer loop's condition is the subgroup's, so that every
+        // lane takes part in every ballot. A loop nested one level deeper (a loop over the
+        // ballot's words) made every blend slower than the tests saved.
+        uint step = min(gl_SubgroupSize, 32u);
+        for (uint j0 = start; j0 < end; j0 += step) {
+            rounds += 2u;   // this loop's round and the inner loop's last (leaving) one
+            if (!subgroupAny(live > 0u)) break;
+            uint j = j0 + gl_SubgroupInvocationID;
+            uint gl = load_gaussian(min(j, end - 1u));
+            vec4 al = load_splat(2u * gl), bl = load_splat(2u * gl + 1u);
+            bool hit = gl_SubgroupInvocationID < step && j < end
+                && all(lessThanEqual(al.xy - bl.w, block_hi)) && all(greaterThanEqual(al.xy + bl.w, block_lo));
+            uint m = subgroupBallot(hit).x;
+            while (m != 0u) {
                 rounds++;
-                g = load_gaussian(j);
-                a = load_splat(2u * g);
-                b = load_splat(2u * g + 1u);
-                if (all(lessThanEqual(a.xy - b.w, block_hi)) && all(greaterThanEqual(a.xy + b.w, block_lo))) {
-                    hit = true;
-                    break;
-                }
+                uint jj = j0 + uint(findLSB(m));
+                m &= m - 1u;
+                uint g = load_gaussian(jj);
+                blend_entry(jj, start, g, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
             }
-            rounds++;
-            if (!hit) break;
-            blend_entry(j, start, g, a, b, cx, py0);
-            j++;
         }
     } else {
         for (uint j = start; j < end && live > 0u; j++) {

@@ -10,8 +10,9 @@ use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, Ga
 
 /// Longest tile walk a CPU Vulkan device (lavapipe) renders correctly: llvmpipe ends an
 /// invocation's loops after 65,535 iterations in all. The forward reports the larger of its
-/// tile's list length and its loop rounds (culling lists up to 29,999 entries: one round per
-/// entry it skips, two per entry it blends; one per entry on a longer list); the backward walks at most the entries the forward reached, once each, plus one
+/// tile's list length and its loop rounds (culling lists up to 29,999 entries: two rounds per
+/// subgroup's worth of entries it tests, one per entry it blends; one per entry on a longer
+/// list); the backward walks at most the entries the forward reached, once each, plus one
 /// round per 16-entry batch and 256 for the tile's longest walk.
 pub const LAVAPIPE_MAX_LIST: u32 = 60_000;
 
