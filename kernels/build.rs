@@ -39,6 +39,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("rasterize_bwd", "rasterize_bwd_wide", "WIDE"),
     ("rasterize_bwd", "rasterize_bwd_wide_cas", "WIDE,NO_FLOAT_ATOMICS"),
+    ("rasterize_bwd_blocks", "rasterize_bwd_blocks_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd_triplane", "deform_bwd_triplane_cas", "NO_FLOAT_ATOMICS"),
     ("write_image", "write_image_rgba16f", "RGBA16F"),

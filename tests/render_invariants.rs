@@ -81,8 +81,9 @@ fn orbit_camera_at_angle_zero_is_the_framing_camera() {
 
 #[test]
 fn long_tile_lists_render_or_fail_clearly() {
-    use persona_engine::kernels::cpu::render::render_reference;
-    use persona_tests::max_abs_diff;
+    use persona_engine::kernels::cpu::render::{render_backward_reference, render_reference};
+    use persona_engine::passes::render_bwd::{Cotangents, GpuGradients};
+    use persona_tests::{max_abs_diff, rel_err_norm};
     let dev = device();
     let cam = persona_engine::Camera { rot: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], trans: [0.0, 0.0, 2.0], fx: 16.0, fy: 16.0, cx: 8.0, cy: 8.0, width: 16, height: 16 };
     let s = RenderSettings::persona(3);
@@ -112,9 +113,12 @@ fn long_tile_lists_render_or_fail_clearly() {
         assert!(e.to_string().contains("65,535"), "{e}");
     }
     // All in the tile's top-left 8x8 block (pixels 2-5), which never fills: the CPU layout's
-    // culled walk then spends two loop rounds on every entry (its test, then the blend), so
-    // it takes lists up to 29,999 (here 25,000: 50,001 rounds) and a longer one the plain
-    // walk (34,000 would be 68,001 rounds culled, past lavapipe's 65,535: a truncated image).
+    // culled walk then spends a loop round on every entry (its blend) and two on each
+    // subgroup's worth of tests, so it takes lists up to 29,999 (here 25,000: about 31,000
+    // rounds with 8 lanes) and a longer one the plain walk (56,000 would be about 70,000
+    // rounds culled, past lavapipe's 65,535: a truncated image). The backward
+    // (`rasterize_bwd_blocks` on a CPU device) culls and falls back the same way, checked
+    // against the f64 twin.
     let corner = |n: usize, rng: &mut Rng| {
         let mut g = scene(n, rng);
         for i in 0..n {
@@ -123,12 +127,36 @@ fn long_tile_lists_render_or_fail_clearly() {
         }
         g
     };
-    for n in [25_000, 34_000] {
+    for n in [25_000, 56_000] {
         let g = corner(n, &mut rng);
-        let img = r.render(&GpuGaussians::upload(&dev, &g).unwrap(), &cam, &s, false).unwrap().images().unwrap();
+        let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+        let fwd = r.render(&gpu, &cam, &s, false).unwrap();
+        let img = fwd.images().unwrap();
         let want = render_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, 3, &s.background);
         assert!(max_abs_diff(&img.features, &want.features) < 1e-4, "a {n}-entry list in one block renders exactly");
         assert!(img.alpha[16 * 7 + 7] == 0.0 && img.alpha[16 * 3 + 3] > 0.5, "the block's far corner stays empty");
+        let gf: Vec<f32> = (0..256 * 3).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let ga: Vec<f32> = (0..256).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let gd: Vec<f32> = (0..256).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let cot = Cotangents::upload(&dev, 16, 16, 3, &gf, &ga, &gd).unwrap();
+        let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, 3, &s.background, &gf, &ga, &gd);
+        // f32 over tens of thousands of entries (the transmittance rebuilt by as many
+        // divisions) against f64: the twin loosely, and the atomic build (on a CPU device the
+        // blocks layout) tightly against the deterministic one (the wide layout, no culling).
+        let mut read = |deterministic: bool| {
+            let mut grads = GpuGradients::new(&dev, gpu.n, 3).unwrap();
+            r.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
+            let (dm, _, dop, dc) = grads.read(&dev).unwrap();
+            [dm, dop, dc].map(|v| v.iter().map(|&x| x as f64).collect::<Vec<f64>>())
+        };
+        let (atomic, det) = (read(false), read(true));
+        let loose = if n < 30_000 { 3e-3 } else { 5e-2 };
+        for (k, (name, w)) in [("means", &want.means), ("opacities", &want.opacities), ("features", &want.features)].into_iter().enumerate() {
+            let e = rel_err_norm(&atomic[k], w);
+            assert!(e <= loose, "the backward of a {n}-entry list in one block against the twin: {name} {e:.3e}");
+            let e = rel_err_norm(&atomic[k], &det[k]);
+            assert!(e <= 1e-5, "the backward of a {n}-entry list in one block, atomic against deterministic: {name} {e:.3e}");
+        }
     }
     assert_clean(&dev);
 }

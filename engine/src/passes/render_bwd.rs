@@ -6,7 +6,7 @@
 use super::render::{Forward, GpuGaussians, Renderer};
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdPush, RasterizeBwdSpec};
+use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdBlocksPush, RasterizeBwdBlocksSpec, RasterizeBwdPush, RasterizeBwdSpec};
 
 /// Cotangents of one frame's images (what a loss writes).
 pub struct Cotangents {
@@ -147,7 +147,24 @@ impl Renderer {
             (true, true) => &k::RASTERIZE_BWD_WIDE,
             (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
         };
-        if wide {
+        if wide && !deterministic {
+            // The forward's layout, culled as the forward culls (rasterize_bwd_blocks).
+            let blocks = RasterizeBwdBlocksPush {
+                frame: fwd.frame.gpu(),
+                tile_ranges: fwd.tile_ranges.gpu(),
+                transmittance: fwd.transmittance.gpu(),
+                last: fwd.last.gpu(),
+                v_out_features: cot.features.gpu(),
+                v_out_alpha: cot.alpha.gpu(),
+                v_out_depth: cot.depth.gpu(),
+                v_splat: grads.splat.gpu(),
+                background: push.background,
+            };
+            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels };
+            let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
+            let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::features(&g.features, c)];
+            rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;
+        } else if wide {
             let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::features(&g.features, c), Texels::u32s(&fwd.last)];
             rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
         } else {

@@ -1,0 +1,193 @@
+#version 460
+//! rasterize_bwd_blocks: the backward of `rasterize_fwd_texels` in its own layout (a CPU
+//! device's, atomic mode): one workgroup takes one 16x16 tile, one invocation per column of
+//! eight pixels (x, 8 r .. 8 r + 7), as the forward. Each subgroup walks the tile's list back to
+//! front from the last entry any of its pixels blended, its lanes testing the next entries
+//! one a lane against the box of the subgroup's pixels (the forward's culling); for each entry
+//! that reaches the box every invocation rebuilds its pixels' transmittance from the final
+//! one and sums the splat's gradient over them (uv, conic, effective opacity, depth,
+//! features), and the subgroup adds its sums with one float atomic per value.
+//! Against `rasterize_bwd_wide` (one subgroup per tile, every entry evaluated at all 256
+//! pixels): only the blocks an entry reaches are evaluated, and each invocation holds 8 pixels'
+//! state instead of 32 (less of it spilled), for up to four times the subgroup sums.
+//! No barrier and no shared memory (llvmpipe runs a shader with barriers as coroutines, the
+//! per-pixel state then in memory). The deterministic mode takes `rasterize_bwd_wide`.
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_ballot : require
+#include "common/buffers.glsl"
+#include "common/frame.glsl"
+#include "common/atomic.glsl"
+
+layout(local_size_x = 16, local_size_y = 2) in;
+const uint ITEMS_PER_GROUP = TILE;   // one workgroup per 16x16 tile of pixels
+const uint ITEMS_PER_GROUP_Y = TILE;
+const uint PIX = 8u;                 // pixels per invocation, down a column
+// Longest walk the culled loop takes (as the forward's: up to E + 2 E / S + 2 loop rounds for
+// E entries and S lanes a subgroup, within lavapipe's 65,535); a longer one is walked entry
+// by entry.
+const uint BWD_CULL_MAX = 29999u;
+
+layout(constant_id = 0) const uint CHANNELS = 3u;
+// Only the first GEOMETRY_CHANNELS channels' cotangents reach the geometry (as rasterize_bwd).
+layout(constant_id = 1) const uint GEOMETRY_CHANNELS = 16u;
+
+// Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
+const uint GRAD = 8u + CHANNELS;
+
+layout(push_constant, scalar) uniform Push {
+    FrameIn frame;             // Frame
+    U32In  tile_ranges;         // [tiles, 2] u32
+    F32In  transmittance;       // [H,W] f32 final T from rasterize_fwd
+    U32In  last;                // [H,W] u32 list entries consumed, from rasterize_fwd
+    F32In  v_out_features;      // [H,W,C] f32 cotangent of the features image
+    F32In  v_out_alpha;         // [H,W] f32
+    F32In  v_out_depth;         // [H,W] f32
+    F32Buf v_splat;             // out [N, GRAD] f32 (zeroed before)
+    F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
+} pc;
+
+// The list's entries as texels (a texel fetch is one gather on lavapipe 22.3, where a storage
+// load at a computed index is a loop over the lanes).
+layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
+layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
+layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
+
+// Per pixel of this invocation: its state, walking back to front (indexed only by unrolled
+// loops, so that it stays in registers).
+float T[PIX], T_final[PIX], g_alpha[PIX], g_depth[PIX], behind_z[PIX];
+float g_feat[PIX * CHANNELS], behind[PIX * CHANNELS];
+uint my_last[PIX];
+// One entry's gradient summed over this invocation's pixels.
+float part[8];          // uv, conic, opacity, z, unused
+float part_f[CHANNELS];
+
+// The terms of list entry `pos` (splat `a`, `b`, features `feat`) at pixel k of the column
+// at x centre `cx` whose first row is `py0`, branch-free (selects: llvmpipe runs a divergent
+// branch masked, every assignment in it a load, blend and store of spilled state).
+void pixel_grad(uint k, uint pos, float cx, uint py0, vec4 a, vec4 b, float feat[CHANNELS]) {
+    vec2 d = a.xy - vec2(cx, float(py0 + k) + 0.5);
+    float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
+    // Clamped as the forward's (no underflow to denormals in masked-off lanes).
+    float G = exp(clamp(power, -12.0, 0.0));
+    float raw = b.y * G;
+    float alpha = min(0.99, raw);
+    bool use = pos < my_last[k] && power <= 0.0 && alpha >= 1.0 / 255.0;
+    float ra = use ? 1.0 / (1.0 - alpha) : 1.0;
+    T[k] = use ? T[k] * ra : T[k];
+    float w = alpha * T[k];
+    float v_alpha = 0.0;
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+        float fc = feat[c];
+        float gc = g_feat[k * CHANNELS + c];
+        part_f[c] = use ? part_f[c] + w * gc : part_f[c];
+        if (c < GEOMETRY_CHANNELS) {
+            v_alpha += gc * (T[k] * fc - behind[k * CHANNELS + c] * ra);
+            behind[k * CHANNELS + c] = use ? behind[k * CHANNELS + c] + w * fc : behind[k * CHANNELS + c];
+        }
+    }
+    v_alpha += g_alpha[k] * T_final[k] * ra;
+    v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
+    part[6] = use ? part[6] + w * g_depth[k] : part[6];
+    behind_z[k] = use ? behind_z[k] + w * b.z : behind_z[k];
+    bool geo = use && raw < 0.99;
+    float v_power = v_alpha * b.y * G;
+    part[5] = geo ? part[5] + v_alpha * G : part[5];
+    part[2] = geo ? part[2] + v_power * -0.5 * d.x * d.x : part[2];
+    part[3] = geo ? part[3] + v_power * -d.x * d.y : part[3];
+    part[4] = geo ? part[4] + v_power * -0.5 * d.y * d.y : part[4];
+    part[0] = geo ? part[0] + v_power * -(a.z * d.x + a.w * d.y) : part[0];
+    part[1] = geo ? part[1] + v_power * -(b.x * d.y + a.w * d.x) : part[1];
+}
+
+// List entry `pos` (Gaussian `g`) over this invocation's pixels, its sums added by `leader`.
+void entry_grad(uint pos, uint g, float cx, uint py0, bool leader) {
+    vec4 a = texelFetch(splat_t, int(2u * g));
+    vec4 b = texelFetch(splat_t, int(2u * g + 1u));
+    float feat[CHANNELS];
+    if (CHANNELS % 4u == 0u) {
+        [[unroll]] for (uint q = 0u; q < CHANNELS / 4u; q++) {
+            vec4 v = texelFetch(feat_t, int(g * (CHANNELS / 4u) + q));
+            [[unroll]] for (uint k = 0u; k < 4u; k++) feat[4u * q + k] = v[k];
+        }
+    } else {
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
+    }
+    [[unroll]] for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
+    [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, pos, cx, py0, a, b, feat);
+    [[unroll]] for (uint k = 0u; k < 7u; k++) {
+        float s = subgroupAdd(part[k]);
+        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
+    }
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+        float s = subgroupAdd(part_f[c]);
+        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
+    }
+}
+
+void main() {
+    Frame f = pc.frame.f;
+    uvec2 tile = gl_WorkGroupID.xy;
+    uint px = tile.x * TILE + gl_LocalInvocationID.x;
+    uint py0 = tile.y * TILE + gl_LocalInvocationID.y * PIX;
+    float cx = float(px) + 0.5;
+    uint tile_id = tile.y * f.tiles_x + tile.x;
+    uint start = pc.tile_ranges.v[2u * tile_id];
+
+    uint my_max = 0u;
+    [[unroll]] for (uint k = 0u; k < PIX; k++) {
+        uint py = py0 + k;
+        bool inside = px < f.width && py < f.height;
+        uint p = py * f.width + px;
+        T_final[k] = inside ? pc.transmittance.v[p] : 1.0;
+        T[k] = T_final[k];
+        my_last[k] = inside ? pc.last.v[p] : 0u;
+        g_alpha[k] = inside ? pc.v_out_alpha.v[p] : 0.0;
+        g_depth[k] = inside ? pc.v_out_depth.v[p] : 0.0;
+        behind_z[k] = 0.0;
+        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+            g_feat[k * CHANNELS + c] = inside ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
+            // What lies behind every splat starts as the background seen through them all.
+            float bg = inside && uint64_t(pc.background) != 0ul ? pc.background.v[p * CHANNELS + c] : f.background[c];
+            behind[k * CHANNELS + c] = T_final[k] * bg;
+        }
+        my_max = max(my_max, my_last[k]);
+    }
+    // The subgroup's walk: every entry any of its pixels blended (all of its lanes walk the
+    // same entries, which the subgroup sums need), and the box of its pixel centres, the same
+    // for every lane whatever lanes the driver groups.
+    uint stop = start + subgroupMax(my_max);
+    bool leader = subgroupElect();
+    vec2 block_lo = subgroupMin(vec2(float(px), float(py0))) + 0.5;
+    vec2 block_hi = subgroupMax(vec2(float(px), float(py0 + PIX - 1u))) + 0.5;
+
+    if (stop - start <= BWD_CULL_MAX) {
+        // Each round tests the next entries back to front, one a lane (at most 32, one word
+        // of the ballot), then takes those that reach the box in order; the loops' conditions
+        // are the subgroup's. A pixel outside the box never blended an entry that misses it
+        // (the forward culled by the same box), so its terms would be zero.
+        uint step = min(gl_SubgroupSize, 32u);
+        for (uint j1 = stop; j1 > start; ) {
+            uint n = min(step, j1 - start);
+            uint lane = gl_SubgroupInvocationID;
+            uint gl = texelFetch(isect_t, int(j1 - 1u - min(lane, n - 1u))).x;
+            vec4 al = texelFetch(splat_t, int(2u * gl)), bl = texelFetch(splat_t, int(2u * gl + 1u));
+            bool hit = lane < n && all(lessThanEqual(al.xy - bl.w, block_hi)) && all(greaterThanEqual(al.xy + bl.w, block_lo));
+            uint m = subgroupBallot(hit).x;
+            while (m != 0u) {
+                uint j = j1 - 1u - uint(findLSB(m));
+                m &= m - 1u;
+                entry_grad(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+            }
+            j1 -= n;
+        }
+    } else {
+        for (uint j = stop; j > start; ) {
+            j--;
+            entry_grad(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+        }
+    }
+}
