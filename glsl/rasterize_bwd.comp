@@ -73,6 +73,7 @@ layout(set = 0, binding = 1) uniform utextureBuffer emit_t;    // emit_from_isec
 layout(set = 0, binding = 2) uniform textureBuffer splat_t;    // splat2d as vec4s
 layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
 layout(set = 0, binding = 4) uniform utextureBuffer last_t;    // last
+#include "common/texel_features.glsl"
 #endif
 
 // Barriers only where invocations share memory: the narrow layout's staging and the
@@ -179,14 +180,7 @@ void main() {
             uint g = texelFetch(isect_t, int(j)).x;
             vec4 a = texelFetch(splat_t, int(2u * g));
             vec4 b = texelFetch(splat_t, int(2u * g + 1u));
-            if (CHANNELS % 4u == 0u) {
-                [[unroll]] for (uint q = 0u; q < CHANNELS / 4u; q++) {
-                    vec4 v = texelFetch(feat_t, int(g * (CHANNELS / 4u) + q));
-                    [[unroll]] for (uint k = 0u; k < 4u; k++) feat[4u * q + k] = v[k];
-                }
-            } else {
-                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
-            }
+            fetch_features(g, feat);
 #else
             uint g = sh_gauss[jj];
             vec4 a = sh_a[jj];

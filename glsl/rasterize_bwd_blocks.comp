@@ -54,6 +54,7 @@ layout(push_constant, scalar) uniform Push {
 layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
 layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
 layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
+#include "common/texel_features.glsl"
 
 // Per pixel of this invocation: its state, walking back to front (indexed only by unrolled
 // loops, so that it stays in registers).
@@ -107,14 +108,7 @@ void entry_grad(uint pos, uint g, float cx, uint py0, bool leader) {
     vec4 a = texelFetch(splat_t, int(2u * g));
     vec4 b = texelFetch(splat_t, int(2u * g + 1u));
     float feat[CHANNELS];
-    if (CHANNELS % 4u == 0u) {
-        [[unroll]] for (uint q = 0u; q < CHANNELS / 4u; q++) {
-            vec4 v = texelFetch(feat_t, int(g * (CHANNELS / 4u) + q));
-            [[unroll]] for (uint k = 0u; k < 4u; k++) feat[4u * q + k] = v[k];
-        }
-    } else {
-        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
-    }
+    fetch_features(g, feat);
     [[unroll]] for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
     [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, pos, cx, py0, a, b, feat);

@@ -61,6 +61,7 @@ layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as fl
 uint load_gaussian(uint idx) { return texelFetch(isect_t, int(idx)).x; }
 vec4 load_splat(uint at) { return texelFetch(splat_t, int(at)); }
 float load_feature(uint at) { return texelFetch(feat_t, int(at)).x; }
+#include "common/texel_features.glsl"
 #else
 uint load_gaussian(uint idx) { return pc.gaussian_from_isect.v[idx]; }
 vec4 load_splat(uint at) { return pc.splat2d.v[at]; }
@@ -104,15 +105,7 @@ uint evals;      // (pixel, entry) evaluations
 // the same sums for finite features.)
 void blend_entry(uint j, uint start, uint g, vec4 a, vec4 b, float cx, uint py0) {
     float feat[CHANNELS];
-    if (CHANNELS % 4u == 0u) {
-        // A quarter of the fetches (each a gather and, on Mesa 25, a call).
-        [[unroll]] for (uint q = 0u; q < CHANNELS / 4u; q++) {
-            vec4 v = texelFetch(feat_t, int(g * (CHANNELS / 4u) + q));
-            [[unroll]] for (uint k = 0u; k < 4u; k++) feat[4u * q + k] = v[k];
-        }
-    } else {
-        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = load_feature(g * CHANNELS + c);
-    }
+    fetch_features(g, feat);
     float dx = a.x - cx;
     float px_term = -0.5 * a.z * dx * dx;
     evals += live;
