@@ -149,17 +149,8 @@ impl Renderer {
         };
         if wide && !deterministic {
             // The forward's layout, culled as the forward culls (rasterize_bwd_blocks).
-            let blocks = RasterizeBwdBlocksPush {
-                frame: fwd.frame.gpu(),
-                tile_ranges: fwd.tile_ranges.gpu(),
-                transmittance: fwd.transmittance.gpu(),
-                last: fwd.last.gpu(),
-                v_out_features: cot.features.gpu(),
-                v_out_alpha: cot.alpha.gpu(),
-                v_out_depth: cot.depth.gpu(),
-                v_splat: grads.splat.gpu(),
-                background: push.background,
-            };
+            let p = &push;
+            let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
             let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels };
             let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::features(&g.features, c)];
