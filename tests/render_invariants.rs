@@ -143,7 +143,7 @@ fn long_tile_lists_render_or_fail_clearly() {
         // f32 over tens of thousands of entries (the transmittance rebuilt by as many
         // divisions) against f64: the twin loosely, and the atomic build (on a CPU device the
         // blocks layout) tightly against the deterministic one (the wide layout, no culling).
-        let mut read = |deterministic: bool| {
+        let read = |deterministic: bool| {
             let mut grads = GpuGradients::new(&dev, gpu.n, 3).unwrap();
             r.backward(&fwd, &gpu, &cot, &mut grads, deterministic).unwrap();
             let (dm, _, dop, dc) = grads.read(&dev).unwrap();
