@@ -10,6 +10,10 @@
 //! DETERMINISTIC: invocations' sums are added in a fixed order in shared memory and written
 //! per intersection (emission index); accumulate_isects then sums each Gaussian's
 //! intersections in order, so the result is bitwise reproducible.
+//! On a CPU device the atomic mode takes `rasterize_bwd_blocks` (the forward's layout, culled
+//! by 8x8 block: 27% faster than this kernel's wide build); the wide build serves the
+//! deterministic mode there (its atomic branch is no longer taken: the host picks the blocks
+//! kernel for that).
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
