@@ -56,52 +56,8 @@ layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec
 layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
 #include "common/texel_features.glsl"
 
-// Per pixel of this invocation: its state, walking back to front (indexed only by unrolled
-// loops, so that it stays in registers).
-float T[PIX], T_final[PIX], g_alpha[PIX], g_depth[PIX], behind_z[PIX];
-float g_feat[PIX * CHANNELS], behind[PIX * CHANNELS];
-uint my_last[PIX];
-// One entry's gradient summed over this invocation's pixels.
-float part[8];          // uv, conic, opacity, z, unused
-float part_f[CHANNELS];
-
-// The terms of list entry `pos` (splat `a`, `b`, features `feat`) at pixel k of the column
-// at x centre `cx` whose first row is `py0`, branch-free (selects: llvmpipe runs a divergent
-// branch masked, every assignment in it a load, blend and store of spilled state).
-void pixel_grad(uint k, uint pos, float cx, uint py0, vec4 a, vec4 b, float feat[CHANNELS]) {
-    vec2 d = a.xy - vec2(cx, float(py0 + k) + 0.5);
-    float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
-    // Clamped as the forward's (no underflow to denormals in masked-off lanes).
-    float G = exp(clamp(power, -12.0, 0.0));
-    float raw = b.y * G;
-    float alpha = min(0.99, raw);
-    bool use = pos < my_last[k] && power <= 0.0 && alpha >= 1.0 / 255.0;
-    float ra = use ? 1.0 / (1.0 - alpha) : 1.0;
-    T[k] = use ? T[k] * ra : T[k];
-    float w = alpha * T[k];
-    float v_alpha = 0.0;
-    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-        float fc = feat[c];
-        float gc = g_feat[k * CHANNELS + c];
-        part_f[c] = use ? part_f[c] + w * gc : part_f[c];
-        if (c < GEOMETRY_CHANNELS) {
-            v_alpha += gc * (T[k] * fc - behind[k * CHANNELS + c] * ra);
-            behind[k * CHANNELS + c] = use ? behind[k * CHANNELS + c] + w * fc : behind[k * CHANNELS + c];
-        }
-    }
-    v_alpha += g_alpha[k] * T_final[k] * ra;
-    v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
-    part[6] = use ? part[6] + w * g_depth[k] : part[6];
-    behind_z[k] = use ? behind_z[k] + w * b.z : behind_z[k];
-    bool geo = use && raw < 0.99;
-    float v_power = v_alpha * b.y * G;
-    part[5] = geo ? part[5] + v_alpha * G : part[5];
-    part[2] = geo ? part[2] + v_power * -0.5 * d.x * d.x : part[2];
-    part[3] = geo ? part[3] + v_power * -d.x * d.y : part[3];
-    part[4] = geo ? part[4] + v_power * -0.5 * d.y * d.y : part[4];
-    part[0] = geo ? part[0] + v_power * -(a.z * d.x + a.w * d.y) : part[0];
-    part[1] = geo ? part[1] + v_power * -(b.x * d.y + a.w * d.x) : part[1];
-}
+#define PIXEL_GRAD_ATOMICS
+#include "common/splat_pixel_grad.glsl"
 
 // List entry `pos` (Gaussian `g`) over this invocation's pixels, its sums added by `leader`.
 void entry_grad(uint pos, uint g, float cx, uint py0, bool leader) {
@@ -111,15 +67,8 @@ void entry_grad(uint pos, uint g, float cx, uint py0, bool leader) {
     fetch_features(g, feat);
     [[unroll]] for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
-    [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, pos, cx, py0, a, b, feat);
-    [[unroll]] for (uint k = 0u; k < 7u; k++) {
-        float s = subgroupAdd(part[k]);
-        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
-    }
-    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-        float s = subgroupAdd(part_f[c]);
-        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
-    }
+    [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, vec2(cx, float(py0 + k) + 0.5), pos, a, b, feat);
+    add_parts(g, leader);
 }
 
 void main() {
@@ -134,20 +83,7 @@ void main() {
     uint my_max = 0u;
     [[unroll]] for (uint k = 0u; k < PIX; k++) {
         uint py = py0 + k;
-        bool inside = px < f.width && py < f.height;
-        uint p = py * f.width + px;
-        T_final[k] = inside ? pc.transmittance.v[p] : 1.0;
-        T[k] = T_final[k];
-        my_last[k] = inside ? pc.last.v[p] : 0u;
-        g_alpha[k] = inside ? pc.v_out_alpha.v[p] : 0.0;
-        g_depth[k] = inside ? pc.v_out_depth.v[p] : 0.0;
-        behind_z[k] = 0.0;
-        [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-            g_feat[k * CHANNELS + c] = inside ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
-            // What lies behind every splat starts as the background seen through them all.
-            float bg = inside && uint64_t(pc.background) != 0ul ? pc.background.v[p * CHANNELS + c] : f.background[c];
-            behind[k * CHANNELS + c] = T_final[k] * bg;
-        }
+        pixel_state(k, py * f.width + px, px < f.width && py < f.height, f);
         my_max = max(my_max, my_last[k]);
     }
     // The subgroup's walk: every entry any of its pixels blended (all of its lanes walk the

@@ -38,7 +38,6 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("normals_bwd_verts", "normals_bwd_verts_texels", "TEXELS"),
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("rasterize_bwd", "rasterize_bwd_wide", "WIDE"),
-    ("rasterize_bwd", "rasterize_bwd_wide_cas", "WIDE,NO_FLOAT_ATOMICS"),
     ("rasterize_bwd_blocks", "rasterize_bwd_blocks_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd_triplane", "deform_bwd_triplane_cas", "NO_FLOAT_ATOMICS"),
@@ -121,7 +120,7 @@ fn main() {
         let shipped = compile(shaderc::OptimizationLevel::Performance);
         let named = compile(shaderc::OptimizationLevel::Zero);
         let module = reflect::parse(named.as_binary());
-        access_errors.extend(check_access(&module, &reflect::written_push_members(shipped.as_binary()), &name));
+        access_errors.extend(check_access(&module, &reflect::written_push_members(shipped.as_binary()), &name, variant.is_some()));
         assert!(module.local_size[0] > 0, "{}: no LocalSize", path.display());
         let spv = out.join(format!("{name}.spv"));
         fs::write(&spv, shipped.as_binary_u8()).unwrap();
@@ -165,8 +164,11 @@ fn main() {
 }
 
 /// A push member the kernel writes must have a writable type; one it never writes must have a
-/// read-only (`...In`) type, so that the declared access the host schedules by is exact.
-fn check_access(m: &reflect::Module, written: &std::collections::HashSet<u32>, name: &str) -> Vec<String> {
+/// read-only (`...In`) type, so that the declared access the host schedules by is exact. A
+/// variant shares its base's push struct (checked against the base itself) and may leave one of
+/// the base's outputs unwritten (the wide backward has no atomic sums): scheduled as a write,
+/// that costs a barrier too many, never one too few.
+fn check_access(m: &reflect::Module, written: &std::collections::HashSet<u32>, name: &str, variant: bool) -> Vec<String> {
     let mut errors = Vec::new();
     let Some(block) = m.push_block else { return errors };
     let reflect::Ty::Struct { members } = &m.types[&block] else { return errors };
@@ -177,7 +179,7 @@ fn check_access(m: &reflect::Module, written: &std::collections::HashSet<u32>, n
             let does = written.contains(&(i as u32));
             if does && !writes {
                 errors.push(format!("{name}: {member}: written through the read-only type {}", m.name(pointee)));
-            } else if !does && writes {
+            } else if !does && writes && !variant {
                 errors.push(format!("{name}: {member}: never written: declare it with a read-only type instead of {}", m.name(pointee)));
             }
         }

@@ -140,25 +140,22 @@ impl Renderer {
         // The wide layout (a CPU device's) reads the list's entries as texels; past the texel
         // limit (a list or cloud too large) the narrow layout stages them instead.
         let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
-        let wide = rec.texel_layout(&[isects, emits, splats, &g.features, &fwd.last]);
-        let kernel = match (wide, self.dev.info().float_atomics) {
-            (false, true) => &k::RASTERIZE_BWD,
-            (false, false) => &k::RASTERIZE_BWD_CAS,
-            (true, true) => &k::RASTERIZE_BWD_WIDE,
-            (true, false) => &k::RASTERIZE_BWD_WIDE_CAS,
-        };
+        let wide = rec.texel_layout(&[isects, emits, splats, &g.features]);
+        let atomics = self.dev.info().float_atomics;
         if wide && !deterministic {
             // The forward's layout, culled as the forward culls (rasterize_bwd_blocks).
             let p = &push;
             let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
             let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels };
-            let kernel = if self.dev.info().float_atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
+            let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::features(&g.features, c)];
             rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;
         } else if wide {
-            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::features(&g.features, c), Texels::u32s(&fwd.last)];
-            rec.dispatch_texels(kernel, &push, &spec, &texels, (w, h))?;
+            // The wide build serves the deterministic mode only (it has no atomics).
+            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::features(&g.features, c)];
+            rec.dispatch_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, (w, h))?;
         } else {
+            let kernel = if atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
             rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
         }
         if deterministic {

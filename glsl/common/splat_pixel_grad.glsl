@@ -1,0 +1,97 @@
+// One pixel's part of a list entry's gradient, walking back to front (rasterize_bwd and
+// rasterize_bwd_blocks). The includer defines PIX (pixels an invocation holds), CHANNELS and
+// GEOMETRY_CHANNELS and GRAD (values per splat gradient), PIXEL_GRAD_ATOMICS where the sums go
+// to `pc.v_splat` by float atomics (add_parts), and PIXEL_GRAD_SKIP where a pixel that did not blend the entry should
+// leave by a branch (a GPU) instead of through selects (a CPU device: llvmpipe runs a
+// divergent branch with its lanes masked, every assignment in it a load, blend and store of
+// spilled state).
+
+// Included after the push constants (pixel_state reads the forward's images and the
+// cotangents from them).
+
+// Per pixel of this invocation: its state, indexed only by unrolled loops so that it stays in
+// registers (indexed by a loop variable it would live in scratch memory).
+float T[PIX], T_final[PIX], g_alpha[PIX], g_depth[PIX], behind_z[PIX];
+float g_feat[PIX * CHANNELS], behind[PIX * CHANNELS];
+uint my_last[PIX];
+// One entry's gradient summed over this invocation's pixels.
+float part[8];          // uv, conic, opacity, z, unused
+float part_f[CHANNELS];
+
+// The terms of list entry `pos` (splat `a`, `b`, features `feat`) at this invocation's pixel
+// k, whose centre is `centre`, added to `part` and `part_f`; the pixel's transmittance and
+// what lies behind the entry are stepped past it.
+void pixel_grad(uint k, vec2 centre, uint pos, vec4 a, vec4 b, float feat[CHANNELS]) {
+#ifdef PIXEL_GRAD_SKIP
+    if (pos >= my_last[k]) return;
+#endif
+    vec2 d = a.xy - centre;
+    float power = -0.5 * (a.z * d.x * d.x + b.x * d.y * d.y) - a.w * d.x * d.y;
+    // Clamped: no pixel below e^-12 is blended (alpha < 1/255 for any opacity), and lanes
+    // masked off still compute, so an underflowing exp() would make denormals (microcode
+    // assists on x86 CPUs where the driver keeps them; benches/README, session 8).
+    float G = exp(clamp(power, -12.0, 0.0));
+    float raw = b.y * G;
+    float alpha = min(0.99, raw);
+    bool use = pos < my_last[k] && power <= 0.0 && alpha >= 1.0 / 255.0;
+#ifdef PIXEL_GRAD_SKIP
+    if (!use) return;
+#endif
+    float ra = use ? 1.0 / (1.0 - alpha) : 1.0;
+    T[k] = use ? T[k] * ra : T[k];
+    float w = alpha * T[k];
+    float v_alpha = 0.0;
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+        float fc = feat[c];
+        float gc = g_feat[k * CHANNELS + c];
+        part_f[c] = use ? part_f[c] + w * gc : part_f[c];
+        if (c < GEOMETRY_CHANNELS) {
+            v_alpha += gc * (T[k] * fc - behind[k * CHANNELS + c] * ra);
+            behind[k * CHANNELS + c] = use ? behind[k * CHANNELS + c] + w * fc : behind[k * CHANNELS + c];
+        }
+    }
+    v_alpha += g_alpha[k] * T_final[k] * ra;
+    v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
+    part[6] = use ? part[6] + w * g_depth[k] : part[6];
+    behind_z[k] = use ? behind_z[k] + w * b.z : behind_z[k];
+    bool geo = use && raw < 0.99;
+    float v_power = v_alpha * b.y * G;
+    part[5] = geo ? part[5] + v_alpha * G : part[5];
+    part[2] = geo ? part[2] + v_power * -0.5 * d.x * d.x : part[2];
+    part[3] = geo ? part[3] + v_power * -d.x * d.y : part[3];
+    part[4] = geo ? part[4] + v_power * -0.5 * d.y * d.y : part[4];
+    part[0] = geo ? part[0] + v_power * -(a.z * d.x + a.w * d.y) : part[0];
+    part[1] = geo ? part[1] + v_power * -(b.x * d.y + a.w * d.x) : part[1];
+}
+
+// The state of this invocation's pixel k at image index p (`inside` the image or not) before
+// the walk: the forward's final transmittance, its count of entries, the cotangents, and what
+// lies behind every splat: the background seen through them all.
+void pixel_state(uint k, uint p, bool inside, Frame f) {
+    T_final[k] = inside ? pc.transmittance.v[p] : 1.0;
+    T[k] = T_final[k];
+    my_last[k] = inside ? pc.last.v[p] : 0u;
+    g_alpha[k] = inside ? pc.v_out_alpha.v[p] : 0.0;
+    g_depth[k] = inside ? pc.v_out_depth.v[p] : 0.0;
+    behind_z[k] = 0.0;
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+        g_feat[k * CHANNELS + c] = inside ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
+        float bg = inside && uint64_t(pc.background) != 0ul ? pc.background.v[p * CHANNELS + c] : f.background[c];
+        behind[k * CHANNELS + c] = T_final[k] * bg;
+    }
+}
+
+#ifdef PIXEL_GRAD_ATOMICS
+// The subgroup's sums of one entry's gradient (splat `g`) added to `pc.v_splat` by `leader`,
+// one float atomic per value.
+void add_parts(uint g, bool leader) {
+    [[unroll]] for (uint k = 0u; k < 7u; k++) {
+        float s = subgroupAdd(part[k]);
+        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
+    }
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+        float s = subgroupAdd(part_f[c]);
+        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
+    }
+}
+#endif
