@@ -55,6 +55,7 @@ layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_
 layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
 layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
 #include "common/texel_features.glsl"
+#include "common/splat_box.glsl"
 
 #define PIXEL_GRAD_ATOMICS
 #include "common/splat_pixel_grad.glsl"
@@ -105,7 +106,7 @@ void main() {
             uint lane = gl_SubgroupInvocationID;
             uint gl = texelFetch(isect_t, int(j1 - 1u - min(lane, n - 1u))).x;
             vec4 al = texelFetch(splat_t, int(2u * gl)), bl = texelFetch(splat_t, int(2u * gl + 1u));
-            bool hit = lane < n && all(lessThanEqual(al.xy - bl.w, block_hi)) && all(greaterThanEqual(al.xy + bl.w, block_lo));
+            bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
             while (m != 0u) {
                 uint j = j1 - 1u - uint(findLSB(m));

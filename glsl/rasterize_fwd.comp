@@ -62,6 +62,7 @@ uint load_gaussian(uint idx) { return texelFetch(isect_t, int(idx)).x; }
 vec4 load_splat(uint at) { return texelFetch(splat_t, int(at)); }
 float load_feature(uint at) { return texelFetch(feat_t, int(at)).x; }
 #include "common/texel_features.glsl"
+#include "common/splat_box.glsl"
 #else
 uint load_gaussian(uint idx) { return pc.gaussian_from_isect.v[idx]; }
 vec4 load_splat(uint at) { return pc.splat2d.v[at]; }
@@ -159,8 +160,9 @@ void main() {
     // then lives in the coroutine's frame in memory, loaded and stored around each use. With
     // no staging each invocation walks the list until its own pixels are done.
     // Culling: llvmpipe leaves a loop once no lane goes on (a branch it runs masked), so only
-    // the entries that reach a box holding the subgroup's pixels (by the splat's extent) are
-    // blended, each in a round of an inner loop. The box is the bounding box of the
+    // the entries that reach a box holding the subgroup's pixels (by the ellipse itself,
+    // `splat_reaches_box`: the square of the splat's extent let 7% more evaluations through,
+    // 13.2 -> 12.3 million) are blended, each in a round of an inner loop. The box is the bounding box of the
     // subgroup's pixel centres, the same for every lane whatever lanes the driver groups
     // (llvmpipe's subgroup is one SIMD vector of consecutive x: of 8 lanes an 8x8 block, of
     // 16 a 16x8 one). Any box that holds the pixels gives the same image; about 60% of the
@@ -183,8 +185,7 @@ void main() {
             uint j = j0 + gl_SubgroupInvocationID;
             uint gl = load_gaussian(min(j, end - 1u));
             vec4 al = load_splat(2u * gl), bl = load_splat(2u * gl + 1u);
-            bool hit = gl_SubgroupInvocationID < step && j < end
-                && all(lessThanEqual(al.xy - bl.w, block_hi)) && all(greaterThanEqual(al.xy + bl.w, block_lo));
+            bool hit = gl_SubgroupInvocationID < step && j < end && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
             while (m != 0u) {
                 rounds++;

@@ -71,8 +71,9 @@ Splat project_splat(Frame f, vec3 mean, float sigma, float opacity) {
     s.conic = vec3(fyy, -sxy, fxx) / det_f;
     s.opacity = o;
     s.z = p.z;
-    // What a rasterizer may cull by: a pixel centre farther than this from uv on either axis
-    // is outside the box above (so outside every tile list's test too).
+    // A pixel centre farther than this from uv on either axis is outside the box above. The
+    // CPU rasterizers once culled by it; they now test the ellipse (common/splat_box.glsl),
+    // and no kernel reads it (it stays in the layout the twin and tests check).
     s.extent = max(ex, ey) + slack;
     s.rect = uvec4(uint(x0) / TILE, uint(y0) / TILE, uint(x1) / TILE + 1u, uint(y1) / TILE + 1u);
     return s;
