@@ -14,7 +14,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  means;         // [N,3] f32 world-space centres
     F32In  sigmas;        // [N] f32 isotropic standard deviations
     F32In  opacities;     // [N] f32 opacities before compensation
-    Vec4Buf splat2d;      // out [N,2] vec4: (u, v, conic_xx, conic_xy), (conic_yy, opacity, z, extent)
+    Vec4Buf splat2d;      // out [N,2] vec4: (u, v, conic_xx, conic_xy), (conic_yy, opacity, z, cull_q)
     UVec4Buf tile_rect;   // out [N] uvec4: tile box (x0, y0, x1, y1), end exclusive
     U32Buf tile_counts;   // out [N] u32: tiles in the box (0: culled)
     U32Buf depth_keys;    // out [N] u32: float bits of camera z (monotonic for z > 0)
@@ -39,7 +39,7 @@ void main() {
         return;
     }
     pc.splat2d.v[2u * i] = vec4(s.uv, s.conic.x, s.conic.y);
-    pc.splat2d.v[2u * i + 1u] = vec4(s.conic.z, s.opacity, s.z, s.extent);
+    pc.splat2d.v[2u * i + 1u] = vec4(s.conic.z, s.opacity, s.z, s.cull_q);
     pc.tile_rect.v[i] = s.rect;
     pc.tile_counts.v[i] = (s.rect.z - s.rect.x) * (s.rect.w - s.rect.y);
     pc.depth_keys.v[i] = floatBitsToUint(s.z);

@@ -62,11 +62,11 @@ fn projection_matches_its_cpu_twin() {
             if !c.visible {
                 continue;
             }
-            let want = [c.uv[0], c.uv[1], c.conic[0], c.conic[1], c.conic[2], c.opacity, c.z, c.extent];
+            let want = [c.uv[0], c.uv[1], c.conic[0], c.conic[1], c.conic[2], c.opacity, c.z, c.cull_q];
             let got = &splat[8 * i..8 * i + 8];
             for (k, (a, b)) in got.iter().zip(want).enumerate() {
                 // Pixel positions to a thousandth of a pixel; the rest relative (xy against the conic's diagonal).
-                let scale = match k { 0 | 1 | 7 => 10.0, 3 => want[2].abs().max(want[4].abs()), _ => b.abs() };
+                let scale = match k { 0 | 1 => 10.0, 3 => want[2].abs().max(want[4].abs()), _ => b.abs() };
                 assert!(((*a as f64) - b).abs() <= 1e-4 * scale.max(1e-3), "Gaussian {i} value {k}: GPU {a} CPU {b}");
             }
         }

@@ -7,14 +7,14 @@ struct Splat {
     vec3 conic;     // inverse of the filtered 2D covariance: xx, xy, yy
     float opacity;  // opacity after the 3D filter and 2D compensation
     float z;        // camera depth
-    float extent;   // half-width of the square around uv that holds the tile box's pixels
+    float cull_q;   // 2 ln(255 o): the conic's quadratic form within which a pixel blends it
     uvec4 rect;     // tile box, end exclusive
 };
 
 Splat project_splat(Frame f, vec3 mean, float sigma, float opacity) {
     Splat s;
     s.visible = false;
-    s.uv = vec2(0.0); s.conic = vec3(0.0); s.opacity = 0.0; s.z = 0.0; s.extent = 0.0; s.rect = uvec4(0u);
+    s.uv = vec2(0.0); s.conic = vec3(0.0); s.opacity = 0.0; s.z = 0.0; s.cull_q = 0.0; s.rect = uvec4(0u);
 
     vec3 p = vec3(
         f.rot[0] * mean.x + f.rot[1] * mean.y + f.rot[2] * mean.z + f.trans[0],
@@ -71,10 +71,9 @@ Splat project_splat(Frame f, vec3 mean, float sigma, float opacity) {
     s.conic = vec3(fyy, -sxy, fxx) / det_f;
     s.opacity = o;
     s.z = p.z;
-    // A pixel centre farther than this from uv on either axis is outside the box above. The
-    // CPU rasterizers once culled by it; they now test the ellipse (common/splat_box.glsl),
-    // and no kernel reads it (it stays in the layout the twin and tests check).
-    s.extent = max(ex, ey) + slack;
+    // What the CPU rasterizers cull by (common/splat_box.glsl): the ellipse's bound, so that
+    // their tests need no logarithm per entry.
+    s.cull_q = k * k;
     s.rect = uvec4(uint(x0) / TILE, uint(y0) / TILE, uint(x1) / TILE + 1u, uint(y1) / TILE + 1u);
     return s;
 }

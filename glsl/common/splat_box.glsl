@@ -11,17 +11,18 @@ float edge_q(float dx, float dy_lo, float dy_hi, float A, float B, float C) {
 }
 
 // Splat (a, b) as project_fwd writes it: a = (u, v, conic_xx, conic_xy), b = (conic_yy,
-// opacity, z, extent). A pixel blends it when o exp(-q / 2) >= 1/255, that is q <= 2 ln(255 o).
+// opacity, z, cull_q). A pixel blends it when o exp(-q / 2) >= 1/255, that is q <= 2 ln(255 o)
+// = cull_q.
 // q is convex: over the box it is smallest at its point nearest in q, which lies on the
 // segment through the box at x = clamp(u) or on the one at y = clamp(v) (on an edge facing the
 // centre, or through the centre when it is inside; each segment lies in the box, so neither
-// undercuts the box's minimum). Exact where the square of half-width `extent` also counted
-// the corners of the ellipse's box (about a fifth of its area for a round splat).
+// undercuts the box's minimum). Exact where the square around the tight box (the splat's
+// extent, what it culled by before) also counted the box's corners: 7% more evaluations.
 bool splat_reaches_box(vec4 a, vec4 b, vec2 lo, vec2 hi) {
     float A = a.z, B = a.w, C = b.x;
     vec2 dlo = lo - a.xy, dhi = hi - a.xy;
     vec2 dn = clamp(vec2(0.0), dlo, dhi);   // the nearest edge (or the centre) on each axis
     float q = min(edge_q(dn.x, dlo.y, dhi.y, A, B, C), edge_q(dn.y, dlo.x, dhi.x, C, B, A));
     // A small absolute slack on top: the pixels' own test rounds too.
-    return b.y > 0.0 && q <= 2.0 * log(255.0 * b.y) + 1e-3;
+    return b.y > 0.0 && q <= b.w + 1e-3;
 }

@@ -12,9 +12,9 @@ pub struct Splat {
     /// Opacity after the 3D filter and the 2D compensation.
     pub opacity: f64,
     pub z: f64,
-    /// Half-width of the square around `uv` that holds the tile box's pixel centres (what
-    /// the rasterizer culls 8x8 blocks by).
-    pub extent: f64,
+    /// 2 ln(255 o): a pixel blends the splat where the conic's quadratic form is within it
+    /// (what the CPU rasterizers cull blocks of pixels by).
+    pub cull_q: f64,
     /// Tile box (x0, y0, x1, y1), end exclusive.
     pub rect: [u32; 4],
 }
@@ -93,7 +93,7 @@ pub fn project_splat(v: &View, mean: [f64; 3], sigma: f64, opacity: f64) -> Spla
     s.conic = [fyy / det_f, -sxy / det_f, fxx / det_f];
     s.opacity = o;
     s.z = p[2];
-    s.extent = ex.max(ey) + slack;
+    s.cull_q = k * k;
     s.rect = [x0 as u32 / TILE, y0 as u32 / TILE, x1 as u32 / TILE + 1, y1 as u32 / TILE + 1];
     s
 }
