@@ -48,6 +48,8 @@ layout(constant_id = 1) const bool DETERMINISTIC = false;
 // opacity): the later ones are rendered with the geometry detached (the training render's
 // auxiliary colours), so they only give their features' gradient.
 layout(constant_id = 2) const uint GEOMETRY_CHANNELS = 16u;
+// Floats per texel of `feat_t` (Texels::features: 1, 3 or 4; the CPU layouts').
+layout(constant_id = 3) const uint FEAT_TEXEL = 1u;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;
@@ -84,7 +86,7 @@ layout(push_constant, scalar) uniform Push {
 layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
 layout(set = 0, binding = 1) uniform utextureBuffer emit_t;    // emit_from_isect
 layout(set = 0, binding = 2) uniform textureBuffer splat_t;    // splat2d as vec4s
-layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
+layout(set = 0, binding = 3) uniform textureBuffer feat_t;     // features, FEAT_TEXEL floats a texel
 #include "common/texel_features.glsl"
 #else
 // The GPU layout: a pixel that did not blend an entry leaves by a branch.

@@ -33,6 +33,8 @@ const uint BWD_CULL_MAX = 29999u;
 layout(constant_id = 0) const uint CHANNELS = 3u;
 // Only the first GEOMETRY_CHANNELS channels' cotangents reach the geometry (as rasterize_bwd).
 layout(constant_id = 1) const uint GEOMETRY_CHANNELS = 16u;
+// Floats per texel of `feat_t` (Texels::features: 1, 3 or 4; the CPU layouts').
+layout(constant_id = 2) const uint FEAT_TEXEL = 1u;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;
@@ -53,7 +55,7 @@ layout(push_constant, scalar) uniform Push {
 // load at a computed index is a loop over the lanes).
 layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
 layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
-layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
+layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features, FEAT_TEXEL floats a texel
 #include "common/texel_features.glsl"
 #include "common/splat_box.glsl"
 

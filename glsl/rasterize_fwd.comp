@@ -34,6 +34,8 @@ const uint CULL_MAX = 29999u;
 
 // Feature channels per Gaussian (1..16), fixed per pipeline so the loops unroll.
 layout(constant_id = 0) const uint CHANNELS = 3u;
+// Floats per texel of `feat_t` (Texels::features: 1, 3 or 4; the CPU layouts').
+layout(constant_id = 1) const uint FEAT_TEXEL = 1u;
 
 layout(push_constant, scalar) uniform Push {
     FrameIn frame;             // Frame
@@ -57,27 +59,25 @@ layout(push_constant, scalar) uniform Push {
 // lane), most of this kernel's time; a texel fetch is one gather (a vec4 eight loads).
 layout(set = 0, binding = 0) uniform utextureBuffer isect_t;   // gaussian_from_isect
 layout(set = 0, binding = 1) uniform textureBuffer splat_t;    // splat2d as vec4s
-layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features as floats (vec4s where CHANNELS % 4 == 0)
+layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features, FEAT_TEXEL floats a texel
 uint load_gaussian(uint idx) { return texelFetch(isect_t, int(idx)).x; }
 vec4 load_splat(uint at) { return texelFetch(splat_t, int(at)); }
-float load_feature(uint at) { return texelFetch(feat_t, int(at)).x; }
 #include "common/texel_features.glsl"
 #include "common/splat_box.glsl"
 #else
 uint load_gaussian(uint idx) { return pc.gaussian_from_isect.v[idx]; }
 vec4 load_splat(uint at) { return pc.splat2d.v[at]; }
-float load_feature(uint at) { return pc.features.v[at]; }
-#endif
 
-// Features 4 c4 .. 4 c4 + 3 of Gaussian g (zero past CHANNELS).
+// Features 4 c4 .. 4 c4 + 3 of Gaussian g (zero past CHANNELS), for the staging.
 vec4 features4(uint g, uint c4) {
     vec4 f4 = vec4(0.0);
     [[unroll]] for (uint k = 0u; k < 4u; k++) {
         uint c = 4u * c4 + k;
-        if (c < CHANNELS) f4[k] = load_feature(g * CHANNELS + c);
+        if (c < CHANNELS) f4[k] = pc.features.v[g * CHANNELS + c];
     }
     return f4;
 }
+#endif
 
 #ifndef TEXELS
 shared vec4 sh_a[BATCH];               // u, v, conic xx, conic xy

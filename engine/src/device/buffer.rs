@@ -43,7 +43,7 @@ pub struct BufferInner {
     name: String,
     /// The buffer as R32_SFLOAT, R32G32B32A32_SFLOAT and R32_UINT texels, each made on first
     /// use (`texel_view`).
-    texel_views: [std::sync::OnceLock<vk::BufferView>; 4],
+    texel_views: [std::sync::OnceLock<vk::BufferView>; 5],
 }
 
 impl Buffer {
@@ -213,13 +213,16 @@ impl BufferInner {
             TexelFormat::Vec4 => (vk::Format::R32G32B32A32_SFLOAT, 16),
             TexelFormat::U32 => (vk::Format::R32_UINT, 4),
             TexelFormat::UVec4 => (vk::Format::R32G32B32A32_UINT, 16),
+            TexelFormat::Vec3 if self.shared.info.texel_vec3 => (vk::Format::R32G32B32_SFLOAT, 12),
+            TexelFormat::Vec3 => return Err(Error::Invalid(format!("texel buffer {} as vec3s: the device has no R32G32B32_SFLOAT texel buffers", self.name))),
         };
         // A vec4 view covers whole texels only (a buffer's size is a multiple of 4 bytes).
         let range = self.size / texel * texel;
         let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk_format).offset(0).range(range);
         // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; uniform texel buffers of
-        // these four formats are required of every device; the range is inside the buffer and the
-        // limit (a vec4 view has a quarter of the float view's texels).
+        // the four 1- and 4-component formats are required of every device, R32G32B32_SFLOAT's
+        // was checked above; the range is inside the buffer and the limit (a vec4 view has a
+        // quarter of the float view's texels).
         let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
         match slot.set(view) {
             Ok(()) => Ok(view),
@@ -244,6 +247,8 @@ pub enum TexelFormat {
     U32 = 2,
     /// Four 32-bit unsigned integers per texel (R32G32B32A32_UINT, a `utextureBuffer`).
     UVec4 = 3,
+    /// Three floats per texel (R32G32B32_SFLOAT, where `DeviceInfo::texel_vec3`).
+    Vec3 = 4,
 }
 
 /// A buffer bound as a uniform texel buffer (`Recorder::dispatch_texels`), read whole.
@@ -265,9 +270,28 @@ impl<'a> Texels<'a> {
     }
 
     /// A [N, channels] feature buffer as the rasterizers read it: vec4s where `channels` is a
-    /// multiple of four (a quarter of the fetches), else floats.
+    /// multiple of four (a quarter of the fetches), vec3s for three channels where the device
+    /// has such texel buffers (one fetch instead of three: a float texel fetch is a gather,
+    /// about 15% of the CPU forward at three channels on Zen 1), else floats. The kernels take
+    /// `floats_per_texel` as a specialisation constant.
     pub fn features(buffer: &'a Buffer, channels: u32) -> Self {
-        if channels % 4 == 0 { Self::vec4s(buffer) } else { Self::floats(buffer) }
+        if channels % 4 == 0 {
+            Self::vec4s(buffer)
+        } else if channels == 3 && buffer.shared.info.texel_vec3 {
+            Texels { buffer, format: TexelFormat::Vec3 }
+        } else {
+            Self::floats(buffer)
+        }
+    }
+
+    /// Floats per texel of a float format (1, 3 or 4; 0 for the integer formats).
+    pub fn floats_per_texel(&self) -> u32 {
+        match self.format {
+            TexelFormat::F32 => 1,
+            TexelFormat::Vec3 => 3,
+            TexelFormat::Vec4 => 4,
+            TexelFormat::U32 | TexelFormat::UVec4 => 0,
+        }
     }
 
     /// `buffer` as 32-bit unsigned integers.

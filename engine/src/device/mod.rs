@@ -74,6 +74,9 @@ pub struct DeviceInfo {
     pub subgroup_broadcast: bool,
     /// Float atomic add on buffers is enabled (VK_EXT_shader_atomic_float).
     pub float_atomics: bool,
+    /// Uniform texel buffers of R32G32B32_SFLOAT (optional in Vulkan): three-channel features
+    /// read as one vec3 texel (`Texels::features`).
+    pub texel_vec3: bool,
     /// Kernels that have one take their layout for CPU devices (software Vulkan: invocations
     /// are SIMD lanes, so more pixels per invocation pay off; `rasterize_bwd_wide`): true on a
     /// CPU device unless `DeviceOptions::gpu_layouts` or `PERSONA_GPU_LAYOUTS=1`.

@@ -52,6 +52,8 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
     // SAFETY: plain query.
     let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
     let ts_bits = family.map(|f| families[f as usize].timestamp_valid_bits).unwrap_or(0);
+    // SAFETY: plain query.
+    let rgb32f = unsafe { instance.get_physical_device_format_properties(pd, vk::Format::R32G32B32_SFLOAT) };
     DeviceInfo {
         name: device_name(instance, pd),
         kind: kind_name(p.device_type).into(),
@@ -71,6 +73,7 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         subgroup_broadcast: subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
             && subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::BALLOT | vk::SubgroupFeatureFlags::VOTE),
         float_atomics: false,
+        texel_vec3: rgb32f.buffer_features.contains(vk::FormatFeatureFlags::UNIFORM_TEXEL_BUFFER),
         cpu_layouts: p.device_type == vk::PhysicalDeviceType::CPU,
         lane_loops: driver.driver_id == vk::DriverId::MESA_LLVMPIPE && driver.driver_info_as_c_str().is_ok_and(|c| mesa_major(&c.to_string_lossy()).is_some_and(|m| m < 25)),
     }

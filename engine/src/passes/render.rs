@@ -494,12 +494,13 @@ impl Renderer {
             stats: pp.longest.gpu(),
             background: background.map_or(Default::default(), |b| b.gpu()),
         };
-        let spec = RasterizeFwdSpec { channels: g.channels };
         let (isects, splats, features) = (&pi.gaussian_from_isect, &pg.splat2d, &g.features);
+        let feat_texels = Texels::features(features, g.channels);
+        let spec = RasterizeFwdSpec { channels: g.channels, feat_texel: feat_texels.floats_per_texel() };
         // A CPU device's layout reads each list entry's splat from texels; a GPU stages them in
         // shared memory.
         if rec.texel_layout(&[isects, splats, features]) {
-            let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::features(features, g.channels)];
+            let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
             rec.dispatch_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, (cam.width, cam.height))?;
         } else {
             rec.dispatch_spec(&raster, &spec, (cam.width, cam.height))?;

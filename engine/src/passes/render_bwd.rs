@@ -136,7 +136,8 @@ impl Renderer {
             v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
             background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
         };
-        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c) };
+        let feat_texels = Texels::features(&g.features, c);
+        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c), feat_texel: feat_texels.floats_per_texel() };
         // The wide layout (a CPU device's) reads the list's entries as texels; past the texel
         // limit (a list or cloud too large) the narrow layout stages them instead.
         let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
@@ -146,13 +147,13 @@ impl Renderer {
             // The forward's layout, culled as the forward culls (rasterize_bwd_blocks).
             let p = &push;
             let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
-            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels };
+            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
-            let texels = [Texels::u32s(isects), Texels::vec4s(splats), Texels::features(&g.features, c)];
+            let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
             rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;
         } else if wide {
             // The wide build serves the deterministic mode only (it has no atomics).
-            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), Texels::features(&g.features, c)];
+            let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), feat_texels];
             rec.dispatch_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, (w, h))?;
         } else {
             let kernel = if atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
