@@ -162,8 +162,8 @@ void main() {
     // Culling: llvmpipe leaves a loop once no lane goes on (a branch it runs masked), so only
     // the entries that reach a box holding the subgroup's pixels (by the ellipse itself,
     // `splat_reaches_box`: the square of the splat's extent let 7% more evaluations through,
-    // 13.2 -> 12.3 million) are blended, each in a round of an inner loop. The box is the bounding box of the
-    // subgroup's pixel centres, the same for every lane whatever lanes the driver groups
+    // 13.2 -> 12.3 million) are blended, each in a round of an inner loop. The box is the
+    // bounding box of the subgroup's pixel centres, the same for every lane whatever lanes the driver groups
     // (llvmpipe's subgroup is one SIMD vector of consecutive x: of 8 lanes an 8x8 block, of
     // 16 a 16x8 one). Any box that holds the pixels gives the same image; about 60% of the
     // entries miss it (the 167k cloud's evaluations 37.1 -> 13.2 million).

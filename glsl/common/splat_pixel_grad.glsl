@@ -1,10 +1,10 @@
 // One pixel's part of a list entry's gradient, walking back to front (rasterize_bwd and
-// rasterize_bwd_blocks). The includer defines PIX (pixels an invocation holds), CHANNELS and
-// GEOMETRY_CHANNELS and GRAD (values per splat gradient), PIXEL_GRAD_ATOMICS where the sums go
-// to `pc.v_splat` by float atomics (add_parts), and PIXEL_GRAD_SKIP where a pixel that did not blend the entry should
-// leave by a branch (a GPU) instead of through selects (a CPU device: llvmpipe runs a
-// divergent branch with its lanes masked, every assignment in it a load, blend and store of
-// spilled state).
+// rasterize_bwd_blocks). The includer defines PIX (pixels an invocation holds), CHANNELS,
+// GEOMETRY_CHANNELS and GRAD (values per splat gradient); PIXEL_GRAD_ATOMICS where the sums
+// go to `pc.v_splat` by float atomics (add_parts); and PIXEL_GRAD_SKIP where a pixel that did
+// not blend the entry should leave by a branch (a GPU) instead of through selects (a CPU
+// device: llvmpipe runs a divergent branch with its lanes masked, every assignment in it a
+// load, blend and store of spilled state).
 
 // Included after the push constants (pixel_state reads the forward's images and the
 // cotangents from them).

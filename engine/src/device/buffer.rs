@@ -41,8 +41,7 @@ pub struct BufferInner {
     size: u64,
     address: u64,
     name: String,
-    /// The buffer as R32_SFLOAT, R32G32B32A32_SFLOAT and R32_UINT texels, each made on first
-    /// use (`texel_view`).
+    /// The buffer as texels of each `TexelFormat`, each view made on first use (`texel_view`).
     texel_views: [std::sync::OnceLock<vk::BufferView>; 5],
 }
 
@@ -194,7 +193,8 @@ impl BufferInner {
     }
 
     /// The whole buffer as a uniform texel buffer of floats (R32_SFLOAT), vec4s
-    /// (R32G32B32A32_SFLOAT), u32s (R32_UINT) or uvec4s (R32G32B32A32_UINT), for kernels that read it with `texelFetch`
+    /// (R32G32B32A32_SFLOAT), u32s (R32_UINT), uvec4s (R32G32B32A32_UINT) or, where the device
+    /// has them, vec3s (R32G32B32_SFLOAT), for kernels that read it with `texelFetch`
     /// (`Recorder::dispatch_texels`): on lavapipe a texel fetch of eight lanes is one gather (a
     /// vec4 texel eight 16-byte loads and a transpose), where a storage load is a loop over the
     /// lanes. Errors when the buffer holds more floats than the device's
