@@ -115,7 +115,6 @@ void main() {
     uint row = gl_LocalInvocationID.x;
     uint tile_id = tile.y * f.tiles_x + tile.x;
     uint start = pc.tile_ranges.v[2u * tile_id];
-    uint end = pc.tile_ranges.v[2u * tile_id + 1u];
 
     uint row_max = 0u;
     [[unroll]] for (uint x = 0u; x < PIX; x++) {

@@ -94,8 +94,8 @@ void main() {
     // for every lane whatever lanes the driver groups.
     uint stop = start + subgroupMax(my_max);
     bool leader = subgroupElect();
-    vec2 block_lo = subgroupMin(vec2(float(px), float(py0))) + 0.5;
-    vec2 block_hi = subgroupMax(vec2(float(px), float(py0 + PIX - 1u))) + 0.5;
+    vec2 block_lo, block_hi;
+    subgroup_box(px, py0, PIX, block_lo, block_hi);
 
     if (stop - start <= BWD_CULL_MAX) {
         // Each round tests the next entries back to front, one a lane (at most 32, one word

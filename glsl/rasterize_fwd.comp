@@ -163,12 +163,12 @@ void main() {
     // the entries that reach a box holding the subgroup's pixels (by the ellipse itself,
     // `splat_reaches_box`: the square of the splat's extent let 7% more evaluations through,
     // 13.2 -> 12.3 million) are blended, each in a round of an inner loop. The box is the
-    // bounding box of the subgroup's pixel centres, the same for every lane whatever lanes the driver groups
-    // (llvmpipe's subgroup is one SIMD vector of consecutive x: of 8 lanes an 8x8 block, of
-    // 16 a 16x8 one). Any box that holds the pixels gives the same image; about 60% of the
-    // entries miss it (the 167k cloud's evaluations 37.1 -> 13.2 million).
-    vec2 block_lo = subgroupMin(vec2(float(px), float(py0))) + 0.5;
-    vec2 block_hi = subgroupMax(vec2(float(px), float(py0 + PIX - 1u))) + 0.5;
+    // bounding box of the subgroup's pixel centres, the same for every lane whatever lanes
+    // the driver groups (llvmpipe's subgroup is one SIMD vector of consecutive x: of 8 lanes
+    // an 8x8 block, of 16 a 16x8 one). Any box that holds the pixels gives the same image;
+    // about 60% of the entries miss it (the 167k cloud's evaluations 37.1 -> 13.2 million).
+    vec2 block_lo, block_hi;
+    subgroup_box(px, py0, PIX, block_lo, block_hi);
     uint rounds = 0u;    // this invocation's loop iterations, for the host's check
     if (end - start <= CULL_MAX) {
         // Each round of the outer loop tests one entry a lane, the next gl_SubgroupSize

@@ -1,6 +1,14 @@
 // Whether a splat can reach a box of pixel centres (the CPU rasterizers' culling, forward and
 // backward alike, so that the backward walks every entry the forward blended).
 
+// The bounding box of the pixel centres of this invocation's subgroup, each invocation
+// holding the column of `rows` pixels from (px, py0): the same for every lane whatever lanes
+// the driver groups.
+void subgroup_box(uint px, uint py0, uint rows, out vec2 lo, out vec2 hi) {
+    lo = subgroupMin(vec2(float(px), float(py0))) + 0.5;
+    hi = subgroupMax(vec2(float(px), float(py0 + rows - 1u))) + 0.5;
+}
+
 // The conic's quadratic form q = A dx^2 + 2 B dx dy + C dy^2 at its smallest on one edge of the
 // box, the edge where dx is fixed and dy runs over [dy_lo, dy_hi] (swap the roles for the
 // other edges), less a bound on its rounding error so that the test stays conservative.
