@@ -51,6 +51,7 @@ fn gpu_backward_matches_the_fixtures_with_float_atomics() {
 
 #[test]
 fn gpu_backward_matches_the_fixtures_with_the_cas_fallback() {
+    persona_tests::vulkan_turn();
     let dev = Device::new(&DeviceOptions { validation: true, no_float_atomics: true, ..Default::default() }).unwrap();
     assert!(!dev.info().float_atomics);
     check_fixtures(&dev, false);
@@ -84,6 +85,7 @@ fn backward_matches(dev: &Device, renderer: &Renderer, fwd: &persona_engine::For
 fn gpu_backward_matches_the_fixtures_in_the_gpu_layout() {
     // On a CPU device the backward takes its wide layout (two rows per invocation); the
     // GPU's (one row) runs here too when asked.
+    persona_tests::vulkan_turn();
     let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).unwrap();
     assert!(!dev.info().cpu_layouts);
     check_fixtures(&dev, false);
@@ -95,6 +97,7 @@ fn gpu_backward_matches_the_fixtures_in_the_gpu_layout() {
 fn gpu_backward_matches_the_cpu_on_random_scenes() {
     // Both layouts of rasterize_bwd (the CPU device's wide one, and the GPU's).
     for gpu_layouts in [false, true] {
+        persona_tests::vulkan_turn();
         let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts, ..Default::default() }).unwrap();
         random_scenes_match(&dev);
         assert_clean(&dev);

@@ -10,6 +10,7 @@ use persona_tests::host::HostVulkan;
 
 #[test]
 fn devices_are_listed_and_picked_by_index_or_name() {
+    persona_tests::vulkan_turn();
     let list = list_devices().unwrap();
     assert!(!list.is_empty());
     let usable = list.iter().find(|d| d.missing.is_empty()).expect("a usable device");

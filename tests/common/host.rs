@@ -35,6 +35,7 @@ unsafe extern "system" fn count_message(
 
 impl HostVulkan {
     pub fn new() -> HostVulkan {
+        super::vulkan_turn();
         let messages = Box::new(AtomicUsize::new(0));
         // SAFETY: plain Vulkan set-up in the order the spec requires, as a host does.
         unsafe {

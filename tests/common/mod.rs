@@ -1,10 +1,14 @@
 //! Helpers shared by the integration tests: a validated device, fixtures, a seeded RNG.
 pub mod host;
+use persona_engine::device::ash::{self, vk};
 use persona_engine::{Device, DeviceOptions};
+use std::cell::RefCell;
 use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard, OnceLock};
 
 /// A device with the Khronos validation layer on. Tests end with `assert_clean`.
 pub fn device() -> Device {
+    vulkan_turn();
     let dev = Device::new(&DeviceOptions { validation: true, ..Default::default() }).expect("open a Vulkan device with validation");
     assert!(dev.validation_enabled());
     dev
@@ -16,6 +20,47 @@ pub fn layouts() -> Vec<Device> {
     let dev = device();
     let gpu = dev.info().cpu_layouts.then(|| Device::new(&DeviceOptions { validation: true, gpu_layouts: true, ..Default::default() }).expect("open a validated device in the GPU's layouts"));
     std::iter::once(dev).chain(gpu).collect()
+}
+
+/// Vulkan tests of one process take turns; a test calls this before its first Vulkan object
+/// (`device` and `layouts` do). The Khronos validation layer before 1.4.304 (Debian 12 ships
+/// 1.3.239) keeps every instance's and device's state in one global map that each call reads
+/// and that creating or destroying an instance or device changes without a lock: a device
+/// opened or closed by one test while another test's thread made calls crashed the layer (a
+/// segfault, or a C++ exception that aborted the whole test binary in CI). The turn is held
+/// from the first call until the test's thread ends; CPU-only tests still run side by side, and
+/// with a newer layer (which locks that map itself) there is no turn.
+pub fn vulkan_turn() {
+    static TURN: Mutex<()> = Mutex::new(());
+    thread_local! {
+        static HELD: RefCell<Option<MutexGuard<'static, ()>>> = const { RefCell::new(None) };
+    }
+    if !racy_validation_layer() {
+        return;
+    }
+    HELD.with(|held| {
+        let mut held = held.borrow_mut();
+        if held.is_none() {
+            // A test that failed while holding the turn poisons it; the next one still runs.
+            *held = Some(TURN.lock().unwrap_or_else(|e| e.into_inner()));
+        }
+    });
+}
+
+/// Whether the installed validation layer is one whose global state is unlocked (before 1.4.304).
+fn racy_validation_layer() -> bool {
+    static RACY: OnceLock<bool> = OnceLock::new();
+    *RACY.get_or_init(|| {
+        // SAFETY: loading the Vulkan loader and a query that needs no instance.
+        let layers = match unsafe { ash::Entry::load() } {
+            Ok(entry) => unsafe { entry.enumerate_instance_layer_properties() }.unwrap_or_default(),
+            Err(_) => return false,
+        };
+        layers
+            .iter()
+            .find(|l| l.layer_name_as_c_str().is_ok_and(|n| n == c"VK_LAYER_KHRONOS_validation"))
+            .is_some_and(|l| l.spec_version < vk::make_api_version(0, 1, 4, 304))
+    })
 }
 
 /// Fails the test on any validation warning or error seen so far.

@@ -24,7 +24,11 @@ use std::sync::{Arc, Mutex};
 pub struct DeviceOptions {
     /// Index or case-insensitive name substring; `None` reads `PERSONA_DEVICE`, else the best.
     pub device: Option<String>,
-    /// Turn the Khronos validation layer on (also with `PERSONA_VALIDATION=1`).
+    /// Turn the Khronos validation layer on (also with `PERSONA_VALIDATION=1`). Layers before
+    /// 1.4.304 (Debian 12 ships 1.3.239) change their global state unlocked when an instance or
+    /// device is created or destroyed: a process that opens or drops validated devices on one
+    /// thread while another thread uses one can crash inside the layer. Open them on one thread,
+    /// or take turns (the tests do, see `tests/common`).
     pub validation: bool,
     /// Do not use VK_EXT_shader_atomic_float even where present (the compare-and-swap
     /// fallback runs instead; also with `PERSONA_NO_FLOAT_ATOMICS=1`).
