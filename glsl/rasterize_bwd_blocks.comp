@@ -12,6 +12,7 @@
 //! state instead of 32 (less of it spilled), for up to four times the subgroup sums.
 //! No barrier and no shared memory (llvmpipe runs a shader with barriers as coroutines, the
 //! per-pixel state then in memory). The deterministic mode takes `rasterize_bwd_wide`.
+//! BROADCAST as rasterize_fwd_texels': each entry's values from the lane that tested it.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -35,6 +36,9 @@ layout(constant_id = 0) const uint CHANNELS = 3u;
 layout(constant_id = 1) const uint GEOMETRY_CHANNELS = 16u;
 // Floats per texel of `feat_t` (Texels::features: 1, 3 or 4; the CPU layouts').
 layout(constant_id = 2) const uint FEAT_TEXEL = 1u;
+// Each entry's Gaussian, splat and features from the lane that tested it (subgroup
+// broadcasts) instead of fetched again, as rasterize_fwd_texels' BROADCAST.
+layout(constant_id = 3) const bool BROADCAST = false;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;
@@ -62,16 +66,20 @@ layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features, FEAT
 #define PIXEL_GRAD_ATOMICS
 #include "common/splat_pixel_grad.glsl"
 
-// List entry `pos` (Gaussian `g`) over this invocation's pixels, its sums added by `leader`.
-void entry_grad(uint pos, uint g, float cx, uint py0, bool leader) {
-    vec4 a = texelFetch(splat_t, int(2u * g));
-    vec4 b = texelFetch(splat_t, int(2u * g + 1u));
-    float feat[CHANNELS];
-    fetch_features(g, feat);
+// List entry `pos` (Gaussian `g`, splat `a`, `b`, features `feat`) over this invocation's
+// pixels, its sums added by `leader`.
+void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx, uint py0, bool leader) {
     [[unroll]] for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
     [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, vec2(cx, float(py0 + k) + 0.5), pos, a, b, feat);
     add_parts(g, leader);
+}
+
+// List entry `pos` (Gaussian `g`), its splat and features fetched.
+void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
+    float feat[CHANNELS];
+    fetch_features(g, feat);
+    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader);
 }
 
 void main() {
@@ -110,17 +118,29 @@ void main() {
             vec4 al = texelFetch(splat_t, int(2u * gl)), bl = texelFetch(splat_t, int(2u * gl + 1u));
             bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
-            while (m != 0u) {
-                uint j = j1 - 1u - uint(findLSB(m));
-                m &= m - 1u;
-                entry_grad(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+            if (BROADCAST) {
+                float featl[CHANNELS];
+                fetch_features(gl, featl);
+                while (m != 0u) {
+                    uint from = uint(findLSB(m));
+                    m &= m - 1u;
+                    float feat[CHANNELS];
+                    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = subgroupBroadcast(featl[c], from);
+                    entry_grad(j1 - 1u - from - start, subgroupBroadcast(gl, from), subgroupBroadcast(al, from), subgroupBroadcast(bl, from), feat, cx, py0, leader);
+                }
+            } else {
+                while (m != 0u) {
+                    uint j = j1 - 1u - uint(findLSB(m));
+                    m &= m - 1u;
+                    entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+                }
             }
             j1 -= n;
         }
     } else {
         for (uint j = stop; j > start; ) {
             j--;
-            entry_grad(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+            entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
         }
     }
 }

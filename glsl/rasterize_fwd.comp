@@ -11,7 +11,8 @@
 //! splat from texel buffers instead of shared memory, and the per-pixel work is branch-free
 //! (`bench splat`'s raster 411-425 -> 120-129 ms on lavapipe 22.3); it has no barrier and no
 //! shared memory, and culls by 8x8 block, the tests shared by a subgroup's lanes (see below):
-//! 239 -> 148 ms on a slower machine.
+//! 239 -> 148 ms on a slower machine. With BROADCAST (where broadcasts gather: Mesa 25, not
+//! 22.3) a blended entry's splat and features come from the lane that tested it.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -36,6 +37,9 @@ const uint CULL_MAX = 29999u;
 layout(constant_id = 0) const uint CHANNELS = 3u;
 // Floats per texel of `feat_t` (Texels::features: 1, 3 or 4; the CPU layouts').
 layout(constant_id = 1) const uint FEAT_TEXEL = 1u;
+// TEXELS: the blends take each entry's splat and features from the lane that tested it
+// (subgroup broadcasts) instead of fetching them again (see the culled walk).
+layout(constant_id = 2) const bool BROADCAST = false;
 
 layout(push_constant, scalar) uniform Push {
     FrameIn frame;             // Frame
@@ -104,9 +108,7 @@ uint evals;      // (pixel, entry) evaluations
 // takes it, so selects cost no more, and a per-entry atomic on a shared count of finished
 // pixels was a loop over the lanes. (A pixel that does not blend adds 0 times the features:
 // the same sums for finite features.)
-void blend_entry(uint j, uint start, uint g, vec4 a, vec4 b, float cx, uint py0) {
-    float feat[CHANNELS];
-    fetch_features(g, feat);
+void blend_entry(uint j, uint start, float feat[CHANNELS], vec4 a, vec4 b, float cx, uint py0) {
     float dx = a.x - cx;
     float px_term = -0.5 * a.z * dx * dx;
     evals += live;
@@ -187,19 +189,40 @@ void main() {
             vec4 al = load_splat(2u * gl), bl = load_splat(2u * gl + 1u);
             bool hit = gl_SubgroupInvocationID < step && j < end && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
-            while (m != 0u) {
-                rounds++;
-                uint jj = j0 + uint(findLSB(m));
-                m &= m - 1u;
-                uint g = load_gaussian(jj);
-                blend_entry(jj, start, g, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
+            if (BROADCAST) {
+                // Every lane fetches its own entry's features (one gather serves the subgroup),
+                // and each blend takes the tested lane's values: a broadcast at a lane index
+                // uniform in the subgroup (from the ballot) instead of four fetches of one
+                // address by every lane.
+                float featl[CHANNELS];
+                fetch_features(gl, featl);
+                while (m != 0u) {
+                    rounds++;
+                    uint lane = uint(findLSB(m));
+                    m &= m - 1u;
+                    float feat[CHANNELS];
+                    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = subgroupBroadcast(featl[c], lane);
+                    blend_entry(j0 + lane, start, feat, subgroupBroadcast(al, lane), subgroupBroadcast(bl, lane), cx, py0);
+                }
+            } else {
+                while (m != 0u) {
+                    rounds++;
+                    uint jj = j0 + uint(findLSB(m));
+                    m &= m - 1u;
+                    uint g = load_gaussian(jj);
+                    float feat[CHANNELS];
+                    fetch_features(g, feat);
+                    blend_entry(jj, start, feat, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
+                }
             }
         }
     } else {
         for (uint j = start; j < end && live > 0u; j++) {
             rounds++;
             uint g = load_gaussian(j);
-            blend_entry(j, start, g, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
+            float feat[CHANNELS];
+            fetch_features(g, feat);
+            blend_entry(j, start, feat, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
         }
     }
     atomicAdd(pc.stats.v[1], evals);

@@ -1,7 +1,7 @@
 //! Recording is separate from execution: a `Recorder` collects dispatches, fills and copies
 //! into one command buffer, with a barrier after each and optional GPU timestamps per named
 //! stage; `submit` runs it and waits.
-use super::{c_name, Buffer, Device, Shared, Texels};
+use super::{c_name, Buffer, Device, DeviceInfo, Shared, Texels};
 use crate::Result;
 use ash::vk;
 use persona_kernels::{Kernel, Push, Spec as _};
@@ -193,6 +193,11 @@ impl Recorder {
         } else {
             self.dispatch(push, items)
         }
+    }
+
+    /// What the device this recording is for can do (for kernels specialised by it).
+    pub fn info(&self) -> &DeviceInfo {
+        &self.shared.info
     }
 
     /// The device this recording is for (to allocate buffers a pass grows as it meets larger
