@@ -95,37 +95,61 @@ fn gpu_backward_matches_the_fixtures_in_the_gpu_layout() {
 
 #[test]
 fn gpu_backward_matches_the_cpu_on_random_scenes() {
+    // The twin's gradients first, once for both layouts (the test's longest part, and other
+    // tests use Vulkan meanwhile, in turns: `vulkan_turn`).
+    let cases = random_scenes();
     // Both layouts of rasterize_bwd (the CPU device's wide one, and the GPU's).
     for gpu_layouts in [false, true] {
         persona_tests::vulkan_turn();
         let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts, ..Default::default() }).unwrap();
-        random_scenes_match(&dev);
+        random_scenes_match(&dev, &cases);
         assert_clean(&dev);
     }
 }
 
-fn random_scenes_match(dev: &Device) {
-    let mut renderer = Renderer::new(dev).unwrap();
+/// A random scene, its settings and cotangents, and the twin's gradients.
+struct RandomCase {
+    g: persona_engine::Gaussians,
+    cam: persona_engine::Camera,
+    s: persona_engine::RenderSettings,
+    channels: usize,
+    rotated: bool,
+    gf: Vec<f32>,
+    ga: Vec<f32>,
+    gd: Vec<f32>,
+    want: Gradients,
+    groups: Vec<usize>,
+}
+
+fn random_scenes() -> Vec<RandomCase> {
     let mut rng = Rng::new(99);
-    let mut case = 0;
+    let mut cases = Vec::new();
     for channels in [1usize, 3, 16] {
         for rotated in [false, true] {
             let kind = SceneKind { n: 300, channels, width: 72, height: 56, edge_cases: true, rotated };
             let (g, cam) = random_scene(&mut rng, kind);
-            let s = settings(case, channels, &mut rng);
-            case += 1;
+            let s = settings(cases.len(), channels, &mut rng);
             let px = (cam.width * cam.height) as usize;
             let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
             let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-            let gpu = GpuGaussians::upload(dev, &g).unwrap();
-            let fwd = renderer.render(&gpu, &cam, &s, false).unwrap();
-            let cot = Cotangents::upload(dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
             let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
             let groups = tie_groups(&g);
-            let layout = if dev.info().cpu_layouts { "cpu" } else { "gpu" };
-            backward_matches(dev, &renderer, &fwd, &gpu, &cot, &want, &groups, &format!("{layout} layout, case {case} C={channels} rotated={rotated}"));
+            cases.push(RandomCase { g, cam, s, channels, rotated, gf, ga, gd, want, groups });
         }
+    }
+    cases
+}
+
+fn random_scenes_match(dev: &Device, cases: &[RandomCase]) {
+    let mut renderer = Renderer::new(dev).unwrap();
+    for (i, c) in cases.iter().enumerate() {
+        let gpu = GpuGaussians::upload(dev, &c.g).unwrap();
+        let fwd = renderer.render(&gpu, &c.cam, &c.s, false).unwrap();
+        let cot = Cotangents::upload(dev, c.cam.width, c.cam.height, c.channels as u32, &c.gf, &c.ga, &c.gd).unwrap();
+        let layout = if dev.info().cpu_layouts { "cpu" } else { "gpu" };
+        let what = format!("{layout} layout, case {} C={} rotated={}", i + 1, c.channels, c.rotated);
+        backward_matches(dev, &renderer, &fwd, &gpu, &cot, &c.want, &c.groups, &what);
     }
 }
 

@@ -71,12 +71,20 @@ fn random_pair(rng: &mut Rng, h: u32, w: u32) -> (Vec<f64>, Vec<f64>) {
 /// widths that leave partial row segments and tiles, layers narrower than a workgroup's lanes.
 #[test]
 fn gpu_matches_the_cpu_twin_at_sizes_off_the_tile_grid() {
-    let dev = device();
+    // The twin's cases first (f64 convolutions, the test's longest part): other tests use
+    // Vulkan meanwhile, which they do in turns (`vulkan_turn`).
     let mut rng = Rng::new(11);
-    for (net, h, w) in [(LpipsNet::Vgg, 37, 53), (LpipsNet::Alex, 47, 63), (LpipsNet::Vgg, 16, 16), (LpipsNet::Vgg, 21, 70)] {
-        let wt = LpipsWeights::random(net, 5);
-        let (a, b) = random_pair(&mut rng, h, w);
-        let (v_cpu, g_cpu) = lpips(&wt.to_cpu(), &a, &b, h, w);
+    let cases: Vec<_> = [(LpipsNet::Vgg, 37, 53), (LpipsNet::Alex, 47, 63), (LpipsNet::Vgg, 16, 16), (LpipsNet::Vgg, 21, 70)]
+        .into_iter()
+        .map(|(net, h, w)| {
+            let wt = LpipsWeights::random(net, 5);
+            let (a, b) = random_pair(&mut rng, h, w);
+            let (v_cpu, g_cpu) = lpips(&wt.to_cpu(), &a, &b, h, w);
+            (net, h, w, wt, a, b, v_cpu, g_cpu)
+        })
+        .collect();
+    let dev = device();
+    for (net, h, w, wt, a, b, v_cpu, g_cpu) in cases {
         assert!(v_cpu > 1e-3, "{net:?}: a distance of {v_cpu} tests nothing");
         for rows in [false, true] {
             let (v_gpu, g_gpu) = gpu_with(Lpips::new(&dev, &wt, w, h).unwrap().with_row_kernel(rows), &dev, &a, &b, h, w);
