@@ -128,6 +128,13 @@ void blend_entry(uint j, uint start, float feat[CHANNELS], vec4 a, vec4 b, float
         last[k] = blend ? j - start + 1u : last[k];
     }
 }
+
+// Blends list entry `j` (Gaussian `g`), its splat and features fetched.
+void blend_entry_fetched(uint j, uint start, uint g, float cx, uint py0) {
+    float feat[CHANNELS];
+    fetch_features(g, feat);
+    blend_entry(j, start, feat, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
+}
 #endif
 
 void main() {
@@ -209,20 +216,14 @@ void main() {
                     rounds++;
                     uint jj = j0 + uint(findLSB(m));
                     m &= m - 1u;
-                    uint g = load_gaussian(jj);
-                    float feat[CHANNELS];
-                    fetch_features(g, feat);
-                    blend_entry(jj, start, feat, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
+                    blend_entry_fetched(jj, start, load_gaussian(jj), cx, py0);
                 }
             }
         }
     } else {
         for (uint j = start; j < end && live > 0u; j++) {
             rounds++;
-            uint g = load_gaussian(j);
-            float feat[CHANNELS];
-            fetch_features(g, feat);
-            blend_entry(j, start, feat, load_splat(2u * g), load_splat(2u * g + 1u), cx, py0);
+            blend_entry_fetched(j, start, load_gaussian(j), cx, py0);
         }
     }
     atomicAdd(pc.stats.v[1], evals);

@@ -98,9 +98,9 @@ fn gpu_backward_matches_the_cpu_on_random_scenes() {
     // The twin's gradients first, once for both layouts (the test's longest part, and other
     // tests use Vulkan meanwhile, in turns: `vulkan_turn`).
     let cases = random_scenes();
+    persona_tests::vulkan_turn();
     // Both layouts of rasterize_bwd (the CPU device's wide one, and the GPU's).
     for gpu_layouts in [false, true] {
-        persona_tests::vulkan_turn();
         let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts, ..Default::default() }).unwrap();
         random_scenes_match(&dev, &cases);
         assert_clean(&dev);

@@ -1,7 +1,7 @@
 //! Recording is separate from execution: a `Recorder` collects dispatches, fills and copies
 //! into one command buffer, with a barrier after each and optional GPU timestamps per named
 //! stage; `submit` runs it and waits.
-use super::{c_name, Buffer, Device, DeviceInfo, Shared, Texels};
+use super::{c_name, Buffer, Device, Shared, Texels};
 use crate::Result;
 use ash::vk;
 use persona_kernels::{Kernel, Push, Spec as _};
@@ -184,6 +184,13 @@ impl Recorder {
         self.shared.info.lane_loops && self.texel_layout(buffers)
     }
 
+    /// Whether a kernel may take values from another lane by subgroup broadcast rather than
+    /// fetch them again: where the driver gathers for a broadcast (not `DeviceInfo::lane_loops`,
+    /// whose broadcasts are loops over the lanes too; the CPU rasterizers' BROADCAST).
+    pub fn broadcasts_gather(&self) -> bool {
+        !self.shared.info.lane_loops && self.shared.info.subgroup_broadcast
+    }
+
     /// `kernel` (the `_texels` variant of `push`'s kernel) reading `texels` where `lane_texels`
     /// holds for their buffers, else `push`'s own kernel with its storage loads.
     pub fn dispatch_lane_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
@@ -193,11 +200,6 @@ impl Recorder {
         } else {
             self.dispatch(push, items)
         }
-    }
-
-    /// What the device this recording is for can do (for kernels specialised by it).
-    pub fn info(&self) -> &DeviceInfo {
-        &self.shared.info
     }
 
     /// The device this recording is for (to allocate buffers a pass grows as it meets larger

@@ -148,8 +148,7 @@ impl Renderer {
             let p = &push;
             let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
             // Broadcasts where they gather, as the forward's.
-            let broadcast = !rec.info().lane_loops && rec.info().subgroup_broadcast;
-            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast };
+            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather() };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
             rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;
