@@ -5,6 +5,9 @@
 //! sort carries each intersection's emission index, which keeps a Gaussian's intersections
 //! findable (contiguous in emission order) for the deterministic backward.
 //! Intersections past the capacity are not written; the frame reports the overflow.
+//! TEXELS (`emit_isects_texels`, where a CPU driver's storage loads loop over the lanes) reads
+//! the inputs as texels.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 
@@ -20,13 +23,26 @@ layout(push_constant, scalar) uniform Push {
     U32Buf gaussian_from_emit;  // out [capacity] u32
 } pc;
 
+#ifdef TEXELS
+layout(set = 0, binding = 0) uniform utextureBuffer gaussian_from_rank_t;  // [N] u32
+layout(set = 0, binding = 1) uniform utextureBuffer isect_offsets_t;       // [N] u32
+layout(set = 0, binding = 2) uniform utextureBuffer tile_rect_t;           // [N] uvec4
+uint gaussian_at(uint r) { return texelFetch(gaussian_from_rank_t, int(r)).x; }
+uint offset_at(uint r) { return texelFetch(isect_offsets_t, int(r)).x; }
+uvec4 rect_of(uint g) { return texelFetch(tile_rect_t, int(g)); }
+#else
+uint gaussian_at(uint r) { return pc.gaussian_from_rank.v[r]; }
+uint offset_at(uint r) { return pc.isect_offsets.v[r]; }
+uvec4 rect_of(uint g) { return pc.tile_rect.v[g]; }
+#endif
+
 void main() {
     uint r = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     Frame f = pc.frame.f;
     if (r >= f.n_gaussians) return;
-    uint g = pc.gaussian_from_rank.v[r];
-    uvec4 rect = pc.tile_rect.v[g];
-    uint at = pc.isect_offsets.v[r];
+    uint g = gaussian_at(r);
+    uvec4 rect = rect_of(g);
+    uint at = offset_at(r);
     for (uint ty = rect.y; ty < rect.w; ty++) {
         for (uint tx = rect.x; tx < rect.z; tx++) {
             if (at >= f.isect_capacity) return;

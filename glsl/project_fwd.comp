@@ -3,6 +3,9 @@
 //! Jacobian with the 1.3-field-of-view clamp, the optional 3D filter and the 2D filter (with or
 //! without Mip-Splatting compensation), and writes the screen-space splat, the tight box of tiles
 //! it touches, its tile count and its depth sort key. Culled Gaussians get zero tiles.
+//! TEXELS (`project_fwd_texels`, where a CPU driver's storage loads loop over the lanes) reads
+//! the inputs as texels.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 #include "common/project.glsl"
@@ -21,13 +24,32 @@ layout(push_constant, scalar) uniform Push {
     U32Buf depth_vals;    // out [N] u32: Gaussian index
 } pc;
 
+// TEXELS: floats per texel of `means_t`, 3 (one R32G32B32 texel a mean, where the device has
+// them) or 1.
+layout(constant_id = 0) const uint MEAN_TEXEL = 1u;
+
+#ifdef TEXELS
+layout(set = 0, binding = 0) uniform textureBuffer means_t;      // [N,3] f32
+layout(set = 0, binding = 1) uniform textureBuffer sigmas_t;     // [N] f32
+layout(set = 0, binding = 2) uniform textureBuffer opacities_t;  // [N] f32
+vec3 load_mean(uint i) {
+    if (MEAN_TEXEL == 3u) return texelFetch(means_t, int(i)).xyz;
+    return vec3(texelFetch(means_t, int(3u * i)).x, texelFetch(means_t, int(3u * i + 1u)).x, texelFetch(means_t, int(3u * i + 2u)).x);
+}
+float load_sigma(uint i) { return texelFetch(sigmas_t, int(i)).x; }
+float load_opacity(uint i) { return texelFetch(opacities_t, int(i)).x; }
+#else
+vec3 load_mean(uint i) { return vec3(pc.means.v[3u * i], pc.means.v[3u * i + 1u], pc.means.v[3u * i + 2u]); }
+float load_sigma(uint i) { return pc.sigmas.v[i]; }
+float load_opacity(uint i) { return pc.opacities.v[i]; }
+#endif
+
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     Frame f = pc.frame.f;
     if (i >= f.n_gaussians) return;
 
-    vec3 mean = vec3(pc.means.v[3u * i], pc.means.v[3u * i + 1u], pc.means.v[3u * i + 2u]);
-    Splat s = project_splat(f, mean, pc.sigmas.v[i], pc.opacities.v[i]);
+    Splat s = project_splat(f, load_mean(i), load_sigma(i), load_opacity(i));
 
     pc.depth_vals.v[i] = i;
     if (!s.visible) {

@@ -6,7 +6,7 @@ use super::sort::{RadixSort, Scan};
 use crate::device::{Buffer, Device, Recorder, StageTimes, Texels};
 use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
-use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, RasterizeFwdPush, TileRangesPush, TILE};
+use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, ProjectFwdSpec, RasterizeFwdPush, TileRangesPush, TILE};
 
 /// Longest tile walk a CPU Vulkan device (lavapipe) renders correctly: llvmpipe ends an
 /// invocation's loops after 65,535 iterations in all. The forward reports the larger of its
@@ -427,7 +427,16 @@ impl Renderer {
             depth_keys: pg.depth_keys.gpu(),
             depth_vals: pg.depth_vals.gpu(),
         };
-        rec.dispatch(&project, n)?;
+        // Texels where the driver's storage loads loop over the lanes (Mesa 22.3); the means,
+        // [N,3], as three-channel features are (a vec3 texel each where the device has them).
+        let means = Texels::features(&g.means, 3);
+        if rec.lane_texels(&[&g.means, &g.sigmas, &g.opacities]) {
+            let spec = ProjectFwdSpec { mean_texel: means.floats_per_texel() };
+            let texels = [means, Texels::floats(&g.sigmas), Texels::floats(&g.opacities)];
+            rec.dispatch_texels(&persona_kernels::PROJECT_FWD_TEXELS, &project, &spec, &texels, n)?;
+        } else {
+            rec.dispatch(&project, n)?;
+        }
 
         rec.stage("sort_depth");
         let by_depth = pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?;
@@ -441,7 +450,8 @@ impl Renderer {
             n: g.n,
             _pad: 0,
         };
-        rec.dispatch(&gather, n)?;
+        let texels = [Texels::u32s(&pg.tile_counts), Texels::u32s(gaussian_from_rank)];
+        rec.dispatch_lane_texels(&persona_kernels::GATHER_COUNTS_TEXELS, &gather, &texels, n)?;
         pg.offsets_scan.record(rec, &pg.counts_by_rank)?;
 
         rec.stage("emit_isects");
@@ -454,7 +464,8 @@ impl Renderer {
             emit_from_isect: pi.emit_from_isect.gpu(),
             gaussian_from_emit: pi.gaussian_from_emit.gpu(),
         };
-        rec.dispatch(&emit, n)?;
+        let texels = [Texels::u32s(gaussian_from_rank), Texels::u32s(&pg.counts_by_rank), Texels::uvec4s(&pg.tile_rect)];
+        rec.dispatch_lane_texels(&persona_kernels::EMIT_ISECTS_TEXELS, &emit, &texels, n)?;
 
         rec.stage("sort_tiles");
         let tiles = cam.width.div_ceil(TILE) * cam.height.div_ceil(TILE);
@@ -469,14 +480,20 @@ impl Renderer {
             state: by_tile.state.gpu(),
             gaussian_from_isect: pi.gaussian_from_isect.gpu(),
         };
-        rec.dispatch_indirect(&gather, &by_tile.state, 8)?;
-        rec.fill(&pp.tile_ranges, 0);
         let ranges = TileRangesPush {
             isect_tiles: sorted_tiles.gpu(),
             state: by_tile.state.gpu(),
             tile_ranges: pp.tile_ranges.gpu(),
         };
-        rec.dispatch_indirect(&ranges, &by_tile.state, 8)?;
+        rec.fill(&pp.tile_ranges, 0);
+        if rec.lane_texels(&[&by_tile.vals, &pi.gaussian_from_emit, sorted_tiles]) {
+            let texels = [Texels::u32s(&by_tile.vals), Texels::u32s(&pi.gaussian_from_emit)];
+            rec.dispatch_indirect_texels(&persona_kernels::ISECT_GAUSSIANS_TEXELS, &gather, &Default::default(), &texels, &by_tile.state, 8)?;
+            rec.dispatch_indirect_texels(&persona_kernels::TILE_RANGES_TEXELS, &ranges, &Default::default(), &[Texels::u32s(sorted_tiles)], &by_tile.state, 8)?;
+        } else {
+            rec.dispatch_indirect(&gather, &by_tile.state, 8)?;
+            rec.dispatch_indirect(&ranges, &by_tile.state, 8)?;
+        }
 
         rec.stage("rasterize_fwd");
         rec.fill(&pp.longest, 0);
