@@ -5,7 +5,11 @@
 //! once per lane: eleven loads per output before, 1.3 now; runs of 8, 16 and 32 took 444, 366
 //! and 337 ms of the avatar step's blurs), and the taps are summed in the same order as one
 //! pixel per invocation did (out-of-image taps add an exact zero), so the result is the same
-//! bits.
+//! bits. Outputs are stored two at a time where the width is even (one 64-bit store: llvmpipe
+//! 22.3 stores per lane and component, and the stores were most of the blurs): along x two
+//! neighbours of the run, along y an invocation takes two neighbouring columns. Measured in one
+//! recording on lavapipe 22.3: the x passes of a train step 63-80 -> 31-36 ms, the y passes
+//! 63 -> 23 ms (runs of 8 and 16 rows took 32 and 26).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -40,30 +44,61 @@ const float WINDOW[11] = float[](1.028380084e-03, 7.598758135e-03, 3.600077213e-
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     bool along_x = pc.axis == 0u;
+    // Pairs of floats at even addresses: a plane's size, its rows' starts and RUN are even
+    // with the width.
+    bool pairs = (pc.width & 1u) == 0u;
     uint len = along_x ? pc.width : pc.height;        // pixels along the axis
-    uint lines = along_x ? pc.height : pc.width;      // lines across it
+    uint cols = !along_x && pairs ? 2u : 1u;          // columns an invocation takes along y
+    uint lines = along_x ? pc.height : pc.width / cols;   // (pairs of) lines across the axis
     uint runs = (len + RUN - 1u) / RUN;
     if (i >= pc.planes * lines * runs) return;
     // Along y, neighbouring invocations take neighbouring columns (the same rows of memory).
     uint pl = i / (lines * runs), rest = i % (lines * runs);
-    uint line = along_x ? rest / runs : rest % lines;
+    uint line = along_x ? rest / runs : (rest % lines) * cols;
     uint r = along_x ? rest % runs : rest / lines;
     uint base = pl * pc.width * pc.height + (along_x ? line * pc.width : line);
     uint step = along_x ? 1u : pc.width;
     int first = int(r * RUN) - 5;
 
-    float v[RUN + 10u];
-    [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
-        int at = first + int(t);
-        bool inside = at >= 0 && at < int(len);
-        float s = load_src(base + uint(clamp(at, 0, int(len) - 1)) * step);
-        v[t] = inside ? s : 0.0;
-    }
-    [[unroll]] for (uint o = 0u; o < RUN; o++) {
-        uint at = r * RUN + o;
-        if (at >= len) break;
-        float s = 0.0;
-        [[unroll]] for (uint t = 0u; t < 11u; t++) s += WINDOW[t] * v[o + t];
-        pc.dst.v[base + at * step] = s;
+    if (cols == 1u) {
+        float v[RUN + 10u];
+        [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
+            int at = first + int(t);
+            bool inside = at >= 0 && at < int(len);
+            float s = load_src(base + uint(clamp(at, 0, int(len) - 1)) * step);
+            v[t] = inside ? s : 0.0;
+        }
+        [[unroll]] for (uint o = 0u; o < RUN; o += 2u) {
+            uint at = r * RUN + o;
+            if (at >= len) break;
+            float s0 = 0.0, s1 = 0.0;
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s0 += WINDOW[t] * v[o + t];
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s1 += WINDOW[t] * v[o + 1u + t];
+            if (along_x && pairs) {
+                store_pair(uint64_t(pc.dst), base + at, vec2(s0, s1));
+            } else {
+                pc.dst.v[base + at * step] = s0;
+                if (at + 1u < len) pc.dst.v[base + (at + 1u) * step] = s1;
+            }
+        }
+    } else {
+        // Columns `line` and `line + 1`; each row's two outputs stored as a pair.
+        float v[RUN + 10u], u[RUN + 10u];
+        [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
+            int at = first + int(t);
+            bool inside = at >= 0 && at < int(len);
+            uint src = base + uint(clamp(at, 0, int(len) - 1)) * step;
+            float s = load_src(src), s2 = load_src(src + 1u);
+            v[t] = inside ? s : 0.0;
+            u[t] = inside ? s2 : 0.0;
+        }
+        [[unroll]] for (uint o = 0u; o < RUN; o++) {
+            uint at = r * RUN + o;
+            if (at >= len) break;
+            float s0 = 0.0, s1 = 0.0;
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s0 += WINDOW[t] * v[o + t];
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s1 += WINDOW[t] * u[o + t];
+            store_pair(uint64_t(pc.dst), base + at * step, vec2(s0, s1));
+        }
     }
 }

@@ -282,12 +282,13 @@ impl Loss {
 
     /// Blurs `planes` planes of `self.planes` in place (through `self.blurred`).
     fn blur(&self, rec: &mut Recorder, planes: u32) -> Result<()> {
-        // One invocation per run of `RUN` pixels along the axis (blur.comp).
+        // One invocation per run of `RUN` pixels along the axis, along y of two columns where
+        // the width is even (blur.comp).
         let (w, h, p) = (self.width as u64, self.height as u64, planes as u64);
         let along_x = BlurPush { src: self.planes.gpu(), dst: self.blurred.gpu(), planes, width: self.width, height: self.height, axis: 0 };
         let along_y = BlurPush { src: self.blurred.gpu(), dst: self.planes.gpu(), planes, width: self.width, height: self.height, axis: 1 };
         let texels = rec.texel_layout(&[&self.planes, &self.blurred]);
-        for (push, src, items) in [(along_x, &self.planes, p * h * w.div_ceil(k::consts::blur::RUN as u64)), (along_y, &self.blurred, p * w * h.div_ceil(k::consts::blur::RUN as u64))] {
+        for (push, src, items) in [(along_x, &self.planes, p * h * w.div_ceil(k::consts::blur::RUN as u64)), (along_y, &self.blurred, p * (if w % 2 == 0 { w / 2 } else { w }) * h.div_ceil(k::consts::blur::RUN as u64))] {
             if texels {
                 rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)?;
             } else {
