@@ -1,11 +1,16 @@
 #version 460
-//! ssim_grad: one invocation takes one (pixel, channel): d SSIM / d x from the blurred partial
-//! derivatives, scaled by the term's weight and added to the image's cotangent.
+//! ssim_grad: one invocation takes elements 2 j and 2 j + 1 in (pixel, channel) order: d SSIM /
+//! d x from the blurred partial derivatives, scaled by the term's weight and added to the
+//! image's cotangent. Where the two are neighbours in the cotangent at an even address (the
+//! view takes every channel of the image, an even number of elements, an even first channel)
+//! the cotangent's two values are read and written as one 64-bit value each (llvmpipe 22.3
+//! loads and stores per lane and component).
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
 layout(local_size_x = 256) in;
+const uint ITEMS_PER_GROUP = 512u;   // (pixel, channel) elements, two an invocation
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32
@@ -32,14 +37,34 @@ float target_at(uint i) { return pc.target.v[i]; }
 float partial_at(uint at) { return pc.partials.v[at]; }
 #endif
 
-void main() {
-    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+// The scaled gradient of element i = p K + k, and its place in the cotangent.
+float element(uint i, out uint at) {
     uint K = pc.view.channels, P = pc.view.pixels;
-    if (i >= P * K) return;
     uint p = i / K, k = i % K;
-    uint at = p * pc.view.stride + pc.view.offset + k;
+    at = p * pc.view.stride + pc.view.offset + k;
     float x = image_at(at), y = target_at(i);
     uint o = k * 3u * P + p;
     float g = partial_at(o) + 2.0 * x * partial_at(o + P) + y * partial_at(o + 2u * P);
-    pc.v_image.v[at] += pc.grad_scale * g;
+    return pc.grad_scale * g;
+}
+
+void main() {
+    uint j = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    uint K = pc.view.channels, n = pc.view.pixels * K;
+    uint i = 2u * j;
+    if (i >= n) return;
+    uint at0, at1;
+    float g0 = element(i, at0);
+    bool pairs = pc.view.stride == K && (n & 1u) == 0u && (pc.view.offset & 1u) == 0u;
+    if (pairs) {
+        float g1 = element(i + 1u, at1);
+        uint64_t a = uint64_t(pc.v_image);
+        store_pair(a, at0, load_pair(a, at0) + vec2(g0, g1));
+        return;
+    }
+    pc.v_image.v[at0] += g0;
+    if (i + 1u < n) {
+        float g1 = element(i + 1u, at1);
+        pc.v_image.v[at1] += g1;
+    }
 }
