@@ -1,12 +1,15 @@
 #version 460
 //! l1_loss: one invocation takes one (pixel, channel) of a rendered image: its weighted, masked
 //! absolute error against the target (or squared error, for L2 terms and PSNR) kept for the
-//! reduction, and the gradient of the term, added to the image's cotangent.
+//! reduction, and the gradient of the term, added to the image's cotangent. Two elements an
+//! invocation, stored (and the cotangent read) as 64-bit pairs where the layout allows
+//! (llvmpipe 22.3 loads and stores per lane and component).
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
 layout(local_size_x = 256) in;
+const uint ITEMS_PER_GROUP = 512u;   // (pixel, channel) elements, two an invocation
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 rendered
@@ -40,21 +43,51 @@ float weight_at(uint p) { return pc.weight.v[p]; }
 float mask_at(uint p) { return pc.mask.v[p]; }
 #endif
 
-void main() {
-    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+// Element i = p K + k: its term, its gradient, and its place in the cotangent.
+void element(uint i, out float term, out float grad, out uint at) {
     uint K = pc.view.channels;
-    if (i >= pc.view.pixels * K) return;
     uint p = i / K, k = i % K;
-    uint at = p * pc.view.stride + pc.view.offset + k;
+    at = p * pc.view.stride + pc.view.offset + k;
     float s = 1.0;
     if (uint64_t(pc.weight) != 0ul) s *= weight_at(p);
     if (uint64_t(pc.mask) != 0ul) s *= mask_at(p);
     float d = image_at(at) - target_at(i);
     if (pc.squared != 0u) {
-        pc.terms.v[i] = s * d * d;
-        pc.v_image.v[at] += pc.grad_scale * s * 2.0 * d;
+        term = s * d * d;
+        grad = pc.grad_scale * s * 2.0 * d;
     } else {
-        pc.terms.v[i] = s * abs(d);
-        pc.v_image.v[at] += pc.grad_scale * s * sign(d);
+        term = s * abs(d);
+        grad = pc.grad_scale * s * sign(d);
+    }
+}
+
+void main() {
+    uint j = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    uint K = pc.view.channels, n = pc.view.pixels * K;
+    uint i = 2u * j;
+    if (i >= n) return;
+    float t0, g0, t1, g1;
+    uint at0, at1;
+    element(i, t0, g0, at0);
+    if ((n & 1u) == 0u) {
+        element(i + 1u, t1, g1, at1);
+        store_pair(uint64_t(pc.terms), i, vec2(t0, t1));
+        // The cotangent's two values are neighbours at an even address when the view takes
+        // every channel of the image from an even first one.
+        if (pc.view.stride == K && (pc.view.offset & 1u) == 0u) {
+            uint64_t a = uint64_t(pc.v_image);
+            store_pair(a, at0, load_pair(a, at0) + vec2(g0, g1));
+        } else {
+            pc.v_image.v[at0] += g0;
+            pc.v_image.v[at1] += g1;
+        }
+        return;
+    }
+    pc.terms.v[i] = t0;
+    pc.v_image.v[at0] += g0;
+    if (i + 1u < n) {
+        element(i + 1u, t1, g1, at1);
+        pc.terms.v[i + 1u] = t1;
+        pc.v_image.v[at1] += g1;
     }
 }
