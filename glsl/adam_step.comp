@@ -1,5 +1,6 @@
 #version 460
-//! adam_step: one invocation updates one parameter with Adam (bias-corrected moments). A
+//! adam_step: one invocation updates two neighbouring parameters with Adam (bias-corrected
+//! moments), their values stored in pairs where both move. A
 //! non-finite gradient leaves its parameter and moments untouched and is counted, so NaN never
 //! spreads into the parameters and the host can name the tensor after the step. With a guard,
 //! nothing moves when the guard's flag is set (a frame whose intersections overflowed: the
@@ -9,6 +10,7 @@
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+const uint ITEMS_PER_GROUP = 512u;   // parameters, two an invocation
 
 layout(push_constant, scalar) uniform Push {
     F32Buf param;     // [n] f32, updated in place
@@ -47,18 +49,41 @@ float m_at(uint i) { return pc.m.v[i]; }
 float v_at(uint i) { return pc.v.v[i]; }
 #endif
 
-void main() {
-    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    if (i >= pc.n) return;
-    if (uint64_t(pc.guard) != 0ul && pc.guard.v[6] != 0u) return;
+// The new moments and value of parameter i, or false where its gradient is not finite (then
+// counted, and nothing of it moves).
+bool update(uint i, out float m, out float v, out float p) {
     float g = grad_at(i);
     if (isnan(g) || isinf(g)) {
         atomicAdd(pc.bad.v[0], 1u);
-        return;
+        return false;
     }
-    float m = pc.beta1 * m_at(i) + (1.0 - pc.beta1) * g;
-    float v = pc.beta2 * v_at(i) + (1.0 - pc.beta2) * g * g;
+    m = pc.beta1 * m_at(i) + (1.0 - pc.beta1) * g;
+    v = pc.beta2 * v_at(i) + (1.0 - pc.beta2) * g * g;
+    p = param_at(i) - pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
+    return true;
+}
+
+void store(uint i, float m, float v, float p) {
     pc.m.v[i] = m;
     pc.v.v[i] = v;
-    pc.param.v[i] = param_at(i) - pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
+    pc.param.v[i] = p;
+}
+
+void main() {
+    uint i = 2u * (flat_workgroup() * 256u + gl_LocalInvocationID.x);
+    if (i >= pc.n) return;
+    if (uint64_t(pc.guard) != 0ul && pc.guard.v[6] != 0u) return;
+    float m0, v0, p0, m1, v1, p1;
+    bool ok0 = update(i, m0, v0, p0);
+    bool ok1 = i + 1u < pc.n && update(i + 1u, m1, v1, p1);
+    if (ok0 && ok1) {
+        // Both moved: each buffer's two values as one 64-bit store (llvmpipe 22.3 stores per
+        // lane and component).
+        store_pair(uint64_t(pc.m), i, vec2(m0, m1));
+        store_pair(uint64_t(pc.v), i, vec2(v0, v1));
+        store_pair(uint64_t(pc.param), i, vec2(p0, p1));
+        return;
+    }
+    if (ok0) store(i, m0, v0, p0);
+    if (ok1) store(i + 1u, m1, v1, p1);
 }
