@@ -18,6 +18,10 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+// TEXELS: floats per texel of `positions_t`, 3 (one R32G32B32 texel a vertex, where the device
+// has them: a third of the fetches) or 1.
+layout(constant_id = 0) const uint POS_TEXEL = 1u;
+
 #ifdef TEXELS
 // The `_texels` variant (a CPU device's layout): the mesh read as texels (one gather for eight
 // lanes on lavapipe 22.3, where a storage load loops over the lanes).
@@ -25,7 +29,10 @@ layout(set = 0, binding = 0) uniform textureBuffer positions_t;  // [N,3] f32
 layout(set = 0, binding = 1) uniform utextureBuffer faces_t;     // [F,3] u32
 layout(set = 0, binding = 2) uniform utextureBuffer adj_t;       // [N+1] u32 offsets
 layout(set = 0, binding = 3) uniform utextureBuffer adj_faces_t; // [sum of degrees] u32
-vec3 pos(uint i) { return vec3(texelFetch(positions_t, int(3u * i)).x, texelFetch(positions_t, int(3u * i + 1u)).x, texelFetch(positions_t, int(3u * i + 2u)).x); }
+vec3 pos(uint i) {
+    if (POS_TEXEL == 3u) return texelFetch(positions_t, int(i)).xyz;
+    return vec3(texelFetch(positions_t, int(3u * i)).x, texelFetch(positions_t, int(3u * i + 1u)).x, texelFetch(positions_t, int(3u * i + 2u)).x);
+}
 uint face_vertex(uint at) { return texelFetch(faces_t, int(at)).x; }
 uint adj_offset(uint i) { return texelFetch(adj_t, int(i)).x; }
 uint adj_face(uint k) { return texelFetch(adj_faces_t, int(k)).x; }

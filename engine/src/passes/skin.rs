@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush, NormalsFwdSpec};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -211,8 +211,16 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        let texels = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
-        rec.dispatch_lane_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &texels, self.n as u64)
+        // The positions, [N,3], as three-channel features are: a vec3 texel each where the device
+        // has them.
+        let pos = Texels::features(positions, 3);
+        let spec = NormalsFwdSpec { pos_texel: pos.floats_per_texel() };
+        let texels = [pos, Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
+        if rec.lane_texels(&[positions, &self.faces, &self.adj_offsets, &self.adj_faces]) {
+            rec.dispatch_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, self.n as u64)
+        } else {
+            rec.dispatch(&push, self.n as u64)
+        }
     }
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
