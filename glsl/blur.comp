@@ -8,8 +8,10 @@
 //! bits. Outputs are stored two at a time where the width is even (one 64-bit store: llvmpipe
 //! 22.3 stores per lane and component, and the stores were most of the blurs): along x two
 //! neighbours of the run, along y an invocation takes two neighbouring columns. Measured in one
-//! recording on lavapipe 22.3: the x passes of a train step 63-80 -> 31-36 ms, the y passes
-//! 63 -> 23 ms (runs of 8 and 16 rows took 32 and 26).
+//! recording on lavapipe 22.3, the old kernel run before and after the new one (a kernel that
+//! runs second finds its input in cache: that doubled the first reading): a train step's x
+//! passes about 15% faster, its y passes 47% (two-column runs of 8 and 16 rows were slower
+//! than 32).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
