@@ -194,11 +194,16 @@ impl Recorder {
     /// `kernel` (the `_texels` variant of `push`'s kernel) reading `texels` where `lane_texels`
     /// holds for their buffers, else `push`'s own kernel with its storage loads.
     pub fn dispatch_lane_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
+        self.dispatch_lane_texels_spec(kernel, push, &Default::default(), texels, items)
+    }
+
+    /// `dispatch_lane_texels` with specialization constants (both kernels take them).
+    pub fn dispatch_lane_texels_spec<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
         let buffers: Vec<&Buffer> = texels.iter().map(|t| t.buffer).collect();
         if self.lane_texels(&buffers) {
-            self.dispatch_texels(kernel, push, &Default::default(), texels, items)
+            self.dispatch_texels(kernel, push, spec, texels, items)
         } else {
-            self.dispatch(push, items)
+            self.dispatch_spec(push, spec, items)
         }
     }
 

@@ -430,13 +430,9 @@ impl Renderer {
         // Texels where the driver's storage loads loop over the lanes (Mesa 22.3); the means,
         // [N,3], as three-channel features are (a vec3 texel each where the device has them).
         let means = Texels::features(&g.means, 3);
-        if rec.lane_texels(&[&g.means, &g.sigmas, &g.opacities]) {
-            let spec = ProjectFwdSpec { mean_texel: means.floats_per_texel() };
-            let texels = [means, Texels::floats(&g.sigmas), Texels::floats(&g.opacities)];
-            rec.dispatch_texels(&persona_kernels::PROJECT_FWD_TEXELS, &project, &spec, &texels, n)?;
-        } else {
-            rec.dispatch(&project, n)?;
-        }
+        let spec = ProjectFwdSpec { mean_texel: means.floats_per_texel() };
+        let texels = [means, Texels::floats(&g.sigmas), Texels::floats(&g.opacities)];
+        rec.dispatch_lane_texels_spec(&persona_kernels::PROJECT_FWD_TEXELS, &project, &spec, &texels, n)?;
 
         rec.stage("sort_depth");
         let by_depth = pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?;

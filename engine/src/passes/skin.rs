@@ -216,11 +216,7 @@ impl GpuAvatar {
         let pos = Texels::features(positions, 3);
         let spec = NormalsFwdSpec { pos_texel: pos.floats_per_texel() };
         let texels = [pos, Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
-        if rec.lane_texels(&[positions, &self.faces, &self.adj_offsets, &self.adj_faces]) {
-            rec.dispatch_texels(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, self.n as u64)
-        } else {
-            rec.dispatch(&push, self.n as u64)
-        }
+        rec.dispatch_lane_texels_spec(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, self.n as u64)
     }
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
