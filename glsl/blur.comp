@@ -15,6 +15,7 @@
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
+#include "common/ssim.glsl"
 
 layout(local_size_x = 256) in;
 
@@ -38,10 +39,6 @@ float load_src(uint at) { return texelFetch(src_t, int(at)).x; }
 #else
 float load_src(uint at) { return pc.src.v[at]; }
 #endif
-
-const float WINDOW[11] = float[](1.028380084e-03, 7.598758135e-03, 3.600077213e-02, 1.093606895e-01,
-    2.130055377e-01, 2.660117249e-01, 2.130055377e-01, 1.093606895e-01, 3.600077213e-02,
-    7.598758135e-03, 1.028380084e-03);
 
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
@@ -74,8 +71,8 @@ void main() {
             uint at = r * RUN + o;
             if (at >= len) break;
             float s0 = 0.0, s1 = 0.0;
-            [[unroll]] for (uint t = 0u; t < 11u; t++) s0 += WINDOW[t] * v[o + t];
-            [[unroll]] for (uint t = 0u; t < 11u; t++) s1 += WINDOW[t] * v[o + 1u + t];
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s0 += SSIM_WINDOW[t] * v[o + t];
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s1 += SSIM_WINDOW[t] * v[o + 1u + t];
             if (along_x && pairs) {
                 store_pair(uint64_t(pc.dst), base + at, vec2(s0, s1));
             } else {
@@ -98,8 +95,8 @@ void main() {
             uint at = r * RUN + o;
             if (at >= len) break;
             float s0 = 0.0, s1 = 0.0;
-            [[unroll]] for (uint t = 0u; t < 11u; t++) s0 += WINDOW[t] * v[o + t];
-            [[unroll]] for (uint t = 0u; t < 11u; t++) s1 += WINDOW[t] * u[o + t];
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s0 += SSIM_WINDOW[t] * v[o + t];
+            [[unroll]] for (uint t = 0u; t < 11u; t++) s1 += SSIM_WINDOW[t] * u[o + t];
             store_pair(uint64_t(pc.dst), base + at * step, vec2(s0, s1));
         }
     }

@@ -102,18 +102,24 @@ fn rendered(dev: &Device, rng: &mut Rng, w: u32, h: u32) -> (Forward, persona_en
     (fwd, img)
 }
 
+/// In both kernel layouts on a CPU device (texel loads and storage loads).
 #[test]
 fn gpu_losses_match_their_cpu_twins() {
-    let dev = device();
+    for dev in layouts() {
+        losses_match_their_cpu_twins(&dev);
+    }
+}
+
+fn losses_match_their_cpu_twins(dev: &Device) {
     let mut rng = Rng::new(8);
     for (w, h) in [(48u32, 32u32), (131, 77)] {
-        let (r, img) = rendered(&dev, &mut rng, w, h);
+        let (r, img) = rendered(dev, &mut rng, w, h);
         let px = (w * h) as usize;
         let target: Vec<f32> = (0..px * 3).map(|_| rng.f64() as f32).collect();
         let target_a: Vec<f32> = (0..px).map(|_| rng.f64() as f32).collect();
         let weight: Vec<f32> = (0..px).map(|_| rng.range(0.0, 2.0) as f32).collect();
         let mask: Vec<f32> = (0..px).map(|i| (i % 3 != 0) as u32 as f32).collect();
-        let buf = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
+        let buf = |name: &str, v: &[f32]| Buffer::from_slice(dev, name, v).unwrap();
         let terms = vec![
             LossTerm { kind: LossKind::L1 { weight: Some(buf("w", &weight)), mask: Some(buf("m", &mask)) }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.8 },
             LossTerm { kind: LossKind::Ssim { weight: None }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.2 },
@@ -122,8 +128,8 @@ fn gpu_losses_match_their_cpu_twins() {
             LossTerm { kind: LossKind::L2 { weight: Some(buf("w", &weight)), mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.3 },
             LossTerm { kind: LossKind::Ssim { weight: Some(buf("w", &weight)) }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.4 },
         ];
-        let loss = Loss::new(&dev, w, h, terms).unwrap();
-        let cot = Cotangents::new(&dev, w, h, 3).unwrap();
+        let loss = Loss::new(dev, w, h, terms).unwrap();
+        let cot = Cotangents::new(dev, w, h, 3).unwrap();
         let mut rec = dev.recorder().unwrap();
         loss.record(&mut rec, &r, &cot).unwrap();
         rec.submit().unwrap();
@@ -153,9 +159,9 @@ fn gpu_losses_match_their_cpu_twins() {
             want_f[3 * p + 1] -= 0.5 * s1g[p];
         }
         let want_a: Vec<f64> = lag.iter().map(|g| 1.5 * g).collect();
-        let got_f: Vec<f64> = cot.features.read_vec::<f32>(&dev, px * 3).unwrap().iter().map(|&v| v as f64).collect();
-        let got_a: Vec<f64> = cot.alpha.read_vec::<f32>(&dev, px).unwrap().iter().map(|&v| v as f64).collect();
-        let got_d: Vec<f32> = cot.depth.read_vec(&dev, px).unwrap();
+        let got_f: Vec<f64> = cot.features.read_vec::<f32>(dev, px * 3).unwrap().iter().map(|&v| v as f64).collect();
+        let got_a: Vec<f64> = cot.alpha.read_vec::<f32>(dev, px).unwrap().iter().map(|&v| v as f64).collect();
+        let got_d: Vec<f32> = cot.depth.read_vec(dev, px).unwrap();
         assert!(rel_err_norm(&got_f, &want_f) < 1e-4, "feature cotangent {:.3e}", rel_err_norm(&got_f, &want_f));
         assert!(rel_err_norm(&got_a, &want_a) < 1e-5, "alpha cotangent");
         assert!(got_d.iter().all(|&v| v == 0.0), "no term reads depth");
@@ -163,7 +169,7 @@ fn gpu_losses_match_their_cpu_twins() {
         let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v) + 0.3 * l2v + 0.4 * (1.0 - swv);
         assert!((total - want_total).abs() < 1e-4, "total {total} vs {want_total}");
     }
-    assert_clean(&dev);
+    assert_clean(dev);
 }
 
 /// The weighted SSIM twin (the photo's seam weights on the SSIM map): 1 - its value is

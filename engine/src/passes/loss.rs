@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradPush, SsimMapPush, SsimPreparePush, TvLossPush};
+use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimMapYPush, SsimStatsXPush, TvLossPush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,7 +109,8 @@ impl Loss {
             elems: Buffer::new(dev, "loss.elems", px * kmax * 4)?,
             // Two halves for the reduction's ping-pong, each room for the first level's sums.
             partial: Buffer::new(dev, "loss.partial", 2 * ((px * kmax).div_ceil(4096) * 4).next_multiple_of(16))?,
-            planes: Buffer::new(dev, "loss.planes", px * kmax * 5 * 4)?,
+            // SSIM: its statistics blurred along x in `blurred`, the map's partials in `planes`.
+            planes: Buffer::new(dev, "loss.planes", px * kmax * 3 * 4)?,
             blurred: Buffer::new(dev, "loss.blurred", px * kmax * 5 * 4)?,
             terms,
         })
@@ -229,50 +230,55 @@ impl Loss {
                     record_sum(rec, &self.elems, n as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
                 LossKind::Ssim { weight } => {
-                    let prep = SsimPreparePush { image: image.gpu(), target: t.target.gpu(), planes: self.planes.gpu(), view };
-                    // Without a weight map its binding holds the statistics (never read).
-                    let wt = weight.as_ref().unwrap_or(&self.planes);
-                    let texels = rec.lane_texels(&[image, &t.target, &self.planes, wt]);
+                    // The five statistics blurred along x into `blurred`; along y and the map,
+                    // its partials into `planes`; those blurred along x into `blurred`; along y
+                    // and the gradient (ssim_stats_x, ssim_map_y, blur, ssim_grad_y).
+                    let wt = weight.as_ref().unwrap_or(&self.blurred);
+                    let texels = rec.texel_layout(&[image, &t.target, &self.planes, &self.blurred, wt]);
+                    let stats = SsimStatsXPush { image: image.gpu(), target: t.target.gpu(), stats: self.blurred.gpu(), view, width: w, height: h };
+                    let items = n / w as u64 * (w as u64).div_ceil(k::consts::ssim_stats_x::STATS_RUN as u64);
                     if texels {
-                        rec.dispatch_texels(&k::SSIM_PREPARE_TEXELS, &prep, &Default::default(), &[Texels::floats(image), Texels::floats(&t.target)], n)?;
+                        rec.dispatch_texels(&k::SSIM_STATS_X_TEXELS, &stats, &Default::default(), &[Texels::floats(image), Texels::floats(&t.target)], items)?;
                     } else {
-                        rec.dispatch(&prep, n)?;
+                        rec.dispatch(&stats, items)?;
                     }
-                    self.blur(rec, 5 * view.channels)?;
-                    let map = SsimMapPush {
-                        stats: self.planes.gpu(),
-                        map: self.elems.gpu(),
-                        partials: self.blurred.gpu(),
+                    let map = SsimMapYPush {
+                        stats: self.blurred.gpu(),
                         weight: weight.as_ref().map_or(Default::default(), |b| b.gpu()),
-                        pixels: px,
+                        map: self.elems.gpu(),
+                        partials: self.planes.gpu(),
+                        width: w,
+                        height: h,
                         channels: view.channels,
                         weighted: weight.is_some() as u32,
-                        _pad: 0,
                     };
+                    // Two columns an invocation where the width is even (ssim_map_y, ssim_grad_y).
+                    let columns = |run: u32| view.channels as u64 * (if w % 2 == 0 { w / 2 } else { w }) as u64 * h.div_ceil(run) as u64;
+                    let items = columns(k::consts::ssim_map_y::MAP_RUN);
                     if texels {
-                        rec.dispatch_texels(&k::SSIM_MAP_TEXELS, &map, &Default::default(), &[Texels::floats(&self.planes), Texels::floats(wt)], n)?;
+                        rec.dispatch_texels(&k::SSIM_MAP_Y_TEXELS, &map, &Default::default(), &[Texels::floats(&self.blurred), Texels::floats(wt)], items)?;
                     } else {
-                        rec.dispatch(&map, n)?;
+                        rec.dispatch(&map, items)?;
                     }
                     self.reduce(rec, &self.elems, n as u32, i)?;
-                    // Blur the partial derivatives (now in `blurred`) the same way.
-                    let copy = 3 * n * 4;
-                    rec.copy(&self.blurred, 0, &self.planes, 0, copy);
-                    self.blur(rec, 3 * view.channels)?;
-                    let grad = SsimGradPush {
+                    self.blur_pass(rec, 3 * view.channels, &self.planes, &self.blurred, 0)?;
+                    let grad = SsimGradYPush {
                         image: image.gpu(),
                         target: t.target.gpu(),
-                        partials: self.planes.gpu(),
+                        partials: self.blurred.gpu(),
                         v_image: v_image.gpu(),
                         view,
+                        width: w,
+                        height: h,
                         grad_scale: -scale,
                         _pad: 0,
                     };
+                    let items = columns(k::consts::ssim_grad_y::GRAD_RUN);
                     if texels {
-                        let t3 = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(&self.planes)];
-                        rec.dispatch_texels(&k::SSIM_GRAD_TEXELS, &grad, &Default::default(), &t3, n)?;
+                        let t3 = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(&self.blurred)];
+                        rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &Default::default(), &t3, items)?;
                     } else {
-                        rec.dispatch(&grad, n)?;
+                        rec.dispatch(&grad, items)?;
                     }
                 }
             }
@@ -280,22 +286,20 @@ impl Loss {
         Ok(())
     }
 
-    /// Blurs `planes` planes of `self.planes` in place (through `self.blurred`).
-    fn blur(&self, rec: &mut Recorder, planes: u32) -> Result<()> {
+    /// One pass of the separable blur of `planes` planes, `src` into `dst`, along x (`axis` 0)
+    /// or y (1).
+    fn blur_pass(&self, rec: &mut Recorder, planes: u32, src: &Buffer, dst: &Buffer, axis: u32) -> Result<()> {
         // One invocation per run of `RUN` pixels along the axis, along y of two columns where
         // the width is even (blur.comp).
         let (w, h, p) = (self.width as u64, self.height as u64, planes as u64);
-        let along_x = BlurPush { src: self.planes.gpu(), dst: self.blurred.gpu(), planes, width: self.width, height: self.height, axis: 0 };
-        let along_y = BlurPush { src: self.blurred.gpu(), dst: self.planes.gpu(), planes, width: self.width, height: self.height, axis: 1 };
-        let texels = rec.texel_layout(&[&self.planes, &self.blurred]);
-        for (push, src, items) in [(along_x, &self.planes, p * h * w.div_ceil(k::consts::blur::RUN as u64)), (along_y, &self.blurred, p * (if w % 2 == 0 { w / 2 } else { w }) * h.div_ceil(k::consts::blur::RUN as u64))] {
-            if texels {
-                rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)?;
-            } else {
-                rec.dispatch(&push, items)?;
-            }
+        let push = BlurPush { src: src.gpu(), dst: dst.gpu(), planes, width: self.width, height: self.height, axis };
+        let run = k::consts::blur::RUN as u64;
+        let items = if axis == 0 { p * h * w.div_ceil(run) } else { p * (if w % 2 == 0 { w / 2 } else { w }) * h.div_ceil(run) };
+        if rec.texel_layout(&[src, dst]) {
+            rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)
+        } else {
+            rec.dispatch(&push, items)
         }
-        Ok(())
     }
 
     /// Mean of `src[0..n]` into `values[term]`, in a fixed order.

@@ -1,0 +1,90 @@
+#version 460
+//! ssim_grad_y: one invocation takes a run of RUN rows of two neighbouring columns (one where
+//! the width is odd) of one channel: it blurs the map's three partials (ssim_map_y's, blurred
+//! along x by `blur`) along y and adds d SSIM / d x = b0 + 2 x b1 + y b2, scaled by the term's
+//! weight, to the image's cotangent. The second half of the backward's separable blur with
+//! the gradient fused in: the blurred partials never go to memory (llvmpipe 22.3 loads and
+//! stores per lane and component). Taps in `blur`'s order.
+//! CPU twin: cpu::loss::ssim_weighted (its gradient).
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
+#include "common/buffers.glsl"
+#include "common/image.glsl"
+#include "common/ssim.glsl"
+
+layout(local_size_x = 256) in;
+
+const uint GRAD_RUN = 16u;   // rows per invocation
+
+layout(push_constant, scalar) uniform Push {
+    F32In  image;       // [H,W,stride] f32
+    F32In  target;      // [H,W,K] f32
+    F32In  partials;    // [K,3,H,W] f32 blurred along x
+    F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
+    ImageView view;
+    uint width;
+    uint height;
+    float grad_scale;   // d loss / d SSIM divided by H W K (for w (1 - SSIM): -w / (H W K))
+    uint _pad;
+} pc;
+
+#ifdef TEXELS
+// The `_texels` variant (a CPU device's layout): inputs as texels; the cotangent stays a
+// storage read-modify-write.
+layout(set = 0, binding = 0) uniform textureBuffer image_t;      // [H,W,stride] f32
+layout(set = 0, binding = 1) uniform textureBuffer target_t;     // [H,W,K] f32
+layout(set = 0, binding = 2) uniform textureBuffer partials_t;   // [K,3,H,W] f32
+float image_at(uint at) { return texelFetch(image_t, int(at)).x; }
+float target_at(uint i) { return texelFetch(target_t, int(i)).x; }
+float partial_at(uint at) { return texelFetch(partials_t, int(at)).x; }
+#else
+float image_at(uint at) { return pc.image.v[at]; }
+float target_at(uint i) { return pc.target.v[i]; }
+float partial_at(uint at) { return pc.partials.v[at]; }
+#endif
+
+void main() {
+    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    uint W = pc.width, H = pc.height, K = pc.view.channels, P = pc.view.pixels;
+    uint cols = (W & 1u) == 0u ? 2u : 1u;
+    uint lines = W / cols, runs = (H + GRAD_RUN - 1u) / GRAD_RUN;
+    if (i >= K * lines * runs) return;
+    uint k = i / (lines * runs), rest = i % (lines * runs);
+    uint col = (rest % lines) * cols, r = rest / lines;
+    uint col1 = min(col + 1u, W - 1u);   // the second column (a repeat of the first where odd)
+    int first = int(r * GRAD_RUN) - 5;
+    uint pbase = k * 3u * P;
+
+    // v[q][t][j]: partial q of row first + t, column col + j (zero outside the image).
+    float v[3][GRAD_RUN + 10u][2];
+#define LOAD_ROW(t) { \
+        int at_ = first + int(t); \
+        bool in_ = at_ >= 0 && at_ < int(H); \
+        uint row_ = pbase + uint(clamp(at_, 0, int(H) - 1)) * W; \
+        [[unroll]] for (uint q = 0u; q < 3u; q++) { \
+            float a_ = partial_at(row_ + q * P + col), b_ = partial_at(row_ + q * P + col1); \
+            v[q][t][0] = in_ ? a_ : 0.0; \
+            v[q][t][1] = in_ ? b_ : 0.0; \
+        } \
+    }
+    [[unroll]] for (uint t = 0u; t < 10u; t++) LOAD_ROW(t)
+    [[unroll]] for (uint o = 0u; o < GRAD_RUN; o++) {
+        LOAD_ROW(o + 10u)
+        uint at = r * GRAD_RUN + o;
+        if (at >= H) break;
+        [[unroll]] for (uint j = 0u; j < 2u; j++) {
+            if (j >= cols) break;
+            float b[3];
+            [[unroll]] for (uint q = 0u; q < 3u; q++) {
+                b[q] = 0.0;
+                [[unroll]] for (uint t = 0u; t < 11u; t++) b[q] += SSIM_WINDOW[t] * v[q][o + t][j];
+            }
+            uint p = at * W + col + j;
+            uint dst = p * pc.view.stride + pc.view.offset + k;
+            float x = image_at(dst), y = target_at(p * K + k);
+            float g = b[0] + 2.0 * x * b[1] + y * b[2];
+            pc.v_image.v[dst] += pc.grad_scale * g;
+        }
+    }
+#undef LOAD_ROW
+}
