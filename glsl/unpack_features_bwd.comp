@@ -6,6 +6,9 @@
 //! from the render. The seam map's channels carry no gradient. With `aux_to_color` the
 //! auxiliary channels' gradient belongs to the colour instead (the photo's seam term renders
 //! the colour, geometry detached, in those channels' place) and `rgb_aux` gets none.
+//! The `_texels` variant reads the two [N,16] inputs as four vec4 texels each.
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
@@ -22,21 +25,40 @@ layout(push_constant, scalar) uniform Push {
     uint aux_to_color;
 } pc;
 
+#ifdef TEXELS
+// The `_texels` variant (where storage loads loop over the lanes): four vec4 texels a Gaussian.
+layout(set = 0, binding = 0) uniform textureBuffer features_t;    // [N,16] f32 as vec4s
+layout(set = 0, binding = 1) uniform textureBuffer v_features_t;  // [N,16] f32 as vec4s
+#endif
+
+// Gaussian i's sixteen values of `features` (or, with `cot`, of `v_features`).
+void load16(uint i, bool cot, out float v[16]) {
+#ifdef TEXELS
+    [[unroll]] for (uint q = 0u; q < 4u; q++) {
+        vec4 t = cot ? texelFetch(v_features_t, int(4u * i + q)) : texelFetch(features_t, int(4u * i + q));
+        v[4u * q] = t.x; v[4u * q + 1u] = t.y; v[4u * q + 2u] = t.z; v[4u * q + 3u] = t.w;
+    }
+#else
+    [[unroll]] for (uint c = 0u; c < 16u; c++) v[c] = cot ? pc.v_features.v[16u * i + c] : pc.features.v[16u * i + c];
+#endif
+}
+
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (i >= pc.n) return;
-    uint f = 16u * i;
-    for (uint c = 0u; c < 3u; c++) {
+    float f[16], g[16];
+    load16(i, false, f);
+    load16(i, true, g);
+    bool to_color = pc.aux_to_color != 0u;
+    [[unroll]] for (uint c = 0u; c < 3u; c++) {
         uint k = 3u * i + c;
-        float y = pc.features.v[f + c];
-        float a = pc.features.v[f + 10u + c];
-        float g_aux = pc.v_features.v[f + 10u + c];
-        float g_col = pc.v_features.v[f + c] + (pc.aux_to_color != 0u ? g_aux : 0.0);
+        float y = f[c], a = f[10u + c], s = f[6u + c];
+        float g_aux = g[10u + c];
+        float g_col = g[c] + (to_color ? g_aux : 0.0);
         pc.v_color.v[k] = g_col * y * (1.0 - y);
-        pc.v_aux.v[k] = pc.aux_to_color != 0u ? 0.0 : g_aux * a * (1.0 - a);
-        float s = pc.features.v[f + 6u + c];
-        pc.v_seg.v[k] = pc.v_features.v[f + 6u + c] * s * (1.0 - s);
-        pc.v_normals.v[k] = (c == 0u ? 1.0 : -1.0) * pc.v_features.v[f + 3u + c];
+        pc.v_aux.v[k] = to_color ? 0.0 : g_aux * a * (1.0 - a);
+        pc.v_seg.v[k] = g[6u + c] * s * (1.0 - s);
+        pc.v_normals.v[k] = (c == 0u ? 1.0 : -1.0) * g[3u + c];
     }
-    pc.v_means.v[3u * i + 2u] += pc.v_features.v[f + 9u];
+    pc.v_means.v[3u * i + 2u] += g[9];
 }

@@ -39,6 +39,8 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("laplacian_reg", "laplacian_reg_texels", "TEXELS"),
     ("laplacian_reg_bwd", "laplacian_reg_bwd_texels", "TEXELS"),
     ("normals_fwd", "normals_fwd_texels", "TEXELS"),
+    ("pack_features", "pack_features_texels", "TEXELS"),
+    ("unpack_features_bwd", "unpack_features_bwd_texels", "TEXELS"),
     ("normals_bwd_faces", "normals_bwd_faces_texels", "TEXELS"),
     ("normals_bwd_verts", "normals_bwd_verts_texels", "TEXELS"),
     ("rasterize_bwd", "rasterize_bwd_cas", "NO_FLOAT_ATOMICS"),

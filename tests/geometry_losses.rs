@@ -131,7 +131,8 @@ fn gpu_geometry_losses_match_the_fixtures() {
 #[test]
 fn packed_features_match_their_twins() {
     use persona_engine::kernels::cpu::features::{pack_features, unpack_features_bwd, PackInputs, CHANNELS};
-    use persona_engine::kernels::{PackFeaturesPush, UnpackFeaturesBwdPush};
+    use persona_engine::kernels::{PackFeaturesPush, PackFeaturesSpec, UnpackFeaturesBwdPush, PACK_FEATURES_TEXELS, UNPACK_FEATURES_BWD_TEXELS};
+    use persona_engine::device::Texels;
     let dev = device();
     let mut rng = persona_tests::Rng::new(21);
     let n = 1000usize;
@@ -154,7 +155,9 @@ fn packed_features_match_their_twins() {
     let bvf = b("vf", &vf);
     let feats = Buffer::new(&dev, "features", 4 * (CHANNELS * n) as u64).unwrap();
     let want = pack(&ins);
-    for aux_to_color in [false, true] {
+    // Both kernels' paths: storage loads, and the `_texels` variants (the [N,3] inputs a vec3
+    // texel each where the device has them).
+    for (aux_to_color, texels) in [(false, false), (true, false), (false, true), (true, true)] {
         let out: Vec<Buffer> = (0..4).map(|k| Buffer::new(&dev, &format!("out{k}"), 12 * n as u64).unwrap()).collect();
         let vm = b("vm", &vec![0.5; 3 * n]);
         let mut rec = dev.recorder().unwrap();
@@ -162,9 +165,20 @@ fn packed_features_match_their_twins() {
             color_logits: bin[0].gpu(), seg_logits: bin[1].gpu(), aux_logits: bin[2].gpu(), normals: bin[3].gpu(), means: bin[4].gpu(), canonical: bin[5].gpu(), offsets: bin[6].gpu(),
             features: feats.gpu(), centre: centre.map(|x| x as f32), inv_half_extent: inv_half as f32, n: n as u32, _pad: 0,
         };
-        rec.dispatch(&push, n as u64).unwrap();
+        rec.fill(&feats, 0);
+        if texels {
+            let t: Vec<Texels> = bin.iter().map(|b| Texels::features(b, 3)).collect();
+            let spec = PackFeaturesSpec { in_texel: t[0].floats_per_texel() };
+            rec.dispatch_texels(&PACK_FEATURES_TEXELS, &push, &spec, &t, n as u64).unwrap();
+        } else {
+            rec.dispatch(&push, n as u64).unwrap();
+        }
         let push = UnpackFeaturesBwdPush { features: feats.gpu(), v_features: bvf.gpu(), v_color: out[0].gpu(), v_seg: out[1].gpu(), v_aux: out[2].gpu(), v_normals: out[3].gpu(), v_means: vm.gpu(), n: n as u32, aux_to_color: aux_to_color as u32 };
-        rec.dispatch(&push, n as u64).unwrap();
+        if texels {
+            rec.dispatch_texels(&UNPACK_FEATURES_BWD_TEXELS, &push, &Default::default(), &[Texels::vec4s(&feats), Texels::vec4s(&bvf)], n as u64).unwrap();
+        } else {
+            rec.dispatch(&push, n as u64).unwrap();
+        }
         rec.submit().unwrap();
         let read = |buf: &Buffer, k: usize| buf.read_vec::<f32>(&dev, k).unwrap().iter().map(|&x| x as f64).collect::<Vec<f64>>();
         assert!(rel_err_norm(&read(&feats, CHANNELS * n), &want) < 1e-6, "pack_features");
@@ -193,6 +207,9 @@ fn packed_features_match_their_twins() {
             let [vc2, ..] = unpack_features_bwd(&want, &moved, false);
             assert!(rel_err_norm(&vc, &vc2) < 1e-12, "aux_to_color moves the aux channels' gradient onto the colour");
             continue;
+        }
+        if texels {
+            continue; // the twin's own check below runs once
         }
         // Central differences of sum(v * pack) on a few entries of each input.
         let loss = |v: &[Vec<f64>]| pack(v).iter().zip(&vf).map(|(a, b)| a * b).sum::<f64>();

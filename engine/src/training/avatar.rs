@@ -28,7 +28,7 @@ use crate::avatar::file::Learnables;
 use crate::avatar::Avatar;
 use crate::data::maps::render_camera;
 use crate::data::subject::{FrameData, FrameInfo};
-use crate::device::{Buffer, Device, StageTimes};
+use crate::device::{Buffer, Device, StageTimes, Texels};
 use crate::passes::loss::{image_and_mask_terms, image_terms, Channels, Loss, LossKind, LossTerm};
 use crate::passes::seam::{SeamSettings, Seams};
 use crate::passes::albedo::AlbedoTerm;
@@ -56,7 +56,7 @@ mod state;
 mod targets;
 use refined::{Refined, RefinedStep};
 use crate::passes::render::GpuGaussians;
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, PackFeaturesPush, UnpackFeaturesBwdPush};
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, PackFeaturesPush, PackFeaturesSpec, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
 use std::collections::{BTreeMap, HashMap};
 
@@ -442,7 +442,7 @@ impl AvatarTrainer {
                     n: nn,
                     aux_to_color: photo as u32,
                 };
-                rec.dispatch(&push, n)?;
+                record_unpack_features_bwd(&mut rec, &push, &gpu.posed.features, &self.grads.features, nn)?;
                 gpu.record_normals_bwd(&mut rec, &self.v_normals, &self.grads.means)?;
                 if let Some(r) = &self.refined {
                     r.record_add_logits(&mut rec, a)?;
@@ -626,7 +626,19 @@ fn record_pack_features(rec: &mut crate::device::Recorder, a: &Adam, gpu: &GpuAv
         n: gpu.n,
         _pad: 0,
     };
-    rec.dispatch(&push, gpu.n as u64)
+    // The [N,3] inputs as texels where storage loads loop over the lanes, a vec3 texel each
+    // where the device has them.
+    let ins = [&a.group("color_logits").param, &a.group("seg_logits").param, &a.group("rgb_aux_logits").param, normals, means, &gpu.canonical, offsets];
+    let texels = ins.map(|b| Texels::features(b, 3));
+    let spec = PackFeaturesSpec { in_texel: texels[0].floats_per_texel() };
+    rec.dispatch_lane_texels_spec(&persona_kernels::PACK_FEATURES_TEXELS, &push, &spec, &texels, gpu.n as u64)
+}
+
+/// Records `unpack_features_bwd` (`push`'s buffers), its two [N,16] inputs as vec4 texels
+/// where storage loads loop over the lanes.
+pub(crate) fn record_unpack_features_bwd(rec: &mut crate::device::Recorder, push: &UnpackFeaturesBwdPush, features: &Buffer, v_features: &Buffer, n: u32) -> Result<()> {
+    let texels = [Texels::vec4s(features), Texels::vec4s(v_features)];
+    rec.dispatch_lane_texels(&persona_kernels::UNPACK_FEATURES_BWD_TEXELS, push, &texels, n as u64)
 }
 
 /// The network's dominant joint per Gaussian: hands and face read as 0 (they get no offset).

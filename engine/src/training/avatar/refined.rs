@@ -153,7 +153,7 @@ impl Refined {
                 n: nn,
                 aux_to_color: s.photo as u32,
             };
-            rec.dispatch(&push, n)?;
+            record_unpack_features_bwd(rec, &push, &self.posed.features, &self.render_grads.features, nn)?;
             gpu.record_normals_bwd_of(rec, &self.posed.means, &g.raw, &g.v_normals, &self.render_grads.means)?;
         }
         // The refined means' Laplacian (`lap_mean_refined`) on the posed means: a rigid motion
