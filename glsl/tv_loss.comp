@@ -4,6 +4,7 @@
 //! terms (I_p - I_right)^2 m_p m_right / n_x + (I_p - I_below)^2 m_p m_below / n_y for the
 //! reduction, and adds to v_image the gradient of the four differences it takes part in (its
 //! own two and its left and upper neighbours'), so no two invocations write one entry.
+//! Outside the mask it only writes a zero term.
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
@@ -50,7 +51,14 @@ void main() {
     uint p = i / K, k = i % K;
     uint w = pc.width, h = pc.view.pixels / w;
     uint x = p % w, y = p / w;
-    float v = value(p, k), mp = m(p);
+    float mp = m(p);
+    // Outside the mask every difference it takes part in is weighted 0: a zero term and no
+    // gradient, without the neighbours' loads (a hand covers a few percent of the image).
+    if (mp == 0.0) {
+        pc.terms.v[i] = 0.0;
+        return;
+    }
+    float v = value(p, k);
     float term = 0.0, g = 0.0;
     if (x + 1u < w) {
         float d = v - value(p + 1u, k), mm = mp * m(p + 1u);

@@ -36,6 +36,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),
     ("lbs_bwd_transforms", "lbs_bwd_transforms_texels", "TEXELS"),
     ("mesh_mask", "mesh_mask_texels", "TEXELS"),
+    ("mesh_mask_setup", "mesh_mask_setup_texels", "TEXELS"),
     ("laplacian_reg", "laplacian_reg_texels", "TEXELS"),
     ("laplacian_reg_bwd", "laplacian_reg_bwd_texels", "TEXELS"),
     ("normals_fwd", "normals_fwd_texels", "TEXELS"),

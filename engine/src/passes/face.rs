@@ -15,7 +15,7 @@
 //! Each adds its gradient to the training render's means, sigmas and colour channels.
 use super::loss::{image_terms, Channels, Images, Loss, LossKind, LossTerm};
 use super::lpips::{Lpips, LpipsWeights};
-use super::part_mask::record_mesh_mask;
+use super::part_mask::{record_mesh_mask, MeshMaskScratch};
 use super::render::{Forward, GpuGaussians, Renderer};
 use super::render_bwd::{Cotangents, GpuGradients};
 use super::seam::{SeamSettings, Seams};
@@ -97,6 +97,7 @@ pub struct FaceTerms {
     last_geo: Option<(u32, u32)>,
     patch_sizes: HashMap<(u32, u32), PatchSize>,
     lpips_weights: Option<LpipsWeights>,
+    mask_scratch: MeshMaskScratch,
 }
 
 impl FaceTerms {
@@ -129,6 +130,7 @@ impl FaceTerms {
             last_geo: None,
             patch_sizes: HashMap::new(),
             lpips_weights: lpips.cloned(),
+            mask_scratch: MeshMaskScratch::default(),
         }))
     }
 
@@ -223,7 +225,7 @@ impl FaceTerms {
                 seams.boundary_map()
             }
             _ => {
-                record_mesh_mask(rec, mesh, face_tris, t, &s.mesh, cam)?;
+                record_mesh_mask(rec, &self.mask_scratch, mesh, face_tris, t, &s.mesh, cam)?;
                 rec.fill(&s.zeros, 0);
                 &s.zeros
             }

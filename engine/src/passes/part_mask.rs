@@ -11,7 +11,7 @@ use super::render_bwd::{Cotangents, GpuGradients};
 use crate::device::{Buffer, Device, Recorder, StageTimes, Texels};
 use crate::scene::{Camera, RenderSettings, NEAR};
 use crate::Result;
-use persona_kernels::{GatherRowsPush, MeshMaskPush};
+use persona_kernels::{GatherRowsPush, MeshMaskPush, MeshMaskSetupPush};
 use std::collections::HashMap;
 
 /// A rendered part's alpha and colour terms at one image size.
@@ -38,21 +38,43 @@ pub struct PartRender {
     tv: bool,
     settings: RenderSettings,
     sizes: HashMap<(u32, u32), PartSize>,
+    mask_scratch: MeshMaskScratch,
 }
 
 /// Pixel rows one `mesh_mask` invocation takes at most: a block's loops run rows x (width + 1)
 /// iterations, which lavapipe stops after 65,535.
 const MESH_MASK_ROWS: u32 = 32;
 
+/// `record_mesh_mask`'s scratch: each triangle's projected corners and columns ([T,2] vec4,
+/// `mesh_mask_setup`'s), grown to the largest mesh met (a recording keeps a replaced one
+/// alive until its fence).
+#[derive(Default)]
+pub struct MeshMaskScratch(std::sync::Mutex<Option<Buffer>>);
+
+impl MeshMaskScratch {
+    fn at_least(&self, rec: &Recorder, bytes: u64) -> Result<Buffer> {
+        let mut held = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if held.as_ref().is_none_or(|b| b.size() < bytes) {
+            *held = Some(Buffer::new(&rec.device(), "mesh_mask.screen", bytes)?);
+        }
+        Ok(held.as_ref().expect("allocated above").clone())
+    }
+}
+
 /// Records `mesh_mask`: triangles `tris` [t,3] of `verts` [V,3] seen through `cam`, as a
-/// coverage mask into `target` [H,W] (zeroed first).
-pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u32, target: &Buffer, cam: &Camera) -> Result<()> {
+/// coverage mask into `target` [H,W] (zeroed first): each triangle projected once
+/// (`mesh_mask_setup`), then rasterised by blocks of rows.
+pub fn record_mesh_mask(rec: &mut Recorder, scratch: &MeshMaskScratch, verts: &Buffer, tris: &Buffer, t: u32, target: &Buffer, cam: &Camera) -> Result<()> {
     rec.stage("mesh_mask");
     rec.fill(target, 0);
-    let push = MeshMaskPush {
+    if t == 0 {
+        return Ok(());
+    }
+    let screen = &scratch.at_least(rec, 32 * t as u64)?;
+    let setup = MeshMaskSetupPush {
         verts: verts.gpu(),
         tris: tris.gpu(),
-        mask: target.gpu(),
+        screen: screen.gpu(),
         rot: cam.rotation_row_major().map(|v| v as f32),
         trans: cam.trans.map(|x| x as f32),
         fx: cam.fx as f32,
@@ -62,12 +84,12 @@ pub fn record_mesh_mask(rec: &mut Recorder, verts: &Buffer, tris: &Buffer, t: u3
         near: NEAR as f32,
         t,
         width: cam.width,
-        height: cam.height,
-        rows: (65_535 / (cam.width + 1)).clamp(1, MESH_MASK_ROWS),
         _pad: 0,
     };
+    rec.dispatch_lane_texels(&persona_kernels::MESH_MASK_SETUP_TEXELS, &setup, &[Texels::floats(verts), Texels::u32s(tris)], t as u64)?;
+    let push = MeshMaskPush { screen: screen.gpu(), mask: target.gpu(), t, width: cam.width, height: cam.height, rows: (65_535 / (cam.width + 1)).clamp(1, MESH_MASK_ROWS) };
     let items = t as u64 * cam.height.div_ceil(push.rows) as u64;
-    rec.dispatch_lane_texels(&persona_kernels::MESH_MASK_TEXELS, &push, &[Texels::floats(verts), Texels::u32s(tris)], items)
+    rec.dispatch_lane_texels(&persona_kernels::MESH_MASK_TEXELS, &push, &[Texels::vec4s(screen)], items)
 }
 
 /// What one part adds to a step: its terms' weights (0 leaves a term out).
@@ -100,6 +122,7 @@ impl PartRender {
             tv,
             settings: RenderSettings::persona(3),
             sizes: HashMap::new(),
+            mask_scratch: MeshMaskScratch::default(),
         }))
     }
 
@@ -129,7 +152,7 @@ impl PartRender {
             self.rows(rec, src, stride, dst, ch, ch, false)?;
         }
         let ps = self.sizes.get_mut(&(w, h)).expect("made above");
-        record_mesh_mask(rec, mesh, &self.tris, self.t, &ps.target, cam)?;
+        record_mesh_mask(rec, &self.mask_scratch, mesh, &self.tris, self.t, &ps.target, cam)?;
         let fwd = self.renderer.record_frame(rec, &self.compact, cam, &self.settings)?;
         ps.mask_loss.set_weight(0, wt.mask);
         ps.mask_loss.record(rec, &fwd, &ps.cot_mask)?;

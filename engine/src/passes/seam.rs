@@ -9,7 +9,7 @@
 //! auxiliary channels (`seam_images`), which reach no geometry and go to the colour.
 use super::loss::{image_terms, record_sum, Channels, Images, Loss};
 use super::lpips::Lpips;
-use super::part_mask::record_mesh_mask;
+use super::part_mask::{record_mesh_mask, MeshMaskScratch};
 use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder};
@@ -54,6 +54,7 @@ pub struct Seams {
     y: Buffer,
     loss: Loss,
     cot: Cotangents,
+    mask_scratch: MeshMaskScratch,
 }
 
 impl Seams {
@@ -77,6 +78,7 @@ impl Seams {
             loss: Loss::new(dev, width, height, image_terms(Channels::Features { first: 0, count: 3 }, &y, weight, None))?,
             y,
             cot: Cotangents::new(dev, width, height, 3)?,
+            mask_scratch: MeshMaskScratch::default(),
         })
     }
 
@@ -120,7 +122,7 @@ impl Seams {
     pub fn record_map(&self, rec: &mut Recorder, fwd: &Forward, mesh: &Buffer, face_tris: &Buffer, t: u32, cam: &Camera, s: &SeamSettings) -> Result<()> {
         let (w, h) = (self.width, self.height);
         if t > 0 {
-            record_mesh_mask(rec, mesh, face_tris, t, &self.face, cam)?;
+            record_mesh_mask(rec, &self.mask_scratch, mesh, face_tris, t, &self.face, cam)?;
         } else {
             rec.fill(&self.face, 0);
         }
