@@ -261,7 +261,7 @@ impl Loss {
                         rec.dispatch(&map, items)?;
                     }
                     self.reduce(rec, &self.elems, n as u32, i)?;
-                    self.blur_pass(rec, 3 * view.channels, &self.planes, &self.blurred, 0)?;
+                    self.blur_x(rec, 3 * view.channels, &self.planes, &self.blurred)?;
                     let grad = SsimGradYPush {
                         image: image.gpu(),
                         target: t.target.gpu(),
@@ -286,15 +286,11 @@ impl Loss {
         Ok(())
     }
 
-    /// One pass of the separable blur of `planes` planes, `src` into `dst`, along x (`axis` 0)
-    /// or y (1).
-    fn blur_pass(&self, rec: &mut Recorder, planes: u32, src: &Buffer, dst: &Buffer, axis: u32) -> Result<()> {
-        // One invocation per run of `RUN` pixels along the axis, along y of two columns where
-        // the width is even (blur.comp).
-        let (w, h, p) = (self.width as u64, self.height as u64, planes as u64);
-        let push = BlurPush { src: src.gpu(), dst: dst.gpu(), planes, width: self.width, height: self.height, axis };
-        let run = k::consts::blur::RUN as u64;
-        let items = if axis == 0 { p * h * w.div_ceil(run) } else { p * (if w % 2 == 0 { w / 2 } else { w }) * h.div_ceil(run) };
+    /// The separable blur's pass along x of `planes` planes, `src` into `dst`.
+    fn blur_x(&self, rec: &mut Recorder, planes: u32, src: &Buffer, dst: &Buffer) -> Result<()> {
+        // One invocation per run of `RUN` pixels of a row (blur.comp).
+        let push = BlurPush { src: src.gpu(), dst: dst.gpu(), planes, width: self.width, height: self.height, _pad: 0 };
+        let items = planes as u64 * self.height as u64 * self.width.div_ceil(k::consts::blur::RUN) as u64;
         if rec.texel_layout(&[src, dst]) {
             rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)
         } else {
