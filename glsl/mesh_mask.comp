@@ -10,6 +10,7 @@
 //! none of their triangles reaches it.
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
+#include "common/triangle.glsl"
 
 layout(local_size_x = 256) in;
 
@@ -31,10 +32,6 @@ vec4 screen(uint at) { return texelFetch(screen_t, int(at)); }
 vec4 screen(uint at) { return pc.screen.v[at]; }
 #endif
 
-// Twice the signed area of (a, b, p).
-float edge(vec2 a, vec2 b, vec2 p) {
-    return (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
-}
 
 void main() {
     uint e = flat_workgroup() * 256u + gl_LocalInvocationID.x;

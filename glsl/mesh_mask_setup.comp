@@ -8,6 +8,7 @@
 //! projections were most of the mask's time).
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
+#include "common/triangle.glsl"
 
 layout(local_size_x = 256) in;
 
@@ -48,10 +49,6 @@ vec2 project(uint v, out bool ok) {
     return vec2(pc.fx * p.x / p.z + pc.cx, pc.fy * p.y / p.z + pc.cy);
 }
 
-// Twice the signed area of (a, b, p).
-float edge(vec2 a, vec2 b, vec2 p) {
-    return (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
-}
 
 void main() {
     uint tri = flat_workgroup() * 256u + gl_LocalInvocationID.x;

@@ -46,40 +46,28 @@ float partial_at(uint at) { return pc.partials.v[at]; }
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     uint W = pc.width, H = pc.height, K = pc.view.channels, P = pc.view.pixels;
-    uint cols = (W & 1u) == 0u ? 2u : 1u;
-    uint lines = W / cols, runs = (H + GRAD_RUN - 1u) / GRAD_RUN;
-    if (i >= K * lines * runs) return;
-    uint k = i / (lines * runs), rest = i % (lines * runs);
-    uint col = (rest % lines) * cols, r = rest / lines;
-    uint col1 = min(col + 1u, W - 1u);   // the second column (a repeat of the first where odd)
-    int first = int(r * GRAD_RUN) - 5;
+    SsimColumns c;
+    if (!ssim_columns(i, W, H, K, GRAD_RUN, c)) return;
+    uint k = c.k;
+    int first = int(c.r * GRAD_RUN) - 5;
     uint pbase = k * 3u * P;
 
     // v[q][t][j]: partial q of row first + t, column col + j (zero outside the image).
     float v[3][GRAD_RUN + 10u][2];
-#define LOAD_ROW(t) { \
-        int at_ = first + int(t); \
-        bool in_ = at_ >= 0 && at_ < int(H); \
-        uint row_ = pbase + uint(clamp(at_, 0, int(H) - 1)) * W; \
-        [[unroll]] for (uint q = 0u; q < 3u; q++) { \
-            float a_ = partial_at(row_ + q * P + col), b_ = partial_at(row_ + q * P + col1); \
-            v[q][t][0] = in_ ? a_ : 0.0; \
-            v[q][t][1] = in_ ? b_ : 0.0; \
-        } \
-    }
+#define LOAD_ROW(t) SSIM_LOAD_ROW(v, t, 3u, partial_at, pbase, first, c, W, H, P)
     [[unroll]] for (uint t = 0u; t < 10u; t++) LOAD_ROW(t)
     [[unroll]] for (uint o = 0u; o < GRAD_RUN; o++) {
         LOAD_ROW(o + 10u)
-        uint at = r * GRAD_RUN + o;
+        uint at = c.r * GRAD_RUN + o;
         if (at >= H) break;
         [[unroll]] for (uint j = 0u; j < 2u; j++) {
-            if (j >= cols) break;
+            if (j >= c.cols) break;
             float b[3];
             [[unroll]] for (uint q = 0u; q < 3u; q++) {
                 b[q] = 0.0;
                 [[unroll]] for (uint t = 0u; t < 11u; t++) b[q] += SSIM_WINDOW[t] * v[q][o + t][j];
             }
-            uint p = at * W + col + j;
+            uint p = at * W + c.col + j;
             uint dst = p * pc.view.stride + pc.view.offset + k;
             float x = image_at(dst), y = target_at(p * K + k);
             float g = b[0] + 2.0 * x * b[1] + y * b[2];

@@ -44,35 +44,21 @@ float weight_at(uint p) { return pc.weight.v[p]; }
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     uint W = pc.width, H = pc.height, K = pc.channels, P = W * H;
-    // Two columns an invocation where W is even: P and every pixel pair's index are even.
-    uint cols = (W & 1u) == 0u ? 2u : 1u;
-    uint lines = W / cols, runs = (H + MAP_RUN - 1u) / MAP_RUN;
-    if (i >= K * lines * runs) return;
-    // Neighbouring invocations take neighbouring columns (the same rows of memory).
-    uint k = i / (lines * runs), rest = i % (lines * runs);
-    uint col = (rest % lines) * cols, r = rest / lines;
-    uint col1 = min(col + 1u, W - 1u);   // the second column (a repeat of the first where odd)
-    int first = int(r * MAP_RUN) - 5;
+    SsimColumns c;
+    if (!ssim_columns(i, W, H, K, MAP_RUN, c)) return;
+    uint k = c.k, col = c.col;
+    int first = int(c.r * MAP_RUN) - 5;
     uint sbase = k * 5u * P;
 
     // v[q][t][j]: statistic q of row first + t, column col + j (zero outside the image),
     // loaded as the rows come into the window.
     float v[5][MAP_RUN + 10u][2];
-#define LOAD_ROW(t) { \
-        int at_ = first + int(t); \
-        bool in_ = at_ >= 0 && at_ < int(H); \
-        uint row_ = sbase + uint(clamp(at_, 0, int(H) - 1)) * W; \
-        [[unroll]] for (uint q = 0u; q < 5u; q++) { \
-            float a_ = stat_at(row_ + q * P + col), b_ = stat_at(row_ + q * P + col1); \
-            v[q][t][0] = in_ ? a_ : 0.0; \
-            v[q][t][1] = in_ ? b_ : 0.0; \
-        } \
-    }
+#define LOAD_ROW(t) SSIM_LOAD_ROW(v, t, 5u, stat_at, sbase, first, c, W, H, P)
     [[unroll]] for (uint t = 0u; t < 10u; t++) LOAD_ROW(t)
     bool weighted = pc.weighted != 0u;
     [[unroll]] for (uint o = 0u; o < MAP_RUN; o++) {
         LOAD_ROW(o + 10u)
-        uint at = r * MAP_RUN + o;
+        uint at = c.r * MAP_RUN + o;
         if (at >= H) break;
         SsimOut e[2];
         [[unroll]] for (uint j = 0u; j < 2u; j++) {
@@ -87,7 +73,7 @@ void main() {
         }
         uint p = at * W + col;
         uint pb = k * 3u * P + p;
-        if (cols == 2u) {
+        if (c.cols == 2u) {
             store_pair(uint64_t(pc.map), k * P + p, vec2(e[0].map, e[1].map));
             [[unroll]] for (uint q = 0u; q < 3u; q++) store_pair(uint64_t(pc.partials), pb + q * P, vec2(e[0].partial[q], e[1].partial[q]));
         } else {

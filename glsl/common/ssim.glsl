@@ -32,3 +32,36 @@ SsimOut ssim_element(float ux, float uy, float exx, float eyy, float exy, float 
     r.partial[2] = w * dm_dsxy;
     return r;
 }
+
+// What invocation i of ssim_map_y or ssim_grad_y takes: a run of `run` rows of channel k in
+// columns col and col1, two neighbours where W is even (every pixel pair's index is then
+// even), else col1 repeats col; r is the run's index. False past the last invocation.
+// Neighbouring invocations take neighbouring columns (the same rows of memory).
+struct SsimColumns {
+    uint k, col, col1, cols, r;
+};
+
+bool ssim_columns(uint i, uint W, uint H, uint K, uint run, out SsimColumns c) {
+    c.cols = (W & 1u) == 0u ? 2u : 1u;
+    uint lines = W / c.cols, runs = (H + run - 1u) / run;
+    uint rest = i % (lines * runs);
+    c.k = i / (lines * runs);
+    c.col = (rest % lines) * c.cols;
+    c.col1 = min(c.col + 1u, W - 1u);
+    c.r = rest / lines;
+    return i < K * lines * runs;
+}
+
+// Row `first + t` of the y window into v[q][t][0] and v[q][t][1]: planes q < PLANES of the
+// [PLANES,H,W] block at `base` (plane stride P), columns c.col and c.col1, read by LOAD,
+// zero outside the image.
+#define SSIM_LOAD_ROW(v, t, PLANES, LOAD, base, first, c, W, H, P) { \
+        int at_ = (first) + int(t); \
+        bool in_ = at_ >= 0 && at_ < int(H); \
+        uint row_ = (base) + uint(clamp(at_, 0, int(H) - 1)) * (W); \
+        [[unroll]] for (uint q_ = 0u; q_ < (PLANES); q_++) { \
+            float a_ = LOAD(row_ + q_ * (P) + (c).col), b_ = LOAD(row_ + q_ * (P) + (c).col1); \
+            v[q_][t][0] = in_ ? a_ : 0.0; \
+            v[q_][t][1] = in_ ? b_ : 0.0; \
+        } \
+    }
