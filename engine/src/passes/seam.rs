@@ -121,11 +121,7 @@ impl Seams {
     #[allow(clippy::too_many_arguments)]
     pub fn record_map(&self, rec: &mut Recorder, fwd: &Forward, mesh: &Buffer, face_tris: &Buffer, t: u32, cam: &Camera, s: &SeamSettings) -> Result<()> {
         let (w, h) = (self.width, self.height);
-        if t > 0 {
-            record_mesh_mask(rec, &self.mask_scratch, mesh, face_tris, t, &self.face, cam)?;
-        } else {
-            rec.fill(&self.face, 0);
-        }
+        record_mesh_mask(rec, &self.mask_scratch, mesh, face_tris, t, &self.face, cam)?;
         rec.stage("seam_edges");
         rec.fill(&self.bbox, 0);
         let px = w as u64 * h as u64;
