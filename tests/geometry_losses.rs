@@ -235,3 +235,48 @@ fn packed_features_match_their_twins() {
     }
     assert_clean(&dev);
 }
+
+/// The depth term over many workgroups (its chunks' records reduced in a tree, the minimum
+/// and maximum in different chunks, an uneven last chunk, and the most workgroups it takes)
+/// against the twin on random depths with invalid pixels in both; with no pixel valid in both
+/// it is 0 with no gradient.
+#[test]
+fn gpu_depth_loss_matches_its_twin_over_many_workgroups() {
+    let dev = device();
+    let mut rng = persona_tests::Rng::new(17);
+    for (w, h) in [(203usize, 151usize), (1100, 999)] {
+        let px = w * h;
+        let depth: Vec<f32> = (0..px).map(|_| if rng.f64() < 0.2 { 0.0 } else { rng.range(0.5, 3.0) as f32 }).collect();
+        let target: Vec<f32> = depth.iter().map(|&d| if rng.f64() < 0.1 { 0.0 } else { (1.3 * d as f64 + rng.range(0.01, 0.4)) as f32 }).collect();
+        let empty = persona_engine::Gaussians { channels: 1, ..Default::default() };
+        let g = GpuGaussians::upload(&dev, &empty).unwrap();
+        let cam = persona_engine::Camera::framing(w as u32, h as u32);
+        let mut r = Renderer::new(&dev).unwrap();
+        let r = r.render(&g, &cam, &persona_engine::RenderSettings::persona(1), false).unwrap();
+        r.overwrite_features(&depth).unwrap();
+        for none_valid in [false, true] {
+            let t: Vec<f32> = if none_valid { vec![0.0; px] } else { target.clone() };
+            let weight = 0.25;
+            let terms = vec![LossTerm { kind: LossKind::DepthSilog, channels: Channels::Features { first: 0, count: 1 }, target: Buffer::from_slice(&dev, "depth_t", &t).unwrap(), weight }];
+            let loss = Loss::new(&dev, w as u32, h as u32, terms).unwrap();
+            let cot = Cotangents::new(&dev, w as u32, h as u32, 1).unwrap();
+            let mut rec = dev.recorder().unwrap();
+            loss.record(&mut rec, &r, &cot).unwrap();
+            rec.submit().unwrap();
+            let got = loss.values().unwrap()[0] as f64;
+            let grad: Vec<f64> = cot.features.read_vec::<f32>(&dev, px).unwrap().iter().map(|&x| x as f64 / weight as f64).collect();
+            let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+            let (want, want_grad) = depth_silog(&f64s(&depth), &f64s(&t));
+            if none_valid {
+                assert_eq!(got, 0.0, "{w}x{h}: no valid pixel");
+                assert!(grad.iter().all(|&x| x == 0.0), "{w}x{h}: no valid pixel, no gradient");
+                continue;
+            }
+            assert!(want > 0.01, "{w}x{h}: a loss to compare ({want})");
+            assert!((got - want).abs() < 1e-4 * want, "{w}x{h}: GPU depth {got} vs twin {want}");
+            let e = rel_err_norm(&grad, &want_grad);
+            assert!(e < 1e-3, "{w}x{h}: GPU depth gradient {e:.3e}");
+        }
+    }
+    assert_clean(&dev);
+}

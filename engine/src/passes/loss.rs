@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, DepthSilogPush, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimMapYPush, SsimStatsXPush, TvLossPush};
+use persona_kernels::{self as k, BlurPush, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimMapYPush, SsimStatsXPush, TvLossPush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -89,6 +89,8 @@ pub struct Loss {
     partial: Buffer,
     planes: Buffer,
     blurred: Buffer,
+    /// The depth term's per-workgroup records (depth_silog).
+    depth_partials: Buffer,
 }
 
 impl Loss {
@@ -112,6 +114,7 @@ impl Loss {
             // SSIM: its statistics blurred along x in `blurred`, the map's partials in `planes`.
             planes: Buffer::new(dev, "loss.planes", px * kmax * 3 * 4)?,
             blurred: Buffer::new(dev, "loss.blurred", px * kmax * 5 * 4)?,
+            depth_partials: Buffer::new(dev, "loss.depth_partials", (k::consts::depth_silog::MAX_GROUPS * k::consts::depth_silog::RECORD * 4) as u64)?,
             terms,
         })
     }
@@ -203,13 +206,18 @@ impl Loss {
                     if view.channels != 1 {
                         return Err(Error::Invalid(format!("loss term {i}: the depth loss takes 1 channel, given {}", view.channels)));
                     }
-                    // One workgroup walks the image three times in strides of 256: keep each
-                    // invocation's loop under lavapipe's 65,535 iterations.
-                    if px.div_ceil(256) * 3 > 60_000 {
-                        return Err(Error::Invalid(format!("loss term {i}: the depth loss takes at most 5 million pixels, given {px}")));
+                    // Four stages (depth_silog): chunks' minima and maxima, their moments, the
+                    // loss and each pixel's gradient, the shares through the minimum and maximum.
+                    let groups = px.div_ceil(4096).clamp(1, k::consts::depth_silog::MAX_GROUPS);
+                    // Each stage walks a chunk in strides of LOCAL: keep it under lavapipe's
+                    // 65,535 loop iterations an invocation.
+                    if px.div_ceil(groups * k::consts::depth_silog::LOCAL) > 60_000 {
+                        return Err(Error::Invalid(format!("loss term {i}: the depth loss takes at most 61 million pixels, given {px}")));
                     }
-                    let push = DepthSilogPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), value: self.values.gpu_at(4 * i as u64), view, weight: t.weight, _pad: 0 };
-                    rec.dispatch(&push, 1u64)?;
+                    let push = DepthSilogPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), value: self.values.gpu_at(4 * i as u64), partials: self.depth_partials.gpu(), view, weight: t.weight, groups };
+                    for stage in 0..4 {
+                        rec.dispatch_spec(&push, &DepthSilogSpec { stage }, if stage == 3 { 1 } else { groups as u64 })?;
+                    }
                 }
                 LossKind::Tv { threshold } => {
                     let inv = |k: u32| if k == 0 { 0.0 } else { 1.0 / (view.channels * k) as f32 };
