@@ -1,10 +1,12 @@
 #version 460
-//! tv_loss: one invocation takes one (pixel, channel) of the release's TVReg on a masked image
-//! (hand total variation): with m = alpha > threshold, it keeps its two forward differences'
-//! terms (I_p - I_right)^2 m_p m_right / n_x + (I_p - I_below)^2 m_p m_below / n_y for the
-//! reduction, and adds to v_image the gradient of the four differences it takes part in (its
-//! own two and its left and upper neighbours'), so no two invocations write one entry.
-//! Outside the mask it only writes a zero term.
+//! tv_loss: one invocation takes one pixel, all its channels, of the release's TVReg on a
+//! masked image (hand total variation): with m = alpha > threshold, it keeps the sum over its
+//! channels of its two forward differences' terms (I_p - I_right)^2 m_p m_right / n_x +
+//! (I_p - I_below)^2 m_p m_below / n_y for the reduction, and adds to v_image the gradient of
+//! the four differences each channel takes part in (its own two and its left and upper
+//! neighbours'), so no two invocations write one entry. Outside the mask it only writes a
+//! zero term. A pixel an invocation, not a (pixel, channel): the five masks are loaded once,
+//! and a third of the terms are stored and summed.
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
@@ -15,7 +17,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 rendered
     F32In  alpha;       // [H,W] f32 the same render's alpha (the mask's source)
     F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
-    F32Buf terms;       // out [H*W*K] f32 per-element terms (their sum is the loss)
+    F32Buf terms;       // out [H*W] f32 per-pixel terms (their sum is the loss)
     ImageView view;
     uint width;
     float threshold;    // mask where alpha > threshold (0.9)
@@ -45,39 +47,39 @@ float m(uint p) {
 }
 
 void main() {
-    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    uint K = pc.view.channels;
-    if (i >= pc.view.pixels * K) return;
-    uint p = i / K, k = i % K;
+    uint p = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    if (p >= pc.view.pixels) return;
     uint w = pc.width, h = pc.view.pixels / w;
     uint x = p % w, y = p / w;
     float mp = m(p);
     // Outside the mask every difference it takes part in is weighted 0: a zero term and no
     // gradient, without the neighbours' loads (a hand covers a few percent of the image).
     if (mp == 0.0) {
-        pc.terms.v[i] = 0.0;
+        pc.terms.v[p] = 0.0;
         return;
     }
-    float v = value(p, k);
-    float term = 0.0, g = 0.0;
-    if (x + 1u < w) {
-        float d = v - value(p + 1u, k), mm = mp * m(p + 1u);
-        term += d * d * mm * pc.inv_nx;
-        g += 2.0 * d * mm * pc.inv_nx;
+    // The differences' weights m_p m_q (0 where the neighbour is outside the image).
+    float m_right = x + 1u < w ? mp * m(p + 1u) : 0.0;
+    float m_below = y + 1u < h ? mp * m(p + w) : 0.0;
+    float m_left = x > 0u ? mp * m(p - 1u) : 0.0;
+    float m_above = y > 0u ? mp * m(p - w) : 0.0;
+    float term = 0.0;
+    for (uint k = 0u; k < pc.view.channels; k++) {
+        float v = value(p, k);
+        float g = 0.0;
+        if (x + 1u < w) {
+            float d = v - value(p + 1u, k);
+            term += d * d * m_right * pc.inv_nx;
+            g += 2.0 * d * m_right * pc.inv_nx;
+        }
+        if (y + 1u < h) {
+            float d = v - value(p + w, k);
+            term += d * d * m_below * pc.inv_ny;
+            g += 2.0 * d * m_below * pc.inv_ny;
+        }
+        if (x > 0u) g -= 2.0 * (value(p - 1u, k) - v) * m_left * pc.inv_nx;
+        if (y > 0u) g -= 2.0 * (value(p - w, k) - v) * m_above * pc.inv_ny;
+        pc.v_image.v[p * pc.view.stride + pc.view.offset + k] += pc.weight * g;
     }
-    if (y + 1u < h) {
-        float d = v - value(p + w, k), mm = mp * m(p + w);
-        term += d * d * mm * pc.inv_ny;
-        g += 2.0 * d * mm * pc.inv_ny;
-    }
-    if (x > 0u) {
-        float d = value(p - 1u, k) - v, mm = mp * m(p - 1u);
-        g -= 2.0 * d * mm * pc.inv_nx;
-    }
-    if (y > 0u) {
-        float d = value(p - w, k) - v, mm = mp * m(p - w);
-        g -= 2.0 * d * mm * pc.inv_ny;
-    }
-    pc.terms.v[i] = term;
-    pc.v_image.v[p * pc.view.stride + pc.view.offset + k] += pc.weight * g;
+    pc.terms.v[p] = term;
 }

@@ -234,8 +234,9 @@ impl Loss {
                         weight: t.weight,
                         _pad: 0,
                     };
-                    rec.dispatch_lane_texels(&k::TV_LOSS_TEXELS, &push, &[Texels::floats(image), Texels::floats(pp.alpha)], n)?;
-                    record_sum(rec, &self.elems, n as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
+                    // A pixel an invocation, its channels' terms summed.
+                    rec.dispatch_lane_texels(&k::TV_LOSS_TEXELS, &push, &[Texels::floats(image), Texels::floats(pp.alpha)], px as u64)?;
+                    record_sum(rec, &self.elems, px, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
                 LossKind::Ssim { weight } => {
                     // The five statistics blurred along x into `blurred`; along y and the map,
