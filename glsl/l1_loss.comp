@@ -66,12 +66,16 @@ void main() {
     uint K = pc.view.channels, n = pc.view.pixels * K;
     uint i = 2u * j;
     if (i >= n) return;
+    // A term of weight 0 (the MSE kept for PSNR) leaves the cotangent alone: its
+    // read-modify-write, per element where the image is strided, was most of its time.
+    bool grads = pc.grad_scale != 0.0;
     float t0, g0, t1, g1;
     uint at0, at1;
     element(i, t0, g0, at0);
     if ((n & 1u) == 0u) {
         element(i + 1u, t1, g1, at1);
         store_pair(uint64_t(pc.terms), i, vec2(t0, t1));
+        if (!grads) return;
         // The cotangent's two values are neighbours at an even address when the view takes
         // every channel of the image from an even first one.
         if (pc.view.stride == K && (pc.view.offset & 1u) == 0u) {
@@ -84,10 +88,10 @@ void main() {
         return;
     }
     pc.terms.v[i] = t0;
-    pc.v_image.v[at0] += g0;
+    if (grads) pc.v_image.v[at0] += g0;
     if (i + 1u < n) {
         element(i + 1u, t1, g1, at1);
         pc.terms.v[i + 1u] = t1;
-        pc.v_image.v[at1] += g1;
+        if (grads) pc.v_image.v[at1] += g1;
     }
 }
