@@ -26,6 +26,14 @@ layout(push_constant, scalar) uniform Push {
     uint a_offset;
 } pc;
 
+// The `_texels` variant's reads of a vertex's three channels (c = 3), as the host bound them:
+// A_TEXEL floats per texel of `a_t` (1: a float a fetch; 3: `a` is [N,3]; 4: its stride and
+// offset are multiples of four, one vec4 texel holds the vertex's channels), and whether `b_t`
+// and `templ_t` ([N,3]) are vec3 texels. One fetch for three: x and the template are most of
+// the kernel's fetches (up to 110 a vertex as floats).
+layout(constant_id = 0) const uint A_TEXEL = 1u;
+layout(constant_id = 1) const bool VEC3 = false;
+
 #ifdef TEXELS
 // The `_texels` variant (a CPU device's layout): every input read as texels (one gather for
 // eight lanes on lavapipe 22.3, where a storage load loops over the lanes); an absent input's
@@ -60,23 +68,47 @@ float x_at(uint v, uint ch) {
     return x;
 }
 
+// Vertex v's channels of x (0 past c).
+vec3 x3(uint v) {
+#ifdef TEXELS
+    if (A_TEXEL != 1u || VEC3) {
+        vec3 x;
+        if (A_TEXEL == 4u) x = texelFetch(a_t, int((v * pc.a_stride + pc.a_offset) / 4u)).xyz;
+        else if (A_TEXEL == 3u) x = texelFetch(a_t, int(v)).xyz;
+        else x = vec3(a_at(v * pc.a_stride + pc.a_offset), a_at(v * pc.a_stride + pc.a_offset + 1u), a_at(v * pc.a_stride + pc.a_offset + 2u));
+        if (uint64_t(pc.b) != 0ul) x += VEC3 ? texelFetch(b_t, int(v)).xyz : vec3(b_at(3u * v), b_at(3u * v + 1u), b_at(3u * v + 2u));
+        return x;
+    }
+#endif
+    vec3 x = vec3(0.0);
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
+        if (ch < pc.c) x[ch] = x_at(v, ch);
+    }
+    return x;
+}
+
+// Vertex v's channels of the template (0 past c).
+vec3 t3(uint v) {
+#ifdef TEXELS
+    if (VEC3) return texelFetch(templ_t, int(v)).xyz;
+#endif
+    vec3 t = vec3(0.0);
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
+        if (ch < pc.c) t[ch] = templ_at(v * pc.c + ch);
+    }
+    return t;
+}
+
 void main() {
     uint v = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (v >= pc.n) return;
     bool use_t = uint64_t(pc.templ) != 0ul && (uint64_t(pc.use_template) == 0ul || use_template_at(v) != 0u);
-    float r[3], rt[3];
-    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
-        r[ch] = ch < pc.c ? x_at(v, ch) : 0.0;
-        rt[ch] = use_t && ch < pc.c ? templ_at(v * pc.c + ch) : 0.0;
-    }
+    vec3 r = x3(v), rt = use_t ? t3(v) : vec3(0.0);
     for (uint k = 0u; k < 10u; k++) {
         uint u = nbr_idx_at(10u * v + k);
         float w = nbr_w_at(10u * v + k);
-        [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
-            if (ch >= pc.c) break;
-            r[ch] += w * x_at(u, ch);
-            if (use_t) rt[ch] += w * templ_at(u * pc.c + ch);
-        }
+        r += w * x3(u);
+        if (use_t) rt += w * t3(u);
     }
     float vw = uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0;
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {

@@ -25,6 +25,9 @@ layout(push_constant, scalar) uniform Push {
     uint _pad;
 } pc;
 
+// The `_texels` variant's `res_t` as vec3 texels (c = 3): one fetch a vertex instead of three.
+layout(constant_id = 0) const bool VEC3 = false;
+
 #ifdef TEXELS
 // The `_texels` variant (a CPU device's layout): inputs as texels (one gather for eight lanes on
 // lavapipe 22.3, where a storage load loops over the lanes); without vertex weights their
@@ -49,21 +52,26 @@ float t_weight(uint e) { return pc.t_weights.v[e]; }
 
 float vw(uint v) { return uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0; }
 
+// Vertex v's residual (0 past c).
+vec3 res3(uint v) {
+#ifdef TEXELS
+    if (VEC3) return texelFetch(res_t, int(v)).xyz;
+#endif
+    vec3 r = vec3(0.0);
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
+        if (ch < pc.c) r[ch] = res_at(v * pc.c + ch);
+    }
+    return r;
+}
+
 void main() {
     uint u = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (u >= pc.n) return;
-    float g[3];
-    float wu = vw(u);
-    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) g[ch] = ch < pc.c ? res_at(u * pc.c + ch) * wu : 0.0;
+    vec3 g = res3(u) * vw(u);
     uint end = t_offset(u + 1u);
     for (uint e = t_offset(u); e < end; e++) {
         uint v = t_row(e);
-        float w = t_weight(e);
-        float wv = vw(v);
-        [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
-            if (ch >= pc.c) break;
-            g[ch] += w * res_at(v * pc.c + ch) * wv;
-        }
+        g += t_weight(e) * res3(v) * vw(v);
     }
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
         if (ch >= pc.c) break;

@@ -113,6 +113,28 @@ fn gpu_regularisers_match_the_fixtures_on(dev: &persona_engine::Device) {
         assert!((v[1] as f64 - want).abs() < 1e-5 * want, "{mesh}: GPU lap_rgb {} vs {want}", v[1]);
         let got: Vec<f64> = grad_rgb.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| x as f64).collect();
         assert!(rel_err_norm(&got, &all(&z_rgb, "d_rgb")) < 1e-4, "{mesh}: GPU lap_rgb gradient");
+
+        // The colours packed among sixteen channels as the trainer's features: from channel 0
+        // (one vec4 texel a vertex in the texel layout) and from channel 5 (floats).
+        let rgb_f = f32s(&all(&z_rgb, "rgb"));
+        for offset in [0usize, 5] {
+            let mut packed = vec![9.0f32; 16 * n];
+            for i in 0..n {
+                packed[16 * i + offset..16 * i + offset + 3].copy_from_slice(&rgb_f[3 * i..3 * i + 3]);
+            }
+            let packed = Buffer::from_slice(&dev, "packed", &packed).unwrap();
+            let grad_p = Buffer::from_slice(&dev, "grad_packed", &vec![0.5f32; 16 * n]).unwrap();
+            let mut rec = dev.recorder().unwrap();
+            let term = LapTerm { a: Strided { buf: &packed, stride: 16, offset: offset as u32 }, b: None, template: None, vertex_weight: None, channels: 3, weight: 1.0, grad: Strided { buf: &grad_p, stride: 16, offset: offset as u32 } };
+            lap.record(&mut rec, &term, &values, 8).unwrap();
+            rec.submit().unwrap();
+            let v: Vec<f32> = values.read_vec(&dev, 3).unwrap();
+            assert!((v[2] as f64 - want).abs() < 1e-5 * want, "{mesh}: GPU lap_rgb from channel {offset}: {} vs {want}", v[2]);
+            let g: Vec<f32> = grad_p.read_vec(&dev, 16 * n).unwrap();
+            let got: Vec<f64> = (0..3 * n).map(|e| (g[16 * (e / 3) + offset + e % 3] - 0.5) as f64).collect();
+            assert!(rel_err_norm(&got, &all(&z_rgb, "d_rgb")) < 1e-4, "{mesh}: GPU lap_rgb gradient from channel {offset}");
+            assert!((0..16 * n).all(|e| (offset..offset + 3).contains(&(e % 16)) || g[e] == 0.5), "{mesh}: only the colours' channels change");
+        }
     }
     assert_clean(&dev);
 }

@@ -3,10 +3,10 @@
 //! backward gathers instead of scattering; one call records a term's value (a mean into a
 //! slot of the caller's values) and adds its weighted gradient into the source's gradient.
 use super::loss::record_sum;
-use crate::device::{Buffer, Device, Recorder, Texels};
+use crate::device::{Buffer, Device, Recorder, TexelFormat, Texels};
 use crate::Result;
 use persona_kernels::cpu::laplacian::{neighbors, MAX_NEIGHBORS};
-use persona_kernels::{LaplacianRegBwdPush, LaplacianRegPush};
+use persona_kernels::{LaplacianRegBwdPush, LaplacianRegBwdSpec, LaplacianRegPush, LaplacianRegSpec};
 
 /// A mesh's neighbour lists on the GPU, with scratch for terms of up to three channels.
 pub struct MeshLaplacian {
@@ -117,9 +117,20 @@ impl MeshLaplacian {
         let (b, templ) = (term.b.unwrap_or(a), term.template.map_or(a, |t| t.0));
         let (use_t, vw) = (term.template.and_then(|t| t.1).unwrap_or(a), term.vertex_weight.unwrap_or(a));
         let texels = rec.lane_texels(&[a, b, templ, use_t, vw, &self.idx, &self.w, &self.res, &self.t_offsets, &self.t_rows, &self.t_weights]);
+        // Three channels as one texel where the layouts allow: `a` as vec4s when its stride
+        // and offset are multiples of four, as vec3s when it is [N,3]; `b`, the template and the
+        // residual ([N,3]) as vec3s, where the device has them.
+        let vec3 = c == 3 && Texels::features(&self.res, 3).format == TexelFormat::Vec3;
+        let (a_t, a_texel) = if c == 3 && term.a.stride % 4 == 0 && term.a.offset % 4 == 0 {
+            (Texels::vec4s(a), 4)
+        } else if vec3 && term.a.stride == 3 && term.a.offset == 0 {
+            (Texels::features(a, 3), 3)
+        } else {
+            (Texels::floats(a), 1)
+        };
         if texels {
-            let t = [Texels::floats(a), Texels::floats(b), Texels::floats(templ), Texels::u32s(use_t), Texels::floats(vw), Texels::u32s(&self.idx), Texels::floats(&self.w)];
-            rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &Default::default(), &t, items)?;
+            let t = [a_t, three(b, vec3), three(templ, vec3), Texels::u32s(use_t), Texels::floats(vw), Texels::u32s(&self.idx), Texels::floats(&self.w)];
+            rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &LaplacianRegSpec { a_texel, vec3 }, &t, items)?;
         } else {
             rec.dispatch(&push, items)?;
         }
@@ -139,9 +150,14 @@ impl MeshLaplacian {
             _pad: 0,
         };
         if texels {
-            let t = [Texels::floats(&self.res), Texels::floats(vw), Texels::u32s(&self.t_offsets), Texels::u32s(&self.t_rows), Texels::floats(&self.t_weights)];
-            return rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_BWD_TEXELS, &push, &Default::default(), &t, items);
+            let t = [three(&self.res, vec3), Texels::floats(vw), Texels::u32s(&self.t_offsets), Texels::u32s(&self.t_rows), Texels::floats(&self.t_weights)];
+            return rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_BWD_TEXELS, &push, &LaplacianRegBwdSpec { vec3 }, &t, items);
         }
         rec.dispatch(&push, items)
     }
+}
+
+/// `buf` ([N,3]) as vec3 texels where `vec3`, else as floats.
+fn three(buf: &Buffer, vec3: bool) -> Texels<'_> {
+    if vec3 { Texels::features(buf, 3) } else { Texels::floats(buf) }
 }
