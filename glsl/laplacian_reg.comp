@@ -62,28 +62,36 @@ uint nbr_idx_at(uint at) { return pc.nbr_idx.v[at]; }
 float nbr_w_at(uint at) { return pc.nbr_w.v[at]; }
 #endif
 
-float x_at(uint v, uint ch) {
-    float x = a_at(v * pc.a_stride + pc.a_offset + ch);
-    if (uint64_t(pc.b) != 0ul) x += b_at(v * pc.c + ch);
-    return x;
-}
-
-// Vertex v's channels of x (0 past c).
-vec3 x3(uint v) {
+// Vertex v's channels of `a` (0 past c): one texel where the host bound `a_t` so.
+vec3 a3(uint v) {
+    uint at = v * pc.a_stride + pc.a_offset;
 #ifdef TEXELS
-    if (A_TEXEL != 1u || VEC3) {
-        vec3 x;
-        if (A_TEXEL == 4u) x = texelFetch(a_t, int((v * pc.a_stride + pc.a_offset) / 4u)).xyz;
-        else if (A_TEXEL == 3u) x = texelFetch(a_t, int(v)).xyz;
-        else x = vec3(a_at(v * pc.a_stride + pc.a_offset), a_at(v * pc.a_stride + pc.a_offset + 1u), a_at(v * pc.a_stride + pc.a_offset + 2u));
-        if (uint64_t(pc.b) != 0ul) x += VEC3 ? texelFetch(b_t, int(v)).xyz : vec3(b_at(3u * v), b_at(3u * v + 1u), b_at(3u * v + 2u));
-        return x;
-    }
+    if (A_TEXEL == 4u) return texelFetch(a_t, int(at / 4u)).xyz;
+    if (A_TEXEL == 3u) return texelFetch(a_t, int(v)).xyz;
 #endif
     vec3 x = vec3(0.0);
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
-        if (ch < pc.c) x[ch] = x_at(v, ch);
+        if (ch < pc.c) x[ch] = a_at(at + ch);
     }
+    return x;
+}
+
+// Vertex v's channels of `b` (0 past c).
+vec3 b3(uint v) {
+#ifdef TEXELS
+    if (VEC3) return texelFetch(b_t, int(v)).xyz;
+#endif
+    vec3 x = vec3(0.0);
+    [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
+        if (ch < pc.c) x[ch] = b_at(v * pc.c + ch);
+    }
+    return x;
+}
+
+// Vertex v's channels of x = a (+ b).
+vec3 x3(uint v) {
+    vec3 x = a3(v);
+    if (uint64_t(pc.b) != 0ul) x += b3(v);
     return x;
 }
 

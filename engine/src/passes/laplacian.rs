@@ -3,7 +3,7 @@
 //! backward gathers instead of scattering; one call records a term's value (a mean into a
 //! slot of the caller's values) and adds its weighted gradient into the source's gradient.
 use super::loss::record_sum;
-use crate::device::{Buffer, Device, Recorder, TexelFormat, Texels};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::cpu::laplacian::{neighbors, MAX_NEIGHBORS};
 use persona_kernels::{LaplacianRegBwdPush, LaplacianRegBwdSpec, LaplacianRegPush, LaplacianRegSpec};
@@ -120,7 +120,7 @@ impl MeshLaplacian {
         // Three channels as one texel where the layouts allow: `a` as vec4s when its stride
         // and offset are multiples of four, as vec3s when it is [N,3]; `b`, the template and the
         // residual ([N,3]) as vec3s, where the device has them.
-        let vec3 = c == 3 && Texels::features(&self.res, 3).format == TexelFormat::Vec3;
+        let vec3 = c == 3 && rec.device().info().texel_vec3;
         let (a_t, a_texel) = if c == 3 && term.a.stride % 4 == 0 && term.a.offset % 4 == 0 {
             (Texels::vec4s(a), 4)
         } else if vec3 && term.a.stride == 3 && term.a.offset == 0 {
