@@ -51,6 +51,11 @@ layout(constant_id = 2) const uint GEOMETRY_CHANNELS = 16u;
 // Floats per texel of `feat_t` (Texels::features: 1, 3 or 4; the CPU layouts').
 layout(constant_id = 3) const uint FEAT_TEXEL = 1u;
 
+// Only the first COTANGENT_CHANNELS channels have cotangents: the later ones' are taken as
+// zero and not read (the training render's seam map, which no loss reaches), their features'
+// gradient zero.
+layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
+
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;
 const uint BATCH = 16u;

@@ -157,11 +157,18 @@ fn random_scenes_match(dev: &Device, cases: &[RandomCase]) {
 /// give their features' gradient but none to the geometry, over the settings' background and
 /// over a per-pixel one (`record_frame_over`, the frame behind the colours in training): the
 /// GPU forward and backward against the twins, and the twin against a full backward whose
-/// cotangent on those channels is zero.
+/// cotangent on those channels is zero. Channels past `cotangent_channels` (the seam map) are
+/// not read: the backward equals the twin's with their cotangents zeroed. In the CPU
+/// layouts and, run as well, the GPU's.
 #[test]
 fn detached_channels_and_per_pixel_backgrounds_match_the_twins() {
+    for dev in persona_tests::layouts() {
+        detached_channels_match(dev);
+    }
+}
+
+fn detached_channels_match(dev: Device) {
     use persona_engine::kernels::cpu::render::{render_backward_detached, render_over};
-    let dev = device();
     let mut renderer = Renderer::new(&dev).unwrap();
     let mut rng = Rng::new(41);
     let (channels, geo) = (16usize, 10usize);
@@ -200,6 +207,12 @@ fn detached_channels_and_per_pixel_backgrounds_match_the_twins() {
         let mut cot = Cotangents::upload(&dev, cam.width, cam.height, channels as u32, &gf, &ga, &gd).unwrap();
         cot.geometry_channels = geo as u32;
         backward_matches(&dev, &renderer, &fwd, &gpu, &cot, &want, &groups, &format!("per_pixel={per_pixel}"));
+        let live = 13usize;
+        let cut: Vec<f32> = gf.iter().enumerate().map(|(i, &x)| if i % channels >= live { 0.0 } else { x }).collect();
+        let want_cut = render_backward_detached(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, geo, &s.background, bg, &cut, &ga, &gd);
+        assert!(rel_err_norm(&want_cut.features, &want.features) > 1e-3, "the case has cotangents past channel {live}");
+        cot.cotangent_channels = live as u32;
+        backward_matches(&dev, &renderer, &fwd, &gpu, &cot, &want_cut, &groups, &format!("per_pixel={per_pixel} cotangent_channels={live}"));
     }
     assert_clean(&dev);
 }

@@ -11,8 +11,12 @@
 
 // Per pixel of this invocation: its state, indexed only by unrolled loops so that it stays in
 // registers (indexed by a loop variable it would live in scratch memory).
-float T[PIX], T_final[PIX], g_alpha[PIX], g_depth[PIX], behind_z[PIX];
-float g_feat[PIX * CHANNELS], behind[PIX * CHANNELS];
+// `behind_g` is what lies behind the walk's position, weighted by the pixel's cotangents and
+// summed over the geometry channels: sum_c g_c behind_c. The alpha gradient needs the
+// channels' behind values only in that sum, and each cotangent is fixed for the pixel, so one
+// float carries what PIX * GEOMETRY_CHANNELS did (the CPU twin keeps them per channel).
+float T[PIX], T_final[PIX], g_alpha[PIX], g_depth[PIX], behind_z[PIX], behind_g[PIX];
+float g_feat[PIX * CHANNELS];
 uint my_last[PIX];
 // One entry's gradient summed over this invocation's pixels.
 float part[8];          // uv, conic, opacity, z, unused
@@ -40,16 +44,16 @@ void pixel_grad(uint k, vec2 centre, uint pos, vec4 a, vec4 b, float feat[CHANNE
     float ra = use ? 1.0 / (1.0 - alpha) : 1.0;
     T[k] = use ? T[k] * ra : T[k];
     float w = alpha * T[k];
-    float v_alpha = 0.0;
+    // sum_c g_c f_c over the geometry channels.
+    float g_dot_f = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-        float fc = feat[c];
+        if (c >= COTANGENT_CHANNELS) continue;
         float gc = g_feat[k * CHANNELS + c];
         part_f[c] = use ? part_f[c] + w * gc : part_f[c];
-        if (c < GEOMETRY_CHANNELS) {
-            v_alpha += gc * (T[k] * fc - behind[k * CHANNELS + c] * ra);
-            behind[k * CHANNELS + c] = use ? behind[k * CHANNELS + c] + w * fc : behind[k * CHANNELS + c];
-        }
+        if (c < GEOMETRY_CHANNELS) g_dot_f += gc * feat[c];
     }
+    float v_alpha = T[k] * g_dot_f - behind_g[k] * ra;
+    behind_g[k] = use ? behind_g[k] + w * g_dot_f : behind_g[k];
     v_alpha += g_alpha[k] * T_final[k] * ra;
     v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
     part[6] = use ? part[6] + w * g_depth[k] : part[6];
@@ -74,11 +78,15 @@ void pixel_state(uint k, uint p, bool inside, Frame f) {
     g_alpha[k] = inside ? pc.v_out_alpha.v[p] : 0.0;
     g_depth[k] = inside ? pc.v_out_depth.v[p] : 0.0;
     behind_z[k] = 0.0;
+    float g_dot_bg = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-        g_feat[k * CHANNELS + c] = inside ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
-        float bg = inside && uint64_t(pc.background) != 0ul ? pc.background.v[p * CHANNELS + c] : f.background[c];
-        behind[k * CHANNELS + c] = T_final[k] * bg;
+        g_feat[k * CHANNELS + c] = inside && c < COTANGENT_CHANNELS ? pc.v_out_features.v[p * CHANNELS + c] : 0.0;
+        if (c < GEOMETRY_CHANNELS) {
+            float bg = inside && uint64_t(pc.background) != 0ul ? pc.background.v[p * CHANNELS + c] : f.background[c];
+            g_dot_bg += g_feat[k * CHANNELS + c] * bg;
+        }
     }
+    behind_g[k] = T_final[k] * g_dot_bg;
 }
 
 #ifdef PIXEL_GRAD_ATOMICS
@@ -89,7 +97,7 @@ void add_parts(uint g, bool leader) {
         float s = subgroupAdd(part[k]);
         if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
     }
-    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
+    [[unroll]] for (uint c = 0u; c < COTANGENT_CHANNELS; c++) {
         float s = subgroupAdd(part_f[c]);
         if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
     }

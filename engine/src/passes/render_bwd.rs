@@ -17,6 +17,10 @@ pub struct Cotangents {
     /// lower): later channels are treated as rendered with the geometry detached and give only
     /// their features' gradient.
     pub geometry_channels: u32,
+    /// The leading feature channels that carry cotangents (all, unless set lower): the
+    /// backward takes later channels' cotangents as zero without reading them, and their
+    /// features' gradient is zero (the training render's seam map, which no loss reaches).
+    pub cotangent_channels: u32,
     /// [H,W,C]
     pub features: Buffer,
     /// [H,W]
@@ -33,6 +37,7 @@ impl Cotangents {
             height,
             channels,
             geometry_channels: channels,
+            cotangent_channels: channels,
             features: Buffer::new(dev, "v_out_features", px * channels as u64 * 4)?,
             alpha: Buffer::new(dev, "v_out_alpha", px * 4)?,
             depth: Buffer::new(dev, "v_out_depth", px * 4)?,
@@ -137,7 +142,7 @@ impl Renderer {
             background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
         };
         let feat_texels = Texels::features(&g.features, c);
-        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c), feat_texel: feat_texels.floats_per_texel() };
+        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c), feat_texel: feat_texels.floats_per_texel(), cotangent_channels: cot.cotangent_channels.min(c) };
         // The wide layout (a CPU device's) reads the list's entries as texels; past the texel
         // limit (a list or cloud too large) the narrow layout stages them instead.
         let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
@@ -148,7 +153,7 @@ impl Renderer {
             let p = &push;
             let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
             // Broadcasts where they gather, as the forward's.
-            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather() };
+            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather(), cotangent_channels: spec.cotangent_channels };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
             rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;

@@ -51,10 +51,12 @@ impl AvatarTrainer {
                 _ => None,
             };
             let c = self.channels;
-            // The auxiliary channels and the seam map are rendered with the geometry detached.
+            // The auxiliary channels and the seam map are rendered with the geometry detached,
+            // and no loss reaches the seam map.
             let cot = |c: u32| -> Result<Cotangents> {
                 let mut t = Cotangents::new(dev, w, h, c)?;
                 t.geometry_channels = c.min(GEOMETRY_CHANNELS);
+                t.cotangent_channels = c.min(CANONICAL);
                 Ok(t)
             };
             let background = Buffer::new(dev, "train.background", px * c as u64 * 4)?;
