@@ -44,13 +44,15 @@ void pixel_grad(uint k, vec2 centre, uint pos, vec4 a, vec4 b, float feat[CHANNE
     float ra = use ? 1.0 / (1.0 - alpha) : 1.0;
     T[k] = use ? T[k] * ra : T[k];
     float w = alpha * T[k];
-    // sum_c g_c f_c over the geometry channels.
+    // sum_c g_c f_c over the geometry channels. (An `if`, not a `continue`: Mesa 25 left a
+    // loop with a `continue` rolled, the per-pixel state then in scratch memory, 2.6x slower.)
     float g_dot_f = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {
-        if (c >= COTANGENT_CHANNELS) continue;
-        float gc = g_feat[k * CHANNELS + c];
-        part_f[c] = use ? part_f[c] + w * gc : part_f[c];
-        if (c < GEOMETRY_CHANNELS) g_dot_f += gc * feat[c];
+        if (c < COTANGENT_CHANNELS) {
+            float gc = g_feat[k * CHANNELS + c];
+            part_f[c] = use ? part_f[c] + w * gc : part_f[c];
+            if (c < GEOMETRY_CHANNELS) g_dot_f += gc * feat[c];
+        }
     }
     float v_alpha = T[k] * g_dot_f - behind_g[k] * ra;
     behind_g[k] = use ? behind_g[k] + w * g_dot_f : behind_g[k];
@@ -91,15 +93,21 @@ void pixel_state(uint k, uint p, bool inside, Frame f) {
 
 #ifdef PIXEL_GRAD_ATOMICS
 // The subgroup's sums of one entry's gradient (splat `g`) added to `pc.v_splat` by `leader`,
-// one float atomic per value.
+// one float atomic per value. Summed four values at a time (vec4 subgroupAdd).
 void add_parts(uint g, bool leader) {
-    [[unroll]] for (uint k = 0u; k < 7u; k++) {
-        float s = subgroupAdd(part[k]);
-        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s);
-    }
-    [[unroll]] for (uint c = 0u; c < COTANGENT_CHANNELS; c++) {
-        float s = subgroupAdd(part_f[c]);
-        if (leader && s != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + 8u + c, s);
+    const uint NV = 8u + COTANGENT_CHANNELS;
+    const uint NQ = (NV + 3u) / 4u;
+    [[unroll]] for (uint q = 0u; q < NQ; q++) {
+        vec4 v;
+        [[unroll]] for (uint e = 0u; e < 4u; e++) {
+            uint k = 4u * q + e;
+            v[e] = k < 8u ? part[min(k, 7u)] : (k < NV ? part_f[min(k - 8u, CHANNELS - 1u)] : 0.0);
+        }
+        vec4 s = subgroupAdd(v);
+        [[unroll]] for (uint e = 0u; e < 4u; e++) {
+            uint k = 4u * q + e;
+            if (k != 7u && k < NV && leader && s[e] != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s[e]);
+        }
     }
 }
 #endif
