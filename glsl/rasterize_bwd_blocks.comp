@@ -40,9 +40,7 @@ layout(constant_id = 2) const uint FEAT_TEXEL = 1u;
 // broadcasts) instead of fetched again, as rasterize_fwd_texels' BROADCAST.
 layout(constant_id = 3) const bool BROADCAST = false;
 
-// Only the first COTANGENT_CHANNELS channels have cotangents: the later ones' are taken as
-// zero and not read (the training render's seam map, which no loss reaches), their features'
-// gradient zero.
+// Only the first COTANGENT_CHANNELS channels have cotangents (as rasterize_bwd).
 layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
