@@ -1,15 +1,20 @@
 #version 460
-//! l1_loss: one invocation takes one (pixel, channel) of a rendered image: its weighted, masked
-//! absolute error against the target (or squared error, for L2 terms and PSNR) kept for the
-//! reduction, and the gradient of the term, added to the image's cotangent. Two elements an
-//! invocation, stored (and the cotangent read) as 64-bit pairs where the layout allows
-//! (llvmpipe 22.3 loads and stores per lane and component).
+//! l1_loss: one invocation takes PIXELS pixels of a rendered image (a workgroup's lanes take
+//! neighbouring pixels), all the term's channels: their weighted, masked absolute errors against
+//! the target (or squared errors, for L2 terms and PSNR), summed for the reduction (one value
+//! an invocation), and the term's gradient, added to the image's cotangent. Pixels, not
+//! (pixel, channel) elements, an invocation: no integer division (llvmpipe divides lane by
+//! lane), the weight and mask loaded once. One sum for several pixels: the per-element stores
+//! and the reduction's first pass over them took as long as the term. Not a workgroup's sum:
+//! on llvmpipe its barrier cost more than the stores it saves (5 ms of a 512x512 term).
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
 layout(local_size_x = 256) in;
-const uint ITEMS_PER_GROUP = 512u;   // (pixel, channel) elements, two an invocation
+const uint PIXELS = 4u;              // pixels an invocation
+const uint ITEMS_PER_GROUP = 1024u;  // pixels
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 rendered
@@ -17,7 +22,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  weight;      // [H,W] f32 per-pixel weight, or 0 for ones
     F32In  mask;        // [H,W] f32 mask, or 0 for ones
     F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
-    F32Buf terms;       // out [H*W*K] f32 per-element losses
+    F32Buf terms;       // out [ceil(H*W / 1024) * 256] f32 per-invocation sums of the element losses
     ImageView view;
     float grad_scale;   // term weight / (H W K)
     uint squared;       // 1: (x - y)^2 instead of |x - y|
@@ -43,55 +48,35 @@ float weight_at(uint p) { return pc.weight.v[p]; }
 float mask_at(uint p) { return pc.mask.v[p]; }
 #endif
 
-// Element i = p K + k: its term, its gradient, and its place in the cotangent.
-void element(uint i, out float term, out float grad, out uint at) {
+// Pixel p's terms summed over its channels, their gradients added to the cotangent.
+float pixel(uint p) {
     uint K = pc.view.channels;
-    uint p = i / K, k = i % K;
-    at = p * pc.view.stride + pc.view.offset + k;
     float s = 1.0;
     if (uint64_t(pc.weight) != 0ul) s *= weight_at(p);
     if (uint64_t(pc.mask) != 0ul) s *= mask_at(p);
-    float d = image_at(at) - target_at(i);
-    if (pc.squared != 0u) {
-        term = s * d * d;
-        grad = pc.grad_scale * s * 2.0 * d;
-    } else {
-        term = s * abs(d);
-        grad = pc.grad_scale * s * sign(d);
+    // A term of weight 0 (the MSE kept for PSNR) leaves the cotangent alone.
+    bool grads = pc.grad_scale != 0.0;
+    bool squared = pc.squared != 0u;
+    uint at = p * pc.view.stride + pc.view.offset;
+    float term = 0.0;
+    for (uint k = 0u; k < K; k++) {
+        float d = image_at(at + k) - target_at(p * K + k);
+        term += squared ? s * d * d : s * abs(d);
+        if (grads) pc.v_image.v[at + k] += pc.grad_scale * s * (squared ? 2.0 * d : sign(d));
     }
+    return term;
 }
 
 void main() {
-    uint j = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    uint K = pc.view.channels, n = pc.view.pixels * K;
-    uint i = 2u * j;
-    if (i >= n) return;
-    // A term of weight 0 (the MSE kept for PSNR) leaves the cotangent alone: its
-    // read-modify-write, per element where the image is strided, was most of its time.
-    bool grads = pc.grad_scale != 0.0;
-    float t0, g0, t1, g1;
-    uint at0, at1;
-    element(i, t0, g0, at0);
-    if ((n & 1u) == 0u) {
-        element(i + 1u, t1, g1, at1);
-        store_pair(uint64_t(pc.terms), i, vec2(t0, t1));
-        if (!grads) return;
-        // The cotangent's two values are neighbours at an even address when the view takes
-        // every channel of the image from an even first one.
-        if (pc.view.stride == K && (pc.view.offset & 1u) == 0u) {
-            uint64_t a = uint64_t(pc.v_image);
-            store_pair(a, at0, load_pair(a, at0) + vec2(g0, g1));
-        } else {
-            pc.v_image.v[at0] += g0;
-            pc.v_image.v[at1] += g1;
-        }
-        return;
+    uint group = flat_workgroup();
+    // Workgroups past the last pixel (a dispatch split over two dimensions) write nothing; the
+    // last one's lanes past it write a zero sum.
+    if (group * ITEMS_PER_GROUP >= pc.view.pixels) return;
+    uint first = group * ITEMS_PER_GROUP + gl_LocalInvocationID.x;
+    float sum = 0.0;
+    [[unroll]] for (uint q = 0u; q < PIXELS; q++) {
+        uint p = first + q * 256u;
+        if (p < pc.view.pixels) sum += pixel(p);
     }
-    pc.terms.v[i] = t0;
-    if (grads) pc.v_image.v[at0] += g0;
-    if (i + 1u < n) {
-        element(i + 1u, t1, g1, at1);
-        pc.terms.v[i + 1u] = t1;
-        if (grads) pc.v_image.v[at1] += g1;
-    }
+    pc.terms.v[group * 256u + gl_LocalInvocationID.x] = sum;
 }

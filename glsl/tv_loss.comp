@@ -1,23 +1,26 @@
 #version 460
-//! tv_loss: one invocation takes one pixel, all its channels, of the release's TVReg on a
-//! masked image (hand total variation): with m = alpha > threshold, it keeps the sum over its
-//! channels of its two forward differences' terms (I_p - I_right)^2 m_p m_right / n_x +
+//! tv_loss: one invocation takes PIXELS pixels (a workgroup's lanes take neighbouring pixels),
+//! all their channels, of the release's TVReg on a masked image (hand total variation): with m = alpha > threshold, it keeps the sum over its
+//! channels of each pixel's two forward differences' terms (I_p - I_right)^2 m_p m_right / n_x +
 //! (I_p - I_below)^2 m_p m_below / n_y for the reduction, and adds to v_image the gradient of
 //! the four differences each channel takes part in (its own two and its left and upper
-//! neighbours'), so no two invocations write one entry. Outside the mask it only writes a
-//! zero term. A pixel an invocation, not a (pixel, channel): the five masks are loaded once,
-//! and a third of the terms are stored and summed.
+//! neighbours'), so no two invocations write one entry. Outside the mask its term is zero
+//! and it loads nothing more. Pixels, not (pixel, channel) elements: the five masks are loaded
+//! once. One sum of the pixels' terms an invocation is stored for the reduction (as l1_loss).
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
 layout(local_size_x = 256) in;
+const uint PIXELS = 4u;              // pixels an invocation
+const uint ITEMS_PER_GROUP = 1024u;  // pixels
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 rendered
     F32In  alpha;       // [H,W] f32 the same render's alpha (the mask's source)
     F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
-    F32Buf terms;       // out [H*W] f32 per-pixel terms (their sum is the loss)
+    F32Buf terms;       // out [ceil(H*W / 1024) * 256] f32 per-invocation sums of the pixels' terms (their sum is the loss)
     ImageView view;
     uint width;
     float threshold;    // mask where alpha > threshold (0.9)
@@ -46,18 +49,15 @@ float m(uint p) {
     return alpha_at(p) > pc.threshold ? 1.0 : 0.0;
 }
 
-void main() {
-    uint p = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    if (p >= pc.view.pixels) return;
-    uint w = pc.width, h = pc.view.pixels / w;
-    uint x = p % w, y = p / w;
+// Pixel p's term (the sum over its channels), its gradient added to v_image.
+float pixel(uint p) {
     float mp = m(p);
     // Outside the mask every difference it takes part in is weighted 0: a zero term and no
-    // gradient, without the neighbours' loads (a hand covers a few percent of the image).
-    if (mp == 0.0) {
-        pc.terms.v[p] = 0.0;
-        return;
-    }
+    // gradient, without the neighbours' loads or the divisions (a hand covers a few percent
+    // of the image; llvmpipe divides lane by lane).
+    if (mp == 0.0) return 0.0;
+    uint w = pc.width, h = pc.view.pixels / w;
+    uint x = p % w, y = p / w;
     // The differences' weights m_p m_q (0 where the neighbour is outside the image).
     float m_right = x + 1u < w ? mp * m(p + 1u) : 0.0;
     float m_below = y + 1u < h ? mp * m(p + w) : 0.0;
@@ -81,5 +81,19 @@ void main() {
         if (y > 0u) g -= 2.0 * (value(p - w, k) - v) * m_above * pc.inv_ny;
         pc.v_image.v[p * pc.view.stride + pc.view.offset + k] += pc.weight * g;
     }
-    pc.terms.v[p] = term;
+    return term;
+}
+
+void main() {
+    uint group = flat_workgroup();
+    // Workgroups past the last pixel (a dispatch split over two dimensions) write nothing; the
+    // last one's lanes past it write a zero sum.
+    if (group * ITEMS_PER_GROUP >= pc.view.pixels) return;
+    uint first = group * ITEMS_PER_GROUP + gl_LocalInvocationID.x;
+    float sum = 0.0;
+    [[unroll]] for (uint q = 0u; q < PIXELS; q++) {
+        uint p = first + q * 256u;
+        if (p < pc.view.pixels) sum += pixel(p);
+    }
+    pc.terms.v[group * 256u + gl_LocalInvocationID.x] = sum;
 }

@@ -24,6 +24,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("ssim_map_y", "ssim_map_y_texels", "TEXELS"),
     ("ssim_grad_y", "ssim_grad_y_texels", "TEXELS"),
     ("tv_loss", "tv_loss_texels", "TEXELS"),
+    ("normal_loss", "normal_loss_texels", "TEXELS"),
     ("project_fwd", "project_fwd_texels", "TEXELS"),
     ("gather_counts", "gather_counts_texels", "TEXELS"),
     ("emit_isects", "emit_isects_texels", "TEXELS"),

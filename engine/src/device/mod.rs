@@ -141,6 +141,9 @@ pub(crate) struct Shared {
     pub pipelines: Mutex<pipeline::Cache>,
     pub command_pool: Mutex<vk::CommandPool>,
     pub info: DeviceInfo,
+    /// `PERSONA_KERNEL_STAGES=1`: every dispatch is its own timed stage, named after its
+    /// stage and kernel (`loss.ssim_map_y`), so a benchmark splits a stage by kernel.
+    pub kernel_stages: bool,
     owned: bool,
 }
 
@@ -325,6 +328,7 @@ impl Shared {
             pipelines: Mutex::new(pipeline::Cache::default()),
             command_pool: Mutex::new(command_pool),
             info,
+            kernel_stages: env_flag("PERSONA_KERNEL_STAGES"),
             owned,
         })
     }

@@ -77,6 +77,9 @@ pub struct Recorder {
     queries: Option<vk::QueryPool>,
     /// (stage name, index of the timestamp written when it began)
     stages: Vec<(String, u32)>,
+    /// The stage `stage` began last (with `Shared::kernel_stages`, each dispatch's name starts
+    /// with it).
+    stage: String,
     next_query: u32,
     label_open: bool,
     /// Buffers (by start address) written / read since the last barrier.
@@ -105,7 +108,7 @@ impl Device {
         let bi = vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
         // SAFETY: a freshly allocated command buffer.
         unsafe { d.begin_command_buffer(cmd, &bi)? };
-        let mut rec = Recorder { shared, cmd, queries: None, stages: Vec::new(), next_query: 0, label_open: false, written: HashSet::new(), read: HashSet::new(), keep: HashMap::new(), barriers: 0, commands: 0 };
+        let mut rec = Recorder { shared, cmd, queries: None, stages: Vec::new(), stage: String::new(), next_query: 0, label_open: false, written: HashSet::new(), read: HashSet::new(), keep: HashMap::new(), barriers: 0, commands: 0 };
         // With earlier work still running (frames in flight), this recording starts after it: one
         // barrier orders it after everything submitted before on the queue.
         if rec.shared.counters.in_flight.load(std::sync::atomic::Ordering::Relaxed) > 0 {
@@ -133,6 +136,11 @@ impl Recorder {
     /// Begins a named stage (ending the previous one): a debug label and, with timestamps on,
     /// a timestamp.
     pub fn stage(&mut self, name: &str) {
+        self.stage = name.to_string();
+        self.begin_stage(name);
+    }
+
+    fn begin_stage(&mut self, name: &str) {
         self.close_label();
         if let Some(du) = &self.shared.debug_utils {
             let n = c_name(name);
@@ -375,6 +383,10 @@ impl Recorder {
 
     fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[(u32, u32)], push: &P) -> Result<()> {
         assert!(std::mem::size_of::<P>() as u32 >= kernel.push_size, "push constants of {}", kernel.name());
+        if self.shared.kernel_stages {
+            let name = format!("{}.{}", self.stage, kernel.name());
+            self.begin_stage(&name);
+        }
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;
         let d = &self.shared.device;
         // SAFETY: recording state; pipeline and layout are live for the device's lifetime.

@@ -85,6 +85,7 @@ pub struct Loss {
     terms: Vec<LossTerm>,
     /// [terms] unweighted values: L1 mean, and for SSIM terms the SSIM itself (loss is 1 - it).
     values: Buffer,
+    /// A term's partial sums (one per invocation of its kernel), for the reduction.
     elems: Buffer,
     partial: Buffer,
     planes: Buffer,
@@ -108,7 +109,9 @@ impl Loss {
             width,
             height,
             values: Buffer::new(dev, "loss.values", terms.len().max(1) as u64 * 4)?,
-            elems: Buffer::new(dev, "loss.elems", px * kmax * 4)?,
+            // Each term's sums: l1_loss, normal_loss and tv_loss one per 4 pixels (rounded up to
+            // whole workgroups), ssim_map_y one per run of 16 rows.
+            elems: Buffer::new(dev, "loss.elems", (px.div_ceil(1024) * 256).max(kmax * width as u64 * height.div_ceil(k::consts::ssim_map_y::MAP_RUN) as u64) * 4)?,
             // Two halves for the reduction's ping-pong, each room for the first level's sums.
             partial: Buffer::new(dev, "loss.partial", 2 * ((px * kmax).div_ceil(4096) * 4).next_multiple_of(16))?,
             // SSIM: its statistics blurred along x in `blurred`, the map's partials in `planes`.
@@ -191,16 +194,16 @@ impl Loss {
                     // In the texel layout an absent weight or mask binding holds the image.
                     let (wt, mk) = (weight.as_ref().unwrap_or(image), mask.as_ref().unwrap_or(image));
                     let texels = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(wt), Texels::floats(mk)];
-                    rec.dispatch_lane_texels(&k::L1_LOSS_TEXELS, &push, &texels, n)?;
-                    self.reduce(rec, &self.elems, n as u32, i)?;
+                    rec.dispatch_lane_texels(&k::L1_LOSS_TEXELS, &push, &texels, px as u64)?;
+                    self.reduce(rec, sums(&k::L1_LOSS, px), n, i)?;
                 }
                 LossKind::Normal => {
                     if view.channels != 3 {
                         return Err(Error::Invalid(format!("loss term {i}: the normal loss takes 3 channels, given {}", view.channels)));
                     }
                     let push = NormalLossPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), terms: self.elems.gpu(), view, grad_scale: scale, _pad: 0 };
-                    rec.dispatch(&push, px as u64)?;
-                    self.reduce(rec, &self.elems, n as u32, i)?;
+                    rec.dispatch_lane_texels(&k::NORMAL_LOSS_TEXELS, &push, &[Texels::floats(image), Texels::floats(&t.target)], px as u64)?;
+                    self.reduce(rec, sums(&k::NORMAL_LOSS, px), n, i)?;
                 }
                 LossKind::DepthSilog => {
                     if view.channels != 1 {
@@ -234,9 +237,8 @@ impl Loss {
                         weight: t.weight,
                         _pad: 0,
                     };
-                    // A pixel an invocation, its channels' terms summed.
                     rec.dispatch_lane_texels(&k::TV_LOSS_TEXELS, &push, &[Texels::floats(image), Texels::floats(pp.alpha)], px as u64)?;
-                    record_sum(rec, &self.elems, px, 1.0, &self.partial, &self.values, 4 * i as u64)?;
+                    record_sum(rec, &self.elems, sums(&k::TV_LOSS, px) as u32, 1.0, &self.partial, &self.values, 4 * i as u64)?;
                 }
                 LossKind::Ssim { weight } => {
                     // The five statistics blurred along x into `blurred`; along y and the map,
@@ -269,7 +271,8 @@ impl Loss {
                     } else {
                         rec.dispatch(&map, items)?;
                     }
-                    self.reduce(rec, &self.elems, n as u32, i)?;
+                    // One sum of the map per invocation.
+                    self.reduce(rec, items, n, i)?;
                     self.blur_x(rec, 3 * view.channels, &self.planes, &self.blurred)?;
                     let grad = SsimGradYPush {
                         image: image.gpu(),
@@ -307,13 +310,20 @@ impl Loss {
         }
     }
 
-    /// Mean of `src[0..n]` into `values[term]`, in a fixed order.
-    fn reduce(&self, rec: &mut Recorder, src: &Buffer, n: u32, term: usize) -> Result<()> {
+    /// The mean over `n` elements of a term whose kernel left `sums` partial sums in
+    /// `elems`, into `values[term]`, in a fixed order.
+    fn reduce(&self, rec: &mut Recorder, sums: u64, n: u64, term: usize) -> Result<()> {
         if n == 0 {
             return Err(Error::Invalid("loss over an empty image".into()));
         }
-        record_sum(rec, src, n, 1.0 / n as f32, &self.partial, &self.values, 4 * term as u64)
+        record_sum(rec, &self.elems, sums as u32, 1.0 / n as f32, &self.partial, &self.values, 4 * term as u64)
     }
+}
+
+/// How many sums `kernel` (l1_loss, normal_loss, tv_loss) leaves for `px` pixels: one per
+/// invocation of every workgroup it runs (each takes `items_per_group / 256` pixels).
+fn sums(kernel: &k::Kernel, px: u32) -> u64 {
+    (px as u64).div_ceil(kernel.items_per_group[0] as u64) * 256
 }
 
 /// Records `scale * sum(src[0..n])` into `dst` at byte `dst_offset`, in a fixed order (the same
