@@ -3,7 +3,8 @@
 //! LaplacianReg (its neighbour list and weights are loaded once for every channel):
 //! r = lap(x) - lap(template) where the vertex keeps its template's shape (else lap(x)), with
 //! lap(x)_v = x_v + sum_k w[v,k] x_{idx[v,k]} over at most 10 neighbours and x = a (+ b); it
-//! keeps r for the backward and r^2 vertex_weight for the reduction.
+//! keeps r for the backward and the sum over its channels of r^2 vertex_weight for the
+//! reduction (one store a vertex, and a third of the reduction's input).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -19,7 +20,7 @@ layout(push_constant, scalar) uniform Push {
     U32In  nbr_idx;      // [N,10] u32
     F32In  nbr_w;        // [N,10] f32
     F32Buf res;          // out [N,C] f32 r
-    F32Buf terms;        // out [N*C] f32 r^2 vertex_weight
+    F32Buf terms;        // out [N] f32 sum over channels of r^2 vertex_weight
     uint n;
     uint c;
     uint a_stride;
@@ -119,10 +120,12 @@ void main() {
         if (use_t) rt += w * t3(u);
     }
     float vw = uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0;
+    float term = 0.0;
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
         if (ch >= pc.c) break;
         float d = r[ch] - rt[ch];
         pc.res.v[v * pc.c + ch] = d;
-        pc.terms.v[v * pc.c + ch] = d * d * vw;
+        term += d * d * vw;
     }
+    pc.terms.v[v] = term;
 }

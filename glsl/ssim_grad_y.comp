@@ -5,7 +5,11 @@
 //! weight, to the image's cotangent. The second half of the backward's separable blur with
 //! the gradient fused in: the blurred partials never go to memory (llvmpipe 22.3 loads and
 //! stores per lane and component). Taps in `blur`'s order.
-//! CPU twin: cpu::loss::ssim_weighted (its gradient).
+//! With `l1_sums` it also takes the L1 term that goes with the SSIM term (the release's ImgLoss:
+//! the same channels, target and pixel weight): its weighted absolute error, summed over the
+//! run and stored for the reduction, and its gradient, added with SSIM's. The L1 kernel read the
+//! same image and target elements and read and wrote the same cotangent again.
+//! CPU twins: cpu::loss::ssim_weighted (its gradient), cpu::loss::l1.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -20,12 +24,14 @@ layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32
     F32In  target;      // [H,W,K] f32
     F32In  partials;    // [K,3,H,W] f32 blurred along x
+    F32In  weight;      // [H,W] f32 the L1 term's per-pixel weight, or 0 for ones
     F32Buf v_image;     // [H,W,stride] f32 cotangent, accumulated
+    F32Buf l1_sums;     // out [invocations] f32 the L1 term's sum over each run, or 0: no L1 term
     ImageView view;
     uint width;
     uint height;
     float grad_scale;   // d loss / d SSIM divided by H W K (for w (1 - SSIM): -w / (H W K))
-    uint _pad;
+    float l1_scale;     // the L1 term's weight / (H W K)
 } pc;
 
 #ifdef TEXELS
@@ -34,13 +40,16 @@ layout(push_constant, scalar) uniform Push {
 layout(set = 0, binding = 0) uniform textureBuffer image_t;      // [H,W,stride] f32
 layout(set = 0, binding = 1) uniform textureBuffer target_t;     // [H,W,K] f32
 layout(set = 0, binding = 2) uniform textureBuffer partials_t;   // [K,3,H,W] f32
+layout(set = 0, binding = 3) uniform textureBuffer weight_t;     // [H,W] f32 (another buffer when absent, never read)
 float image_at(uint at) { return texelFetch(image_t, int(at)).x; }
 float target_at(uint i) { return texelFetch(target_t, int(i)).x; }
 float partial_at(uint at) { return texelFetch(partials_t, int(at)).x; }
+float weight_at(uint p) { return texelFetch(weight_t, int(p)).x; }
 #else
 float image_at(uint at) { return pc.image.v[at]; }
 float target_at(uint i) { return pc.target.v[i]; }
 float partial_at(uint at) { return pc.partials.v[at]; }
+float weight_at(uint p) { return pc.weight.v[p]; }
 #endif
 
 void main() {
@@ -52,6 +61,8 @@ void main() {
     int first = int(c.r * GRAD_RUN) - 5;
     uint pbase = k * 3u * P;
 
+    bool l1 = uint64_t(pc.l1_sums) != 0ul, weighted = uint64_t(pc.weight) != 0ul;
+    float l1_sum = 0.0;
     // v[q][t][j]: partial q of row first + t, column col + j (zero outside the image).
     float v[3][GRAD_RUN + 10u][2];
 #define LOAD_ROW(t) SSIM_LOAD_ROW(v, t, 3u, partial_at, pbase, first, c, W, H, P)
@@ -70,9 +81,15 @@ void main() {
             uint p = at * W + c.col + j;
             uint dst = p * pc.view.stride + pc.view.offset + k;
             float x = image_at(dst), y = target_at(p * K + k);
-            float g = b[0] + 2.0 * x * b[1] + y * b[2];
-            pc.v_image.v[dst] += pc.grad_scale * g;
+            float g = pc.grad_scale * (b[0] + 2.0 * x * b[1] + y * b[2]);
+            if (l1) {
+                float s = weighted ? weight_at(p) : 1.0, d = x - y;
+                l1_sum += s * abs(d);
+                g += pc.l1_scale * s * sign(d);
+            }
+            pc.v_image.v[dst] += g;
         }
     }
 #undef LOAD_ROW
+    if (l1) pc.l1_sums.v[i] = l1_sum;
 }

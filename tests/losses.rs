@@ -2,7 +2,7 @@
 //! SSIM value, map and gradient; weighted, masked L1; a weighted sum on several channels.
 use persona_engine::io::npz::{Dim, Npz};
 use persona_engine::kernels::cpu::loss::{l1, l2, ssim, ssim_weighted};
-use persona_engine::passes::loss::{record_sum, Channels, Loss, LossKind, LossTerm};
+use persona_engine::passes::loss::{image_terms, record_sum, Channels, Loss, LossKind, LossTerm};
 use persona_engine::passes::render_bwd::Cotangents;
 use persona_engine::{Buffer, Device, Forward, GpuGaussians, Renderer};
 use persona_tests::{assert_clean, device, fixture, layouts, random_scene, rel_err_norm, settings, Rng, SceneKind};
@@ -128,7 +128,15 @@ fn losses_match_their_cpu_twins(dev: &Device) {
             LossTerm { kind: LossKind::L2 { weight: Some(buf("w", &weight)), mask: None }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.3 },
             LossTerm { kind: LossKind::Ssim { weight: Some(buf("w", &weight)) }, channels: Channels::Features { first: 0, count: 3 }, target: buf("t", &target), weight: 0.4 },
         ];
+        // The release's ImgLoss pairs (an L1 term, then SSIM on the same channels, target and
+        // pixel weight), which SSIM's gradient pass takes in one: weighted on three channels,
+        // and unweighted on one channel at an odd offset.
+        let (tb, t1b, wb) = (buf("t", &target), buf("t1", &target[..px]), buf("w", &weight));
+        let mut terms = terms;
+        terms.extend(image_terms(Channels::Features { first: 0, count: 3 }, &tb, 1.25, Some(&wb)));
+        terms.extend(image_terms(Channels::Features { first: 1, count: 1 }, &t1b, 0.75, None));
         let loss = Loss::new(dev, w, h, terms).unwrap();
+        assert_eq!(loss.fused_l1_terms(), [6, 8], "the ImgLoss pairs, and only they, are fused");
         let cot = Cotangents::new(dev, w, h, 3).unwrap();
         let mut rec = dev.recorder().unwrap();
         loss.record(&mut rec, &r, &cot).unwrap();
@@ -148,15 +156,17 @@ fn losses_match_their_cpu_twins(dev: &Device) {
         let (s1v, s1g, _) = ssim(&x1, &t64[..px], h as usize, w as usize, 1);
         let (l2v, l2g) = l2(&x, &t64, Some(&w64), None, 3);
         let (swv, swg, _) = ssim_weighted(&x, &t64, Some(&w64), h as usize, w as usize, 3);
-        for (i, want) in [l1v, sv, lav, s1v, l2v, swv].into_iter().enumerate() {
+        let (l1wv, l1wg) = l1(&x, &t64, Some(&w64), None, 3);
+        let (l11v, l11g) = l1(&x1, &t64[..px], None, None, 1);
+        for (i, want) in [l1v, sv, lav, s1v, l2v, swv, l1wv, swv, l11v, s1v].into_iter().enumerate() {
             assert!((values[i] as f64 - want).abs() < 2e-5 * want.abs().max(1.0), "term {i}: GPU {} CPU {want}", values[i]);
         }
         let mut want_f = vec![0.0; px * 3];
         for i in 0..px * 3 {
-            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i] + 0.3 * l2g[i] - 0.4 * swg[i];
+            want_f[i] = 0.8 * l1g[i] - 0.2 * sg[i] + 0.3 * l2g[i] - 0.4 * swg[i] + 1.25 * (0.8 * l1wg[i] - 0.2 * swg[i]);
         }
         for p in 0..px {
-            want_f[3 * p + 1] -= 0.5 * s1g[p];
+            want_f[3 * p + 1] += -0.5 * s1g[p] + 0.75 * (0.8 * l11g[p] - 0.2 * s1g[p]);
         }
         let want_a: Vec<f64> = lag.iter().map(|g| 1.5 * g).collect();
         let got_f: Vec<f64> = cot.features.read_vec::<f32>(dev, px * 3).unwrap().iter().map(|&v| v as f64).collect();
@@ -166,7 +176,9 @@ fn losses_match_their_cpu_twins(dev: &Device) {
         assert!(rel_err_norm(&got_a, &want_a) < 1e-5, "alpha cotangent");
         assert!(got_d.iter().all(|&v| v == 0.0), "no term reads depth");
         let total = loss.total().unwrap();
-        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v) + 0.3 * l2v + 0.4 * (1.0 - swv);
+        let want_total = 0.8 * l1v + 0.2 * (1.0 - sv) + 1.5 * lav + 0.5 * (1.0 - s1v) + 0.3 * l2v + 0.4 * (1.0 - swv)
+            + 1.25 * (0.8 * l1wv + 0.2 * (1.0 - swv))
+            + 0.75 * (0.8 * l11v + 0.2 * (1.0 - s1v));
         assert!((total - want_total).abs() < 1e-4, "total {total} vs {want_total}");
     }
     assert_clean(dev);

@@ -134,7 +134,7 @@ impl MeshLaplacian {
         } else {
             rec.dispatch(&push, items)?;
         }
-        record_sum(rec, &self.terms, n * c, 1.0 / (n * c) as f32, &self.partial, values, slot)?;
+        record_sum(rec, &self.terms, n, 1.0 / (n * c) as f32, &self.partial, values, slot)?;
         let push = LaplacianRegBwdPush {
             res: self.res.gpu(),
             vertex_weight: term.vertex_weight.map_or(Default::default(), |b| b.gpu()),

@@ -160,6 +160,10 @@ impl Loss {
         rec.fill(&cot.depth, 0);
         let px = w * h;
         for (i, t) in self.terms.iter().enumerate() {
+            // An L1 term that SSIM's gradient pass takes along (`fuses_l1`) is recorded there.
+            if self.fuses_l1(i + 1) {
+                continue;
+            }
             // A term at weight 0 changes nothing (the photo's auxiliary terms, a missing map's
             // geometry term): skipped, its value 0. The MSE kept for PSNR is the exception.
             if t.weight == 0.0 && !matches!(t.kind, LossKind::L2 { .. }) {
@@ -274,28 +278,63 @@ impl Loss {
                     // One sum of the map per invocation.
                     self.reduce(rec, items, n, i)?;
                     self.blur_x(rec, 3 * view.channels, &self.planes, &self.blurred)?;
+                    // With the L1 term before it (the release's ImgLoss), its sums in `elems`.
+                    let l1 = self.fuses_l1(i);
                     let grad = SsimGradYPush {
                         image: image.gpu(),
                         target: t.target.gpu(),
                         partials: self.blurred.gpu(),
+                        weight: if l1 { weight.as_ref().map_or(Default::default(), |b| b.gpu()) } else { Default::default() },
                         v_image: v_image.gpu(),
+                        l1_sums: if l1 { self.elems.gpu() } else { Default::default() },
                         view,
                         width: w,
                         height: h,
                         grad_scale: -scale,
-                        _pad: 0,
+                        l1_scale: if l1 { self.terms[i - 1].weight / n as f32 } else { 0.0 },
                     };
                     let items = columns(k::consts::ssim_grad_y::GRAD_RUN);
                     if texels {
-                        let t3 = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(&self.blurred)];
-                        rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &Default::default(), &t3, items)?;
+                        let t4 = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(&self.blurred), Texels::floats(wt)];
+                        rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &Default::default(), &t4, items)?;
                     } else {
                         rec.dispatch(&grad, items)?;
+                    }
+                    if l1 {
+                        self.reduce(rec, items, n, i - 1)?;
                     }
                 }
             }
         }
         Ok(())
+    }
+
+    /// The L1 terms that an SSIM term's gradient pass takes along (`fuses_l1`), at the current
+    /// weights.
+    pub fn fused_l1_terms(&self) -> Vec<usize> {
+        (1..self.terms.len()).filter(|&i| self.fuses_l1(i)).map(|i| i - 1).collect()
+    }
+
+    /// Whether term `i` is an SSIM term whose gradient pass also takes term `i - 1`: an L1 term
+    /// on the same channels, target and pixel weight, unmasked, both of non-zero weight (the
+    /// release's ImgLoss, `image_terms`). The pass reads the image and target elements the L1
+    /// kernel would read again, and adds both gradients in one read-modify-write.
+    fn fuses_l1(&self, i: usize) -> bool {
+        if i == 0 || i >= self.terms.len() {
+            return false;
+        }
+        let (a, b) = (&self.terms[i - 1], &self.terms[i]);
+        let same = |x: &Option<Buffer>, y: &Option<Buffer>| match (x, y) {
+            (None, None) => true,
+            (Some(x), Some(y)) => x.address() == y.address(),
+            _ => false,
+        };
+        match (&a.kind, &b.kind) {
+            (LossKind::L1 { weight: wa, mask: None }, LossKind::Ssim { weight: wb }) => {
+                a.weight != 0.0 && b.weight != 0.0 && a.channels == b.channels && a.target.address() == b.target.address() && same(wa, wb)
+            }
+            _ => false,
+        }
     }
 
     /// The separable blur's pass along x of `planes` planes, `src` into `dst`.
