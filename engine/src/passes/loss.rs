@@ -249,7 +249,10 @@ impl Loss {
                     // its partials into `planes`; those blurred along x into `blurred`; along y
                     // and the gradient (ssim_stats_x, ssim_map_y, blur, ssim_grad_y).
                     let wt = weight.as_ref().unwrap_or(&self.blurred);
-                    let texels = rec.texel_layout(&[image, &t.target, &self.planes, &self.blurred, wt]);
+                    // Texel fetches only where storage loads are lane loops (Mesa 22.3): on
+                    // Mesa 25.0.7 the storage variants took the four SSIM kernels 48.6 -> 41.5 ms
+                    // (`bench train-step --avatar`, PERSONA_KERNEL_STAGES=1; session 24).
+                    let texels = rec.lane_texels(&[image, &t.target, &self.planes, &self.blurred, wt]);
                     let stats = SsimStatsXPush { image: image.gpu(), target: t.target.gpu(), stats: self.blurred.gpu(), view, width: w, height: h };
                     let items = n / w as u64 * (w as u64).div_ceil(k::consts::ssim_stats_x::STATS_RUN as u64);
                     if texels {
@@ -342,7 +345,7 @@ impl Loss {
         // One invocation per run of `RUN` pixels of a row (blur.comp).
         let push = BlurPush { src: src.gpu(), dst: dst.gpu(), planes, width: self.width, height: self.height, _pad: 0 };
         let items = planes as u64 * self.height as u64 * self.width.div_ceil(k::consts::blur::RUN) as u64;
-        if rec.texel_layout(&[src, dst]) {
+        if rec.lane_texels(&[src, dst]) {
             rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)
         } else {
             rec.dispatch(&push, items)
