@@ -224,7 +224,7 @@ fn gpu_backward_at_every_size() {
         let pose6 = pose_6d(&c.body_pose);
         let want_offsets = net.forward(&c.points, &c.dominant, &pose6, &c.ring);
         let want = net.backward(&c.points, &c.dominant, &pose6, &c.ring, &c.z.arrays["g_offset"].to_f64());
-        for items in [1, 8] {
+        for items in [1, 8, 16] {
             let at = format!("H {hidden} L {hidden_layers} C {channels}, {items} items");
             let e = rel_err_norm(&gpu_forward(&dev, &c, &net, Some(items)), &want_offsets);
             assert!(e < 1e-4, "{at}: offsets {e:.2e}");

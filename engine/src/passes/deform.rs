@@ -22,10 +22,23 @@ pub use super::deform_bwd::{DeformGradsHost, GpuDeformGrads, BWD_BATCH};
 /// The stages `record_frame` records (the network's share of a frame).
 pub const FRAME_STAGES: [&str; 3] = ["deform_pose", "deform_norm", "deform_dense"];
 
-/// Items one `deform_dense` and `deform_bwd_reduce` invocation takes in a CPU device's layout
-/// (`DeviceInfo::cpu_layouts`; in a GPU's, 1: its registers hold one item's inputs, and the
-/// weights come through the constant cache).
-const CPU_ITEMS: u32 = 8;
+/// Most items one `deform_dense` and `deform_bwd_reduce` invocation takes in a CPU device's
+/// layout (`DeviceInfo::cpu_layouts`; in a GPU's, 1: its registers hold one item's inputs, and
+/// the weights come through the constant cache). See `cpu_items`.
+const CPU_ITEMS: u32 = 16;
+
+/// Items per invocation on a CPU device: llvmpipe compiles for the host's CPU, and each weight
+/// fetch serves as many multiply-adds as there are items, as long as their accumulators stay in
+/// registers. With AVX-512's 32 vector registers 16 items (`bench deform`'s `deform_dense`
+/// 258 -> 218 ms on a Zen 5, the backward's 1,631-1,697 -> 1,460-1,546 ms); with AVX2's 16, 8
+/// (more spill).
+fn cpu_items() -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        return 16;
+    }
+    8
+}
 /// Bytes of a packed layer's weights and of its biases (multiples of 256).
 const W_BYTES: u64 = DENSE_W_VEC4 as u64 * 16;
 const B_BYTES: u64 = DEFORM_MAX_HIDDEN as u64 * 4;
@@ -178,7 +191,7 @@ impl GpuDeformNet {
             h_pose: Buffer::new(dev, "deform.h_pose", 22 * hidden as u64 * 4)?,
             dense,
             scratch: Mutex::new(None),
-            items: if dev.info().cpu_layouts { CPU_ITEMS } else { 1 },
+            items: if dev.info().cpu_layouts { cpu_items() } else { 1 },
         };
         let mut rec = dev.recorder()?;
         g.record_pack(&mut rec)?;
@@ -187,7 +200,7 @@ impl GpuDeformNet {
     }
 
     /// The same network with `items` items per invocation of the dense layers and the weight
-    /// reductions (1 to 8; the default is 8 on a CPU device, 1 on a GPU): both paths give the
+    /// reductions (1 to 16; the default is 8 or 16 on a CPU device, 1 on a GPU): all give the
     /// same values, so tests run the GPU's on a CPU device too.
     pub fn with_items_per_invocation(mut self, items: u32) -> GpuDeformNet {
         self.items = items.clamp(1, CPU_ITEMS);

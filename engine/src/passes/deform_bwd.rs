@@ -261,8 +261,8 @@ impl GpuDeformNet {
                     8 * groups
                 } else {
                     // Rows per invocation: 16 on a CPU device (each shared B load serves 16
-                    // multiply-adds), 2 on a GPU.
-                    let mr = 2 * self.items;
+                    // multiply-adds; the kernel's most), 2 on a GPU.
+                    let mr = (2 * self.items).min(16);
                     let chunks = count.div_ceil(chunk);
                     rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr, rt: 16, ct: 32 }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
                     chunks
