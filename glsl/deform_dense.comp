@@ -12,6 +12,8 @@
 //! pass of its own per layer. x and out are feature-major (feature f of item i at f * count + i).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_ballot : require
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
 
@@ -22,6 +24,10 @@ layout(constant_id = 1) const uint MR = 8u;         // items per invocation
 layout(constant_id = 2) const uint NORM = 0u;       // 1: GroupNorm and ReLU of layer LAYER first (K = its width)
 layout(constant_id = 3) const uint LAYER = 0u;
 layout(constant_id = 4) const uint FIRST = 0u;      // 1 (with NORM): x plus h_pose[dominant]
+// TEXELS: 0, or the subgroup's size where broadcasts gather (Mesa 25): then each lane fetches
+// a different weight vec4 of a row and the multiply-adds take them by broadcasts from constant
+// lanes (used only when gl_SubgroupSize matches).
+layout(constant_id = 5) const uint BCAST = 0u;
 const uint K4 = (K + 3u) / 4u;
 const uint PER = K4 / 4u;                           // vec4s per GroupNorm group (4 groups)
 
@@ -62,7 +68,9 @@ float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
     uint n = pc.count, i0 = t * MR;
-    if (i0 >= n) return;
+    // With BCAST every lane of a subgroup takes part in the broadcasts: lanes past the end
+    // compute on the last item and store nothing.
+    if (i0 >= n && BCAST == 0u) return;
     vec4 x[MR][K4];
     [[unroll]] for (uint m = 0u; m < MR; m++) {
         uint i = min(i0 + m, n - 1u);
@@ -100,6 +108,36 @@ void main() {
     // vector register, and MR vec4s (32) would not fit AVX2's sixteen, so each multiply-add
     // would load and store its accumulator on the stack.
     uint rows = pc.rows;
+#ifdef TEXELS
+    // Every lane fetched the same weights (the fetch helper ran once per vec4 for all lanes, a
+    // third of this kernel's time on lavapipe); with BCAST one fetch serves BCAST vec4s.
+    if (BCAST > 0u && gl_SubgroupSize == BCAST) {
+        for (uint o = 0u; o < rows; o++) {
+            float acc[MR];
+            [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = 0.0;
+            [[unroll]] for (uint kb = 0u; kb < K4; kb += BCAST) {
+                vec4 wl = texelFetch(w_t, int(pc.w_at + o * K4 + min(kb + gl_SubgroupInvocationID, K4 - 1u)));
+                [[unroll]] for (uint c = 0u; c < BCAST; c++) {
+                    uint k = kb + c;
+                    if (k < K4) {
+                        vec4 wk = subgroupBroadcast(wl, c);
+                        [[unroll]] for (uint m = 0u; m < MR; m++) {
+                            acc[m] = fma(wk.x, x[m][k].x, acc[m]);
+                            acc[m] = fma(wk.y, x[m][k].y, acc[m]);
+                            acc[m] = fma(wk.z, x[m][k].z, acc[m]);
+                            acc[m] = fma(wk.w, x[m][k].w, acc[m]);
+                        }
+                    }
+                }
+            }
+            float b = bias.v[o / 4u][o % 4u];
+            [[unroll]] for (uint m = 0u; m < MR; m++) {
+                if (i0 + m < n) pc.out_.v[o * n + i0 + m] = acc[m] + b;
+            }
+        }
+        return;
+    }
+#endif
     for (uint o = 0u; o < rows; o++) {
         float acc[MR];
         [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = 0.0;

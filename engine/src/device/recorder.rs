@@ -199,6 +199,13 @@ impl Recorder {
         !self.shared.info.lane_loops && self.shared.info.subgroup_broadcast
     }
 
+    /// The subgroup's size where `broadcasts_gather`, else 0: for kernels that share one
+    /// fetch among the lanes by broadcasts from constant lanes (they check it against
+    /// gl_SubgroupSize too).
+    pub fn broadcast_lanes(&self) -> u32 {
+        if self.broadcasts_gather() && self.shared.info.subgroup_size <= 64 { self.shared.info.subgroup_size } else { 0 }
+    }
+
     /// `kernel` (the `_texels` variant of `push`'s kernel) reading `texels` where `lane_texels`
     /// holds for their buffers, else `push`'s own kernel with its storage loads.
     pub fn dispatch_lane_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, texels: &[Texels], items: impl Into<Items>) -> Result<()> {

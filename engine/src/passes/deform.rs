@@ -234,7 +234,7 @@ impl GpuDeformNet {
     pub(super) fn record_dense(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>) -> Result<()> {
         let d = self.dense[which];
         let n = norm.unwrap_or(DenseNorm { layer: 0, dominant: None });
-        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32 };
+        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32, bcast: 0 };
         let push = DeformDensePush {
             x,
             h_pose: self.h_pose.gpu(),
@@ -251,6 +251,7 @@ impl GpuDeformNet {
         if let Some(buf) = self.texels_at(rec, x.address()) {
             debug_assert_eq!(at % 16, 0, "a layer starts on a vec4");
             let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, w_at: (at / 16) as u32, ..push };
+            let spec = DeformDenseSpec { bcast: rec.broadcast_lanes(), ..spec };
             return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[Texels::floats(&buf), Texels::vec4s(&self.dense_w)], items);
         }
         rec.dispatch_uniform(&push, &spec, &uniforms, items)
