@@ -65,13 +65,33 @@ float load_x(uint at) { return pc.x.v[at]; }
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
+// The MR items' inputs, private to the invocation (indexed by unrolled loops only).
+vec4 x[MR][K4];
+
+// acc[m] += W[o, 4k .. 4k + 3] . x[m][k] for the MR items (wk: those weights).
+void madd(inout float acc[MR], vec4 wk, uint k) {
+    [[unroll]] for (uint m = 0u; m < MR; m++) {
+        acc[m] = fma(wk.x, x[m][k].x, acc[m]);
+        acc[m] = fma(wk.y, x[m][k].y, acc[m]);
+        acc[m] = fma(wk.z, x[m][k].z, acc[m]);
+        acc[m] = fma(wk.w, x[m][k].w, acc[m]);
+    }
+}
+
+// Row o of the output for the items that exist: the sums plus the bias.
+void store_row(uint o, float acc[MR], uint i0, uint n) {
+    float b = bias.v[o / 4u][o % 4u];
+    [[unroll]] for (uint m = 0u; m < MR; m++) {
+        if (i0 + m < n) pc.out_.v[o * n + i0 + m] = acc[m] + b;
+    }
+}
+
 void main() {
     uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
     uint n = pc.count, i0 = t * MR;
     // With BCAST every lane of a subgroup takes part in the broadcasts: lanes past the end
     // compute on the last item and store nothing.
     if (i0 >= n && BCAST == 0u) return;
-    vec4 x[MR][K4];
     [[unroll]] for (uint m = 0u; m < MR; m++) {
         uint i = min(i0 + m, n - 1u);
         [[unroll]] for (uint k = 0u; k < K4; k++) {
@@ -118,22 +138,10 @@ void main() {
             [[unroll]] for (uint kb = 0u; kb < K4; kb += BCAST) {
                 vec4 wl = texelFetch(w_t, int(pc.w_at + o * K4 + min(kb + gl_SubgroupInvocationID, K4 - 1u)));
                 [[unroll]] for (uint c = 0u; c < BCAST; c++) {
-                    uint k = kb + c;
-                    if (k < K4) {
-                        vec4 wk = subgroupBroadcast(wl, c);
-                        [[unroll]] for (uint m = 0u; m < MR; m++) {
-                            acc[m] = fma(wk.x, x[m][k].x, acc[m]);
-                            acc[m] = fma(wk.y, x[m][k].y, acc[m]);
-                            acc[m] = fma(wk.z, x[m][k].z, acc[m]);
-                            acc[m] = fma(wk.w, x[m][k].w, acc[m]);
-                        }
-                    }
+                    if (kb + c < K4) madd(acc, subgroupBroadcast(wl, c), kb + c);
                 }
             }
-            float b = bias.v[o / 4u][o % 4u];
-            [[unroll]] for (uint m = 0u; m < MR; m++) {
-                if (i0 + m < n) pc.out_.v[o * n + i0 + m] = acc[m] + b;
-            }
+            store_row(o, acc, i0, n);
         }
         return;
     }
@@ -143,20 +151,11 @@ void main() {
         [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = 0.0;
         [[unroll]] for (uint k = 0u; k < K4; k++) {
 #ifdef TEXELS
-            vec4 wk = texelFetch(w_t, int(pc.w_at + o * K4 + k));
+            madd(acc, texelFetch(w_t, int(pc.w_at + o * K4 + k)), k);
 #else
-            vec4 wk = w.v[o * K4 + k];
+            madd(acc, w.v[o * K4 + k], k);
 #endif
-            [[unroll]] for (uint m = 0u; m < MR; m++) {
-                acc[m] = fma(wk.x, x[m][k].x, acc[m]);
-                acc[m] = fma(wk.y, x[m][k].y, acc[m]);
-                acc[m] = fma(wk.z, x[m][k].z, acc[m]);
-                acc[m] = fma(wk.w, x[m][k].w, acc[m]);
-            }
         }
-        float b = bias.v[o / 4u][o % 4u];
-        [[unroll]] for (uint m = 0u; m < MR; m++) {
-            if (i0 + m < n) pc.out_.v[o * n + i0 + m] = acc[m] + b;
-        }
+        store_row(o, acc, i0, n);
     }
 }
