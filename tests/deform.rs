@@ -243,7 +243,8 @@ fn gpu_backward_at_every_size() {
 }
 
 /// The batched backward over more Gaussians than one batch holds (three batches, the last
-/// partial), every dominant joint including 0, against the CPU twin.
+/// partial), every dominant joint including 0, against the CPU twin, with float atomics and in
+/// the deterministic mode (which must also repeat bit for bit).
 #[test]
 fn gpu_backward_in_several_batches() {
     use persona_engine::avatar::network::{init_network, DeformConfig};
@@ -266,19 +267,36 @@ fn gpu_backward_in_several_batches() {
     let db = Buffer::from_slice(&dev, "dominant", &dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
     let gb = Buffer::from_slice(&dev, "g_offset", &f32s(&g_off)).unwrap();
     g.set_pose(&dev, &pose6).unwrap();
-    let grads = g.gradients(&dev, n as u32).unwrap();
-    let mut rec = dev.recorder().unwrap();
-    g.record_backward(&mut rec, &pb, &db, &gb, &grads, dev.info().float_atomics).unwrap();
-    rec.submit().unwrap();
-    let got = g.read_gradients(&dev, &grads).unwrap();
-    for (l, ((gw, gbias), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
-        let (ew, eb) = (rel_err_norm(&f64s(gw), ww), rel_err_norm(&f64s(gbias), wb));
-        assert!(ew < 1e-4 && eb < 1e-4, "layer {l}: W {ew:.2e} b {eb:.2e}");
+    // Float atomics, then the deterministic mode's ordered triplane gradient (twice: bitwise
+    // the same).
+    let run = |deterministic: bool| {
+        let grads = if deterministic { g.deterministic_gradients(&dev, n as u32) } else { g.gradients(&dev, n as u32) }.unwrap();
+        let mut rec = dev.recorder().unwrap();
+        g.record_backward(&mut rec, &pb, &db, &gb, &grads, dev.info().float_atomics).unwrap();
+        rec.submit().unwrap();
+        g.read_gradients(&dev, &grads).unwrap()
+    };
+    for deterministic in [false, true] {
+        let got = run(deterministic);
+        let at = if deterministic { "deterministic" } else { "atomics" };
+        for (l, ((gw, gbias), (ww, wb))) in got.layers.iter().zip(&want.layers).enumerate() {
+            let (ew, eb) = (rel_err_norm(&f64s(gw), ww), rel_err_norm(&f64s(gbias), wb));
+            assert!(ew < 1e-4 && eb < 1e-4, "{at}: layer {l}: W {ew:.2e} b {eb:.2e}");
+        }
+        for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
+            assert!(rel_err_norm(&f64s(gg), wg) < 1e-4 && rel_err_norm(&f64s(gbt), wbt) < 1e-4, "{at}: norm {l}");
+        }
+        let e = rel_err_norm(&f64s(&got.triplane), &want.triplane);
+        assert!(e < 1e-4, "{at}: triplane {e:.2e}");
+        assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "{at}: pose");
+        if deterministic {
+            let again = run(true);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+            assert_eq!(bits(&again.triplane), bits(&got.triplane), "the ordered triplane gradient repeats bit for bit");
+            for (a, b) in again.layers.iter().zip(&got.layers) {
+                assert_eq!((bits(&a.0), bits(&a.1)), (bits(&b.0), bits(&b.1)), "the weight gradients repeat bit for bit");
+            }
+        }
     }
-    for (l, ((gg, gbt), (wg, wbt))) in got.norms.iter().zip(&want.norms).enumerate() {
-        assert!(rel_err_norm(&f64s(gg), wg) < 1e-4 && rel_err_norm(&f64s(gbt), wbt) < 1e-4, "norm {l}");
-    }
-    assert!(rel_err_norm(&f64s(&got.triplane), &want.triplane) < 1e-4, "triplane");
-    assert!(rel_err_norm(&f64s(&got.pose6d), &want.pose6d) < 1e-4, "pose");
     persona_tests::assert_clean(&dev);
 }

@@ -185,6 +185,25 @@ fn refined_render_trains_the_network() {
     assert_clean(&dev);
 }
 
+/// Deterministic mode with the deformation network (the default): two runs give the same bits,
+/// the network's triplane included (its gradient is summed in a fixed order, not by float
+/// atomics, which made two runs differ within the first steps).
+#[test]
+fn deterministic_mode_repeats_with_the_network() {
+    let dev = device();
+    let s = tiny_subject_at(&dev, "train-deterministic-net", 3);
+    let cfg = TrainConfig { steps: Some(3), deform: true, deterministic: true, ..Default::default() };
+    let (x, y) = (train(&dev, &s, &cfg).learnables().unwrap(), train(&dev, &s, &cfg).learnables().unwrap());
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    assert!(x.net.triplane.iter().any(|&v| v != 0.0), "the triplane is all zeros");
+    assert_eq!(bits(&x.net.triplane), bits(&y.net.triplane), "the triplane differs between two runs");
+    for (l, (a, b)) in x.net.layers.iter().zip(&y.net.layers).enumerate() {
+        assert_eq!((bits(&a.0), bits(&a.1)), (bits(&b.0), bits(&b.1)), "layer {l} differs between two runs");
+    }
+    assert_eq!(bits(&x.mean_offsets), bits(&y.mean_offsets), "the mean offsets differ between two runs");
+    assert_clean(&dev);
+}
+
 #[test]
 fn balanced_sampling_draws_the_photo_as_often_as_the_generated_frames() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("train-schedule");

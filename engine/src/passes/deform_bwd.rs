@@ -4,6 +4,7 @@
 //! `deform_bwd_triplane`, `deform_bwd_reduce` and `deform_bwd_sum`; `deform_bwd_pose` once) and
 //! the first, plain kernel kept as a reference.
 use super::deform::{GpuDeformNet, MISC_BYTES};
+use super::deform_tri::TriGather;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::consts;
@@ -35,6 +36,9 @@ pub struct GpuDeformGrads {
     /// The weight reductions read `rows` as texels (`deform_bwd_reduce_tiles`): a CPU device's
     /// layout, where `rows` fits the device's texel buffer limit.
     texels: bool,
+    /// The triplane's gradient summed in a fixed order instead of by float atomics
+    /// (`deterministic_gradients`).
+    ordered: Option<TriGather>,
 }
 
 /// Where the batch's arrays start (in features: feature f of Gaussian b at f count + b) and
@@ -117,7 +121,14 @@ impl GpuDeformNet {
             partial: Buffer::new(dev, "deform.bwd_partial", (BWD_BATCH.div_ceil(consts::deform_bwd_reduce::CHUNK) * self.hidden * self.hidden.max(3 * self.channels).max(22)) as u64 * 4)?,
             s_joint: Buffer::new(dev, "deform.bwd_s_joint", 22 * self.hidden as u64 * 4)?,
             n,
+            ordered: None,
         })
+    }
+
+    /// `gradients` whose backward is bitwise the same from run to run (the training's
+    /// deterministic mode): the triplane's gradient is summed in a fixed order (`TriGather`).
+    pub fn deterministic_gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
+        Ok(GpuDeformGrads { ordered: Some(TriGather::new(dev, n, self.res, self.channels)?), ..self.gradients(dev, n)? })
     }
 
     fn layout(&self) -> Layout {
@@ -218,8 +229,13 @@ impl GpuDeformNet {
                 res: self.res,
                 _pad: 0,
             };
-            rec.stage("deform_bwd_triplane");
-            rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
+            match &grads.ordered {
+                Some(o) => o.record_batch(rec, &grads.rows, lay.dtri() as u64 * count as u64 * 4, first, count),
+                None => {
+                    rec.stage("deform_bwd_triplane");
+                    rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
+                }
+            }
             let p = &grads.params;
             let mut jobs = Vec::new();
             for i in 0..l {
@@ -275,6 +291,9 @@ impl GpuDeformNet {
                 }
             }
             first += count;
+        }
+        if let Some(o) = &grads.ordered {
+            o.record_gather(rec, points, dominant, &grads.triplane, BWD_BATCH)?;
         }
         let pose = DeformBwdPosePush {
             s_joint: grads.s_joint.gpu(),

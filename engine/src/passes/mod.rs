@@ -4,6 +4,7 @@ pub mod albedo;
 pub mod color_reg;
 pub mod deform;
 pub mod deform_bwd;
+pub mod deform_tri;
 pub mod face;
 pub mod laplacian;
 pub mod loss;

@@ -218,7 +218,7 @@ impl AvatarTrainer {
             gpu.posed.features = Buffer::new(dev, "train.features", n as u64 * channels as u64 * 4)?;
             gpu.posed.channels = channels;
         }
-        let refined = if cfg.deform { Some(Refined::new(dev, &avatar, &gpu, &adam, &net, cfg.geometry)?) } else { None };
+        let refined = if cfg.deform { Some(Refined::new(dev, &avatar, &gpu, &adam, &net, cfg.geometry, cfg.deterministic)?) } else { None };
         let gpu_expr_count = gpu.expression_count();
         let mut settings = RenderSettings::persona(channels as usize);
         // White behind the colours, -1 behind the normals (the release's), 0 behind the

@@ -67,12 +67,14 @@ pub(super) struct RefinedStep<'a> {
 }
 
 impl Refined {
-    pub fn new(dev: &Device, avatar: &Avatar, gpu: &GpuAvatar, adam: &Adam, net: &DeformNet, geometry: bool) -> Result<Refined> {
+    /// With `deterministic`, the network's backward sums the triplane's gradient in a fixed
+    /// order (`GpuDeformNet::deterministic_gradients`), so a run repeats bit for bit.
+    pub fn new(dev: &Device, avatar: &Avatar, gpu: &GpuAvatar, adam: &Adam, net: &DeformNet, geometry: bool, deterministic: bool) -> Result<Refined> {
         let n = avatar.n as u64;
         let mut gnet = GpuDeformNet::upload(dev, net, &avatar.ring_mask)?;
         gnet.params = adam.group("network").param.clone();
         gnet.triplane = adam.group("triplane").param.clone();
-        let mut grads = gnet.gradients(dev, n as u32)?;
+        let mut grads = if deterministic { gnet.deterministic_gradients(dev, n as u32)? } else { gnet.gradients(dev, n as u32)? };
         grads.params = adam.group("network").grad.clone();
         grads.triplane = adam.group("triplane").grad.clone();
         let b = |name: &str, k: u64| Buffer::new(dev, &format!("refined.{name}"), n * k * 4);

@@ -1,0 +1,100 @@
+//! The triplane's gradient in a fixed order (the deterministic mode of the network's batched
+//! backward). `deform_bwd_triplane` adds each (Gaussian, plane, channel, tap) with a float
+//! atomic, in whatever order the threads reach a texel, so two runs differ in the last bits and
+//! training drifts apart. Here every (Gaussian, plane) is keyed by the cell its taps start from
+//! (`deform_tri_keys`), the keys are sorted stably (entries of a cell in index order), the
+//! cells' ranges found (`tile_ranges`), and each texel's channel sums the entries of its four
+//! cells in that order (`deform_bwd_triplane_gather`) from the features' gradients that every
+//! batch copied out (`record_batch`).
+use super::sort::RadixSort;
+use crate::device::{Buffer, Device, Recorder};
+use crate::{Error, Result};
+use persona_kernels::{DeformBwdTriplaneGatherPush, DeformTriKeysPush, TileRangesPush};
+
+/// Most Gaussians the gather takes on a CPU device: a texel's loop steps four entries a round,
+/// and software Vulkan stops an invocation's loops after 65,535 iterations.
+const MAX_GAUSSIANS_CPU: u32 = 4 * 60_000;
+
+/// Working memory of the ordered triplane gradient for `n` Gaussians.
+pub struct TriGather {
+    n: u32,
+    res: u32,
+    channels: u32,
+    keys: Buffer,
+    vals: Buffer,
+    frs: Buffer,
+    count: Buffer,
+    sort: RadixSort,
+    ranges: Buffer,
+    /// [N, 3C] f32: each batch's [3C, count] block of the features' gradients.
+    dtri: Buffer,
+}
+
+impl TriGather {
+    pub fn new(dev: &Device, n: u32, res: u32, channels: u32) -> Result<TriGather> {
+        if dev.info().cpu_layouts && n > MAX_GAUSSIANS_CPU {
+            return Err(Error::Invalid(format!(
+                "deterministic mode with the deformation network: {n} Gaussians, at most {MAX_GAUSSIANS_CPU} on a CPU device (its loop limit)"
+            )));
+        }
+        let entries = 3 * n.max(1);
+        let cells = 3 * (res + 1) * (res + 1);
+        Ok(TriGather {
+            n,
+            res,
+            channels,
+            keys: Buffer::new(dev, "deform.tri_keys", entries as u64 * 4)?,
+            vals: Buffer::new(dev, "deform.tri_vals", entries as u64 * 4)?,
+            frs: Buffer::new(dev, "deform.tri_frs", entries as u64 * 8)?,
+            count: Buffer::new(dev, "deform.tri_count", 16)?,
+            sort: RadixSort::new(dev, "deform.tri_sort", entries)?,
+            ranges: Buffer::new(dev, "deform.tri_ranges", (cells as u64 + 1) * 8)?,
+            dtri: Buffer::new(dev, "deform.tri_dtri", n.max(1) as u64 * 3 * channels as u64 * 4)?,
+        })
+    }
+
+    /// Copies one batch's features' gradients (`count` Gaussians from `first`; their [3C, count]
+    /// block starts `at` bytes into `rows`) to where the gather reads them.
+    pub fn record_batch(&self, rec: &mut Recorder, rows: &Buffer, at: u64, first: u32, count: u32) {
+        let floats = 3 * self.channels as u64;
+        rec.copy(rows, at, &self.dtri, first as u64 * floats * 4, floats * count as u64 * 4);
+    }
+
+    /// After every batch: the keys, their sort, the cells' ranges and the gradient itself into
+    /// `d_triplane` ([3, R, R, C], every texel written).
+    pub fn record_gather(&self, rec: &mut Recorder, points: &Buffer, dominant: &Buffer, d_triplane: &Buffer, batch: u32) -> Result<()> {
+        let (n, r, c) = (self.n, self.res, self.channels);
+        let cells = 3 * (r + 1) * (r + 1);
+        rec.stage("deform_bwd_triplane");
+        let keys = DeformTriKeysPush {
+            points: points.gpu(),
+            dominant: dominant.gpu(),
+            keys: self.keys.gpu(),
+            vals: self.vals.gpu(),
+            frs: self.frs.gpu(),
+            n,
+            res: r,
+            skip: cells,
+            _pad: 0,
+        };
+        rec.dispatch(&keys, 3 * n as u64)?;
+        rec.fill(&self.count, 3 * n);
+        let bits = 32 - cells.leading_zeros();
+        let sorted = self.sort.record(rec, &self.keys, &self.vals, &self.count, bits)?;
+        rec.fill(&self.ranges, 0);
+        let ranges = TileRangesPush { isect_tiles: sorted.keys.gpu(), state: sorted.state.gpu(), tile_ranges: self.ranges.gpu() };
+        rec.dispatch_indirect(&ranges, &sorted.state, 8)?;
+        let gather = DeformBwdTriplaneGatherPush {
+            ranges: self.ranges.gpu(),
+            vals: sorted.vals.gpu(),
+            frs: self.frs.gpu(),
+            dtri: self.dtri.gpu(),
+            d_triplane: d_triplane.gpu(),
+            n,
+            res: r,
+            channels: c,
+            batch,
+        };
+        rec.dispatch(&gather, 3 * (r * r * c) as u64)
+    }
+}
