@@ -1,14 +1,20 @@
 #version 460
-//! deform_bwd_triplane_gather: one invocation writes one channel of one texel of the triplane's
-//! gradient (the deterministic mode's `deform_bwd_triplane`): the sum over the Gaussians of the
-//! four cells whose taps reach the texel (`deform_tri_keys`, sorted by cell; entries in the
-//! order of their index) of tap weight x the feature's gradient, in that fixed order, so every
-//! run adds the same numbers in the same order. The features' gradients come from every batch
-//! of the backward (`dtri`, each batch's [3C, count] block after the one before).
+//! deform_bwd_triplane_gather: one invocation writes every channel of one texel of the
+//! triplane's gradient (the deterministic mode's `deform_bwd_triplane`): the sum over the
+//! Gaussians of the four cells whose taps reach the texel (`deform_tri_keys`, sorted by cell;
+//! entries in the order of their index) of tap weight x the feature's gradient, in that fixed
+//! order, so every run adds the same numbers in the same order. The features' gradients come
+//! from every batch of the backward (`dtri`, each batch's [3C, count] block after the one
+//! before). TEXELS (`deform_bwd_triplane_gather_texels`, where storage loads are lane loops)
+//! reads the entries, fractions and gradients as texels.
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 64) in;
+
+// Triplane channels (1..MAX_CHANNELS), fixed per pipeline so the channel loops unroll.
+layout(constant_id = 0) const uint CHANNELS = 32u;
 
 layout(push_constant, scalar) uniform Push {
     U32In  ranges;      // [cells + 1, 2] u32 start, end of each cell in the sorted entries
@@ -18,34 +24,48 @@ layout(push_constant, scalar) uniform Push {
     F32Buf d_triplane;  // out [3, R, R, C] f32 texel-major
     uint n;
     uint res;
-    uint channels;
-    uint batch;         // Gaussians a batch (BWD_BATCH)
+    uint batch_shift;   // log2 of the Gaussians a batch (BWD_BATCH)
+    uint _pad;
 } pc;
 
+#ifdef TEXELS
+layout(set = 0, binding = 0) uniform utextureBuffer vals_t;   // vals
+layout(set = 0, binding = 1) uniform textureBuffer frs_t;     // frs
+layout(set = 0, binding = 2) uniform textureBuffer dtri_t;    // dtri
+uint load_val(uint e) { return texelFetch(vals_t, int(e)).x; }
+float load_fr(uint at) { return texelFetch(frs_t, int(at)).x; }
+float load_dtri(uint at) { return texelFetch(dtri_t, int(at)).x; }
+#else
+uint load_val(uint e) { return pc.vals.v[e]; }
+float load_fr(uint at) { return pc.frs.v[at]; }
+float load_dtri(uint at) { return pc.dtri.v[at]; }
+#endif
+
 void main() {
-    uint t = flat_workgroup() * 64u + gl_LocalInvocationID.x;
-    uint C = pc.channels, R = pc.res;
-    if (t >= 3u * R * R * C) return;
-    uint c = t % C, q = t / C, qx = q % R, qy = q / R % R, k = q / (R * R);
-    float acc = 0.0;
+    uint q = flat_workgroup() * 64u + gl_LocalInvocationID.x, R = pc.res;
+    if (q >= 3u * R * R) return;
+    uint qx = q % R, qy = q / R % R, k = q / (R * R);
+    float acc[CHANNELS];
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[c] = 0.0;
     [[unroll]] for (uint tap = 0u; tap < 4u; tap++) {
         uint dx = tap & 1u, dy = tap >> 1u;
         uint cell = (k * (R + 1u) + qy + 1u - dy) * (R + 1u) + qx + 1u - dx;
         uint start = pc.ranges.v[2u * cell], end = pc.ranges.v[2u * cell + 1u];
         // Four entries a round: software Vulkan caps an invocation's loop iterations at 65,535,
-        // and a cell may hold every Gaussian (the host allows 4 x 60,000 at most).
+        // and one cell may hold every Gaussian (the host allows 4 x 60,000 on a CPU device).
         for (uint e0 = start; e0 < end; e0 += 4u) {
             [[unroll]] for (uint j = 0u; j < 4u; j++) {
-                uint e = e0 + j;
-                if (e < end) {
-                    uint v = pc.vals.v[e], i = v / 3u;
-                    float fx = pc.frs.v[2u * v], fy = pc.frs.v[2u * v + 1u];
-                    float w = (dx == 0u ? 1.0 - fx : fx) * (dy == 0u ? 1.0 - fy : fy);
-                    uint first = i / pc.batch * pc.batch, count = min(pc.batch, pc.n - first);
-                    acc += w * pc.dtri.v[first * 3u * C + (k * C + c) * count + (i - first)];
-                }
+                uint e = min(e0 + j, end - 1u);
+                uint v = load_val(e), i = v / 3u;
+                float fx = load_fr(2u * v), fy = load_fr(2u * v + 1u);
+                // Past the cell's end the last entry again, with weight 0 (the loads stay in
+                // the cell and nothing branches).
+                float w = e0 + j < end ? (dx == 0u ? 1.0 - fx : fx) * (dy == 0u ? 1.0 - fy : fy) : 0.0;
+                uint first = (i >> pc.batch_shift) << pc.batch_shift, count = min(1u << pc.batch_shift, pc.n - first);
+                uint at = first * 3u * CHANNELS + k * CHANNELS * count + (i - first);
+                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[c] += w * load_dtri(at + c * count);
             }
         }
     }
-    pc.d_triplane.v[(q * C) + c] = acc;
+    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) pc.d_triplane.v[q * CHANNELS + c] = acc[c];
 }

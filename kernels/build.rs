@@ -50,6 +50,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("rasterize_bwd_blocks", "rasterize_bwd_blocks_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd", "deform_bwd_cas", "NO_FLOAT_ATOMICS"),
     ("deform_bwd_triplane", "deform_bwd_triplane_cas", "NO_FLOAT_ATOMICS"),
+    ("deform_bwd_triplane_gather", "deform_bwd_triplane_gather_texels", "TEXELS"),
     ("write_image", "write_image_rgba16f", "RGBA16F"),
     ("conv_fwd", "conv_fwd_narrow", "GEMM_NARROW"),
     ("conv_bwd", "conv_bwd_narrow", "GEMM_NARROW"),

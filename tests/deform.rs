@@ -256,7 +256,8 @@ fn gpu_backward_in_several_batches() {
     let mut net = init_network(DeformConfig { channels: 4, res: 8, hidden: 16, hidden_layers: 2 }, 9);
     let last = net.layers.len() - 1;
     net.layers[last].0.iter_mut().enumerate().for_each(|(i, w)| *w = ((i % 5) as f64 - 2.0) * 0.2);
-    let points: Vec<f64> = (0..3 * n).map(|e| ((e * 7919) % 1999) as f64 / 999.5 - 1.0).collect();
+    // The first 3,000 Gaussians at one point: one triplane cell per plane holds them all.
+    let points: Vec<f64> = (0..3 * n).map(|e| if e < 9000 { [0.31, -0.27, 0.55][e % 3] } else { ((e * 7919) % 1999) as f64 / 999.5 - 1.0 }).collect();
     let dominant: Vec<usize> = (0..n).map(|i| (i * 5) % 22).collect();
     let g_off: Vec<f64> = (0..3 * n).map(|e| ((e as f64) * 0.37).sin()).collect();
     let pose6 = pose_6d(&c.body_pose);
@@ -267,10 +268,10 @@ fn gpu_backward_in_several_batches() {
     let db = Buffer::from_slice(&dev, "dominant", &dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
     let gb = Buffer::from_slice(&dev, "g_offset", &f32s(&g_off)).unwrap();
     g.set_pose(&dev, &pose6).unwrap();
-    // Float atomics, then the deterministic mode's ordered triplane gradient (twice: bitwise
-    // the same).
+    // Float atomics, then the ordered triplane gradient (the deterministic mode's, and a CPU
+    // device's by default; twice: bitwise the same).
     let run = |deterministic: bool| {
-        let grads = if deterministic { g.deterministic_gradients(&dev, n as u32) } else { g.gradients(&dev, n as u32) }.unwrap();
+        let grads = g.gradients_by(&dev, n as u32, deterministic).unwrap();
         let mut rec = dev.recorder().unwrap();
         g.record_backward(&mut rec, &pb, &db, &gb, &grads, dev.info().float_atomics).unwrap();
         rec.submit().unwrap();
@@ -297,6 +298,12 @@ fn gpu_backward_in_several_batches() {
                 assert_eq!((bits(&a.0), bits(&a.1)), (bits(&b.0), bits(&b.1)), "the weight gradients repeat bit for bit");
             }
         }
+    }
+    // On a CPU device the ordered sum's loops would pass software Vulkan's iteration cap past
+    // 240,000 Gaussians: the deterministic mode says so instead of summing part of a cell.
+    if dev.info().cpu_layouts {
+        let e = g.deterministic_gradients(&dev, 240_001).err().expect("refused").to_string();
+        assert!(e.contains("240000") && e.contains("deterministic"), "{e}");
     }
     persona_tests::assert_clean(&dev);
 }

@@ -396,9 +396,10 @@ pub fn bench_avatar_step(dev: &Device, width: u32, height: u32, frames: u32, def
 
 /// The deformation network alone on `gaussians` points (the default network, a non-zero output
 /// layer, every dominant joint but 0): the forward (`record_triplane`, `record_frame`) or, with
-/// `backward`, its backward (the batched path, or with `plain` the first per-parameter-atomics
-/// kernel). Returns the report and the GFLOP one frame does.
-pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool, plain: bool) -> Result<(BenchReport, f64)> {
+/// `backward`, its backward (the batched path, with `deterministic` its ordered triplane
+/// gradient, or with `plain` the first per-parameter-atomics kernel). Returns the report and
+/// the GFLOP one frame does.
+pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool, plain: bool, deterministic: bool) -> Result<(BenchReport, f64)> {
     use crate::avatar::network::{init_network, DeformConfig};
     use crate::body::procedural::procedural_body;
     use crate::passes::deform::GpuDeformNet;
@@ -419,7 +420,11 @@ pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool,
     let gb = Buffer::from_slice(dev, "bench.g_offset", &g_offset)?;
     let h_tri = Buffer::new(dev, "bench.h_tri", gaussians as u64 * g.hidden as u64 * 4)?;
     let offsets = Buffer::new(dev, "bench.offsets", gaussians as u64 * 12)?;
-    let grads = if backward { Some(g.gradients(dev, n)?) } else { None };
+    let grads = match (backward, deterministic) {
+        (false, _) => None,
+        (true, false) => Some(g.gradients(dev, n)?),
+        (true, true) => Some(g.deterministic_gradients(dev, n)?),
+    };
     let scratch = if backward && plain { Some(g.plain_scratch(dev, n)?) } else { None };
     let mut times = Vec::new();
     let mut walls = Vec::new();

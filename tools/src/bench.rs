@@ -111,8 +111,9 @@ pub enum Which {
         json: bool,
     },
     /// The deformation network alone: its forward, or with --backward its backward (the
-    /// batched path; --plain the first kernel, atomics per parameter), with GFLOP/s and the
-    /// share of the device's ceiling (measured in the same run)
+    /// batched path; --plain the first kernel, atomics per parameter; --deterministic the
+    /// batched path with the triplane's gradient in a fixed order), with GFLOP/s and the share
+    /// of the device's ceiling (measured in the same run)
     Deform {
         /// The full avatar's count by default (the procedural body twice subdivided)
         #[arg(long, default_value_t = 152_000)]
@@ -121,6 +122,8 @@ pub enum Which {
         backward: bool,
         #[arg(long)]
         plain: bool,
+        #[arg(long)]
+        deterministic: bool,
         #[arg(long, default_value_t = 3)]
         frames: u32,
         #[arg(long)]
@@ -237,13 +240,14 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
                 println!("  whole LPIPS {all:.2} GFLOP/s = {:.1}% of the ceiling ({ceiling:.1} GFLOP/s, same run; target 50%)", 100.0 * all / ceiling);
             }
         }
-        Which::Deform { gaussians, backward, plain, frames, json } => {
+        Which::Deform { gaussians, backward, plain, deterministic, frames, json } => {
             anyhow::ensure!(frames > 0 && gaussians > 0, "frames and gaussians must be positive");
-            anyhow::ensure!(backward || !plain, "--plain is the plain backward: give --backward too");
-            let (r, gflop) = persona_engine::bench::bench_deform(dev, gaussians, frames, backward, plain)?;
+            anyhow::ensure!(backward || !(plain || deterministic), "--plain and --deterministic are for the backward: give --backward too");
+            anyhow::ensure!(!(plain && deterministic), "--plain and --deterministic are two backwards: give one");
+            let (r, gflop) = persona_engine::bench::bench_deform(dev, gaussians, frames, backward, plain, deterministic)?;
             let (_, ceiling) = bench_ceiling(dev, 5)?;
             let rate = gflop / (r.total_ms * 1e-3);
-            let what = if !backward { "forward" } else if plain { "plain backward" } else { "backward" };
+            let what = if !backward { "forward" } else if plain { "plain backward" } else if deterministic { "deterministic backward" } else { "backward" };
             if json {
                 let j = r.to_json();
                 println!("{}, \"pass\": \"{what}\", \"gflop\": {gflop:.3}, \"gflops\": {rate:.3}, \"ceiling_gflops\": {ceiling:.3}, \"share_of_ceiling\": {:.4}}}", &j[..j.len() - 1], rate / ceiling);

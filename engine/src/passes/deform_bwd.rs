@@ -109,8 +109,23 @@ struct Job<'a> {
 }
 
 impl GpuDeformNet {
-    /// Gradient buffers sized for this network and `n` Gaussians.
+    /// Gradient buffers sized for this network and `n` Gaussians. On a CPU device the
+    /// triplane's gradient is summed in a fixed order (`TriGather`), which there is also the
+    /// faster way (`bench deform --backward` on lavapipe: 97 against 200 ms on 22.3.6, 75
+    /// against 168 on 25.0.7, for 152k Gaussians); on a GPU by float atomics.
     pub fn gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
+        self.gradients_by(dev, n, dev.info().cpu_layouts && n <= super::deform_tri::MAX_GAUSSIANS_CPU)
+    }
+
+    /// `gradients` whose backward is bitwise the same from run to run (the training's
+    /// deterministic mode): the triplane's gradient is summed in a fixed order (`TriGather`).
+    pub fn deterministic_gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
+        self.gradients_by(dev, n, true)
+    }
+
+    /// Gradient buffers whose triplane gradient is summed in a fixed order (`ordered`) or by
+    /// float atomics.
+    pub fn gradients_by(&self, dev: &Device, n: u32, ordered: bool) -> Result<GpuDeformGrads> {
         let rows = Buffer::new(dev, "deform.bwd_rows", n.clamp(1, BWD_BATCH) as u64 * self.layout().row_len() as u64 * 4)?;
         Ok(GpuDeformGrads {
             params: Buffer::new(dev, "deform.d_params", self.params.size())?,
@@ -121,14 +136,8 @@ impl GpuDeformNet {
             partial: Buffer::new(dev, "deform.bwd_partial", (BWD_BATCH.div_ceil(consts::deform_bwd_reduce::CHUNK) * self.hidden * self.hidden.max(3 * self.channels).max(22)) as u64 * 4)?,
             s_joint: Buffer::new(dev, "deform.bwd_s_joint", 22 * self.hidden as u64 * 4)?,
             n,
-            ordered: None,
+            ordered: if ordered { Some(TriGather::new(dev, n, self.res, self.channels)?) } else { None },
         })
-    }
-
-    /// `gradients` whose backward is bitwise the same from run to run (the training's
-    /// deterministic mode): the triplane's gradient is summed in a fixed order (`TriGather`).
-    pub fn deterministic_gradients(&self, dev: &Device, n: u32) -> Result<GpuDeformGrads> {
-        Ok(GpuDeformGrads { ordered: Some(TriGather::new(dev, n, self.res, self.channels)?), ..self.gradients(dev, n)? })
     }
 
     fn layout(&self) -> Layout {
@@ -295,6 +304,7 @@ impl GpuDeformNet {
         if let Some(o) = &grads.ordered {
             o.record_gather(rec, points, dominant, &grads.triplane, BWD_BATCH)?;
         }
+        rec.stage("deform_bwd_pose");
         let pose = DeformBwdPosePush {
             s_joint: grads.s_joint.gpu(),
             ring: self.ring.gpu(),

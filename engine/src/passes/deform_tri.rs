@@ -1,5 +1,6 @@
 //! The triplane's gradient in a fixed order (the deterministic mode of the network's batched
-//! backward). `deform_bwd_triplane` adds each (Gaussian, plane, channel, tap) with a float
+//! backward, and its default on a CPU device, where it is also twice as fast as the atomics,
+//! each a compare-and-swap loop). `deform_bwd_triplane` adds each (Gaussian, plane, channel, tap) with a float
 //! atomic, in whatever order the threads reach a texel, so two runs differ in the last bits and
 //! training drifts apart. Here every (Gaussian, plane) is keyed by the cell its taps start from
 //! (`deform_tri_keys`), the keys are sorted stably (entries of a cell in index order), the
@@ -7,13 +8,13 @@
 //! cells in that order (`deform_bwd_triplane_gather`) from the features' gradients that every
 //! batch copied out (`record_batch`).
 use super::sort::RadixSort;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{DeformBwdTriplaneGatherPush, DeformTriKeysPush, TileRangesPush};
+use persona_kernels::{self as k, DeformBwdTriplaneGatherPush, DeformBwdTriplaneGatherSpec, DeformTriKeysPush, TileRangesPush};
 
 /// Most Gaussians the gather takes on a CPU device: a texel's loop steps four entries a round,
 /// and software Vulkan stops an invocation's loops after 65,535 iterations.
-const MAX_GAUSSIANS_CPU: u32 = 4 * 60_000;
+pub(super) const MAX_GAUSSIANS_CPU: u32 = 4 * 60_000;
 
 /// Working memory of the ordered triplane gradient for `n` Gaussians.
 pub struct TriGather {
@@ -84,6 +85,7 @@ impl TriGather {
         rec.fill(&self.ranges, 0);
         let ranges = TileRangesPush { isect_tiles: sorted.keys.gpu(), state: sorted.state.gpu(), tile_ranges: self.ranges.gpu() };
         rec.dispatch_indirect(&ranges, &sorted.state, 8)?;
+        debug_assert!(batch.is_power_of_two());
         let gather = DeformBwdTriplaneGatherPush {
             ranges: self.ranges.gpu(),
             vals: sorted.vals.gpu(),
@@ -92,9 +94,11 @@ impl TriGather {
             d_triplane: d_triplane.gpu(),
             n,
             res: r,
-            channels: c,
-            batch,
+            batch_shift: batch.trailing_zeros(),
+            _pad: 0,
         };
-        rec.dispatch(&gather, 3 * (r * r * c) as u64)
+        let spec = DeformBwdTriplaneGatherSpec { channels: c };
+        let texels = [Texels::u32s(&sorted.vals), Texels::floats(&self.frs), Texels::floats(&self.dtri)];
+        rec.dispatch_lane_texels_spec(&k::DEFORM_BWD_TRIPLANE_GATHER_TEXELS, &gather, &spec, &texels, 3 * (r * r) as u64)
     }
 }
