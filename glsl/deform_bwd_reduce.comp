@@ -12,7 +12,7 @@
 //! With TILES (`deform_bwd_reduce_tiles`, a CPU device's layout, modes 0 and 1): one invocation
 //! sums a tile of RT rows x CT columns over its own chunk instead, a Gaussian at a time: RT
 //! values of A and CT of B, each lane its own, read from a texel buffer (a gather of eight lanes
-//! on lavapipe), then RT CT multiply-adds on accumulators that stay in the first-level cache
+//! on lavapipe; with STORAGE, `deform_bwd_reduce_tiles_storage`, by storage loads), then RT CT multiply-adds on accumulators that stay in the first-level cache
 //! (A's 16 x 256 values per lane above do not: 128 KiB per eight lanes). The eight lanes of a
 //! workgroup take the Gaussians of eight chunks in turn, so one gather reads one cache line.
 //! Four of its Gaussians a step, so that each accumulator is loaded and stored once per four
@@ -64,9 +64,16 @@ void sums(uint chunk, uint r0, uint b0) {
 }
 
 #ifdef TILES
-// The same rows as pc.rows, read as texels: on lavapipe a texel fetch of eight lanes is one
-// gather, a storage load a loop over the lanes (one load each).
+#ifdef STORAGE
+// `deform_bwd_reduce_tiles_storage`: where storage loads gather (Mesa 25), a texel fetch is a
+// call of a helper function each: 410-469 -> 303-307 ms for the 152k backward's reductions.
+float load_row(int at) { return pc.rows.v[at]; }
+#else
+// The same rows as pc.rows, read as texels: on lavapipe 22.3 a texel fetch of eight lanes is
+// one gather, a storage load a loop over the lanes (one load each).
 layout(set = 0, binding = 0) uniform textureBuffer rows_t;  // [row_len, B] f32
+float load_row(int at) { return texelFetch(rows_t, at).x; }
+#endif
 
 void main() {
     // Workgroup (tile row, tile column, group of eight chunks); lane l takes Gaussians l, l + 8,
@@ -87,8 +94,8 @@ void main() {
     for (; b + 24u < end; b += 32u) {
         float av[4][RT], bv[4][CT];
         [[unroll]] for (uint j = 0u; j < 4u; j++) {
-            [[unroll]] for (uint r = 0u; r < RT; r++) av[j][r] = texelFetch(rows_t, a_at[r] + int(b + 8u * j)).x;
-            [[unroll]] for (uint c = 0u; c < CT; c++) bv[j][c] = MODE == 0u ? texelFetch(rows_t, b_at[c] + int(b + 8u * j)).x : 1.0;
+            [[unroll]] for (uint r = 0u; r < RT; r++) av[j][r] = load_row(a_at[r] + int(b + 8u * j));
+            [[unroll]] for (uint c = 0u; c < CT; c++) bv[j][c] = MODE == 0u ? load_row(b_at[c] + int(b + 8u * j)) : 1.0;
         }
         [[unroll]] for (uint r = 0u; r < RT; r++) {
             [[unroll]] for (uint c = 0u; c < CT; c++) {
@@ -100,8 +107,8 @@ void main() {
     }
     for (; b < end; b += 8u) {
         float av[RT], bv[CT];
-        [[unroll]] for (uint r = 0u; r < RT; r++) av[r] = texelFetch(rows_t, a_at[r] + int(b)).x;
-        [[unroll]] for (uint c = 0u; c < CT; c++) bv[c] = MODE == 0u ? texelFetch(rows_t, b_at[c] + int(b)).x : 1.0;
+        [[unroll]] for (uint r = 0u; r < RT; r++) av[r] = load_row(a_at[r] + int(b));
+        [[unroll]] for (uint c = 0u; c < CT; c++) bv[c] = MODE == 0u ? load_row(b_at[c] + int(b)) : 1.0;
         [[unroll]] for (uint r = 0u; r < RT; r++) {
             [[unroll]] for (uint c = 0u; c < CT; c++) acc[r][c] = fma(av[r], bv[c], acc[r][c]);
         }

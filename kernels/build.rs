@@ -59,6 +59,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("conv_rows", "conv_rows_texels", "TEXELS"),
     ("conv_rows", "conv_rows_narrow_texels", "CONV_NARROW,TEXELS"),
     ("deform_bwd_reduce", "deform_bwd_reduce_tiles", "TILES"),
+    ("deform_bwd_reduce", "deform_bwd_reduce_tiles_storage", "TILES,STORAGE"),
     ("deform_dense", "deform_dense_texels", "TEXELS"),
     ("deform_norm", "deform_norm_texels", "TEXELS"),
     ("deform_sample", "deform_sample_texels", "TEXELS"),

@@ -33,8 +33,9 @@ pub struct GpuDeformGrads {
     partial: Buffer,
     s_joint: Buffer,
     n: u32,
-    /// The weight reductions read `rows` as texels (`deform_bwd_reduce_tiles`): a CPU device's
-    /// layout, where `rows` fits the device's texel buffer limit.
+    /// The weight reductions take `rows` in tiles (`deform_bwd_reduce_tiles`, read as texels
+    /// where storage loads are lane loops, else `_storage`): a CPU device's layout, where `rows`
+    /// fits the device's texel buffer limit.
     texels: bool,
     /// The triplane's gradient summed in a fixed order instead of by float atomics
     /// (`deterministic_gradients`).
@@ -282,7 +283,12 @@ impl GpuDeformNet {
                     let spec = DeformBwdReduceSpec { mode: j.b.2, mr: 16, rt: j.a.1.min(16), ct: j.b.1.min(32) };
                     let groups = count.div_ceil(8 * chunk);
                     let tiles = j.a.1.div_ceil(spec.rt) * j.b.1.div_ceil(spec.ct);
-                    rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[Texels::floats(&grads.rows)], (groups * tiles * 8) as u64)?;
+                    let items = (groups * tiles * 8) as u64;
+                    if rec.lane_texels(&[&grads.rows]) {
+                        rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[Texels::floats(&grads.rows)], items)?;
+                    } else {
+                        rec.dispatch_kernel(&k::DEFORM_BWD_REDUCE_TILES_STORAGE, &red, &spec, items)?;
+                    }
                     8 * groups
                 } else {
                     // Rows per invocation: 16 on a CPU device (each shared B load serves 16
