@@ -265,6 +265,14 @@ impl GpuDeformNet {
         rec.buffer_at(at).filter(|b| self.items > 1 && b.fits_texel_view())
     }
 
+    /// `texels_at` where storage loads are lane loops (`Recorder::lane_texels`, Mesa 22.3): the
+    /// per-item kernels (`deform_sample`, `deform_norm`, `deform_norm_bwd`, `deform_bwd_sum`)
+    /// read storage buffers on Mesa 25, where a texel fetch is a helper call each (the network
+    /// backward's norms 172-190 -> 124-130 ms on 25.0.7).
+    pub(super) fn lane_texels_at(&self, rec: &Recorder, at: u64) -> Option<Buffer> {
+        self.texels_at(rec, at).filter(|b| rec.lane_texels(&[b]))
+    }
+
     /// The forward's scratch for `n` Gaussians: [max(3C, 2H), n] f32 (grown when needed).
     fn scratch(&self, dev_rec: &Recorder, n: u32) -> Result<Buffer> {
         let need = (3 * self.channels).max(2 * self.hidden) as u64 * n.max(1) as u64 * 4;
@@ -315,7 +323,7 @@ impl GpuDeformNet {
         rec.stage("deform_sample");
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
         let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32 };
-        match self.texels_at(rec, self.triplane.address()) {
+        match self.lane_texels_at(rec, self.triplane.address()) {
             Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[Texels::floats(&buf)], count as u64),
             None => rec.dispatch_spec(&push, &spec, count as u64),
         }
@@ -355,7 +363,7 @@ impl GpuDeformNet {
         let pairs = self.norm_pairs(n);
         let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };
         let misc = [(&self.misc, 0, MISC_BYTES)];
-        match self.texels_at(rec, z.address()) {
+        match self.lane_texels_at(rec, z.address()) {
             Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[Texels::floats(&buf)], n.div_ceil(pairs + 1)),
             None => rec.dispatch_uniform(&push, &spec, &misc, n.div_ceil(pairs + 1)),
         }

@@ -186,7 +186,7 @@ impl GpuDeformNet {
                     texels: grads.rows.address(),
                 };
                 let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs };
-                if grads.texels {
+                if grads.texels && rec.lane_texels(&[&grads.rows]) {
                     rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
@@ -214,7 +214,7 @@ impl GpuDeformNet {
                     texels: grads.rows.address(),
                 };
                 let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs };
-                if grads.texels {
+                if grads.texels && rec.lane_texels(&[&grads.rows]) {
                     rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
@@ -300,7 +300,7 @@ impl GpuDeformNet {
                 };
                 rec.stage("deform_bwd_sum");
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
-                match self.texels_at(rec, grads.partial.address()) {
+                match self.lane_texels_at(rec, grads.partial.address()) {
                     Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[Texels::floats(&buf)], j.a.1 as u64 * j.b.1 as u64)?,
                     None => rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?,
                 }
