@@ -12,8 +12,9 @@
 //! With TILES (`deform_bwd_reduce_tiles`, a CPU device's layout, modes 0 and 1): one invocation
 //! sums a tile of RT rows x CT columns over its own chunk instead, a Gaussian at a time: RT
 //! values of A and CT of B, each lane its own, read from a texel buffer (a gather of eight lanes
-//! on lavapipe; with STORAGE, `deform_bwd_reduce_tiles_storage`, by storage loads), then RT CT multiply-adds on accumulators that stay in the first-level cache
-//! (A's 16 x 256 values per lane above do not: 128 KiB per eight lanes). The eight lanes of a
+//! on lavapipe 22.3; with STORAGE, `deform_bwd_reduce_tiles_storage`, by storage loads), then
+//! RT CT multiply-adds on accumulators that stay in the first-level cache (A's 16 x 256 values
+//! per lane above do not: 128 KiB per eight lanes). The eight lanes of a
 //! workgroup take the Gaussians of eight chunks in turn, so one gather reads one cache line.
 //! Four of its Gaussians a step, so that each accumulator is loaded and stored once per four
 //! multiply-adds (llvmpipe spills the 512 of them to the stack).

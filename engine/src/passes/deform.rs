@@ -10,7 +10,7 @@
 //! layers and `deform_norm_bwd`, then sums the weight gradients (`deform_bwd_reduce`,
 //! `deform_bwd_sum`, in a fixed order), the first layer's pose half (`deform_bwd_pose`) and the
 //! triplane's gradient (`deform_bwd_triplane`, the only atomics; in a fixed order in the
-//! deterministic mode, `deform_tri.rs`); `record_backward_plain` keeps
+//! deterministic mode and on a CPU device, `deform_tri.rs`); `record_backward_plain` keeps
 //! the first, plain kernel (every parameter by atomics) as a reference.
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};

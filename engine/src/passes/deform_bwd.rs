@@ -38,7 +38,7 @@ pub struct GpuDeformGrads {
     /// fits the device's texel buffer limit.
     texels: bool,
     /// The triplane's gradient summed in a fixed order instead of by float atomics
-    /// (`deterministic_gradients`).
+    /// (`deterministic_gradients`, and `gradients` on a CPU device).
     ordered: Option<TriGather>,
 }
 

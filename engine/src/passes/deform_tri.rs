@@ -1,12 +1,12 @@
 //! The triplane's gradient in a fixed order (the deterministic mode of the network's batched
 //! backward, and its default on a CPU device, where it is also twice as fast as the atomics,
-//! each a compare-and-swap loop). `deform_bwd_triplane` adds each (Gaussian, plane, channel, tap) with a float
-//! atomic, in whatever order the threads reach a texel, so two runs differ in the last bits and
-//! training drifts apart. Here every (Gaussian, plane) is keyed by the cell its taps start from
-//! (`deform_tri_keys`), the keys are sorted stably (entries of a cell in index order), the
-//! cells' ranges found (`tile_ranges`), and each texel's channel sums the entries of its four
-//! cells in that order (`deform_bwd_triplane_gather`) from the features' gradients that every
-//! batch copied out (`record_batch`).
+//! each a compare-and-swap loop). `deform_bwd_triplane` adds each (Gaussian, plane, channel,
+//! tap) with a float atomic, in whatever order the threads reach a texel, so two runs differ in
+//! the last bits and training drifts apart. Here every (Gaussian, plane) is keyed by the cell
+//! its taps start from (`deform_tri_keys`), the keys are sorted stably (entries of a cell in
+//! index order), the cells' ranges found (`tile_ranges`), and each texel sums the entries of
+//! its four cells in that order, every channel (`deform_bwd_triplane_gather`), from the
+//! features' gradients that every batch copied out (`record_batch`).
 use super::sort::RadixSort;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
@@ -21,6 +21,9 @@ pub struct TriGather {
     n: u32,
     res: u32,
     channels: u32,
+    /// Triplane cells, 3 (R + 1)^2 (taps from -1 to R - 1 on each axis); the key past them
+    /// marks an entry that adds nothing.
+    cells: u32,
     keys: Buffer,
     vals: Buffer,
     frs: Buffer,
@@ -44,6 +47,7 @@ impl TriGather {
             n,
             res,
             channels,
+            cells,
             keys: Buffer::new(dev, "deform.tri_keys", entries as u64 * 4)?,
             vals: Buffer::new(dev, "deform.tri_vals", entries as u64 * 4)?,
             frs: Buffer::new(dev, "deform.tri_frs", entries as u64 * 8)?,
@@ -64,8 +68,7 @@ impl TriGather {
     /// After every batch: the keys, their sort, the cells' ranges and the gradient itself into
     /// `d_triplane` ([3, R, R, C], every texel written).
     pub fn record_gather(&self, rec: &mut Recorder, points: &Buffer, dominant: &Buffer, d_triplane: &Buffer, batch: u32) -> Result<()> {
-        let (n, r, c) = (self.n, self.res, self.channels);
-        let cells = 3 * (r + 1) * (r + 1);
+        let (n, r, c, cells) = (self.n, self.res, self.channels, self.cells);
         rec.stage("deform_bwd_triplane");
         let keys = DeformTriKeysPush {
             points: points.gpu(),
