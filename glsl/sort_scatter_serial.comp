@@ -14,11 +14,11 @@ layout(set = 0, binding = 1) uniform utextureBuffer vals_t;   // [count] u32
 
 layout(push_constant, scalar) uniform Push {
     U32In  state;      // [16] u32 from sort_setup: count at 0, segments at 11, segment length at 12
-    U32Buf hist;       // [segments, 256] u32 next place of each (segment, digit), bumped
+    U32Buf hist;       // [segments, 2^bits] u32 next place of each (segment, digit), bumped
     U32Buf keys_out;   // out [count] u32
     U32Buf vals_out;   // out [count] u32
-    uint shift;
-    uint _pad;
+    uint shift;        // bit offset of this pass's digit
+    uint bits;         // the digit's width, 1..SORT_SERIAL_BITS
 } pc;
 
 void main() {
@@ -26,14 +26,15 @@ void main() {
     if (seg >= pc.state.v[11]) return;
     uint count = pc.state.v[0];
     uint len = pc.state.v[12];
-    uint row = seg * SORT_BINS;
+    uint mask = (1u << pc.bits) - 1u;
+    uint row = seg << pc.bits;
     uint begin = seg * len;
     uint end = min(begin + len, count);
     uint shift = pc.shift;
     for (uint i = begin; i < end; i++) {
         uint key = texelFetch(keys_t, int(i)).x;
         uint val = texelFetch(vals_t, int(i)).x;
-        uint c = row + ((key >> shift) & (SORT_BINS - 1u));
+        uint c = row + ((key >> shift) & mask);
         uint dst = pc.hist.v[c];
         pc.hist.v[c] = dst + 1u;
         pc.keys_out.v[dst] = key;

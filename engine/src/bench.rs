@@ -320,7 +320,9 @@ pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<Ben
         let st = rec.submit()?;
         if i > 0 {
             walls.push(t0.elapsed().as_secs_f64() * 1e3);
-            times.push(StageTimes(st.0.into_iter().filter(|(n, _)| n == "sort").collect()));
+            // The copy is not timed; with PERSONA_KERNEL_STAGES the sort's dispatches are
+            // stages "sort.<kernel>".
+            times.push(StageTimes(st.0.into_iter().filter(|(n, _)| n == "sort" || n.starts_with("sort.")).collect()));
         }
     }
     Ok(BenchReport::from_frames(dev, c0, keys as u64, 0, 0, &times, walls))

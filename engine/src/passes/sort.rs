@@ -15,9 +15,10 @@
 //! serial pass costs a gather, a counter update and two stores a key.
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS, SORT_SEG_MIN};
+use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
+use persona_kernels::cpu::sort::{serial_digit_max, serial_digits, serial_segments_max};
 use persona_kernels::{
-    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortScanPush, SortScanSerialPush, SortScatterPush, SortScatterSerialPush, SortSetupPush,
+    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortScanPush, SortScanSerialPush, SortScanSerialSpec, SortScatterPush, SortScatterSerialPush, SortSetupPush,
 };
 
 /// In-place exclusive scan of `n` u32 values, any length.
@@ -101,13 +102,13 @@ pub struct RadixSort {
 impl RadixSort {
     pub fn new(dev: &Device, name: &str, capacity: u32) -> Result<RadixSort> {
         let blocks = capacity.div_ceil(SORT_BLOCK).max(1);
-        // The serial layout's segments hold at least SORT_SEG_MIN keys (sort_setup).
-        let segments = if dev.info().cpu_layouts { capacity.div_ceil(SORT_SEG_MIN).max(1) } else { 0 };
+        let segments = if dev.info().cpu_layouts { serial_segments_max(capacity) } else { 0 };
+        let serial_bins = 1u64 << serial_digit_max(capacity);
         Ok(RadixSort {
             capacity,
             keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * 4)?,
             vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * 4)?,
-            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS as u64 * blocks.max(segments) as u64) * 4)?,
+            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS as u64 * blocks as u64).max(serial_bins * segments as u64) * 4)?,
             state: Buffer::new(dev, &format!("{name}.state"), 64)?,
         })
     }
@@ -127,15 +128,16 @@ impl RadixSort {
         let setup = SortSetupPush { src: count_src.gpu(), state: self.state.gpu(), capacity: self.capacity, _pad: 0 };
         rec.dispatch(&setup, 1u32)?;
         let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
-        let passes = bits.div_ceil(SORT_RADIX_BITS).max(1);
         // `new` sized the table for the serial layout on a CPU device, which texel_layout requires.
         let serial = rec.texel_layout(&[keys, vals, &self.keys_scratch, &self.vals_scratch]);
-        debug_assert!(!serial || self.hist.size() >= SORT_BINS as u64 * 4 * self.capacity.div_ceil(SORT_SEG_MIN) as u64);
+        debug_assert!(!serial || self.hist.size() >= (4u64 << serial_digit_max(self.capacity)) * serial_segments_max(self.capacity) as u64);
+        // The serial layout takes wider digits in long sorts (fewer passes over the keys).
+        let (passes, digit) = if serial { serial_digits(bits, self.capacity) } else { (bits.div_ceil(SORT_RADIX_BITS).max(1), SORT_RADIX_BITS) };
         for pass in 0..passes {
             let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
-            let shift = pass * SORT_RADIX_BITS;
+            let shift = pass * digit;
             if serial {
-                self.record_serial_pass(rec, src, dst, shift)?;
+                self.record_serial_pass(rec, src, dst, shift, digit.min(bits - shift).max(1))?;
                 continue;
             }
             // Three dependent dispatches: every block's digit counts, one workgroup's scan of
@@ -163,13 +165,14 @@ impl RadixSort {
         Ok(Sorted { keys: keys.clone(), vals: vals.clone(), state: self.state.clone() })
     }
 
-    /// One pass in the serial layout: each segment's counts, one workgroup's scan of them into
-    /// starts, each segment's stable scatter.
-    fn record_serial_pass(&self, rec: &mut Recorder, src: (&Buffer, &Buffer), dst: (&Buffer, &Buffer), shift: u32) -> Result<()> {
-        let count = SortCountSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), shift, _pad: 0 };
+    /// One pass in the serial layout over the `bits`-wide digit at `shift`: each segment's
+    /// counts, one workgroup's scan of them into starts, each segment's stable scatter.
+    fn record_serial_pass(&self, rec: &mut Recorder, src: (&Buffer, &Buffer), dst: (&Buffer, &Buffer), shift: u32, bits: u32) -> Result<()> {
+        let count = SortCountSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), shift, bits };
         rec.dispatch_indirect_texels(&persona_kernels::SORT_COUNT_SERIAL, &count, &Default::default(), &[Texels::u32s(src.0)], &self.state, 32)?;
-        rec.dispatch(&SortScanSerialPush { state: self.state.gpu(), hist: self.hist.gpu() }, 1u32)?;
-        let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out: dst.0.gpu(), vals_out: dst.1.gpu(), shift, _pad: 0 };
+        let own = ((1u32 << bits) / 256).max(1);
+        rec.dispatch_spec(&SortScanSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), bits, _pad: 0 }, &SortScanSerialSpec { own }, 1u32)?;
+        let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out: dst.0.gpu(), vals_out: dst.1.gpu(), shift, bits };
         let texels = [Texels::u32s(src.0), Texels::u32s(src.1)];
         rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &Default::default(), &texels, &self.state, 32)
     }
