@@ -9,7 +9,8 @@
 //!
 //! On a CPU device (`DeviceInfo::cpu_layouts`) the passes run in the serial layout instead:
 //! `sort_count_serial`, `sort_scan_serial`, `sort_scatter_serial`, one invocation walking one
-//! segment of consecutive keys with its own counters, as a CPU radix sort does. The block
+//! segment of consecutive keys with its own counters, as a CPU radix sort does, in digits of up
+//! to 11 bits where the sort is long enough for their counters (`serial_digits`). The block
 //! sort's local ranking is shared-memory traffic, and on lavapipe every shared access at a
 //! computed index is a loop over the lanes (~900 cycles a key and pass on Mesa 22.3); the
 //! serial pass costs a gather, a counter update and two stores a key.
