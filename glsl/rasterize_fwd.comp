@@ -40,6 +40,10 @@ layout(constant_id = 1) const uint FEAT_TEXEL = 1u;
 // TEXELS: the blends take each entry's splat and features from the lane that tested it
 // (subgroup broadcasts) instead of fetching them again (see the culled walk).
 layout(constant_id = 2) const bool BROADCAST = false;
+// TEXELS: a finished pixel's transmittance is kept negated instead of a flag a pixel, eight
+// registers fewer of the state that spills (`bench splat`'s raster 43 -> 40 ms on Mesa 22.3.6,
+// where the tests fetch; 4-5% slower on 25.0.7, which keeps the flags).
+layout(constant_id = 3) const bool SIGNED_T = false;
 
 layout(push_constant, scalar) uniform Push {
     FrameIn frame;             // Frame
@@ -116,15 +120,19 @@ void blend_entry(uint j, uint start, float feat[CHANNELS], vec4 a, vec4 b, float
         float dy = a.y - (float(py0 + k) + 0.5);
         float power = px_term - 0.5 * b.x * dy * dy - a.w * dx * dy;
         float al = min(0.99, b.y * exp(clamp(power, -12.0, 0.0)));
-        bool blend = !done[k] && power <= 0.0 && al >= 1.0 / 255.0;
-        bool stop = blend && T[k] * (1.0 - al) <= 1e-4;
-        done[k] = done[k] || stop;
+        // With SIGNED_T a finished pixel holds its transmittance negated (see main), its state
+        // T alone; else a flag a pixel.
+        float t = T[k];
+        bool reach = (SIGNED_T ? t > 0.0 : !done[k]) && power <= 0.0 && al >= 1.0 / 255.0;
+        float tn = t * (1.0 - al);
+        bool stop = reach && tn <= 1e-4;
+        bool blend = reach && !stop;
+        if (!SIGNED_T) done[k] = done[k] || stop;
         live -= stop ? 1u : 0u;
-        blend = blend && !stop;
-        float w = blend ? al * T[k] : 0.0;
+        float w = blend ? al * t : 0.0;
         [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] += w * feat[c];
         depth[k] += w * b.z;
-        T[k] = blend ? T[k] * (1.0 - al) : T[k];
+        T[k] = blend ? tn : (SIGNED_T && stop ? -t : t);
         last[k] = blend ? j - start + 1u : last[k];
     }
 }
@@ -155,6 +163,9 @@ void main() {
         last[k] = 0u;
         done[k] = !(px < f.width && py0 + k < f.height);
         live += done[k] ? 0u : 1u;
+#ifdef TEXELS
+        if (SIGNED_T) T[k] = done[k] ? -1.0 : 1.0;
+#endif
         [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[k * CHANNELS + c] = 0.0;
     }
     evals = 0u;
@@ -302,6 +313,11 @@ void main() {
     atomicAdd(sh_evals, evals);
     barrier();
     if (lid == 0u) atomicAdd(pc.stats.v[1], sh_evals);
+#endif
+#ifdef TEXELS
+    if (SIGNED_T) {
+        [[unroll]] for (uint k = 0u; k < PIX; k++) T[k] = abs(T[k]);
+    }
 #endif
     bool per_pixel = uint64_t(pc.background) != 0ul;
     [[unroll]] for (uint k = 0u; k < PIX; k++) {

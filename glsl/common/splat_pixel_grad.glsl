@@ -15,7 +15,9 @@
 // summed over the geometry channels: sum_c g_c behind_c. The alpha gradient needs the
 // channels' behind values only in that sum, and each cotangent is fixed for the pixel, so one
 // float carries what PIX * GEOMETRY_CHANNELS did (the CPU twin keeps them per channel).
-float T[PIX], T_final[PIX], g_alpha[PIX], g_depth[PIX], behind_z[PIX], behind_g[PIX];
+// `g_alpha_t` is the alpha image's cotangent times the final transmittance (the alpha term
+// needs only their product: one float fewer a pixel of state that spills on a CPU device).
+float T[PIX], g_alpha_t[PIX], g_depth[PIX], behind_z[PIX], behind_g[PIX];
 float g_feat[PIX * CHANNELS];
 uint my_last[PIX];
 // One entry's gradient summed over this invocation's pixels.
@@ -56,7 +58,7 @@ void pixel_grad(uint k, vec2 centre, uint pos, vec4 a, vec4 b, float feat[CHANNE
     }
     float v_alpha = T[k] * g_dot_f - behind_g[k] * ra;
     behind_g[k] = use ? behind_g[k] + w * g_dot_f : behind_g[k];
-    v_alpha += g_alpha[k] * T_final[k] * ra;
+    v_alpha += g_alpha_t[k] * ra;
     v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
     part[6] = use ? part[6] + w * g_depth[k] : part[6];
     behind_z[k] = use ? behind_z[k] + w * b.z : behind_z[k];
@@ -74,10 +76,10 @@ void pixel_grad(uint k, vec2 centre, uint pos, vec4 a, vec4 b, float feat[CHANNE
 // the walk: the forward's final transmittance, its count of entries, the cotangents, and what
 // lies behind every splat: the background seen through them all.
 void pixel_state(uint k, uint p, bool inside, Frame f) {
-    T_final[k] = inside ? pc.transmittance.v[p] : 1.0;
-    T[k] = T_final[k];
+    float t_final = inside ? pc.transmittance.v[p] : 1.0;
+    T[k] = t_final;
     my_last[k] = inside ? pc.last.v[p] : 0u;
-    g_alpha[k] = inside ? pc.v_out_alpha.v[p] : 0.0;
+    g_alpha_t[k] = (inside ? pc.v_out_alpha.v[p] : 0.0) * t_final;
     g_depth[k] = inside ? pc.v_out_depth.v[p] : 0.0;
     behind_z[k] = 0.0;
     float g_dot_bg = 0.0;
@@ -88,7 +90,7 @@ void pixel_state(uint k, uint p, bool inside, Frame f) {
             g_dot_bg += g_feat[k * CHANNELS + c] * bg;
         }
     }
-    behind_g[k] = T_final[k] * g_dot_bg;
+    behind_g[k] = t_final * g_dot_bg;
 }
 
 #ifdef PIXEL_GRAD_ATOMICS

@@ -511,7 +511,7 @@ impl Renderer {
         let feat_texels = Texels::features(features, g.channels);
         // Broadcasts from the lane that tested an entry where they gather (Mesa 25: `bench splat`'s
         // raster 133 -> 109 ms); on Mesa 22.3 each is a loop over the lanes (13% slower).
-        let spec = RasterizeFwdSpec { channels: g.channels, feat_texel: feat_texels.floats_per_texel(), broadcast: rec.broadcasts_gather() };
+        let spec = RasterizeFwdSpec { channels: g.channels, feat_texel: feat_texels.floats_per_texel(), broadcast: rec.broadcasts_gather(), signed_t: !rec.broadcasts_gather() };
         // A CPU device's layout reads each list entry's splat from texels; a GPU stages them in
         // shared memory.
         if rec.texel_layout(&[isects, splats, features]) {
