@@ -78,11 +78,23 @@ impl BenchReport {
         self.work.push(("evaluations_fwd".into(), ef as f64));
         self.work.push(("evaluations_bwd".into(), eb as f64));
         for (stage, evals) in [("rasterize_fwd", ef), ("rasterize_bwd", eb)] {
-            if let Some((_, ms)) = self.stages_ms.iter().find(|(n, _)| n == stage) {
+            if let Some(ms) = self.stage_ms(stage) {
                 self.work.push((format!("{stage}_ns_per_evaluation"), if evals > 0 { ms * 1e6 / evals as f64 } else { 0.0 }));
             }
         }
         Ok(self)
+    }
+
+    /// Median milliseconds of stage `name` with its kernels' stages ("name.kernel", under
+    /// PERSONA_KERNEL_STAGES); None when the report has neither.
+    pub fn stage_ms(&self, name: &str) -> Option<f64> {
+        let mut found = None;
+        for (n, t) in &self.stages_ms {
+            if n == name || n.strip_prefix(name).is_some_and(|k| k.starts_with('.')) {
+                *found.get_or_insert(0.0) += t;
+            }
+        }
+        found
     }
 
     /// One JSON object: device, gaussians, width, height, frames, stages_ms, total_ms, fps.

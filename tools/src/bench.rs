@@ -222,7 +222,7 @@ pub fn run(dev: &Device, w: &Which) -> Result<()> {
             };
             let (r, fwd_gflop, bwd_gflop) = persona_engine::bench::bench_lpips(dev, &wt, width, height, frames)?;
             let (_, ceiling) = bench_ceiling(dev, 5)?;
-            let ms = |n: &str| r.stages_ms.iter().find(|(s, _)| s == n).map_or(0.0, |(_, t)| *t);
+            let ms = |n: &str| r.stage_ms(n).unwrap_or(0.0);
             let rate = |gflop: f64, ms: f64| if ms > 0.0 { gflop / (ms * 1e-3) } else { 0.0 };
             let (f, b) = (rate(fwd_gflop, ms("conv_fwd")), rate(bwd_gflop, ms("conv_bwd")));
             let all = rate(fwd_gflop + bwd_gflop, r.total_ms);
