@@ -8,7 +8,7 @@ use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::lpips::{Layer, LpipsNet};
 use persona_kernels::{
-    self as k, BufferRef, ConvBwdPush, ConvRowsPush, ConvRowsSpec, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolFwdPush,
+    self as k, BufferRef, ConvBwdPush, ConvRowsPush, ConvRowsSpec, Kernel, ConvFwdPush, ImageView, LpipsHeadPush, LpipsInputBwdPush, LpipsInputFwdPush, MaxpoolBwdPush, MaxpoolBwdSpec, MaxpoolFwdPush, MaxpoolFwdSpec,
 };
 
 pub use super::lpips_weights::LpipsWeights;
@@ -286,7 +286,7 @@ impl Lpips {
                     let out = l.out.as_ref().unwrap();
                     let push = MaxpoolFwdPush { input_: x.gpu(), output_: out.gpu(), planes: 2 * ci, height: h, width: w, out_h: ho, out_w: wo, ksize, stride, _pad: 0 };
                     rec.stage("maxpool_fwd");
-                    rec.dispatch(&push, 2 * co as u64 * ho as u64 * wo as u64)?;
+                    rec.dispatch_lane_texels_spec(&k::MAXPOOL_FWD_TEXELS, &push, &MaxpoolFwdSpec { ks: ksize }, &[Texels::floats(x)], 2 * co as u64 * ho as u64 * wo as u64)?;
                     x = out;
                 }
                 Layer::Tap => {
@@ -297,7 +297,7 @@ impl Lpips {
                         channels: ci, pixels: p, grad_scale: weight, mask: (li + 1 == n) as u32, want_grad: want_grad as u32, _pad: 0,
                     };
                     rec.stage("lpips_head");
-                    rec.dispatch(&push, p)?;
+                    rec.dispatch_lane_texels(&k::LPIPS_HEAD_TEXELS, &push, &[Texels::floats(x), Texels::floats(&self.lins[l.tap])], p)?;
                     tap_offset += p as u64;
                 }
             }
@@ -346,7 +346,13 @@ impl Lpips {
                         planes: ci, height: h, width: w, out_h: ho, out_w: wo, ksize, stride, accumulate: after_tap as u32,
                     };
                     rec.stage("maxpool_bwd");
-                    rec.dispatch(&push, ci as u64 * h as u64 * w as u64)?;
+                    if ksize == stride {
+                        // Windows that do not overlap (VGG's): one invocation a window's cell.
+                        let cells = ci as u64 * h.div_ceil(ksize) as u64 * w.div_ceil(ksize) as u64;
+                        rec.dispatch_kernel(&k::MAXPOOL_BWD_WINDOWS, &push, &MaxpoolBwdSpec { ks: ksize }, cells)?;
+                    } else {
+                        rec.dispatch(&push, ci as u64 * h as u64 * w as u64)?;
+                    }
                 }
                 Layer::Tap => {}
             }
