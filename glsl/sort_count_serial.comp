@@ -4,13 +4,16 @@
 //! into its own row of the segment-major table hist[segment * 2^bits + digit], zeroed first,
 //! so nothing needs clearing and no two invocations touch the same counter. Keys come as u32
 //! texels: eight lanes' keys, a segment length apart, are one gather on lavapipe, where a
-//! storage load loops over lanes.
+//! storage load loops over lanes. With IN_PAIRS the keys are the .x of (key, value) pairs (a
+//! middle pass's input, see sort_scatter_serial).
 #include "common/buffers.glsl"
 #include "common/sort.glsl"
 
 layout(local_size_x = SORT_SERIAL_WG) in;
 
-layout(set = 0, binding = 0) uniform utextureBuffer keys_t;   // [count] u32
+layout(set = 0, binding = 0) uniform utextureBuffer keys_t;   // [count] u32, or [count] uvec2 (IN_PAIRS)
+
+layout(constant_id = 0) const bool IN_PAIRS = false;
 
 layout(push_constant, scalar) uniform Push {
     U32In  state;    // [16] u32 from sort_setup: count at 0, segments at 11, segment length at 12

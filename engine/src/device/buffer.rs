@@ -42,7 +42,7 @@ pub struct BufferInner {
     address: u64,
     name: String,
     /// The buffer as texels of each `TexelFormat`, each view made on first use (`texel_view`).
-    texel_views: [std::sync::OnceLock<vk::BufferView>; 5],
+    texel_views: [std::sync::OnceLock<vk::BufferView>; 6],
 }
 
 impl Buffer {
@@ -213,6 +213,7 @@ impl BufferInner {
             TexelFormat::Vec4 => (vk::Format::R32G32B32A32_SFLOAT, 16),
             TexelFormat::U32 => (vk::Format::R32_UINT, 4),
             TexelFormat::UVec4 => (vk::Format::R32G32B32A32_UINT, 16),
+            TexelFormat::UVec2 => (vk::Format::R32G32_UINT, 8),
             TexelFormat::Vec3 if self.shared.info.texel_vec3 => (vk::Format::R32G32B32_SFLOAT, 12),
             TexelFormat::Vec3 => return Err(Error::Invalid(format!("texel buffer {} as vec3s: the device has no R32G32B32_SFLOAT texel buffers", self.name))),
         };
@@ -220,8 +221,8 @@ impl BufferInner {
         let range = self.size / texel * texel;
         let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk_format).offset(0).range(range);
         // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; uniform texel buffers of
-        // the four 1- and 4-component formats are required of every device, R32G32B32_SFLOAT's
-        // was checked above; the range is inside the buffer and the limit (a vec4 view has a
+        // the 1-, 2- and 4-component formats here are required of every device,
+        // R32G32B32_SFLOAT's was checked above; the range is inside the buffer and the limit (a vec4 view has a
         // quarter of the float view's texels).
         let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
         match slot.set(view) {
@@ -249,6 +250,9 @@ pub enum TexelFormat {
     UVec4 = 3,
     /// Three floats per texel (R32G32B32_SFLOAT, where `DeviceInfo::texel_vec3`).
     Vec3 = 4,
+    /// Two 32-bit unsigned integers per texel (R32G32_UINT, a `utextureBuffer`): the serial
+    /// sort's (key, value) pairs.
+    UVec2 = 5,
 }
 
 /// A buffer bound as a uniform texel buffer (`Recorder::dispatch_texels`), read whole.
@@ -290,7 +294,7 @@ impl<'a> Texels<'a> {
             TexelFormat::F32 => 1,
             TexelFormat::Vec3 => 3,
             TexelFormat::Vec4 => 4,
-            TexelFormat::U32 | TexelFormat::UVec4 => 0,
+            TexelFormat::U32 | TexelFormat::UVec2 | TexelFormat::UVec4 => 0,
         }
     }
 
@@ -302,6 +306,11 @@ impl<'a> Texels<'a> {
     /// `buffer` as uvec4s of 32-bit unsigned integers.
     pub fn uvec4s(buffer: &'a Buffer) -> Self {
         Texels { buffer, format: TexelFormat::UVec4 }
+    }
+
+    /// `buffer` as uvec2s of 32-bit unsigned integers.
+    pub fn uvec2s(buffer: &'a Buffer) -> Self {
+        Texels { buffer, format: TexelFormat::UVec2 }
     }
 }
 

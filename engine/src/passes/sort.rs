@@ -19,7 +19,7 @@ use crate::Result;
 use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
 use persona_kernels::cpu::sort::{serial_digit_max, serial_digits, serial_segments_max};
 use persona_kernels::{
-    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortScanPush, SortScanSerialPush, SortScanSerialSpec, SortScatterPush, SortScatterSerialPush, SortSetupPush,
+    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortCountSerialSpec, SortScanPush, SortScanSerialPush, SortScanSerialSpec, SortScatterPush, SortScatterSerialPush, SortScatterSerialSpec, SortSetupPush,
 };
 
 /// In-place exclusive scan of `n` u32 values, any length.
@@ -87,9 +87,19 @@ pub struct Sorted {
     pub state: Buffer,
 }
 
+/// A serial pass's input or output: keys and values in two buffers, or (key, value) pairs in one.
+#[derive(Clone, Copy)]
+enum Io<'a> {
+    Split(&'a Buffer, &'a Buffer),
+    Pairs(&'a Buffer),
+}
+
 /// A stable radix sort with room for `capacity` pairs.
 pub struct RadixSort {
     capacity: u32,
+    /// The passes' other buffers: keys and values (4 bytes a pair each); on a CPU device 8
+    /// bytes a pair each, the serial layout's middle passes' (key, value) pairs in turn (and a
+    /// one-pass sort's keys and values).
     keys_scratch: Buffer,
     vals_scratch: Buffer,
     /// [256, blocks] u32 digit-major histogram, scanned in place each pass (in the serial
@@ -105,10 +115,11 @@ impl RadixSort {
         let blocks = capacity.div_ceil(SORT_BLOCK).max(1);
         let segments = if dev.info().cpu_layouts { serial_segments_max(capacity) } else { 0 };
         let serial_bins = 1u64 << serial_digit_max(capacity);
+        let pair = if dev.info().cpu_layouts { 8 } else { 4 };
         Ok(RadixSort {
             capacity,
-            keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * 4)?,
-            vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * 4)?,
+            keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * pair)?,
+            vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * pair)?,
             hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS as u64 * blocks as u64).max(serial_bins * segments as u64) * 4)?,
             state: Buffer::new(dev, &format!("{name}.state"), 64)?,
         })
@@ -134,13 +145,12 @@ impl RadixSort {
         debug_assert!(!serial || self.hist.size() >= (4u64 << serial_digit_max(self.capacity)) * serial_segments_max(self.capacity) as u64);
         // The serial layout takes wider digits in long sorts (fewer passes over the keys).
         let (passes, digit) = if serial { serial_digits(bits, self.capacity) } else { (bits.div_ceil(SORT_RADIX_BITS).max(1), SORT_RADIX_BITS) };
+        if serial {
+            return self.record_serial(rec, keys, vals, bits, passes, digit);
+        }
         for pass in 0..passes {
             let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
             let shift = pass * digit;
-            if serial {
-                self.record_serial_pass(rec, src, dst, shift, digit.min(bits - shift).max(1))?;
-                continue;
-            }
             // Three dependent dispatches: every block's digit counts, one workgroup's scan of
             // the digit-major table (its length is the GPU's block count: no gaps to clear),
             // the stable scatter.
@@ -166,16 +176,44 @@ impl RadixSort {
         Ok(Sorted { keys: keys.clone(), vals: vals.clone(), state: self.state.clone() })
     }
 
+    /// The serial layout's passes, `digit` bits each (the last what is left). One pass goes
+    /// from the keys and values to the scratch's; more go from them to (key, value) pairs in
+    /// one scratch buffer, between the two scratch buffers, and back to `keys` and `vals`.
+    fn record_serial(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, bits: u32, passes: u32, digit: u32) -> Result<Sorted> {
+        let scratch = [&self.keys_scratch, &self.vals_scratch];
+        for pass in 0..passes {
+            let shift = pass * digit;
+            let width = digit.min(bits - shift).max(1);
+            let src = if pass == 0 { Io::Split(keys, vals) } else { Io::Pairs(scratch[((pass - 1) % 2) as usize]) };
+            let dst = match (passes, pass) {
+                (1, _) => Io::Split(scratch[0], scratch[1]),
+                (_, p) if p + 1 == passes => Io::Split(keys, vals),
+                (_, p) => Io::Pairs(scratch[(p % 2) as usize]),
+            };
+            self.record_serial_pass(rec, src, dst, shift, width)?;
+        }
+        let (k, v) = if passes == 1 { (&self.keys_scratch, &self.vals_scratch) } else { (keys, vals) };
+        Ok(Sorted { keys: k.clone(), vals: v.clone(), state: self.state.clone() })
+    }
+
     /// One pass in the serial layout over the `bits`-wide digit at `shift`: each segment's
     /// counts, one workgroup's scan of them into starts, each segment's stable scatter.
-    fn record_serial_pass(&self, rec: &mut Recorder, src: (&Buffer, &Buffer), dst: (&Buffer, &Buffer), shift: u32, bits: u32) -> Result<()> {
+    fn record_serial_pass(&self, rec: &mut Recorder, src: Io, dst: Io, shift: u32, bits: u32) -> Result<()> {
+        let (texels, in_pairs) = match src {
+            Io::Split(k, v) => ([Texels::u32s(k), Texels::u32s(v)], false),
+            // The values' binding is not read: the pairs' own buffer fills it.
+            Io::Pairs(p) => ([Texels::uvec2s(p), Texels::u32s(p)], true),
+        };
         let count = SortCountSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), shift, bits };
-        rec.dispatch_indirect_texels(&persona_kernels::SORT_COUNT_SERIAL, &count, &Default::default(), &[Texels::u32s(src.0)], &self.state, 32)?;
+        rec.dispatch_indirect_texels(&persona_kernels::SORT_COUNT_SERIAL, &count, &SortCountSerialSpec { in_pairs }, &texels[..1], &self.state, 32)?;
         let own = ((1u32 << bits) / 256).max(1);
         rec.dispatch_spec(&SortScanSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), bits, _pad: 0 }, &SortScanSerialSpec { own }, 1u32)?;
-        let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out: dst.0.gpu(), vals_out: dst.1.gpu(), shift, bits };
-        let texels = [Texels::u32s(src.0), Texels::u32s(src.1)];
-        rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &Default::default(), &texels, &self.state, 32)
+        let (keys_out, vals_out, out_pairs) = match dst {
+            Io::Split(k, v) => (k.gpu(), v.gpu(), false),
+            Io::Pairs(p) => (p.gpu(), Default::default(), true),
+        };
+        let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out, vals_out, shift, bits };
+        rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &SortScatterSerialSpec { in_pairs, out_pairs }, &texels, &self.state, 32)
     }
 }
 
