@@ -55,6 +55,9 @@ layout(constant_id = 3) const uint FEAT_TEXEL = 1u;
 // zero and not read (the training render's seam map, which no loss reaches), their features'
 // gradient zero.
 layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
+// Whether the depth image has a cotangent (`Cotangents::depth_cotangent`): without one its
+// terms are left out, and with them two floats a pixel of state.
+layout(constant_id = 5) const bool DEPTH_COTANGENT = true;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;

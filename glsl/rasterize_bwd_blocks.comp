@@ -42,6 +42,9 @@ layout(constant_id = 3) const bool BROADCAST = false;
 
 // Only the first COTANGENT_CHANNELS channels have cotangents (as rasterize_bwd).
 layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
+// Whether the depth image has a cotangent (`Cotangents::depth_cotangent`): without one its
+// terms are left out (as rasterize_bwd).
+layout(constant_id = 5) const bool DEPTH_COTANGENT = true;
 
 // Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
 const uint GRAD = 8u + CHANNELS;

@@ -150,6 +150,25 @@ fn random_scenes_match(dev: &Device, cases: &[RandomCase]) {
         let layout = if dev.info().cpu_layouts { "cpu" } else { "gpu" };
         let what = format!("{layout} layout, case {} C={} rotated={}", i + 1, c.channels, c.rotated);
         backward_matches(dev, &renderer, &fwd, &gpu, &cot, &c.want, &c.groups, &what);
+        // With no depth cotangent (`depth_cotangent` false, as a loss without a depth term
+        // sets it) the backward leaves the depth terms out: the gradients are the full
+        // backward's with a zero depth cotangent.
+        let zeros = vec![0.0f32; c.ga.len()];
+        let cot0 = Cotangents::upload(dev, c.cam.width, c.cam.height, c.channels as u32, &c.gf, &c.ga, &zeros).unwrap();
+        for deterministic in [false, true] {
+            let mut read = |depth: bool| {
+                cot0.depth_cotangent.store(depth, std::sync::atomic::Ordering::Relaxed);
+                let mut grads = GpuGradients::new(dev, gpu.n, gpu.channels).unwrap();
+                renderer.backward(&fwd, &gpu, &cot0, &mut grads, deterministic).unwrap();
+                let (dm, ds, dop, dc) = grads.read(dev).unwrap();
+                [dm, ds, dop, dc].map(|v| to64(&v))
+            };
+            let (full, cut) = (read(true), read(false));
+            for (i, name) in ["means", "sigmas", "opacities", "features"].iter().enumerate() {
+                let e = rel_err_norm(&cut[i], &full[i]);
+                assert!(e <= 1e-6, "{what} deterministic={deterministic} {name} without the depth terms: {e:.3e}");
+            }
+        }
     }
 }
 

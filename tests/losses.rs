@@ -233,3 +233,31 @@ fn record_sum_reduces_any_length() {
         assert_clean(&dev);
     }
 }
+
+/// A loss tells the backward whether the depth image has a cotangent (`depth_cotangent`): not
+/// without a depth term (the backward then leaves the depth terms out), yes with one.
+#[test]
+fn a_loss_says_whether_the_depth_has_a_cotangent() {
+    let dev = device();
+    let mut rng = Rng::new(17);
+    let (w, h) = (24u32, 20u32);
+    let (fwd, _) = rendered(&dev, &mut rng, w, h);
+    let px = (w * h) as usize;
+    let rgb = Buffer::from_slice(&dev, "t.rgb", &vec![0.5f32; px * 3]).unwrap();
+    let depth = Buffer::from_slice(&dev, "t.depth", &vec![1.0f32; px]).unwrap();
+    for (with_depth, want) in [(false, false), (true, true)] {
+        let mut terms = image_terms(Channels::Features { first: 0, count: 3 }, &rgb, 1.0, None);
+        if with_depth {
+            terms.push(LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Depth, target: depth.clone(), weight: 1.0 });
+        }
+        let loss = Loss::new(&dev, w, h, terms).unwrap();
+        let cot = Cotangents::new(&dev, w, h, 3).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        loss.record(&mut rec, &fwd, &cot).unwrap();
+        rec.submit().unwrap();
+        assert_eq!(cot.depth_cotangent.load(std::sync::atomic::Ordering::Relaxed), want, "with a depth term: {with_depth}");
+        let d = cot.depth.read_vec::<f32>(&dev, px).unwrap();
+        assert_eq!(d.iter().any(|&x| x != 0.0), want, "the depth cotangent written: {with_depth}");
+    }
+    assert_clean(&dev);
+}

@@ -1,10 +1,10 @@
 // One pixel's part of a list entry's gradient, walking back to front (rasterize_bwd and
 // rasterize_bwd_blocks). The includer defines PIX (pixels an invocation holds), CHANNELS,
-// GEOMETRY_CHANNELS and GRAD (values per splat gradient); PIXEL_GRAD_ATOMICS where the sums
-// go to `pc.v_splat` by float atomics (add_parts); and PIXEL_GRAD_SKIP where a pixel that did
-// not blend the entry should leave by a branch (a GPU) instead of through selects (a CPU
-// device: llvmpipe runs a divergent branch with its lanes masked, every assignment in it a
-// load, blend and store of spilled state).
+// GEOMETRY_CHANNELS, COTANGENT_CHANNELS, DEPTH_COTANGENT and GRAD (values per splat
+// gradient); PIXEL_GRAD_ATOMICS where the sums go to `pc.v_splat` by float atomics
+// (add_parts); and PIXEL_GRAD_SKIP where a pixel that did not blend the entry should leave by
+// a branch (a GPU) instead of through selects (a CPU device: llvmpipe runs a divergent branch
+// with its lanes masked, every assignment in it a load, blend and store of spilled state).
 
 // Included after the push constants (pixel_state reads the forward's images and the
 // cotangents from them).
@@ -59,9 +59,11 @@ void pixel_grad(uint k, vec2 centre, uint pos, vec4 a, vec4 b, float feat[CHANNE
     float v_alpha = T[k] * g_dot_f - behind_g[k] * ra;
     behind_g[k] = use ? behind_g[k] + w * g_dot_f : behind_g[k];
     v_alpha += g_alpha_t[k] * ra;
-    v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
-    part[6] = use ? part[6] + w * g_depth[k] : part[6];
-    behind_z[k] = use ? behind_z[k] + w * b.z : behind_z[k];
+    if (DEPTH_COTANGENT) {
+        v_alpha += g_depth[k] * (T[k] * b.z - behind_z[k] * ra);
+        part[6] = use ? part[6] + w * g_depth[k] : part[6];
+        behind_z[k] = use ? behind_z[k] + w * b.z : behind_z[k];
+    }
     bool geo = use && raw < 0.99;
     float v_power = v_alpha * b.y * G;
     part[5] = geo ? part[5] + v_alpha * G : part[5];
@@ -80,7 +82,7 @@ void pixel_state(uint k, uint p, bool inside, Frame f) {
     T[k] = t_final;
     my_last[k] = inside ? pc.last.v[p] : 0u;
     g_alpha_t[k] = (inside ? pc.v_out_alpha.v[p] : 0.0) * t_final;
-    g_depth[k] = inside ? pc.v_out_depth.v[p] : 0.0;
+    g_depth[k] = DEPTH_COTANGENT && inside ? pc.v_out_depth.v[p] : 0.0;
     behind_z[k] = 0.0;
     float g_dot_bg = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) {

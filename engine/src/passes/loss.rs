@@ -158,6 +158,9 @@ impl Loss {
         rec.fill(&cot.features, 0);
         rec.fill(&cot.alpha, 0);
         rec.fill(&cot.depth, 0);
+        // The backward leaves the depth image's terms out when no term reads it.
+        let depth = self.terms.iter().any(|t| matches!(t.channels, Channels::Depth));
+        cot.depth_cotangent.store(depth, std::sync::atomic::Ordering::Relaxed);
         let px = w * h;
         for (i, t) in self.terms.iter().enumerate() {
             // An L1 term that SSIM's gradient pass takes along (`fuses_l1`) is recorded there.

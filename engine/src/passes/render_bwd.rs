@@ -27,6 +27,11 @@ pub struct Cotangents {
     pub alpha: Buffer,
     /// [H,W]
     pub depth: Buffer,
+    /// Whether `depth` may hold a cotangent: a `Loss` that records into these cotangents sets
+    /// it to whether a term reads the depth image (it zeroes `depth` otherwise); true unless
+    /// so told. Without one the backward leaves the depth terms out (two fewer floats a pixel
+    /// of state; the avatar's depth is a feature channel).
+    pub depth_cotangent: std::sync::atomic::AtomicBool,
 }
 
 impl Cotangents {
@@ -41,6 +46,7 @@ impl Cotangents {
             features: Buffer::new(dev, "v_out_features", px * channels as u64 * 4)?,
             alpha: Buffer::new(dev, "v_out_alpha", px * 4)?,
             depth: Buffer::new(dev, "v_out_depth", px * 4)?,
+            depth_cotangent: true.into(),
         })
     }
 
@@ -142,7 +148,8 @@ impl Renderer {
             background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
         };
         let feat_texels = Texels::features(&g.features, c);
-        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c), feat_texel: feat_texels.floats_per_texel(), cotangent_channels: cot.cotangent_channels.min(c) };
+        let depth_cotangent = cot.depth_cotangent.load(std::sync::atomic::Ordering::Relaxed);
+        let spec = RasterizeBwdSpec { channels: c, deterministic, geometry_channels: cot.geometry_channels.min(c), feat_texel: feat_texels.floats_per_texel(), cotangent_channels: cot.cotangent_channels.min(c), depth_cotangent };
         // The wide layout (a CPU device's) reads the list's entries as texels; past the texel
         // limit (a list or cloud too large) the narrow layout stages them instead.
         let (isects, emits, splats) = (&fwd.gaussian_from_isect, &fwd.emit_from_isect, &fwd.splat2d);
@@ -153,7 +160,7 @@ impl Renderer {
             let p = &push;
             let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
             // Broadcasts where they gather, as the forward's.
-            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather(), cotangent_channels: spec.cotangent_channels };
+            let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather(), cotangent_channels: spec.cotangent_channels, depth_cotangent };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
             rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;
