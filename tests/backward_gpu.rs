@@ -156,7 +156,7 @@ fn random_scenes_match(dev: &Device, cases: &[RandomCase]) {
         let zeros = vec![0.0f32; c.ga.len()];
         let cot0 = Cotangents::upload(dev, c.cam.width, c.cam.height, c.channels as u32, &c.gf, &c.ga, &zeros).unwrap();
         for deterministic in [false, true] {
-            let mut read = |depth: bool| {
+            let read = |depth: bool| {
                 cot0.depth_cotangent.store(depth, std::sync::atomic::Ordering::Relaxed);
                 let mut grads = GpuGradients::new(dev, gpu.n, gpu.channels).unwrap();
                 renderer.backward(&fwd, &gpu, &cot0, &mut grads, deterministic).unwrap();

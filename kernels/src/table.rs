@@ -31,7 +31,7 @@ mod tests {
         assert_eq!(<crate::ProjectFwdPush as Push>::KERNEL.name, "project_fwd");
         assert_eq!(crate::RASTERIZE_FWD.items_per_group, [crate::consts::TILE, crate::consts::TILE]);
         assert_eq!(crate::SCAN_BLOCKS.items_per_group, [crate::consts::SCAN_BLOCK, 1]);
-        assert_eq!(crate::RasterizeBwdSpec::default(), crate::RasterizeBwdSpec { channels: 3, deterministic: false, geometry_channels: 16, feat_texel: 1, cotangent_channels: 16 });
+        assert_eq!(crate::RasterizeBwdSpec::default(), crate::RasterizeBwdSpec { channels: 3, deterministic: false, geometry_channels: 16, feat_texel: 1, cotangent_channels: 16, depth_cotangent: true });
     }
 
     #[test]
