@@ -26,19 +26,20 @@ layout(constant_id = 0) const uint POS_TEXEL = 1u;
 // The `_texels` variant (a CPU device's layout): the mesh read as texels (one gather for eight
 // lanes on lavapipe 22.3, where a storage load loops over the lanes).
 layout(set = 0, binding = 0) uniform textureBuffer positions_t;  // [N,3] f32
-layout(set = 0, binding = 1) uniform utextureBuffer faces_t;     // [F,3] u32
+layout(set = 0, binding = 1) uniform utextureBuffer faces_t;     // [F,4] u32 corners and a pad (`faces4`)
 layout(set = 0, binding = 2) uniform utextureBuffer adj_t;       // [N+1] u32 offsets
 layout(set = 0, binding = 3) uniform utextureBuffer adj_faces_t; // [sum of degrees] u32
 vec3 pos(uint i) {
     if (POS_TEXEL == 3u) return texelFetch(positions_t, int(i)).xyz;
     return vec3(texelFetch(positions_t, int(3u * i)).x, texelFetch(positions_t, int(3u * i + 1u)).x, texelFetch(positions_t, int(3u * i + 2u)).x);
 }
-uint face_vertex(uint at) { return texelFetch(faces_t, int(at)).x; }
+// A face's three corners in one uvec4 texel (three fetches as [F,3]).
+uvec3 face(uint f) { return texelFetch(faces_t, int(f)).xyz; }
 uint adj_offset(uint i) { return texelFetch(adj_t, int(i)).x; }
 uint adj_face(uint k) { return texelFetch(adj_faces_t, int(k)).x; }
 #else
 vec3 pos(uint i) { return vec3(pc.positions.v[3u * i], pc.positions.v[3u * i + 1u], pc.positions.v[3u * i + 2u]); }
-uint face_vertex(uint at) { return pc.faces.v[at]; }
+uvec3 face(uint f) { return uvec3(pc.faces.v[3u * f], pc.faces.v[3u * f + 1u], pc.faces.v[3u * f + 2u]); }
 uint adj_offset(uint i) { return pc.adj_offsets.v[i]; }
 uint adj_face(uint k) { return pc.adj_faces.v[k]; }
 #endif
@@ -49,8 +50,8 @@ void main() {
     vec3 u = vec3(0.0);
     uint end = adj_offset(i + 1u);
     for (uint k = adj_offset(i); k < end; k++) {
-        uint f = adj_face(k);
-        vec3 a = pos(face_vertex(3u * f)), b = pos(face_vertex(3u * f + 1u)), c = pos(face_vertex(3u * f + 2u));
+        uvec3 t = face(adj_face(k));
+        vec3 a = pos(t.x), b = pos(t.y), c = pos(t.z);
         u += cross(b - a, c - a);
     }
     float len = length(u);

@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdVertsPush, NormalsFwdPush, NormalsFwdSpec};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdPush, NormalsFwdSpec};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -26,6 +26,9 @@ pub struct GpuAvatar {
     pub posed: GpuGaussians,
     /// [F,3] u32 subdivided triangles and the CSR of each vertex's incident triangles.
     pub faces: Buffer,
+    /// [F,4] u32: each face's corners and a pad, one uvec4 texel a face for the normals'
+    /// texel kernels.
+    pub faces4: Buffer,
     pub faces_count: u32,
     pub adj_offsets: Buffer,
     pub adj_faces: Buffer,
@@ -94,6 +97,7 @@ impl GpuAvatar {
         Ok(GpuAvatar {
             expression,
             faces: Buffer::from_slice(dev, "faces", &a.faces)?,
+            faces4: Buffer::from_slice(dev, "faces4", &a.faces.chunks(3).flat_map(|t| [t[0], t[1], t[2], 0]).collect::<Vec<u32>>())?,
             faces_count,
             adj_offsets: Buffer::from_slice(dev, "adj_offsets", &offsets)?,
             adj_faces: Buffer::from_slice(dev, "adj_faces", &adj)?,
@@ -215,7 +219,7 @@ impl GpuAvatar {
         // has them.
         let pos = Texels::features(positions, 3);
         let spec = NormalsFwdSpec { pos_texel: pos.floats_per_texel() };
-        let texels = [pos, Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
+        let texels = [pos, Texels::uvec4s(&self.faces4), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
         rec.dispatch_lane_texels_spec(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, self.n as u64)
     }
 
@@ -235,10 +239,14 @@ impl GpuAvatar {
             faces_count: self.faces_count,
             _pad: 0,
         };
-        let texels = rec.lane_texels(&[v_normals, raw, &self.faces, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross]);
+        let texels = rec.lane_texels(&[v_normals, raw, &self.faces4, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross]);
+        // The [N,3] and [F,3] arrays as vec3 texels where the device has them (all or none).
+        let (gn, rw, ps, vc) = (Texels::features(v_normals, 3), Texels::features(raw, 3), Texels::features(positions, 3), Texels::features(&self.v_cross, 3));
+        let vec3 = [gn, rw, ps, vc].iter().all(|t| t.floats_per_texel() == 3);
+        let [gn, rw, ps, vc] = if vec3 { [gn, rw, ps, vc] } else { [v_normals, raw, positions, &self.v_cross].map(Texels::floats) };
         if texels {
-            let t = [Texels::floats(v_normals), Texels::floats(raw), Texels::u32s(&self.faces)];
-            rec.dispatch_texels(&persona_kernels::NORMALS_BWD_FACES_TEXELS, &push, &Default::default(), &t, self.faces_count as u64)?;
+            let t = [gn, rw, Texels::uvec4s(&self.faces4)];
+            rec.dispatch_texels(&persona_kernels::NORMALS_BWD_FACES_TEXELS, &push, &NormalsBwdFacesSpec { vec3 }, &t, self.faces_count as u64)?;
         } else {
             rec.dispatch(&push, self.faces_count as u64)?;
         }
@@ -253,8 +261,8 @@ impl GpuAvatar {
             _pad: 0,
         };
         if texels {
-            let t = [Texels::floats(positions), Texels::u32s(&self.faces), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces), Texels::floats(&self.v_cross)];
-            return rec.dispatch_texels(&persona_kernels::NORMALS_BWD_VERTS_TEXELS, &push, &Default::default(), &t, self.n as u64);
+            let t = [ps, Texels::uvec4s(&self.faces4), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces), vc];
+            return rec.dispatch_texels(&persona_kernels::NORMALS_BWD_VERTS_TEXELS, &push, &NormalsBwdVertsSpec { vec3 }, &t, self.n as u64);
         }
         rec.dispatch(&push, self.n as u64)
     }
