@@ -5,7 +5,7 @@
 //! so equal digits keep their input order. Invocation t owns digits t, t + 256, ... (OWN of
 //! them, up to SORT_SERIAL_BINS / 256): it sums each over the segments, one invocation scans the
 //! digits' sums in shared memory into their starts, a second walk writes the running starts.
-//! Two walks of at most ~8,200 segments each (128 million keys) stay below lavapipe's 65,535
+//! Two walks of the segments (at most 4,096 for 128 million keys) stay below lavapipe's 65,535
 //! loop iterations; neighbouring lanes read neighbouring counters.
 #extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"

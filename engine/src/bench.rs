@@ -90,7 +90,7 @@ impl BenchReport {
     pub fn stage_ms(&self, name: &str) -> Option<f64> {
         let mut found = None;
         for (n, t) in &self.stages_ms {
-            if n == name || n.strip_prefix(name).is_some_and(|k| k.starts_with('.')) {
+            if in_stage(n, name) {
                 *found.get_or_insert(0.0) += t;
             }
         }
@@ -133,6 +133,12 @@ impl BenchReport {
         }
         s
     }
+}
+
+/// Whether a timed stage `n` is stage `name` or, under PERSONA_KERNEL_STAGES, one of its
+/// dispatches ("name.kernel").
+fn in_stage(n: &str, name: &str) -> bool {
+    n == name || n.strip_prefix(name).is_some_and(|k| k.starts_with('.'))
 }
 
 fn json_str(s: &str) -> String {
@@ -332,9 +338,8 @@ pub fn bench_sort(dev: &Device, keys: u32, bits: u32, frames: u32) -> Result<Ben
         let st = rec.submit()?;
         if i > 0 {
             walls.push(t0.elapsed().as_secs_f64() * 1e3);
-            // The copy is not timed; with PERSONA_KERNEL_STAGES the sort's dispatches are
-            // stages "sort.<kernel>".
-            times.push(StageTimes(st.0.into_iter().filter(|(n, _)| n == "sort" || n.starts_with("sort.")).collect()));
+            // The copy is not timed.
+            times.push(StageTimes(st.0.into_iter().filter(|(n, _)| in_stage(n, "sort")).collect()));
         }
     }
     Ok(BenchReport::from_frames(dev, c0, keys as u64, 0, 0, &times, walls))

@@ -222,8 +222,8 @@ impl BufferInner {
         let info = vk::BufferViewCreateInfo::default().buffer(self.raw).format(vk_format).offset(0).range(range);
         // SAFETY: the buffer is live with UNIFORM_TEXEL_BUFFER usage; uniform texel buffers of
         // the 1-, 2- and 4-component formats here are required of every device,
-        // R32G32B32_SFLOAT's was checked above; the range is inside the buffer and the limit (a vec4 view has a
-        // quarter of the float view's texels).
+        // R32G32B32_SFLOAT's was checked above; the range is inside the buffer and the limit
+        // (a wider view has fewer texels than the float view).
         let view = unsafe { self.shared.device.create_buffer_view(&info, None)? };
         match slot.set(view) {
             Ok(()) => Ok(view),

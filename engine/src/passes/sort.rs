@@ -12,12 +12,13 @@
 //! segment of consecutive keys with its own counters, as a CPU radix sort does, in digits of up
 //! to 11 bits where the sort is long enough for their counters (`serial_digits`). The block
 //! sort's local ranking is shared-memory traffic, and on lavapipe every shared access at a
-//! computed index is a loop over the lanes (~900 cycles a key and pass on Mesa 22.3); the
-//! serial pass costs a gather, a counter update and two stores a key.
+//! computed index is a loop over the lanes (~900 cycles a key and pass on Mesa 22.3); a
+//! serial pass costs a gather or two, a counter update and one or two stores a key (the
+//! middle passes move (key, value) pairs).
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
-use persona_kernels::cpu::sort::{serial_digit_max, serial_digits, serial_segments_max};
+use persona_kernels::cpu::sort::{serial_digit_max, serial_digits, serial_segments_max, sort_passes};
 use persona_kernels::{
     ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortCountSerialSpec, SortScanPush, SortScanSerialPush, SortScanSerialSpec, SortScatterPush, SortScatterSerialPush, SortScatterSerialSpec, SortSetupPush,
 };
@@ -113,14 +114,13 @@ pub struct RadixSort {
 impl RadixSort {
     pub fn new(dev: &Device, name: &str, capacity: u32) -> Result<RadixSort> {
         let blocks = capacity.div_ceil(SORT_BLOCK).max(1);
-        let segments = if dev.info().cpu_layouts { serial_segments_max(capacity) } else { 0 };
-        let serial_bins = 1u64 << serial_digit_max(capacity);
+        let serial = if dev.info().cpu_layouts { serial_table_len(capacity) } else { 0 };
         let pair = if dev.info().cpu_layouts { 8 } else { 4 };
         Ok(RadixSort {
             capacity,
             keys_scratch: Buffer::new(dev, &format!("{name}.keys_scratch"), capacity as u64 * pair)?,
             vals_scratch: Buffer::new(dev, &format!("{name}.vals_scratch"), capacity as u64 * pair)?,
-            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS as u64 * blocks as u64).max(serial_bins * segments as u64) * 4)?,
+            hist: Buffer::new(dev, &format!("{name}.hist"), (SORT_BINS as u64 * blocks as u64).max(serial) * 4)?,
             state: Buffer::new(dev, &format!("{name}.state"), 64)?,
         })
     }
@@ -139,18 +139,16 @@ impl RadixSort {
     pub fn record(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<Sorted> {
         let setup = SortSetupPush { src: count_src.gpu(), state: self.state.gpu(), capacity: self.capacity, _pad: 0 };
         rec.dispatch(&setup, 1u32)?;
-        let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
         // `new` sized the table for the serial layout on a CPU device, which texel_layout requires.
-        let serial = rec.texel_layout(&[keys, vals, &self.keys_scratch, &self.vals_scratch]);
-        debug_assert!(!serial || self.hist.size() >= (4u64 << serial_digit_max(self.capacity)) * serial_segments_max(self.capacity) as u64);
-        // The serial layout takes wider digits in long sorts (fewer passes over the keys).
-        let (passes, digit) = if serial { serial_digits(bits, self.capacity) } else { (bits.div_ceil(SORT_RADIX_BITS).max(1), SORT_RADIX_BITS) };
-        if serial {
-            return self.record_serial(rec, keys, vals, bits, passes, digit);
+        if rec.texel_layout(&[keys, vals, &self.keys_scratch, &self.vals_scratch]) {
+            debug_assert!(self.hist.size() >= serial_table_len(self.capacity) * 4);
+            return self.record_serial(rec, keys, vals, bits);
         }
+        let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
+        let passes = sort_passes(bits);
         for pass in 0..passes {
             let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
-            let shift = pass * digit;
+            let shift = pass * SORT_RADIX_BITS;
             // Three dependent dispatches: every block's digit counts, one workgroup's scan of
             // the digit-major table (its length is the GPU's block count: no gaps to clear),
             // the stable scatter.
@@ -176,10 +174,12 @@ impl RadixSort {
         Ok(Sorted { keys: keys.clone(), vals: vals.clone(), state: self.state.clone() })
     }
 
-    /// The serial layout's passes, `digit` bits each (the last what is left). One pass goes
-    /// from the keys and values to the scratch's; more go from them to (key, value) pairs in
-    /// one scratch buffer, between the two scratch buffers, and back to `keys` and `vals`.
-    fn record_serial(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, bits: u32, passes: u32, digit: u32) -> Result<Sorted> {
+    /// The serial layout's passes, in digits as wide as the capacity allows (`serial_digits`;
+    /// the last takes what is left). One pass goes from the keys and values to the scratch's;
+    /// more go from them to (key, value) pairs in one scratch buffer, between the two scratch
+    /// buffers, and back to `keys` and `vals`.
+    fn record_serial(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, bits: u32) -> Result<Sorted> {
+        let (passes, digit) = serial_digits(bits, self.capacity);
         let scratch = [&self.keys_scratch, &self.vals_scratch];
         for pass in 0..passes {
             let shift = pass * digit;
@@ -215,6 +215,12 @@ impl RadixSort {
         let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out, vals_out, shift, bits };
         rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &SortScatterSerialSpec { in_pairs, out_pairs }, &texels, &self.state, 32)
     }
+}
+
+/// The serial layout's counter table for a sort sized for `capacity` keys, in u32s: the most
+/// segments `sort_setup` makes, each with the counters of the widest digit.
+fn serial_table_len(capacity: u32) -> u64 {
+    (1u64 << serial_digit_max(capacity)) * serial_segments_max(capacity) as u64
 }
 
 /// Sorts pairs on the GPU and returns them (a convenience for tools and tests; a frame uses
