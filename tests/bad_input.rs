@@ -182,3 +182,41 @@ fn empty_bodies_and_numeric_versions_are_named() {
     let e = load(&p, None).map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("version") && e.contains("2"), "{e}");
 }
+
+/// `persona train --config`: a TOML file (by its name) or a JSON one sets the same settings;
+/// a bad file, an unknown key or a value of the wrong type is an error naming the file and the
+/// key (and what was expected).
+#[test]
+fn a_training_config_in_toml_or_json_sets_settings_and_bad_ones_are_named() {
+    use persona_engine::training::avatar::TrainConfig;
+    let write = |name: &str, text: &str| {
+        let p = tmp(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let toml = write("train.toml", "# the paper's 1/0.01 ablation\nrefined_image_weight = 0.01\nsteps = 40\nbalance = false\nlap_mean_weight = 1e5\nlr_pose = 2\n");
+    let json = write("train.json", r#"{"refined_image_weight": 0.01, "steps": 40, "balance": false, "lap_mean_weight": 1e5, "lr_pose": 2}"#);
+    for p in [&toml, &json] {
+        let mut c = TrainConfig::default();
+        c.apply_file(p).unwrap();
+        assert_eq!((c.refined_image_weight, c.steps, c.balance, c.lap_mean_weight, c.lr_pose), (0.01, Some(40), false, 1e5, 2.0), "{}", p.display());
+        assert_eq!(c.epochs, TrainConfig::default().epochs, "settings the file leaves out keep their defaults");
+    }
+    let cases = [
+        ("bad.toml", "steps = \n", "", "not TOML"),
+        ("bad.json", "steps = 4\n", "", "not JSON"),
+        ("unknown.toml", "stepz = 4\n", "stepz", "unknown setting"),
+        ("negative.toml", "steps = -4\n", "steps", "non-negative integer"),
+        ("string.toml", "balance = \"yes\"\n", "balance", "true or false"),
+        ("date.toml", "seed = 1979-05-27\n", "seed", "non-negative integer"),
+        ("table.toml", "[deform]\nsteps = 4\n", "deform", "true or false"),
+        ("nan.toml", "lr_pose = nan\n", "lr_pose", "finite number"),
+    ];
+    for (name, text, key, words) in cases {
+        let p = write(name, text);
+        let e = TrainConfig::default().apply_file(&p).expect_err(name).to_string();
+        assert!(e.contains(&p.display().to_string()), "{name}: the error names the file: {e}");
+        assert!(e.contains(key), "{name}: the error names {key}: {e}");
+        assert!(e.contains(words), "{name}: the error says {words:?}: {e}");
+    }
+}

@@ -118,7 +118,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     }
     let mut cfg = TrainConfig { epochs: a.epochs, steps: a.steps, seed: a.seed, deterministic: a.deterministic, balance: !a.no_balance, deform: !a.no_deform, ..Default::default() };
     if let Some(c) = &a.config {
-        cfg.apply_json(c)?;
+        cfg.apply_file(c)?;
     }
     if cfg.deform && dev.info().kind == "CPU" {
         eprintln!("note: the refined render through the deformation network is on (the paper's); on a CPU Vulkan device its backward dominates each step (--no-deform trains the base render only)");

@@ -1,4 +1,4 @@
-//! Training settings (the release's defaults; a JSON file overrides any of them) and the
+//! Training settings (the release's defaults; a TOML or JSON file overrides any of them) and the
 //! frame schedule (balanced sampling: the photo as often as all generated frames, shuffled
 //! per epoch).
 use crate::data::subject::Subject;
@@ -116,12 +116,20 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
-    /// Overrides fields from a JSON object whose keys are `SETTINGS`' names; an unknown key
-    /// or a value of the wrong type is an error naming it.
-    pub fn apply_json(&mut self, path: &std::path::Path) -> Result<()> {
+    /// Overrides fields from a config file, TOML where its name ends in `.toml` and JSON
+    /// otherwise: one table (object) whose keys are `SETTINGS`' names; an unknown key or a value
+    /// of the wrong type is an error naming the file and the key.
+    pub fn apply_file(&mut self, path: &std::path::Path) -> Result<()> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| Error::file(&file, e))?;
-        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::file(&file, format!("not JSON: {e}")))?;
+        let toml = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+        // TOML's values (integers, floats, booleans, tables) map one to one onto JSON's; a
+        // date-time becomes a string and fails its setting's type check like any other string.
+        let v: serde_json::Value = if toml {
+            toml::from_str(&text).map_err(|e| Error::file(&file, format!("not TOML: {}", e.to_string().trim_end())))?
+        } else {
+            serde_json::from_str(&text).map_err(|e| Error::file(&file, format!("not JSON: {e}")))?
+        };
         let obj = v.as_object().ok_or_else(|| Error::file(&file, "expected a JSON object"))?;
         for (k, x) in obj {
             if !self.apply_setting(&file, k, x)? {
@@ -200,7 +208,7 @@ settings!(
 
 /// `persona train --config`'s help: every setting by name.
 pub fn settings_help() -> String {
-    format!("A JSON file overriding training settings: an object with any of {}", SETTINGS.join(", "))
+    format!("A config file overriding training settings, TOML (a name ending in .toml: `key = value` lines) or JSON (an object), with any of {}", SETTINGS.join(", "))
 }
 
 #[derive(Clone, Copy, Debug)]
