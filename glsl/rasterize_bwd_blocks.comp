@@ -88,6 +88,13 @@ void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
     entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader);
 }
 
+// List entry `j`'s Gaussian and splat.
+void fetch_entry(uint j, out uint g, out vec4 a, out vec4 b) {
+    g = texelFetch(isect_t, int(j)).x;
+    a = texelFetch(splat_t, int(2u * g));
+    b = texelFetch(splat_t, int(2u * g + 1u));
+}
+
 void main() {
     Frame f = pc.frame.f;
     uvec2 tile = gl_WorkGroupID.xy;
@@ -117,11 +124,18 @@ void main() {
         // are the subgroup's. A pixel outside the box never blended an entry that misses it
         // (the forward culled by the same box), so its terms would be zero.
         uint step = min(gl_SubgroupSize, 32u);
+        uint lane = gl_SubgroupInvocationID;
+        // Each round fetches the next round's entries before it takes its own (as the
+        // forward's walk), their cache misses overlapping this round's gradients (2-4% of
+        // this kernel on both Mesa versions).
+        uint g_next = 0u;
+        vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
+        if (stop > start) fetch_entry(stop - 1u - min(lane, min(step, stop - start) - 1u), g_next, al_next, bl_next);
         for (uint j1 = stop; j1 > start; ) {
             uint n = min(step, j1 - start);
-            uint lane = gl_SubgroupInvocationID;
-            uint gl = texelFetch(isect_t, int(j1 - 1u - min(lane, n - 1u))).x;
-            vec4 al = texelFetch(splat_t, int(2u * gl)), bl = texelFetch(splat_t, int(2u * gl + 1u));
+            uint gl = g_next;
+            vec4 al = al_next, bl = bl_next;
+            if (j1 - n > start) fetch_entry(j1 - n - 1u - min(lane, min(step, j1 - n - start) - 1u), g_next, al_next, bl_next);
             bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
             if (BROADCAST) {

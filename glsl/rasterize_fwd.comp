@@ -137,6 +137,13 @@ void blend_entry(uint j, uint start, float feat[CHANNELS], vec4 a, vec4 b, float
     }
 }
 
+// List entry `j`'s Gaussian and splat.
+void fetch_entry(uint j, out uint g, out vec4 a, out vec4 b) {
+    g = load_gaussian(j);
+    a = load_splat(2u * g);
+    b = load_splat(2u * g + 1u);
+}
+
 // Blends list entry `j` (Gaussian `g`), its splat and features fetched.
 void blend_entry_fetched(uint j, uint start, uint g, float cx, uint py0) {
     float feat[CHANNELS];
@@ -199,12 +206,21 @@ void main() {
         // lane takes part in every ballot. A loop nested one level deeper (a loop over the
         // ballot's words) made every blend slower than the tests saved.
         uint step = min(gl_SubgroupSize, 32u);
+        // Each round fetches the next round's entries before it blends its own, so that their
+        // loads (by Gaussian: random reads over the projection, a cache miss each) overlap the
+        // blends instead of stalling the next round's tests: `bench splat`'s raster 3.5%
+        // faster on Mesa 22.3.6, 7% on 25.0.7 (a copy of the splats in list order instead,
+        // written by `isect_gaussians`, cost more in its per-lane stores than it saved).
+        uint g_next = 0u;
+        vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
+        if (start < end) fetch_entry(min(start + gl_SubgroupInvocationID, end - 1u), g_next, al_next, bl_next);
         for (uint j0 = start; j0 < end; j0 += step) {
             rounds += 2u;   // this loop's round and the inner loop's last (leaving) one
             if (!subgroupAny(live > 0u)) break;
             uint j = j0 + gl_SubgroupInvocationID;
-            uint gl = load_gaussian(min(j, end - 1u));
-            vec4 al = load_splat(2u * gl), bl = load_splat(2u * gl + 1u);
+            uint gl = g_next;
+            vec4 al = al_next, bl = bl_next;
+            fetch_entry(min(j + step, end - 1u), g_next, al_next, bl_next);
             bool hit = gl_SubgroupInvocationID < step && j < end && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
             if (BROADCAST) {
