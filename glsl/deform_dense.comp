@@ -10,10 +10,18 @@
 //! pre-norm value and goes through its GroupNorm and ReLU first (`deform_norm`'s forward, with
 //! FIRST the pose half of the item's dominant joint added before), so a frame's forward needs no
 //! pass of its own per layer. x and out are feature-major (feature f of item i at f * count + i).
+//! FP16 (`deform_dense_fp16`, a frame's hidden layers where the device has `shaderFloat16` and
+//! the network was asked for half precision): the weights come rounded to halves
+//! (`deform_pack_half`), the inputs are rounded after their GroupNorm and ReLU, and the products
+//! are summed in half precision eight to a partial sum (two half-vec4 multiply-adds per eight
+//! weights, the rate a GPU doubles), the partial sums in f32.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_ballot : require
+#ifdef FP16
+#extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
+#endif
 #include "common/buffers.glsl"
 #include "common/deform.glsl"
 
@@ -31,8 +39,14 @@ layout(constant_id = 5) const uint BCAST = 0u;
 const uint K4 = (K + 3u) / 4u;
 const uint PER = K4 / 4u;                           // vec4s per GroupNorm group (4 groups)
 
+#ifdef FP16
+// [rows, K8] uvec4, eight halves each (zero past K; `deform_pack_half`).
+const uint K8 = (K + 7u) / 8u;
+layout(set = 0, binding = 0, std140) uniform Weights { uvec4 v[DENSE_W_VEC4 / 2u]; } w;
+#else
 // [rows, K4] vec4 (zero past K); the biases [rows] as vec4s (zero without).
 layout(set = 0, binding = 0, std140) uniform Weights { vec4 v[DENSE_W_VEC4]; } w;
+#endif
 layout(set = 0, binding = 1, std140) uniform Bias { vec4 v[MAX_HIDDEN / 4u]; } bias;
 // `deform_norm`'s parameters (NORM).
 layout(set = 0, binding = 2, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
@@ -128,6 +142,36 @@ void main() {
     // vector register, and MR vec4s (32) would not fit AVX2's sixteen, so each multiply-add
     // would load and store its accumulator on the stack.
     uint rows = pc.rows;
+#ifdef FP16
+    // The inputs in half precision, two half-vec4s per uvec4 of weights (zero past K4).
+    f16vec4 xh[MR][2u * K8];
+    [[unroll]] for (uint m = 0u; m < MR; m++) {
+        [[unroll]] for (uint k = 0u; k < 2u * K8; k++) {
+            xh[m][k] = f16vec4(0.0);
+            if (k < K4) xh[m][k] = f16vec4(x[m][k]);
+        }
+    }
+    // Four uvec4s (32 weights) a half-precision partial sum: eight products in each of its
+    // components, summed in f32 after.
+    const uint CHUNK = 4u;
+    for (uint o = 0u; o < rows; o++) {
+        float acc[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] = 0.0;
+        [[unroll]] for (uint c0 = 0u; c0 < K8; c0 += CHUNK) {
+            f16vec4 part[MR];
+            [[unroll]] for (uint m = 0u; m < MR; m++) part[m] = f16vec4(0.0);
+            [[unroll]] for (uint c = c0; c < min(c0 + CHUNK, K8); c++) {
+                uvec4 u = w.v[o * K8 + c];
+                f16vec4 w0 = f16vec4(unpackFloat2x16(u.x), unpackFloat2x16(u.y));
+                f16vec4 w1 = f16vec4(unpackFloat2x16(u.z), unpackFloat2x16(u.w));
+                [[unroll]] for (uint m = 0u; m < MR; m++) part[m] = fma(w1, xh[m][2u * c + 1u], fma(w0, xh[m][2u * c], part[m]));
+            }
+            [[unroll]] for (uint m = 0u; m < MR; m++) acc[m] += (float(part[m].x) + float(part[m].y)) + (float(part[m].z) + float(part[m].w));
+        }
+        store_row(o, acc, i0, n);
+    }
+    return;
+#endif
 #ifdef TEXELS
     // Every lane fetched the same weights (the fetch helper ran once per vec4 for all lanes, a
     // third of this kernel's time on lavapipe); with BCAST one fetch serves BCAST vec4s.

@@ -64,6 +64,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("deform_bwd_reduce", "deform_bwd_reduce_tiles", "TILES"),
     ("deform_bwd_reduce", "deform_bwd_reduce_tiles_storage", "TILES,STORAGE"),
     ("deform_dense", "deform_dense_texels", "TEXELS"),
+    ("deform_dense", "deform_dense_fp16", "FP16"),
     ("deform_norm", "deform_norm_texels", "TEXELS"),
     ("deform_sample", "deform_sample_texels", "TEXELS"),
     ("deform_bwd_sum", "deform_bwd_sum_texels", "TEXELS"),

@@ -109,6 +109,40 @@ fn gpu_fast_path_matches_the_plain_cpu_evaluation() {
     persona_tests::assert_clean(&dev);
 }
 
+/// The half-precision frame (`deform_dense_fp16`, a GPU's path, run here on the CPU device,
+/// which has 16-bit floats too) stays within half precision's rounding of the f64 twin, and is
+/// not the f32 path; a device opened without 16-bit floats refuses it with a clear error.
+#[test]
+fn half_precision_frame_stays_within_half_rounding_of_the_twin() {
+    let dev = persona_tests::device();
+    if !dev.info().float16 {
+        println!("note: {} has no 16-bit float arithmetic; the half-precision path is not tested here", dev.info().name);
+        return;
+    }
+    for name in ["small_n64_res8_c4.npz", "persona_n2000.npz"] {
+        let Some(c) = load(name) else { return };
+        let want = c.net.forward(&c.points, &c.dominant, &pose_6d(&c.body_pose), &c.ring);
+        let full = gpu_forward(&dev, &c, &c.net, None);
+        {
+            let half = gpu_forward_in(&dev, &c, &c.net, None, true);
+            let (e, e_full) = (rel_err_norm(&half, &want), rel_err_norm(&full, &want));
+            println!("{name}: half precision vs CPU {e:.2e} (f32 {e_full:.2e})");
+            // Halves carry 11 significant bits (a relative rounding of 2^-11 = 4.9e-4 a value):
+            // the inputs, the weights and the partial sums are rounded, on up to 128 terms.
+            assert!(e < 4e-3, "{name}: half precision {e:.3e}");
+            assert!(e > 4.0 * e_full.max(1e-7), "{name}: the half-precision path rounds ({e:.3e} against f32's {e_full:.3e})");
+        }
+    }
+    persona_tests::assert_clean(&dev);
+    let plain = persona_engine::Device::new(&persona_engine::DeviceOptions { validation: true, no_float16: true, ..Default::default() }).unwrap();
+    assert!(!plain.info().float16);
+    let Some(c) = load("small_n64_res8_c4.npz") else { return };
+    let g = persona_engine::passes::deform::GpuDeformNet::upload(&plain, &c.net, &c.ring).unwrap();
+    let e = g.with_half_precision(&plain, true).err().expect("no half precision without shaderFloat16").to_string();
+    assert!(e.contains("shaderFloat16"), "{e}");
+    persona_tests::assert_clean(&plain);
+}
+
 /// The GPU backward of `net` on the case's points, as host tensors: the batched path, or with
 /// `plain` the first kernel (atomics per parameter).
 fn gpu_backward_by(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plain: bool, g_offset: &[f64]) -> persona_engine::passes::deform::DeformGradsHost {
@@ -118,6 +152,11 @@ fn gpu_backward_by(dev: &persona_engine::Device, c: &Case, net: &DeformNet, plai
 /// The GPU's offsets for the case's points (`record_triplane`, `record_frame`), with `items`
 /// items per dense invocation (the device's default without).
 fn gpu_forward(dev: &persona_engine::Device, c: &Case, net: &DeformNet, items: Option<u32>) -> Vec<f64> {
+    gpu_forward_in(dev, c, net, items, false)
+}
+
+/// `gpu_forward`, the frame's hidden layers in half precision with `half`.
+fn gpu_forward_in(dev: &persona_engine::Device, c: &Case, net: &DeformNet, items: Option<u32>, half: bool) -> Vec<f64> {
     use persona_engine::passes::deform::GpuDeformNet;
     use persona_engine::Buffer;
     let n = c.dominant.len();
@@ -125,6 +164,8 @@ fn gpu_forward(dev: &persona_engine::Device, c: &Case, net: &DeformNet, items: O
     if let Some(m) = items {
         g = g.with_items_per_invocation(m);
     }
+    g = g.with_half_precision(dev, half).unwrap();
+    assert_eq!(g.half_precision(), half);
     let points = Buffer::from_slice(dev, "points", &c.points.iter().map(|&x| x as f32).collect::<Vec<f32>>()).unwrap();
     let dominant = Buffer::from_slice(dev, "dominant", &c.dominant.iter().map(|&d| d as u32).collect::<Vec<u32>>()).unwrap();
     let h_tri = Buffer::new(dev, "h_tri", (n * g.hidden as usize * 4) as u64).unwrap();

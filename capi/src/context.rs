@@ -108,6 +108,8 @@ pub extern "C" fn persona_context_create_vulkan(host: *const PersonaVulkanHost, 
             queue: vk::Queue::from_raw(h.queue as u64),
             queue_family: h.queue_family,
             float_atomics: h.float_atomics != 0,
+            // The C struct has no field for it: a host's device runs the network in f32.
+            float16: false,
         };
         let dev = Device::from_external(ext)?;
         // SAFETY: `out` is a valid pointer to write.

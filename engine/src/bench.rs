@@ -304,6 +304,9 @@ pub fn bench_frame(dev: &Device, width: u32, height: u32, frames: u32, deform: b
     if let Some(f) = &last {
         r = r.with_raster_work(f)?;
     }
+    if let Some(net) = player.network() {
+        r.work.push(("network_half_precision".into(), net.half_precision() as u32 as f64));
+    }
     let net_ms: f64 = r.stages_ms.iter().filter(|(s, _)| crate::passes::deform::FRAME_STAGES.contains(&s.as_str())).map(|(_, ms)| ms).sum();
     let gflops = player.network().filter(|_| net_ms > 0.0).map(|net| net.frame_flops(n) / (net_ms * 1e-3) / 1e9);
     Ok((r, gflops))
@@ -432,7 +435,10 @@ pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool,
     let dominant: Vec<u32> = (0..n).map(|i| 1 + i % 21).collect();
     let g_offset: Vec<f32> = (0..3 * gaussians).map(|_| rng.f64() as f32 - 0.5).collect();
     let ring = crate::avatar::ring_masks(&procedural_body().model.parents);
-    let g = GpuDeformNet::upload(dev, &net, &ring)?;
+    // The forward as a frame runs it (half precision on a GPU with 16-bit floats); the
+    // backward is training's, f32.
+    let half = !backward && crate::passes::deform::frame_half_precision(dev);
+    let g = GpuDeformNet::upload(dev, &net, &ring)?.with_half_precision(dev, half)?;
     g.set_pose(dev, &vec![0.1; 126])?;
     let pb = Buffer::from_slice(dev, "bench.points", &points)?;
     let db = Buffer::from_slice(dev, "bench.dominant", &dominant)?;
@@ -468,7 +474,8 @@ pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool,
             times.push(st);
         }
     }
-    let r = BenchReport::from_frames(dev, c0, gaussians as u64, 0, 0, &times, walls);
+    let mut r = BenchReport::from_frames(dev, c0, gaussians as u64, 0, 0, &times, walls);
+    r.work.push(("network_half_precision".into(), half as u32 as f64));
     let flops = if backward { g.backward_flops(gaussians as u64) } else { g.frame_flops(gaussians as u64) + 2.0 * (3 * g.channels * g.hidden) as f64 * gaussians as f64 };
     Ok((r, flops / 1e9))
 }

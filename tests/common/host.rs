@@ -80,6 +80,7 @@ impl HostVulkan {
             queue: self.queue,
             queue_family: self.family,
             float_atomics: false,
+            float16: false,
         }
     }
 

@@ -91,12 +91,13 @@ fn devices() -> Result<()> {
         let i = &d.info;
         println!("{}: {} ({}, Vulkan {}, {})", d.index, i.name, i.kind, i.api_version, i.driver);
         println!(
-            "   subgroup size {}, workgroup memory {} KiB, max allocation {} MiB, timestamps {}, vec3 texel buffers {}",
+            "   subgroup size {}, workgroup memory {} KiB, max allocation {} MiB, timestamps {}, vec3 texel buffers {}, fp16 arithmetic {}",
             i.subgroup_size,
             i.max_shared_memory / 1024,
             i.max_allocation >> 20,
             if i.timestamps { "yes" } else { "no" },
-            if i.texel_vec3 { "yes" } else { "no" }
+            if i.texel_vec3 { "yes" } else { "no" },
+            if i.float16 { "yes" } else { "no" }
         );
         if d.missing.is_empty() {
             println!("   usable: bufferDeviceAddress, scalarBlockLayout, shaderInt64 present");

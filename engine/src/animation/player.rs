@@ -57,7 +57,7 @@ impl Player {
         let deform = match learn.filter(live) {
             Some(l) => {
                 let ring = avatar.ring_mask.clone();
-                let net = GpuDeformNet::upload(dev, &l.net.to_net(), &ring)?;
+                let net = GpuDeformNet::upload(dev, &l.net.to_net(), &ring)?.with_half_precision(dev, crate::passes::deform::frame_half_precision(dev))?;
                 let n = avatar.n as u32;
                 let points = Buffer::from_slice(dev, "triplane_points", &triplane_points(&avatar.template_positions))?;
                 let h_tri = Buffer::new(dev, "deform.h_tri", n as u64 * net.hidden as u64 * 4)?;

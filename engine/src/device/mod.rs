@@ -39,6 +39,9 @@ pub struct DeviceOptions {
     /// Use the GPU layouts of kernels even on a CPU device (to test them on lavapipe; also
     /// with `PERSONA_GPU_LAYOUTS=1`).
     pub gpu_layouts: bool,
+    /// Do not enable 16-bit float arithmetic (`shaderFloat16`) even where present (the
+    /// network's half-precision forward is then unavailable; also with `PERSONA_NO_FP16=1`).
+    pub no_float16: bool,
 }
 
 /// Vulkan handles of a host application the engine runs inside, without owning them.
@@ -54,6 +57,9 @@ pub struct ExternalDevice {
     pub queue_family: u32,
     /// Whether the host enabled VK_EXT_shader_atomic_float's `shaderBufferFloat32AtomicAdd`.
     pub float_atomics: bool,
+    /// Whether the host enabled Vulkan 1.2's `shaderFloat16` (the network's half-precision
+    /// forward, `DeviceInfo::float16`).
+    pub float16: bool,
 }
 
 /// What the engine knows of the device it runs on.
@@ -78,6 +84,10 @@ pub struct DeviceInfo {
     pub subgroup_broadcast: bool,
     /// Float atomic add on buffers is enabled (VK_EXT_shader_atomic_float).
     pub float_atomics: bool,
+    /// 16-bit float arithmetic in shaders (Vulkan 1.2's `shaderFloat16`): present on the
+    /// device (`persona devices`), and enabled on an opened one. The deformation network's
+    /// half-precision forward (`GpuDeformNet::with_half_precision`) needs it.
+    pub float16: bool,
     /// Uniform texel buffers of R32G32B32_SFLOAT (optional in Vulkan): three-channel features
     /// read as one vec3 texel (`Texels::features`).
     pub texel_vec3: bool,
@@ -201,12 +211,14 @@ impl Device {
         let wanted = options.device.clone().or_else(|| std::env::var("PERSONA_DEVICE").ok());
         let no_float_atomics = options.no_float_atomics
             || env_flag("PERSONA_NO_FLOAT_ATOMICS");
+        let no_float16 = options.no_float16 || env_flag("PERSONA_NO_FP16");
         let opened = select::pick(&instance, wanted.as_deref()).and_then(|physical| {
             let family = select::compute_queue_family(&instance, physical).ok_or(Error::NoDevice)?;
             let atomics = !no_float_atomics && select::has_float_atomics(&instance, physical);
-            Ok((physical, family, create_device(&instance, physical, family, atomics)?, atomics))
+            let float16 = !no_float16 && select::has_float16(&instance, physical);
+            Ok((physical, family, create_device(&instance, physical, family, atomics, float16)?, atomics, float16))
         });
-        let (physical, family, device, float_atomics) = match opened {
+        let (physical, family, device, float_atomics, float16) = match opened {
             Ok(x) => x,
             Err(e) => {
                 destroy_messenger_and_instance(&instance, messenger.map(|m| (m.0, m.1, messages)));
@@ -217,6 +229,7 @@ impl Device {
         let queue = unsafe { device.get_device_queue(family, 0) };
         let mut shared = Shared::build(entry, instance, physical, device, queue, family, validation, true)?;
         shared.info.float_atomics = float_atomics;
+        shared.info.float16 = float16;
         if options.gpu_layouts || env_flag("PERSONA_GPU_LAYOUTS") {
             shared.info.cpu_layouts = false;
         }
@@ -242,6 +255,7 @@ impl Device {
         let device = unsafe { ash::Device::load(instance.fp_v1_0(), ext.device) };
         let mut shared = Shared::build(ext.entry, instance, ext.physical_device, device, ext.queue, ext.queue_family, false, false)?;
         shared.info.float_atomics = ext.float_atomics;
+        shared.info.float16 = ext.float16 && select::has_float16(&shared.instance, ext.physical_device);
         Ok(Device { shared: Arc::new(shared) })
     }
 
@@ -474,12 +488,13 @@ fn destroy_messenger_and_instance(
     }
 }
 
-fn create_device(instance: &ash::Instance, physical: vk::PhysicalDevice, family: u32, float_atomics: bool) -> Result<ash::Device> {
+fn create_device(instance: &ash::Instance, physical: vk::PhysicalDevice, family: u32, float_atomics: bool, float16: bool) -> Result<ash::Device> {
     let priorities = [1.0f32];
     let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
     let mut v12 = vk::PhysicalDeviceVulkan12Features::default()
         .buffer_device_address(true)
         .scalar_block_layout(true)
+        .shader_float16(float16)
         // Core in Vulkan 1.2 and required there: hosts synchronise with the engine through it.
         .timeline_semaphore(true);
     let core = vk::PhysicalDeviceFeatures::default().shader_int64(true);

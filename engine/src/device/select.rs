@@ -73,6 +73,7 @@ pub(crate) fn device_info(instance: &ash::Instance, pd: vk::PhysicalDevice) -> D
         subgroup_broadcast: subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
             && subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::BALLOT | vk::SubgroupFeatureFlags::VOTE),
         float_atomics: false,
+        float16: has_float16(instance, pd),
         texel_vec3: rgb32f.buffer_features.contains(vk::FormatFeatureFlags::UNIFORM_TEXEL_BUFFER),
         cpu_layouts: p.device_type == vk::PhysicalDeviceType::CPU,
         lane_loops: driver.driver_id == vk::DriverId::MESA_LLVMPIPE && driver.driver_info_as_c_str().is_ok_and(|c| mesa_major(&c.to_string_lossy()).is_some_and(|m| m < 25)),
@@ -103,6 +104,15 @@ pub(crate) fn has_float_atomics(instance: &ash::Instance, pd: vk::PhysicalDevice
     let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut af);
     unsafe { instance.get_physical_device_features2(pd, &mut f2) };
     af.shader_buffer_float32_atomic_add == vk::TRUE
+}
+
+/// Whether the device offers 16-bit float arithmetic in shaders (`shaderFloat16`).
+pub(crate) fn has_float16(instance: &ash::Instance, pd: vk::PhysicalDevice) -> bool {
+    let mut v12 = vk::PhysicalDeviceVulkan12Features::default();
+    let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut v12);
+    // SAFETY: plain query; the chained struct outlives the call.
+    unsafe { instance.get_physical_device_features2(pd, &mut f2) };
+    v12.shader_float16 == vk::TRUE
 }
 
 /// Shared memory the largest kernel needs (rasterize_fwd with 16 channels).

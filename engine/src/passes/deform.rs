@@ -16,7 +16,7 @@ use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
 use persona_kernels::net::{DeformNet, GROUPS, POSE_JOINTS};
 use persona_kernels::consts::{DENSE_W_VEC4, MISC_VEC4, MAX_HIDDEN as DEFORM_MAX_HIDDEN, MAX_LAYERS as DEFORM_MAX_LAYERS};
-use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackPush, DeformPosePush, DeformSamplePush, DeformSampleSpec, F32Buf, F32In, U32In};
+use persona_kernels::{BufferRef, DeformDensePush, DeformDenseSpec, DeformNormPush, DeformNormSpec, DeformPackHalfPush, DeformPackPush, DeformPosePush, DeformSamplePush, DeformSampleSpec, F32Buf, F32In, U32In};
 use std::sync::Mutex;
 pub use super::deform_bwd::{DeformGradsHost, GpuDeformGrads, BWD_BATCH};
 
@@ -40,6 +40,19 @@ fn cpu_items() -> u32 {
     }
     8
 }
+/// Whether a frame's network (`Player`, `persona bench frame --deform`, `bench deform`) runs its
+/// hidden layers in half precision (`GpuDeformNet::with_half_precision`): on a GPU with 16-bit
+/// floats; never on a CPU device, which emulates them. `PERSONA_FP16=1` asks for it wherever
+/// the device has them, `PERSONA_FP16=0` keeps f32.
+pub fn frame_half_precision(dev: &Device) -> bool {
+    let info = dev.info();
+    match std::env::var("PERSONA_FP16").as_deref() {
+        Ok("1") => info.float16,
+        Ok("0") => false,
+        _ => info.float16 && info.kind != "CPU",
+    }
+}
+
 /// Bytes of a packed layer's weights and of its biases (multiples of 256).
 const W_BYTES: u64 = DENSE_W_VEC4 as u64 * 16;
 const B_BYTES: u64 = DEFORM_MAX_HIDDEN as u64 * 4;
@@ -117,6 +130,10 @@ pub struct GpuDeformNet {
     scratch: Mutex<Option<Buffer>>,
     /// Items per invocation of `deform_dense` and `deform_bwd_reduce`.
     pub(super) items: u32,
+    /// The dense layers' weights in half precision (`deform_pack_half`, `dense`'s order at the
+    /// same strides as `dense_w`): present when a frame's hidden layers run in half precision
+    /// (`with_half_precision`).
+    dense_w16: Option<Buffer>,
 }
 
 /// `deform_bwd`'s order: W0 b0, (W_l b_l) for the hidden layers, W_out b_out, then (gamma_l
@@ -193,6 +210,7 @@ impl GpuDeformNet {
             dense,
             scratch: Mutex::new(None),
             items: if dev.info().cpu_layouts { cpu_items() } else { 1 },
+            dense_w16: None,
         };
         let mut rec = dev.recorder()?;
         g.record_pack(&mut rec)?;
@@ -208,7 +226,34 @@ impl GpuDeformNet {
         self
     }
 
-    /// Records `deform_pack` for every dense layer from `params` into `dense_w`.
+    /// The same network with a frame's hidden layers (`record_frame`) in half precision or not
+    /// (the default): `deform_dense_fp16`, weights and inputs rounded to halves, sums of eight
+    /// products in half precision, for GPUs, whose half-precision multiply-adds run at twice
+    /// the rate (a CPU device emulates them: slower). The offsets differ from f32's by about
+    /// 1e-3 of their size. Needs `DeviceInfo::float16`; the triplane's layer, the backward and
+    /// training stay f32 (a trainer never asks for it).
+    pub fn with_half_precision(mut self, dev: &Device, on: bool) -> Result<GpuDeformNet> {
+        if !on {
+            self.dense_w16 = None;
+            return Ok(self);
+        }
+        if !dev.info().float16 {
+            return Err(Error::Invalid(format!("half-precision network: {} has no 16-bit float arithmetic (shaderFloat16)", dev.info().name)));
+        }
+        self.dense_w16 = Some(Buffer::new(dev, "deform.dense_w16", self.dense.len() as u64 * LAYER_BYTES)?);
+        let mut rec = dev.recorder()?;
+        self.record_pack(&mut rec)?;
+        rec.submit()?;
+        Ok(self)
+    }
+
+    /// Whether a frame's hidden layers run in half precision (`with_half_precision`).
+    pub fn half_precision(&self) -> bool {
+        self.dense_w16.is_some()
+    }
+
+    /// Records `deform_pack` for every dense layer from `params` into `dense_w` (and
+    /// `deform_pack_half` into `dense_w16` where present).
     pub fn record_pack(&self, rec: &mut Recorder) -> Result<()> {
         rec.stage("deform_pack");
         for (i, d) in self.dense.iter().enumerate() {
@@ -225,6 +270,19 @@ impl GpuDeformNet {
                 _pad: 0,
             };
             rec.dispatch(&push, LAYER_BYTES / 4)?;
+            if let Some(w16) = &self.dense_w16 {
+                let push = DeformPackHalfPush {
+                    params: self.params.gpu(),
+                    packed: w16.gpu_at(i as u64 * LAYER_BYTES),
+                    w_off: d.w_off,
+                    rs: d.rs,
+                    cs: d.cs,
+                    rows: d.rows,
+                    k: d.k,
+                    _pad: 0,
+                };
+                rec.dispatch(&push, W_BYTES / 8)?;
+            }
         }
         Ok(())
     }
@@ -233,6 +291,12 @@ impl GpuDeformNet {
     /// in, `out` [rows, count] written. With `norm`, x is hidden layer `norm.layer`'s pre-norm
     /// value, taken through its GroupNorm and ReLU first.
     pub(super) fn record_dense(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>) -> Result<()> {
+        self.record_dense_in(rec, which, x, out, count, norm, None)
+    }
+
+    /// `record_dense` in half precision with the weights of `w16` (`dense_w16`), or f32.
+    #[allow(clippy::too_many_arguments)]
+    fn record_dense_in(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>, w16: Option<&Buffer>) -> Result<()> {
         let d = self.dense[which];
         let n = norm.unwrap_or(DenseNorm { layer: 0, dominant: None });
         let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32, bcast: 0 };
@@ -249,6 +313,13 @@ impl GpuDeformNet {
         let at = which as u64 * LAYER_BYTES;
         let uniforms = [(&self.dense_w, at, W_BYTES), (&self.dense_w, at + W_BYTES, B_BYTES), (&self.misc, 0, MISC_BYTES)];
         let items = count.div_ceil(self.items);
+        if let Some(w16) = w16 {
+            // A GPU's layout, one item an invocation, the inputs from storage, on any device (a
+            // CPU device runs it in tests; llvmpipe took minutes to compile 16 items' halves).
+            let uniforms = [(w16, at, W_BYTES / 2), uniforms[1], uniforms[2]];
+            let spec = DeformDenseSpec { mr: 1, ..spec };
+            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_FP16, &push, &spec, &uniforms, &[], count);
+        }
         if let Some(buf) = self.texels_at(rec, x.address()) {
             debug_assert_eq!(at % 16, 0, "a layer starts on a vec4");
             let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, w_at: (at / 16) as u32, ..push };
@@ -353,7 +424,7 @@ impl GpuDeformNet {
         for l in 0..self.layers - 1 {
             rec.stage("deform_dense");
             let out = halves[l as usize % 2];
-            self.record_dense(rec, l as usize + 1, z, out, n, Some(DenseNorm { layer: l, dominant: (l == 0).then_some(dominant) }))?;
+            self.record_dense_in(rec, l as usize + 1, z, out, n, Some(DenseNorm { layer: l, dominant: (l == 0).then_some(dominant) }), self.dense_w16.as_ref())?;
             z = F32In::from_address(out.address());
         }
         let nobody = F32Buf::from_address(0);
