@@ -57,6 +57,10 @@ runs=(
   "frame_deform_512|bench frame --deform --width 512 --height 512 --frames $frames"
   "frame_deform_1024x576|bench frame --deform --width 1024 --height 576 --frames $frames"
   "deform_fwd_152k|bench deform --frames $frames"
+  # A GPU with 16-bit floats runs a frame's network in half precision; these keep f32 (on a CPU
+  # device they are the runs above again).
+  "frame_deform_1024x576_f32|bench frame --deform --width 1024 --height 576 --frames $frames|PERSONA_FP16=0"
+  "deform_fwd_152k_f32|bench deform --frames $frames|PERSONA_FP16=0"
   "deform_bwd_152k|bench deform --backward --frames $steps"
   "train_step|bench train-step --frames $steps"
   "train_step_avatar|bench train-step --avatar --frames $steps"
@@ -73,12 +77,11 @@ log=${out%.json}.log
   printf '{"date": "%s", "host": "%s", "results": {' "$(date -u +%FT%TZ)" "$(hostname)"
   sep=""
   for r in "${runs[@]}"; do
-    name=${r%%|*}
-    args=${r#*|}
-    echo "benches/gpu.sh: $name: persona $args" >&2
+    IFS='|' read -r name args envs <<<"$r"
+    echo "benches/gpu.sh: $name: $envs persona $args" >&2
     t0=$(date +%s)
     # shellcheck disable=SC2086
-    if json=$("$bin" $args --json 2>>"$log"); then
+    if json=$(env $envs "$bin" $args --json 2>>"$log"); then
       printf '%s"%s": %s' "$sep" "$name" "$(tail -n 1 <<<"$json")"
     else
       printf '%s"%s": {"error": "exit %s, see %s"}' "$sep" "$name" "$?" "$log"
