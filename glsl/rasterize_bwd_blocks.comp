@@ -126,8 +126,8 @@ void main() {
         uint step = min(gl_SubgroupSize, 32u);
         uint lane = gl_SubgroupInvocationID;
         // Each round fetches the next round's entries before it takes its own (as the
-        // forward's walk), their cache misses overlapping this round's gradients (2-4% of
-        // this kernel on both Mesa versions).
+        // forward's walk), their cache misses overlapping this round's gradients (this kernel
+        // 2% faster on Mesa 25.0.7; within the noise on 22.3.6).
         uint g_next = 0u;
         vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
         if (stop > start) fetch_entry(stop - 1u - min(lane, min(step, stop - start) - 1u), g_next, al_next, bl_next);
