@@ -44,23 +44,28 @@ layout(set = 0, binding = 1) uniform textureBuffer b_t;          // [N,C] f32
 layout(set = 0, binding = 2) uniform textureBuffer templ_t;      // [N,C] f32
 layout(set = 0, binding = 3) uniform utextureBuffer use_t_t;     // [N] u32
 layout(set = 0, binding = 4) uniform textureBuffer vw_t;         // [N] f32
-layout(set = 0, binding = 5) uniform utextureBuffer nbr_idx_t;   // [N,10] u32
-layout(set = 0, binding = 6) uniform textureBuffer nbr_w_t;      // [N,10] f32
+// The neighbour lists as (index, weight bits) pairs: one fetch a neighbour instead of two.
+layout(set = 0, binding = 5) uniform utextureBuffer nbr_t;       // [N,10] uvec2
 float a_at(uint at) { return texelFetch(a_t, int(at)).x; }
 float b_at(uint at) { return texelFetch(b_t, int(at)).x; }
 float templ_at(uint at) { return texelFetch(templ_t, int(at)).x; }
 uint use_template_at(uint v) { return texelFetch(use_t_t, int(v)).x; }
 float vertex_weight_at(uint v) { return texelFetch(vw_t, int(v)).x; }
-uint nbr_idx_at(uint at) { return texelFetch(nbr_idx_t, int(at)).x; }
-float nbr_w_at(uint at) { return texelFetch(nbr_w_t, int(at)).x; }
+void nbr_at(uint at, out uint u, out float w) {
+    uvec2 p = texelFetch(nbr_t, int(at)).xy;
+    u = p.x;
+    w = uintBitsToFloat(p.y);
+}
 #else
 float a_at(uint at) { return pc.a.v[at]; }
 float b_at(uint at) { return pc.b.v[at]; }
 float templ_at(uint at) { return pc.templ.v[at]; }
 uint use_template_at(uint v) { return pc.use_template.v[v]; }
 float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
-uint nbr_idx_at(uint at) { return pc.nbr_idx.v[at]; }
-float nbr_w_at(uint at) { return pc.nbr_w.v[at]; }
+void nbr_at(uint at, out uint u, out float w) {
+    u = pc.nbr_idx.v[at];
+    w = pc.nbr_w.v[at];
+}
 #endif
 
 // Vertex v's channels of `a` (0 past c): one texel where the host bound `a_t` so.
@@ -114,8 +119,9 @@ void main() {
     bool use_t = uint64_t(pc.templ) != 0ul && (uint64_t(pc.use_template) == 0ul || use_template_at(v) != 0u);
     vec3 r = x3(v), rt = use_t ? t3(v) : vec3(0.0);
     for (uint k = 0u; k < 10u; k++) {
-        uint u = nbr_idx_at(10u * v + k);
-        float w = nbr_w_at(10u * v + k);
+        uint u;
+        float w;
+        nbr_at(10u * v + k, u, w);
         r += w * x3(u);
         if (use_t) rt += w * t3(u);
     }

@@ -35,19 +35,24 @@ layout(constant_id = 0) const bool VEC3 = false;
 layout(set = 0, binding = 0) uniform textureBuffer res_t;        // [N,C] f32
 layout(set = 0, binding = 1) uniform textureBuffer vw_t;         // [N] f32
 layout(set = 0, binding = 2) uniform utextureBuffer t_offsets_t; // [N+1] u32
-layout(set = 0, binding = 3) uniform utextureBuffer t_rows_t;    // [E] u32
-layout(set = 0, binding = 4) uniform textureBuffer t_weights_t;  // [E] f32
+// The transposed entries as (row, weight bits) pairs: one fetch an entry instead of two.
+layout(set = 0, binding = 3) uniform utextureBuffer t_pairs_t;   // [E] uvec2
 float res_at(uint at) { return texelFetch(res_t, int(at)).x; }
 float vertex_weight_at(uint v) { return texelFetch(vw_t, int(v)).x; }
 uint t_offset(uint u) { return texelFetch(t_offsets_t, int(u)).x; }
-uint t_row(uint e) { return texelFetch(t_rows_t, int(e)).x; }
-float t_weight(uint e) { return texelFetch(t_weights_t, int(e)).x; }
+void t_entry(uint e, out uint v, out float w) {
+    uvec2 p = texelFetch(t_pairs_t, int(e)).xy;
+    v = p.x;
+    w = uintBitsToFloat(p.y);
+}
 #else
 float res_at(uint at) { return pc.res.v[at]; }
 float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
 uint t_offset(uint u) { return pc.t_offsets.v[u]; }
-uint t_row(uint e) { return pc.t_rows.v[e]; }
-float t_weight(uint e) { return pc.t_weights.v[e]; }
+void t_entry(uint e, out uint v, out float w) {
+    v = pc.t_rows.v[e];
+    w = pc.t_weights.v[e];
+}
 #endif
 
 float vw(uint v) { return uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0; }
@@ -70,8 +75,10 @@ void main() {
     vec3 g = res3(u) * vw(u);
     uint end = t_offset(u + 1u);
     for (uint e = t_offset(u); e < end; e++) {
-        uint v = t_row(e);
-        g += t_weight(e) * res3(v) * vw(v);
+        uint v;
+        float w;
+        t_entry(e, v, w);
+        g += w * res3(v) * vw(v);
     }
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
         if (ch >= pc.c) break;

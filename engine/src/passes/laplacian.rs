@@ -16,6 +16,10 @@ pub struct MeshLaplacian {
     t_offsets: Buffer,
     t_rows: Buffer,
     t_weights: Buffer,
+    /// The neighbour lists and the transposed ones as (index, weight bits) pairs, [N,10] and
+    /// [E] uvec2, for the texel variants: one fetch an entry instead of two.
+    pairs: Buffer,
+    t_pairs: Buffer,
     res: Buffer,
     terms: Buffer,
     partial: Buffer,
@@ -74,6 +78,8 @@ impl MeshLaplacian {
             }
         }
         let w32: Vec<f32> = w.iter().map(|&x| x as f32).collect();
+        let pairs: Vec<u32> = idx.iter().zip(&w32).flat_map(|(&i, w)| [i, w.to_bits()]).collect();
+        let t_pairs: Vec<u32> = rows.iter().zip(&weights).flat_map(|(&r, w)| [r, w.to_bits()]).collect();
         let px = (n * 3) as u64;
         Ok(MeshLaplacian {
             n: n as u32,
@@ -82,6 +88,8 @@ impl MeshLaplacian {
             t_offsets: Buffer::from_slice(dev, "lap.t_offsets", &count)?,
             t_rows: Buffer::from_slice(dev, "lap.t_rows", &rows)?,
             t_weights: Buffer::from_slice(dev, "lap.t_weights", &weights)?,
+            pairs: Buffer::from_slice(dev, "lap.pairs", &pairs)?,
+            t_pairs: Buffer::from_slice(dev, "lap.t_pairs", &t_pairs)?,
             res: Buffer::new(dev, "lap.res", px * 4)?,
             terms: Buffer::new(dev, "lap.terms", px * 4)?,
             partial: Buffer::new(dev, "lap.partial", 2 * (px.div_ceil(4096) * 4).next_multiple_of(16))?,
@@ -116,7 +124,7 @@ impl MeshLaplacian {
         let a = term.a.buf;
         let (b, templ) = (term.b.unwrap_or(a), term.template.map_or(a, |t| t.0));
         let (use_t, vw) = (term.template.and_then(|t| t.1).unwrap_or(a), term.vertex_weight.unwrap_or(a));
-        let texels = rec.lane_texels(&[a, b, templ, use_t, vw, &self.idx, &self.w, &self.res, &self.t_offsets, &self.t_rows, &self.t_weights]);
+        let texels = rec.lane_texels(&[a, b, templ, use_t, vw, &self.pairs, &self.res, &self.t_offsets, &self.t_pairs]);
         // Three channels as one texel where the layouts allow: `a` as vec4s when its stride
         // and offset are multiples of four, as vec3s when it is [N,3]; `b`, the template and the
         // residual ([N,3]) as vec3s, where the device has them.
@@ -129,7 +137,7 @@ impl MeshLaplacian {
             (Texels::floats(a), 1)
         };
         if texels {
-            let t = [a_t, three(b, vec3), three(templ, vec3), Texels::u32s(use_t), Texels::floats(vw), Texels::u32s(&self.idx), Texels::floats(&self.w)];
+            let t = [a_t, three(b, vec3), three(templ, vec3), Texels::u32s(use_t), Texels::floats(vw), Texels::uvec2s(&self.pairs)];
             rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &LaplacianRegSpec { a_texel, vec3 }, &t, items)?;
         } else {
             rec.dispatch(&push, items)?;
@@ -150,7 +158,7 @@ impl MeshLaplacian {
             _pad: 0,
         };
         if texels {
-            let t = [three(&self.res, vec3), Texels::floats(vw), Texels::u32s(&self.t_offsets), Texels::u32s(&self.t_rows), Texels::floats(&self.t_weights)];
+            let t = [three(&self.res, vec3), Texels::floats(vw), Texels::u32s(&self.t_offsets), Texels::uvec2s(&self.t_pairs)];
             return rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_BWD_TEXELS, &push, &LaplacianRegBwdSpec { vec3 }, &t, items);
         }
         rec.dispatch(&push, items)
