@@ -6,6 +6,8 @@
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+// TEXELS: `v_posed_t` is vec3 texels (`Texels::features(_, 3)` where the device has them).
+layout(constant_id = 0) const bool VEC3 = false;
 
 layout(push_constant, scalar) uniform Push {
     F32In  v_posed;      // [N,3] f32
@@ -25,7 +27,10 @@ layout(set = 0, binding = 0) uniform textureBuffer v_posed_t;   // [N,3] f32
 layout(set = 0, binding = 1) uniform utextureBuffer joints_t;   // [N,2] uvec4
 layout(set = 0, binding = 2) uniform textureBuffer weights_t;   // [N,2] vec4
 layout(set = 0, binding = 3) uniform textureBuffer rows_t;      // [55,3] vec4 transform rows
-vec3 grad3(uint i) { return vec3(texelFetch(v_posed_t, int(3u * i)).x, texelFetch(v_posed_t, int(3u * i + 1u)).x, texelFetch(v_posed_t, int(3u * i + 2u)).x); }
+vec3 grad3(uint i) {
+    if (VEC3) return texelFetch(v_posed_t, int(i)).xyz;
+    return vec3(texelFetch(v_posed_t, int(3u * i)).x, texelFetch(v_posed_t, int(3u * i + 1u)).x, texelFetch(v_posed_t, int(3u * i + 2u)).x);
+}
 uvec4 joints4(uint at) { return texelFetch(joints_t, int(at)); }
 vec4 weights4(uint at) { return texelFetch(weights_t, int(at)); }
 // R^T g from the rows (R's rows are the vec4s' xyz).

@@ -6,6 +6,9 @@
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+// TEXELS: `means_t` and `offsets_t` are vec3 texels (`Texels::features(_, 3)` where the device
+// has them: one fetch a mean instead of three).
+layout(constant_id = 0) const bool VEC3 = false;
 
 layout(push_constant, scalar) uniform Push {
     F32In  means;        // [N,3] f32 canonical means
@@ -29,8 +32,14 @@ layout(set = 0, binding = 2) uniform utextureBuffer joints_t;   // [N,2] uvec4
 layout(set = 0, binding = 3) uniform textureBuffer weights_t;   // [N,2] vec4
 layout(set = 0, binding = 4) uniform textureBuffer rows_t;      // [55,3] vec4 transform rows
 
-vec3 load3(uint i) { return vec3(texelFetch(means_t, int(3u * i)).x, texelFetch(means_t, int(3u * i + 1u)).x, texelFetch(means_t, int(3u * i + 2u)).x); }
-vec3 offset3(uint i) { return vec3(texelFetch(offsets_t, int(3u * i)).x, texelFetch(offsets_t, int(3u * i + 1u)).x, texelFetch(offsets_t, int(3u * i + 2u)).x); }
+vec3 load3(uint i) {
+    if (VEC3) return texelFetch(means_t, int(i)).xyz;
+    return vec3(texelFetch(means_t, int(3u * i)).x, texelFetch(means_t, int(3u * i + 1u)).x, texelFetch(means_t, int(3u * i + 2u)).x);
+}
+vec3 offset3(uint i) {
+    if (VEC3) return texelFetch(offsets_t, int(i)).xyz;
+    return vec3(texelFetch(offsets_t, int(3u * i)).x, texelFetch(offsets_t, int(3u * i + 1u)).x, texelFetch(offsets_t, int(3u * i + 2u)).x);
+}
 uvec4 joints4(uint at) { return texelFetch(joints_t, int(at)); }
 vec4 weights4(uint at) { return texelFetch(weights_t, int(at)); }
 vec3 apply(uint j, vec3 x) {

@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdPush, NormalsFwdSpec};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdPush, NormalsFwdSpec};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -192,8 +192,11 @@ impl GpuAvatar {
             _pad: 0,
         };
         // Without offsets the kernel reads none; the means stand in for the binding.
-        let texels = [Texels::floats(&self.canonical), Texels::floats(offsets.unwrap_or(&self.canonical)), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
-        rec.dispatch_lane_texels(&persona_kernels::LBS_FWD_TEXELS, &push, &texels, n as u64)
+        // The [N,3] arrays as vec3 texels where the device has them.
+        let (means, offs) = (Texels::features(&self.canonical, 3), Texels::features(offsets.unwrap_or(&self.canonical), 3));
+        let spec = LbsFwdSpec { vec3: means.floats_per_texel() == 3 };
+        let texels = [means, offs, Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
+        rec.dispatch_lane_texels_spec(&persona_kernels::LBS_FWD_TEXELS, &push, &spec, &texels, n as u64)
     }
 
     /// Records `normals_fwd` on the posed means.
@@ -279,8 +282,10 @@ impl GpuAvatar {
     /// their canonical means (and offsets) into `v_means` [n,3].
     pub fn record_means_bwd(&self, rec: &mut Recorder, v_posed: &Buffer, v_means: &Buffer, n: u32) -> Result<()> {
         let push = LbsBwdPush { v_posed: v_posed.gpu(), joints: self.joints.gpu(), weights: self.weights.gpu(), transforms: self.transforms.gpu(), v_means: v_means.gpu(), n, _pad: 0 };
-        let texels = [Texels::floats(v_posed), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
-        rec.dispatch_lane_texels(&persona_kernels::LBS_BWD_TEXELS, &push, &texels, n as u64)
+        let grads = Texels::features(v_posed, 3);
+        let spec = LbsBwdSpec { vec3: grads.floats_per_texel() == 3 };
+        let texels = [grads, Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights), Texels::vec4s(&self.transforms)];
+        rec.dispatch_lane_texels_spec(&persona_kernels::LBS_BWD_TEXELS, &push, &spec, &texels, n as u64)
     }
 
     /// Records `lbs_bwd_transforms` alone: `v_posed` [N,3] of Gaussians skinned from the
