@@ -17,8 +17,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  templ;        // [N,C] f32 template, or 0
     U32In  use_template; // [N] u32 1: regularise against the template, or 0 for none
     F32In  vertex_weight;// [N] f32, or 0 for ones
-    U32In  nbr_idx;      // [N,10] u32
-    F32In  nbr_w;        // [N,10] f32
+    U32In  nbr;          // [N,10,2] u32 (neighbour index, weight's f32 bits)
     F32Buf res;          // out [N,C] f32 r
     F32Buf terms;        // out [N] f32 sum over channels of r^2 vertex_weight
     uint n;
@@ -44,7 +43,7 @@ layout(set = 0, binding = 1) uniform textureBuffer b_t;          // [N,C] f32
 layout(set = 0, binding = 2) uniform textureBuffer templ_t;      // [N,C] f32
 layout(set = 0, binding = 3) uniform utextureBuffer use_t_t;     // [N] u32
 layout(set = 0, binding = 4) uniform textureBuffer vw_t;         // [N] f32
-// The neighbour lists as (index, weight bits) pairs: one fetch a neighbour instead of two.
+// The neighbour lists' pairs as uvec2s: one fetch a neighbour instead of two.
 layout(set = 0, binding = 5) uniform utextureBuffer nbr_t;       // [N,10] uvec2
 float a_at(uint at) { return texelFetch(a_t, int(at)).x; }
 float b_at(uint at) { return texelFetch(b_t, int(at)).x; }
@@ -63,8 +62,8 @@ float templ_at(uint at) { return pc.templ.v[at]; }
 uint use_template_at(uint v) { return pc.use_template.v[v]; }
 float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
 void nbr_at(uint at, out uint u, out float w) {
-    u = pc.nbr_idx.v[at];
-    w = pc.nbr_w.v[at];
+    u = pc.nbr.v[2u * at];
+    w = uintBitsToFloat(pc.nbr.v[2u * at + 1u]);
 }
 #endif
 

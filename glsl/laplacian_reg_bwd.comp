@@ -14,8 +14,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  res;          // [N,C] f32 r from laplacian_reg
     F32In  vertex_weight;// [N] f32, or 0 for ones
     U32In  t_offsets;    // [N+1] u32 each vertex's entries in t_rows
-    U32In  t_rows;       // [E] u32 the vertex v whose list holds u
-    F32In  t_weights;    // [E] f32 its weight w[v,k]
+    U32In  t_pairs;      // [E,2] u32 the vertex v whose list holds u, its weight w[v,k]'s f32 bits
     F32Buf v_out;        // [N,stride] f32 gradient, accumulated at out_offset
     uint n;
     uint c;
@@ -35,7 +34,7 @@ layout(constant_id = 0) const bool VEC3 = false;
 layout(set = 0, binding = 0) uniform textureBuffer res_t;        // [N,C] f32
 layout(set = 0, binding = 1) uniform textureBuffer vw_t;         // [N] f32
 layout(set = 0, binding = 2) uniform utextureBuffer t_offsets_t; // [N+1] u32
-// The transposed entries as (row, weight bits) pairs: one fetch an entry instead of two.
+// The transposed entries' pairs as uvec2s: one fetch an entry instead of two.
 layout(set = 0, binding = 3) uniform utextureBuffer t_pairs_t;   // [E] uvec2
 float res_at(uint at) { return texelFetch(res_t, int(at)).x; }
 float vertex_weight_at(uint v) { return texelFetch(vw_t, int(v)).x; }
@@ -50,8 +49,8 @@ float res_at(uint at) { return pc.res.v[at]; }
 float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
 uint t_offset(uint u) { return pc.t_offsets.v[u]; }
 void t_entry(uint e, out uint v, out float w) {
-    v = pc.t_rows.v[e];
-    w = pc.t_weights.v[e];
+    v = pc.t_pairs.v[2u * e];
+    w = uintBitsToFloat(pc.t_pairs.v[2u * e + 1u]);
 }
 #endif
 

@@ -11,14 +11,11 @@ use persona_kernels::{LaplacianRegBwdPush, LaplacianRegBwdSpec, LaplacianRegPush
 /// A mesh's neighbour lists on the GPU, with scratch for terms of up to three channels.
 pub struct MeshLaplacian {
     pub n: u32,
-    idx: Buffer,
-    w: Buffer,
-    t_offsets: Buffer,
-    t_rows: Buffer,
-    t_weights: Buffer,
-    /// The neighbour lists and the transposed ones as (index, weight bits) pairs, [N,10] and
-    /// [E] uvec2, for the texel variants: one fetch an entry instead of two.
+    /// The neighbour lists [N,10] and the transposed ones [E] (each entry's row, at
+    /// `t_offsets`) as (index, weight's f32 bits) u32 pairs: the texel variants fetch an entry
+    /// as one uvec2.
     pairs: Buffer,
+    t_offsets: Buffer,
     t_pairs: Buffer,
     res: Buffer,
     terms: Buffer,
@@ -68,27 +65,21 @@ impl MeshLaplacian {
         }
         let mut at = count.clone();
         let total = count[n] as usize;
-        let (mut rows, mut weights) = (vec![0u32; total.max(1)], vec![0f32; total.max(1)]);
+        let mut t_pairs = vec![0u32; 2 * total.max(1)];
         for (e, &u) in idx.iter().enumerate() {
             if w[e] != 0.0 {
                 let slot = at[u as usize] as usize;
-                rows[slot] = (e / MAX_NEIGHBORS) as u32;
-                weights[slot] = w[e] as f32;
+                t_pairs[2 * slot] = (e / MAX_NEIGHBORS) as u32;
+                t_pairs[2 * slot + 1] = (w[e] as f32).to_bits();
                 at[u as usize] += 1;
             }
         }
-        let w32: Vec<f32> = w.iter().map(|&x| x as f32).collect();
-        let pairs: Vec<u32> = idx.iter().zip(&w32).flat_map(|(&i, w)| [i, w.to_bits()]).collect();
-        let t_pairs: Vec<u32> = rows.iter().zip(&weights).flat_map(|(&r, w)| [r, w.to_bits()]).collect();
+        let pairs: Vec<u32> = idx.iter().zip(w).flat_map(|(&i, &w)| [i, (w as f32).to_bits()]).collect();
         let px = (n * 3) as u64;
         Ok(MeshLaplacian {
             n: n as u32,
-            idx: Buffer::from_slice(dev, "lap.nbr_idx", idx)?,
-            w: Buffer::from_slice(dev, "lap.nbr_w", &w32)?,
-            t_offsets: Buffer::from_slice(dev, "lap.t_offsets", &count)?,
-            t_rows: Buffer::from_slice(dev, "lap.t_rows", &rows)?,
-            t_weights: Buffer::from_slice(dev, "lap.t_weights", &weights)?,
             pairs: Buffer::from_slice(dev, "lap.pairs", &pairs)?,
+            t_offsets: Buffer::from_slice(dev, "lap.t_offsets", &count)?,
             t_pairs: Buffer::from_slice(dev, "lap.t_pairs", &t_pairs)?,
             res: Buffer::new(dev, "lap.res", px * 4)?,
             terms: Buffer::new(dev, "lap.terms", px * 4)?,
@@ -109,8 +100,7 @@ impl MeshLaplacian {
             templ: term.template.map_or(Default::default(), |t| t.0.gpu()),
             use_template: term.template.and_then(|t| t.1).map_or(Default::default(), |b| b.gpu()),
             vertex_weight: term.vertex_weight.map_or(Default::default(), |b| b.gpu()),
-            nbr_idx: self.idx.gpu(),
-            nbr_w: self.w.gpu(),
+            nbr: self.pairs.gpu(),
             res: self.res.gpu(),
             terms: self.terms.gpu(),
             n,
@@ -147,8 +137,7 @@ impl MeshLaplacian {
             res: self.res.gpu(),
             vertex_weight: term.vertex_weight.map_or(Default::default(), |b| b.gpu()),
             t_offsets: self.t_offsets.gpu(),
-            t_rows: self.t_rows.gpu(),
-            t_weights: self.t_weights.gpu(),
+            t_pairs: self.t_pairs.gpu(),
             v_out: term.grad.buf.gpu(),
             n,
             c,
