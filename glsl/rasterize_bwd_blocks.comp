@@ -88,8 +88,11 @@ void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
     entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader);
 }
 
-// List entry `j`'s Gaussian and splat.
-void fetch_entry(uint j, out uint g, out vec4 a, out vec4 b) {
+// This lane's entry of the walk's round that ends before `j1` (back to front, one entry a
+// lane; lanes past the round's `min(step, j1 - start)` entries take its last): its Gaussian and
+// splat.
+void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec4 b) {
+    uint j = j1 - 1u - min(gl_SubgroupInvocationID, min(step, j1 - start) - 1u);
     g = texelFetch(isect_t, int(j)).x;
     a = texelFetch(splat_t, int(2u * g));
     b = texelFetch(splat_t, int(2u * g + 1u));
@@ -130,12 +133,12 @@ void main() {
         // 2% faster on Mesa 25.0.7; within the noise on 22.3.6).
         uint g_next = 0u;
         vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
-        if (stop > start) fetch_entry(stop - 1u - min(lane, min(step, stop - start) - 1u), g_next, al_next, bl_next);
+        if (stop > start) fetch_entry(stop, start, step, g_next, al_next, bl_next);
         for (uint j1 = stop; j1 > start; ) {
             uint n = min(step, j1 - start);
             uint gl = g_next;
             vec4 al = al_next, bl = bl_next;
-            if (j1 - n > start) fetch_entry(j1 - n - 1u - min(lane, min(step, j1 - n - start) - 1u), g_next, al_next, bl_next);
+            if (j1 - n > start) fetch_entry(j1 - n, start, step, g_next, al_next, bl_next);
             bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
             if (BROADCAST) {
