@@ -123,15 +123,13 @@ fn half_precision_frame_stays_within_half_rounding_of_the_twin() {
         let Some(c) = load(name) else { return };
         let want = c.net.forward(&c.points, &c.dominant, &pose_6d(&c.body_pose), &c.ring);
         let full = gpu_forward(&dev, &c, &c.net, None);
-        {
-            let half = gpu_forward_in(&dev, &c, &c.net, None, true);
-            let (e, e_full) = (rel_err_norm(&half, &want), rel_err_norm(&full, &want));
-            println!("{name}: half precision vs CPU {e:.2e} (f32 {e_full:.2e})");
-            // Halves carry 11 significant bits (a relative rounding of 2^-11 = 4.9e-4 a value):
-            // the inputs, the weights and the partial sums are rounded, on up to 128 terms.
-            assert!(e < 4e-3, "{name}: half precision {e:.3e}");
-            assert!(e > 4.0 * e_full.max(1e-7), "{name}: the half-precision path rounds ({e:.3e} against f32's {e_full:.3e})");
-        }
+        let half = gpu_forward_in(&dev, &c, &c.net, None, true);
+        let (e, e_full) = (rel_err_norm(&half, &want), rel_err_norm(&full, &want));
+        println!("{name}: half precision vs CPU {e:.2e} (f32 {e_full:.2e})");
+        // Halves carry 11 significant bits (a relative rounding of 2^-11 = 4.9e-4 a value):
+        // the inputs, the weights and the partial sums are rounded, on up to 128 terms.
+        assert!(e < 4e-3, "{name}: half precision {e:.3e}");
+        assert!(e > 4.0 * e_full.max(1e-7), "{name}: the half-precision path rounds ({e:.3e} against f32's {e_full:.3e})");
     }
     persona_tests::assert_clean(&dev);
     let plain = persona_engine::Device::new(&persona_engine::DeviceOptions { validation: true, no_float16: true, ..Default::default() }).unwrap();
