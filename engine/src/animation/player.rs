@@ -42,8 +42,13 @@ impl Player {
     pub fn with_learnables(dev: &Device, mut avatar: Avatar, learn: Option<&Learnables>, background: [f32; 3]) -> Result<Player> {
         if let Some(l) = learn {
             // The body's weights follow the moved means (the paper's rule; none move for an
-            // untrained avatar).
-            avatar.reskin(&l.mean_offsets);
+            // untrained avatar), or are the file's (the release's field rule).
+            match &l.skinning {
+                Some(sk) => sk.apply(&mut avatar),
+                None => {
+                    avatar.reskin(&l.mean_offsets);
+                }
+            }
             for (m, o) in avatar.canonical_means.iter_mut().zip(&l.mean_offsets) {
                 *m += o;
             }

@@ -1,8 +1,9 @@
 //! The avatar file: one safetensors file with every learnable tensor (mean offsets, log-scales,
 //! colour logits, auxiliary colours, segmentation colours, triplane, network), the construction
 //! config, the body model's identity (procedural shape, or the SMPL-X file's name and hash) and
-//! a format version. The rest of the avatar is rebuilt from the body model on load, so a file
-//! stays small and cannot disagree with its body.
+//! a format version, and the skinning weights where the body alone does not give them (the
+//! release's field rule). The rest of the avatar is rebuilt from the body model on load, so a
+//! file stays small and cannot disagree with its body.
 use super::network::{init_network, DeformConfig};
 use super::Avatar;
 use crate::body::procedural::procedural_body;
@@ -38,6 +39,62 @@ pub struct Learnables {
     /// [N,3] part-segmentation colours
     pub seg_colors: Vec<f32>,
     pub net: DeformNetF32,
+    /// The skinning weights as trained, where the body alone does not give them again (the
+    /// release's field rule, `TrainConfig::skin_field`); None: the paper's rule recomputes
+    /// them from the mean offsets on load.
+    pub skinning: Option<Skinning>,
+}
+
+/// Every Gaussian's skinning: [N,INFLUENCES] joints and weights, [N] dominant body joints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Skinning {
+    pub joints: Vec<u32>,
+    pub weights: Vec<f32>,
+    pub dominant: Vec<u8>,
+}
+
+impl Skinning {
+    /// An avatar's skinning as it stands.
+    pub fn of(a: &Avatar) -> Skinning {
+        Skinning { joints: a.skin_joints.clone(), weights: a.skin_weights.clone(), dominant: a.dominant_joint.clone() }
+    }
+
+    /// Puts it on `a` (of the same size).
+    pub fn apply(&self, a: &mut Avatar) {
+        a.skin_joints.clone_from(&self.joints);
+        a.skin_weights.clone_from(&self.weights);
+        a.dominant_joint.clone_from(&self.dominant);
+    }
+
+    /// Writes it as the tensors `skin_joints` and `skin_weights` (`shape`: [N*INFLUENCES] or
+    /// [N,INFLUENCES]) and `skin_dominant` [N], all f32.
+    pub fn insert(&self, st: &mut SafeTensors, shape: &[usize]) {
+        st.insert("skin_joints", shape, self.joints.iter().map(|&j| j as f32).collect());
+        st.insert("skin_weights", shape, self.weights.clone());
+        st.insert("skin_dominant", &[self.dominant.len()], self.dominant.iter().map(|&d| d as f32).collect());
+    }
+
+    /// Reads `insert`'s tensors for `n` Gaussians, None where the file has none; joints must be
+    /// whole numbers below the joint count, weights finite and non-negative.
+    pub fn read(st: &SafeTensors, file: &str, n: usize, shape: &[usize]) -> Result<Option<Skinning>> {
+        if !st.tensors.contains_key("skin_weights") {
+            return Ok(None);
+        }
+        let index = |name: &str, shape: &[usize], below: usize| -> Result<Vec<u32>> {
+            let v = st.get(file, name, shape)?;
+            if let Some(bad) = v.iter().find(|&&j| !(j >= 0.0 && j < below as f32 && j.fract() == 0.0)) {
+                return Err(Error::input(file, name, format!("expected joint indices below {below}, found {bad}")));
+            }
+            Ok(v.iter().map(|&j| j as u32).collect())
+        };
+        let joints = index("skin_joints", shape, crate::body::NUM_JOINTS)?;
+        let dominant = index("skin_dominant", &[n], crate::body::NUM_BODY_JOINTS + 1)?.into_iter().map(|d| d as u8).collect();
+        let weights = st.get(file, "skin_weights", shape)?.to_vec();
+        if let Some(bad) = weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
+            return Err(Error::input(file, "skin_weights", format!("expected finite non-negative weights, found {bad}")));
+        }
+        Ok(Some(Skinning { joints, weights, dominant }))
+    }
 }
 
 /// The network's tensors in f32, as stored.
@@ -82,6 +139,7 @@ impl Avatar {
             rgb_aux_logits: logits,
             seg_colors: self.parts.iter().flat_map(|&p| SEG_COLORS[p as usize]).collect(),
             net: DeformNetF32::from_net(cfg, &init_network(cfg, seed)),
+            skinning: None,
         }
     }
 }
@@ -147,6 +205,9 @@ fn save_shaped(path: &Path, id: &BodyIdentity, l: &Learnables, subdivisions: u32
     for (i, (g, b)) in l.net.norms.iter().enumerate() {
         st.insert(&format!("gn_gamma{i}"), &[g.len()], g.clone());
         st.insert(&format!("gn_beta{i}"), &[b.len()], b.clone());
+    }
+    if let Some(sk) = &l.skinning {
+        sk.insert(&mut st, &[n, super::INFLUENCES]);
     }
     st.metadata.insert("format".into(), FORMAT.into());
     st.metadata.insert("version".into(), VERSION.into());
@@ -240,6 +301,7 @@ pub fn load(path: &Path, smplx: Option<&Path>) -> Result<(Avatar, Learnables, Bo
         rgb_aux_logits: t("rgb_aux_logits", &[n, 3])?,
         seg_colors: t("seg_colors", &[n, 3])?,
         net: DeformNetF32 { config: cfg, triplane: t("triplane", &[3, cfg.channels, cfg.res, cfg.res])?, layers, norms },
+        skinning: Skinning::read(&st, &file, n, &[n, super::INFLUENCES])?,
     };
     Ok((avatar, learn, id))
 }

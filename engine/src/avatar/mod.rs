@@ -7,6 +7,7 @@ pub mod file;
 pub mod knn;
 pub mod network;
 pub mod skin;
+pub mod skin_field;
 pub mod subdivide;
 pub mod texture;
 

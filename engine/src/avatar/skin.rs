@@ -3,6 +3,7 @@
 //! face keep the model's own). The build and `Avatar::reskin` share one rule, so an avatar
 //! whose mean offsets are zero keeps its built weights bit for bit.
 use super::knn::Grid;
+use super::skin_field::SkinField;
 use super::{body_ancestor, Avatar, INFLUENCES};
 use crate::body::procedural::PART_BODY;
 use crate::body::NUM_JOINTS;
@@ -64,27 +65,65 @@ impl Avatar {
     pub fn reskin(&mut self, mean_offsets: &[f32]) -> usize {
         let Some(src) = self.skin_source.clone() else { return 0 };
         let grid = Grid::new(&src.template, GRID_CELL);
+        let parents = self.parents.clone();
+        self.reskin_by(|i| {
+            let o = DVec3::new(mean_offsets[3 * i] as f64, mean_offsets[3 * i + 1] as f64, mean_offsets[3 * i + 2] as f64);
+            // Zero offsets query the very point the build did.
+            let d = if o == DVec3::ZERO { DVec3::ZERO } else { src.to_rest[i] * o };
+            let q = [src.rest[3 * i] + d.x, src.rest[3 * i + 1] + d.y, src.rest[3 * i + 2] + d.z];
+            strongest(&average_weights(&grid, &src.weights, q), &parents)
+        })
+    }
+
+    /// The release's field (`skin_field.rs`) of this avatar's template in the canonical star
+    /// pose, `res` points per axis; None without a source.
+    pub fn skin_field(&self, res: u32) -> crate::Result<Option<SkinField>> {
+        let Some(src) = self.skin_source.as_ref() else { return Ok(None) };
+        let star: Vec<f64> = src
+            .template
+            .chunks(3)
+            .enumerate()
+            .flat_map(|(v, x)| {
+                let x = DVec3::new(x[0], x[1], x[2]);
+                let mut p = DVec3::ZERO;
+                for (j, t) in self.canonical.iter().enumerate() {
+                    let w = src.weights[v * NUM_JOINTS + j];
+                    if w != 0.0 {
+                        p += t.apply(x) * w;
+                    }
+                }
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        SkinField::build(&star, &src.weights, res as usize).map(Some)
+    }
+
+    /// `reskin` by the release's rule: each body Gaussian samples `field` around its canonical
+    /// mean plus `mean_offsets` [N,3] at its scale (`log_scales` [N]). A Gaussian the field does
+    /// not reach (outside its box) takes the 16-nearest rule's weights.
+    pub fn reskin_field(&mut self, field: &SkinField, mean_offsets: &[f32], log_scales: &[f32]) -> usize {
+        let Some(src) = self.skin_source.clone() else { return 0 };
+        let grid = Grid::new(&src.template, GRID_CELL);
+        let (parents, means) = (self.parents.clone(), self.canonical_means.clone());
+        self.reskin_by(|i| {
+            let p = [0, 1, 2].map(|a| means[3 * i + a] as f64 + mean_offsets[3 * i + a] as f64);
+            field.influences(p, (log_scales[i] as f64).exp(), &parents).unwrap_or_else(|| {
+                let o = DVec3::new(mean_offsets[3 * i] as f64, mean_offsets[3 * i + 1] as f64, mean_offsets[3 * i + 2] as f64);
+                let d = src.to_rest[i] * o;
+                strongest(&average_weights(&grid, &src.weights, [src.rest[3 * i] + d.x, src.rest[3 * i + 1] + d.y, src.rest[3 * i + 2] + d.z]), &parents)
+            })
+        })
+    }
+
+    /// Sets each body Gaussian's influences to `rule(i)` (on up to 8 threads); returns how many
+    /// changed.
+    fn reskin_by(&mut self, rule: impl Fn(usize) -> Influences + Sync) -> usize {
         let body: Vec<usize> = (0..self.n).filter(|&i| self.parts[i] == PART_BODY).collect();
         let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(8);
         let chunk = body.len().div_ceil(threads).max(1);
+        let rule = &rule;
         let rows: Vec<Vec<(usize, Influences)>> = std::thread::scope(|s| {
-            let handles: Vec<_> = body
-                .chunks(chunk)
-                .map(|part| {
-                    let (grid, src, parents) = (&grid, &src, &self.parents);
-                    s.spawn(move || {
-                        part.iter()
-                            .map(|&i| {
-                                let o = DVec3::new(mean_offsets[3 * i] as f64, mean_offsets[3 * i + 1] as f64, mean_offsets[3 * i + 2] as f64);
-                                // Zero offsets query the very point the build did.
-                                let d = if o == DVec3::ZERO { DVec3::ZERO } else { src.to_rest[i] * o };
-                                let q = [src.rest[3 * i] + d.x, src.rest[3 * i + 1] + d.y, src.rest[3 * i + 2] + d.z];
-                                (i, strongest(&average_weights(grid, &src.weights, q), parents))
-                            })
-                            .collect()
-                    })
-                })
-                .collect();
+            let handles: Vec<_> = body.chunks(chunk).map(|part| s.spawn(move || part.iter().map(|&i| (i, rule(i))).collect())).collect();
             handles.into_iter().map(|h| h.join().expect("a reskin thread panicked")).collect()
         });
         let mut changed = 0;

@@ -154,6 +154,8 @@ pub struct AvatarTrainer {
     deterministic: bool,
     learn: Learnables,
     cfg: TrainConfig,
+    /// The release's skinning field, when `cfg.skin_field` (else the paper's rule).
+    skin_field: Option<std::sync::Arc<crate::avatar::skin_field::SkinField>>,
     lpips: Option<LpipsWeights>,
     refined: Option<Refined>,
     /// Each training frame's refined pose and its optimiser, by `split/id`.
@@ -193,8 +195,16 @@ pub struct AvatarTrainer {
 impl AvatarTrainer {
     /// Starts from `learn` (an avatar's current or initial learnables) for `total_steps`.
     /// With `lpips` (VGG weights), LPIPS-VGG joins the image loss at `cfg.lpips_weight`.
-    pub fn new(dev: &Device, avatar: Avatar, learn: Learnables, cfg: &TrainConfig, total_steps: u32, lpips: Option<LpipsWeights>) -> Result<AvatarTrainer> {
+    pub fn new(dev: &Device, mut avatar: Avatar, learn: Learnables, cfg: &TrainConfig, total_steps: u32, lpips: Option<LpipsWeights>) -> Result<AvatarTrainer> {
         let n = avatar.n;
+        // The release's rule weighs from the start: the field at the starting means.
+        let skin_field = if cfg.skin_field {
+            let f = avatar.skin_field(cfg.skin_field_res)?.ok_or_else(|| Error::Invalid("skin_field needs an avatar built from a body model".into()))?;
+            avatar.reskin_field(&f, &learn.mean_offsets, &learn.log_scales);
+            Some(std::sync::Arc::new(f))
+        } else {
+            None
+        };
         let net = learn.net.to_net();
         let mut groups = vec![
             (GroupConfig::new("mean_offsets", cfg.lr_mean_offsets), learn.mean_offsets.clone()),
@@ -266,6 +276,7 @@ impl AvatarTrainer {
             deterministic: cfg.deterministic,
             learn,
             cfg: cfg.clone(),
+            skin_field,
             lpips,
             refined,
             poses: BTreeMap::new(),
@@ -589,7 +600,14 @@ impl AvatarTrainer {
     /// and uploaded, with the network's dominant joints; between steps, after the fence.
     fn reskin(&mut self) -> Result<()> {
         let offsets: Vec<f32> = self.adam.group("mean_offsets").param.read_vec(&self.dev, 3 * self.avatar.n)?;
-        if self.avatar.reskin(&offsets) > 0 {
+        let changed = match self.skin_field.clone() {
+            Some(field) => {
+                let scales: Vec<f32> = self.adam.group("log_scales").param.read_vec(&self.dev, self.avatar.n)?;
+                self.avatar.reskin_field(&field, &offsets, &scales)
+            }
+            None => self.avatar.reskin(&offsets),
+        };
+        if changed > 0 {
             self.upload_skin()?;
         }
         Ok(())

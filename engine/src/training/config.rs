@@ -102,6 +102,14 @@ pub struct TrainConfig {
     /// about 1.4 s for the 152k-Gaussian avatar on two cores; 0 keeps the initial weights. An
     /// avatar file's weights are recomputed the same way when it is loaded.
     pub reskin_every: u32,
+    /// The release's skinning rule instead of the paper's (`avatar::skin_field`): a weight
+    /// field on a `skin_field_res`^3 grid (128, the release's) over the template in the star
+    /// pose, diffused from the surface, sampled by each body Gaussian at its mean and one and two
+    /// scales along each axis; re-sampled every `reskin_every` steps (the release: every step).
+    /// Building the 128^3 field takes a few seconds on two cores. The avatar file then carries
+    /// the weights, since the body alone does not give them again.
+    pub skin_field: bool,
+    pub skin_field_res: u32,
     /// The release's `mouth_in_rgb_reg` (1): the inner mouth's colours (`parts::mouth_sets`)
     /// towards the mean colour of the ring around it; off where the body has no inner mouth.
     pub mouth_rgb_weight: f32,
@@ -111,7 +119,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: true, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0, albedo_weight: 1.0, face_geo_weight: 1.0, reskin_every: 100, mouth_rgb_weight: 1.0, face_patch_weight: 0.1, face_patch_dilation: 0.06 }
+        TrainConfig { epochs: 5, steps: None, seed: 1, deterministic: false, balance: true, lr_mean_offsets: 1e-3, lr_log_scales: 1e-2, lr_colors: 1e-2, image_weight: 1.0, mask_weight: 1.0, lpips_weight: 1.0, deform: true, refined_image_weight: 0.1, lr_network: 1e-3, refine_poses: true, lr_pose: 1e-3, lr_hands: 1e-4, refine_expressions: true, geometry: true, depth_weight: 0.01, geometry_photo_weight: 0.1, lr_seg: 1e-2, lap_mean_weight: 1e6, lap_scale_weight: 1e6, lap_rgb_weight: 0.1, hand_rgb_weight: 1.0, lap_mean_refined_weight: 1e5, hand_mask_weight: 50.0, hand_tv_weight: 100.0, eye_mask_weight: 1.0, seams: true, aux_weight: 1.0, seam_threshold: 0.02, seam_dilation: 0.015, seam_image_weight: 0.1, seam_weight: 1.0, albedo_weight: 1.0, face_geo_weight: 1.0, reskin_every: 100, skin_field: false, skin_field_res: 128, mouth_rgb_weight: 1.0, face_patch_weight: 0.1, face_patch_dilation: 0.06 }
     }
 }
 
@@ -203,7 +211,7 @@ settings!(
     epochs, steps, seed, deterministic, balance, lr_mean_offsets, lr_log_scales, lr_colors, image_weight, mask_weight, lpips_weight, deform, refined_image_weight, lr_network,
     refine_poses, lr_pose, lr_hands, refine_expressions, geometry, depth_weight, geometry_photo_weight, lr_seg, lap_mean_weight, lap_scale_weight, lap_rgb_weight, hand_rgb_weight, lap_mean_refined_weight,
     hand_mask_weight, hand_tv_weight, eye_mask_weight, seams, aux_weight, seam_threshold, seam_dilation, seam_image_weight, seam_weight, albedo_weight,
-    face_geo_weight, face_patch_weight, face_patch_dilation, mouth_rgb_weight, reskin_every,
+    face_geo_weight, face_patch_weight, face_patch_dilation, mouth_rgb_weight, reskin_every, skin_field, skin_field_res,
 );
 
 /// `persona train --config`'s help: every setting by name.

@@ -18,9 +18,7 @@ impl AvatarTrainer {
             }
         }
         // The weights in use since the last reskin (a function of the offsets back then).
-        st.insert("skin_joints", &[self.avatar.skin_joints.len()], self.avatar.skin_joints.iter().map(|&j| j as f32).collect());
-        st.insert("skin_weights", &[self.avatar.skin_weights.len()], self.avatar.skin_weights.clone());
-        st.insert("skin_dominant", &[self.avatar.n], self.avatar.dominant_joint.iter().map(|&d| d as f32).collect());
+        crate::avatar::file::Skinning::of(&self.avatar).insert(&mut st, &[self.avatar.skin_weights.len()]);
         st.metadata.insert("format".into(), "persona-train-state".into());
         // The optimiser's triplane values and moments are the kernels' layout, not the file's.
         st.metadata.insert("triplane_layout".into(), TRIPLANE_LAYOUT.into());
@@ -63,18 +61,8 @@ impl AvatarTrainer {
         self.adam.restore(step, &state)?;
         // Checkpoints from before weights were recomputed have none: the initial ones then.
         let len = self.avatar.skin_weights.len();
-        if st.tensors.contains_key("skin_weights") {
-            let n = self.avatar.n;
-            let index = |name: &str, len: usize, below: usize| -> Result<Vec<u32>> {
-                let v = st.get(&file, name, &[len])?;
-                if let Some(bad) = v.iter().find(|&&j| !(j >= 0.0 && j < below as f32 && j.fract() == 0.0)) {
-                    return Err(Error::input(&file, name, format!("expected joint indices below {below}, found {bad}")));
-                }
-                Ok(v.iter().map(|&j| j as u32).collect())
-            };
-            self.avatar.skin_joints = index("skin_joints", len, crate::body::NUM_JOINTS)?;
-            self.avatar.dominant_joint = index("skin_dominant", n, crate::body::NUM_BODY_JOINTS + 1)?.into_iter().map(|d| d as u8).collect();
-            self.avatar.skin_weights = st.get(&file, "skin_weights", &[len])?.to_vec();
+        if let Some(sk) = crate::avatar::file::Skinning::read(&st, &file, self.avatar.n, &[len])? {
+            sk.apply(&mut self.avatar);
             self.upload_skin()?;
         }
         self.poses.clear();
@@ -97,6 +85,7 @@ impl AvatarTrainer {
         l.mean_offsets = self.adam.group("mean_offsets").param.read_vec(&self.dev, 3 * n)?;
         l.log_scales = self.adam.group("log_scales").param.read_vec(&self.dev, n)?;
         l.color_logits = self.adam.group("color_logits").param.read_vec(&self.dev, 3 * n)?;
+        l.skinning = self.skin_field.as_ref().map(|_| crate::avatar::file::Skinning::of(&self.avatar));
         if self.cfg.geometry {
             let seg: Vec<f32> = self.adam.group("seg_logits").param.read_vec(&self.dev, 3 * n)?;
             l.seg_colors = seg.iter().map(|&x| crate::math::sigmoid(x)).collect();
