@@ -45,7 +45,13 @@ fn train_part(dev: &Device, s: &Subject, cfg: &TrainConfig, resume: Option<&std:
         let split = &s.splits[si];
         let d = frames.entry((si, fi)).or_insert_with(|| split.load(fi).unwrap());
         let before = dev.counts().submits;
-        t.step(&split.name, &split.frames[fi], d, false).unwrap();
+        let (r, _) = t.step(&split.name, &split.frames[fi], d, false).unwrap();
+        // The loss by kind (the progress line's): what the settings turn on, and only that.
+        let p = r.parts;
+        assert!(p.image > 0.0 && p.mask > 0.0 && p.regularizers >= 0.0 && p.lpips == 0.0, "{p:?}");
+        assert_eq!(p.refined > 0.0, cfg.deform, "{p:?}");
+        assert!(cfg.geometry || (p.geometry == 0.0 && p.seams == 0.0), "{p:?}");
+        assert!(!split.name.starts_with("generated") || p.seams == 0.0, "{}: {p:?}", split.name);
         // One recording and one fence per step (a second only if the intersections overflowed,
         // which the first steps of a new renderer may do).
         assert!(dev.counts().submits - before <= 2);

@@ -188,7 +188,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
             let rate = (done as usize - start) as f64 / t0.elapsed().as_secs_f64();
             let eta = (total - done) as f64 / rate.max(1e-9);
             let bar = (done as usize * 30) / total as usize;
-            eprint!("\r[{}{}] {done}/{total} loss {:.4} PSNR {:.2} dB {rate:.1} it/s ETA {eta:.0} s ", "#".repeat(bar), " ".repeat(30 - bar), r.loss, r.psnr);
+            eprint!("\r[{}{}] {done}/{total} loss {:.4} ({}) PSNR {:.2} dB {rate:.1} it/s ETA {eta:.0} s ", "#".repeat(bar), " ".repeat(30 - bar), r.loss, r.parts.brief(), r.psnr);
             let _ = std::io::stderr().flush();
         }
         if done % a.checkpoint_every.max(1) == 0 && done < total {

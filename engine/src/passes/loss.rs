@@ -138,8 +138,13 @@ impl Loss {
 
     /// The weighted total `sum_i w_i * loss_i` (SSIM terms count as 1 - SSIM).
     pub fn total(&self) -> Result<f64> {
+        Ok(self.weighted()?.iter().sum())
+    }
+
+    /// Each term as it enters `total`: `w_i * loss_i` (SSIM's as `w_i * (1 - SSIM)`).
+    pub fn weighted(&self) -> Result<Vec<f64>> {
         let v = self.values()?;
-        Ok(self.terms.iter().zip(&v).map(|(t, &x)| t.weight as f64 * if matches!(t.kind, LossKind::Ssim { .. }) { 1.0 - x as f64 } else { x as f64 }).sum())
+        Ok(self.terms.iter().zip(&v).map(|(t, &x)| t.weight as f64 * if matches!(t.kind, LossKind::Ssim { .. }) { 1.0 - x as f64 } else { x as f64 }).collect())
     }
 
     /// Records every term on a forward render's images: zeroes `cot`, then adds each gradient.

@@ -48,7 +48,7 @@ use super::regularizers::Regularizers;
 use super::parts::{PartKind, Parts};
 use crate::passes::part_mask::PartWeights;
 use persona_kernels::GuardOrPush;
-pub use super::config::{schedule, TrainConfig, TrainStep};
+pub use super::config::{schedule, LossParts, TrainConfig, TrainStep};
 
 mod refined;
 mod report;
@@ -101,6 +101,7 @@ fn part_weights(cfg: &TrainConfig, kind: PartKind, generated: bool) -> PartWeigh
 
 /// Loss terms: image L1, 1 - SSIM, mask L1, a zero-weight MSE for PSNR, then (with geometry)
 /// depth, normal and segmentation, then (with seams) the auxiliary colour's L1 and 1 - SSIM.
+const MASK_TERM: usize = 2;
 const MSE_TERM: usize = 3;
 const DEPTH_TERM: usize = 4;
 const NORMAL_TERM: usize = 5;
@@ -593,7 +594,11 @@ impl AvatarTrainer {
         let reg = parts + self.lap_mean_weight() as f64 * r[0] + cfg.lap_scale_weight as f64 * r[1] + cfg.lap_rgb_weight as f64 * r[2] + cfg.hand_rgb_weight as f64 * r[3]
             + (cfg.lap_mean_refined_weight * level_scale(self.avatar.subdivisions)) as f64 * r[4] + cfg.mouth_rgb_weight as f64 * r[5];
         let refined = if self.refined.is_some() { ps.loss_ref.total()? + ps.seams_ref.as_ref().filter(|_| !generated && cfg.seam_weight != 0.0).map_or(Ok(0.0), |s| s.total())? } else { 0.0 };
-        Ok((TrainStep { step: self.adam.steps(), loss: ps.loss.total()? + lpips + seam + reg + refined, psnr: psnr(v[MSE_TERM] as f64) }, times))
+        let base = ps.loss.weighted()?;
+        let geometry: f64 = base.iter().take(SEG_TERM + 1).skip(DEPTH_TERM).sum();
+        let image = base.iter().take(MSE_TERM).sum::<f64>() - base[MASK_TERM] + base.iter().skip(AUX_TERM).sum::<f64>();
+        let parts = LossParts { image, mask: base[MASK_TERM], geometry, lpips, refined, seams: seam, regularizers: reg };
+        Ok((TrainStep { step: self.adam.steps(), loss: parts.total(), parts, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
 
     /// The body's skinning weights recomputed at the current mean offsets (`Avatar::reskin`)

@@ -222,8 +222,39 @@ pub fn settings_help() -> String {
 #[derive(Clone, Copy, Debug)]
 pub struct TrainStep {
     pub step: u32,
+    /// The step's loss: the sum of `parts`.
     pub loss: f64,
+    pub parts: LossParts,
     pub psnr: f64,
+}
+
+/// A step's loss by kind, each weighted as it enters the total.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LossParts {
+    /// The base render's colour terms (L1 and 1 - SSIM; the auxiliary colour's too).
+    pub image: f64,
+    pub mask: f64,
+    /// The base render's depth, normal and segmentation terms.
+    pub geometry: f64,
+    pub lpips: f64,
+    /// Every term of the refined render.
+    pub refined: f64,
+    /// The photo's seam, albedo and face terms.
+    pub seams: f64,
+    /// The Laplacians and the colour regularisers, the hand and eye masks and the hands' TV.
+    pub regularizers: f64,
+}
+
+impl LossParts {
+    pub fn total(&self) -> f64 {
+        self.image + self.mask + self.geometry + self.lpips + self.refined + self.seams + self.regularizers
+    }
+
+    /// The non-zero parts, short, for a progress line: `img 0.1234 mask 0.0100 ...`.
+    pub fn brief(&self) -> String {
+        let named = [("img", self.image), ("mask", self.mask), ("geo", self.geometry), ("lpips", self.lpips), ("ref", self.refined), ("seam", self.seams), ("reg", self.regularizers)];
+        named.iter().filter(|p| p.1 != 0.0).map(|(n, v)| format!("{n} {v:.4}")).collect::<Vec<_>>().join(" ")
+    }
 }
 
 /// (split index, frame index) in training order.
