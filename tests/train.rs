@@ -418,3 +418,26 @@ fn face_terms_join_the_photo_steps() {
     assert_eq!(t3.learnables().unwrap().mean_offsets, t4.learnables().unwrap().mean_offsets);
     assert_clean(&dev);
 }
+
+/// `persona train`'s curves: PSNR above in blue, the loss below in red on a log scale, so a
+/// loss falling tenfold ends lower than it starts, and a non-finite value leaves a gap.
+#[test]
+fn training_plot_draws_psnr_above_and_the_loss_below() {
+    use persona_engine::training::plot::training_plot;
+    let (w, h) = (320usize, 240usize);
+    let loss: Vec<f64> = (0..20).map(|i| 10f64.powf(-(i as f64) / 19.0)).chain([f64::NAN]).collect();
+    let psnr: Vec<f64> = (0..21).map(|i| 20.0 + i as f64 * 0.5).collect();
+    let px = training_plot(&loss, &psnr, w as u32, h as u32);
+    let is = |x: usize, y: usize, c: [f32; 3]| (0..3).all(|k| (px[3 * (y * w + x) + k] - c[k]).abs() < 1e-6);
+    let rows = |c: [f32; 3], x: usize| (0..h).filter(|&y| is(x, y, c)).collect::<Vec<usize>>();
+    let (blue, red) = ([0.12, 0.35, 0.8], [0.8, 0.2, 0.15]);
+    // The curves' rows at the left and right ends of the plot area (clear of the titles).
+    let (x0, x1) = (60, w - 35);
+    let (b0, b1, r0, r1) = (rows(blue, x0), rows(blue, x1), rows(red, x0), rows(red, x1));
+    assert!(!b0.is_empty() && !b1.is_empty() && !r0.is_empty() && !r1.is_empty(), "{b0:?} {b1:?} {r0:?} {r1:?}");
+    assert!(b0.iter().chain(&b1).all(|&y| y < h / 2) && r0.iter().chain(&r1).all(|&y| y >= h / 2));
+    assert!(b1[0] < b0[0], "PSNR rises, so its curve ends higher");
+    assert!(r1[0] > r0[0], "the loss falls, so its curve ends lower");
+    // The last loss is NaN: no red beyond the last finite step's column.
+    assert!(rows(red, w - 17).is_empty());
+}

@@ -9,7 +9,7 @@ use persona_engine::data::subject::{FrameData, Subject};
 use persona_engine::io::image::write_png;
 use persona_engine::io::Outputs;
 use persona_engine::training::avatar::{schedule, AvatarTrainer, TrainConfig};
-use persona_engine::training::plot::psnr_plot;
+use persona_engine::training::plot::training_plot;
 use persona_engine::Device;
 use std::collections::HashMap;
 use std::io::Write;
@@ -101,7 +101,7 @@ pub fn initial_avatar(subject: &Subject, smplx: Option<&Path>, subdivisions: u32
 pub fn run(dev: &Device, a: &Args) -> Result<()> {
     // Checked before any work: the avatar, its state, plot and contact sheet (written one by one
     // as training goes, each atomically) and the evaluation folder (written together at the end).
-    let (state, plot, sheet, eval_dir) = (sibling(&a.out, ".state.safetensors"), sibling(&a.out, ".psnr.png"), sibling(&a.out, ".contact.png"), sibling(&a.out, ".eval"));
+    let (state, plot, sheet, eval_dir) = (sibling(&a.out, ".state.safetensors"), sibling(&a.out, ".curves.png"), sibling(&a.out, ".contact.png"), sibling(&a.out, ".eval"));
     let inputs: Vec<&Path> = std::iter::once(a.subject.as_path()).chain(a.smplx.as_deref()).chain(a.config.as_deref()).collect();
     Outputs::check(&inputs, &[&a.out, &state, &plot, &sheet])?;
     let mut outs = Outputs::new();
@@ -156,7 +156,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     };
     let mut cache: HashMap<(usize, usize), FrameData> = HashMap::new();
     let mut cached_bytes = 0usize;
-    let (mut psnrs, mut last_good) = (Vec::new(), None);
+    let (mut psnrs, mut losses, mut last_good) = (Vec::new(), Vec::new(), None);
     let t0 = std::time::Instant::now();
     for (s, &(si, fi)) in order.iter().enumerate().skip(start) {
         let split = &subject.splits[si];
@@ -183,6 +183,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
             }
         };
         psnrs.push(r.psnr);
+        losses.push(r.loss);
         let done = s as u32 + 1;
         if done % 5 == 0 || done == total {
             let rate = (done as usize - start) as f64 / t0.elapsed().as_secs_f64();
@@ -201,7 +202,7 @@ pub fn run(dev: &Device, a: &Args) -> Result<()> {
     let learned = trainer.learnables()?;
     trainer.save_state(&state, total)?;
     save(&learned)?;
-    write_png(&plot, 640, 320, &psnr_plot(&psnrs, 640, 320), None)?;
+    write_png(&plot, 640, 480, &training_plot(&losses, &psnrs, 640, 480), None)?;
     println!("wrote {} and {} ({:.1} s)", a.out.display(), plot.display(), t0.elapsed().as_secs_f64());
     let lpips = persona_engine::passes::lpips::LpipsWeights::load(None, persona_engine::kernels::lpips::LpipsNet::Alex).ok();
     let report = evaluate(dev, avatar, &learned, subject.split("test"), Some((&mut outs, &eval_dir)), lpips.as_ref(), None)?;

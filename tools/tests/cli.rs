@@ -286,7 +286,7 @@ fn synth_train_eval_and_ablate_a_tiny_subject() {
     let a = d.join("a.safetensors");
     let text = run(&["train", s.to_str().unwrap(), "--out", a.to_str().unwrap(), "--steps", "3", "--subdivisions", "0", "--no-lpips"]);
     assert!(text.contains("initial colours of") && text.contains("held-out"), "{text}");
-    assert!(d.join("a.contact.png").exists() && d.join("a.psnr.png").exists() && d.join("a.eval/eval.json").exists());
+    assert!(d.join("a.contact.png").exists() && d.join("a.curves.png").exists() && d.join("a.eval/eval.json").exists());
     let text = run(&["eval", a.to_str().unwrap(), s.join("test").to_str().unwrap(), "--out", d.join("e").to_str().unwrap(), "--fit-poses", "--fit-steps", "2"]);
     assert!(text.contains("mean"), "{text}");
     let json = std::fs::read_to_string(d.join("e/eval.json")).unwrap();
