@@ -3,7 +3,9 @@
 //! hidden layer's GroupNorm (4 groups, affine, eps 1e-5) and ReLU: y = max(0, xhat gamma + beta)
 //! from the layer's pre-norm values z (`deform_dense`'s output; with FIRST, z plus the first
 //! layer's pose half of the Gaussian's dominant joint). With SAVE it also keeps what the backward
-//! needs (xhat and the groups' sigma); with HEAD it applies the output layer instead of writing
+//! needs with z: the groups' sigma and mean (`deform_norm_bwd` computes xhat again from them,
+//! which costs less than storing it on lavapipe, where a store is a loop over the lanes); with
+//! HEAD it applies the output layer instead of writing
 //! y: the canonical mean offset, divided by 100, zero where the dominant joint is 0. gamma, beta
 //! and the output layer come from `Misc` at offsets fixed by the specialization constants (the
 //! scalar path, as in `deform_dense`); z, y and xhat are feature-major, so with PAIRS (an even
@@ -20,7 +22,7 @@ layout(constant_id = 0) const uint HIDDEN = 128u;   // a multiple of 16, at most
 layout(constant_id = 1) const uint LAYERS = 3u;     // hidden layers
 layout(constant_id = 2) const uint LAYER = 0u;      // this one
 layout(constant_id = 3) const uint FIRST = 0u;      // 1: add h_pose[dominant]
-layout(constant_id = 4) const uint SAVE = 0u;       // 1: write xhat and sigma too
+layout(constant_id = 4) const uint SAVE = 0u;       // 1: write the groups' sigma and mean too
 layout(constant_id = 5) const uint HEAD = 0u;       // 1: write the offsets instead of y
 layout(constant_id = 6) const uint PAIRS = 0u;      // 1: two Gaussians per invocation (count even)
 const uint MR = PAIRS + 1u;
@@ -35,8 +37,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  h_pose;     // [22, H] f32 the first layer's pose half (FIRST)
     U32In  dominant;   // [N] u32
     F32Buf y;          // out [H, count] f32 (not with HEAD)
-    F32Buf xhat;       // out [H, count] f32 (SAVE)
-    F32Buf sigma;      // out [4, count] f32 (SAVE)
+    F32Buf stats;      // out [8, count] f32 (SAVE): the 4 groups' sigma, then their mean
     F32Buf offsets;    // out [N,3] f32 (HEAD)
     uint first;        // Gaussian of item 0
     uint count;
@@ -95,7 +96,10 @@ void main() {
             [[unroll]] for (uint k = 0u; k < PER; k++) { vec4 d = x[m][g * PER + k] - mean[m]; q += d * d; }
             sig[m] = sqrt(sum4(q) / float(4u * PER) + 1e-5);
         }
-        if (SAVE == 1u) store_f(uint64_t(pc.sigma), g, b, vec2(sig[0], sig[MR - 1u]));
+        if (SAVE == 1u) {
+            store_f(uint64_t(pc.stats), g, b, vec2(sig[0], sig[MR - 1u]));
+            store_f(uint64_t(pc.stats), 4u + g, b, vec2(mean[0], mean[MR - 1u]));
+        }
         [[unroll]] for (uint k = 0u; k < PER; k++) {
             uint o = g * PER + k;
             vec4 xh[MR];
@@ -103,9 +107,8 @@ void main() {
                 xh[m] = (x[m][o] - mean[m]) / sig[m];
                 x[m][o] = max(vec4(0.0), xh[m] * misc.v[gb + o] + misc.v[gb + H4 + o]);
             }
-            [[unroll]] for (uint j = 0u; j < 4u; j++) {
-                if (SAVE == 1u) store_f(uint64_t(pc.xhat), 4u * o + j, b, vec2(xh[0][j], xh[MR - 1u][j]));
-                if (HEAD == 0u) store_f(uint64_t(pc.y), 4u * o + j, b, vec2(x[0][o][j], x[MR - 1u][o][j]));
+            if (HEAD == 0u) {
+                [[unroll]] for (uint j = 0u; j < 4u; j++) store_f(uint64_t(pc.y), 4u * o + j, b, vec2(x[0][o][j], x[MR - 1u][o][j]));
             }
         }
     }

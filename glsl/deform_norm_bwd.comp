@@ -1,10 +1,12 @@
 #version 460
 //! deform_norm_bwd: one invocation takes MR adjacent Gaussians of a batch (1, or 2 with PAIRS)
-//! back through one hidden layer's ReLU and GroupNorm (`deform_norm` with SAVE kept y, xhat and
-//! sigma): from the gradient dy of the layer's output (with TOP, from the offsets' cotangent
-//! through the output layer, x 0.01 and zero where the dominant joint is 0, keeping that
-//! cotangent for the output layer's weight gradient) it writes d = dy [y > 0] (beta's gradient
-//! rows), d xhat over xhat's place (gamma's) and the pre-norm gradient dz, for `deform_dense`
+//! back through one hidden layer's ReLU and GroupNorm: xhat and y's sign again from the pre-norm
+//! values z (with FIRST, plus the pose half of the dominant joint) and the groups' sigma and mean
+//! that `deform_norm` with SAVE kept, by the forward's own expressions, so the ReLU's mask is
+//! the forward's. From the gradient dy of the layer's output (with TOP, from the offsets'
+//! cotangent through the output layer, x 0.01 and zero where the dominant joint is 0, keeping
+//! that cotangent for the output layer's weight gradient) it writes d = dy [y > 0] (beta's
+//! gradient rows), d xhat (gamma's) and the pre-norm gradient dz over z, for `deform_dense`
 //! (W^T dz) and the weight reductions. With PAIRS (an even count) a feature of the two
 //! Gaussians is one 64-bit load or store, as in `deform_norm`.
 #extension GL_EXT_control_flow_attributes : require
@@ -19,6 +21,7 @@ layout(constant_id = 1) const uint LAYERS = 3u;
 layout(constant_id = 2) const uint LAYER = 0u;
 layout(constant_id = 3) const uint TOP = 0u;        // 1: dy from g_offset through the output layer
 layout(constant_id = 4) const uint PAIRS = 0u;      // 1: two Gaussians per invocation (count even)
+layout(constant_id = 5) const uint FIRST = 0u;      // 1: z plus h_pose[dominant] (layer 0)
 const uint MR = PAIRS + 1u;
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;
@@ -28,12 +31,12 @@ layout(set = 0, binding = 0, std140) uniform Misc { vec4 v[MISC_VEC4]; } misc;
 layout(push_constant, scalar) uniform Push {
     F32In  dy;         // [H, count] f32 the output's gradient (not with TOP)
     F32In  g_offset;   // [N,3] f32 the offsets' cotangent (TOP)
-    U32In  dominant;   // [N] u32 (TOP)
-    F32In  y;          // [H, count] f32 from deform_norm
-    F32In  sigma;      // [4, count] f32 from deform_norm
-    F32Buf xhat;       // [H, count] f32 in: xhat, out: d xhat
+    U32In  dominant;   // [N] u32 (TOP, FIRST)
+    F32In  h_pose;     // [22, H] f32 the first layer's pose half (FIRST)
+    F32In  stats;      // [8, count] f32 from deform_norm: the groups' sigma, then their mean
+    F32Buf z;          // [H, count] f32 in: the pre-norm values, out: their gradient dz
+    F32Buf gx;         // out [H, count] f32 d xhat
     F32Buf d;          // out [H, count] f32
-    F32Buf dz;         // out [H, count] f32
     F32Buf dout;       // out [3, count] f32 the output layer's cotangent (TOP)
     uint first;
     uint count;
@@ -92,18 +95,27 @@ void main() {
     } else {
         [[unroll]] for (uint k = 0u; k < H4; k++) load4(uint64_t(pc.dy), k, b, dy[k]);
     }
+    uint dom[MR];
+    [[unroll]] for (uint m = 0u; m < MR; m++) dom[m] = FIRST == 1u ? pc.dominant.v[pc.first + b + m] : 0u;
     uint gb = 2u * H4 * LAYER;
     [[unroll]] for (uint g = 0u; g < 4u; g++) {
+        vec2 sig = load_f(uint64_t(pc.stats), g, b), mu = load_f(uint64_t(pc.stats), 4u + g, b);
         vec4 m1[MR], m2[MR];
         [[unroll]] for (uint m = 0u; m < MR; m++) { m1[m] = vec4(0.0); m2[m] = vec4(0.0); }
         vec4 xh[PER][MR];
         [[unroll]] for (uint k = 0u; k < PER; k++) {
             uint o = g * PER + k;
-            vec4 yv[MR], dd[MR], dx[MR];
-            load4(uint64_t(pc.y), o, b, yv);
-            load4(uint64_t(pc.xhat), o, b, xh[k]);
+            vec4 zv[MR], dd[MR], dx[MR];
+            load4(uint64_t(pc.z), o, b, zv);
             [[unroll]] for (uint m = 0u; m < MR; m++) {
-                dd[m] = mix(vec4(0.0), dy[o][m], greaterThan(yv[m], vec4(0.0)));
+                if (FIRST == 1u) {
+                    uint a = dom[m] * HIDDEN + 4u * o;
+                    zv[m] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
+                }
+                // deform_norm's xhat and pre-ReLU value, by its expressions.
+                xh[k][m] = (zv[m] - mu[m]) / sig[m];
+                vec4 pre = xh[k][m] * misc.v[gb + o] + misc.v[gb + H4 + o];
+                dd[m] = mix(vec4(0.0), dy[o][m], greaterThan(pre, vec4(0.0)));
                 dx[m] = dd[m] * xh[k][m];
                 vec4 dh = dd[m] * misc.v[gb + o];
                 m1[m] += dh;
@@ -111,9 +123,8 @@ void main() {
                 dy[o][m] = dh;
             }
             store4(uint64_t(pc.d), o, b, dd);
-            store4(uint64_t(pc.xhat), o, b, dx);
+            store4(uint64_t(pc.gx), o, b, dx);
         }
-        vec2 sig = load_f(uint64_t(pc.sigma), g, b);
         [[unroll]] for (uint k = 0u; k < PER; k++) {
             uint o = g * PER + k;
             vec4 dzv[MR];
@@ -121,7 +132,7 @@ void main() {
                 float mean1 = sum4(m1[m]) / float(4u * PER), mean2 = sum4(m2[m]) / float(4u * PER);
                 dzv[m] = (dy[o][m] - mean1 - xh[k][m] * mean2) / sig[m];
             }
-            store4(uint64_t(pc.dz), o, b, dzv);
+            store4(uint64_t(pc.z), o, b, dzv);
         }
     }
 }

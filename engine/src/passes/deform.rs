@@ -429,7 +429,7 @@ impl GpuDeformNet {
         }
         let nobody = F32Buf::from_address(0);
         let last = self.layers - 1;
-        let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, xhat: nobody, sigma: nobody, offsets: offsets.gpu(), first: 0, count: n, texels: 0 };
+        let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, stats: nobody, offsets: offsets.gpu(), first: 0, count: n, texels: 0 };
         rec.stage("deform_norm");
         let pairs = self.norm_pairs(n);
         let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };

@@ -45,7 +45,7 @@ pub struct GpuDeformGrads {
 /// Where the batch's arrays start (in features: feature f of Gaussian b at f count + b) and
 /// where things sit in the packed parameters. Per hidden layer: y (its output), dz (its
 /// pre-norm value in the forward, its gradient in the backward), d (the ReLU-masked output
-/// gradient), gx (xhat in the forward, d xhat in the backward), sigma (4 groups); then the
+/// gradient), gx (d xhat, the backward's), sigma and mean (4 groups each); then the
 /// triplane samples, the output's cotangent, the gradient dy of the layer being taken back and
 /// the triplane features' gradient.
 #[derive(Clone, Copy)]
@@ -60,13 +60,13 @@ impl Layout {
         3 * self.c + 6 * POSE_JOINTS as u32
     }
     fn row_len(&self) -> u32 {
-        4 * self.l * self.h + 6 * self.c + 4 + self.h + 4 * self.l
+        4 * self.l * self.h + 6 * self.c + 4 + self.h + 8 * self.l
     }
     fn dy(&self) -> u32 {
         self.dout() + 4
     }
     fn sig(&self, l: u32) -> u32 {
-        self.dy() + self.h + 4 * l
+        self.dy() + self.h + 8 * l
     }
     fn dtri(&self) -> u32 {
         self.sig(self.l)
@@ -178,8 +178,7 @@ impl GpuDeformNet {
                     h_pose: self.h_pose.gpu(),
                     dominant: dominant.gpu(),
                     y: buf(lay.y(i)),
-                    xhat: buf(lay.gx(i)),
-                    sigma: buf(lay.sig(i)),
+                    stats: buf(lay.sig(i)),
                     offsets: nobody,
                     first,
                     count,
@@ -203,17 +202,17 @@ impl GpuDeformNet {
                     dy: inp(lay.dy()),
                     g_offset: g_offset.gpu(),
                     dominant: dominant.gpu(),
-                    y: inp(lay.y(i)),
-                    sigma: inp(lay.sig(i)),
-                    xhat: buf(lay.gx(i)),
+                    h_pose: self.h_pose.gpu(),
+                    stats: inp(lay.sig(i)),
+                    z: buf(lay.dz(i)),
+                    gx: buf(lay.gx(i)),
                     d: buf(lay.d(i)),
-                    dz: buf(lay.dz(i)),
                     dout: buf(lay.dout()),
                     first,
                     count,
                     texels: grads.rows.address(),
                 };
-                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs };
+                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32 };
                 if grads.texels && rec.lane_texels(&[&grads.rows]) {
                     rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
                 } else {
