@@ -28,6 +28,18 @@ pub struct SkinSource {
     pub to_rest: Vec<DMat3>,
 }
 
+impl SkinSource {
+    /// Gaussian `i`'s influences by the paper's rule at its rest position plus `mean_offsets`
+    /// [N,3] (canonical space, taken back to rest); `grid` over `template`.
+    fn nearest_rule(&self, grid: &Grid, mean_offsets: &[f32], i: usize, parents: &[i32]) -> Influences {
+        let o = DVec3::new(mean_offsets[3 * i] as f64, mean_offsets[3 * i + 1] as f64, mean_offsets[3 * i + 2] as f64);
+        // Zero offsets query the very point the build did.
+        let d = if o == DVec3::ZERO { DVec3::ZERO } else { self.to_rest[i] * o };
+        let q = [self.rest[3 * i] + d.x, self.rest[3 * i + 1] + d.y, self.rest[3 * i + 2] + d.z];
+        strongest(&average_weights(grid, &self.weights, q), parents)
+    }
+}
+
 /// The mean of the model's weights over the `NEAREST` template vertices nearest `q` (rest space).
 pub(super) fn average_weights(grid: &Grid, weights: &[f64], q: [f64; 3]) -> Vec<f64> {
     let nn = grid.nearest(q, NEAREST, None);
@@ -66,13 +78,7 @@ impl Avatar {
         let Some(src) = self.skin_source.clone() else { return 0 };
         let grid = Grid::new(&src.template, GRID_CELL);
         let parents = self.parents.clone();
-        self.reskin_by(|i| {
-            let o = DVec3::new(mean_offsets[3 * i] as f64, mean_offsets[3 * i + 1] as f64, mean_offsets[3 * i + 2] as f64);
-            // Zero offsets query the very point the build did.
-            let d = if o == DVec3::ZERO { DVec3::ZERO } else { src.to_rest[i] * o };
-            let q = [src.rest[3 * i] + d.x, src.rest[3 * i + 1] + d.y, src.rest[3 * i + 2] + d.z];
-            strongest(&average_weights(&grid, &src.weights, q), &parents)
-        })
+        self.reskin_by(|i| src.nearest_rule(&grid, mean_offsets, i, &parents))
     }
 
     /// The release's field (`skin_field.rs`) of this avatar's template in the canonical star
@@ -107,11 +113,7 @@ impl Avatar {
         let (parents, means) = (self.parents.clone(), self.canonical_means.clone());
         self.reskin_by(|i| {
             let p = [0, 1, 2].map(|a| means[3 * i + a] as f64 + mean_offsets[3 * i + a] as f64);
-            field.influences(p, (log_scales[i] as f64).exp(), &parents).unwrap_or_else(|| {
-                let o = DVec3::new(mean_offsets[3 * i] as f64, mean_offsets[3 * i + 1] as f64, mean_offsets[3 * i + 2] as f64);
-                let d = src.to_rest[i] * o;
-                strongest(&average_weights(&grid, &src.weights, [src.rest[3 * i] + d.x, src.rest[3 * i + 1] + d.y, src.rest[3 * i + 2] + d.z]), &parents)
-            })
+            field.influences(p, (log_scales[i] as f64).exp(), &parents).unwrap_or_else(|| src.nearest_rule(&grid, mean_offsets, i, &parents))
         })
     }
 
