@@ -10,7 +10,7 @@
 /**
  * The ABI version this library implements; bumped on any incompatible change.
  */
-#define PERSONA_ABI_VERSION 1
+#define PERSONA_ABI_VERSION 2
 
 /**
  * What a call returns.
@@ -123,6 +123,12 @@ typedef struct {
    * `shaderBufferFloat32AtomicAdd` (faster gradients; rendering does not need it).
    */
   uint32_t float_atomics;
+  /**
+   * Non-zero when the host enabled Vulkan 1.2's `shaderFloat16`: on a GPU a trained avatar's
+   * deformation network then runs its hidden layers in half precision (`PERSONA_FP16=0`
+   * keeps f32). Zero: f32 throughout. (Added in ABI version 2.)
+   */
+  uint32_t float16;
 } PersonaVulkanHost;
 
 #ifdef __cplusplus

@@ -27,6 +27,10 @@ pub struct PersonaVulkanHost {
     /// Non-zero when the host enabled VK_EXT_shader_atomic_float's
     /// `shaderBufferFloat32AtomicAdd` (faster gradients; rendering does not need it).
     pub float_atomics: u32,
+    /// Non-zero when the host enabled Vulkan 1.2's `shaderFloat16`: on a GPU a trained avatar's
+    /// deformation network then runs its hidden layers in half precision (`PERSONA_FP16=0`
+    /// keeps f32). Zero: f32 throughout. (Added in ABI version 2.)
+    pub float16: u32,
 }
 
 /// Device extensions a host must enable: index 0.. gives each name, then NULL.
@@ -108,8 +112,7 @@ pub extern "C" fn persona_context_create_vulkan(host: *const PersonaVulkanHost, 
             queue: vk::Queue::from_raw(h.queue as u64),
             queue_family: h.queue_family,
             float_atomics: h.float_atomics != 0,
-            // The C struct has no field for it: a host's device runs the network in f32.
-            float16: false,
+            float16: h.float16 != 0,
         };
         let dev = Device::from_external(ext)?;
         // SAFETY: `out` is a valid pointer to write.

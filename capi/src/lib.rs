@@ -15,7 +15,7 @@ pub use context::*;
 pub use error::*;
 
 /// The ABI version this library implements; bumped on any incompatible change.
-pub const PERSONA_ABI_VERSION: u32 = 1;
+pub const PERSONA_ABI_VERSION: u32 = 2;
 
 /// The ABI version of the loaded library (compare with `PERSONA_ABI_VERSION` of the header).
 #[no_mangle]

@@ -145,6 +145,12 @@ int main(int argc, char **argv) {
     v12.bufferDeviceAddress = VK_TRUE;
     v12.scalarBlockLayout = VK_TRUE;
     v12.timelineSemaphore = VK_TRUE;
+    /* Half-precision arithmetic where the device has it (optional: the network's hidden layers
+     * run in f16 on a GPU then). */
+    VkPhysicalDeviceVulkan12Features has12 = {VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_VULKAN_1_2_FEATURES};
+    VkPhysicalDeviceFeatures2 has = {VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2, &has12};
+    vkGetPhysicalDeviceFeatures2(pd, &has);
+    v12.shaderFloat16 = has12.shaderFloat16;
     VkPhysicalDeviceFeatures core = {0};
     core.shaderInt64 = VK_TRUE;
     VkDeviceCreateInfo dci = {VK_STRUCTURE_TYPE_DEVICE_CREATE_INFO, &v12};
@@ -191,7 +197,7 @@ int main(int argc, char **argv) {
 
     /* persona on the host's device: two frames of the dance into the image, one after the other
      * on the timeline (frame 2 waits for frame 1's value). */
-    PersonaVulkanHost host = {vkGetInstanceProcAddr, instance, pd, device, family, queue, 0};
+    PersonaVulkanHost host = {vkGetInstanceProcAddr, instance, pd, device, family, queue, 0, v12.shaderFloat16};
     PersonaContext *ctx;
     CHECK_P(persona_context_create_vulkan(&host, &ctx));
     PersonaAvatar *avatar;
