@@ -14,6 +14,17 @@ use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, De
 /// Gaussians one backward batch takes (its rows: about 61 MB at the default network).
 pub const BWD_BATCH: u32 = 8192;
 
+/// Most rounds of items one `deform_norm_bwd` invocation sums in a CPU device's layout
+/// (`NormSums`; `bench deform --backward` on two cores: 4 rounds 2-5% slower than 8, 16 the same).
+const NORM_ROUNDS: u32 = 8;
+
+/// Where a CPU device's `deform_norm_bwd` (ROUNDS) sums each invocation's rounds: [slots, 2, H]
+/// (d xhat, d) and [slots, H] (dz), for `slots` of the largest batch.
+struct NormSums {
+    gb: Buffer,
+    bias: Buffer,
+}
+
 /// Gradients read back from `record_backward`, shaped like the network's tensors.
 #[derive(Clone, Debug)]
 pub struct DeformGradsHost {
@@ -40,6 +51,9 @@ pub struct GpuDeformGrads {
     /// The triplane's gradient summed in a fixed order instead of by float atomics
     /// (`deterministic_gradients`, and `gradients` on a CPU device).
     ordered: Option<TriGather>,
+    /// A CPU device's layout: the GroupNorms' parameter gradients and the biases' summed by
+    /// `deform_norm_bwd` itself; else by the weight reductions.
+    norm_sums: Option<NormSums>,
 }
 
 /// Where the batch's arrays start (in features: feature f of Gaussian b at f count + b) and
@@ -138,6 +152,12 @@ impl GpuDeformNet {
             s_joint: Buffer::new(dev, "deform.bwd_s_joint", 22 * self.hidden as u64 * 4)?,
             n,
             ordered: if ordered { Some(TriGather::new(dev, n, self.res, self.channels)?) } else { None },
+            norm_sums: if self.items > 1 {
+                let slots = norm_slots(n.clamp(1, BWD_BATCH), 1, 1) as u64;
+                Some(NormSums { gb: Buffer::new(dev, "deform.bwd_norm_sums", slots * 2 * self.hidden as u64 * 4)?, bias: Buffer::new(dev, "deform.bwd_bias_sums", slots * self.hidden as u64 * 4)? })
+            } else {
+                None
+            },
         })
     }
 
@@ -208,15 +228,36 @@ impl GpuDeformNet {
                     gx: buf(lay.gx(i)),
                     d: buf(lay.d(i)),
                     dout: buf(lay.dout()),
+                    sums_gb: grads.norm_sums.as_ref().map_or(nobody, |s| s.gb.gpu()),
+                    sums_bias: grads.norm_sums.as_ref().map_or(nobody, |s| s.bias.gpu()),
                     first,
                     count,
                     texels: grads.rows.address(),
                 };
-                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32 };
+                let rounds = if grads.norm_sums.is_some() { norm_rounds(count, pairs + 1) } else { 0 };
+                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32, rounds };
+                let items = if rounds > 0 { norm_slots(count, pairs + 1, rounds) } else { count.div_ceil(pairs + 1) };
                 if grads.texels && rec.lane_texels(&[&grads.rows]) {
-                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
+                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], items)?;
                 } else {
-                    rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
+                    rec.dispatch_uniform(&push, &spec, &misc, items)?;
+                }
+                if let Some(sums) = &grads.norm_sums {
+                    // gamma's and beta's gradients ([slots, 2, H] into gn_at, gn_at + h), then the
+                    // pre-norm bias's (the first layer's comes from the per-joint sums).
+                    let slots = items;
+                    let mut adds = vec![(&sums.gb, 2, lay.gn_at(i), h)];
+                    if i > 0 {
+                        adds.push((&sums.bias, 1, lay.b_at(i), 0));
+                    }
+                    for (src, a_n, dst_off, rs) in adds {
+                        rec.stage("deform_bwd_sum");
+                        let sum = DeformBwdSumPush { partial: src.gpu(), out_: grads.params.gpu(), chunks: slots, a_n, b_n: h, dst_off, rs, cs: 1 };
+                        match self.lane_texels_at(rec, src.address()) {
+                            Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[Texels::floats(&buf)], (a_n * h) as u64)?,
+                            None => rec.dispatch(&sum, (a_n * h) as u64)?,
+                        }
+                    }
                 }
                 rec.stage("deform_dense");
                 if i > 0 {
@@ -250,11 +291,13 @@ impl GpuDeformNet {
             for i in 0..l {
                 let (src, fan, stride) = if i == 0 { (lay.tri(), 3 * c, lay.input()) } else { (lay.y(i - 1), h, h) };
                 jobs.push(Job { a: (lay.dz(i), h), b: (src, fan, 0), dst: p, at: (lay.w_at(i), stride, 1) });
-                if i > 0 {
-                    jobs.push(Job { a: (lay.dz(i), h), b: (0, 1, 1), dst: p, at: (lay.b_at(i), 1, 0) });
+                if grads.norm_sums.is_none() {
+                    if i > 0 {
+                        jobs.push(Job { a: (lay.dz(i), h), b: (0, 1, 1), dst: p, at: (lay.b_at(i), 1, 0) });
+                    }
+                    jobs.push(Job { a: (lay.gx(i), h), b: (0, 1, 1), dst: p, at: (lay.gn_at(i), 1, 0) });
+                    jobs.push(Job { a: (lay.d(i), h), b: (0, 1, 1), dst: p, at: (lay.gn_at(i) + h, 1, 0) });
                 }
-                jobs.push(Job { a: (lay.gx(i), h), b: (0, 1, 1), dst: p, at: (lay.gn_at(i), 1, 0) });
-                jobs.push(Job { a: (lay.d(i), h), b: (0, 1, 1), dst: p, at: (lay.gn_at(i) + h, 1, 0) });
             }
             jobs.push(Job { a: (lay.dz(0), h), b: (0, 22, 2), dst: &grads.s_joint, at: (0, 1, h) });
             // The output layer's weights: y rows against the 3 cotangents (a_n = 3 would leave most
@@ -392,4 +435,18 @@ impl GpuDeformNet {
         let per = 2.0 * mats * 3.0 + 20.0 * h * l + 2.0 * (2.0 * l * h + 22.0 * h);
         per * n as f64
     }
+}
+
+/// `deform_norm_bwd`'s rounds an invocation for `count` items, `per` a round: as many as leave
+/// two workgroups for each of the machine's threads (lavapipe runs one per core), at most
+/// `NORM_ROUNDS`.
+fn norm_rounds(count: u32, per: u32) -> u32 {
+    let threads = std::thread::available_parallelism().map_or(2, |t| t.get()) as u32;
+    (count / (per * 64 * 2 * threads)).clamp(1, NORM_ROUNDS)
+}
+
+/// `deform_norm_bwd`'s invocations (slots) with `rounds` for `count` items, `per` a round:
+/// whole workgroups of 64.
+fn norm_slots(count: u32, per: u32, rounds: u32) -> u32 {
+    count.div_ceil(per * rounds * 64) * 64
 }
