@@ -73,8 +73,12 @@ float load_x(uint at) { return texelFetch(x_t, int(pc.x_at + at)).x; }
 // counter it loads and inserts every lane's copy (about twenty instructions a weight, most of
 // this kernel's time), where a vec4 texel is eight 16-byte loads and a transpose for four.
 layout(set = 0, binding = 4) uniform textureBuffer w_t;
+// The first layer's pose half as vec4 texels too (FIRST; a storage load is a lane loop).
+layout(set = 0, binding = 5) uniform textureBuffer h_pose_t;   // [22, K / 4] vec4
+vec4 h_pose4(uint a) { return texelFetch(h_pose_t, int(a / 4u)); }
 #else
 float load_x(uint at) { return pc.x.v[at]; }
+vec4 h_pose4(uint a) { return vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]); }
 #endif
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
@@ -121,7 +125,7 @@ void main() {
                 uint d = pc.dominant.v[min(i0 + m, n - 1u)] * K;
                 [[unroll]] for (uint k = 0u; k < K4; k++) {
                     uint a = d + 4u * k;
-                    x[m][k] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
+                    x[m][k] += h_pose4(a);
                 }
             }
             [[unroll]] for (uint g = 0u; g < 4u; g++) {

@@ -65,11 +65,16 @@ vec4 acc_g[H4], acc_b[H4], acc_z[H4];
 // CPU device's layout): on lavapipe 22.3 a texel fetch of eight lanes is one gather, a storage
 // load a loop over the lanes.
 layout(set = 0, binding = 1) uniform textureBuffer rows_t;
+// The first layer's pose half as vec4 texels too (FIRST: a storage load per lane and float
+// cost 15 ms of each of deform_norm and deform_norm_bwd in the 152k backward on 22.3.6).
+layout(set = 0, binding = 2) uniform textureBuffer h_pose_t;   // [22, H / 4] vec4
+vec4 h_pose4(uint a) { return texelFetch(h_pose_t, int(a / 4u)); }
 vec2 load_f(uint64_t a, uint f, uint b) {
     int at = int(uint(a - pc.texels) / 4u + f * pc.count + b);
     return vec2(texelFetch(rows_t, at).x, PAIRS == 1u ? texelFetch(rows_t, at + 1).x : 0.0);
 }
 #else
+vec4 h_pose4(uint a) { return vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]); }
 vec2 load_f(uint64_t a, uint f, uint b) {
     uint at = f * pc.count + b;
     return PAIRS == 1u ? load_pair(a, at) : vec2(F32In(a).v[at], 0.0);
@@ -131,7 +136,7 @@ void round_at(uint b, bool live) {
             [[unroll]] for (uint m = 0u; m < MR; m++) {
                 if (FIRST == 1u) {
                     uint a = dom[m] * HIDDEN + 4u * o;
-                    zv[m] += vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]);
+                    zv[m] += h_pose4(a);
                 }
                 // deform_norm's xhat and pre-ReLU value, by its expressions.
                 xh[k][m] = (zv[m] - mu[m]) / sig[m];

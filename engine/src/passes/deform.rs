@@ -324,7 +324,7 @@ impl GpuDeformNet {
             debug_assert_eq!(at % 16, 0, "a layer starts on a vec4");
             let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, w_at: (at / 16) as u32, ..push };
             let spec = DeformDenseSpec { bcast: rec.broadcast_lanes(), ..spec };
-            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[Texels::floats(&buf), Texels::vec4s(&self.dense_w)], items);
+            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[Texels::floats(&buf), Texels::vec4s(&self.dense_w), Texels::vec4s(&self.h_pose)], items);
         }
         rec.dispatch_uniform(&push, &spec, &uniforms, items)
     }
@@ -435,7 +435,7 @@ impl GpuDeformNet {
         let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };
         let misc = [(&self.misc, 0, MISC_BYTES)];
         match self.lane_texels_at(rec, z.address()) {
-            Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[Texels::floats(&buf)], n.div_ceil(pairs + 1)),
+            Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[Texels::floats(&buf), Texels::vec4s(&self.h_pose)], n.div_ceil(pairs + 1)),
             None => rec.dispatch_uniform(&push, &spec, &misc, n.div_ceil(pairs + 1)),
         }
     }

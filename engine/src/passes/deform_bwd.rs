@@ -206,7 +206,7 @@ impl GpuDeformNet {
                 };
                 let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs };
                 if grads.texels && rec.lane_texels(&[&grads.rows]) {
-                    rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], count.div_ceil(pairs + 1))?;
+                    rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows), Texels::vec4s(&self.h_pose)], count.div_ceil(pairs + 1))?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, count.div_ceil(pairs + 1))?;
                 }
@@ -238,7 +238,7 @@ impl GpuDeformNet {
                 let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32, rounds };
                 let items = if rounds > 0 { norm_slots(count, pairs + 1, rounds) } else { count.div_ceil(pairs + 1) };
                 if grads.texels && rec.lane_texels(&[&grads.rows]) {
-                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows)], items)?;
+                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows), Texels::vec4s(&self.h_pose)], items)?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, items)?;
                 }
