@@ -13,11 +13,15 @@
 layout(local_size_x = 64) in;
 
 layout(constant_id = 0) const uint PAIRS = 0u;  // 1: C is even (not with TEXELS)
+layout(constant_id = 1) const uint VEC4 = 0u;   // 1: C is a multiple of 4 (TEXELS)
 
 #ifdef TEXELS
 // The triplane as texels (`deform_sample_texels`, a CPU device's layout): on lavapipe 22.3 a
 // texel fetch of eight lanes is one gather, a storage load a loop over the lanes.
 layout(set = 0, binding = 0) uniform textureBuffer triplane_t;
+// The same texels four channels at a time (VEC4): a quarter of the fetches (the 152k backward's
+// samples on 22.3.6: 44-48 -> 37-40 ms; the stores are the rest).
+layout(set = 0, binding = 1) uniform textureBuffer triplane4_t;
 #endif
 
 layout(push_constant, scalar) uniform Push {
@@ -53,10 +57,18 @@ void main() {
         }
         uint out0 = k * C * pc.count + b;
 #ifdef TEXELS
-        for (uint c = 0u; c < C; c++) {
-            float s = 0.0;
-            [[unroll]] for (int t = 0; t < 4; t++) s += w[t] * texelFetch(triplane_t, int(at[t] + c)).x;
-            pc.tri.v[out0 + c * pc.count] = s;
+        if (VEC4 == 1u) {
+            for (uint c = 0u; c < C; c += 4u) {
+                vec4 s = vec4(0.0);
+                [[unroll]] for (int t = 0; t < 4; t++) s += w[t] * texelFetch(triplane4_t, int((at[t] + c) / 4u));
+                [[unroll]] for (uint j = 0u; j < 4u; j++) pc.tri.v[out0 + (c + j) * pc.count] = s[j];
+            }
+        } else {
+            for (uint c = 0u; c < C; c++) {
+                float s = 0.0;
+                [[unroll]] for (int t = 0; t < 4; t++) s += w[t] * texelFetch(triplane_t, int(at[t] + c)).x;
+                pc.tri.v[out0 + c * pc.count] = s;
+            }
         }
 #else
         if (PAIRS == 1u) {

@@ -393,9 +393,9 @@ impl GpuDeformNet {
     pub(super) fn record_sample(&self, rec: &mut Recorder, points: &Buffer, tri: F32Buf, first: u32, count: u32) -> Result<()> {
         rec.stage("deform_sample");
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
-        let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32 };
+        let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32, vec4: self.channels.is_multiple_of(4) as u32 };
         match self.lane_texels_at(rec, self.triplane.address()) {
-            Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[Texels::floats(&buf)], count as u64),
+            Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[Texels::floats(&buf), Texels::vec4s(&buf)], count as u64),
             None => rec.dispatch_spec(&push, &spec, count as u64),
         }
     }
