@@ -596,7 +596,8 @@ impl AvatarTrainer {
         let refined = if self.refined.is_some() { ps.loss_ref.total()? + ps.seams_ref.as_ref().filter(|_| !generated && cfg.seam_weight != 0.0).map_or(Ok(0.0), |s| s.total())? } else { 0.0 };
         let base = ps.loss.weighted()?;
         let geometry: f64 = base.iter().take(SEG_TERM + 1).skip(DEPTH_TERM).sum();
-        let image = base.iter().take(MSE_TERM).sum::<f64>() - base[MASK_TERM] + base.iter().skip(AUX_TERM).sum::<f64>();
+        // L1 and 1 - SSIM of the colour, and of the auxiliary colour where present.
+        let image = base[0] + base[1] + base.iter().skip(AUX_TERM).sum::<f64>();
         let parts = LossParts { image, mask: base[MASK_TERM], geometry, lpips, refined, seams: seam, regularizers: reg };
         Ok((TrainStep { step: self.adam.steps(), loss: parts.total(), parts, psnr: psnr(v[MSE_TERM] as f64) }, times))
     }
