@@ -4,9 +4,11 @@
 //! Gaussians of the four cells whose taps reach the texel (`deform_tri_keys`, sorted by cell;
 //! entries in the order of their index) of tap weight x the feature's gradient, in that fixed
 //! order, so every run adds the same numbers in the same order. The features' gradients come
-//! from every batch of the backward (`dtri`, each batch's [3C, count] block after the one
-//! before). TEXELS (`deform_bwd_triplane_gather_texels`, where storage loads are lane loops)
-//! reads the entries, fractions and gradients as texels.
+//! from every batch of the backward, item-major (`dtri` [N, 3C]: an entry's C channels of its
+//! plane lie together). TEXELS (`deform_bwd_triplane_gather_texels`, where storage loads are
+//! lane loops) reads the entries, fractions and gradients as texels, the gradients four
+//! channels a fetch where C is a multiple of 4 (they were one random cache line a channel,
+//! from a feature-major copy).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -20,11 +22,11 @@ layout(push_constant, scalar) uniform Push {
     U32In  ranges;      // [cells + 1, 2] u32 start, end of each cell in the sorted entries
     U32In  vals;        // [3N] u32 sorted entries (3 i + k)
     F32In  frs;         // [3N,2] f32 by entry
-    F32In  dtri;        // [N, 3C] f32 the batches' [3C, count] blocks, batch after batch
+    F32In  dtri;        // [N, 3C] f32 item-major
     F32Buf d_triplane;  // out [3, R, R, C] f32 texel-major
     uint n;
     uint res;
-    uint batch_shift;   // log2 of the Gaussians a batch (BWD_BATCH)
+    uint batch_shift;   // unused (the gradients were feature-major per batch)
     uint _pad;
 } pc;
 
@@ -32,6 +34,7 @@ layout(push_constant, scalar) uniform Push {
 layout(set = 0, binding = 0) uniform utextureBuffer vals_t;   // vals
 layout(set = 0, binding = 1) uniform textureBuffer frs_t;     // frs
 layout(set = 0, binding = 2) uniform textureBuffer dtri_t;    // dtri
+layout(set = 0, binding = 3) uniform textureBuffer dtri4_t;   // dtri as vec4s
 uint load_val(uint e) { return texelFetch(vals_t, int(e)).x; }
 float load_fr(uint at) { return texelFetch(frs_t, int(at)).x; }
 float load_dtri(uint at) { return texelFetch(dtri_t, int(at)).x; }
@@ -61,9 +64,19 @@ void main() {
                 // Past the cell's end the last entry again, with weight 0 (the loads stay in
                 // the cell and nothing branches).
                 float w = e0 + j < end ? (dx == 0u ? 1.0 - fx : fx) * (dy == 0u ? 1.0 - fy : fy) : 0.0;
-                uint first = (i >> pc.batch_shift) << pc.batch_shift, count = min(1u << pc.batch_shift, pc.n - first);
-                uint at = first * 3u * CHANNELS + k * CHANNELS * count + (i - first);
-                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[c] += w * load_dtri(at + c * count);
+                uint at = (3u * i + k) * CHANNELS;
+#ifdef TEXELS
+                if (CHANNELS % 4u == 0u) {
+                    [[unroll]] for (uint c = 0u; c < CHANNELS; c += 4u) {
+                        vec4 g = texelFetch(dtri4_t, int((at + c) / 4u));
+                        [[unroll]] for (uint q = 0u; q < 4u; q++) acc[c + q] += w * g[q];
+                    }
+                } else {
+                    [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[c] += w * load_dtri(at + c);
+                }
+#else
+                [[unroll]] for (uint c = 0u; c < CHANNELS; c++) acc[c] += w * load_dtri(at + c);
+#endif
             }
         }
     }

@@ -36,6 +36,9 @@ layout(constant_id = 4) const uint FIRST = 0u;      // 1 (with NORM): x plus h_p
 // a different weight vec4 of a row and the multiply-adds take them by broadcasts from constant
 // lanes (used only when gl_SubgroupSize matches).
 layout(constant_id = 5) const uint BCAST = 0u;
+// 1: out is item-major ([count, rows]: the triplane features' gradient for the deterministic
+// gather, which reads an item's features together); 0: feature-major.
+layout(constant_id = 6) const uint ITEM_MAJOR = 0u;
 const uint K4 = (K + 3u) / 4u;
 const uint PER = K4 / 4u;                           // vec4s per GroupNorm group (4 groups)
 
@@ -55,7 +58,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  x;          // [K, count] f32 feature-major
     F32In  h_pose;     // [22, K] f32 the first layer's pose half (FIRST)
     U32In  dominant;   // [count] u32 (FIRST)
-    F32Buf out_;       // out [rows, count] f32 feature-major
+    F32Buf out_;       // out [rows, count] f32 feature-major ([count, rows] with ITEM_MAJOR)
     uint count;        // items
     uint rows;         // outputs, at most MAX_HIDDEN
     uint x_at;         // TEXELS: x's offset in floats in the texel buffer
@@ -100,7 +103,7 @@ void madd(inout float acc[MR], vec4 wk, uint k) {
 void store_row(uint o, float acc[MR], uint i0, uint n) {
     float b = bias.v[o / 4u][o % 4u];
     [[unroll]] for (uint m = 0u; m < MR; m++) {
-        if (i0 + m < n) pc.out_.v[o * n + i0 + m] = acc[m] + b;
+        if (i0 + m < n) pc.out_.v[ITEM_MAJOR == 1u ? (i0 + m) * pc.rows + o : o * n + i0 + m] = acc[m] + b;
     }
 }
 

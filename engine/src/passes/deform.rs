@@ -291,15 +291,20 @@ impl GpuDeformNet {
     /// in, `out` [rows, count] written. With `norm`, x is hidden layer `norm.layer`'s pre-norm
     /// value, taken through its GroupNorm and ReLU first.
     pub(super) fn record_dense(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>) -> Result<()> {
-        self.record_dense_in(rec, which, x, out, count, norm, None)
+        self.record_dense_in(rec, which, x, out, count, norm, None, false)
+    }
+
+    /// `record_dense` writing `out` item-major ([count, rows]).
+    pub(super) fn record_dense_item_major(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32) -> Result<()> {
+        self.record_dense_in(rec, which, x, out, count, None, None, true)
     }
 
     /// `record_dense` in half precision with the weights of `w16` (`dense_w16`), or f32.
     #[allow(clippy::too_many_arguments)]
-    fn record_dense_in(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>, w16: Option<&Buffer>) -> Result<()> {
+    fn record_dense_in(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>, w16: Option<&Buffer>, item_major: bool) -> Result<()> {
         let d = self.dense[which];
         let n = norm.unwrap_or(DenseNorm { layer: 0, dominant: None });
-        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32, bcast: 0 };
+        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32, bcast: 0, item_major: item_major as u32 };
         let push = DeformDensePush {
             x,
             h_pose: self.h_pose.gpu(),
@@ -424,7 +429,7 @@ impl GpuDeformNet {
         for l in 0..self.layers - 1 {
             rec.stage("deform_dense");
             let out = halves[l as usize % 2];
-            self.record_dense_in(rec, l as usize + 1, z, out, n, Some(DenseNorm { layer: l, dominant: (l == 0).then_some(dominant) }), self.dense_w16.as_ref())?;
+            self.record_dense_in(rec, l as usize + 1, z, out, n, Some(DenseNorm { layer: l, dominant: (l == 0).then_some(dominant) }), self.dense_w16.as_ref(), false)?;
             z = F32In::from_address(out.address());
         }
         let nobody = F32Buf::from_address(0);

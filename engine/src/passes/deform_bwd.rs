@@ -263,8 +263,12 @@ impl GpuDeformNet {
                 if i > 0 {
                     self.record_dense(rec, (l + i - 1) as usize, inp(lay.dz(i)), buf(lay.dy()), count, None)?;
                 } else {
-                    // The triplane features' gradient: W0's triplane columns transposed times dz_0.
-                    self.record_dense(rec, 2 * l as usize - 1, inp(lay.dz(0)), buf(lay.dtri()), count, None)?;
+                    // The triplane features' gradient: W0's triplane columns transposed times dz_0;
+                    // for the ordered gather straight into its [N, 3C] array, item-major.
+                    match &grads.ordered {
+                        Some(o) => self.record_dense_item_major(rec, 2 * l as usize - 1, inp(lay.dz(0)), o.dtri_at(first), count)?,
+                        None => self.record_dense(rec, 2 * l as usize - 1, inp(lay.dz(0)), buf(lay.dtri()), count, None)?,
+                    }
                 }
             }
             let tri = DeformBwdTriplanePush {
@@ -279,12 +283,9 @@ impl GpuDeformNet {
                 res: self.res,
                 _pad: 0,
             };
-            match &grads.ordered {
-                Some(o) => o.record_batch(rec, &grads.rows, lay.dtri() as u64 * count as u64 * 4, first, count),
-                None => {
-                    rec.stage("deform_bwd_triplane");
-                    rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
-                }
+            if grads.ordered.is_none() {
+                rec.stage("deform_bwd_triplane");
+                rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
             }
             let p = &grads.params;
             let mut jobs = Vec::new();

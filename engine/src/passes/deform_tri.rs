@@ -6,11 +6,12 @@
 //! its taps start from (`deform_tri_keys`), the keys are sorted stably (entries of a cell in
 //! index order), the cells' ranges found (`tile_ranges`), and each texel sums the entries of
 //! its four cells in that order, every channel (`deform_bwd_triplane_gather`), from the
-//! features' gradients that every batch copied out (`record_batch`).
+//! features' gradients that every batch's dense layer wrote item-major (`dtri_at`), so an
+//! entry's channels lie together.
 use super::sort::RadixSort;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, DeformBwdTriplaneGatherPush, DeformBwdTriplaneGatherSpec, DeformTriKeysPush, TileRangesPush};
+use persona_kernels::{self as k, BufferRef, DeformBwdTriplaneGatherPush, DeformBwdTriplaneGatherSpec, DeformTriKeysPush, TileRangesPush};
 
 /// Most Gaussians the gather takes on a CPU device: a texel's loop steps four entries a round,
 /// and software Vulkan stops an invocation's loops after 65,535 iterations.
@@ -58,11 +59,10 @@ impl TriGather {
         })
     }
 
-    /// Copies one batch's features' gradients (`count` Gaussians from `first`; their [3C, count]
-    /// block starts `at` bytes into `rows`) to where the gather reads them.
-    pub fn record_batch(&self, rec: &mut Recorder, rows: &Buffer, at: u64, first: u32, count: u32) {
-        let floats = 3 * self.channels as u64;
-        rec.copy(rows, at, &self.dtri, first as u64 * floats * 4, floats * count as u64 * 4);
+    /// Where a batch from Gaussian `first` writes its features' gradients ([count, 3C],
+    /// item-major, in the [N, 3C] array the gather reads).
+    pub fn dtri_at(&self, first: u32) -> persona_kernels::F32Buf {
+        persona_kernels::F32Buf::from_address(self.dtri.address() + first as u64 * 3 * self.channels as u64 * 4)
     }
 
     /// After every batch: the keys, their sort, the cells' ranges and the gradient itself into
@@ -101,7 +101,7 @@ impl TriGather {
             _pad: 0,
         };
         let spec = DeformBwdTriplaneGatherSpec { channels: c };
-        let texels = [Texels::u32s(&sorted.vals), Texels::floats(&self.frs), Texels::floats(&self.dtri)];
+        let texels = [Texels::u32s(&sorted.vals), Texels::floats(&self.frs), Texels::floats(&self.dtri), Texels::vec4s(&self.dtri)];
         rec.dispatch_lane_texels_spec(&k::DEFORM_BWD_TRIPLANE_GATHER_TEXELS, &gather, &spec, &texels, 3 * (r * r) as u64)
     }
 }
