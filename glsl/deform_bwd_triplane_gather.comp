@@ -26,8 +26,6 @@ layout(push_constant, scalar) uniform Push {
     F32Buf d_triplane;  // out [3, R, R, C] f32 texel-major
     uint n;
     uint res;
-    uint batch_shift;   // unused (the gradients were feature-major per batch)
-    uint _pad;
 } pc;
 
 #ifdef TEXELS

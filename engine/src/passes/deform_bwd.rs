@@ -271,19 +271,19 @@ impl GpuDeformNet {
                     }
                 }
             }
-            let tri = DeformBwdTriplanePush {
-                points: points.gpu(),
-                dominant: dominant.gpu(),
-                rows: grads.rows.gpu(),
-                d_triplane: grads.triplane.gpu(),
-                first,
-                count,
-                dtri_at: lay.dtri(),
-                channels: c,
-                res: self.res,
-                _pad: 0,
-            };
             if grads.ordered.is_none() {
+                let tri = DeformBwdTriplanePush {
+                    points: points.gpu(),
+                    dominant: dominant.gpu(),
+                    rows: grads.rows.gpu(),
+                    d_triplane: grads.triplane.gpu(),
+                    first,
+                    count,
+                    dtri_at: lay.dtri(),
+                    channels: c,
+                    res: self.res,
+                    _pad: 0,
+                };
                 rec.stage("deform_bwd_triplane");
                 rec.dispatch_kernel(triplane_kernel, &tri, &NoSpec, count as u64 * 3)?;
             }
@@ -351,7 +351,7 @@ impl GpuDeformNet {
             first += count;
         }
         if let Some(o) = &grads.ordered {
-            o.record_gather(rec, points, dominant, &grads.triplane, BWD_BATCH)?;
+            o.record_gather(rec, points, dominant, &grads.triplane)?;
         }
         rec.stage("deform_bwd_pose");
         let pose = DeformBwdPosePush {

@@ -31,7 +31,8 @@ pub struct TriGather {
     count: Buffer,
     sort: RadixSort,
     ranges: Buffer,
-    /// [N, 3C] f32: each batch's [3C, count] block of the features' gradients.
+    /// [N, 3C] f32 the features' gradients, item-major (each batch's dense layer writes its
+    /// Gaussians' rows, `dtri_at`).
     dtri: Buffer,
 }
 
@@ -67,7 +68,7 @@ impl TriGather {
 
     /// After every batch: the keys, their sort, the cells' ranges and the gradient itself into
     /// `d_triplane` ([3, R, R, C], every texel written).
-    pub fn record_gather(&self, rec: &mut Recorder, points: &Buffer, dominant: &Buffer, d_triplane: &Buffer, batch: u32) -> Result<()> {
+    pub fn record_gather(&self, rec: &mut Recorder, points: &Buffer, dominant: &Buffer, d_triplane: &Buffer) -> Result<()> {
         let (n, r, c, cells) = (self.n, self.res, self.channels, self.cells);
         rec.stage("deform_bwd_triplane");
         let keys = DeformTriKeysPush {
@@ -88,7 +89,6 @@ impl TriGather {
         rec.fill(&self.ranges, 0);
         let ranges = TileRangesPush { isect_tiles: sorted.keys.gpu(), state: sorted.state.gpu(), tile_ranges: self.ranges.gpu() };
         rec.dispatch_indirect(&ranges, &sorted.state, 8)?;
-        debug_assert!(batch.is_power_of_two());
         let gather = DeformBwdTriplaneGatherPush {
             ranges: self.ranges.gpu(),
             vals: sorted.vals.gpu(),
@@ -97,8 +97,6 @@ impl TriGather {
             d_triplane: d_triplane.gpu(),
             n,
             res: r,
-            batch_shift: batch.trailing_zeros(),
-            _pad: 0,
         };
         let spec = DeformBwdTriplaneGatherSpec { channels: c };
         let texels = [Texels::u32s(&sorted.vals), Texels::floats(&self.frs), Texels::floats(&self.dtri), Texels::vec4s(&self.dtri)];
