@@ -3,6 +3,7 @@
 //! face keep the model's own). The build and `Avatar::reskin` share one rule, so an avatar
 //! whose mean offsets are zero keeps its built weights bit for bit.
 use super::knn::Grid;
+use crate::body::kinematics::blend;
 use super::skin_field::SkinField;
 use super::{body_ancestor, Avatar, INFLUENCES};
 use crate::body::procedural::PART_BODY;
@@ -89,17 +90,7 @@ impl Avatar {
             .template
             .chunks(3)
             .enumerate()
-            .flat_map(|(v, x)| {
-                let x = DVec3::new(x[0], x[1], x[2]);
-                let mut p = DVec3::ZERO;
-                for (j, t) in self.canonical.iter().enumerate() {
-                    let w = src.weights[v * NUM_JOINTS + j];
-                    if w != 0.0 {
-                        p += t.apply(x) * w;
-                    }
-                }
-                [p.x, p.y, p.z]
-            })
+            .flat_map(|(v, x)| blend(&self.canonical, &src.weights[v * NUM_JOINTS..(v + 1) * NUM_JOINTS], DVec3::new(x[0], x[1], x[2])).to_array())
             .collect();
         SkinField::build(&star, &src.weights, res as usize).map(Some)
     }

@@ -61,6 +61,18 @@ pub fn forward_kinematics(rots: &[DMat3], rest: &[[f64; 3]], parents: &[i32]) ->
     g
 }
 
+/// Linear blend skinning of one point by dense weights `w` [joints] (joints of weight 0 left
+/// out), summed in joint order.
+pub fn blend(transforms: &[Rigid], w: &[f64], x: DVec3) -> DVec3 {
+    let mut p = DVec3::ZERO;
+    for (t, &wj) in transforms.iter().zip(w) {
+        if wj != 0.0 {
+            p += t.apply(x) * wj;
+        }
+    }
+    p
+}
+
 /// Skinning transforms: joint world transform times the inverse rest placement, so that a
 /// rest-pose point moves rigidly with the joint.
 pub fn skinning_transforms(world: &[Rigid], rest: &[[f64; 3]]) -> Vec<Rigid> {

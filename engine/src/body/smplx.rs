@@ -1,7 +1,7 @@
 //! SMPL-X model files (`.npz`: `v_template`, `f`, `weights`, `J_regressor`, `kintree_table`,
 //! `shapedirs`, `posedirs`, `hands_mean{l,r}`, ...), every key's shape checked, and the body
 //! forward of the official `smplx` package's `lbs()`, in f64.
-use super::kinematics::{forward_kinematics, joint_rotations, skinning_transforms, Rigid};
+use super::kinematics::{blend, forward_kinematics, joint_rotations, skinning_transforms, Rigid};
 use crate::math::DVec3;
 use super::NUM_JOINTS;
 use crate::io::npz::{Dim, Npz};
@@ -213,16 +213,7 @@ impl BodyModel {
         let mut vertices = vec![0.0; 3 * v];
         for i in 0..v {
             let w = &self.weights[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
-            let x = DVec3::new(posed[3 * i], posed[3 * i + 1], posed[3 * i + 2]);
-            let mut out = [0.0; 3];
-            for (j, wj) in w.iter().enumerate() {
-                if *wj != 0.0 {
-                    let y = transforms[j].apply(x);
-                    for k in 0..3 {
-                        out[k] += wj * y[k];
-                    }
-                }
-            }
+            let out = blend(&transforms, w, DVec3::new(posed[3 * i], posed[3 * i + 1], posed[3 * i + 2]));
             for k in 0..3 {
                 vertices[3 * i + k] = out[k] + p.transl[k];
             }
