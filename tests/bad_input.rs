@@ -211,6 +211,7 @@ fn a_training_config_in_toml_or_json_sets_settings_and_bad_ones_are_named() {
         ("date.toml", "seed = 1979-05-27\n", "seed", "non-negative integer"),
         ("table.toml", "[deform]\nsteps = 4\n", "deform", "true or false"),
         ("nan.toml", "lr_pose = nan\n", "lr_pose", "finite number"),
+        ("grid.toml", "skin_field_res = 1\n", "skin_field_res", "2 to 256"),
     ];
     for (name, text, key, words) in cases {
         let p = write(name, text);

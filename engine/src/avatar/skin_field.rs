@@ -19,6 +19,8 @@ use crate::body::NUM_JOINTS;
 
 /// The release's grid: 128 points per axis.
 pub const FIELD_RES: u32 = 128;
+/// Most grid points per axis (256^3 voxels of 16 slots: 1.3 GB).
+pub const MAX_FIELD_RES: u32 = 256;
 /// Joints kept per voxel.
 pub const SLOTS: usize = 16;
 /// Voxels nearer a template vertex than this take its weights (m).
@@ -62,8 +64,8 @@ pub struct SkinField {
 impl SkinField {
     /// The field of a template: `vertices` [V,3] in the star pose, `weights` [V, NUM_JOINTS].
     pub fn build(vertices: &[f64], weights: &[f64], res: usize) -> crate::Result<SkinField> {
-        if !(2..=256).contains(&res) {
-            return Err(crate::Error::Invalid(format!("a skinning field of {res} points per axis; expected 2 to 256")));
+        if !(2..=MAX_FIELD_RES as usize).contains(&res) {
+            return Err(crate::Error::Invalid(format!("a skinning field of {res} points per axis; expected 2 to {MAX_FIELD_RES}")));
         }
         let nv = vertices.len() / 3;
         if nv == 0 || weights.len() != nv * NUM_JOINTS {

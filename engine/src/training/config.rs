@@ -144,6 +144,11 @@ impl TrainConfig {
                 return Err(Error::input(&file, k, format!("unknown setting ({})", SETTINGS.join(", "))));
             }
         }
+        // The one setting with a range beyond its type's (the field's grid, `SkinField::build`).
+        let max = crate::avatar::skin_field::MAX_FIELD_RES;
+        if obj.contains_key("skin_field_res") && !(2..=max).contains(&self.skin_field_res) {
+            return Err(Error::input(&file, "skin_field_res", format!("expected 2 to {max} grid points per axis, found {}", self.skin_field_res)));
+        }
         Ok(())
     }
 }
