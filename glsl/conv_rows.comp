@@ -14,7 +14,9 @@
 //! input values serves KS x NP x MR multiply-adds from registers; where widths and channel
 //! counts are even, two floats come in one 64-bit load. The `_texels` variants read the input
 //! as texels and, with WVEC4, the weights as vec4 texels instead of the broadcasts (on lavapipe
-//! 22.3 a broadcast is a loop over the lanes: LPIPS twice as fast). A GPU keeps the shared-memory tile
+//! 22.3 a broadcast is a loop over the lanes: LPIPS twice as fast); with IVEC4 (widths that are
+//! multiples of 4) the input comes four columns a texel, six fetches a row of 18 values instead
+//! of 18, since a vec4 fetch costs about what a float's does there. A GPU keeps the shared-memory tile
 //! (`conv_fwd`, `conv_bwd`): 512 accumulators per invocation would spill there.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_ballot : require
@@ -29,6 +31,7 @@ layout(constant_id = 1) const uint SG = 8u;   // subgroup size
 layout(constant_id = 2) const uint PAIRS = 0u; // 1: the width is even; inputs are loaded two at a time
 layout(constant_id = 3) const uint WPAIRS = 0u; // 1: cout is a multiple of MR; weights are loaded two at a time
 layout(constant_id = 4) const uint WVEC4 = 0u;  // TEXELS: 1: the weights come as vec4 texels (w_t; cout a multiple of 4)
+layout(constant_id = 5) const uint IVEC4 = 0u;  // TEXELS: 1: input_t is a vec4 view (width and in_at multiples of 4)
 
 const uint NP = 16u;                          // output pixels of a row per invocation
 #ifdef CONV_NARROW
@@ -42,6 +45,12 @@ const uint PAD = (KS - 1u) / 2u;              // "same" padding
 const uint NV = NP + KS - 1u;                 // input values per (ci, ky)
 const uint ODD = PAD % 2u;                    // the first value's place in its pair
 const uint NPAIR = (ODD + NV + 1u) / 2u;
+
+// With IVEC4, the columns come in blocks of four from the block holding x0 - PAD: LB blocks
+// before x0's, NB in all, v[0] at value SKIP of the first.
+const uint LB = (PAD + 3u) / 4u;
+const uint NB = LB + (NP - 1u + PAD) / 4u + 1u;
+const uint SKIP = 4u * LB - PAD;
 
 const uint MQ = MR / 4u;
 const uint ITEMS_PER_GROUP = 64u;             // row segments of NP pixels per workgroup
@@ -62,7 +71,7 @@ layout(push_constant, scalar) uniform Push {
     uint bias_relu;    // 1: out = max(0, acc + bias)
     uint accumulate;   // 1: acc plus the value already in out
     uint mask;         // 1: zero where act <= 0
-    uint in_at;        // TEXELS: input_'s offset in floats in the texel buffer
+    uint in_at;        // TEXELS: input_'s offset in the texel buffer, in floats (in vec4s with IVEC4)
     uint w_at;         // TEXELS with WVEC4: weight's offset in vec4s in w_t
 } pc;
 
@@ -125,6 +134,15 @@ void main() {
         inside[p] = (ix >= 0 && ix < int(pc.width)) ? 1.0 : 0.0;
         cols[p] = uint(clamp(ix, 0, int(pc.width) - 1));
     }
+    // The blocks of four columns (IVEC4), clamped and weighted the same way (a block is all
+    // inside or all outside: the width is a multiple of 4).
+    uint bcols[NB];
+    float binside[NB];
+    [[unroll]] for (uint q = 0u; q < NB; q++) {
+        int bx = int(x0 / 4u) - int(LB) + int(q);
+        binside[q] = (bx >= 0 && bx < int(pc.width / 4u)) ? 1.0 : 0.0;
+        bcols[q] = uint(clamp(bx, 0, int(pc.width / 4u) - 1));
+    }
     // Two floats per 64-bit load (`PairsIn`) halve the input's loads.
     PairsIn pairs = PairsIn(uint64_t(pc.input_));
     PairsIn wpairs = PairsIn(uint64_t(pc.weight));
@@ -134,6 +152,17 @@ void main() {
             float row_in = (iy >= 0 && iy < int(pc.height)) ? 1.0 : 0.0;
             uint row = in_base + ci * plane + uint(clamp(iy, 0, int(pc.height) - 1)) * pc.width;
             float v[NV];
+#ifdef TEXELS
+            if (IVEC4 == 1u) {
+                // A texel fetch of a vec4 costs about what one of a float does on lavapipe.
+                [[unroll]] for (uint q = 0u; q < NB; q++) {
+                    vec4 t = texelFetch(input_t, int(pc.in_at + row / 4u + bcols[q])) * (binside[q] * row_in);
+                    [[unroll]] for (uint c = 0u; c < 4u; c++) {
+                        if (4u * q + c >= SKIP && 4u * q + c - SKIP < NV) v[4u * q + c - SKIP] = t[c];
+                    }
+                }
+            } else
+#endif
             if (PAIRS == 1u) {
                 [[unroll]] for (uint p = 0u; p < NPAIR; p++) {
                     uvec2 u = input_pair(pairs, row + cols[p]);
@@ -164,7 +193,8 @@ void main() {
                     [[unroll]] for (uint kx = 0u; kx < KS; kx++) {
                         uint wx = pc.flip != 0u ? KS - 1u - kx : kx;
                         uint co = min(m0 + 4u * q, pc.cout - 4u);
-                        w[kx] = texelFetch(w_t, int(pc.w_at + (((ci * KS + wy) * KS + wx) * pc.cout + co) / 4u));
+                        uint at = (((ci * KS + wy) * KS + wx) * pc.cout + co) / 4u;
+                        w[kx] = texelFetch(w_t, int(pc.w_at + at));
                     }
                     [[unroll]] for (uint p = 0u; p < NP; p++) {
                         vec4 a = acc[p * MQ + q];

@@ -68,13 +68,14 @@ fn random_pair(rng: &mut Rng, h: u32, w: u32) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// Both convolution paths (the shared-memory tile, a GPU's, and `conv_rows`, a CPU device's):
-/// widths that leave partial row segments and tiles, layers narrower than a workgroup's lanes.
+/// widths that leave partial row segments and tiles, layers narrower than a workgroup's lanes,
+/// widths that are multiples of 4 (`conv_rows` reads blocks of four columns) and others.
 #[test]
 fn gpu_matches_the_cpu_twin_at_sizes_off_the_tile_grid() {
     // The twin's cases first (f64 convolutions, the test's longest part): other tests use
     // Vulkan meanwhile, which they do in turns (`vulkan_turn`).
     let mut rng = Rng::new(11);
-    let cases: Vec<_> = [(LpipsNet::Vgg, 37, 53), (LpipsNet::Alex, 47, 63), (LpipsNet::Vgg, 16, 16), (LpipsNet::Vgg, 21, 70)]
+    let cases: Vec<_> = [(LpipsNet::Vgg, 37, 53), (LpipsNet::Alex, 47, 63), (LpipsNet::Vgg, 16, 36), (LpipsNet::Vgg, 21, 70)]
         .into_iter()
         .map(|(net, h, w)| {
             let wt = LpipsWeights::random(net, 5);

@@ -176,7 +176,7 @@ impl Lpips {
         // workgroup's channels pass cout (channel counts in whole workgroups: MR is even).
         let pairs = (push.width % 2 == 0) as u32;
         let wpairs = (push.cout % kernel.items_per_group[1] == 0) as u32;
-        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs, wvec4: 0 };
+        let spec = ConvRowsSpec { ks: ksize, sg: self.dev.info().subgroup_size, pairs, wpairs, wvec4: 0, ivec4: 0 };
         // The input as texels where its buffer fits the device's texel limit (a gather per
         // eight lanes on lavapipe instead of a loop over them), and the weights as vec4 texels
         // where a tap's four channels are one (cout a multiple of 4, the array on a vec4).
@@ -188,9 +188,14 @@ impl Lpips {
             // Where broadcasts are loops over the lanes (Mesa 22.3: LPIPS twice as fast);
             // Mesa 25's broadcasts beat the vec4 fetches (4.9 against 7.5 s for `bench lpips`).
             let wvec4 = (self.dev.info().lane_loops && push.cout % 4 == 0 && w_off % 16 == 0) as u32;
-            let push = ConvRowsPush { in_at: ((push.input_.address() - buf.address()) / 4) as u32, w_at: (w_off / 16) as u32, ..push };
-            let spec = ConvRowsSpec { wvec4, ..spec };
-            return rec.dispatch_texels(texels, &push, &spec, &[Texels::floats(&buf), Texels::vec4s(&wbuf)], (segs, push.cout));
+            // The input as vec4 texels where rows start on a vec4 (a fetch of four floats
+            // costs about what one of a float does on lavapipe).
+            let in_off = push.input_.address() - buf.address();
+            let ivec4 = (push.width % 4 == 0 && in_off % 16 == 0) as u32;
+            let (in_at, in_texels) = if ivec4 == 1 { (in_off / 16, Texels::vec4s(&buf)) } else { (in_off / 4, Texels::floats(&buf)) };
+            let push = ConvRowsPush { in_at: in_at as u32, w_at: (w_off / 16) as u32, ..push };
+            let spec = ConvRowsSpec { wvec4, ivec4, ..spec };
+            return rec.dispatch_texels(texels, &push, &spec, &[in_texels, Texels::vec4s(&wbuf)], (segs, push.cout));
         }
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
     }
