@@ -39,6 +39,9 @@ layout(constant_id = 5) const uint BCAST = 0u;
 // 1: out is item-major ([count, rows]: the triplane features' gradient for the deterministic
 // gather, which reads an item's features together); 0: feature-major.
 layout(constant_id = 6) const uint ITEM_MAJOR = 0u;
+// TEXELS: 1: x_t is a vec4 view (count, x_at and MR multiples of 4): four items' feature in one
+// fetch, which costs about what a float's does on lavapipe.
+layout(constant_id = 7) const uint XVEC4 = 0u;
 const uint K4 = (K + 3u) / 4u;
 const uint PER = K4 / 4u;                           // vec4s per GroupNorm group (4 groups)
 
@@ -61,7 +64,7 @@ layout(push_constant, scalar) uniform Push {
     F32Buf out_;       // out [rows, count] f32 feature-major ([count, rows] with ITEM_MAJOR)
     uint count;        // items
     uint rows;         // outputs, at most MAX_HIDDEN
-    uint x_at;         // TEXELS: x's offset in floats in the texel buffer
+    uint x_at;         // TEXELS: x's offset in the texel buffer, in floats (vec4s with XVEC4)
     uint w_at;         // TEXELS: the layer's W in w_t, in vec4s
 } pc;
 
@@ -113,6 +116,21 @@ void main() {
     // With BCAST every lane of a subgroup takes part in the broadcasts: lanes past the end
     // compute on the last item and store nothing.
     if (i0 >= n && BCAST == 0u) return;
+#ifdef TEXELS
+    if (XVEC4 == 1u) {
+        // Blocks of four items (a block is all inside or all past the end: n is a multiple
+        // of 4), transposed into each item's vec4s of four features.
+        uint nb = n / 4u;
+        [[unroll]] for (uint mb = 0u; mb < MR / 4u; mb++) {
+            uint ib = min(i0 / 4u + mb, nb - 1u);
+            [[unroll]] for (uint k = 0u; k < K4; k++) {
+                vec4 t[4];
+                [[unroll]] for (uint j = 0u; j < 4u; j++) t[j] = 4u * k + j < K ? texelFetch(x_t, int(pc.x_at + (4u * k + j) * nb + ib)) : vec4(0.0);
+                [[unroll]] for (uint j = 0u; j < 4u; j++) x[4u * mb + j][k] = vec4(t[0][j], t[1][j], t[2][j], t[3][j]);
+            }
+        }
+    } else
+#endif
     [[unroll]] for (uint m = 0u; m < MR; m++) {
         uint i = min(i0 + m, n - 1u);
         [[unroll]] for (uint k = 0u; k < K4; k++) {

@@ -304,7 +304,7 @@ impl GpuDeformNet {
     fn record_dense_in(&self, rec: &mut Recorder, which: usize, x: F32In, out: F32Buf, count: u32, norm: Option<DenseNorm>, w16: Option<&Buffer>, item_major: bool) -> Result<()> {
         let d = self.dense[which];
         let n = norm.unwrap_or(DenseNorm { layer: 0, dominant: None });
-        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32, bcast: 0, item_major: item_major as u32 };
+        let spec = DeformDenseSpec { k: d.k, mr: self.items, norm: norm.is_some() as u32, layer: n.layer, first: n.dominant.is_some() as u32, bcast: 0, item_major: item_major as u32, xvec4: 0 };
         let push = DeformDensePush {
             x,
             h_pose: self.h_pose.gpu(),
@@ -327,9 +327,14 @@ impl GpuDeformNet {
         }
         if let Some(buf) = self.texels_at(rec, x.address()) {
             debug_assert_eq!(at % 16, 0, "a layer starts on a vec4");
-            let push = DeformDensePush { x_at: ((x.address() - buf.address()) / 4) as u32, w_at: (at / 16) as u32, ..push };
-            let spec = DeformDenseSpec { bcast: rec.broadcast_lanes(), ..spec };
-            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[Texels::floats(&buf), Texels::vec4s(&self.dense_w), Texels::vec4s(&self.h_pose)], items);
+            // Four items' feature a vec4 texel where items come in fours (one fetch costs
+            // about what a float's does on lavapipe).
+            let x_off = x.address() - buf.address();
+            let xvec4 = count % 4 == 0 && x_off % 16 == 0 && self.items % 4 == 0;
+            let (x_at, x_texels) = if xvec4 { (x_off / 16, Texels::vec4s(&buf)) } else { (x_off / 4, Texels::floats(&buf)) };
+            let push = DeformDensePush { x_at: x_at as u32, w_at: (at / 16) as u32, ..push };
+            let spec = DeformDenseSpec { bcast: rec.broadcast_lanes(), xvec4: xvec4 as u32, ..spec };
+            return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[x_texels, Texels::vec4s(&self.dense_w), Texels::vec4s(&self.h_pose)], items);
         }
         rec.dispatch_uniform(&push, &spec, &uniforms, items)
     }
