@@ -17,7 +17,8 @@
 //! per lane above do not: 128 KiB per eight lanes). The eight lanes of a
 //! workgroup take the Gaussians of eight chunks in turn, so one gather reads one cache line.
 //! Four of its Gaussians a step, so that each accumulator is loaded and stored once per four
-//! multiply-adds (llvmpipe spills the 512 of them to the stack).
+//! multiply-adds (llvmpipe spills the 512 of them to the stack); with VEC4 (a count that is a
+//! multiple of 4) the four are consecutive and each row's come in one vec4 texel.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -31,6 +32,9 @@ layout(constant_id = 0) const uint MODE = 0u;
 layout(constant_id = 1) const uint MR = 16u;        // rows of A per invocation, 1..16 (the one-hot mode's sums hold 16 x 22)
 layout(constant_id = 2) const uint RT = 16u;        // TILES: a tile's rows, 1..16
 layout(constant_id = 3) const uint CT = 32u;        // TILES: a tile's columns, 1..32
+// TILES, texels: 1: rows_t is a vec4 view and each lane takes four consecutive Gaussians a step
+// (the count a multiple of 4): a quarter of the fetches, each costing about what a float's does.
+layout(constant_id = 4) const uint VEC4 = 0u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
@@ -69,11 +73,13 @@ void sums(uint chunk, uint r0, uint b0) {
 // `deform_bwd_reduce_tiles_storage`: where storage loads gather (Mesa 25), a texel fetch is a
 // call of a helper function each: 410-469 -> 303-307 ms for the 152k backward's reductions.
 float load_row(int at) { return pc.rows.v[at]; }
+vec4 load_row4(int at) { return vec4(pc.rows.v[at], pc.rows.v[at + 1], pc.rows.v[at + 2], pc.rows.v[at + 3]); }
 #else
 // The same rows as pc.rows, read as texels: on lavapipe 22.3 a texel fetch of eight lanes is
 // one gather, a storage load a loop over the lanes (one load each).
 layout(set = 0, binding = 0) uniform textureBuffer rows_t;  // [row_len, B] f32
 float load_row(int at) { return texelFetch(rows_t, at).x; }
+vec4 load_row4(int at) { return texelFetch(rows_t, at / 4); }  // VEC4: at a multiple of 4
 #endif
 
 void main() {
@@ -91,7 +97,27 @@ void main() {
     [[unroll]] for (uint r = 0u; r < RT; r++) [[unroll]] for (uint c = 0u; c < CT; c++) acc[r][c] = 0.0;
     // Four Gaussians a step: llvmpipe keeps the RT x CT accumulators on the stack, so each is
     // loaded and stored once for four multiply-adds (a store per multiply-add bounded the loop).
+    if (VEC4 == 1u) {
+        // Lane l takes Gaussians 4l .. 4l + 3, 32 + 4l .. of the group; with the count a
+        // multiple of 4, so is `end`, and a step is all inside or all past it.
+        for (uint b = group * 8u * CHUNK + 4u * lane; b < end; b += 32u) {
+            vec4 av[RT], bv[CT];
+            [[unroll]] for (uint r = 0u; r < RT; r++) av[r] = load_row4(a_at[r] + int(b));
+            [[unroll]] for (uint c = 0u; c < CT; c++) bv[c] = MODE == 0u ? load_row4(b_at[c] + int(b)) : vec4(1.0);
+            [[unroll]] for (uint r = 0u; r < RT; r++) {
+                [[unroll]] for (uint c = 0u; c < CT; c++) {
+                    float a = acc[r][c];
+                    a = fma(av[r].x, bv[c].x, a);
+                    a = fma(av[r].y, bv[c].y, a);
+                    a = fma(av[r].z, bv[c].z, a);
+                    a = fma(av[r].w, bv[c].w, a);
+                    acc[r][c] = a;
+                }
+            }
+        }
+    }
     uint b = group * 8u * CHUNK + lane;
+    if (VEC4 == 1u) b = end;
     for (; b + 24u < end; b += 32u) {
         float av[4][RT], bv[4][CT];
         [[unroll]] for (uint j = 0u; j < 4u; j++) {

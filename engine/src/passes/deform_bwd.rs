@@ -323,12 +323,14 @@ impl GpuDeformNet {
                 // workgroup's lanes sharing B's loads.
                 rec.stage("deform_bwd_reduce");
                 let chunks = if grads.texels && j.b.2 != 2 {
-                    let spec = DeformBwdReduceSpec { mode: j.b.2, mr: 16, rt: j.a.1.min(16), ct: j.b.1.min(32) };
+                    let spec = DeformBwdReduceSpec { mode: j.b.2, mr: 16, rt: j.a.1.min(16), ct: j.b.1.min(32), vec4: 0 };
                     let groups = count.div_ceil(8 * chunk);
                     let tiles = j.a.1.div_ceil(spec.rt) * j.b.1.div_ceil(spec.ct);
                     let items = (groups * tiles * 8) as u64;
                     if rec.lane_texels(&[&grads.rows]) {
-                        rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[Texels::floats(&grads.rows)], items)?;
+                        // Four Gaussians a vec4 texel where the count is a multiple of 4.
+                        let (spec, texels) = if count % 4 == 0 { (DeformBwdReduceSpec { vec4: 1, ..spec }, Texels::vec4s(&grads.rows)) } else { (spec, Texels::floats(&grads.rows)) };
+                        rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[texels], items)?;
                     } else {
                         rec.dispatch_kernel(&k::DEFORM_BWD_REDUCE_TILES_STORAGE, &red, &spec, items)?;
                     }
@@ -338,7 +340,7 @@ impl GpuDeformNet {
                     // multiply-adds; the kernel's most), 2 on a GPU.
                     let mr = (2 * self.items).min(16);
                     let chunks = count.div_ceil(chunk);
-                    rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr, rt: 16, ct: 32 }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
+                    rec.dispatch_spec(&red, &DeformBwdReduceSpec { mode: j.b.2, mr, rt: 16, ct: 32, vec4: 0 }, chunks as u64 * j.a.1.div_ceil(mr).div_ceil(8) as u64 * 8)?;
                     chunks
                 };
                 rec.stage("deform_bwd_sum");
