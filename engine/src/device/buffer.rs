@@ -273,6 +273,17 @@ impl<'a> Texels<'a> {
         Texels { buffer, format: TexelFormat::Vec4 }
     }
 
+    /// `buffer` read from `offset` bytes on: as vec4s where `vec4` holds and the offset is on a
+    /// vec4, else as floats; with the offset in its texels (a kernel's `_at` push constant).
+    /// `floats_per_texel` tells the kernel which.
+    pub fn floats_from(buffer: &'a Buffer, offset: u64, vec4: bool) -> (Self, u32) {
+        if vec4 && offset % 16 == 0 {
+            (Self::vec4s(buffer), (offset / 16) as u32)
+        } else {
+            (Self::floats(buffer), (offset / 4) as u32)
+        }
+    }
+
     /// A [N, channels] feature buffer as the rasterizers read it: vec4s where `channels` is a
     /// multiple of four (a quarter of the fetches), vec3s for three channels where the device
     /// has such texel buffers (one fetch instead of three: a float texel fetch is a gather,

@@ -329,11 +329,9 @@ impl GpuDeformNet {
             debug_assert_eq!(at % 16, 0, "a layer starts on a vec4");
             // Four items' feature a vec4 texel where items come in fours (one fetch costs
             // about what a float's does on lavapipe).
-            let x_off = x.address() - buf.address();
-            let xvec4 = count % 4 == 0 && x_off % 16 == 0 && self.items % 4 == 0;
-            let (x_at, x_texels) = if xvec4 { (x_off / 16, Texels::vec4s(&buf)) } else { (x_off / 4, Texels::floats(&buf)) };
-            let push = DeformDensePush { x_at: x_at as u32, w_at: (at / 16) as u32, ..push };
-            let spec = DeformDenseSpec { bcast: rec.broadcast_lanes(), xvec4: xvec4 as u32, ..spec };
+            let (x_texels, x_at) = Texels::floats_from(&buf, x.address() - buf.address(), count % 4 == 0 && self.items % 4 == 0);
+            let push = DeformDensePush { x_at, w_at: (at / 16) as u32, ..push };
+            let spec = DeformDenseSpec { bcast: rec.broadcast_lanes(), xvec4: (x_texels.floats_per_texel() == 4) as u32, ..spec };
             return rec.dispatch_bound(&persona_kernels::DEFORM_DENSE_TEXELS, &push, &spec, &uniforms, &[x_texels, Texels::vec4s(&self.dense_w), Texels::vec4s(&self.h_pose)], items);
         }
         rec.dispatch_uniform(&push, &spec, &uniforms, items)

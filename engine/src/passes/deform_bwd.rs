@@ -329,7 +329,8 @@ impl GpuDeformNet {
                     let items = (groups * tiles * 8) as u64;
                     if rec.lane_texels(&[&grads.rows]) {
                         // Four Gaussians a vec4 texel where the count is a multiple of 4.
-                        let (spec, texels) = if count % 4 == 0 { (DeformBwdReduceSpec { vec4: 1, ..spec }, Texels::vec4s(&grads.rows)) } else { (spec, Texels::floats(&grads.rows)) };
+                        let (texels, _) = Texels::floats_from(&grads.rows, 0, count % 4 == 0);
+                        let spec = DeformBwdReduceSpec { vec4: (texels.floats_per_texel() == 4) as u32, ..spec };
                         rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[texels], items)?;
                     } else {
                         rec.dispatch_kernel(&k::DEFORM_BWD_REDUCE_TILES_STORAGE, &red, &spec, items)?;

@@ -190,11 +190,9 @@ impl Lpips {
             let wvec4 = (self.dev.info().lane_loops && push.cout % 4 == 0 && w_off % 16 == 0) as u32;
             // The input as vec4 texels where rows start on a vec4 (a fetch of four floats
             // costs about what one of a float does on lavapipe).
-            let in_off = push.input_.address() - buf.address();
-            let ivec4 = (push.width % 4 == 0 && in_off % 16 == 0) as u32;
-            let (in_at, in_texels) = if ivec4 == 1 { (in_off / 16, Texels::vec4s(&buf)) } else { (in_off / 4, Texels::floats(&buf)) };
-            let push = ConvRowsPush { in_at: in_at as u32, w_at: (w_off / 16) as u32, ..push };
-            let spec = ConvRowsSpec { wvec4, ivec4, ..spec };
+            let (in_texels, in_at) = Texels::floats_from(&buf, push.input_.address() - buf.address(), push.width % 4 == 0);
+            let push = ConvRowsPush { in_at, w_at: (w_off / 16) as u32, ..push };
+            let spec = ConvRowsSpec { wvec4, ivec4: (in_texels.floats_per_texel() == 4) as u32, ..spec };
             return rec.dispatch_texels(texels, &push, &spec, &[in_texels, Texels::vec4s(&wbuf)], (segs, push.cout));
         }
         rec.dispatch_kernel(kernel, &push, &spec, (segs, push.cout))
