@@ -97,32 +97,26 @@ void main() {
     [[unroll]] for (uint r = 0u; r < RT; r++) [[unroll]] for (uint c = 0u; c < CT; c++) acc[r][c] = 0.0;
     // Four Gaussians a step: llvmpipe keeps the RT x CT accumulators on the stack, so each is
     // loaded and stored once for four multiply-adds (a store per multiply-add bounded the loop).
-    if (VEC4 == 1u) {
-        // Lane l takes Gaussians 4l .. 4l + 3, 32 + 4l .. of the group; with the count a
-        // multiple of 4, so is `end`, and a step is all inside or all past it.
-        for (uint b = group * 8u * CHUNK + 4u * lane; b < end; b += 32u) {
-            vec4 av[RT], bv[CT];
-            [[unroll]] for (uint r = 0u; r < RT; r++) av[r] = load_row4(a_at[r] + int(b));
-            [[unroll]] for (uint c = 0u; c < CT; c++) bv[c] = MODE == 0u ? load_row4(b_at[c] + int(b)) : vec4(1.0);
-            [[unroll]] for (uint r = 0u; r < RT; r++) {
-                [[unroll]] for (uint c = 0u; c < CT; c++) {
-                    float a = acc[r][c];
-                    a = fma(av[r].x, bv[c].x, a);
-                    a = fma(av[r].y, bv[c].y, a);
-                    a = fma(av[r].z, bv[c].z, a);
-                    a = fma(av[r].w, bv[c].w, a);
-                    acc[r][c] = a;
-                }
-            }
-        }
-    }
-    uint b = group * 8u * CHUNK + lane;
-    if (VEC4 == 1u) b = end;
-    for (; b + 24u < end; b += 32u) {
+    // With VEC4, lane l takes Gaussians 4l .. 4l + 3, 32 + 4l .. of the group instead, one
+    // vec4 a row; with the count a multiple of 4, so is `end`, a step is all inside or all
+    // past it, and the single Gaussians' loop below has nothing left.
+    uint b = group * 8u * CHUNK + (VEC4 == 1u ? 4u * lane : lane);
+    for (; b + (VEC4 == 1u ? 3u : 24u) < end; b += 32u) {
         float av[4][RT], bv[4][CT];
-        [[unroll]] for (uint j = 0u; j < 4u; j++) {
-            [[unroll]] for (uint r = 0u; r < RT; r++) av[j][r] = load_row(a_at[r] + int(b + 8u * j));
-            [[unroll]] for (uint c = 0u; c < CT; c++) bv[j][c] = MODE == 0u ? load_row(b_at[c] + int(b + 8u * j)) : 1.0;
+        if (VEC4 == 1u) {
+            [[unroll]] for (uint r = 0u; r < RT; r++) {
+                vec4 t = load_row4(a_at[r] + int(b));
+                [[unroll]] for (uint j = 0u; j < 4u; j++) av[j][r] = t[j];
+            }
+            [[unroll]] for (uint c = 0u; c < CT; c++) {
+                vec4 t = MODE == 0u ? load_row4(b_at[c] + int(b)) : vec4(1.0);
+                [[unroll]] for (uint j = 0u; j < 4u; j++) bv[j][c] = t[j];
+            }
+        } else {
+            [[unroll]] for (uint j = 0u; j < 4u; j++) {
+                [[unroll]] for (uint r = 0u; r < RT; r++) av[j][r] = load_row(a_at[r] + int(b + 8u * j));
+                [[unroll]] for (uint c = 0u; c < CT; c++) bv[j][c] = MODE == 0u ? load_row(b_at[c] + int(b + 8u * j)) : 1.0;
+            }
         }
         [[unroll]] for (uint r = 0u; r < RT; r++) {
             [[unroll]] for (uint c = 0u; c < CT; c++) {
