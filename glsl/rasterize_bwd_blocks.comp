@@ -73,29 +73,40 @@ layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features, FEAT
 #include "common/splat_pixel_grad.glsl"
 
 // List entry `pos` (Gaussian `g`, splat `a`, `b`, features `feat`) over this invocation's
-// pixels, its sums added by `leader`.
-void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx, uint py0, bool leader) {
+// pixels, its sums added by `leader`. Where `loaded`, `sum0` is the first sum's current value,
+// loaded before the entry's work (add_parts_from).
+void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx, uint py0, bool leader, bool loaded, float sum0) {
     [[unroll]] for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
     [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, vec2(cx, float(py0 + k) + 0.5), pos, a, b, feat);
-    add_parts(g, leader);
+    add_parts_from(g, leader, loaded, sum0);
 }
 
-// List entry `pos` (Gaussian `g`), its splat and features fetched.
+// List entry `pos` (Gaussian `g`), its splat and features fetched, and the first sum's current
+// value loaded first (see fetch_entry), the miss then overlapping the fetches and the pixels'
+// work (within the noise on Mesa 22.3.6, 0.95-1.0 of this kernel's time).
 void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
+    float sum0 = pc.v_splat.v[g * GRAD];
     float feat[CHANNELS];
     fetch_features(g, feat);
-    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader);
+    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader, true, sum0);
 }
 
 // This lane's entry of the walk's round that ends before `j1` (back to front, one entry a
 // lane; lanes past the round's `min(step, j1 - start)` entries take its last): its Gaussian and
-// splat.
-void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec4 b) {
+// splat, and with BROADCAST the current value of its first gradient sum. The splat gradients
+// are a random access over N x GRAD floats, and the first atomic of an entry stalled on its
+// cache miss (13-16% of this kernel's samples on both Mesa versions); loaded a round ahead,
+// one gather for the subgroup, the misses overlap each other and this round's work (this
+// kernel 0.85-0.90 of its time on Mesa 25.0.7). The value is handed to add_parts_from, which
+// only keeps the load alive with it; the load races with other subgroups' atomics, and
+// whatever it reads changes no sum.
+void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec4 b, out float sum0) {
     uint j = j1 - 1u - min(gl_SubgroupInvocationID, min(step, j1 - start) - 1u);
     g = texelFetch(isect_t, int(j)).x;
     a = texelFetch(splat_t, int(2u * g));
     b = texelFetch(splat_t, int(2u * g + 1u));
+    sum0 = BROADCAST ? pc.v_splat.v[g * GRAD] : 0.0;
 }
 
 void main() {
@@ -133,12 +144,14 @@ void main() {
         // 2% faster on Mesa 25.0.7; within the noise on 22.3.6).
         uint g_next = 0u;
         vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
-        if (stop > start) fetch_entry(stop, start, step, g_next, al_next, bl_next);
+        float sum_next = 0.0;
+        if (stop > start) fetch_entry(stop, start, step, g_next, al_next, bl_next, sum_next);
         for (uint j1 = stop; j1 > start; ) {
             uint n = min(step, j1 - start);
             uint gl = g_next;
             vec4 al = al_next, bl = bl_next;
-            if (j1 - n > start) fetch_entry(j1 - n, start, step, g_next, al_next, bl_next);
+            float suml = sum_next;
+            if (j1 - n > start) fetch_entry(j1 - n, start, step, g_next, al_next, bl_next, sum_next);
             bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
             uint m = subgroupBallot(hit).x;
             if (BROADCAST) {
@@ -149,7 +162,7 @@ void main() {
                     m &= m - 1u;
                     float feat[CHANNELS];
                     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = subgroupBroadcast(featl[c], from);
-                    entry_grad(j1 - 1u - from - start, subgroupBroadcast(gl, from), subgroupBroadcast(al, from), subgroupBroadcast(bl, from), feat, cx, py0, leader);
+                    entry_grad(j1 - 1u - from - start, subgroupBroadcast(gl, from), subgroupBroadcast(al, from), subgroupBroadcast(bl, from), feat, cx, py0, leader, true, subgroupBroadcast(suml, from));
                 }
             } else {
                 while (m != 0u) {
