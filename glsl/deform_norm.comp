@@ -1,5 +1,5 @@
 #version 460
-//! deform_norm: one invocation takes MR adjacent Gaussians (1, or 2 with PAIRS) through one
+//! deform_norm: one invocation takes MR adjacent Gaussians (1, 2 with PAIRS, 4 with QUADS) through one
 //! hidden layer's GroupNorm (4 groups, affine, eps 1e-5) and ReLU: y = max(0, xhat gamma + beta)
 //! from the layer's pre-norm values z (`deform_dense`'s output; with FIRST, z plus the first
 //! layer's pose half of the Gaussian's dominant joint). With SAVE it also keeps what the backward
@@ -25,7 +25,8 @@ layout(constant_id = 3) const uint FIRST = 0u;      // 1: add h_pose[dominant]
 layout(constant_id = 4) const uint SAVE = 0u;       // 1: write the groups' sigma and mean too
 layout(constant_id = 5) const uint HEAD = 0u;       // 1: write the offsets instead of y
 layout(constant_id = 6) const uint PAIRS = 0u;      // 1: two Gaussians per invocation (count even)
-const uint MR = PAIRS + 1u;
+layout(constant_id = 7) const uint QUADS = 0u;      // 1: four (count a multiple of 4; common/deform_rows.glsl)
+const uint MR = QUADS == 1u ? 4u : PAIRS + 1u;
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;                           // vec4s per group
 
@@ -46,32 +47,7 @@ layout(push_constant, scalar) uniform Push {
 
 float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 
-// Feature f of the invocation's items (item m in component m) of the f32 array at address a.
-#ifdef TEXELS
-// The arrays this kernel reads are inside one buffer, bound as texels (the `_texels` variant, a
-// CPU device's layout): on lavapipe 22.3 a texel fetch of eight lanes is one gather, a storage
-// load a loop over the lanes.
-layout(set = 0, binding = 1) uniform textureBuffer rows_t;
-// The first layer's pose half as vec4 texels too (FIRST: a storage load per lane and float
-// cost 15 ms of each of deform_norm and deform_norm_bwd in the 152k backward on 22.3.6).
-layout(set = 0, binding = 2) uniform textureBuffer h_pose_t;   // [22, H / 4] vec4
-vec4 h_pose4(uint a) { return texelFetch(h_pose_t, int(a / 4u)); }
-vec2 load_f(uint64_t a, uint f, uint b) {
-    int at = int(uint(a - pc.texels) / 4u + f * pc.count + b);
-    return vec2(texelFetch(rows_t, at).x, PAIRS == 1u ? texelFetch(rows_t, at + 1).x : 0.0);
-}
-#else
-vec4 h_pose4(uint a) { return vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]); }
-vec2 load_f(uint64_t a, uint f, uint b) {
-    uint at = f * pc.count + b;
-    return PAIRS == 1u ? load_pair(a, at) : vec2(F32In(a).v[at], 0.0);
-}
-#endif
-void store_f(uint64_t a, uint f, uint b, vec2 v) {
-    uint at = f * pc.count + b;
-    if (PAIRS == 1u) store_pair(a, at, v);
-    else F32Buf(a).v[at] = v.x;
-}
+#include "common/deform_rows.glsl"
 
 void main() {
     uint b = (flat_workgroup() * 64u + gl_LocalInvocationID.x) * MR;
@@ -80,7 +56,7 @@ void main() {
     [[unroll]] for (uint m = 0u; m < MR; m++) dom[m] = pc.dominant.v[pc.first + b + m];
     vec4 x[MR][H4];
     [[unroll]] for (uint k = 0u; k < H4; k++) {
-        vec2 v[4];
+        vec4 v[4];
         [[unroll]] for (uint j = 0u; j < 4u; j++) v[j] = load_f(uint64_t(pc.z), 4u * k + j, b);
         [[unroll]] for (uint m = 0u; m < MR; m++) {
             x[m][k] = vec4(v[0][m], v[1][m], v[2][m], v[3][m]);
@@ -102,8 +78,8 @@ void main() {
             sig[m] = sqrt(sum4(q) / float(4u * PER) + 1e-5);
         }
         if (SAVE == 1u) {
-            store_f(uint64_t(pc.stats), g, b, vec2(sig[0], sig[MR - 1u]));
-            store_f(uint64_t(pc.stats), 4u + g, b, vec2(mean[0], mean[MR - 1u]));
+            store_f(uint64_t(pc.stats), g, b, items4(sig));
+            store_f(uint64_t(pc.stats), 4u + g, b, items4(mean));
         }
         [[unroll]] for (uint k = 0u; k < PER; k++) {
             uint o = g * PER + k;
@@ -113,7 +89,11 @@ void main() {
                 x[m][o] = max(vec4(0.0), xh[m] * misc.v[gb + o] + misc.v[gb + H4 + o]);
             }
             if (HEAD == 0u) {
-                [[unroll]] for (uint j = 0u; j < 4u; j++) store_f(uint64_t(pc.y), 4u * o + j, b, vec2(x[0][o][j], x[MR - 1u][o][j]));
+                [[unroll]] for (uint j = 0u; j < 4u; j++) {
+                    float f[MR];
+                    [[unroll]] for (uint m = 0u; m < MR; m++) f[m] = x[m][o][j];
+                    store_f(uint64_t(pc.y), 4u * o + j, b, items4(f));
+                }
             }
         }
     }

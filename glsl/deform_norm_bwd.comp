@@ -1,5 +1,5 @@
 #version 460
-//! deform_norm_bwd: one invocation takes MR adjacent Gaussians of a batch (1, or 2 with PAIRS)
+//! deform_norm_bwd: one invocation takes MR adjacent Gaussians of a batch (1, 2 with PAIRS, 4 with QUADS)
 //! back through one hidden layer's ReLU and GroupNorm: xhat and y's sign again from the pre-norm
 //! values z (with FIRST, plus the pose half of the dominant joint) and the groups' sigma and mean
 //! that `deform_norm` with SAVE kept, by the forward's own expressions, so the ReLU's mask is
@@ -8,7 +8,8 @@
 //! that cotangent for the output layer's weight gradient) it writes d = dy [y > 0] (beta's
 //! gradient rows), d xhat (gamma's) and the pre-norm gradient dz over z, for `deform_dense`
 //! (W^T dz) and the weight reductions. With PAIRS (an even count) a feature of the two
-//! Gaussians is one 64-bit load or store, as in `deform_norm`. With ROUNDS (a CPU device's
+//! Gaussians is one 64-bit load or store, as in `deform_norm`; with QUADS (a count that is a
+//! multiple of 4) four Gaussians', one vec4 texel fetch in the `_texels` variant. With ROUNDS (a CPU device's
 //! layout) an invocation takes ROUNDS rounds of MR Gaussians and, instead of storing d and
 //! d xhat, sums them and dz over its rounds into its slot of `sums_gb` and `sums_bias`, which
 //! `deform_bwd_sum` adds in slot order: gamma's, beta's and the bias's gradients without the
@@ -30,7 +31,10 @@ layout(constant_id = 5) const uint FIRST = 0u;      // 1: z plus h_pose[dominant
 // n: n rounds, their d xhat, d and dz summed into the invocation's slot of the sums instead (a
 // CPU device's layout: llvmpipe stores lane by lane, and the sums stay on its stack).
 layout(constant_id = 6) const uint ROUNDS = 0u;
-const uint MR = PAIRS + 1u;
+// 1: four Gaussians per invocation (count a multiple of 4; with TEXELS the texels are vec4s,
+// four Gaussians' feature one fetch, where PAIRS fetched two floats for two).
+layout(constant_id = 7) const uint QUADS = 0u;
+const uint MR = QUADS == 1u ? 4u : PAIRS + 1u;
 const uint H4 = HIDDEN / 4u;
 const uint PER = H4 / 4u;
 
@@ -59,40 +63,20 @@ float sum4(vec4 v) { return v.x + v.y + v.z + v.w; }
 // gradients, per feature.
 vec4 acc_g[H4], acc_b[H4], acc_z[H4];
 
-// Feature f of the invocation's items (item m in component m) of the f32 array at address a.
-#ifdef TEXELS
-// The arrays this kernel reads are inside one buffer, bound as texels (the `_texels` variant, a
-// CPU device's layout): on lavapipe 22.3 a texel fetch of eight lanes is one gather, a storage
-// load a loop over the lanes.
-layout(set = 0, binding = 1) uniform textureBuffer rows_t;
-// The first layer's pose half as vec4 texels too (FIRST: a storage load per lane and float
-// cost 15 ms of each of deform_norm and deform_norm_bwd in the 152k backward on 22.3.6).
-layout(set = 0, binding = 2) uniform textureBuffer h_pose_t;   // [22, H / 4] vec4
-vec4 h_pose4(uint a) { return texelFetch(h_pose_t, int(a / 4u)); }
-vec2 load_f(uint64_t a, uint f, uint b) {
-    int at = int(uint(a - pc.texels) / 4u + f * pc.count + b);
-    return vec2(texelFetch(rows_t, at).x, PAIRS == 1u ? texelFetch(rows_t, at + 1).x : 0.0);
-}
-#else
-vec4 h_pose4(uint a) { return vec4(pc.h_pose.v[a], pc.h_pose.v[a + 1u], pc.h_pose.v[a + 2u], pc.h_pose.v[a + 3u]); }
-vec2 load_f(uint64_t a, uint f, uint b) {
-    uint at = f * pc.count + b;
-    return PAIRS == 1u ? load_pair(a, at) : vec2(F32In(a).v[at], 0.0);
-}
-#endif
-void store_f(uint64_t a, uint f, uint b, vec2 v) {
-    uint at = f * pc.count + b;
-    if (PAIRS == 1u) store_pair(a, at, v);
-    else F32Buf(a).v[at] = v.x;
-}
+#include "common/deform_rows.glsl"
+
 // Features 4k..4k+3 of the items as one vec4 per item.
 void load4(uint64_t a, uint k, uint b, out vec4 v[MR]) {
-    vec2 p[4];
+    vec4 p[4];
     [[unroll]] for (uint j = 0u; j < 4u; j++) p[j] = load_f(a, 4u * k + j, b);
     [[unroll]] for (uint m = 0u; m < MR; m++) v[m] = vec4(p[0][m], p[1][m], p[2][m], p[3][m]);
 }
 void store4(uint64_t a, uint k, uint b, vec4 v[MR]) {
-    [[unroll]] for (uint j = 0u; j < 4u; j++) store_f(a, 4u * k + j, b, vec2(v[0][j], v[MR - 1u][j]));
+    [[unroll]] for (uint j = 0u; j < 4u; j++) {
+        float f[MR];
+        [[unroll]] for (uint m = 0u; m < MR; m++) f[m] = v[m][j];
+        store_f(a, 4u * k + j, b, items4(f));
+    }
 }
 
 // The MR items from b: d, d xhat and dz (d and d xhat stored, or with ROUNDS added to the
@@ -110,7 +94,11 @@ void round_at(uint b, bool live) {
             g[m] = (live ? gate : 0.0) * vec3(pc.g_offset.v[3u * i], pc.g_offset.v[3u * i + 1u], pc.g_offset.v[3u * i + 2u]);
         }
         if (live) {
-            [[unroll]] for (uint c = 0u; c < 3u; c++) store_f(uint64_t(pc.dout), c, b, vec2(g[0][c], g[MR - 1u][c]));
+            [[unroll]] for (uint c = 0u; c < 3u; c++) {
+                float f[MR];
+                [[unroll]] for (uint m = 0u; m < MR; m++) f[m] = g[m][c];
+                store_f(uint64_t(pc.dout), c, b, items4(f));
+            }
         }
         [[unroll]] for (uint k = 0u; k < H4; k++) {
             [[unroll]] for (uint m = 0u; m < MR; m++) dy[k][m] = misc.v[wo + k] * g[m].x + misc.v[wo + H4 + k] * g[m].y + misc.v[wo + 2u * H4 + k] * g[m].z;
@@ -125,7 +113,7 @@ void round_at(uint b, bool live) {
     [[unroll]] for (uint m = 0u; m < MR; m++) dom[m] = FIRST == 1u ? pc.dominant.v[pc.first + b + m] : 0u;
     uint gb = 2u * H4 * LAYER;
     [[unroll]] for (uint g = 0u; g < 4u; g++) {
-        vec2 sig = load_f(uint64_t(pc.stats), g, b), mu = load_f(uint64_t(pc.stats), 4u + g, b);
+        vec4 sig = load_f(uint64_t(pc.stats), g, b), mu = load_f(uint64_t(pc.stats), 4u + g, b);
         vec4 m1[MR], m2[MR];
         [[unroll]] for (uint m = 0u; m < MR; m++) { m1[m] = vec4(0.0); m2[m] = vec4(0.0); }
         vec4 xh[PER][MR];

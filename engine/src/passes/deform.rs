@@ -440,10 +440,15 @@ impl GpuDeformNet {
         let push = DeformNormPush { z, h_pose: self.h_pose.gpu(), dominant: dominant.gpu(), y: nobody, stats: nobody, offsets: offsets.gpu(), first: 0, count: n, texels: 0 };
         rec.stage("deform_norm");
         let pairs = self.norm_pairs(n);
-        let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs };
+        let spec = DeformNormSpec { hidden: self.hidden, layers: self.layers, layer: last, first: (last == 0) as u32, save: 0, head: 1, pairs, quads: 0 };
         let misc = [(&self.misc, 0, MISC_BYTES)];
         match self.lane_texels_at(rec, z.address()) {
-            Some(buf) => rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[Texels::floats(&buf), Texels::vec4s(&self.h_pose)], n.div_ceil(pairs + 1)),
+            Some(buf) => {
+                let quads = self.norm_quads(n, z.address() - buf.address());
+                let spec = DeformNormSpec { quads, ..spec };
+                let items = n.div_ceil(if quads == 1 { 4 } else { pairs + 1 });
+                rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[norm_rows(&buf, quads), Texels::vec4s(&self.h_pose)], items)
+            }
             None => rec.dispatch_uniform(&push, &spec, &misc, n.div_ceil(pairs + 1)),
         }
     }
@@ -453,6 +458,13 @@ impl GpuDeformNet {
     /// stores, and for an even count.
     pub(super) fn norm_pairs(&self, count: u32) -> u32 {
         (self.items > 1 && count.is_multiple_of(2)) as u32
+    }
+
+    /// Whether their `_texels` variants take four Gaussians per invocation (QUADS), one vec4
+    /// texel a feature, for a batch of `count` whose arrays start `offset` bytes into the texel
+    /// buffer: where they take pairs and every [H, count] array then starts on a vec4.
+    pub(super) fn norm_quads(&self, count: u32, offset: u64) -> u32 {
+        (self.norm_pairs(count) == 1 && count.is_multiple_of(4) && offset.is_multiple_of(16)) as u32
     }
 
     /// Records the first layer's pose half for the frame's pose (`deform_pose`: h_pose).
@@ -494,4 +506,9 @@ fn dense_layers(h: u32, l: u32, c: u32) -> Vec<Dense> {
     }
     out.push(Dense { w_off: 0, rs: 1, cs: input, bias: None, rows: 3 * c, k: h });
     out
+}
+
+/// The texel view of the rows `deform_norm` and `deform_norm_bwd` read: vec4s with QUADS.
+pub(super) fn norm_rows(buffer: &Buffer, quads: u32) -> Texels<'_> {
+    if quads == 1 { Texels::vec4s(buffer) } else { Texels::floats(buffer) }
 }

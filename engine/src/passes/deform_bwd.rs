@@ -3,7 +3,7 @@
 //! `deform_norm`, back through `deform_norm_bwd` and the transposed dense layers, then
 //! `deform_bwd_triplane`, `deform_bwd_reduce` and `deform_bwd_sum`; `deform_bwd_pose` once) and
 //! the first, plain kernel kept as a reference.
-use super::deform::{GpuDeformNet, MISC_BYTES};
+use super::deform::{norm_rows, GpuDeformNet, MISC_BYTES};
 use super::deform_tri::TriGather;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
@@ -204,7 +204,10 @@ impl GpuDeformNet {
                     count,
                     texels: grads.rows.address(),
                 };
-                let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs };
+                // Pairs, not QUADS: with its stores of y and the statistics four Gaussians an
+                // invocation made it 1.4x slower on Mesa 22.3.6 (the frame's HEAD pass, which
+                // stores only the offsets, 0.7x).
+                let spec = DeformNormSpec { hidden: h, layers: l, layer: i, first: (i == 0) as u32, save: 1, head: 0, pairs, quads: 0 };
                 if grads.texels && rec.lane_texels(&[&grads.rows]) {
                     rec.dispatch_bound(&k::DEFORM_NORM_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows), Texels::vec4s(&self.h_pose)], count.div_ceil(pairs + 1))?;
                 } else {
@@ -234,11 +237,14 @@ impl GpuDeformNet {
                     count,
                     texels: grads.rows.address(),
                 };
-                let rounds = if grads.norm_sums.is_some() { norm_rounds(count, pairs + 1) } else { 0 };
-                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32, rounds };
-                let items = if rounds > 0 { norm_slots(count, pairs + 1, rounds) } else { count.div_ceil(pairs + 1) };
-                if grads.texels && rec.lane_texels(&[&grads.rows]) {
-                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[Texels::floats(&grads.rows), Texels::vec4s(&self.h_pose)], items)?;
+                let texels = grads.texels && rec.lane_texels(&[&grads.rows]);
+                let quads = if texels { self.norm_quads(count, 0) } else { 0 };
+                let per = if quads == 1 { 4 } else { pairs + 1 };
+                let rounds = if grads.norm_sums.is_some() { norm_rounds(count, per) } else { 0 };
+                let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32, rounds, quads };
+                let items = if rounds > 0 { norm_slots(count, per, rounds) } else { count.div_ceil(per) };
+                if texels {
+                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[norm_rows(&grads.rows, quads), Texels::vec4s(&self.h_pose)], items)?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, items)?;
                 }
