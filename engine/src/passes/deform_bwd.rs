@@ -9,7 +9,7 @@ use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
 use persona_kernels::consts;
 use persona_kernels::net::POSE_JOINTS;
-use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdReduceSpec, DeformBwdSumPush, DeformBwdTriplanePush, DeformNormBwdPush, DeformNormBwdSpec, DeformNormPush, DeformNormSpec, F32Buf, F32In, NoSpec};
+use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, DeformBwdReducePush, DeformBwdReduceSpec, DeformBwdSumPush, DeformBwdSumSpec, DeformBwdTriplanePush, DeformNormBwdPush, DeformNormBwdSpec, DeformNormPush, DeformNormSpec, F32Buf, F32In, NoSpec};
 
 /// Gaussians one backward batch takes (its rows: about 61 MB at the default network).
 pub const BWD_BATCH: u32 = 8192;
@@ -259,10 +259,7 @@ impl GpuDeformNet {
                     for (src, a_n, dst_off, rs) in adds {
                         rec.stage("deform_bwd_sum");
                         let sum = DeformBwdSumPush { partial: src.gpu(), out_: grads.params.gpu(), chunks: slots, a_n, b_n: h, dst_off, rs, cs: 1 };
-                        match self.lane_texels_at(rec, src.address()) {
-                            Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[Texels::floats(&buf)], (a_n * h) as u64)?,
-                            None => rec.dispatch(&sum, (a_n * h) as u64)?,
-                        }
+                        record_sum(rec, self.lane_texels_at(rec, src.address()), &sum)?;
                     }
                 }
                 rec.stage("deform_dense");
@@ -352,10 +349,7 @@ impl GpuDeformNet {
                 };
                 rec.stage("deform_bwd_sum");
                 let sum = DeformBwdSumPush { partial: grads.partial.gpu(), out_: j.dst.gpu(), chunks, a_n: j.a.1, b_n: j.b.1, dst_off: j.at.0, rs: j.at.1, cs: j.at.2 };
-                match self.lane_texels_at(rec, grads.partial.address()) {
-                    Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, &sum, &NoSpec, &[Texels::floats(&buf)], j.a.1 as u64 * j.b.1 as u64)?,
-                    None => rec.dispatch(&sum, j.a.1 as u64 * j.b.1 as u64)?,
-                }
+                record_sum(rec, self.lane_texels_at(rec, grads.partial.address()), &sum)?;
             }
             first += count;
         }
@@ -444,6 +438,19 @@ impl GpuDeformNet {
         let mats = c3 * h + (l - 1.0) * h * h + 3.0 * h;
         let per = 2.0 * mats * 3.0 + 20.0 * h * l + 2.0 * (2.0 * l * h + 22.0 * h);
         per * n as f64
+    }
+}
+
+/// Records `deform_bwd_sum` for `sum`, its chunk sums at the start of `texels` where a CPU
+/// device's layout reads them as texels: there four entries an invocation, one vec4 texel a
+/// chunk, where the rows' length allows (`bench deform --backward`'s sums on Mesa 22.3.6:
+/// 0.39-0.51 of their time, 61.8-109.4 -> 27.3-45.9 ms).
+fn record_sum(rec: &mut Recorder, texels: Option<Buffer>, sum: &DeformBwdSumPush) -> Result<()> {
+    let entries = sum.a_n as u64 * sum.b_n as u64;
+    match texels {
+        Some(buf) if sum.b_n.is_multiple_of(4) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, sum, &DeformBwdSumSpec { vec4: 1 }, &[Texels::vec4s(&buf)], entries / 4),
+        Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, sum, &DeformBwdSumSpec { vec4: 0 }, &[Texels::floats(&buf)], entries),
+        None => rec.dispatch_kernel(&k::DEFORM_BWD_SUM, sum, &DeformBwdSumSpec { vec4: 0 }, entries),
     }
 }
 
