@@ -1,6 +1,6 @@
 #version 460
 //! ssim_grad_y: one invocation takes a run of RUN rows of two neighbouring columns (one where
-//! the width is odd) of one channel: it blurs the map's three partials (ssim_map_y's, blurred
+//! the width is odd; four with QUAD) of one channel: it blurs the map's three partials (ssim_map_y's, blurred
 //! along x by `blur`) along y and adds d SSIM / d x = b0 + 2 x b1 + y b2, scaled by the term's
 //! weight, to the image's cotangent. The second half of the backward's separable blur with
 //! the gradient fused in: the blurred partials never go to memory (llvmpipe 22.3 loads and
@@ -19,6 +19,11 @@
 layout(local_size_x = 256) in;
 
 const uint GRAD_RUN = 16u;   // rows per invocation
+// 1: four neighbouring columns an invocation (W a multiple of 4), each row's partials one vec4
+// texel fetch in the `_texels` variant, whose `partials_t` then holds vec4s (a texel fetch
+// costs about the same whatever its width on lavapipe 22.3).
+layout(constant_id = 0) const uint QUAD = 0u;
+const uint NC = QUAD == 1u ? 4u : 2u;   // columns an invocation, at most
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32
@@ -44,11 +49,13 @@ layout(set = 0, binding = 3) uniform textureBuffer weight_t;     // [H,W] f32 (a
 float image_at(uint at) { return texelFetch(image_t, int(at)).x; }
 float target_at(uint i) { return texelFetch(target_t, int(i)).x; }
 float partial_at(uint at) { return texelFetch(partials_t, int(at)).x; }
+vec4 partial4_at(uint at) { return texelFetch(partials_t, int(at / 4u)); }
 float weight_at(uint p) { return texelFetch(weight_t, int(p)).x; }
 #else
 float image_at(uint at) { return pc.image.v[at]; }
 float target_at(uint i) { return pc.target.v[i]; }
 float partial_at(uint at) { return pc.partials.v[at]; }
+vec4 partial4_at(uint at) { return vec4(load_pair(uint64_t(pc.partials), at), load_pair(uint64_t(pc.partials), at + 2u)); }
 float weight_at(uint p) { return pc.weight.v[p]; }
 #endif
 
@@ -56,7 +63,7 @@ void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     uint W = pc.width, H = pc.height, K = pc.view.channels, P = pc.view.pixels;
     SsimColumns c;
-    if (!ssim_columns(i, W, H, K, GRAD_RUN, c)) return;
+    if (!ssim_columns(i, W, H, K, GRAD_RUN, QUAD == 1u, c)) return;
     uint k = c.k;
     int first = int(c.r * GRAD_RUN) - 5;
     uint pbase = k * 3u * P;
@@ -64,14 +71,14 @@ void main() {
     bool l1 = uint64_t(pc.l1_sums) != 0ul, weighted = uint64_t(pc.weight) != 0ul;
     float l1_sum = 0.0;
     // v[q][t][j]: partial q of row first + t, column col + j (zero outside the image).
-    float v[3][GRAD_RUN + 10u][2];
-#define LOAD_ROW(t) SSIM_LOAD_ROW(v, t, 3u, partial_at, pbase, first, c, W, H, P)
+    float v[3][GRAD_RUN + 10u][4];   // columns past NC unused
+#define LOAD_ROW(t) if (QUAD == 1u) SSIM_LOAD_ROW4(v, t, 3u, partial4_at, pbase, first, c, W, H, P, NC) else SSIM_LOAD_ROW(v, t, 3u, partial_at, pbase, first, c, W, H, P)
     [[unroll]] for (uint t = 0u; t < 10u; t++) LOAD_ROW(t)
     [[unroll]] for (uint o = 0u; o < GRAD_RUN; o++) {
         LOAD_ROW(o + 10u)
         uint at = c.r * GRAD_RUN + o;
         if (at >= H) break;
-        [[unroll]] for (uint j = 0u; j < 2u; j++) {
+        [[unroll]] for (uint j = 0u; j < NC; j++) {
             if (j >= c.cols) break;
             float b[3];
             [[unroll]] for (uint q = 0u; q < 3u; q++) {

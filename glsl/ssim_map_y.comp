@@ -87,6 +87,6 @@ float run_map(SsimColumns c, uint W, uint H, uint P) {
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     SsimColumns c;
-    if (!ssim_columns(i, pc.width, pc.height, pc.channels, MAP_RUN, c)) return;
+    if (!ssim_columns(i, pc.width, pc.height, pc.channels, MAP_RUN, false, c)) return;
     pc.map.v[i] = run_map(c, pc.width, pc.height, pc.width * pc.height);
 }

@@ -34,15 +34,16 @@ SsimOut ssim_element(float ux, float uy, float exx, float eyy, float exy, float 
 }
 
 // What invocation i of ssim_map_y or ssim_grad_y takes: a run of `run` rows of channel k in
-// columns col and col1, two neighbours where W is even (every pixel pair's index is then
-// even), else col1 repeats col; r is the run's index. False past the last invocation.
+// c.cols neighbouring columns from col: four with `quad` (the kernels' QUAD, W a multiple of
+// 4), else two where W is even (every pixel pair's index is then even), else one; col1 is
+// col + 1, or col again for one column; r is the run's index. False past the last invocation.
 // Neighbouring invocations take neighbouring columns (the same rows of memory).
 struct SsimColumns {
     uint k, col, col1, cols, r;
 };
 
-bool ssim_columns(uint i, uint W, uint H, uint K, uint run, out SsimColumns c) {
-    c.cols = (W & 1u) == 0u ? 2u : 1u;
+bool ssim_columns(uint i, uint W, uint H, uint K, uint run, bool quad, out SsimColumns c) {
+    c.cols = quad ? 4u : ((W & 1u) == 0u ? 2u : 1u);
     uint lines = W / c.cols, runs = (H + run - 1u) / run;
     uint rest = i % (lines * runs);
     c.k = i / (lines * runs);
@@ -63,5 +64,19 @@ bool ssim_columns(uint i, uint W, uint H, uint K, uint run, out SsimColumns c) {
             float a_ = LOAD(row_ + q_ * (P) + (c).col), b_ = LOAD(row_ + q_ * (P) + (c).col1); \
             v[q_][t][0] = in_ ? a_ : 0.0; \
             v[q_][t][1] = in_ ? b_ : 0.0; \
+        } \
+    }
+
+// SSIM_LOAD_ROW for four columns c.col .. c.col + 3, one vec4 by LOAD4 (the columns' texel:
+// every row and plane starts on a multiple of 4 where W is one), into v[q][t][j] for j < N
+// (the includer's columns an invocation, so that the macro compiles where a spec constant
+// leaves it unused).
+#define SSIM_LOAD_ROW4(v, t, PLANES, LOAD4, base, first, c, W, H, P, N) { \
+        int at_ = (first) + int(t); \
+        bool in_ = at_ >= 0 && at_ < int(H); \
+        uint row_ = (base) + uint(clamp(at_, 0, int(H) - 1)) * (W); \
+        [[unroll]] for (uint q_ = 0u; q_ < (PLANES); q_++) { \
+            vec4 a_ = LOAD4(row_ + q_ * (P) + (c).col); \
+            [[unroll]] for (uint j_ = 0u; j_ < (N); j_++) v[q_][t][j_] = in_ ? a_[j_] : 0.0; \
         } \
     }

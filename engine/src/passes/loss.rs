@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimMapYPush, SsimStatsXPush, TvLossPush};
+use persona_kernels::{self as k, BlurPush, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimGradYSpec, SsimMapYPush, SsimStatsXPush, TvLossPush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -278,9 +278,14 @@ impl Loss {
                         channels: view.channels,
                         weighted: weight.is_some() as u32,
                     };
-                    // Two columns an invocation where the width is even (ssim_map_y, ssim_grad_y).
-                    let columns = |run: u32| view.channels as u64 * (if w % 2 == 0 { w / 2 } else { w }) as u64 * h.div_ceil(run) as u64;
-                    let items = columns(k::consts::ssim_map_y::MAP_RUN);
+                    // Two columns an invocation where the width is even (ssim_map_y, ssim_grad_y);
+                    // in ssim_grad_y's texel variant four where it is a multiple of 4, each
+                    // row's four partials one vec4 texel (`bench train-step --avatar` on Mesa
+                    // 22.3.6: ssim_grad_y 0.70-1.00 of its time, median 0.80). ssim_map_y, with
+                    // five statistics a row and so five times the state, went 1.3x slower so.
+                    let columns = |run: u32, per: u32| view.channels as u64 * (w / per) as u64 * h.div_ceil(run) as u64;
+                    let pairs = if w % 2 == 0 { 2 } else { 1 };
+                    let items = columns(k::consts::ssim_map_y::MAP_RUN, pairs);
                     if texels {
                         rec.dispatch_texels(&k::SSIM_MAP_Y_TEXELS, &map, &Default::default(), &[Texels::floats(&self.blurred), Texels::floats(wt)], items)?;
                     } else {
@@ -304,10 +309,12 @@ impl Loss {
                         grad_scale: -scale,
                         l1_scale: if l1 { self.terms[i - 1].weight / n as f32 } else { 0.0 },
                     };
-                    let items = columns(k::consts::ssim_grad_y::GRAD_RUN);
+                    let quad = (texels && w % 4 == 0) as u32;
+                    let items = columns(k::consts::ssim_grad_y::GRAD_RUN, if quad == 1 { 4 } else { pairs });
                     if texels {
-                        let t4 = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(&self.blurred), Texels::floats(wt)];
-                        rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &Default::default(), &t4, items)?;
+                        let partials = if quad == 1 { Texels::vec4s(&self.blurred) } else { Texels::floats(&self.blurred) };
+                        let t4 = [Texels::floats(image), Texels::floats(&t.target), partials, Texels::floats(wt)];
+                        rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &SsimGradYSpec { quad }, &t4, items)?;
                     } else {
                         rec.dispatch(&grad, items)?;
                     }
