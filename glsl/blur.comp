@@ -17,6 +17,10 @@
 layout(local_size_x = 256) in;
 
 const uint RUN = 32u;      // outputs per invocation, along x
+// 1: the inputs four a vec4 texel (`src_t` then holds vec4s; W a multiple of 4, so every row
+// starts on a texel and a texel lies inside the row or outside it): RUN / 4 + 4 fetches a run
+// instead of RUN + 10 (a texel fetch costs about the same whatever its width on lavapipe 22.3).
+layout(constant_id = 0) const uint VEC4 = 0u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  src;      // [planes,H,W] f32
@@ -33,8 +37,10 @@ layout(push_constant, scalar) uniform Push {
 // (a stall per lane), a texel fetch one gather.
 layout(set = 0, binding = 0) uniform textureBuffer src_t;
 float load_src(uint at) { return texelFetch(src_t, int(at)).x; }
+vec4 load_src4(uint at) { return texelFetch(src_t, int(at / 4u)); }
 #else
 float load_src(uint at) { return pc.src.v[at]; }
+vec4 load_src4(uint at) { return vec4(load_pair(uint64_t(pc.src), at), load_pair(uint64_t(pc.src), at + 2u)); }
 #endif
 
 void main() {
@@ -46,11 +52,23 @@ void main() {
     uint base = line * W;
     int first = int(r * RUN) - 5;
     float v[RUN + 10u];
-    [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
-        int at = first + int(t);
-        bool inside = at >= 0 && at < int(W);
-        float s = load_src(base + uint(clamp(at, 0, int(W) - 1)));
-        v[t] = inside ? s : 0.0;
+    if (VEC4 == 1u) {
+        // The texels from column first - 3 (a multiple of 4) on: RUN + 16 columns.
+        float w[RUN + 16u];
+        [[unroll]] for (uint b = 0u; b < RUN / 4u + 4u; b++) {
+            int at = first - 3 + 4 * int(b);
+            bool inside = at >= 0 && at < int(W);
+            vec4 s = load_src4(base + uint(clamp(at, 0, int(W) - 4)));
+            [[unroll]] for (uint e = 0u; e < 4u; e++) w[4u * b + e] = inside ? s[e] : 0.0;
+        }
+        [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) v[t] = w[t + 3u];
+    } else {
+        [[unroll]] for (uint t = 0u; t < RUN + 10u; t++) {
+            int at = first + int(t);
+            bool inside = at >= 0 && at < int(W);
+            float s = load_src(base + uint(clamp(at, 0, int(W) - 1)));
+            v[t] = inside ? s : 0.0;
+        }
     }
     // Pairs of floats at even addresses: with W even, every row's start and RUN are even.
     bool pairs = (W & 1u) == 0u;

@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimGradYSpec, SsimMapYPush, SsimStatsXPush, TvLossPush};
+use persona_kernels::{self as k, BlurPush, BlurSpec, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimGradYSpec, SsimMapYPush, SsimStatsXPush, TvLossPush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -361,7 +361,10 @@ impl Loss {
         let push = BlurPush { src: src.gpu(), dst: dst.gpu(), planes, width: self.width, height: self.height, _pad: 0 };
         let items = planes as u64 * self.height as u64 * self.width.div_ceil(k::consts::blur::RUN) as u64;
         if rec.lane_texels(&[src, dst]) {
-            rec.dispatch_texels(&k::BLUR_TEXELS, &push, &Default::default(), &[Texels::floats(src)], items)
+            // Four inputs a texel where rows start on one (blur.comp's VEC4).
+            let vec4 = self.width.is_multiple_of(4) as u32;
+            let texels = if vec4 == 1 { Texels::vec4s(src) } else { Texels::floats(src) };
+            rec.dispatch_texels(&k::BLUR_TEXELS, &push, &BlurSpec { vec4 }, &[texels], items)
         } else {
             rec.dispatch(&push, items)
         }
