@@ -1,16 +1,20 @@
 #version 460
 //! adam_step: one invocation updates two neighbouring parameters with Adam (bias-corrected
-//! moments), their values stored in pairs where both move. A
+//! moments), their values stored in pairs where both move; with QUADS (n a multiple of 4) four,
+//! each input one vec4 texel in the `_texels` variant (a texel fetch costs about the same
+//! whatever its width on lavapipe 22.3: a quarter of the fetches). A
 //! non-finite gradient leaves its parameter and moments untouched and is counted, so NaN never
 //! spreads into the parameters and the host can name the tensor after the step. With a guard,
 //! nothing moves when the guard's flag is set (a frame whose intersections overflowed: the
 //! step is redone with grown buffers, from the same parameters); a step over several renders
 //! folds their flags into one guard first (`guard_or`).
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
-const uint ITEMS_PER_GROUP = 512u;   // parameters, two an invocation
+const uint ITEMS_PER_GROUP = 512u;   // parameters, two an invocation (pairs of them with QUADS)
+layout(constant_id = 0) const uint QUADS = 0u;
 
 layout(push_constant, scalar) uniform Push {
     F32Buf param;     // [n] f32, updated in place
@@ -42,25 +46,38 @@ float param_at(uint i) { return texelFetch(param_t, int(i)).x; }
 float grad_at(uint i) { return texelFetch(grad_t, int(i)).x; }
 float m_at(uint i) { return texelFetch(m_t, int(i)).x; }
 float v_at(uint i) { return texelFetch(v_t, int(i)).x; }
+// With QUADS the views hold vec4s: parameters i .. i + 3 (i a multiple of 4).
+vec4 param4_at(uint i) { return texelFetch(param_t, int(i / 4u)); }
+vec4 grad4_at(uint i) { return texelFetch(grad_t, int(i / 4u)); }
+vec4 m4_at(uint i) { return texelFetch(m_t, int(i / 4u)); }
+vec4 v4_at(uint i) { return texelFetch(v_t, int(i / 4u)); }
 #else
 float param_at(uint i) { return pc.param.v[i]; }
 float grad_at(uint i) { return pc.grad.v[i]; }
 float m_at(uint i) { return pc.m.v[i]; }
 float v_at(uint i) { return pc.v.v[i]; }
+vec4 param4_at(uint i) { return vec4(param_at(i), param_at(i + 1u), param_at(i + 2u), param_at(i + 3u)); }
+vec4 grad4_at(uint i) { return vec4(grad_at(i), grad_at(i + 1u), grad_at(i + 2u), grad_at(i + 3u)); }
+vec4 m4_at(uint i) { return vec4(m_at(i), m_at(i + 1u), m_at(i + 2u), m_at(i + 3u)); }
+vec4 v4_at(uint i) { return vec4(v_at(i), v_at(i + 1u), v_at(i + 2u), v_at(i + 3u)); }
 #endif
 
-// The new moments and value of parameter i, or false where its gradient is not finite (then
-// counted, and nothing of it moves).
-bool update(uint i, out float m, out float v, out float p) {
-    float g = grad_at(i);
+// The new moments and value of a parameter of gradient g, moments m0, v0 and value p0, or
+// false where its gradient is not finite (then counted, and nothing of it moves).
+bool update_from(float g, float m0, float v0, float p0, out float m, out float v, out float p) {
     if (isnan(g) || isinf(g)) {
         atomicAdd(pc.bad.v[0], 1u);
         return false;
     }
-    m = pc.beta1 * m_at(i) + (1.0 - pc.beta1) * g;
-    v = pc.beta2 * v_at(i) + (1.0 - pc.beta2) * g * g;
-    p = param_at(i) - pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
+    m = pc.beta1 * m0 + (1.0 - pc.beta1) * g;
+    v = pc.beta2 * v0 + (1.0 - pc.beta2) * g * g;
+    p = p0 - pc.lr * (m / pc.bias1) / (sqrt(v / pc.bias2) + pc.eps);
     return true;
+}
+
+// update_from for parameter i.
+bool update(uint i, out float m, out float v, out float p) {
+    return update_from(grad_at(i), m_at(i), v_at(i), param_at(i), m, v, p);
 }
 
 void store(uint i, float m, float v, float p) {
@@ -69,10 +86,33 @@ void store(uint i, float m, float v, float p) {
     pc.param.v[i] = p;
 }
 
+// Parameters i .. i + 3 (QUADS).
+void main_quads(uint i) {
+    vec4 g = grad4_at(i), m0 = m4_at(i), v0 = v4_at(i), p0 = param4_at(i);
+    vec4 m, v, p;
+    bool ok[4];
+    [[unroll]] for (uint e = 0u; e < 4u; e++) ok[e] = update_from(g[e], m0[e], v0[e], p0[e], m[e], v[e], p[e]);
+    [[unroll]] for (uint h = 0u; h < 4u; h += 2u) {
+        if (ok[h] && ok[h + 1u]) {
+            store_pair(uint64_t(pc.m), i + h, vec2(m[h], m[h + 1u]));
+            store_pair(uint64_t(pc.v), i + h, vec2(v[h], v[h + 1u]));
+            store_pair(uint64_t(pc.param), i + h, vec2(p[h], p[h + 1u]));
+        } else {
+            if (ok[h]) store(i + h, m[h], v[h], p[h]);
+            if (ok[h + 1u]) store(i + h + 1u, m[h + 1u], v[h + 1u], p[h + 1u]);
+        }
+    }
+}
+
 void main() {
-    uint i = 2u * (flat_workgroup() * 256u + gl_LocalInvocationID.x);
+    uint per = QUADS == 1u ? 4u : 2u;
+    uint i = per * (flat_workgroup() * 256u + gl_LocalInvocationID.x);
     if (i >= pc.n) return;
     if (uint64_t(pc.guard) != 0ul && pc.guard.v[6] != 0u) return;
+    if (QUADS == 1u) {
+        main_quads(i);
+        return;
+    }
     float m0, v0, p0, m1, v1, p1;
     bool ok0 = update(i, m0, v0, p0);
     bool ok1 = i + 1u < pc.n && update(i + 1u, m1, v1, p1);

@@ -54,28 +54,31 @@ fn fits_a_hidden_scene_to_30_db_within_300_steps() {
 #[test]
 fn adam_matches_its_cpu_twin_with_a_schedule() {
     let dev = device();
-    // An odd count: the kernel takes two parameters an invocation, the last one alone.
-    let mut rng = Rng::new(4);
-    let init: Vec<f32> = (0..5001).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-    let cfg = GroupConfig { name: "p".into(), lr: 0.01, beta1: 0.8, beta2: 0.99, eps: 1e-8 };
-    let mut adam = Adam::new(&dev, vec![(cfg.clone(), init.clone())]).unwrap();
-    adam.schedule = Some(Schedule { total_steps: 4, at_fraction: 0.5, factor: 0.1 });
-    let (mut p, mut m, mut v) = (init.iter().map(|&x| x as f64).collect::<Vec<_>>(), vec![0.0; 5001], vec![0.0; 5001]);
-    for t in 1..=4u32 {
-        let grad: Vec<f32> = (0..5001).map(|_| rng.range(-2.0, 2.0) as f32).collect();
-        adam.group("p").grad.write(&dev, 0, persona_engine::kernels::bytemuck_cast(&grad)).unwrap();
-        let mut rec = dev.recorder().unwrap();
-        adam.record_step(&mut rec, None).unwrap();
-        rec.submit().unwrap();
-        adam.finish_step();
-        adam.check().unwrap();
-        let lr = if t - 1 >= 2 { 0.001 } else { 0.01 };
-        let g64: Vec<f64> = grad.iter().map(|&x| x as f64).collect();
-        adam_step(&mut p, &g64, &mut m, &mut v, t, lr, 0.8, 0.99, 1e-8);
+    // An odd count: the kernel takes two parameters an invocation, the last one alone; a
+    // multiple of 4: four an invocation on a CPU device (QUADS, vec4 texels).
+    for n in [5001usize, 5000] {
+        let mut rng = Rng::new(4);
+        let init: Vec<f32> = (0..n).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let cfg = GroupConfig { name: "p".into(), lr: 0.01, beta1: 0.8, beta2: 0.99, eps: 1e-8 };
+        let mut adam = Adam::new(&dev, vec![(cfg.clone(), init.clone())]).unwrap();
+        adam.schedule = Some(Schedule { total_steps: 4, at_fraction: 0.5, factor: 0.1 });
+        let (mut p, mut m, mut v) = (init.iter().map(|&x| x as f64).collect::<Vec<_>>(), vec![0.0; n], vec![0.0; n]);
+        for t in 1..=4u32 {
+            let grad: Vec<f32> = (0..n).map(|_| rng.range(-2.0, 2.0) as f32).collect();
+            adam.group("p").grad.write(&dev, 0, persona_engine::kernels::bytemuck_cast(&grad)).unwrap();
+            let mut rec = dev.recorder().unwrap();
+            adam.record_step(&mut rec, None).unwrap();
+            rec.submit().unwrap();
+            adam.finish_step();
+            adam.check().unwrap();
+            let lr = if t - 1 >= 2 { 0.001 } else { 0.01 };
+            let g64: Vec<f64> = grad.iter().map(|&x| x as f64).collect();
+            adam_step(&mut p, &g64, &mut m, &mut v, t, lr, 0.8, 0.99, 1e-8);
+        }
+        let got: Vec<f32> = adam.group("p").param.read_vec(&dev, n).unwrap();
+        let e = got.iter().zip(&p).map(|(a, b)| (*a as f64 - b).abs()).fold(0.0, f64::max);
+        assert!(e < 1e-5, "Adam GPU vs CPU at {n} parameters: {e:.3e}");
     }
-    let got: Vec<f32> = adam.group("p").param.read_vec(&dev, 5001).unwrap();
-    let e = got.iter().zip(&p).map(|(a, b)| (*a as f64 - b).abs()).fold(0.0, f64::max);
-    assert!(e < 1e-5, "Adam GPU vs CPU: {e:.3e}");
     assert_clean(&dev);
 }
 

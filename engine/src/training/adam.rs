@@ -3,7 +3,7 @@
 //! on), and a count of non-finite gradients per group, reported by name after the step.
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::AdamStepPush;
+use persona_kernels::{AdamStepPush, AdamStepSpec};
 
 /// Hyper-parameters of one group.
 #[derive(Clone, Debug)]
@@ -113,8 +113,15 @@ impl Adam {
                 bias2: (1.0 - c.beta2.powi(t as i32)) as f32,
                 _pad: 0,
             };
-            let texels = [Texels::floats(&g.param), Texels::floats(&g.grad), Texels::floats(&g.m), Texels::floats(&g.v)];
-            rec.dispatch_lane_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &texels, g.n as u64)?;
+            let buffers = [&g.param, &g.grad, &g.m, &g.v];
+            if rec.lane_texels(&buffers) && g.n.is_multiple_of(4) {
+                // Four parameters an invocation, each input one vec4 texel (QUADS); a workgroup
+                // then takes 512 pairs of them.
+                let texels = buffers.map(Texels::vec4s);
+                rec.dispatch_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &AdamStepSpec { quads: 1 }, &texels, g.n.div_ceil(2) as u64)?;
+            } else {
+                rec.dispatch_lane_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &buffers.map(Texels::floats), g.n as u64)?;
+            }
         }
         Ok(())
     }
