@@ -86,22 +86,28 @@ void store(uint i, float m, float v, float p) {
     pc.param.v[i] = p;
 }
 
+// Two neighbouring parameters' new values (component 0 parameter i, 1 parameter i + 1), each
+// stored where it moved: in pairs where both did (each buffer's two values one 64-bit store;
+// llvmpipe 22.3 stores per lane and component).
+void store_two(uint i, bool ok0, bool ok1, vec2 m, vec2 v, vec2 p) {
+    if (ok0 && ok1) {
+        store_pair(uint64_t(pc.m), i, m);
+        store_pair(uint64_t(pc.v), i, v);
+        store_pair(uint64_t(pc.param), i, p);
+        return;
+    }
+    if (ok0) store(i, m.x, v.x, p.x);
+    if (ok1) store(i + 1u, m.y, v.y, p.y);
+}
+
 // Parameters i .. i + 3 (QUADS).
 void main_quads(uint i) {
     vec4 g = grad4_at(i), m0 = m4_at(i), v0 = v4_at(i), p0 = param4_at(i);
     vec4 m, v, p;
     bool ok[4];
     [[unroll]] for (uint e = 0u; e < 4u; e++) ok[e] = update_from(g[e], m0[e], v0[e], p0[e], m[e], v[e], p[e]);
-    [[unroll]] for (uint h = 0u; h < 4u; h += 2u) {
-        if (ok[h] && ok[h + 1u]) {
-            store_pair(uint64_t(pc.m), i + h, vec2(m[h], m[h + 1u]));
-            store_pair(uint64_t(pc.v), i + h, vec2(v[h], v[h + 1u]));
-            store_pair(uint64_t(pc.param), i + h, vec2(p[h], p[h + 1u]));
-        } else {
-            if (ok[h]) store(i + h, m[h], v[h], p[h]);
-            if (ok[h + 1u]) store(i + h + 1u, m[h + 1u], v[h + 1u], p[h + 1u]);
-        }
-    }
+    store_two(i, ok[0], ok[1], m.xy, v.xy, p.xy);
+    store_two(i + 2u, ok[2], ok[3], m.zw, v.zw, p.zw);
 }
 
 void main() {
@@ -113,17 +119,8 @@ void main() {
         main_quads(i);
         return;
     }
-    float m0, v0, p0, m1, v1, p1;
+    float m0, v0, p0, m1 = 0.0, v1 = 0.0, p1 = 0.0;
     bool ok0 = update(i, m0, v0, p0);
     bool ok1 = i + 1u < pc.n && update(i + 1u, m1, v1, p1);
-    if (ok0 && ok1) {
-        // Both moved: each buffer's two values as one 64-bit store (llvmpipe 22.3 stores per
-        // lane and component).
-        store_pair(uint64_t(pc.m), i, vec2(m0, m1));
-        store_pair(uint64_t(pc.v), i, vec2(v0, v1));
-        store_pair(uint64_t(pc.param), i, vec2(p0, p1));
-        return;
-    }
-    if (ok0) store(i, m0, v0, p0);
-    if (ok1) store(i + 1u, m1, v1, p1);
+    store_two(i, ok0, ok1, vec2(m0, m1), vec2(v0, v1), vec2(p0, p1));
 }
