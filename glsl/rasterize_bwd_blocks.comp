@@ -84,7 +84,7 @@ void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx
 
 // List entry `pos` (Gaussian `g`), its splat and features fetched, and the first sum's current
 // value loaded first (see fetch_entry), the miss then overlapping the fetches and the pixels'
-// work (within the noise on Mesa 22.3.6, 0.95-1.0 of this kernel's time).
+// work (this kernel 0.93-1.0 of its time on Mesa 22.3.6, near the noise).
 void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
     float sum0 = pc.v_splat.v[g * GRAD];
     float feat[CHANNELS];
