@@ -401,9 +401,15 @@ impl GpuDeformNet {
     pub(super) fn record_sample(&self, rec: &mut Recorder, points: &Buffer, tri: F32Buf, first: u32, count: u32) -> Result<()> {
         rec.stage("deform_sample");
         let push = DeformSamplePush { triplane: self.triplane.gpu(), points: points.gpu(), tri, first, count, channels: self.channels, res: self.res };
-        let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32, vec4: self.channels.is_multiple_of(4) as u32 };
+        let spec = DeformSampleSpec { pairs: self.channels.is_multiple_of(2) as u32, vec4: self.channels.is_multiple_of(4) as u32, two: 0 };
         match self.lane_texels_at(rec, self.triplane.address()) {
-            Some(buf) => rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &spec, &[Texels::floats(&buf), Texels::vec4s(&buf)], count as u64),
+            Some(buf) => {
+                // Two Gaussians an invocation where each feature's pair is one aligned 64-bit
+                // store (the output's offset in its buffer is then a multiple of 8 bytes).
+                let two = (spec.vec4 == 1 && count.is_multiple_of(2) && tri.address().is_multiple_of(8)) as u32;
+                let items = if two == 1 { count / 2 } else { count };
+                rec.dispatch_texels(&persona_kernels::DEFORM_SAMPLE_TEXELS, &push, &DeformSampleSpec { two, ..spec }, &[Texels::floats(&buf), Texels::vec4s(&buf)], items as u64)
+            }
             None => rec.dispatch_spec(&push, &spec, count as u64),
         }
     }
