@@ -450,10 +450,10 @@ impl GpuDeformNet {
         let misc = [(&self.misc, 0, MISC_BYTES)];
         match self.lane_texels_at(rec, z.address()) {
             Some(buf) => {
-                let quads = self.norm_quads(n, z.address() - buf.address());
+                let (rows, quads) = self.norm_rows(&buf, n, z.address() - buf.address());
                 let spec = DeformNormSpec { quads, ..spec };
                 let items = n.div_ceil(if quads == 1 { 4 } else { pairs + 1 });
-                rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[norm_rows(&buf, quads), Texels::vec4s(&self.h_pose)], items)
+                rec.dispatch_bound(&persona_kernels::DEFORM_NORM_TEXELS, &DeformNormPush { texels: buf.address(), ..push }, &spec, &misc, &[rows, Texels::vec4s(&self.h_pose)], items)
             }
             None => rec.dispatch_uniform(&push, &spec, &misc, n.div_ceil(pairs + 1)),
         }
@@ -466,11 +466,15 @@ impl GpuDeformNet {
         (self.items > 1 && count.is_multiple_of(2)) as u32
     }
 
-    /// Whether their `_texels` variants take four Gaussians per invocation (QUADS), one vec4
-    /// texel a feature, for a batch of `count` whose arrays start `offset` bytes into the texel
-    /// buffer: where they take pairs and every [H, count] array then starts on a vec4.
-    pub(super) fn norm_quads(&self, count: u32, offset: u64) -> u32 {
-        (self.norm_pairs(count) == 1 && count.is_multiple_of(4) && offset.is_multiple_of(16)) as u32
+    /// The texel view their `_texels` variants read the rows through, for a batch of `count`
+    /// whose arrays start `offset` bytes into `buffer`, and their QUADS: vec4s, four Gaussians
+    /// per invocation and one texel a feature, where they take pairs, the count is a multiple
+    /// of 4 and every [H, count] array then starts on a vec4 (`Texels::floats_from`); else
+    /// floats.
+    pub(super) fn norm_rows<'a>(&self, buffer: &'a Buffer, count: u32, offset: u64) -> (Texels<'a>, u32) {
+        let (rows, _) = Texels::floats_from(buffer, offset, self.norm_pairs(count) == 1 && count.is_multiple_of(4));
+        let quads = (rows.floats_per_texel() == 4) as u32;
+        (rows, quads)
     }
 
     /// Records the first layer's pose half for the frame's pose (`deform_pose`: h_pose).
@@ -512,9 +516,4 @@ fn dense_layers(h: u32, l: u32, c: u32) -> Vec<Dense> {
     }
     out.push(Dense { w_off: 0, rs: 1, cs: input, bias: None, rows: 3 * c, k: h });
     out
-}
-
-/// The texel view of the rows `deform_norm` and `deform_norm_bwd` read: vec4s with QUADS.
-pub(super) fn norm_rows(buffer: &Buffer, quads: u32) -> Texels<'_> {
-    if quads == 1 { Texels::vec4s(buffer) } else { Texels::floats(buffer) }
 }

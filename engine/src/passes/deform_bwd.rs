@@ -3,7 +3,7 @@
 //! `deform_norm`, back through `deform_norm_bwd` and the transposed dense layers, then
 //! `deform_bwd_triplane`, `deform_bwd_reduce` and `deform_bwd_sum`; `deform_bwd_pose` once) and
 //! the first, plain kernel kept as a reference.
-use super::deform::{norm_rows, GpuDeformNet, MISC_BYTES};
+use super::deform::{GpuDeformNet, MISC_BYTES};
 use super::deform_tri::TriGather;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
@@ -238,13 +238,13 @@ impl GpuDeformNet {
                     texels: grads.rows.address(),
                 };
                 let texels = grads.texels && rec.lane_texels(&[&grads.rows]);
-                let quads = if texels { self.norm_quads(count, 0) } else { 0 };
+                let (rows, quads) = if texels { self.norm_rows(&grads.rows, count, 0) } else { (Texels::floats(&grads.rows), 0) };
                 let per = if quads == 1 { 4 } else { pairs + 1 };
                 let rounds = if grads.norm_sums.is_some() { norm_rounds(count, per) } else { 0 };
                 let spec = DeformNormBwdSpec { hidden: h, layers: l, layer: i, top: (i + 1 == l) as u32, pairs, first: (i == 0) as u32, rounds, quads };
                 let items = if rounds > 0 { norm_slots(count, per, rounds) } else { count.div_ceil(per) };
                 if texels {
-                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[norm_rows(&grads.rows, quads), Texels::vec4s(&self.h_pose)], items)?;
+                    rec.dispatch_bound(&k::DEFORM_NORM_BWD_TEXELS, &push, &spec, &misc, &[rows, Texels::vec4s(&self.h_pose)], items)?;
                 } else {
                     rec.dispatch_uniform(&push, &spec, &misc, items)?;
                 }
@@ -448,8 +448,11 @@ impl GpuDeformNet {
 fn record_sum(rec: &mut Recorder, texels: Option<Buffer>, sum: &DeformBwdSumPush) -> Result<()> {
     let entries = sum.a_n as u64 * sum.b_n as u64;
     match texels {
-        Some(buf) if sum.b_n.is_multiple_of(4) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, sum, &DeformBwdSumSpec { vec4: 1 }, &[Texels::vec4s(&buf)], entries / 4),
-        Some(buf) => rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, sum, &DeformBwdSumSpec { vec4: 0 }, &[Texels::floats(&buf)], entries),
+        Some(buf) => {
+            let (partial, _) = Texels::floats_from(&buf, 0, sum.b_n.is_multiple_of(4));
+            let vec4 = (partial.floats_per_texel() == 4) as u32;
+            rec.dispatch_texels(&k::DEFORM_BWD_SUM_TEXELS, sum, &DeformBwdSumSpec { vec4 }, &[partial], entries / if vec4 == 1 { 4 } else { 1 })
+        }
         None => rec.dispatch_kernel(&k::DEFORM_BWD_SUM, sum, &DeformBwdSumSpec { vec4: 0 }, entries),
     }
 }

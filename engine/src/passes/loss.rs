@@ -309,10 +309,10 @@ impl Loss {
                         grad_scale: -scale,
                         l1_scale: if l1 { self.terms[i - 1].weight / n as f32 } else { 0.0 },
                     };
-                    let quad = (texels && w % 4 == 0) as u32;
+                    let (partials, _) = Texels::floats_from(&self.blurred, 0, texels && w % 4 == 0);
+                    let quad = (partials.floats_per_texel() == 4) as u32;
                     let items = columns(k::consts::ssim_grad_y::GRAD_RUN, if quad == 1 { 4 } else { pairs });
                     if texels {
-                        let partials = if quad == 1 { Texels::vec4s(&self.blurred) } else { Texels::floats(&self.blurred) };
                         let t4 = [Texels::floats(image), Texels::floats(&t.target), partials, Texels::floats(wt)];
                         rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &SsimGradYSpec { quad }, &t4, items)?;
                     } else {
@@ -362,8 +362,8 @@ impl Loss {
         let items = planes as u64 * self.height as u64 * self.width.div_ceil(k::consts::blur::RUN) as u64;
         if rec.lane_texels(&[src, dst]) {
             // Four inputs a texel where rows start on one (blur.comp's VEC4).
-            let vec4 = self.width.is_multiple_of(4) as u32;
-            let texels = if vec4 == 1 { Texels::vec4s(src) } else { Texels::floats(src) };
+            let (texels, _) = Texels::floats_from(src, 0, self.width.is_multiple_of(4));
+            let vec4 = (texels.floats_per_texel() == 4) as u32;
             rec.dispatch_texels(&k::BLUR_TEXELS, &push, &BlurSpec { vec4 }, &[texels], items)
         } else {
             rec.dispatch(&push, items)
