@@ -82,31 +82,35 @@ void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx
     add_parts_from(g, leader, loaded, sum0);
 }
 
-// List entry `pos` (Gaussian `g`), its splat and features fetched, and the first sum's current
-// value loaded first (see fetch_entry), the miss then overlapping the fetches and the pixels'
-// work (this kernel 0.93-1.0 of its time on Mesa 22.3.6, near the noise).
-void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
-    float sum0 = pc.v_splat.v[g * GRAD];
+// List entry `pos` (Gaussian `g`), its splat and features fetched. `loaded`: the first sum's
+// current value was loaded a round ahead (fetch_entry); else it is loaded here, first, its miss
+// overlapping the fetches (the longest lists' walk, entry by entry).
+void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader, bool loaded) {
+    float sum0 = loaded ? 0.0 : pc.v_splat.v[g * GRAD];
     float feat[CHANNELS];
     fetch_features(g, feat);
-    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader, true, sum0);
+    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader, !loaded, sum0);
 }
 
 // This lane's entry of the walk's round that ends before `j1` (back to front, one entry a
 // lane; lanes past the round's `min(step, j1 - start)` entries take its last): its Gaussian and
-// splat, and with BROADCAST the current value of its first gradient sum. The splat gradients
-// are a random access over N x GRAD floats, and the first atomic of an entry stalled on its
-// cache miss (13-16% of this kernel's samples on both Mesa versions); loaded a round ahead,
-// one gather for the subgroup, the misses overlap each other and this round's work (this
-// kernel 0.85-0.90 of its time on Mesa 25.0.7). The value is handed to add_parts_from, which
+// splat, the current value of its first gradient sum, and a float of its features. The splat
+// gradients are a random access over N x GRAD floats, and the first atomic of an entry stalled
+// on its cache miss (13-16% of this kernel's samples on both Mesa versions); loaded a round
+// ahead, one gather for the subgroup, the misses overlap each other and this round's work
+// (this kernel 0.85-0.90 of its time on Mesa 25.0.7). Without BROADCAST the features' first
+// float brings their cache line in for the entry's fetches, as in the forward's walk (with the
+// sum, this kernel 0.90-0.92 of its time on Mesa 22.3.6, where each entry loaded its sum before
+// its fetches). The sum goes to add_parts_from (BROADCAST) or keep_loaded, either of which
 // only keeps the load alive with it; the load races with other subgroups' atomics, and
 // whatever it reads changes no sum.
-void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec4 b, out float sum0) {
+void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec4 b, out float sum0, out float f0) {
     uint j = j1 - 1u - min(gl_SubgroupInvocationID, min(step, j1 - start) - 1u);
     g = texelFetch(isect_t, int(j)).x;
     a = texelFetch(splat_t, int(2u * g));
     b = texelFetch(splat_t, int(2u * g + 1u));
-    sum0 = BROADCAST ? pc.v_splat.v[g * GRAD] : 0.0;
+    sum0 = pc.v_splat.v[g * GRAD];
+    f0 = BROADCAST ? 0.0 : feature_line(g);
 }
 
 void main() {
@@ -144,16 +148,16 @@ void main() {
         // 2% faster on Mesa 25.0.7; within the noise on 22.3.6).
         uint g_next = 0u;
         vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
-        float sum_next = 0.0;
-        if (stop > start) fetch_entry(stop, start, step, g_next, al_next, bl_next, sum_next);
+        float sum_next = 0.0, f_next = 0.0;
+        if (stop > start) fetch_entry(stop, start, step, g_next, al_next, bl_next, sum_next, f_next);
         for (uint j1 = stop; j1 > start; ) {
             uint n = min(step, j1 - start);
             uint gl = g_next;
             vec4 al = al_next, bl = bl_next;
-            float suml = sum_next;
-            if (j1 - n > start) fetch_entry(j1 - n, start, step, g_next, al_next, bl_next, sum_next);
+            float suml = sum_next, fl = f_next;
+            if (j1 - n > start) fetch_entry(j1 - n, start, step, g_next, al_next, bl_next, sum_next, f_next);
             bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
-            uint m = subgroupBallot(hit).x;
+            uint m = keep_loaded(subgroupBallot(hit).x, fl);
             if (BROADCAST) {
                 float featl[CHANNELS];
                 fetch_features(gl, featl);
@@ -165,10 +169,11 @@ void main() {
                     entry_grad(j1 - 1u - from - start, subgroupBroadcast(gl, from), subgroupBroadcast(al, from), subgroupBroadcast(bl, from), feat, cx, py0, leader, true, subgroupBroadcast(suml, from));
                 }
             } else {
+                m = keep_loaded(m, suml);
                 while (m != 0u) {
                     uint j = j1 - 1u - uint(findLSB(m));
                     m &= m - 1u;
-                    entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+                    entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader, true);
                 }
             }
             j1 -= n;
@@ -176,7 +181,7 @@ void main() {
     } else {
         for (uint j = stop; j > start; ) {
             j--;
-            entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
+            entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader, false);
         }
     }
 }

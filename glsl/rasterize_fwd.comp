@@ -137,11 +137,12 @@ void blend_entry(uint j, uint start, float feat[CHANNELS], vec4 a, vec4 b, float
     }
 }
 
-// List entry `j`'s Gaussian and splat.
-void fetch_entry(uint j, out uint g, out vec4 a, out vec4 b) {
+// List entry `j`'s Gaussian and splat, and a float of its features (`feature_line`).
+void fetch_entry(uint j, out uint g, out vec4 a, out vec4 b, out float f0) {
     g = load_gaussian(j);
     a = load_splat(2u * g);
     b = load_splat(2u * g + 1u);
+    f0 = BROADCAST ? 0.0 : feature_line(g);
 }
 
 // Blends list entry `j` (Gaussian `g`), its splat and features fetched.
@@ -211,18 +212,26 @@ void main() {
         // blends instead of stalling the next round's tests: `bench splat`'s raster 3.5%
         // faster on Mesa 22.3.6, 7% on 25.0.7 (a copy of the splats in list order instead,
         // written by `isect_gaussians`, cost more in its per-lane stores than it saved).
+        // Without BROADCAST the fetch also takes a float of each entry's features, the first
+        // touch of their cache line (by Gaussian, a miss: 19% of this kernel's samples on Mesa
+        // 22.3.6 stalled in the blends' first feature fetch), so that the blends' fetches hit
+        // (kept by `keep_loaded`): `bench train-step`'s forward raster 0.85 of its time. With
+        // BROADCAST the round's features are one gather at its start, and the same float
+        // fetched a round ahead gained nothing (0.98 of the time, within the noise).
         uint g_next = 0u;
         vec4 al_next = vec4(0.0), bl_next = vec4(0.0);
-        if (start < end) fetch_entry(min(start + gl_SubgroupInvocationID, end - 1u), g_next, al_next, bl_next);
+        float f_next = 0.0;
+        if (start < end) fetch_entry(min(start + gl_SubgroupInvocationID, end - 1u), g_next, al_next, bl_next, f_next);
         for (uint j0 = start; j0 < end; j0 += step) {
             rounds += 2u;   // this loop's round and the inner loop's last (leaving) one
             if (!subgroupAny(live > 0u)) break;
             uint j = j0 + gl_SubgroupInvocationID;
             uint gl = g_next;
             vec4 al = al_next, bl = bl_next;
-            fetch_entry(min(j + step, end - 1u), g_next, al_next, bl_next);
+            float fl = f_next;
+            fetch_entry(min(j + step, end - 1u), g_next, al_next, bl_next, f_next);
             bool hit = gl_SubgroupInvocationID < step && j < end && splat_reaches_box(al, bl, block_lo, block_hi);
-            uint m = subgroupBallot(hit).x;
+            uint m = keep_loaded(subgroupBallot(hit).x, fl);
             if (BROADCAST) {
                 // Every lane fetches its own entry's features (one gather serves the subgroup),
                 // and each blend takes the tested lane's values: a broadcast at a lane index

@@ -16,3 +16,19 @@ void fetch_features(uint g, out float feat[CHANNELS]) {
         [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = texelFetch(feat_t, int(g * CHANNELS + c)).x;
     }
 }
+
+// The first float of Gaussian g's features: a load that brings the cache line of its first
+// features (all of them at three channels, and at sixteen in a 64-byte-aligned buffer) in
+// ahead of fetch_features. Hand the value to keep_loaded.
+float feature_line(uint g) {
+    uint texels = FEAT_TEXEL == 3u ? 1u : CHANNELS / FEAT_TEXEL;
+    return texelFetch(feat_t, int(g * texels)).x;
+}
+
+// `m`, with `loaded` kept alive: a load whose value goes nowhere is removed by the compiler,
+// and a load the kernel waits for at once gains nothing, so the value is ORed into a mask
+// after a z workgroup index that is always 0 (the rasterizers' dispatches are two-dimensional):
+// the same mask, for one AND and one OR.
+uint keep_loaded(uint m, float loaded) {
+    return m | (floatBitsToUint(loaded) & gl_WorkGroupID.z);
+}
