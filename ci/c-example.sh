@@ -9,8 +9,11 @@ profile=${PROFILE:-debug}
 flag=""
 [ "$profile" = release ] && flag="--release"
 cargo build -p persona-capi --locked $flag
-out=target/c-example
+# Cargo's output folder: target/, or CARGO_TARGET_DIR where the caller moved it.
+target=${CARGO_TARGET_DIR:-target}
+case $target in /*) ;; *) target=$PWD/$target ;; esac
+out=$target/c-example
 mkdir -p "$out"
-cc -std=c11 -Wall -Wextra -Wno-missing-field-initializers -Werror -O2 examples/c/render.c -I capi/include -L "target/$profile" -lpersona -lvulkan \
-  -Wl,-rpath,"$PWD/target/$profile" -o "$out/render"
+cc -std=c11 -Wall -Wextra -Wno-missing-field-initializers -Werror -O2 examples/c/render.c -I capi/include -L "$target/$profile" -lpersona -lvulkan \
+  -Wl,-rpath,"$target/$profile" -o "$out/render"
 "$out/render" "$out/avatar.png" "${SIZE:-256}"
