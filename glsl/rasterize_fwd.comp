@@ -215,7 +215,8 @@ void main() {
         // Without BROADCAST the fetch also takes a float of each entry's features, the first
         // touch of their cache line (by Gaussian, a miss: 19% of this kernel's samples on Mesa
         // 22.3.6 stalled in the blends' first feature fetch), so that the blends' fetches hit
-        // (kept by `keep_loaded`): `bench train-step`'s forward raster 0.85 of its time. With
+        // (kept by `keep_loaded`): `bench train-step`'s forward raster 0.85 of its time while
+        // the machine's neighbours were busy, 0.96 in a quiet phase, where misses cost less. With
         // BROADCAST the round's features are one gather at its start, and the same float
         // fetched a round ahead gained nothing (0.98 of the time, within the noise).
         uint g_next = 0u;
