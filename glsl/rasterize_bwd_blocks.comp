@@ -73,23 +73,19 @@ layout(set = 0, binding = 2) uniform textureBuffer feat_t;     // features, FEAT
 #include "common/splat_pixel_grad.glsl"
 
 // List entry `pos` (Gaussian `g`, splat `a`, `b`, features `feat`) over this invocation's
-// pixels, its sums added by `leader`. Where `loaded`, `sum0` is the first sum's current value,
-// loaded before the entry's work (add_parts_from).
-void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx, uint py0, bool leader, bool loaded, float sum0) {
+// pixels, its sums added by `leader`.
+void entry_grad(uint pos, uint g, vec4 a, vec4 b, float feat[CHANNELS], float cx, uint py0, bool leader) {
     [[unroll]] for (uint k = 0u; k < 8u; k++) part[k] = 0.0;
     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) part_f[c] = 0.0;
     [[unroll]] for (uint k = 0u; k < PIX; k++) pixel_grad(k, vec2(cx, float(py0 + k) + 0.5), pos, a, b, feat);
-    add_parts_from(g, leader, loaded, sum0);
+    add_parts(g, leader);
 }
 
-// List entry `pos` (Gaussian `g`), its splat and features fetched. `loaded`: the first sum's
-// current value was loaded a round ahead (fetch_entry); else it is loaded here, first, its miss
-// overlapping the fetches (the longest lists' walk, entry by entry).
-void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader, bool loaded) {
-    float sum0 = loaded ? 0.0 : pc.v_splat.v[g * GRAD];
+// List entry `pos` (Gaussian `g`), its splat and features fetched.
+void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader) {
     float feat[CHANNELS];
     fetch_features(g, feat);
-    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader, !loaded, sum0);
+    entry_grad(pos, g, texelFetch(splat_t, int(2u * g)), texelFetch(splat_t, int(2u * g + 1u)), feat, cx, py0, leader);
 }
 
 // This lane's entry of the walk's round that ends before `j1` (back to front, one entry a
@@ -101,9 +97,8 @@ void entry_grad_fetched(uint pos, uint g, float cx, uint py0, bool leader, bool 
 // (this kernel 0.85-0.90 of its time on Mesa 25.0.7). Without BROADCAST the features' first
 // float brings their cache line in for the entry's fetches, as in the forward's walk (with the
 // sum, this kernel 0.90-0.92 of its time on Mesa 22.3.6, where each entry loaded its sum before
-// its fetches). The sum goes to add_parts_from (BROADCAST) or keep_loaded, either of which
-// only keeps the load alive with it; the load races with other subgroups' atomics, and
-// whatever it reads changes no sum.
+// its fetches). The sum goes only to keep_loaded, which keeps the load alive with it; the load
+// races with other subgroups' atomics, and whatever it reads changes no sum.
 void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec4 b, out float sum0, out float f0) {
     uint j = j1 - 1u - min(gl_SubgroupInvocationID, min(step, j1 - start) - 1u);
     g = texelFetch(isect_t, int(j)).x;
@@ -157,7 +152,7 @@ void main() {
             float suml = sum_next, fl = f_next;
             if (j1 - n > start) fetch_entry(j1 - n, start, step, g_next, al_next, bl_next, sum_next, f_next);
             bool hit = lane < n && splat_reaches_box(al, bl, block_lo, block_hi);
-            uint m = keep_loaded(subgroupBallot(hit).x, fl);
+            uint m = keep_loaded(keep_loaded(subgroupBallot(hit).x, fl), suml);
             if (BROADCAST) {
                 float featl[CHANNELS];
                 fetch_features(gl, featl);
@@ -166,14 +161,13 @@ void main() {
                     m &= m - 1u;
                     float feat[CHANNELS];
                     [[unroll]] for (uint c = 0u; c < CHANNELS; c++) feat[c] = subgroupBroadcast(featl[c], from);
-                    entry_grad(j1 - 1u - from - start, subgroupBroadcast(gl, from), subgroupBroadcast(al, from), subgroupBroadcast(bl, from), feat, cx, py0, leader, true, subgroupBroadcast(suml, from));
+                    entry_grad(j1 - 1u - from - start, subgroupBroadcast(gl, from), subgroupBroadcast(al, from), subgroupBroadcast(bl, from), feat, cx, py0, leader);
                 }
             } else {
-                m = keep_loaded(m, suml);
                 while (m != 0u) {
                     uint j = j1 - 1u - uint(findLSB(m));
                     m &= m - 1u;
-                    entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader, true);
+                    entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
                 }
             }
             j1 -= n;
@@ -181,7 +175,7 @@ void main() {
     } else {
         for (uint j = stop; j > start; ) {
             j--;
-            entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader, false);
+            entry_grad_fetched(j - start, texelFetch(isect_t, int(j)).x, cx, py0, leader);
         }
     }
 }

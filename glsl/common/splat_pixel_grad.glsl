@@ -97,12 +97,8 @@ void pixel_state(uint k, uint p, bool inside, Frame f) {
 
 #ifdef PIXEL_GRAD_ATOMICS
 // The subgroup's sums of one entry's gradient (splat `g`) added to `pc.v_splat` by `leader`,
-// one float atomic per value. Summed four values at a time (vec4 subgroupAdd). Where `loaded`,
-// `sum0` is the first value's current value, loaded earlier so that its cache miss overlaps
-// other work (not a guess the atomic relies on: it only decides whether a zero is added, a
-// no-op, so that the compiler keeps the load. A compare-and-swap loop from it, in GLSL, made
-// rasterize_bwd_blocks 2.2x slower on Mesa 22.3.6, as the _cas variant is).
-void add_parts_from(uint g, bool leader, bool loaded, float sum0) {
+// one float atomic per value. Summed four values at a time (vec4 subgroupAdd).
+void add_parts(uint g, bool leader) {
     const uint NV = 8u + COTANGENT_CHANNELS;
     const uint NQ = (NV + 3u) / 4u;
     [[unroll]] for (uint q = 0u; q < NQ; q++) {
@@ -114,11 +110,9 @@ void add_parts_from(uint g, bool leader, bool loaded, float sum0) {
         vec4 s = subgroupAdd(v);
         [[unroll]] for (uint e = 0u; e < 4u; e++) {
             uint k = 4u * q + e;
-            bool add = s[e] != 0.0 || (loaded && k == 0u && sum0 == 1.0e30);
-            if (k != 7u && k < NV && leader && add) atomic_add_f32(pc.v_splat, g * GRAD + k, s[e]);
+            if (k != 7u && k < NV && leader && s[e] != 0.0) atomic_add_f32(pc.v_splat, g * GRAD + k, s[e]);
         }
     }
 }
 
-void add_parts(uint g, bool leader) { add_parts_from(g, leader, false, 0.0); }
 #endif
