@@ -70,8 +70,9 @@ void sums(uint chunk, uint r0, uint b0) {
 
 #ifdef TILES
 #ifdef STORAGE
-// `deform_bwd_reduce_tiles_storage`: where storage loads gather (Mesa 25), a texel fetch is a
-// call of a helper function each: 410-469 -> 303-307 ms for the 152k backward's reductions.
+// `deform_bwd_reduce_tiles_storage`: where storage loads gather (Mesa 25) and the count is not a
+// multiple of 4, a float texel fetch is a call of a helper function each: 410-469 -> 303-307 ms
+// for the 152k backward's reductions. A vec4 fetch (VEC4) pays there too: one call for four.
 float load_row(int at) { return pc.rows.v[at]; }
 vec4 load_row4(int at) { return vec4(pc.rows.v[at], pc.rows.v[at + 1], pc.rows.v[at + 2], pc.rows.v[at + 3]); }
 #else

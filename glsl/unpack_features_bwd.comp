@@ -26,7 +26,8 @@ layout(push_constant, scalar) uniform Push {
 } pc;
 
 #ifdef TEXELS
-// The `_texels` variant (where storage loads loop over the lanes): four vec4 texels a Gaussian.
+// The `_texels` variant (a CPU device's: on Mesa 22.3 storage loads loop over the lanes, on
+// Mesa 25 each gathers one float): four vec4 texels a Gaussian.
 layout(set = 0, binding = 0) uniform textureBuffer features_t;    // [N,16] f32 as vec4s
 layout(set = 0, binding = 1) uniform textureBuffer v_features_t;  // [N,16] f32 as vec4s
 #endif

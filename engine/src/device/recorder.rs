@@ -192,6 +192,15 @@ impl Recorder {
         self.shared.info.lane_loops && self.texel_layout(buffers)
     }
 
+    /// `lane_texels`, or `texel_layout` where the texel variant reads four floats a fetch
+    /// (`vec4`): on Mesa 25.0.7 one vec4 fetch (a helper call) costs less than the four
+    /// gathers of its storage loads (`deform_bwd_reduce_tiles` 0.72, `adam_step` 0.6, `blur`
+    /// 0.68, `ssim_grad_y` 0.75 at three channels of their time there), where a float's does
+    /// not.
+    pub fn vec4_texels(&self, buffers: &[&Buffer], vec4: bool) -> bool {
+        self.lane_texels(buffers) || (vec4 && self.texel_layout(buffers))
+    }
+
     /// Whether a kernel may take values from another lane by subgroup broadcast rather than
     /// fetch them again: where the driver gathers for a broadcast (not `DeviceInfo::lane_loops`,
     /// whose broadcasts are loops over the lanes too; the CPU rasterizers' BROADCAST).
@@ -207,7 +216,9 @@ impl Recorder {
     }
 
     /// `kernel` (the `_texels` variant of `push`'s kernel) reading `texels` where `lane_texels`
-    /// holds for their buffers, else `push`'s own kernel with its storage loads.
+    /// holds for their buffers, or `vec4_texels` where every view holds vec4s (on Mesa 25.0.7
+    /// `unpack_features_bwd` 0.6 and `mesh_mask` 0.75 of their time), else `push`'s own kernel
+    /// with its storage loads.
     pub fn dispatch_lane_texels<P: Push>(&mut self, kernel: &Kernel, push: &P, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
         self.dispatch_lane_texels_spec(kernel, push, &Default::default(), texels, items)
     }
@@ -215,7 +226,7 @@ impl Recorder {
     /// `dispatch_lane_texels` with specialization constants (both kernels take them).
     pub fn dispatch_lane_texels_spec<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
         let buffers: Vec<&Buffer> = texels.iter().map(|t| t.buffer).collect();
-        if self.lane_texels(&buffers) {
+        if self.vec4_texels(&buffers, texels.iter().all(|t| t.floats_per_texel() == 4)) {
             self.dispatch_texels(kernel, push, spec, texels, items)
         } else {
             self.dispatch_spec(push, spec, items)

@@ -45,8 +45,8 @@ pub struct GpuDeformGrads {
     s_joint: Buffer,
     n: u32,
     /// The weight reductions take `rows` in tiles (`deform_bwd_reduce_tiles`, read as texels
-    /// where storage loads are lane loops, else `_storage`): a CPU device's layout, where `rows`
-    /// fits the device's texel buffer limit.
+    /// where storage loads are lane loops or four floats come a texel, else `_storage`): a CPU
+    /// device's layout, where `rows` fits the device's texel buffer limit.
     texels: bool,
     /// The triplane's gradient summed in a fixed order instead of by float atomics
     /// (`deterministic_gradients`, and `gradients` on a CPU device).
@@ -330,10 +330,12 @@ impl GpuDeformNet {
                     let groups = count.div_ceil(8 * chunk);
                     let tiles = j.a.1.div_ceil(spec.rt) * j.b.1.div_ceil(spec.ct);
                     let items = (groups * tiles * 8) as u64;
-                    if rec.lane_texels(&[&grads.rows]) {
-                        // Four Gaussians a vec4 texel where the count is a multiple of 4.
-                        let (texels, _) = Texels::floats_from(&grads.rows, 0, count % 4 == 0);
-                        let spec = DeformBwdReduceSpec { vec4: (texels.floats_per_texel() == 4) as u32, ..spec };
+                    // Four Gaussians a vec4 texel where the count is a multiple of 4 (then on
+                    // Mesa 25 as well: `vec4_texels`).
+                    let (texels, _) = Texels::floats_from(&grads.rows, 0, count % 4 == 0);
+                    let vec4 = texels.floats_per_texel() == 4;
+                    if rec.vec4_texels(&[&grads.rows], vec4) {
+                        let spec = DeformBwdReduceSpec { vec4: vec4 as u32, ..spec };
                         rec.dispatch_texels(&k::DEFORM_BWD_REDUCE_TILES, &red, &spec, &[texels], items)?;
                     } else {
                         rec.dispatch_kernel(&k::DEFORM_BWD_REDUCE_TILES_STORAGE, &red, &spec, items)?;

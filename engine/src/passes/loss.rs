@@ -259,7 +259,8 @@ impl Loss {
                     let wt = weight.as_ref().unwrap_or(&self.blurred);
                     // Texel fetches only where storage loads are lane loops (Mesa 22.3): on
                     // Mesa 25.0.7 the storage variants took the four SSIM kernels 48.6 -> 41.5 ms
-                    // (`bench train-step --avatar`, PERSONA_KERNEL_STAGES=1; session 24).
+                    // (`bench train-step --avatar`, PERSONA_KERNEL_STAGES=1; session 24), before
+                    // the blur and ssim_grad_y read four floats a texel (`vec4_texels`).
                     let texels = rec.lane_texels(&[image, &t.target, &self.planes, &self.blurred, wt]);
                     let stats = SsimStatsXPush { image: image.gpu(), target: t.target.gpu(), stats: self.blurred.gpu(), view, width: w, height: h };
                     let items = n / w as u64 * (w as u64).div_ceil(k::consts::ssim_stats_x::STATS_RUN as u64);
@@ -309,10 +310,13 @@ impl Loss {
                         grad_scale: -scale,
                         l1_scale: if l1 { self.terms[i - 1].weight / n as f32 } else { 0.0 },
                     };
-                    let (partials, _) = Texels::floats_from(&self.blurred, 0, texels && w % 4 == 0);
+                    // The four-column texel variant on Mesa 25 as well (`vec4_texels`: 0.73-0.79
+                    // of its time at three channels, the same at sixteen).
+                    let grad_texels = rec.vec4_texels(&[image, &t.target, &self.planes, &self.blurred, wt], w % 4 == 0);
+                    let (partials, _) = Texels::floats_from(&self.blurred, 0, grad_texels && w % 4 == 0);
                     let quad = (partials.floats_per_texel() == 4) as u32;
                     let items = columns(k::consts::ssim_grad_y::GRAD_RUN, if quad == 1 { 4 } else { pairs });
-                    if texels {
+                    if grad_texels {
                         let t4 = [Texels::floats(image), Texels::floats(&t.target), partials, Texels::floats(wt)];
                         rec.dispatch_texels(&k::SSIM_GRAD_Y_TEXELS, &grad, &SsimGradYSpec { quad }, &t4, items)?;
                     } else {
@@ -360,11 +364,11 @@ impl Loss {
         // One invocation per run of `RUN` pixels of a row (blur.comp).
         let push = BlurPush { src: src.gpu(), dst: dst.gpu(), planes, width: self.width, height: self.height, _pad: 0 };
         let items = planes as u64 * self.height as u64 * self.width.div_ceil(k::consts::blur::RUN) as u64;
-        if rec.lane_texels(&[src, dst]) {
-            // Four inputs a texel where rows start on one (blur.comp's VEC4).
-            let (texels, _) = Texels::floats_from(src, 0, self.width.is_multiple_of(4));
-            let vec4 = (texels.floats_per_texel() == 4) as u32;
-            rec.dispatch_texels(&k::BLUR_TEXELS, &push, &BlurSpec { vec4 }, &[texels], items)
+        // Four inputs a texel where rows start on one (blur.comp's VEC4; then on Mesa 25 as well).
+        let (texels, _) = Texels::floats_from(src, 0, self.width.is_multiple_of(4));
+        let vec4 = texels.floats_per_texel() == 4;
+        if rec.vec4_texels(&[src, dst], vec4) {
+            rec.dispatch_texels(&k::BLUR_TEXELS, &push, &BlurSpec { vec4: vec4 as u32 }, &[texels], items)
         } else {
             rec.dispatch(&push, items)
         }

@@ -114,9 +114,9 @@ impl Adam {
                 _pad: 0,
             };
             let buffers = [&g.param, &g.grad, &g.m, &g.v];
-            if rec.lane_texels(&buffers) && g.n.is_multiple_of(4) {
-                // Four parameters an invocation, each input one vec4 texel (QUADS); a workgroup
-                // then takes 512 pairs of them.
+            if g.n.is_multiple_of(4) && rec.vec4_texels(&buffers, true) {
+                // Four parameters an invocation, each input one vec4 texel (QUADS, on Mesa 25
+                // as well); a workgroup then takes 512 pairs of them.
                 let texels = buffers.map(Texels::vec4s);
                 rec.dispatch_texels(&persona_kernels::ADAM_STEP_TEXELS, &push, &AdamStepSpec { quads: 1 }, &texels, g.n.div_ceil(2) as u64)?;
             } else {

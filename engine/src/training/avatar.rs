@@ -658,8 +658,8 @@ fn record_pack_features(rec: &mut crate::device::Recorder, a: &Adam, gpu: &GpuAv
     rec.dispatch_lane_texels_spec(&persona_kernels::PACK_FEATURES_TEXELS, &push, &spec, &texels, gpu.n as u64)
 }
 
-/// Records `unpack_features_bwd` (`push`'s buffers), its two [N,16] inputs as vec4 texels
-/// where storage loads loop over the lanes.
+/// Records `unpack_features_bwd` (`push`'s buffers), its two [N,16] inputs as vec4 texels on
+/// a CPU device (`Recorder::vec4_texels`).
 pub(crate) fn record_unpack_features_bwd(rec: &mut crate::device::Recorder, push: &UnpackFeaturesBwdPush, features: &Buffer, v_features: &Buffer, n: u32) -> Result<()> {
     let texels = [Texels::vec4s(features), Texels::vec4s(v_features)];
     rec.dispatch_lane_texels(&persona_kernels::UNPACK_FEATURES_BWD_TEXELS, push, &texels, n as u64)
