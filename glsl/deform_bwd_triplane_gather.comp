@@ -6,7 +6,8 @@
 //! order, so every run adds the same numbers in the same order. The features' gradients come
 //! from every batch of the backward, item-major (`dtri` [N, 3C]: an entry's C channels of its
 //! plane lie together). TEXELS (`deform_bwd_triplane_gather_texels`, where storage loads are
-//! lane loops) reads the entries, fractions and gradients as texels, the gradients four
+//! lane loops, or C is a multiple of 4 on a CPU device) reads the entries, fractions and
+//! gradients as texels, the gradients four
 //! channels a fetch where C is a multiple of 4 (they were one random cache line a channel,
 //! from a feature-major copy).
 #extension GL_EXT_control_flow_attributes : require
