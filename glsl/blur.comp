@@ -35,7 +35,7 @@ layout(push_constant, scalar) uniform Push {
 // src's buffer as texels (`blur_texels`, a CPU device's layout; src is the whole buffer): on
 // lavapipe 22.3 a storage load is a loop over the lanes building its vector through the stack
 // (a stall per lane), a texel fetch one gather. With VEC4 on Mesa 25 as well, where one vec4
-// fetch costs less than the two 64-bit gathers of the storage load_src4.
+// fetch costs less than the storage variant's gathers of the same four floats.
 layout(set = 0, binding = 0) uniform textureBuffer src_t;
 float load_src(uint at) { return texelFetch(src_t, int(at)).x; }
 vec4 load_src4(uint at) { return texelFetch(src_t, int(at / 4u)); }
