@@ -225,8 +225,15 @@ impl Recorder {
 
     /// `dispatch_lane_texels` with specialization constants (both kernels take them).
     pub fn dispatch_lane_texels_spec<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], items: impl Into<Items>) -> Result<()> {
+        let vec4 = texels.iter().all(|t| t.floats_per_texel() == 4);
+        self.dispatch_vec4_texels_spec(kernel, push, spec, texels, vec4, items)
+    }
+
+    /// `dispatch_lane_texels_spec` where the caller says whether the texel variant's fetches
+    /// read four floats each (`vec4_texels`), for views of mixed widths.
+    pub fn dispatch_vec4_texels_spec<P: Push>(&mut self, kernel: &Kernel, push: &P, spec: &P::Spec, texels: &[Texels], vec4: bool, items: impl Into<Items>) -> Result<()> {
         let buffers: Vec<&Buffer> = texels.iter().map(|t| t.buffer).collect();
-        if self.vec4_texels(&buffers, texels.iter().all(|t| t.floats_per_texel() == 4)) {
+        if self.vec4_texels(&buffers, vec4) {
             self.dispatch_texels(kernel, push, spec, texels, items)
         } else {
             self.dispatch_spec(push, spec, items)

@@ -102,11 +102,6 @@ impl TriGather {
         let texels = [Texels::u32s(&sorted.vals), Texels::floats(&self.frs), Texels::floats(&self.dtri), Texels::vec4s(&self.dtri)];
         // With C a multiple of 4 an entry's gradients come four channels a vec4 fetch, which
         // pays on Mesa 25.0.7 as well (`vec4_texels`: 0.77 of its time there, five pairs).
-        let items = 3 * (r * r) as u64;
-        if rec.vec4_texels(&texels.map(|t| t.buffer), c % 4 == 0) {
-            rec.dispatch_texels(&k::DEFORM_BWD_TRIPLANE_GATHER_TEXELS, &gather, &spec, &texels, items)
-        } else {
-            rec.dispatch_spec(&gather, &spec, items)
-        }
+        rec.dispatch_vec4_texels_spec(&k::DEFORM_BWD_TRIPLANE_GATHER_TEXELS, &gather, &spec, &texels, c % 4 == 0, 3 * (r * r) as u64)
     }
 }
