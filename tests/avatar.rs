@@ -10,6 +10,14 @@ use persona_engine::passes::skin::GpuAvatar;
 use persona_engine::Buffer;
 use persona_tests::{assert_clean, device, fixture, layouts, rel_err_norm, Rng};
 
+/// An empty folder `name` in Cargo's scratch folder for integration tests (inside the target
+/// folder, emptied by the next run: nothing piles up in /tmp).
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
 #[test]
 fn procedural_body_is_deterministic_closed_and_exports_as_smplx() {
     let t0 = std::time::Instant::now();
@@ -33,7 +41,7 @@ fn procedural_body_is_deterministic_closed_and_exports_as_smplx() {
         assert!((s - 1.0).abs() < 1e-9, "weights of vertex {i} sum to {s}");
     }
     // The export reads back as a model with the same forward.
-    let dir = std::env::temp_dir().join(format!("persona-avatar-{}", std::process::id()));
+    let dir = scratch("avatar");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("procedural.npz");
     to_npz(&a, "procedural.npz").write(&path).unwrap();
@@ -239,7 +247,7 @@ fn avatar_files_round_trip_bitwise_and_reject_bad_files() {
     let cfg = DeformConfig { channels: 4, res: 8, hidden: 16, hidden_layers: 2 };
     let mut learn = a.initial_learnables(cfg, 3);
     learn.mean_offsets[5] = 0.125;
-    let dir = std::env::temp_dir().join(format!("persona-avatar-file-{}", std::process::id()));
+    let dir = scratch("avatar-file");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("a.safetensors");
     let id = BodyIdentity::Procedural { betas: vec![] };
@@ -304,7 +312,7 @@ fn identity_is_applied_saved_and_rebuilt() {
     let no_joints = Avatar::build_shaped(&body.model, &body.parts, &BodyShape { joint_offsets: vec![], ..shape.clone() }, 0).unwrap();
     let head = a.rest_joints[15][1] - no_joints.rest_joints[15][1];
     assert!((head - 0.02).abs() < 1e-9 && a.rest_joints[12] == no_joints.rest_joints[12], "the head joint moved {head}");
-    let dir = std::env::temp_dir().join(format!("persona-identity-{}", std::process::id()));
+    let dir = scratch("identity");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("a.safetensors");
     save_avatar(&path, &BodyIdentity::Procedural { betas: vec![] }, &a.initial_learnables(Default::default(), 1), &a).unwrap();

@@ -6,7 +6,8 @@ use persona_tests::{assert_clean, device, good_scene};
 use std::path::{Path, PathBuf};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("persona-bad-input-{}", std::process::id()));
+    // In Cargo's scratch folder for integration tests (the files are rewritten each run).
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-input");
     std::fs::create_dir_all(&d).unwrap();
     d.join(name)
 }

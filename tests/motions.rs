@@ -6,7 +6,8 @@ use persona_engine::io::npz::{Array, Npz};
 use std::path::PathBuf;
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("persona-motion-{}-{name}", std::process::id()));
+    // In Cargo's scratch folder for integration tests, emptied by the next run.
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("motion-{name}"));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d

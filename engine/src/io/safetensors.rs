@@ -118,9 +118,11 @@ mod tests {
         // 2^62 x 4 elements x 4 bytes wraps to 0 in 64 bits: it must not pass as an empty tensor.
         let p = file_with(r#"{"x":{"dtype":"F32","shape":[4611686018427387904,4],"data_offsets":[0,0]}}"#, &[]);
         let e = SafeTensors::read(&p).unwrap_err().to_string();
+        let _ = std::fs::remove_file(&p);
         assert!(e.contains("x: shape") && e.contains("overflows"), "{e}");
         let p = file_with(r#"{"x":{"dtype":"F32","shape":[-1,2],"data_offsets":[0,8]}}"#, &[0; 8]);
         let e = SafeTensors::read(&p).unwrap_err().to_string();
+        let _ = std::fs::remove_file(&p);
         assert!(e.contains("shape: expected non-negative integers"), "{e}");
         let p = file_with(r#"{"x":{"dtype":"F32","shape":[2],"data_offsets":[0,8]}}"#, &[0; 8]);
         assert_eq!(SafeTensors::read(&p).unwrap().get("f", "x", &[2]).unwrap(), [0.0, 0.0]);

@@ -11,9 +11,10 @@ pub fn persona() -> Command {
     c
 }
 
-/// An empty folder of this test process named `name`.
+/// An empty folder named `name` in Cargo's scratch folder for integration tests (inside the
+/// target folder, emptied by the next run of the same test: nothing piles up in /tmp).
 pub fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("persona-cli-{}-{name}", std::process::id()));
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
