@@ -187,16 +187,17 @@ impl Recorder {
     /// `texel_layout` where the driver also loops over the lanes for storage loads
     /// (`DeviceInfo::lane_loops`): the texel variants that pay on Mesa 22.3 and cost on Mesa
     /// 25.0.7, whose storage loads gather and whose texel fetches are a function call each
-    /// (the skinning, normals, Laplacian and L1 kernels measured 20-50% slower there).
+    /// (the skinning, Laplacian and L1 kernels, and the normals' before their vec3 views,
+    /// measured 20-50% slower there).
     pub fn lane_texels(&self, buffers: &[&Buffer]) -> bool {
         self.shared.info.lane_loops && self.texel_layout(buffers)
     }
 
-    /// `lane_texels`, or `texel_layout` where the texel variant reads four floats a fetch
-    /// (`vec4`): on Mesa 25.0.7 one vec4 fetch (a helper call) costs less than the four
-    /// gathers of its storage loads (`deform_bwd_reduce_tiles` 0.72, `adam_step` 0.6, `blur`
-    /// 0.68, `ssim_grad_y` 0.75 at three channels of their time there), where a float's does
-    /// not.
+    /// `lane_texels`, or `texel_layout` where the texel variant's fetches read four floats
+    /// (or three: vec3 views) each (`vec4`): on Mesa 25.0.7 one vec4 fetch (a helper call)
+    /// costs less than the four gathers of its storage loads (`deform_bwd_reduce_tiles` 0.72,
+    /// `adam_step` 0.6, `blur` 0.68, `ssim_grad_y` 0.75 at three channels, `normals_fwd` with
+    /// vec3s 0.85 of their time there), where a float's does not.
     pub fn vec4_texels(&self, buffers: &[&Buffer], vec4: bool) -> bool {
         self.lane_texels(buffers) || (vec4 && self.texel_layout(buffers))
     }

@@ -219,11 +219,14 @@ impl GpuAvatar {
             _pad: 0,
         };
         // The positions, [N,3], as three-channel features are: a vec3 texel each where the device
-        // has them.
+        // has them. Then the texel variant pays on Mesa 25.0.7 as well (`vec4_texels`: its 18
+        // position fetches a vertex are one vec3 each, its faces one uvec4: 0.70-0.93 of the
+        // time there, ten pairs), though its CSR offsets are float fetches.
         let pos = Texels::features(positions, 3);
         let spec = NormalsFwdSpec { pos_texel: pos.floats_per_texel() };
+        let wide = spec.pos_texel == 3;
         let texels = [pos, Texels::uvec4s(&self.faces4), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
-        rec.dispatch_lane_texels_spec(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, self.n as u64)
+        rec.dispatch_vec4_texels_spec(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, wide, self.n as u64)
     }
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].
@@ -242,12 +245,16 @@ impl GpuAvatar {
             faces_count: self.faces_count,
             _pad: 0,
         };
-        let texels = rec.lane_texels(&[v_normals, raw, &self.faces4, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross]);
+        let buffers = [v_normals, raw, &self.faces4, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross];
         // The [N,3] and [F,3] arrays as vec3 texels where the device has them (all or none).
         let (gn, rw, ps, vc) = (Texels::features(v_normals, 3), Texels::features(raw, 3), Texels::features(positions, 3), Texels::features(&self.v_cross, 3));
         let vec3 = [gn, rw, ps, vc].iter().all(|t| t.floats_per_texel() == 3);
         let [gn, rw, ps, vc] = if vec3 { [gn, rw, ps, vc] } else { [v_normals, raw, positions, &self.v_cross].map(Texels::floats) };
-        if texels {
+        // Both kernels write and read [F,3] `v_cross` alike, so each takes its own path. The
+        // faces' texel variant only where storage loads are lane loops (Mesa 22.3: on 25.0.7 it
+        // took 0.62-1.25 of the storage kernel's time, three pairs); the vertices' on Mesa
+        // 25.0.7 too, with vec3s, as `normals_fwd` (0.55-1.00, median 0.90, seven pairs).
+        if rec.lane_texels(&buffers) {
             let t = [gn, rw, Texels::uvec4s(&self.faces4)];
             rec.dispatch_texels(&persona_kernels::NORMALS_BWD_FACES_TEXELS, &push, &NormalsBwdFacesSpec { vec3 }, &t, self.faces_count as u64)?;
         } else {
@@ -263,7 +270,7 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        if texels {
+        if rec.vec4_texels(&buffers, vec3) {
             let t = [ps, Texels::uvec4s(&self.faces4), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces), vc];
             return rec.dispatch_texels(&persona_kernels::NORMALS_BWD_VERTS_TEXELS, &push, &NormalsBwdVertsSpec { vec3 }, &t, self.n as u64);
         }
