@@ -25,6 +25,9 @@ layout(local_size_x = 256) in;
 const uint ITEMS_PER_GROUP = 1024u;
 const uint JOINTS = 55u;
 
+// TEXELS: the [N,3] arrays' views hold vec3s (`Texels::features`), else floats.
+layout(constant_id = 0) const bool VEC3 = false;
+
 layout(push_constant, scalar) uniform Push {
     F32In  v_posed;      // [N,3] f32
     F32In  means;        // [N,3] f32 canonical means
@@ -37,13 +40,17 @@ layout(push_constant, scalar) uniform Push {
 } pc;
 
 #ifdef TEXELS
-layout(set = 0, binding = 0) uniform textureBuffer v_posed_t;   // [N,3] f32
-layout(set = 0, binding = 1) uniform textureBuffer means_t;     // [N,3] f32
+layout(set = 0, binding = 0) uniform textureBuffer v_posed_t;   // [N,3] f32 (vec3s with VEC3)
+layout(set = 0, binding = 1) uniform textureBuffer means_t;     // [N,3] f32 (vec3s with VEC3)
 layout(set = 0, binding = 2) uniform textureBuffer offsets_t;   // [N,3] f32 (means again for none)
 layout(set = 0, binding = 3) uniform utextureBuffer joints_t;   // [N,2] uvec4
 layout(set = 0, binding = 4) uniform textureBuffer weights_t;   // [N,2] vec4
 
-vec3 fetch3(textureBuffer t, uint i) { return vec3(texelFetch(t, int(3u * i)).x, texelFetch(t, int(3u * i + 1u)).x, texelFetch(t, int(3u * i + 2u)).x); }
+// [N,3] arrays as vec3 texels (VEC3, where the device has them: one fetch a row, not three).
+vec3 fetch3(textureBuffer t, uint i) {
+    if (VEC3) return texelFetch(t, int(i)).xyz;
+    return vec3(texelFetch(t, int(3u * i)).x, texelFetch(t, int(3u * i + 1u)).x, texelFetch(t, int(3u * i + 2u)).x);
+}
 
 shared uint touched[2];
 shared uint listed[64];

@@ -187,8 +187,8 @@ impl Recorder {
     /// `texel_layout` where the driver also loops over the lanes for storage loads
     /// (`DeviceInfo::lane_loops`): the texel variants that pay on Mesa 22.3 and cost on Mesa
     /// 25.0.7, whose storage loads gather and whose texel fetches are a function call each
-    /// (the skinning, Laplacian and L1 kernels, and the normals' before their vec3 views,
-    /// measured 20-50% slower there).
+    /// (`lbs_fwd` and the L1 loss measured 20-50% slower there; the normals', the
+    /// Laplacian's and `lbs_bwd_transforms`' pay there since their vec3 views: `vec4_texels`).
     pub fn lane_texels(&self, buffers: &[&Buffer]) -> bool {
         self.shared.info.lane_loops && self.texel_layout(buffers)
     }
@@ -197,7 +197,7 @@ impl Recorder {
     /// (or three: vec3 views) each (`vec4`): on Mesa 25.0.7 one vec4 fetch (a helper call)
     /// costs less than the four gathers of its storage loads (`deform_bwd_reduce_tiles` 0.72,
     /// `adam_step` 0.6, `blur` 0.68, `ssim_grad_y` 0.75 at three channels, `normals_fwd` with
-    /// vec3s 0.85 of their time there), where a float's does not.
+    /// vec3s 0.85, `laplacian_reg` 0.72 of their time there), where a float's does not.
     pub fn vec4_texels(&self, buffers: &[&Buffer], vec4: bool) -> bool {
         self.lane_texels(buffers) || (vec4 && self.texel_layout(buffers))
     }

@@ -114,7 +114,7 @@ impl MeshLaplacian {
         let a = term.a.buf;
         let (b, templ) = (term.b.unwrap_or(a), term.template.map_or(a, |t| t.0));
         let (use_t, vw) = (term.template.and_then(|t| t.1).unwrap_or(a), term.vertex_weight.unwrap_or(a));
-        let texels = rec.lane_texels(&[a, b, templ, use_t, vw, &self.pairs, &self.res, &self.t_offsets, &self.t_pairs]);
+        let buffers = [a, b, templ, use_t, vw, &self.pairs, &self.res, &self.t_offsets, &self.t_pairs];
         // Three channels as one texel where the layouts allow: `a` as vec4s when its stride
         // and offset are multiples of four, as vec3s when it is [N,3]; `b`, the template and the
         // residual ([N,3]) as vec3s, where the device has them.
@@ -126,7 +126,11 @@ impl MeshLaplacian {
         } else {
             (Texels::floats(a), 1)
         };
-        if texels {
+        // With three channels a texel (and the neighbours' pairs a uvec2) the texel variants pay
+        // on Mesa 25.0.7 as well (`vec4_texels`): by the median of nine pairs (the avatar
+        // step) the forward 0.72 of the storage kernel's time there, the backward 0.81; a
+        // channel a texel (the log-scales' terms) keeps storage there.
+        if rec.vec4_texels(&buffers, vec3 && a_texel > 1) {
             let t = [a_t, three(b, vec3), three(templ, vec3), Texels::u32s(use_t), Texels::floats(vw), Texels::uvec2s(&self.pairs)];
             rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &LaplacianRegSpec { a_texel, vec3 }, &t, items)?;
         } else {
@@ -146,7 +150,7 @@ impl MeshLaplacian {
             scale: 2.0 * term.weight / (n * c) as f32,
             _pad: 0,
         };
-        if texels {
+        if rec.vec4_texels(&buffers, vec3) {
             let t = [three(&self.res, vec3), Texels::floats(vw), Texels::u32s(&self.t_offsets), Texels::uvec2s(&self.t_pairs)];
             return rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_BWD_TEXELS, &push, &LaplacianRegBwdSpec { vec3 }, &t, items);
         }

@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdPush, NormalsFwdSpec};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSpec, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdPush, NormalsFwdSpec};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -310,8 +310,16 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        let texels = [Texels::floats(v_posed), Texels::floats(&self.canonical), Texels::floats(offsets), Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
-        rec.dispatch_lane_texels(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &texels, self.n.max(1) as u64)?;
+        // The [N,3] arrays as vec3 texels where the device has them (all or none): a third of
+        // the walk's fetches (the texel variant 0.74-0.97 of its time on Mesa 22.3.6, five
+        // pairs). Then every fetch reads several floats, and the texel variant pays on Mesa
+        // 25.0.7 too (`vec4_texels`: 0.73 of the storage kernel's time, the median of nine
+        // pairs).
+        let three = [v_posed, &self.canonical, offsets].map(|b| Texels::features(b, 3));
+        let vec3 = three.iter().all(|t| t.floats_per_texel() == 3);
+        let [g, x, o] = if vec3 { three } else { [v_posed, &self.canonical, offsets].map(Texels::floats) };
+        let texels = [g, x, o, Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
+        rec.dispatch_vec4_texels_spec(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &LbsBwdTransformsSpec { vec3 }, &texels, vec3, self.n.max(1) as u64)?;
         let sum = LbsBwdTransformsSumPush { partial: self.transforms_partial.gpu(), v_transforms: v_transforms.gpu(), chunks: transform_chunks(self.n), _pad: 0 };
         rec.dispatch(&sum, NUM_JOINTS)
     }
