@@ -16,6 +16,9 @@
 //!      and the chunk's shares through the minimum and maximum into its record;
 //!   3: one workgroup sums those shares and adds them at the minimum's and maximum's pixels.
 //! Every reduction runs over the records in one fixed tree: the same bits every run.
+//! TEXELS (`depth_silog_texels`, a CPU device's layout) reads the render and the target as
+//! texels in the three walks.
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/image.glsl"
 
@@ -49,7 +52,18 @@ shared float s_d[LOCAL];
 shared uint s_i[LOCAL];
 shared uint s_j[LOCAL];
 
+#ifdef TEXELS
+// The inputs as texels (one gather for eight lanes on lavapipe 22.3, where a storage load is a
+// loop over the lanes: the walks' loads were most of this kernel's time). The cotangent stays
+// a storage read-modify-write.
+layout(set = 0, binding = 0) uniform textureBuffer image_t;    // [H,W,stride] f32
+layout(set = 0, binding = 1) uniform textureBuffer target_t;   // [H,W] f32
+float depth(uint p) { return texelFetch(image_t, int(p * pc.view.stride + pc.view.offset)).x; }
+float target_depth(uint p) { return texelFetch(target_t, int(p)).x; }
+#else
 float depth(uint p) { return pc.image.v[p * pc.view.stride + pc.view.offset]; }
+float target_depth(uint p) { return pc.target.v[p]; }
+#endif
 float field(uint w, uint k) { return pc.partials.v[w * RECORD + k]; }
 
 // Minima and maxima of every invocation's values (o and its index, target) in a fixed tree;
@@ -96,7 +110,7 @@ void main() {
     uint imin = 0xffffffffu, imax = 0xffffffffu;
     if (STAGE == 0u) {
         for (uint p = lo + t; p < hi; p += LOCAL) {
-            float o = depth(p), g = pc.target.v[p];
+            float o = depth(p), g = target_depth(p);
             if (o > 0.0 && g > 0.0) {
                 if (o < omin) { omin = o; imin = p; }
                 if (o > omax) { omax = o; imax = p; }
@@ -127,7 +141,7 @@ void main() {
         // The chunk's moments of g over S2.
         vec3 m = vec3(0.0);
         for (uint p = lo + t; p < hi; p += LOCAL) {
-            float o = depth(p), g = pc.target.v[p];
+            float o = depth(p), g = target_depth(p);
             if (o > 0.0 && g > 0.0) {
                 float no = (o - omin) / dout, nt = (g - tmin) / dtgt;
                 if (no > 0.0 && nt > 0.0) {
@@ -151,7 +165,7 @@ void main() {
         // Each pixel's own gradient, and the chunk's shares through the minimum and maximum.
         float to_min = 0.0, to_max = 0.0;
         for (uint p = lo + t; p < hi; p += LOCAL) {
-            float o = depth(p), g = pc.target.v[p];
+            float o = depth(p), g = target_depth(p);
             if (o > 0.0 && g > 0.0) {
                 float no = (o - omin) / dout, nt = (g - tmin) / dtgt;
                 if (no > 0.0 && nt > 0.0) {

@@ -25,6 +25,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("ssim_grad_y", "ssim_grad_y_texels", "TEXELS"),
     ("tv_loss", "tv_loss_texels", "TEXELS"),
     ("normal_loss", "normal_loss_texels", "TEXELS"),
+    ("depth_silog", "depth_silog_texels", "TEXELS"),
     ("project_fwd", "project_fwd_texels", "TEXELS"),
     ("gather_counts", "gather_counts_texels", "TEXELS"),
     ("emit_isects", "emit_isects_texels", "TEXELS"),

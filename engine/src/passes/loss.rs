@@ -230,8 +230,11 @@ impl Loss {
                         return Err(Error::Invalid(format!("loss term {i}: the depth loss takes at most 61 million pixels, given {px}")));
                     }
                     let push = DepthSilogPush { image: image.gpu(), target: t.target.gpu(), v_image: v_image.gpu(), value: self.values.gpu_at(4 * i as u64), partials: self.depth_partials.gpu(), view, weight: t.weight, groups };
+                    // The walks read texels where storage loads are lane loops (Mesa 22.3: 0.78
+                    // of the storage kernel's time by the median of five pairs, 0.57-1.05).
+                    let texels = [Texels::floats(image), Texels::floats(&t.target)];
                     for stage in 0..4 {
-                        rec.dispatch_spec(&push, &DepthSilogSpec { stage }, if stage == 3 { 1 } else { groups as u64 })?;
+                        rec.dispatch_lane_texels_spec(&k::DEPTH_SILOG_TEXELS, &push, &DepthSilogSpec { stage }, &texels, if stage == 3 { 1 } else { groups as u64 })?;
                     }
                 }
                 LossKind::Tv { threshold } => {
