@@ -264,7 +264,8 @@ impl Loss {
                     // Mesa 25.0.7 the storage variants took the four SSIM kernels 48.6 -> 41.5 ms
                     // (`bench train-step --avatar`, PERSONA_KERNEL_STAGES=1; session 24), before
                     // the blur and ssim_grad_y read four floats a texel (`vec4_texels`).
-                    let texels = rec.lane_texels(&[image, &t.target, &self.planes, &self.blurred, wt]);
+                    let ssim_buffers = [image, &t.target, &self.planes, &self.blurred, wt];
+                    let texels = rec.lane_texels(&ssim_buffers);
                     let stats = SsimStatsXPush { image: image.gpu(), target: t.target.gpu(), stats: self.blurred.gpu(), view, width: w, height: h };
                     let items = n / w as u64 * (w as u64).div_ceil(k::consts::ssim_stats_x::STATS_RUN as u64);
                     if texels {
@@ -315,7 +316,7 @@ impl Loss {
                     };
                     // The four-column texel variant on Mesa 25 as well (`vec4_texels`: 0.73-0.79
                     // of its time at three channels, the same at sixteen).
-                    let grad_texels = rec.vec4_texels(&[image, &t.target, &self.planes, &self.blurred, wt], w % 4 == 0);
+                    let grad_texels = rec.vec4_texels(&ssim_buffers, w % 4 == 0);
                     let (partials, _) = Texels::floats_from(&self.blurred, 0, grad_texels && w % 4 == 0);
                     let quad = (partials.floats_per_texel() == 4) as u32;
                     let items = columns(k::consts::ssim_grad_y::GRAD_RUN, if quad == 1 { 4 } else { pairs });

@@ -246,10 +246,10 @@ impl GpuAvatar {
             _pad: 0,
         };
         let buffers = [v_normals, raw, &self.faces4, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross];
-        // The [N,3] and [F,3] arrays as vec3 texels where the device has them (all or none).
-        let (gn, rw, ps, vc) = (Texels::features(v_normals, 3), Texels::features(raw, 3), Texels::features(positions, 3), Texels::features(&self.v_cross, 3));
-        let vec3 = [gn, rw, ps, vc].iter().all(|t| t.floats_per_texel() == 3);
-        let [gn, rw, ps, vc] = if vec3 { [gn, rw, ps, vc] } else { [v_normals, raw, positions, &self.v_cross].map(Texels::floats) };
+        // The [N,3] and [F,3] arrays as vec3 texels where the device has them, else floats
+        // (`Texels::features` asks the device: all or none).
+        let [gn, rw, ps, vc] = [v_normals, raw, positions, &self.v_cross].map(|b| Texels::features(b, 3));
+        let vec3 = gn.floats_per_texel() == 3;
         // Both kernels write and read [F,3] `v_cross` alike, so each takes its own path. The
         // faces' texel variant only where storage loads are lane loops (Mesa 22.3: on 25.0.7 it
         // took 0.62-1.25 of the storage kernel's time, three pairs); the vertices' on Mesa
@@ -315,9 +315,8 @@ impl GpuAvatar {
         // pairs). Then every fetch reads several floats, and the texel variant pays on Mesa
         // 25.0.7 too (`vec4_texels`: 0.73 of the storage kernel's time, the median of nine
         // pairs).
-        let three = [v_posed, &self.canonical, offsets].map(|b| Texels::features(b, 3));
-        let vec3 = three.iter().all(|t| t.floats_per_texel() == 3);
-        let [g, x, o] = if vec3 { three } else { [v_posed, &self.canonical, offsets].map(Texels::floats) };
+        let [g, x, o] = [v_posed, &self.canonical, offsets].map(|b| Texels::features(b, 3));
+        let vec3 = g.floats_per_texel() == 3;
         let texels = [g, x, o, Texels::uvec4s(&self.joints), Texels::vec4s(&self.weights)];
         rec.dispatch_vec4_texels_spec(&persona_kernels::LBS_BWD_TRANSFORMS_TEXELS, &push, &LbsBwdTransformsSpec { vec3 }, &texels, vec3, self.n.max(1) as u64)?;
         let sum = LbsBwdTransformsSumPush { partial: self.transforms_partial.gpu(), v_transforms: v_transforms.gpu(), chunks: transform_chunks(self.n), _pad: 0 };
