@@ -35,6 +35,10 @@ layout(constant_id = 3) const uint CT = 32u;        // TILES: a tile's columns, 
 // TILES, texels: 1: rows_t is a vec4 view and each lane takes four consecutive Gaussians a step
 // (the count a multiple of 4): a quarter of the fetches, each costing about what a float's does.
 layout(constant_id = 4) const uint VEC4 = 0u;
+// TILES: Gaussians a lane's chunk, a quarter of the batch's eight lanes (`BWD_BATCH` / 8): a
+// batch's chunk sums are then 8 instead of 32, and `deform_bwd_sum`'s pass over them took 0.75 of
+// its time on Mesa 25.0.7 (0.92 on 22.3.6, whose texel sum cost less).
+const uint TCHUNK = 1024u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  rows;        // [row_len, B] f32 the batch's feature-major arrays
@@ -90,7 +94,7 @@ void main() {
     uint tr = (pc.a_n + RT - 1u) / RT, tc = (pc.b_n + CT - 1u) / CT;
     uint wg = flat_workgroup(), r0 = RT * (wg % tr), c0 = CT * (wg / tr % tc), group = wg / (tr * tc);
     uint lane = gl_LocalInvocationID.x, chunk = 8u * group + lane, n = pc.count;
-    uint end = min(n, (group + 1u) * 8u * CHUNK);
+    uint end = min(n, (group + 1u) * 8u * TCHUNK);
     int a_at[RT], b_at[CT];
     [[unroll]] for (uint r = 0u; r < RT; r++) a_at[r] = int((pc.a_off + min(r0 + r, pc.a_n - 1u)) * n);
     [[unroll]] for (uint c = 0u; c < CT; c++) b_at[c] = int((pc.b_off + min(c0 + c, pc.b_n - 1u)) * n);
@@ -101,7 +105,7 @@ void main() {
     // With VEC4, lane l takes Gaussians 4l .. 4l + 3, 32 + 4l .. of the group instead, one
     // vec4 a row; with the count a multiple of 4, so is `end`, a step is all inside or all
     // past it, and the single Gaussians' loop below has nothing left.
-    uint b = group * 8u * CHUNK + (VEC4 == 1u ? 4u * lane : lane);
+    uint b = group * 8u * TCHUNK + (VEC4 == 1u ? 4u * lane : lane);
     for (; b + (VEC4 == 1u ? 3u : 24u) < end; b += 32u) {
         float av[4][RT], bv[4][CT];
         if (VEC4 == 1u) {

@@ -14,6 +14,9 @@ use persona_kernels::{self as k, BufferRef, DeformBwdPosePush, DeformBwdPush, De
 /// Gaussians one backward batch takes (its rows: about 61 MB at the default network).
 pub const BWD_BATCH: u32 = 8192;
 
+// The chunk sums' buffer holds a batch's `CHUNK` chunks, more than the tiles' `TCHUNK` ones.
+const _: () = assert!(consts::deform_bwd_reduce::TCHUNK >= consts::deform_bwd_reduce::CHUNK);
+
 /// Most rounds of items one `deform_norm_bwd` invocation sums in a CPU device's layout
 /// (`NormSums`; `bench deform --backward` on two cores: 4 rounds 2-5% slower than 8, 16 the same).
 const NORM_ROUNDS: u32 = 8;
@@ -327,7 +330,7 @@ impl GpuDeformNet {
                 rec.stage("deform_bwd_reduce");
                 let chunks = if grads.texels && j.b.2 != 2 {
                     let spec = DeformBwdReduceSpec { mode: j.b.2, mr: 16, rt: j.a.1.min(16), ct: j.b.1.min(32), vec4: 0 };
-                    let groups = count.div_ceil(8 * chunk);
+                    let groups = count.div_ceil(8 * consts::deform_bwd_reduce::TCHUNK);
                     let tiles = j.a.1.div_ceil(spec.rt) * j.b.1.div_ceil(spec.ct);
                     let items = (groups * tiles * 8) as u64;
                     // Four Gaussians a vec4 texel where the count is a multiple of 4 (then on
