@@ -41,6 +41,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("mesh_mask_setup", "mesh_mask_setup_texels", "TEXELS"),
     ("laplacian_reg", "laplacian_reg_texels", "TEXELS"),
     ("laplacian_reg_bwd", "laplacian_reg_bwd_texels", "TEXELS"),
+    ("normals_fwd_faces", "normals_fwd_faces_texels", "TEXELS"),
     ("normals_fwd", "normals_fwd_texels", "TEXELS"),
     ("pack_features", "pack_features_texels", "TEXELS"),
     ("unpack_features_bwd", "unpack_features_bwd_texels", "TEXELS"),

@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSpec, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdPush, NormalsFwdSpec};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSpec, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdFacesPush, NormalsFwdFacesSpec, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -35,6 +35,8 @@ pub struct GpuAvatar {
     /// [N,3] world-space unit normals of the posed surface (`normals_fwd`).
     pub normals: Buffer,
     normals_raw: Buffer,
+    /// [F] vec4 each face's edge cross product (`normals_fwd_faces`, read by `normals_fwd`).
+    face_cross: Buffer,
     v_cross: Buffer,
     /// [ceil(N/1024),55,12] f32: each chunk's part of the transforms' gradient.
     transforms_partial: Buffer,
@@ -103,6 +105,7 @@ impl GpuAvatar {
             adj_faces: Buffer::from_slice(dev, "adj_faces", &adj)?,
             normals: Buffer::new(dev, "normals", n as u64 * 12)?,
             normals_raw: Buffer::new(dev, "normals_raw", n as u64 * 12)?,
+            face_cross: Buffer::new(dev, "face_cross", faces_count as u64 * 16)?,
             v_cross: Buffer::new(dev, "v_cross", faces_count as u64 * 12)?,
             transforms_partial: Buffer::new(dev, "transforms_partial", transform_chunks(n as u32) as u64 * NUM_JOINTS as u64 * 48)?,
             n: n as u32,
@@ -208,9 +211,18 @@ impl GpuAvatar {
     /// means): unit normals and the raw sums [N,3] into `normals` and `raw`.
     pub fn record_normals_of(&self, rec: &mut Recorder, positions: &Buffer, normals: &Buffer, raw: &Buffer) -> Result<()> {
         rec.stage("normals_fwd");
+        // Each face's cross product once, then each vertex's sum over its incident faces: one
+        // vec4 fetch an incident face where the vertex pass fetched the face's corners and
+        // their positions (18 position fetches a vertex).
+        let faces = NormalsFwdFacesPush { positions: positions.gpu(), faces: self.faces.gpu(), face_cross: self.face_cross.gpu(), faces_count: self.faces_count, _pad: 0 };
+        // The positions, [N,3], as three-channel features are: a vec3 texel each where the
+        // device has them. Then the texel variant pays on Mesa 25.0.7 as well (`vec4_texels`).
+        let pos = Texels::features(positions, 3);
+        let spec = NormalsFwdFacesSpec { pos_texel: pos.floats_per_texel() };
+        let wide = spec.pos_texel == 3;
+        rec.dispatch_vec4_texels_spec(&persona_kernels::NORMALS_FWD_FACES_TEXELS, &faces, &spec, &[pos, Texels::uvec4s(&self.faces4)], wide, self.faces_count as u64)?;
         let push = NormalsFwdPush {
-            positions: positions.gpu(),
-            faces: self.faces.gpu(),
+            face_cross: self.face_cross.gpu(),
             adj_offsets: self.adj_offsets.gpu(),
             adj_faces: self.adj_faces.gpu(),
             normals: normals.gpu(),
@@ -218,15 +230,10 @@ impl GpuAvatar {
             n: self.n,
             _pad: 0,
         };
-        // The positions, [N,3], as three-channel features are: a vec3 texel each where the device
-        // has them. Then the texel variant pays on Mesa 25.0.7 as well (`vec4_texels`: its 18
-        // position fetches a vertex are one vec3 each, its faces one uvec4: 0.70-0.93 of the
-        // time there, ten pairs), though its CSR offsets are float fetches.
-        let pos = Texels::features(positions, 3);
-        let spec = NormalsFwdSpec { pos_texel: pos.floats_per_texel() };
-        let wide = spec.pos_texel == 3;
-        let texels = [pos, Texels::uvec4s(&self.faces4), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
-        rec.dispatch_vec4_texels_spec(&persona_kernels::NORMALS_FWD_TEXELS, &push, &spec, &texels, wide, self.n as u64)
+        let texels = [Texels::vec4s(&self.face_cross), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces)];
+        // Texels on Mesa 25.0.7 too, though half of the fetches are u32s: the vertex pass took
+        // 4.1-6.9 ms on storage against 3.3-4.7 as texels (`bench frame`, five pairs).
+        rec.dispatch_vec4_texels_spec(&persona_kernels::NORMALS_FWD_TEXELS, &push, &Default::default(), &texels, true, self.n as u64)
     }
 
     /// Records the normals' backward: `v_normals` [N,3] added into `v_posed` [N,3].

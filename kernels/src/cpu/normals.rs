@@ -1,17 +1,25 @@
-//! CPU twins of `normals_fwd` and its backward (`normals_bwd_faces`, `normals_bwd_verts`), f64.
+//! CPU twins of `normals_fwd_faces`, `normals_fwd` and its backward (`normals_bwd_faces`,
+//! `normals_bwd_verts`), f64.
 use super::vec3::{cross, sub};
 
 fn p(x: &[f64], i: usize) -> [f64; 3] {
     [x[3 * i], x[3 * i + 1], x[3 * i + 2]]
 }
 
-/// Unit area-weighted vertex normals [N,3] and their unnormalised sums.
+/// `normals_fwd_faces`: each triangle's edge cross product (b - a) x (c - a) [F,3].
+pub fn normals_fwd_faces(positions: &[f64], faces: &[u32]) -> Vec<[f64; 3]> {
+    faces.chunks(3).map(|f| {
+        let (a, b, c) = (p(positions, f[0] as usize), p(positions, f[1] as usize), p(positions, f[2] as usize));
+        cross(sub(b, a), sub(c, a))
+    }).collect()
+}
+
+/// Unit area-weighted vertex normals [N,3] and their unnormalised sums (`normals_fwd`: each
+/// vertex's incident faces' cross products, in face order).
 pub fn normals_fwd(positions: &[f64], faces: &[u32]) -> (Vec<f64>, Vec<f64>) {
     let n = positions.len() / 3;
     let mut raw = vec![0.0; 3 * n];
-    for f in faces.chunks(3) {
-        let (a, b, c) = (p(positions, f[0] as usize), p(positions, f[1] as usize), p(positions, f[2] as usize));
-        let x = cross(sub(b, a), sub(c, a));
+    for (f, x) in faces.chunks(3).zip(normals_fwd_faces(positions, faces)) {
         for &v in f {
             for k in 0..3 {
                 raw[3 * v as usize + k] += x[k];
