@@ -62,7 +62,7 @@ fn seam_map_matches_its_twin() {
         let mut rec = dev.recorder().unwrap();
         rec.fill(&bbox, 0);
         let push = SeamEdgesPush { image: bi.gpu(), alpha: if coverage.is_some() { bi.gpu() } else { ba.gpu() }, face: bf.gpu(), edges: edges.gpu(), bbox: bbox.gpu(), width: w as u32, height: h as u32, stride: STRIDE as u32, offset: OFFSET as u32, threshold: thr, alpha_stride: if coverage.is_some() { STRIDE as u32 } else { 1 }, alpha_offset: coverage.unwrap_or(0) as u32, _pad: 0 };
-        rec.dispatch(&push, px).unwrap();
+        rec.dispatch(&push, persona_engine::passes::seam::seam_edges_items(w as u32, h as u32)).unwrap();
         for (axis, src, dst) in [(0u32, &edges, &tmp), (1, &tmp, &boundary)] {
             let push = SeamDilatePush { src: src.gpu(), bbox: bbox.gpu(), dst: dst.gpu(), weight: weight.gpu(), width: w as u32, height: h as u32, axis, ratio, low, _pad: 0 };
             rec.dispatch(&push, px).unwrap();

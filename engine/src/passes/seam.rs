@@ -130,7 +130,7 @@ impl Seams {
             None => (&fwd.alpha, 1, 0),
         };
         let push = SeamEdgesPush { image: fwd.features.gpu(), alpha: alpha.gpu(), face: self.face.gpu(), edges: self.edges.gpu(), bbox: self.bbox.gpu(), width: w, height: h, stride: fwd.channels, offset: s.canonical, threshold: s.threshold, alpha_stride, alpha_offset, _pad: 0 };
-        rec.dispatch(&push, px)?;
+        rec.dispatch(&push, seam_edges_items(w, h))?;
         for (axis, src, dst) in [(0, &self.edges, &self.tmp), (1, &self.tmp, &self.boundary)] {
             let push = SeamDilatePush { src: src.gpu(), bbox: self.bbox.gpu(), dst: dst.gpu(), weight: self.weight.gpu(), width: w, height: h, axis, ratio: s.ratio, low: s.low, _pad: 0 };
             rec.dispatch(&push, px)?;
@@ -169,4 +169,9 @@ impl Seams {
     pub fn weights(&self, dev: &Device) -> Result<Vec<f32>> {
         self.weight.read_vec(dev, (self.width * self.height) as usize)
     }
+}
+
+/// Invocations of `seam_edges` for a w x h map: one a run of its pixels along x.
+pub fn seam_edges_items(w: u32, h: u32) -> u64 {
+    w.div_ceil(persona_kernels::consts::seam_edges::RUN) as u64 * h as u64
 }
