@@ -1,12 +1,16 @@
 #version 460
-//! seam_dilate: one invocation takes one pixel of the seam edges' dilation by a square of ones
-//! (kornia's `dilation`, the border left out), one axis per dispatch: the maximum over the
-//! pixels within `r` along `axis`. The square's side is the release's: round(ratio * the
+//! seam_dilate: one invocation takes a run of RUN pixels along `axis` of the seam edges'
+//! dilation by a square of ones (kornia's `dilation`, the border left out), one axis per
+//! dispatch: the maximum over the pixels within `r` along `axis`. The run reads its RUN + 2 r
+//! pixels once (a pixel alone read 2 r + 1); along y neighbouring lanes take neighbouring
+//! columns. The square's side is the release's: round(ratio * the
 //! longer side of the alpha > 0.9 box), made odd (no dilation when no pixel is that opaque).
 //! The second axis also writes the photo's image weight, 1 off the seams and `low` on them.
+#extension GL_EXT_control_flow_attributes : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+const uint RUN = 8u;   // pixels an invocation, along the axis
 
 layout(push_constant, scalar) uniform Push {
     F32In  src;         // [H,W] f32
@@ -32,16 +36,27 @@ uint radius() {
 }
 
 void main() {
-    uint p = flat_workgroup() * 256u + gl_LocalInvocationID.x;
-    if (p >= pc.width * pc.height) return;
-    int x = int(p % pc.width), y = int(p / pc.width);
+    uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
+    uint W = pc.width;
+    bool along_x = pc.axis == 0u;
+    uint len = along_x ? W : pc.height, across = along_x ? pc.height : W;
+    uint runs = (len + RUN - 1u) / RUN;
+    if (i >= runs * across) return;
+    // The run's line (a row along x, a column along y) and its first pixel on the line.
+    uint line = along_x ? i / runs : i % W, s0 = (along_x ? i % runs : i / W) * RUN;
     int r = int(radius());
-    float m = 0.0;
-    for (int d = -r; d <= r; d++) {
-        int xx = pc.axis == 0u ? x + d : x, yy = pc.axis == 0u ? y : y + d;
-        if (xx < 0 || yy < 0 || xx >= int(pc.width) || yy >= int(pc.height)) continue;
-        m = max(m, pc.src.v[uint(yy) * pc.width + uint(xx)]);
+    float m[RUN];
+    [[unroll]] for (uint o = 0u; o < RUN; o++) m[o] = 0.0;
+    int hi = min(int(s0 + RUN - 1u) + r, int(len) - 1);
+    for (int t = max(int(s0) - r, 0); t <= hi; t++) {
+        float v = pc.src.v[along_x ? line * W + uint(t) : uint(t) * W + line];
+        [[unroll]] for (uint o = 0u; o < RUN; o++) m[o] = abs(t - int(s0 + o)) <= r ? max(m[o], v) : m[o];
     }
-    pc.dst.v[p] = m;
-    if (pc.axis == 1u) pc.weight.v[p] = 1.0 - (1.0 - pc.low) * m;
+    [[unroll]] for (uint o = 0u; o < RUN; o++) {
+        uint s = s0 + o;
+        if (s >= len) break;
+        uint p = along_x ? line * W + s : s * W + line;
+        pc.dst.v[p] = m[o];
+        if (!along_x) pc.weight.v[p] = 1.0 - (1.0 - pc.low) * m[o];
+    }
 }

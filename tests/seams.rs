@@ -65,7 +65,7 @@ fn seam_map_matches_its_twin() {
         rec.dispatch(&push, persona_engine::passes::seam::seam_edges_items(w as u32, h as u32)).unwrap();
         for (axis, src, dst) in [(0u32, &edges, &tmp), (1, &tmp, &boundary)] {
             let push = SeamDilatePush { src: src.gpu(), bbox: bbox.gpu(), dst: dst.gpu(), weight: weight.gpu(), width: w as u32, height: h as u32, axis, ratio, low, _pad: 0 };
-            rec.dispatch(&push, px).unwrap();
+            rec.dispatch(&push, persona_engine::passes::seam::seam_dilate_items(w as u32, h as u32, axis)).unwrap();
         }
         rec.submit().unwrap();
         let got_b: Vec<f32> = boundary.read_vec(&dev, w * h).unwrap();

@@ -133,7 +133,7 @@ impl Seams {
         rec.dispatch(&push, seam_edges_items(w, h))?;
         for (axis, src, dst) in [(0, &self.edges, &self.tmp), (1, &self.tmp, &self.boundary)] {
             let push = SeamDilatePush { src: src.gpu(), bbox: self.bbox.gpu(), dst: dst.gpu(), weight: self.weight.gpu(), width: w, height: h, axis, ratio: s.ratio, low: s.low, _pad: 0 };
-            rec.dispatch(&push, px)?;
+            rec.dispatch(&push, seam_dilate_items(w, h, axis))?;
         }
         record_sum(rec, &self.weight, px as u32, 1.0 / px as f32, &self.partial, &self.mean, 0)
     }
@@ -174,4 +174,11 @@ impl Seams {
 /// Invocations of `seam_edges` for a w x h map: one a run of its pixels along x.
 pub fn seam_edges_items(w: u32, h: u32) -> u64 {
     w.div_ceil(persona_kernels::consts::seam_edges::RUN) as u64 * h as u64
+}
+
+/// Invocations of `seam_dilate` along `axis` (0: x, 1: y) of a w x h map: one a run of pixels
+/// along the axis.
+pub fn seam_dilate_items(w: u32, h: u32, axis: u32) -> u64 {
+    let run = persona_kernels::consts::seam_dilate::RUN;
+    if axis == 0 { w.div_ceil(run) as u64 * h as u64 } else { h.div_ceil(run) as u64 * w as u64 }
 }
