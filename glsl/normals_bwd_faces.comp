@@ -1,6 +1,10 @@
 #version 460
-//! normals_bwd_faces: one invocation sums, for one triangle, the gradients of the unnormalised
-//! normals of its three vertices: the gradient of its edge cross product.
+//! normals_bwd_faces: one invocation takes one triangle: the gradient s of its edge cross
+//! product (b - a) x (c - a), the sum of its three vertices' unnormalised-normal gradients, and
+//! from it the cross product's gradient with respect to each corner, which `normals_bwd_verts`
+//! sums at the vertices. Computed once a triangle instead of once a corner: the vertex pass
+//! then fetches one vec4 an incident corner where it fetched the face's corners, their three
+//! positions and s.
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
@@ -9,14 +13,15 @@ layout(local_size_x = 256) in;
 layout(push_constant, scalar) uniform Push {
     F32In  v_normals;   // [N,3] f32 gradient on the unit normals
     F32In  raw;         // [N,3] f32 unnormalised sums from normals_fwd
+    F32In  positions;   // [N,3] f32
     U32In  faces;       // [F,3] u32
-    F32Buf v_cross;     // out [F,3] f32
+    Vec4Buf v_corner;   // out [F,3] vec4 the gradient at corner k of face f at 3 f + k, w = 0
     uint faces_count;
     uint _pad;
 } pc;
 
-// TEXELS: whether `v_normals_t` and `raw_t` are vec3 texels (R32G32B32, where the device has
-// them: one fetch a vertex instead of three) or floats.
+// TEXELS: whether the [N,3] arrays are vec3 texels (R32G32B32, where the device has them: one
+// fetch a vertex instead of three) or floats.
 layout(constant_id = 0) const bool VEC3 = false;
 
 #ifdef TEXELS
@@ -24,19 +29,17 @@ layout(constant_id = 0) const bool VEC3 = false;
 // lavapipe 22.3, where a storage load loops over the lanes), no branch.
 layout(set = 0, binding = 0) uniform textureBuffer v_normals_t;  // [N,3] f32
 layout(set = 0, binding = 1) uniform textureBuffer raw_t;        // [N,3] f32
-layout(set = 0, binding = 2) uniform utextureBuffer faces_t;     // [F,4] u32 corners and a pad (`faces4`)
-vec3 raw3(uint i) {
-    if (VEC3) return texelFetch(raw_t, int(i)).xyz;
-    return vec3(texelFetch(raw_t, int(3u * i)).x, texelFetch(raw_t, int(3u * i + 1u)).x, texelFetch(raw_t, int(3u * i + 2u)).x);
-}
-vec3 grad3(uint i) {
-    if (VEC3) return texelFetch(v_normals_t, int(i)).xyz;
-    return vec3(texelFetch(v_normals_t, int(3u * i)).x, texelFetch(v_normals_t, int(3u * i + 1u)).x, texelFetch(v_normals_t, int(3u * i + 2u)).x);
-}
+layout(set = 0, binding = 2) uniform textureBuffer positions_t;  // [N,3] f32
+layout(set = 0, binding = 3) uniform utextureBuffer faces_t;     // [F,4] u32 corners and a pad (`faces4`)
+#define VEC3_AT(t, i) (VEC3 ? texelFetch(t, int(i)).xyz : vec3(texelFetch(t, int(3u * (i))).x, texelFetch(t, int(3u * (i) + 1u)).x, texelFetch(t, int(3u * (i) + 2u)).x))
+vec3 raw3(uint i) { return VEC3_AT(raw_t, i); }
+vec3 grad3(uint i) { return VEC3_AT(v_normals_t, i); }
+vec3 pos(uint i) { return VEC3_AT(positions_t, i); }
 uvec3 face(uint f) { return texelFetch(faces_t, int(f)).xyz; }
 #else
 vec3 raw3(uint i) { return vec3(pc.raw.v[3u * i], pc.raw.v[3u * i + 1u], pc.raw.v[3u * i + 2u]); }
 vec3 grad3(uint i) { return vec3(pc.v_normals.v[3u * i], pc.v_normals.v[3u * i + 1u], pc.v_normals.v[3u * i + 2u]); }
+vec3 pos(uint i) { return vec3(pc.positions.v[3u * i], pc.positions.v[3u * i + 1u], pc.positions.v[3u * i + 2u]); }
 uvec3 face(uint f) { return uvec3(pc.faces.v[3u * f], pc.faces.v[3u * f + 1u], pc.faces.v[3u * f + 2u]); }
 #endif
 
@@ -53,5 +56,8 @@ void main() {
     if (f >= pc.faces_count) return;
     uvec3 t = face(f);
     vec3 s = v_raw(t.x) + v_raw(t.y) + v_raw(t.z);
-    for (uint k = 0u; k < 3u; k++) pc.v_cross.v[3u * f + k] = s[k];
+    vec3 a = pos(t.x), b = pos(t.y), c = pos(t.z);
+    pc.v_corner.v[3u * f] = vec4(cross(s, c - b), 0.0);
+    pc.v_corner.v[3u * f + 1u] = vec4(cross(c - a, s), 0.0);
+    pc.v_corner.v[3u * f + 2u] = vec4(cross(s, b - a), 0.0);
 }

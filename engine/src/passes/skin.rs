@@ -8,7 +8,7 @@ use crate::body::kinematics::Rigid;
 use crate::body::NUM_JOINTS;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSpec, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsBwdVertsSpec, NormalsFwdFacesPush, NormalsFwdFacesSpec, NormalsFwdPush};
+use persona_kernels::{ExprBwdPush, ExprFwdPush, LbsBwdPush, LbsBwdSpec, LbsBwdTransformsPush, LbsBwdTransformsSpec, LbsBwdTransformsSumPush, LbsFwdPush, LbsFwdSpec, NormalsBwdFacesPush, NormalsBwdFacesSpec, NormalsBwdVertsPush, NormalsFwdFacesPush, NormalsFwdFacesSpec, NormalsFwdPush};
 
 /// An avatar's skinning data on the GPU, and the posed Gaussians it renders.
 pub struct GpuAvatar {
@@ -37,7 +37,10 @@ pub struct GpuAvatar {
     normals_raw: Buffer,
     /// [F] vec4 each face's edge cross product (`normals_fwd_faces`, read by `normals_fwd`).
     face_cross: Buffer,
-    v_cross: Buffer,
+    /// [3F] u32 each vertex's incident corners (3 f + k), at `adj_offsets`' offsets.
+    adj_corners: Buffer,
+    /// [3F] vec4 each face's cross-product gradient at its corners (`normals_bwd_faces`).
+    v_corner: Buffer,
     /// [ceil(N/1024),55,12] f32: each chunk's part of the transforms' gradient.
     transforms_partial: Buffer,
     /// The expression basis (none when the body model has no expression directions).
@@ -77,6 +80,18 @@ pub fn incident_faces(n: usize, faces: &[u32]) -> (Vec<u32>, Vec<u32>) {
     (deg, adj)
 }
 
+/// Each vertex's incident corners, 3 f + k for corner k of face f, at `incident_faces`'
+/// offsets (a face is listed once a corner there too).
+pub fn incident_corners(offsets: &[u32], faces: &[u32]) -> Vec<u32> {
+    let mut at = offsets.to_vec();
+    let mut adj = vec![0u32; faces.len()];
+    for (c, &v) in faces.iter().enumerate() {
+        adj[at[v as usize] as usize] = c as u32;
+        at[v as usize] += 1;
+    }
+    adj
+}
+
 impl GpuAvatar {
     pub fn upload(dev: &Device, a: &Avatar) -> Result<GpuAvatar> {
         let n = a.n;
@@ -106,7 +121,8 @@ impl GpuAvatar {
             normals: Buffer::new(dev, "normals", n as u64 * 12)?,
             normals_raw: Buffer::new(dev, "normals_raw", n as u64 * 12)?,
             face_cross: Buffer::new(dev, "face_cross", faces_count as u64 * 16)?,
-            v_cross: Buffer::new(dev, "v_cross", faces_count as u64 * 12)?,
+            adj_corners: Buffer::from_slice(dev, "adj_corners", &incident_corners(&offsets, &a.faces))?,
+            v_corner: Buffer::new(dev, "v_corner", faces_count as u64 * 48)?,
             transforms_partial: Buffer::new(dev, "transforms_partial", transform_chunks(n as u32) as u64 * NUM_JOINTS as u64 * 48)?,
             n: n as u32,
             canonical: Buffer::from_slice(dev, "canonical_means", &a.canonical_means)?,
@@ -247,41 +263,38 @@ impl GpuAvatar {
         let push = NormalsBwdFacesPush {
             v_normals: v_normals.gpu(),
             raw: raw.gpu(),
+            positions: positions.gpu(),
             faces: self.faces.gpu(),
-            v_cross: self.v_cross.gpu(),
+            v_corner: self.v_corner.gpu(),
             faces_count: self.faces_count,
             _pad: 0,
         };
-        let buffers = [v_normals, raw, &self.faces4, positions, &self.adj_offsets, &self.adj_faces, &self.v_cross];
-        // The [N,3] and [F,3] arrays as vec3 texels where the device has them, else floats
+        let buffers = [v_normals, raw, positions, &self.faces4];
+        // The [N,3] arrays as vec3 texels where the device has them, else floats
         // (`Texels::features` asks the device: all or none).
-        let [gn, rw, ps, vc] = [v_normals, raw, positions, &self.v_cross].map(|b| Texels::features(b, 3));
+        let [gn, rw, ps] = [v_normals, raw, positions].map(|b| Texels::features(b, 3));
         let vec3 = gn.floats_per_texel() == 3;
-        // Both kernels write and read [F,3] `v_cross` alike, so each takes its own path. The
-        // faces' texel variant only where storage loads are lane loops (Mesa 22.3: on 25.0.7 it
-        // took 0.62-1.25 of the storage kernel's time, three pairs); the vertices' on Mesa
-        // 25.0.7 too, with vec3s, as `normals_fwd` (0.55-1.00, median 0.90, seven pairs).
-        if rec.lane_texels(&buffers) {
-            let t = [gn, rw, Texels::uvec4s(&self.faces4)];
+        // The faces' texel variant on Mesa 25.0.7 too where the views are vec3s: with the
+        // positions it fetches nine vec3s a face, and took 0.61-0.95 of the storage kernel's
+        // time there (median 0.78, five pairs; 0.62-1.25 when it read six and no positions).
+        if rec.vec4_texels(&buffers, vec3) {
+            let t = [gn, rw, ps, Texels::uvec4s(&self.faces4)];
             rec.dispatch_texels(&persona_kernels::NORMALS_BWD_FACES_TEXELS, &push, &NormalsBwdFacesSpec { vec3 }, &t, self.faces_count as u64)?;
         } else {
             rec.dispatch(&push, self.faces_count as u64)?;
         }
         let push = NormalsBwdVertsPush {
-            positions: positions.gpu(),
-            faces: self.faces.gpu(),
             adj_offsets: self.adj_offsets.gpu(),
-            adj_faces: self.adj_faces.gpu(),
-            v_cross: self.v_cross.gpu(),
+            adj_corners: self.adj_corners.gpu(),
+            v_corner: self.v_corner.gpu(),
             v_positions: v_posed.gpu(),
             n: self.n,
             _pad: 0,
         };
-        if rec.vec4_texels(&buffers, vec3) {
-            let t = [ps, Texels::uvec4s(&self.faces4), Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_faces), vc];
-            return rec.dispatch_texels(&persona_kernels::NORMALS_BWD_VERTS_TEXELS, &push, &NormalsBwdVertsSpec { vec3 }, &t, self.n as u64);
-        }
-        rec.dispatch(&push, self.n as u64)
+        // Texels on Mesa 25.0.7 too, as `normals_fwd`'s vertex pass: 5.1-7.9 ms in the avatar
+        // step against 7.5-12.0 on storage (four pairs).
+        let t = [Texels::u32s(&self.adj_offsets), Texels::u32s(&self.adj_corners), Texels::vec4s(&self.v_corner)];
+        rec.dispatch_vec4_texels_spec(&persona_kernels::NORMALS_BWD_VERTS_TEXELS, &push, &Default::default(), &t, true, self.n as u64)
     }
 
     /// Records the backward: `v_posed` [N,3] to `v_means` [N,3] (canonical means and offsets)

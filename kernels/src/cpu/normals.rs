@@ -39,7 +39,9 @@ pub fn normals_fwd(positions: &[f64], faces: &[u32]) -> (Vec<f64>, Vec<f64>) {
     (out, raw)
 }
 
-/// Gradient of `sum(v_normals * normals)` with respect to the positions.
+/// Gradient of `sum(v_normals * normals)` with respect to the positions: each face's gradient
+/// at its three corners (`normals_bwd_faces`), added at the vertices in face order
+/// (`normals_bwd_verts`).
 pub fn normals_bwd(positions: &[f64], faces: &[u32], v_normals: &[f64]) -> Vec<f64> {
     let (normals, raw) = normals_fwd(positions, faces);
     let n = positions.len() / 3;
