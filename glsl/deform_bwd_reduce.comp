@@ -35,7 +35,7 @@ layout(constant_id = 3) const uint CT = 32u;        // TILES: a tile's columns, 
 // TILES, texels: 1: rows_t is a vec4 view and each lane takes four consecutive Gaussians a step
 // (the count a multiple of 4): a quarter of the fetches, each costing about what a float's does.
 layout(constant_id = 4) const uint VEC4 = 0u;
-// TILES: Gaussians a lane's chunk, a quarter of the batch's eight lanes (`BWD_BATCH` / 8): a
+// TILES: Gaussians a lane's chunk, an eighth of a backward batch (`BWD_BATCH` / 8): a
 // batch's chunk sums are then 8 instead of 32, and `deform_bwd_sum`'s pass over them took 0.75 of
 // its time on Mesa 25.0.7 (0.92 on 22.3.6, whose texel sum cost less).
 const uint TCHUNK = 1024u;

@@ -46,11 +46,7 @@ layout(set = 0, binding = 2) uniform textureBuffer offsets_t;   // [N,3] f32 (me
 layout(set = 0, binding = 3) uniform utextureBuffer joints_t;   // [N,2] uvec4
 layout(set = 0, binding = 4) uniform textureBuffer weights_t;   // [N,2] vec4
 
-// [N,3] arrays as vec3 texels (VEC3, where the device has them: one fetch a row, not three).
-vec3 fetch3(textureBuffer t, uint i) {
-    if (VEC3) return texelFetch(t, int(i)).xyz;
-    return vec3(texelFetch(t, int(3u * i)).x, texelFetch(t, int(3u * i + 1u)).x, texelFetch(t, int(3u * i + 2u)).x);
-}
+#include "common/texel_vec3.glsl"
 
 shared uint touched[2];
 shared uint listed[64];

@@ -31,10 +31,10 @@ layout(set = 0, binding = 0) uniform textureBuffer v_normals_t;  // [N,3] f32
 layout(set = 0, binding = 1) uniform textureBuffer raw_t;        // [N,3] f32
 layout(set = 0, binding = 2) uniform textureBuffer positions_t;  // [N,3] f32
 layout(set = 0, binding = 3) uniform utextureBuffer faces_t;     // [F,4] u32 corners and a pad (`faces4`)
-#define VEC3_AT(t, i) (VEC3 ? texelFetch(t, int(i)).xyz : vec3(texelFetch(t, int(3u * (i))).x, texelFetch(t, int(3u * (i) + 1u)).x, texelFetch(t, int(3u * (i) + 2u)).x))
-vec3 raw3(uint i) { return VEC3_AT(raw_t, i); }
-vec3 grad3(uint i) { return VEC3_AT(v_normals_t, i); }
-vec3 pos(uint i) { return VEC3_AT(positions_t, i); }
+#include "common/texel_vec3.glsl"
+vec3 raw3(uint i) { return fetch3(raw_t, i); }
+vec3 grad3(uint i) { return fetch3(v_normals_t, i); }
+vec3 pos(uint i) { return fetch3(positions_t, i); }
 uvec3 face(uint f) { return texelFetch(faces_t, int(f)).xyz; }
 #else
 vec3 raw3(uint i) { return vec3(pc.raw.v[3u * i], pc.raw.v[3u * i + 1u], pc.raw.v[3u * i + 2u]); }

@@ -25,10 +25,9 @@ layout(constant_id = 0) const uint POS_TEXEL = 1u;
 // lanes on lavapipe 22.3, where a storage load loops over the lanes).
 layout(set = 0, binding = 0) uniform textureBuffer positions_t;  // [N,3] f32
 layout(set = 0, binding = 1) uniform utextureBuffer faces_t;     // [F,4] u32 corners and a pad (`faces4`)
-vec3 pos(uint i) {
-    if (POS_TEXEL == 3u) return texelFetch(positions_t, int(i)).xyz;
-    return vec3(texelFetch(positions_t, int(3u * i)).x, texelFetch(positions_t, int(3u * i + 1u)).x, texelFetch(positions_t, int(3u * i + 2u)).x);
-}
+const bool VEC3 = POS_TEXEL == 3u;
+#include "common/texel_vec3.glsl"
+vec3 pos(uint i) { return fetch3(positions_t, i); }
 uvec3 face(uint f) { return texelFetch(faces_t, int(f)).xyz; }
 #else
 vec3 pos(uint i) { return vec3(pc.positions.v[3u * i], pc.positions.v[3u * i + 1u], pc.positions.v[3u * i + 2u]); }
