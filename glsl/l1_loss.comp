@@ -16,6 +16,10 @@ layout(local_size_x = 256) in;
 const uint PIXELS = 4u;              // pixels an invocation
 const uint ITEMS_PER_GROUP = 1024u;  // pixels
 
+// The term's channels, fixed per pipeline so that the channel loop unrolls (1..16), or 0:
+// `view.channels` at run time.
+layout(constant_id = 0) const uint CHANNELS = 0u;
+
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 rendered
     F32In  target;      // [H,W,K] f32
@@ -50,7 +54,7 @@ float mask_at(uint p) { return pc.mask.v[p]; }
 
 // Pixel p's terms summed over its channels, their gradients added to the cotangent.
 float pixel(uint p) {
-    uint K = pc.view.channels;
+    uint K = CHANNELS > 0u ? CHANNELS : pc.view.channels;
     float s = 1.0;
     if (uint64_t(pc.weight) != 0ul) s *= weight_at(p);
     if (uint64_t(pc.mask) != 0ul) s *= mask_at(p);
@@ -59,7 +63,7 @@ float pixel(uint p) {
     bool squared = pc.squared != 0u;
     uint at = p * pc.view.stride + pc.view.offset;
     float term = 0.0;
-    for (uint k = 0u; k < K; k++) {
+    [[unroll]] for (uint k = 0u; k < K; k++) {
         float d = image_at(at + k) - target_at(p * K + k);
         term += squared ? s * d * d : s * abs(d);
         if (grads) pc.v_image.v[at + k] += pc.grad_scale * s * (squared ? 2.0 * d : sign(d));

@@ -6,7 +6,7 @@ use super::render::Forward;
 use super::render_bwd::Cotangents;
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, BlurPush, BlurSpec, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimGradYSpec, SsimMapYPush, SsimStatsXPush, TvLossPush};
+use persona_kernels::{self as k, BlurPush, BlurSpec, DepthSilogPush, DepthSilogSpec, ImageView, L1LossPush, L1LossSpec, NormalLossPush, ReduceSumPush, SsimGradYPush, SsimGradYSpec, SsimMapYPush, SsimStatsXPush, TvLossPush};
 
 /// Which rendered image a term reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -206,7 +206,11 @@ impl Loss {
                     // In the texel layout an absent weight or mask binding holds the image.
                     let (wt, mk) = (weight.as_ref().unwrap_or(image), mask.as_ref().unwrap_or(image));
                     let texels = [Texels::floats(image), Texels::floats(&t.target), Texels::floats(wt), Texels::floats(mk)];
-                    rec.dispatch_lane_texels(&k::L1_LOSS_TEXELS, &push, &texels, px as u64)?;
+                    // The channel count as a specialization constant, so that the channel loop unrolls
+                    // (`bench train-step --avatar --photo`'s l1_loss 0.87 of its time on Mesa
+                    // 25.0.7, 0.80 on 22.3.6); a pipeline for each count up to 16.
+                    let channels = if view.channels <= 16 { view.channels } else { 0 };
+                    rec.dispatch_lane_texels_spec(&k::L1_LOSS_TEXELS, &push, &L1LossSpec { channels }, &texels, px as u64)?;
                     self.reduce(rec, sums(&k::L1_LOSS, px), n, i)?;
                 }
                 LossKind::Normal => {
