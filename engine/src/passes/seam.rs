@@ -145,14 +145,14 @@ impl Seams {
         rec.stage("seam_images");
         let px = self.width * self.height;
         let images = |mode: u32| SeamImagesPush { image: fwd.features.gpu(), boundary: self.boundary.gpu(), v_x: self.cot.features.gpu(), x: self.x.gpu(), y: self.y.gpu(), v_image: cot.features.gpu(), pixels: px, stride: fwd.channels, aux: s.aux, mode };
-        rec.dispatch(&images(0), 3 * px as u64)?;
+        rec.dispatch(&images(0), px as u64)?;
         let img = Images { width: self.width, height: self.height, channels: 3, features: &self.x, alpha: &self.boundary, depth: &self.boundary };
         self.loss.record_images(rec, &img, &self.cot)?;
         if let Some((lp, wt)) = lpips {
             lp.record(rec, &self.x, ImageView { stride: 3, offset: 0, channels: 3, pixels: px }, &self.y, Some((&self.cot.features, wt)))?;
         }
         rec.stage("seam_images");
-        rec.dispatch(&images(1), 3 * px as u64)
+        rec.dispatch(&images(1), px as u64)
     }
 
     /// The last step's seam term (0.8 L1 + 0.2 (1 - SSIM), weighted; LPIPS not included).
