@@ -3,12 +3,16 @@
 //! opacity, depth) back to its mean, sigma and opacity, through the opacity compensation, the
 //! 2D and 3D filters and the clamped EWA Jacobian; features pass through. The f64 twin is
 //! `persona_kernels::cpu::project::project_bwd`.
+#extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 #include "common/frame.glsl"
 #include "common/project.glsl"
 
 layout(local_size_x = 256) in;
+
+// TEXELS: `means_t` holds vec3s (`Texels::features(means, 3)`), else floats.
+layout(constant_id = 0) const bool VEC3 = false;
 
 layout(push_constant, scalar) uniform Push {
     FrameIn frame;        // Frame
@@ -20,25 +24,29 @@ layout(push_constant, scalar) uniform Push {
     F32Buf v_sigmas;       // out [N] f32
     F32Buf v_opacities;    // out [N] f32
     F32Buf v_features;     // out [N,C] f32
-    uint stride;           // 8 + C
+    uint stride;           // splat_grad_stride(C): 8 + C rounded up to a multiple of 4
     uint _pad;
 } pc;
 
 #ifdef TEXELS
 // The `_texels` variant (where storage loads loop over the lanes): inputs as texels.
-layout(set = 0, binding = 0) uniform textureBuffer means_t;      // [N,3] f32
+// The splat gradients as vec4s: on lavapipe 22.3 a vec4 fetch costs about what a float's does,
+// and a row of 8 + C floats is (8 + C) / 4 of them (`bench train-step --avatar`, sixteen
+// channels: 28 fetches a Gaussian before, 9 with the means as one vec3).
+layout(set = 0, binding = 0) uniform textureBuffer means_t;      // [N,3] f32 (vec3s with VEC3)
 layout(set = 0, binding = 1) uniform textureBuffer sigmas_t;     // [N] f32
 layout(set = 0, binding = 2) uniform textureBuffer opacities_t;  // [N] f32
-layout(set = 0, binding = 3) uniform textureBuffer v_splat_t;    // [N, stride] f32
-float mean_at(uint at) { return texelFetch(means_t, int(at)).x; }
+layout(set = 0, binding = 3) uniform textureBuffer v_splat_t;    // [N, stride / 4] vec4
+#include "common/texel_vec3.glsl"
+vec3 mean_of(uint i) { return fetch3(means_t, i); }
 float sigma_at(uint i) { return texelFetch(sigmas_t, int(i)).x; }
 float opacity_at(uint i) { return texelFetch(opacities_t, int(i)).x; }
-float v_splat_at(uint at) { return texelFetch(v_splat_t, int(at)).x; }
+vec4 v_splat4(uint q) { return texelFetch(v_splat_t, int(q)); }
 #else
-float mean_at(uint at) { return pc.means.v[at]; }
+vec3 mean_of(uint i) { return vec3(pc.means.v[3u * i], pc.means.v[3u * i + 1u], pc.means.v[3u * i + 2u]); }
 float sigma_at(uint i) { return pc.sigmas.v[i]; }
 float opacity_at(uint i) { return pc.opacities.v[i]; }
-float v_splat_at(uint at) { return pc.v_splat.v[at]; }
+vec4 v_splat4(uint q) { return vec4(pc.v_splat.v[4u * q], pc.v_splat.v[4u * q + 1u], pc.v_splat.v[4u * q + 2u], pc.v_splat.v[4u * q + 3u]); }
 #endif
 
 void main() {
@@ -46,20 +54,34 @@ void main() {
     Frame f = pc.frame.f;
     if (i >= f.n_gaussians) return;
     uint C = f.channels;
-    uint base = i * pc.stride;
-    for (uint c = 0u; c < C; c++) pc.v_features.v[i * C + c] = v_splat_at(base + 8u + c);
+    uint q0 = i * pc.stride / 4u;
+    // The features' gradients pass through four at a time, stored in pairs where C is even
+    // (then every pair is aligned: llvmpipe 22.3 stores per lane and component).
+    for (uint c = 0u; c < C; c += 4u) {
+        vec4 t = v_splat4(q0 + 2u + c / 4u);
+        uint at = i * C + c;
+        if (C % 2u == 0u) {
+            store_pair(uint64_t(pc.v_features), at, t.xy);
+            if (c + 2u < C) store_pair(uint64_t(pc.v_features), at + 2u, t.zw);
+        } else {
+            [[unroll]] for (uint e = 0u; e < 4u; e++) {
+                if (c + e < C) pc.v_features.v[at + e] = t[e];
+            }
+        }
+    }
 
-    vec3 mean = vec3(mean_at(3u * i), mean_at(3u * i + 1u), mean_at(3u * i + 2u));
+    vec3 mean = mean_of(i);
     float sigma = sigma_at(i);
     float opacity = opacity_at(i);
     Splat s = project_splat(f, mean, sigma, opacity);
     vec3 v_mean = vec3(0.0);
     float v_sigma = 0.0, v_opacity = 0.0;
     if (s.visible) {
-        vec2 v_uv = vec2(v_splat_at(base), v_splat_at(base + 1u));
-        vec3 v_conic = vec3(v_splat_at(base + 2u), v_splat_at(base + 3u), v_splat_at(base + 4u));
-        float v_o = v_splat_at(base + 5u);
-        float v_z = v_splat_at(base + 6u);
+        vec4 s0 = v_splat4(q0), s1 = v_splat4(q0 + 1u);
+        vec2 v_uv = s0.xy;
+        vec3 v_conic = vec3(s0.zw, s1.x);
+        float v_o = s1.y;
+        float v_z = s1.z;
 
         vec3 p = vec3(
             f.rot[0] * mean.x + f.rot[1] * mean.y + f.rot[2] * mean.z + f.trans[0],

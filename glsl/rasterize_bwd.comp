@@ -59,8 +59,9 @@ layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
 // terms are left out, and with them two floats a pixel of state.
 layout(constant_id = 5) const bool DEPTH_COTANGENT = true;
 
-// Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features.
-const uint GRAD = 8u + CHANNELS;
+// Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features,
+// the row padded to a multiple of 4 with zeros (`splat_grad_stride`).
+const uint GRAD = (11u + CHANNELS) / 4u * 4u;
 const uint BATCH = 16u;
 // Whether sums go per intersection (rows in shared memory): the deterministic mode, and the
 // wide build always (a CPU device's atomic mode takes rasterize_bwd_blocks).
@@ -180,7 +181,7 @@ void main() {
             if (BY_ISECT) {
                 uint at = (row * BATCH + jj) * GRAD;
                 for (uint k = 0u; k < 8u; k++) sh_rows[at + k] = part[k];
-                for (uint c = 0u; c < CHANNELS; c++) sh_rows[at + 8u + c] = part_f[c];
+                for (uint c = 0u; c < GRAD - 8u; c++) sh_rows[at + 8u + c] = c < CHANNELS ? part_f[min(c, CHANNELS - 1u)] : 0.0;
             } else {
 #ifdef PIXEL_GRAD_ATOMICS
                 add_parts(g, leader);

@@ -124,8 +124,12 @@ struct RandomCase {
 fn random_scenes() -> Vec<RandomCase> {
     let mut rng = Rng::new(99);
     let mut cases = Vec::new();
-    for channels in [1usize, 3, 16] {
+    // Six channels: an even count whose last four are a partial vec4 (project_bwd's pairs).
+    for channels in [1usize, 3, 6, 16] {
         for rotated in [false, true] {
+            if channels == 6 && !rotated {
+                continue;
+            }
             let kind = SceneKind { n: 300, channels, width: 72, height: 56, edge_cases: true, rotated };
             let (g, cam) = random_scene(&mut rng, kind);
             let s = settings(cases.len(), channels, &mut rng);

@@ -3,9 +3,11 @@ use crate::consts;
 
 /// Tile edge in pixels.
 pub const TILE: u32 = consts::TILE;
-/// Gradient values per splat in `v_splat`: uv, conic, opacity, z, one unused, then features.
+/// Floats per splat in `v_splat`: uv, conic, opacity, z, one unused, then features, padded
+/// with zeros to a multiple of 4 so that each row starts on a vec4 (`project_bwd` reads it as
+/// vec4 texels; the rasterizers' `GRAD`).
 pub const fn splat_grad_stride(channels: u32) -> u32 {
-    8 + channels
+    (8 + channels).div_ceil(4) * 4
 }
 
 #[cfg(test)]

@@ -17,11 +17,11 @@ use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, Ga
 pub const LAVAPIPE_MAX_LIST: u32 = 60_000;
 
 /// Refuses `n` Gaussians of `channels` features before anything is built for them: the largest
-/// per-Gaussian buffer (the backward's splat gradient, 8 + channels floats each) must fit one
+/// per-Gaussian buffer (the backward's splat gradient, `splat_grad_stride` floats each) must fit one
 /// device allocation. A request beyond it used to build the cloud on the host first and die
 /// there (1e9 Gaussians: 24 GB, then killed).
 pub fn check_gaussians(dev: &crate::Device, n: usize, channels: usize) -> Result<()> {
-    let per = 4 * (8 + channels as u64);
+    let per = 4 * persona_kernels::splat_grad_stride(channels as u32) as u64;
     let limit = dev.info().max_allocation;
     if limit > 0 && (n as u64).saturating_mul(per) > limit {
         return Err(Error::Limit { what: format!("{n} Gaussians ({per} bytes each in the largest per-Gaussian buffer)"), size: n as u64 * per, limit });

@@ -6,7 +6,7 @@
 use super::render::{Forward, GpuGaussians, Renderer};
 use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::{Error, Result};
-use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, RasterizeBwdBlocksPush, RasterizeBwdBlocksSpec, RasterizeBwdPush, RasterizeBwdSpec};
+use persona_kernels::{self as k, splat_grad_stride, AccumulateIsectsPush, ProjectBwdPush, ProjectBwdSpec, RasterizeBwdBlocksPush, RasterizeBwdBlocksSpec, RasterizeBwdPush, RasterizeBwdSpec};
 
 /// Cotangents of one frame's images (what a loss writes).
 pub struct Cotangents {
@@ -72,9 +72,9 @@ pub struct GpuGradients {
     pub opacities: Buffer,
     /// [N,C]
     pub features: Buffer,
-    /// [N, 8 + C] splat-space gradients (uv, conic, opacity, z, -, features)
+    /// [N, splat_grad_stride(C)] splat-space gradients (uv, conic, opacity, z, -, features, zeros)
     pub splat: Buffer,
-    /// [capacity, 8 + C] per intersection, deterministic mode only
+    /// [capacity, splat_grad_stride(C)] per intersection, deterministic mode only
     isect: Option<(Buffer, u32)>,
 }
 
@@ -199,8 +199,13 @@ impl Renderer {
             stride,
             _pad: 0,
         };
-        let texels = [Texels::floats(&g.means), Texels::floats(&g.sigmas), Texels::floats(&g.opacities), Texels::floats(&grads.splat)];
-        rec.dispatch_lane_texels(&persona_kernels::PROJECT_BWD_TEXELS, &pb, &texels, g.n as u64)?;
+        // The means as vec3s where the device has them, the splat gradients as vec4s: the
+        // texel variant pays on both Mesa versions (`bench train-step --avatar --photo`:
+        // `project_bwd` 0.65 of its time on 22.3.6, and 0.70 of the storage kernel's on 25.0.7).
+        let means = Texels::features(&g.means, 3);
+        let spec = ProjectBwdSpec { vec3: means.floats_per_texel() == 3 };
+        let texels = [means, Texels::floats(&g.sigmas), Texels::floats(&g.opacities), Texels::vec4s(&grads.splat)];
+        rec.dispatch_vec4_texels_spec(&persona_kernels::PROJECT_BWD_TEXELS, &pb, &spec, &texels, true, g.n as u64)?;
         Ok(())
     }
 
