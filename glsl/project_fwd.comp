@@ -44,6 +44,19 @@ float load_sigma(uint i) { return pc.sigmas.v[i]; }
 float load_opacity(uint i) { return pc.opacities.v[i]; }
 #endif
 
+// Gaussian i's splat and tile box, two floats a 64-bit store (llvmpipe 22.3 stores per lane
+// and component).
+void store_splat(uint i, vec4 a, vec4 b, uvec4 rect) {
+    uint64_t sp = uint64_t(pc.splat2d);
+    store_pair(sp, 8u * i, a.xy);
+    store_pair(sp, 8u * i + 2u, a.zw);
+    store_pair(sp, 8u * i + 4u, b.xy);
+    store_pair(sp, 8u * i + 6u, b.zw);
+    PairsBuf tr = PairsBuf(uint64_t(pc.tile_rect));
+    tr.v[2u * i] = packUint2x32(rect.xy);
+    tr.v[2u * i + 1u] = packUint2x32(rect.zw);
+}
+
 void main() {
     uint i = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     Frame f = pc.frame.f;
@@ -53,16 +66,12 @@ void main() {
 
     pc.depth_vals.v[i] = i;
     if (!s.visible) {
-        pc.splat2d.v[2u * i] = vec4(0.0);
-        pc.splat2d.v[2u * i + 1u] = vec4(0.0);
-        pc.tile_rect.v[i] = uvec4(0u);
+        store_splat(i, vec4(0.0), vec4(0.0), uvec4(0u));
         pc.tile_counts.v[i] = 0u;
         pc.depth_keys.v[i] = 0xffffffffu;
         return;
     }
-    pc.splat2d.v[2u * i] = vec4(s.uv, s.conic.x, s.conic.y);
-    pc.splat2d.v[2u * i + 1u] = vec4(s.conic.z, s.opacity, s.z, s.cull_q);
-    pc.tile_rect.v[i] = s.rect;
+    store_splat(i, vec4(s.uv, s.conic.x, s.conic.y), vec4(s.conic.z, s.opacity, s.z, s.cull_q), s.rect);
     pc.tile_counts.v[i] = (s.rect.z - s.rect.x) * (s.rect.w - s.rect.y);
     pc.depth_keys.v[i] = floatBitsToUint(s.z);
 }
