@@ -45,7 +45,7 @@ float load_opacity(uint i) { return pc.opacities.v[i]; }
 #endif
 
 // Gaussian i's splat and tile box, two floats a 64-bit store (llvmpipe 22.3 stores per lane
-// and component).
+// and component): `bench splat`'s project_fwd 0.78 of its time on 22.3.6, 0.93 on 25.0.7.
 void store_splat(uint i, vec4 a, vec4 b, uvec4 rect) {
     uint64_t sp = uint64_t(pc.splat2d);
     store_pair(sp, 8u * i, a.xy);
