@@ -83,6 +83,32 @@ fn adam_matches_its_cpu_twin_with_a_schedule() {
 }
 
 #[test]
+fn add_vectors_sums_every_element_in_place_and_out_of_place() {
+    use persona_engine::passes::record_add_vectors;
+    let dev = device();
+    // Four elements an invocation: a multiple of 4, a partial last four, one element, and a
+    // count short of its buffers (the floats past it stay as they were).
+    for (n, len) in [(4096usize, 4096usize), (4099, 4099), (1, 1), (1030, 1033)] {
+        let mut rng = Rng::new(n as u64);
+        let a: Vec<f32> = (0..len).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let b: Vec<f32> = (0..len).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let (ga, gb) = (Buffer::from_slice(&dev, "a", &a).unwrap(), Buffer::from_slice(&dev, "b", &b).unwrap());
+        let out = Buffer::from_slice(&dev, "out", &vec![7.0f32; len]).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        record_add_vectors(&mut rec, &ga, &gb, &out, n as u64).unwrap();
+        rec.submit().unwrap();
+        let mut rec = dev.recorder().unwrap();
+        record_add_vectors(&mut rec, &ga, &gb, &ga, n as u64).unwrap();
+        rec.submit().unwrap();
+        let want: Vec<f32> = (0..len).map(|i| if i < n { a[i] + b[i] } else { 7.0 }).collect();
+        assert_eq!(out.read_vec::<f32>(&dev, len).unwrap(), want, "out = a + b, {n} of {len}");
+        let want: Vec<f32> = (0..len).map(|i| if i < n { a[i] + b[i] } else { a[i] }).collect();
+        assert_eq!(ga.read_vec::<f32>(&dev, len).unwrap(), want, "a += b, {n} of {len}");
+    }
+    assert_clean(&dev);
+}
+
+#[test]
 fn non_finite_gradients_are_reported_and_not_applied() {
     let dev = device();
     let init = vec![0.5f32; 1000];

@@ -23,7 +23,7 @@ use crate::device::{Buffer, Device, Recorder, StageTimes};
 use crate::scene::{Camera, RenderSettings};
 use crate::Result;
 use persona_kernels::cpu::features::{FACE_CHANNELS, FACE_GEOMETRY_CHANNELS};
-use persona_kernels::{AddVectorsPush, FaceCompositePush, FaceFeaturesPush, ImageView};
+use persona_kernels::{FaceCompositePush, FaceFeaturesPush, ImageView};
 use std::collections::HashMap;
 
 /// The terms' weights and the patch's seam settings.
@@ -331,7 +331,7 @@ fn add_geometry(rec: &mut Recorder, from: &GpuGradients, to: &GpuGradients) -> R
     rec.stage("add_vectors");
     let n = from.n as u64;
     for (a, b, len) in [(&to.means, &from.means, 3 * n), (&to.sigmas, &from.sigmas, n)] {
-        rec.dispatch(&AddVectorsPush { a: a.gpu(), b: b.gpu(), out_: a.gpu(), n: len as u32, _pad: 0 }, len)?;
+        super::record_add_vectors(rec, a, b, a, len)?;
     }
     Ok(())
 }

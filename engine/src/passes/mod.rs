@@ -16,3 +16,15 @@ pub mod render_bwd;
 pub mod seam;
 pub mod skin;
 pub mod sort;
+
+use crate::device::{Buffer, Recorder, Texels};
+use crate::Result;
+
+/// Records `add_vectors`: `out = a + b` over the first `n` floats of buffers `a`, `b` and `out`
+/// (`out` may be `a`), four an invocation; on a CPU device the texel variant (each input's four
+/// one vec4 texel, which pays on Mesa 25 too, as `adam_step`'s).
+pub fn record_add_vectors(rec: &mut Recorder, a: &Buffer, b: &Buffer, out: &Buffer, n: u64) -> Result<()> {
+    let push = persona_kernels::AddVectorsPush { a: a.gpu(), b: b.gpu(), out_: out.gpu(), n: n as u32, _pad: 0 };
+    let texels = [Texels::vec4s(a), Texels::vec4s(b)];
+    rec.dispatch_vec4_texels_spec(&persona_kernels::ADD_VECTORS_TEXELS, &push, &Default::default(), &texels, true, n)
+}

@@ -34,6 +34,7 @@ use crate::passes::seam::{SeamSettings, Seams};
 use crate::passes::albedo::AlbedoTerm;
 use crate::passes::face::{FaceTerms, FaceWeights};
 use crate::passes::render::Renderer;
+use crate::passes::record_add_vectors;
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::passes::skin::GpuAvatar;
 use crate::scene::RenderSettings;
@@ -56,7 +57,7 @@ mod state;
 mod targets;
 use refined::{Refined, RefinedStep};
 use crate::passes::render::GpuGaussians;
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, AddVectorsPush, ImageView, PackFeaturesPush, PackFeaturesSpec, UnpackFeaturesBwdPush};
+use persona_kernels::{ActivateBwdPush, ActivateFwdPush, ImageView, PackFeaturesPush, PackFeaturesSpec, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
 use std::collections::{BTreeMap, HashMap};
 
@@ -472,7 +473,7 @@ impl AvatarTrainer {
             }
             if let Some(r) = &self.refined {
                 let mo = &a.group("mean_offsets").grad;
-                rec.dispatch(&AddVectorsPush { a: mo.gpu(), b: r.d_offsets.gpu(), out_: mo.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
+                record_add_vectors(&mut rec, mo, &r.d_offsets, mo, 3 * n)?;
             }
             // The expression's gradient: the canonical offsets' from the renders (before the
             // Laplacian, which does not see the expression).

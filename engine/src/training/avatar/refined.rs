@@ -11,6 +11,7 @@ use super::*;
 use crate::device::Recorder;
 use crate::passes::render::Forward;
 use crate::passes::skin::GpuAvatar;
+use crate::passes::record_add_vectors;
 use crate::training::adam::Adam;
 use persona_kernels::net::DeformNet;
 
@@ -110,7 +111,7 @@ impl Refined {
         self.net.record_pose(rec, s.pose6d);
         self.net.record_frame(rec, &self.h_tri, &self.dominant, &self.net_offsets, nn)?;
         // The base render's offsets (mean offsets and the expression) plus the network's.
-        rec.dispatch(&AddVectorsPush { a: gpu.offsets.gpu(), b: self.net_offsets.gpu(), out_: self.offsets.gpu(), n: 3 * nn, _pad: 0 }, 3 * n)?;
+        record_add_vectors(rec, &gpu.offsets, &self.net_offsets, &self.offsets, 3 * n)?;
         rec.stage("lbs_fwd");
         gpu.record_skin_of(rec, Some(&self.offsets), &self.posed.means, nn)?;
         if let Some(g) = &self.geo {
@@ -180,7 +181,7 @@ impl Refined {
             sums.push((&grads.features, &self.render_grads.features, c as u64 * n));
         }
         for (x, y, len) in sums {
-            rec.dispatch(&AddVectorsPush { a: x.gpu(), b: y.gpu(), out_: x.gpu(), n: len as u32, _pad: 0 }, len)?;
+            record_add_vectors(rec, x, y, x, len)?;
         }
         Ok(f)
     }
@@ -193,7 +194,7 @@ impl Refined {
         for (group, v) in [("color_logits", &g.v_color), ("seg_logits", &g.v_seg), ("rgb_aux_logits", &g.v_aux)] {
             let x = &adam.group(group).grad;
             let len = 3 * self.posed.n as u64;
-            rec.dispatch(&AddVectorsPush { a: x.gpu(), b: v.gpu(), out_: x.gpu(), n: len as u32, _pad: 0 }, len)?;
+            record_add_vectors(rec, x, v, x, len)?;
         }
         Ok(())
     }
