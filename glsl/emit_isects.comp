@@ -2,8 +2,9 @@
 //! emit_isects: one invocation writes the (tile, Gaussian) intersections of the Gaussian at one
 //! depth rank, row by row over its tile box, from its scanned offset. Ranks are in depth order,
 //! so a stable sort by tile keeps each tile's list front to back (equal depths by index). The
-//! sort carries each intersection's emission index, which keeps a Gaussian's intersections
-//! findable (contiguous in emission order) for the deterministic backward.
+//! sort carries each intersection's emission index (its index among the keys, which the sort
+//! makes itself: `RadixSort::record_indexed`), which keeps a Gaussian's intersections findable
+//! (contiguous in emission order) for the deterministic backward.
 //! Intersections past the capacity are not written; the frame reports the overflow.
 //! TEXELS (`emit_isects_texels`, where a CPU driver's storage loads loop over the lanes) reads
 //! the inputs as texels.
@@ -18,8 +19,8 @@ layout(push_constant, scalar) uniform Push {
     U32In  gaussian_from_rank;  // [N] u32
     U32In  isect_offsets;       // [N] u32 exclusive scan of tile counts by rank
     UVec4In  tile_rect;         // [N] uvec4 per Gaussian
-    U32Buf isect_tiles;         // out [capacity] u32 tile id (the sort key)
-    U32Buf emit_from_isect;     // out [capacity] u32 emission index (the sort value)
+    U32Buf isect_tiles;         // out [capacity] u32 tile id (the sort key; its value, the
+                                // emission index, is its index: `record_indexed`)
     U32Buf gaussian_from_emit;  // out [capacity] u32
 } pc;
 
@@ -47,7 +48,6 @@ void main() {
         for (uint tx = rect.x; tx < rect.z; tx++) {
             if (at >= f.isect_capacity) return;
             pc.isect_tiles.v[at] = ty * f.tiles_x + tx;
-            pc.emit_from_isect.v[at] = at;
             pc.gaussian_from_emit.v[at] = g;
             at++;
         }

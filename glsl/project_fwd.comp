@@ -20,8 +20,7 @@ layout(push_constant, scalar) uniform Push {
     Vec4Buf splat2d;      // out [N,2] vec4: (u, v, conic_xx, conic_xy), (conic_yy, opacity, z, cull_q)
     UVec4Buf tile_rect;   // out [N] uvec4: tile box (x0, y0, x1, y1), end exclusive
     U32Buf tile_counts;   // out [N] u32: tiles in the box (0: culled)
-    U32Buf depth_keys;    // out [N] u32: float bits of camera z (monotonic for z > 0)
-    U32Buf depth_vals;    // out [N] u32: Gaussian index
+    U32Buf depth_keys;    // out [N] u32: float bits of camera z (monotonic for z > 0), sorted with their indices
 } pc;
 
 // TEXELS: floats per texel of `means_t`, 3 (one R32G32B32 texel a mean, where the device has
@@ -64,7 +63,6 @@ void main() {
 
     Splat s = project_splat(f, load_mean(i), load_sigma(i), load_opacity(i));
 
-    pc.depth_vals.v[i] = i;
     if (!s.visible) {
         store_splat(i, vec4(0.0), vec4(0.0), uvec4(0u));
         pc.tile_counts.v[i] = 0u;

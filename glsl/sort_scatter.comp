@@ -11,6 +11,10 @@
 layout(local_size_x = 256) in;
 const uint ITEMS_PER_GROUP = SORT_BLOCK;
 
+// Each key's value is its index (`RadixSort::record_indexed`, a first pass): vals_in and
+// vals_at are not read.
+layout(constant_id = 0) const bool INDEXED = false;
+
 layout(push_constant, scalar) uniform Push {
     UVec4In  keys_in;  // [count] u32, read as uvec4
     UVec4In  vals_in;  // [count] u32, read as uvec4
@@ -101,6 +105,6 @@ void main() {
         uint g = block * SORT_BLOCK + (e & 4095u);
         uint dst = pc.hist.v[d * blocks + block] + (p - sh_first[d]);
         pc.keys_out.v[dst] = pc.keys_at.v[g];
-        pc.vals_out.v[dst] = pc.vals_at.v[g];
+        pc.vals_out.v[dst] = INDEXED ? g : pc.vals_at.v[g];
     }
 }

@@ -17,6 +17,9 @@ layout(set = 0, binding = 1) uniform utextureBuffer vals_t;   // [count] u32 (no
 
 layout(constant_id = 0) const bool IN_PAIRS = false;
 layout(constant_id = 1) const bool OUT_PAIRS = false;
+// Each key's value is its index (`RadixSort::record_indexed`, a first pass): vals_t is not
+// read, and the producer of the keys stores no values.
+layout(constant_id = 2) const bool INDEXED = false;
 
 layout(push_constant, scalar) uniform Push {
     U32In  state;      // [16] u32 from sort_setup: count at 0, segments at 11, segment length at 12
@@ -42,7 +45,7 @@ void main() {
         if (IN_PAIRS) {
             kv = texelFetch(keys_t, int(i)).xy;
         } else {
-            kv = uvec2(texelFetch(keys_t, int(i)).x, texelFetch(vals_t, int(i)).x);
+            kv = uvec2(texelFetch(keys_t, int(i)).x, INDEXED ? i : texelFetch(vals_t, int(i)).x);
         }
         uint c = row + ((kv.x >> shift) & mask);
         uint dst = pc.hist.v[c];

@@ -2,7 +2,7 @@
 //! sizes 0, 1, 2^k +- 1 and 10 million, in both layouts (a CPU device's serial passes and the
 //! GPU's block passes); the CPU twins against `sort_by_key`.
 use persona_engine::kernels::cpu::sort::{exclusive_scan, radix_sort, serial_digits, serial_pass, serial_segment, serial_segments_max};
-use persona_engine::passes::sort::{sort_pairs, sort_pairs_with_capacity, Scan};
+use persona_engine::passes::sort::{sort_indexed, sort_pairs, sort_pairs_with_capacity, Scan};
 use persona_engine::{Buffer, Device};
 use persona_tests::{assert_clean, device, layouts, Rng};
 
@@ -18,6 +18,9 @@ fn check(dev: &persona_engine::Device, keys: &[u32], bits: u32, what: &str) {
     let (ek, ev) = expected(keys);
     assert!(k == ek, "{what}: keys out of order (n = {})", keys.len());
     assert!(v == ev, "{what}: values not stable (n = {})", keys.len());
+    // The same sort with the indices made by its first pass (a frame's depth and tile sorts).
+    let (k, v) = sort_indexed(dev, keys, bits).unwrap();
+    assert!(k == ek && v == ev, "{what}: indexed sort (n = {})", keys.len());
 }
 
 #[test]

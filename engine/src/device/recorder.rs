@@ -428,8 +428,13 @@ impl Recorder {
 
     /// Dispatches with workgroup counts a kernel wrote to `args` at `offset`.
     pub fn dispatch_indirect<P: Push>(&mut self, push: &P, args: &Buffer, offset: u64) -> Result<()> {
+        self.dispatch_indirect_spec(push, &P::Spec::default(), args, offset)
+    }
+
+    /// `dispatch_indirect` with specialization constants.
+    pub fn dispatch_indirect_spec<P: Push>(&mut self, push: &P, spec: &P::Spec, args: &Buffer, offset: u64) -> Result<()> {
         self.order(&push_access(push, &[args.address()]));
-        self.bind(&P::KERNEL, &[], push)?;
+        self.bind(&P::KERNEL, &spec.values(), push)?;
         // SAFETY: recording state; `args` has INDIRECT_BUFFER usage and room for 3 u32.
         unsafe { self.shared.device.cmd_dispatch_indirect(self.cmd, args.raw(), offset) };
         Ok(())

@@ -425,7 +425,6 @@ impl Renderer {
             tile_rect: pg.tile_rect.gpu(),
             tile_counts: pg.tile_counts.gpu(),
             depth_keys: pg.depth_keys.gpu(),
-            depth_vals: pg.depth_vals.gpu(),
         };
         // Texels where the driver's storage loads loop over the lanes (Mesa 22.3); the means,
         // [N,3], as three-channel features are (a vec3 texel each where the device has them).
@@ -435,7 +434,7 @@ impl Renderer {
         rec.dispatch_lane_texels_spec(&persona_kernels::PROJECT_FWD_TEXELS, &project, &spec, &texels, n)?;
 
         rec.stage("sort_depth");
-        let by_depth = pg.depth_sort.record(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?;
+        let by_depth = pg.depth_sort.record_indexed(rec, &pg.depth_keys, &pg.depth_vals, &pg.n_buf, 32)?;
         let gaussian_from_rank = &by_depth.vals;
 
         rec.stage("isect_offsets");
@@ -457,7 +456,6 @@ impl Renderer {
             isect_offsets: pg.counts_by_rank.gpu(),
             tile_rect: pg.tile_rect.gpu(),
             isect_tiles: pi.isect_tiles.gpu(),
-            emit_from_isect: pi.emit_from_isect.gpu(),
             gaussian_from_emit: pi.gaussian_from_emit.gpu(),
         };
         let texels = [Texels::u32s(gaussian_from_rank), Texels::u32s(&pg.counts_by_rank), Texels::uvec4s(&pg.tile_rect)];
@@ -466,7 +464,7 @@ impl Renderer {
         rec.stage("sort_tiles");
         let tiles = cam.width.div_ceil(TILE) * cam.height.div_ceil(TILE);
         let bits = 32 - (tiles.max(2) - 1).leading_zeros();
-        let by_tile = pi.tile_sort.record(rec, &pi.isect_tiles, &pi.emit_from_isect, pg.offsets_scan.total(), bits)?;
+        let by_tile = pi.tile_sort.record_indexed(rec, &pi.isect_tiles, &pi.emit_from_isect, pg.offsets_scan.total(), bits)?;
         let sorted_tiles = &by_tile.keys;
 
         rec.stage("tile_ranges");

@@ -20,7 +20,7 @@ use crate::Result;
 use persona_kernels::consts::{SCAN_BLOCK, SORT_BINS, SORT_BLOCK, SORT_RADIX_BITS};
 use persona_kernels::cpu::sort::{serial_digit_max, serial_digits, serial_segments_max, sort_passes};
 use persona_kernels::{
-    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortCountSerialSpec, SortScanPush, SortScanSerialPush, SortScanSerialSpec, SortScatterPush, SortScatterSerialPush, SortScatterSerialSpec, SortSetupPush,
+    ScanAddPush, ScanBlocksPush, SortCountPush, SortCountSerialPush, SortCountSerialSpec, SortScanPush, SortScanSerialPush, SortScanSerialSpec, SortScatterPush, SortScatterSerialPush, SortScatterSpec, SortScatterSerialSpec, SortSetupPush,
 };
 
 /// In-place exclusive scan of `n` u32 values, any length.
@@ -137,18 +137,33 @@ impl RadixSort {
     /// u32 at the start of `count_src` (clamped to the capacity; the requested count stays in
     /// `state()[1]` for overflow checks). Keys must be below `2^bits`.
     pub fn record(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<Sorted> {
+        self.record_values(rec, keys, vals, false, count_src, bits)
+    }
+
+    /// `record` where each key's value is its index: the first pass makes them, so whoever
+    /// writes the keys need not write `vals` (its contents are not read; the sorted values
+    /// may land there, as `Sorted` says). A frame's depth and tile sorts: one store a key
+    /// fewer in `project_fwd` and `emit_isects`, and one fetch fewer in the first pass.
+    pub fn record_indexed(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, count_src: &Buffer, bits: u32) -> Result<Sorted> {
+        self.record_values(rec, keys, vals, true, count_src, bits)
+    }
+
+    fn record_values(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, indexed: bool, count_src: &Buffer, bits: u32) -> Result<Sorted> {
         let setup = SortSetupPush { src: count_src.gpu(), state: self.state.gpu(), capacity: self.capacity, _pad: 0 };
         rec.dispatch(&setup, 1u32)?;
         // `new` sized the table for the serial layout on a CPU device, which texel_layout requires.
         if rec.texel_layout(&[keys, vals, &self.keys_scratch, &self.vals_scratch]) {
             debug_assert!(self.hist.size() >= serial_table_len(self.capacity) * 4);
-            return self.record_serial(rec, keys, vals, bits);
+            return self.record_serial(rec, keys, vals, indexed, bits);
         }
         let bufs = [(keys, vals), (&self.keys_scratch, &self.vals_scratch)];
         let passes = sort_passes(bits);
         for pass in 0..passes {
             let (src, dst) = (bufs[(pass % 2) as usize], bufs[((pass + 1) % 2) as usize]);
             let shift = pass * SORT_RADIX_BITS;
+            let indexed = indexed && pass == 0;
+            // Indexed, the values' fields name the keys (not read): no hazard on `vals`.
+            let vals_in = if indexed { src.0 } else { src.1 };
             // Three dependent dispatches: every block's digit counts, one workgroup's scan of
             // the digit-major table (its length is the GPU's block count: no gaps to clear),
             // the stable scatter.
@@ -157,9 +172,9 @@ impl RadixSort {
             rec.dispatch(&SortScanPush { state: self.state.gpu(), hist: self.hist.gpu() }, 1u32)?;
             let scatter = SortScatterPush {
                 keys_in: src.0.gpu(),
-                vals_in: src.1.gpu(),
+                vals_in: vals_in.gpu(),
                 keys_at: src.0.gpu(),
-                vals_at: src.1.gpu(),
+                vals_at: vals_in.gpu(),
                 state: self.state.gpu(),
                 hist: self.hist.gpu(),
                 keys_out: dst.0.gpu(),
@@ -168,7 +183,7 @@ impl RadixSort {
                 // The last pass of a short key needs only its remaining bits.
                 bits: (bits - shift).min(SORT_RADIX_BITS),
             };
-            rec.dispatch_indirect(&scatter, &self.state, 8)?;
+            rec.dispatch_indirect_spec(&scatter, &SortScatterSpec { indexed }, &self.state, 8)?;
         }
         let (keys, vals) = bufs[(passes % 2) as usize];
         Ok(Sorted { keys: keys.clone(), vals: vals.clone(), state: self.state.clone() })
@@ -178,27 +193,32 @@ impl RadixSort {
     /// the last takes what is left). One pass goes from the keys and values to the scratch's;
     /// more go from them to (key, value) pairs in one scratch buffer, between the two scratch
     /// buffers, and back to `keys` and `vals`.
-    fn record_serial(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, bits: u32) -> Result<Sorted> {
+    fn record_serial(&self, rec: &mut Recorder, keys: &Buffer, vals: &Buffer, indexed: bool, bits: u32) -> Result<Sorted> {
         let (passes, digit) = serial_digits(bits, self.capacity);
         let scratch = [&self.keys_scratch, &self.vals_scratch];
         for pass in 0..passes {
             let shift = pass * digit;
             let width = digit.min(bits - shift).max(1);
-            let src = if pass == 0 { Io::Split(keys, vals) } else { Io::Pairs(scratch[((pass - 1) % 2) as usize]) };
+            // Indexed, the first pass's values' binding holds the keys (not read).
+            let src = match pass {
+                0 => Io::Split(keys, if indexed { keys } else { vals }),
+                _ => Io::Pairs(scratch[((pass - 1) % 2) as usize]),
+            };
             let dst = match (passes, pass) {
                 (1, _) => Io::Split(scratch[0], scratch[1]),
                 (_, p) if p + 1 == passes => Io::Split(keys, vals),
                 (_, p) => Io::Pairs(scratch[(p % 2) as usize]),
             };
-            self.record_serial_pass(rec, src, dst, shift, width)?;
+            self.record_serial_pass(rec, src, dst, indexed && pass == 0, shift, width)?;
         }
         let (k, v) = if passes == 1 { (&self.keys_scratch, &self.vals_scratch) } else { (keys, vals) };
         Ok(Sorted { keys: k.clone(), vals: v.clone(), state: self.state.clone() })
     }
 
     /// One pass in the serial layout over the `bits`-wide digit at `shift`: each segment's
-    /// counts, one workgroup's scan of them into starts, each segment's stable scatter.
-    fn record_serial_pass(&self, rec: &mut Recorder, src: Io, dst: Io, shift: u32, bits: u32) -> Result<()> {
+    /// counts, one workgroup's scan of them into starts, each segment's stable scatter
+    /// (`indexed`: with each key's index for its value).
+    fn record_serial_pass(&self, rec: &mut Recorder, src: Io, dst: Io, indexed: bool, shift: u32, bits: u32) -> Result<()> {
         let (texels, in_pairs) = match src {
             Io::Split(k, v) => ([Texels::u32s(k), Texels::u32s(v)], false),
             // The values' binding is not read: the pairs' own buffer fills it.
@@ -213,7 +233,7 @@ impl RadixSort {
             Io::Pairs(p) => (p.gpu(), Default::default(), true),
         };
         let scatter = SortScatterSerialPush { state: self.state.gpu(), hist: self.hist.gpu(), keys_out, vals_out, shift, bits };
-        rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &SortScatterSerialSpec { in_pairs, out_pairs }, &texels, &self.state, 32)
+        rec.dispatch_indirect_texels(&persona_kernels::SORT_SCATTER_SERIAL, &scatter, &SortScatterSerialSpec { in_pairs, out_pairs, indexed }, &texels, &self.state, 32)
     }
 }
 
@@ -221,6 +241,21 @@ impl RadixSort {
 /// segments `sort_setup` makes, each with the counters of the widest digit.
 fn serial_table_len(capacity: u32) -> u64 {
     (1u64 << serial_digit_max(capacity)) * serial_segments_max(capacity) as u64
+}
+
+/// Sorts keys on the GPU with each one's index for its value (`RadixSort::record_indexed`) and
+/// returns the sorted keys and values (for tests).
+pub fn sort_indexed(dev: &Device, keys: &[u32], bits: u32) -> Result<(Vec<u32>, Vec<u32>)> {
+    let n = keys.len() as u32;
+    let kb = Buffer::from_slice(dev, "sort.keys", &keys.iter().copied().chain([u32::MAX]).collect::<Vec<_>>())?;
+    // Values the sort must not read: any of them in the output is an error.
+    let vb = Buffer::from_slice(dev, "sort.vals", &vec![u32::MAX; n as usize + 1])?;
+    let nb = Buffer::from_slice(dev, "sort.count", &[n])?;
+    let sort = RadixSort::new(dev, "sort", n.max(1))?;
+    let mut rec = dev.recorder()?;
+    let sorted = sort.record_indexed(&mut rec, &kb, &vb, &nb, bits)?;
+    rec.submit()?;
+    Ok((sorted.keys.read_vec(dev, n as usize)?, sorted.vals.read_vec(dev, n as usize)?))
 }
 
 /// Sorts pairs on the GPU and returns them (a convenience for tools and tests; a frame uses
