@@ -1,10 +1,11 @@
 #version 460
 //! laplacian_reg: one invocation takes one vertex, all its channels (1 to 3), of the release's
 //! LaplacianReg (its neighbour list and weights are loaded once for every channel):
-//! r = lap(x) - lap(template) where the vertex keeps its template's shape (else lap(x)), with
-//! lap(x)_v = x_v + sum_k w[v,k] x_{idx[v,k]} over at most 10 neighbours and x = a (+ b); it
-//! keeps r for the backward and the sum over its channels of r^2 vertex_weight for the
-//! reduction (one store a vertex, and a third of the reduction's input).
+//! r = lap(x) + base, with lap(x)_v = x_v + sum_k w[v,k] x_{idx[v,k]} over at most 10
+//! neighbours, x = a (+ b), and base a term's constant part (the template's, computed once on
+//! the host: `template_base`); it keeps r for the backward and the sum over its channels of
+//! r^2 vertex_weight for the reduction (one store a vertex, and a third of the reduction's
+//! input).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
@@ -14,8 +15,7 @@ layout(local_size_x = 256) in;
 layout(push_constant, scalar) uniform Push {
     F32In  a;            // [N,stride] f32, channels from a_offset
     F32In  b;            // [N,C] f32 added to a, or 0
-    F32In  templ;        // [N,C] f32 template, or 0
-    U32In  use_template; // [N] u32 1: regularise against the template, or 0 for none
+    F32In  base;         // [N,C] f32 added to r, or 0
     F32In  vertex_weight;// [N] f32, or 0 for ones
     U32In  nbr;          // [N,10,2] u32 (neighbour index, weight's f32 bits)
     F32Buf res;          // out [N,C] f32 r
@@ -29,8 +29,8 @@ layout(push_constant, scalar) uniform Push {
 // The `_texels` variant's reads of a vertex's three channels (c = 3), as the host bound them:
 // A_TEXEL floats per texel of `a_t` (1: a float a fetch; 3: `a` is [N,3]; 4: its stride and
 // offset are multiples of four, one vec4 texel holds the vertex's channels), and whether `b_t`
-// and `templ_t` ([N,3]) are vec3 texels. One fetch for three: x and the template are most of
-// the kernel's fetches (up to 110 a vertex as floats).
+// and `base_t` ([N,3]) are vec3 texels. One fetch for three: x is most of the kernel's
+// fetches (up to 66 a vertex as floats).
 layout(constant_id = 0) const uint A_TEXEL = 1u;
 layout(constant_id = 1) const bool VEC3 = false;
 
@@ -40,15 +40,13 @@ layout(constant_id = 1) const bool VEC3 = false;
 // binding holds some other buffer, never read.
 layout(set = 0, binding = 0) uniform textureBuffer a_t;          // [N,stride] f32
 layout(set = 0, binding = 1) uniform textureBuffer b_t;          // [N,C] f32
-layout(set = 0, binding = 2) uniform textureBuffer templ_t;      // [N,C] f32
-layout(set = 0, binding = 3) uniform utextureBuffer use_t_t;     // [N] u32
-layout(set = 0, binding = 4) uniform textureBuffer vw_t;         // [N] f32
+layout(set = 0, binding = 2) uniform textureBuffer base_t;       // [N,C] f32
+layout(set = 0, binding = 3) uniform textureBuffer vw_t;         // [N] f32
 // The neighbour lists' pairs as uvec2s: one fetch a neighbour instead of two.
-layout(set = 0, binding = 5) uniform utextureBuffer nbr_t;       // [N,10] uvec2
+layout(set = 0, binding = 4) uniform utextureBuffer nbr_t;       // [N,10] uvec2
 float a_at(uint at) { return texelFetch(a_t, int(at)).x; }
 float b_at(uint at) { return texelFetch(b_t, int(at)).x; }
-float templ_at(uint at) { return texelFetch(templ_t, int(at)).x; }
-uint use_template_at(uint v) { return texelFetch(use_t_t, int(v)).x; }
+float base_at(uint at) { return texelFetch(base_t, int(at)).x; }
 float vertex_weight_at(uint v) { return texelFetch(vw_t, int(v)).x; }
 void nbr_at(uint at, out uint u, out float w) {
     uvec2 p = texelFetch(nbr_t, int(at)).xy;
@@ -58,8 +56,7 @@ void nbr_at(uint at, out uint u, out float w) {
 #else
 float a_at(uint at) { return pc.a.v[at]; }
 float b_at(uint at) { return pc.b.v[at]; }
-float templ_at(uint at) { return pc.templ.v[at]; }
-uint use_template_at(uint v) { return pc.use_template.v[v]; }
+float base_at(uint at) { return pc.base.v[at]; }
 float vertex_weight_at(uint v) { return pc.vertex_weight.v[v]; }
 void nbr_at(uint at, out uint u, out float w) {
     u = pc.nbr.v[2u * at];
@@ -100,14 +97,14 @@ vec3 x3(uint v) {
     return x;
 }
 
-// Vertex v's channels of the template (0 past c).
-vec3 t3(uint v) {
+// Vertex v's constant part (0 past c).
+vec3 base3(uint v) {
 #ifdef TEXELS
-    if (VEC3) return texelFetch(templ_t, int(v)).xyz;
+    if (VEC3) return texelFetch(base_t, int(v)).xyz;
 #endif
     vec3 t = vec3(0.0);
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
-        if (ch < pc.c) t[ch] = templ_at(v * pc.c + ch);
+        if (ch < pc.c) t[ch] = base_at(v * pc.c + ch);
     }
     return t;
 }
@@ -115,22 +112,20 @@ vec3 t3(uint v) {
 void main() {
     uint v = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (v >= pc.n) return;
-    bool use_t = uint64_t(pc.templ) != 0ul && (uint64_t(pc.use_template) == 0ul || use_template_at(v) != 0u);
-    vec3 r = x3(v), rt = use_t ? t3(v) : vec3(0.0);
+    vec3 r = x3(v);
     for (uint k = 0u; k < 10u; k++) {
         uint u;
         float w;
         nbr_at(10u * v + k, u, w);
         r += w * x3(u);
-        if (use_t) rt += w * t3(u);
     }
+    if (uint64_t(pc.base) != 0ul) r += base3(v);
     float vw = uint64_t(pc.vertex_weight) != 0ul ? vertex_weight_at(v) : 1.0;
     float term = 0.0;
     [[unroll]] for (uint ch = 0u; ch < 3u; ch++) {
         if (ch >= pc.c) break;
-        float d = r[ch] - rt[ch];
-        pc.res.v[v * pc.c + ch] = d;
-        term += d * d * vw;
+        pc.res.v[v * pc.c + ch] = r[ch];
+        term += r[ch] * r[ch] * vw;
     }
     pc.terms.v[v] = term;
 }

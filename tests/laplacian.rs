@@ -3,8 +3,8 @@
 //! the GPU kernels to float32 tolerances; the engine's own neighbour lists agree with the
 //! fixtures' wherever no cut to 10 applies.
 use persona_engine::io::npz::{Dim, Npz};
-use persona_engine::kernels::cpu::laplacian::{laplacian_reg, neighbors};
-use persona_engine::passes::laplacian::{LapTerm, MeshLaplacian, Strided};
+use persona_engine::kernels::cpu::laplacian::{laplacian_reg, neighbors, template_base};
+use persona_engine::passes::laplacian::{self, LapTerm, MeshLaplacian, Strided};
 use persona_engine::Buffer;
 use persona_tests::{assert_clean, device, fixture, layouts, rel_err_norm};
 
@@ -26,18 +26,21 @@ fn cpu_regularisers_match_the_fixtures_and_neighbour_lists_agree() {
     for mesh in ["ico42", "uv242"] {
         let Some(z) = read(&format!("lap_mean_{mesh}")) else { return };
         let (idx, w) = lists(&z, "");
-        let x: Vec<f64> = all(&z, "template_f64").iter().zip(all(&z, "mean_offset_f64")).map(|(t, o)| t + o).collect();
+        // The release's r = lap(t + o) - lap(t) where use_template, else lap(t + o), as the
+        // engine computes it: the offsets' Laplacian plus the template's constant part.
+        let o = all(&z, "mean_offset_f64");
         let use_t: Vec<bool> = all(&z, "use_template").iter().map(|&u| u != 0.0).collect();
         let t = all(&z, "template_f64");
         let vw = all(&z, "vertex_weight_f64");
-        let (loss, r, grad) = laplacian_reg(&x, 3, &idx, &w, Some((&t, &use_t)), Some(&vw));
+        let base = template_base(&t, 3, &idx, &w, &use_t);
+        let (loss, r, grad) = laplacian_reg(&o, 3, &idx, &w, Some(&base), Some(&vw));
         let want = z.scalar_f64("loss").unwrap();
         assert!((loss - want).abs() < 1e-9 * want.abs().max(1e-12) + 1e-15, "{mesh}: lap_mean {loss} vs {want}");
         assert!(rel_err_norm(&r, &all(&z, "lap")) < 1e-9);
         assert!(rel_err_norm(&grad, &all(&z, "d_mean_offset")) < 1e-9, "{mesh}: lap_mean gradient");
         // Our lists: the same neighbour sets wherever a vertex has at most 10.
         let faces: Vec<u32> = all(&z, "faces").iter().map(|&f| f as u32).collect();
-        let n = x.len() / 3;
+        let n = o.len() / 3;
         let (ours, _) = neighbors(n, &faces);
         let valence = all(&z, "valence");
         for v in (0..n).filter(|&v| valence[v] <= 10.0) {
@@ -86,10 +89,9 @@ fn gpu_regularisers_match_the_fixtures_on(dev: &persona_engine::Device) {
         let (idx, w) = lists(&z, "");
         let n = idx.len() / 10;
         let lap = MeshLaplacian::new(&dev, &idx, &w).unwrap();
-        let template = Buffer::from_slice(&dev, "template", &f32s(&all(&z, "template"))).unwrap();
         let offset = Buffer::from_slice(&dev, "offset", &f32s(&all(&z, "mean_offset"))).unwrap();
-        let use_t: Vec<u32> = all(&z, "use_template").iter().map(|&u| u as u32).collect();
-        let use_t = Buffer::from_slice(&dev, "use_t", &use_t).unwrap();
+        let use_t: Vec<bool> = all(&z, "use_template").iter().map(|&u| u != 0.0).collect();
+        let base = laplacian::template_base(&dev, &idx, &w, &f32s(&all(&z, "template")), 3, &use_t).unwrap();
         let vw = Buffer::from_slice(&dev, "vw", &f32s(&all(&z, "vertex_weight"))).unwrap();
         let grad = Buffer::from_slice(&dev, "grad", &vec![0.25f32; 3 * n]).unwrap();
         let values = Buffer::new(&dev, "values", 16).unwrap();
@@ -98,17 +100,19 @@ fn gpu_regularisers_match_the_fixtures_on(dev: &persona_engine::Device) {
         let grad_rgb = Buffer::new(&dev, "grad_rgb", 12 * n as u64).unwrap();
         let mut rec = dev.recorder().unwrap();
         rec.fill(&grad_rgb, 0);
-        let term = LapTerm { a: Strided { buf: &template, stride: 3, offset: 0 }, b: Some(&offset), template: Some((&template, Some(&use_t))), vertex_weight: Some(&vw), channels: 3, weight: 2.0, grad: Strided { buf: &grad, stride: 3, offset: 0 } };
+        let term = LapTerm { a: Strided { buf: &offset, stride: 3, offset: 0 }, b: None, base: Some(&base), vertex_weight: Some(&vw), channels: 3, weight: 2.0, grad: Strided { buf: &grad, stride: 3, offset: 0 } };
         lap.record(&mut rec, &term, &values, 0).unwrap();
-        let term = LapTerm { a: Strided { buf: &rgb, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 3, weight: 1.0, grad: Strided { buf: &grad_rgb, stride: 3, offset: 0 } };
+        let term = LapTerm { a: Strided { buf: &rgb, stride: 3, offset: 0 }, b: None, base: None, vertex_weight: None, channels: 3, weight: 1.0, grad: Strided { buf: &grad_rgb, stride: 3, offset: 0 } };
         lap.record(&mut rec, &term, &values, 4).unwrap();
         rec.submit().unwrap();
         let v: Vec<f32> = values.read_vec(&dev, 2).unwrap();
         let want = z.scalar_f64("loss").unwrap();
-        // The Laplacian of absolute positions cancels in float32 (the fixtures' note): 1e-3.
-        assert!((v[0] as f64 - want).abs() < 1e-3 * want, "{mesh}: GPU lap_mean {} vs {want}", v[0]);
+        // The Laplacian of absolute positions would cancel in float32 (the fixtures' note); the
+        // engine's mean term takes the offsets' alone, the template's part computed in f64
+        // (1e-7 and 2e-5 measured, where the absolute positions' needed 1e-3).
+        assert!((v[0] as f64 - want).abs() < 1e-5 * want, "{mesh}: GPU lap_mean {} vs {want}", v[0]);
         let got: Vec<f64> = grad.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| (x as f64 - 0.25) / 2.0).collect();
-        assert!(rel_err_norm(&got, &all(&z, "d_mean_offset")) < 1e-3, "{mesh}: GPU lap_mean gradient {:.3e}", rel_err_norm(&got, &all(&z, "d_mean_offset")));
+        assert!(rel_err_norm(&got, &all(&z, "d_mean_offset")) < 1e-4, "{mesh}: GPU lap_mean gradient {:.3e}", rel_err_norm(&got, &all(&z, "d_mean_offset")));
         let want = z_rgb.scalar_f64("loss").unwrap();
         assert!((v[1] as f64 - want).abs() < 1e-5 * want, "{mesh}: GPU lap_rgb {} vs {want}", v[1]);
         let got: Vec<f64> = grad_rgb.read_vec::<f32>(&dev, 3 * n).unwrap().iter().map(|&x| x as f64).collect();
@@ -125,7 +129,7 @@ fn gpu_regularisers_match_the_fixtures_on(dev: &persona_engine::Device) {
             let packed = Buffer::from_slice(&dev, "packed", &packed).unwrap();
             let grad_p = Buffer::from_slice(&dev, "grad_packed", &vec![0.5f32; 16 * n]).unwrap();
             let mut rec = dev.recorder().unwrap();
-            let term = LapTerm { a: Strided { buf: &packed, stride: 16, offset: offset as u32 }, b: None, template: None, vertex_weight: None, channels: 3, weight: 1.0, grad: Strided { buf: &grad_p, stride: 16, offset: offset as u32 } };
+            let term = LapTerm { a: Strided { buf: &packed, stride: 16, offset: offset as u32 }, b: None, base: None, vertex_weight: None, channels: 3, weight: 1.0, grad: Strided { buf: &grad_p, stride: 16, offset: offset as u32 } };
             lap.record(&mut rec, &term, &values, 8).unwrap();
             rec.submit().unwrap();
             let v: Vec<f32> = values.read_vec(&dev, 3).unwrap();
@@ -219,7 +223,7 @@ fn refined_means_laplacian_matches_the_fixtures_on(dev: &persona_engine::Device)
         let grad_buf = Buffer::from_slice(&dev, "v_means", &vec![-0.5f32; 3 * n]).unwrap();
         let values = Buffer::from_slice(&dev, "values", &[0.0f32; 8]).unwrap();
         let mut rec = dev.recorder().unwrap();
-        let term = LapTerm { a: Strided { buf: &means, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: Some(&vw_buf), channels: 3, weight: 4.0, grad: Strided { buf: &grad_buf, stride: 3, offset: 0 } };
+        let term = LapTerm { a: Strided { buf: &means, stride: 3, offset: 0 }, b: None, base: None, vertex_weight: Some(&vw_buf), channels: 3, weight: 4.0, grad: Strided { buf: &grad_buf, stride: 3, offset: 0 } };
         lap.record(&mut rec, &term, &values, 20).unwrap();
         rec.submit().unwrap();
         let v: Vec<f32> = values.read_vec(&dev, 8).unwrap();

@@ -30,12 +30,13 @@ pub struct Strided<'a> {
     pub offset: u32,
 }
 
-/// One regulariser term: r = lap(a + b) - lap(template) where `use_template` (all vertices
-/// when None), mean of r^2 vertex_weight over [N,channels], times `weight` in the gradient.
+/// One regulariser term: r = lap(a + b) + base, mean of r^2 vertex_weight over [N,channels],
+/// times `weight` in the gradient. `base` [N,channels] is a term's constant part: against a
+/// template, `template_base`.
 pub struct LapTerm<'a> {
     pub a: Strided<'a>,
     pub b: Option<&'a Buffer>,
-    pub template: Option<(&'a Buffer, Option<&'a Buffer>)>,
+    pub base: Option<&'a Buffer>,
     pub vertex_weight: Option<&'a Buffer>,
     pub channels: u32,
     pub weight: f32,
@@ -97,8 +98,7 @@ impl MeshLaplacian {
         let push = LaplacianRegPush {
             a: term.a.buf.gpu(),
             b: term.b.map_or(Default::default(), |b| b.gpu()),
-            templ: term.template.map_or(Default::default(), |t| t.0.gpu()),
-            use_template: term.template.and_then(|t| t.1).map_or(Default::default(), |b| b.gpu()),
+            base: term.base.map_or(Default::default(), |b| b.gpu()),
             vertex_weight: term.vertex_weight.map_or(Default::default(), |b| b.gpu()),
             nbr: self.pairs.gpu(),
             res: self.res.gpu(),
@@ -112,12 +112,11 @@ impl MeshLaplacian {
         // layout an absent input's binding holds `a`'s buffer (the kernel never reads it).
         let items = n as u64;
         let a = term.a.buf;
-        let (b, templ) = (term.b.unwrap_or(a), term.template.map_or(a, |t| t.0));
-        let (use_t, vw) = (term.template.and_then(|t| t.1).unwrap_or(a), term.vertex_weight.unwrap_or(a));
-        let buffers = [a, b, templ, use_t, vw, &self.pairs, &self.res, &self.t_offsets, &self.t_pairs];
+        let (b, base, vw) = (term.b.unwrap_or(a), term.base.unwrap_or(a), term.vertex_weight.unwrap_or(a));
+        let buffers = [a, b, base, vw, &self.pairs, &self.res, &self.t_offsets, &self.t_pairs];
         // Three channels as one texel where the layouts allow: `a` as vec4s when its stride
-        // and offset are multiples of four, as vec3s when it is [N,3]; `b`, the template and the
-        // residual ([N,3]) as vec3s, where the device has them.
+        // and offset are multiples of four, as vec3s when it is [N,3]; `b`, the constant part
+        // and the residual ([N,3]) as vec3s, where the device has them.
         let vec3 = c == 3 && rec.device().info().texel_vec3;
         let (a_t, a_texel) = if c == 3 && term.a.stride % 4 == 0 && term.a.offset % 4 == 0 {
             (Texels::vec4s(a), 4)
@@ -131,7 +130,7 @@ impl MeshLaplacian {
         // step) the forward 0.72 of the storage kernel's time there, the backward 0.81; a
         // channel a texel (the log-scales' terms) keeps storage there.
         if rec.vec4_texels(&buffers, vec3 && a_texel > 1) {
-            let t = [a_t, three(b, vec3), three(templ, vec3), Texels::u32s(use_t), Texels::floats(vw), Texels::uvec2s(&self.pairs)];
+            let t = [a_t, three(b, vec3), three(base, vec3), Texels::floats(vw), Texels::uvec2s(&self.pairs)];
             rec.dispatch_texels(&persona_kernels::LAPLACIAN_REG_TEXELS, &push, &LaplacianRegSpec { a_texel, vec3 }, &t, items)?;
         } else {
             rec.dispatch(&push, items)?;
@@ -156,6 +155,15 @@ impl MeshLaplacian {
         }
         rec.dispatch(&push, items)
     }
+}
+
+/// The constant part of a term against a template (`cpu::laplacian::template_base`, in f64):
+/// for x = `template` [N,channels] plus learnt offsets, the term of the offsets alone with this
+/// base gives the release's r = lap(x) - lap(template) where `use_template`, else lap(x).
+pub fn template_base(dev: &Device, idx: &[u32], w: &[f64], template: &[f32], channels: usize, use_template: &[bool]) -> Result<Buffer> {
+    let t: Vec<f64> = template.iter().map(|&x| x as f64).collect();
+    let base = persona_kernels::cpu::laplacian::template_base(&t, channels, idx, w, use_template);
+    Buffer::from_slice(dev, "lap.template_base", &base.iter().map(|&x| x as f32).collect::<Vec<_>>())
 }
 
 /// `buf` ([N,3]) as vec3 texels where `vec3`, else as floats.

@@ -420,7 +420,7 @@ impl AvatarTrainer {
             // The colour and scale Laplacians, on the activated values, into their gradients.
             let regs = &self.regs;
             if self.cfg.lap_rgb_weight != 0.0 {
-                let term = LapTerm { a: Strided { buf: &gpu.posed.features, stride: c, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 3, weight: self.cfg.lap_rgb_weight, grad: Strided { buf: &self.grads.features, stride: c, offset: 0 } };
+                let term = LapTerm { a: Strided { buf: &gpu.posed.features, stride: c, offset: 0 }, b: None, base: None, vertex_weight: None, channels: 3, weight: self.cfg.lap_rgb_weight, grad: Strided { buf: &self.grads.features, stride: c, offset: 0 } };
                 regs.fine.record(&mut rec, &term, &regs.values, 12)?;
             }
             if let (Some(h), true) = (&regs.hand_rgb, self.cfg.hand_rgb_weight != 0.0) {
@@ -436,7 +436,7 @@ impl AvatarTrainer {
             }
             if self.cfg.lap_scale_weight != 0.0 {
                 for (mesh, slot) in [(&regs.fine, 4u64), (&regs.coarse, 8)] {
-                    let term = LapTerm { a: Strided { buf: &gpu.posed.sigmas, stride: 1, offset: 0 }, b: None, template: None, vertex_weight: None, channels: 1, weight: self.cfg.lap_scale_weight, grad: Strided { buf: &self.grads.sigmas, stride: 1, offset: 0 } };
+                    let term = LapTerm { a: Strided { buf: &gpu.posed.sigmas, stride: 1, offset: 0 }, b: None, base: None, vertex_weight: None, channels: 1, weight: self.cfg.lap_scale_weight, grad: Strided { buf: &self.grads.sigmas, stride: 1, offset: 0 } };
                     mesh.record(&mut rec, &term, &regs.values, slot)?;
                 }
             }
@@ -482,10 +482,12 @@ impl AvatarTrainer {
             }
             if self.cfg.lap_mean_weight != 0.0 {
                 let mo = a.group("mean_offsets");
+                // x = canonical means + offsets, against the template (the canonical means)
+                // where a Gaussian keeps its shape: the offsets' term plus its constant part.
                 let term = LapTerm {
-                    a: Strided { buf: &gpu.canonical, stride: 3, offset: 0 },
-                    b: Some(&mo.param),
-                    template: Some((&gpu.canonical, Some(&regs.use_template))),
+                    a: Strided { buf: &mo.param, stride: 3, offset: 0 },
+                    b: None,
+                    base: Some(&regs.mean_base),
                     vertex_weight: Some(&regs.vertex_weight),
                     channels: 3,
                     weight: self.lap_mean_weight(),

@@ -4,16 +4,20 @@
 use crate::avatar::Avatar;
 use crate::device::{Buffer, Device};
 use crate::passes::color_reg::{ColorReg, MouthReg};
-use crate::passes::laplacian::MeshLaplacian;
+use crate::passes::laplacian::{template_base, MeshLaplacian};
+use persona_kernels::cpu::laplacian::neighbors;
 use crate::Result;
 
 /// The Laplacian regularisers' meshes and per-Gaussian labels, and their three values.
 pub(super) struct Regularizers {
     pub fine: MeshLaplacian,
     pub coarse: MeshLaplacian,
-    /// [N] u32: against the template (hands, face, expressive); [N] f32 vertex weights.
-    pub use_template: Buffer,
+    /// [N] f32 vertex weights.
     pub vertex_weight: Buffer,
+    /// [N,3] f32 the mean offsets' term's constant part on the fine mesh: the canonical means'
+    /// Laplacian where a Gaussian does not keep its template's shape, else 0 (`template_base`:
+    /// the term then reads the offsets alone).
+    pub mean_base: Buffer,
     /// [N] f32 the refined means' Laplacian weights: the vertex weight where the Gaussian does
     /// not keep its template's shape, else 0 (the release's `(1 - use_template) * weight`).
     pub refined_weight: Buffer,
@@ -31,7 +35,8 @@ impl Regularizers {
     pub fn new(dev: &Device, avatar: &Avatar, rgb_aux_logits: &[f32]) -> Result<Regularizers> {
         let n = avatar.n;
         let expressive: std::collections::HashSet<u32> = avatar.expression.index.iter().copied().collect();
-        let fine = MeshLaplacian::from_faces(dev, n, &avatar.faces)?;
+        let (fine_idx, fine_w) = neighbors(n, &avatar.faces);
+        let fine = MeshLaplacian::new(dev, &fine_idx, &fine_w)?;
         let coarse_n = avatar.base_faces.iter().map(|&v| v as usize + 1).max().unwrap_or(0);
         let coarse = MeshLaplacian::from_faces(dev, coarse_n, &avatar.base_faces)?;
         // The expression boundary: Gaussians next to an expressive one but not expressive.
@@ -44,11 +49,12 @@ impl Regularizers {
                 }
             }
         }
-        let mut use_t = vec![0u32; n];
+        // Which Gaussians keep their template's shape (the release's use_template).
+        let mut keeps = vec![false; n];
         let mut vw = vec![1.0f32; n];
         for i in 0..n {
             let (face, hand, expr) = (avatar.parts[i] == crate::body::procedural::PART_FACE, avatar.parts[i] == crate::body::procedural::PART_HANDS, expressive.contains(&(i as u32)));
-            use_t[i] = (face || hand || expr) as u32;
+            keeps[i] = face || hand || expr;
             if face || expr {
                 vw[i] = 50.0;
             }
@@ -56,7 +62,8 @@ impl Regularizers {
                 vw[i] = 10.0;
             }
         }
-        let refined: Vec<f32> = vw.iter().zip(&use_t).map(|(&w, &u)| if u != 0 { 0.0 } else { w }).collect();
+        let mean_base = template_base(dev, &fine_idx, &fine_w, &avatar.canonical_means, 3, &keeps)?;
+        let refined: Vec<f32> = vw.iter().zip(&keeps).map(|(&w, &k)| if k { 0.0 } else { w }).collect();
         let hands: Vec<u32> = (0..n as u32).filter(|&i| avatar.parts[i as usize] == crate::body::procedural::PART_HANDS).collect();
         let aux: Vec<f32> = rgb_aux_logits.iter().map(|&l| crate::math::sigmoid(l)).collect();
         Ok(Regularizers {
@@ -67,8 +74,8 @@ impl Regularizers {
             },
             fine,
             coarse,
-            use_template: Buffer::from_slice(dev, "reg.use_template", &use_t)?,
             vertex_weight: Buffer::from_slice(dev, "reg.vertex_weight", &vw)?,
+            mean_base,
             refined_weight: Buffer::from_slice(dev, "reg.refined_weight", &refined)?,
             values: Buffer::from_slice(dev, "reg.values", &[0.0f32; 8])?,
         })

@@ -54,18 +54,13 @@ fn apply(x: &[f64], c: usize, idx: &[u32], w: &[f64], transpose: bool) -> Vec<f6
     out
 }
 
-/// The regulariser: r = lap(x) - lap(template) where `use_template` (else lap(x));
+/// The regulariser: r = lap(x) + base (a term's constant part, `template_base`, or none);
 /// loss = mean_{v,c} r^2 vertex_weight_v; returns (loss, r, d loss / d x).
-pub fn laplacian_reg(x: &[f64], c: usize, idx: &[u32], w: &[f64], template: Option<(&[f64], &[bool])>, vertex_weight: Option<&[f64]>) -> (f64, Vec<f64>, Vec<f64>) {
+pub fn laplacian_reg(x: &[f64], c: usize, idx: &[u32], w: &[f64], base: Option<&[f64]>, vertex_weight: Option<&[f64]>) -> (f64, Vec<f64>, Vec<f64>) {
     let n = x.len() / c;
     let mut r = laplacian(x, c, idx, w);
-    if let Some((t, use_t)) = template {
-        let lt = laplacian(t, c, idx, w);
-        for v in 0..n {
-            if use_t[v] {
-                (0..c).for_each(|ch| r[v * c + ch] -= lt[v * c + ch]);
-            }
-        }
+    if let Some(b) = base {
+        r.iter_mut().zip(b).for_each(|(r, b)| *r += b);
     }
     let vw = |v: usize| vertex_weight.map_or(1.0, |q| q[v]);
     let total = (n * c) as f64;
@@ -74,4 +69,19 @@ pub fn laplacian_reg(x: &[f64], c: usize, idx: &[u32], w: &[f64], template: Opti
     let g: Vec<f64> = (0..n * c).map(|i| 2.0 * r[i] * vw(i / c) / total).collect();
     let grad = apply(&g, c, idx, w, true);
     (loss, r, grad)
+}
+
+/// The release's term against a template for x = t + o (the template `t` [N,C] plus learnt
+/// offsets `o`): r = lap(t + o) - lap(t) where `use_template`, else lap(t + o). lap is linear,
+/// so r = lap(o) + (1 - use_template) lap(t): `laplacian_reg` of the offsets alone with this
+/// constant part. Computed once in f64, it also spares float32 the cancellation of absolute
+/// positions' Laplacians (the fixtures' note on the mean term).
+pub fn template_base(t: &[f64], c: usize, idx: &[u32], w: &[f64], use_template: &[bool]) -> Vec<f64> {
+    let mut base = laplacian(t, c, idx, w);
+    for (v, &u) in use_template.iter().enumerate() {
+        if u {
+            base[v * c..v * c + c].iter_mut().for_each(|b| *b = 0.0);
+        }
+    }
+    base
 }

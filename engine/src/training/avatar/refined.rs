@@ -164,7 +164,7 @@ impl Refined {
         if cfg.lap_mean_refined_weight != 0.0 {
             let regs = s.regs;
             let weight = cfg.lap_mean_refined_weight * level_scale(s.subdivisions);
-            let term = LapTerm { a: Strided { buf: &self.posed.means, stride: 3, offset: 0 }, b: None, template: None, vertex_weight: Some(&regs.refined_weight), channels: 3, weight, grad: Strided { buf: &self.render_grads.means, stride: 3, offset: 0 } };
+            let term = LapTerm { a: Strided { buf: &self.posed.means, stride: 3, offset: 0 }, b: None, base: None, vertex_weight: Some(&regs.refined_weight), channels: 3, weight, grad: Strided { buf: &self.render_grads.means, stride: 3, offset: 0 } };
             regs.fine.record(rec, &term, &regs.values, 20)?;
         }
         rec.stage("lbs_bwd");
