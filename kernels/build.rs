@@ -34,6 +34,8 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("project_bwd", "project_bwd_texels", "TEXELS"),
     ("adam_step", "adam_step_texels", "TEXELS"),
     ("add_vectors", "add_vectors_texels", "TEXELS"),
+    ("activate_fwd", "activate_fwd_texels", "TEXELS"),
+    ("activate_bwd", "activate_bwd_texels", "TEXELS"),
     ("reduce_sum", "reduce_sum_texels", "TEXELS"),
     ("lbs_fwd", "lbs_fwd_texels", "TEXELS"),
     ("lbs_bwd", "lbs_bwd_texels", "TEXELS"),

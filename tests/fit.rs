@@ -109,6 +109,35 @@ fn add_vectors_sums_every_element_in_place_and_out_of_place() {
 }
 
 #[test]
+fn activations_and_their_backward_match_the_cpu() {
+    use persona_engine::passes::{record_activate, record_activate_bwd};
+    let dev = device();
+    // Four values an invocation: a multiple of 4, a partial last four, one value.
+    for n in [4096usize, 4099, 1] {
+        let mut rng = Rng::new(n as u64 + 5);
+        let raw: Vec<f32> = (0..n).map(|_| rng.range(-4.0, 4.0) as f32).collect();
+        let g: Vec<f32> = (0..n).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let (raw_b, g_b) = (Buffer::from_slice(&dev, "raw", &raw).unwrap(), Buffer::from_slice(&dev, "g", &g).unwrap());
+        let (act_b, v_raw) = (Buffer::new(&dev, "act", 4 * n as u64).unwrap(), Buffer::new(&dev, "v_raw", 4 * n as u64).unwrap());
+        for mode in [0u32, 1] {
+            let mut rec = dev.recorder().unwrap();
+            record_activate(&mut rec, &raw_b, &act_b, n as u64, mode).unwrap();
+            record_activate_bwd(&mut rec, &act_b, &g_b, &v_raw, n as u64, mode).unwrap();
+            rec.submit().unwrap();
+            let (act, v): (Vec<f32>, Vec<f32>) = (act_b.read_vec(&dev, n).unwrap(), v_raw.read_vec(&dev, n).unwrap());
+            for i in 0..n {
+                let x = raw[i] as f64;
+                let (y, dy) = if mode == 0 { (x.exp(), x.exp()) } else { let s = 1.0 / (1.0 + (-x).exp()); (s, s * (1.0 - s)) };
+                assert!((act[i] as f64 - y).abs() <= 1e-6 * y.abs().max(1.0), "mode {mode}, {n} values: value {i} {} vs {y}", act[i]);
+                let want = g[i] as f64 * dy;
+                assert!((v[i] as f64 - want).abs() <= 1e-5 * dy.max(1.0), "mode {mode}, {n} values: gradient {i} {} vs {want}", v[i]);
+            }
+        }
+    }
+    assert_clean(&dev);
+}
+
+#[test]
 fn non_finite_gradients_are_reported_and_not_applied() {
     let dev = device();
     let init = vec![0.5f32; 1000];

@@ -34,7 +34,7 @@ use crate::passes::seam::{SeamSettings, Seams};
 use crate::passes::albedo::AlbedoTerm;
 use crate::passes::face::{FaceTerms, FaceWeights};
 use crate::passes::render::Renderer;
-use crate::passes::record_add_vectors;
+use crate::passes::{record_activate, record_activate_bwd, record_add_vectors};
 use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::passes::skin::GpuAvatar;
 use crate::scene::RenderSettings;
@@ -57,7 +57,7 @@ mod state;
 mod targets;
 use refined::{Refined, RefinedStep};
 use crate::passes::render::GpuGaussians;
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush, ImageView, PackFeaturesPush, PackFeaturesSpec, UnpackFeaturesBwdPush};
+use persona_kernels::{ImageView, PackFeaturesPush, PackFeaturesSpec, UnpackFeaturesBwdPush};
 use crate::body::pose::{PoseOptimizer, PoseParams};
 use std::collections::{BTreeMap, HashMap};
 
@@ -326,9 +326,9 @@ impl AvatarTrainer {
             gpu.record_transforms(&mut rec, &transforms);
             rec.copy(&a.group("mean_offsets").param, 0, &gpu.offsets, 0, n * 12);
             gpu.record_expression(&mut rec, &self.avatar.expression, &gpu.offsets, &expression)?;
-            rec.dispatch(&ActivateFwdPush { raw: a.group("log_scales").param.gpu(), out_: gpu.posed.sigmas.gpu(), n: nn, mode: EXP }, n)?;
+            record_activate(&mut rec, &a.group("log_scales").param, &gpu.posed.sigmas, n, EXP)?;
             if !geometry {
-                rec.dispatch(&ActivateFwdPush { raw: a.group("color_logits").param.gpu(), out_: gpu.posed.features.gpu(), n: 3 * nn, mode: SIGMOID }, 3 * n)?;
+                record_activate(&mut rec, &a.group("color_logits").param, &gpu.posed.features, 3 * n, SIGMOID)?;
             }
             gpu.record_skin(&mut rec)?;
             if geometry {
@@ -461,9 +461,9 @@ impl AvatarTrainer {
                     r.record_add_logits(&mut rec, a)?;
                 }
             } else {
-                rec.dispatch(&ActivateBwdPush { activated: gpu.posed.features.gpu(), v_out: self.grads.features.gpu(), v_raw: a.group("color_logits").grad.gpu(), n: 3 * nn, mode: SIGMOID }, 3 * n)?;
+                record_activate_bwd(&mut rec, &gpu.posed.features, &self.grads.features, &a.group("color_logits").grad, 3 * n, SIGMOID)?;
             }
-            rec.dispatch(&ActivateBwdPush { activated: gpu.posed.sigmas.gpu(), v_out: self.grads.sigmas.gpu(), v_raw: a.group("log_scales").grad.gpu(), n: nn, mode: EXP }, n)?;
+            record_activate_bwd(&mut rec, &gpu.posed.sigmas, &self.grads.sigmas, &a.group("log_scales").grad, n, EXP)?;
             // To the mean offsets; the joint transforms' gradient (`lbs_bwd_transforms`, a
             // reduction over every Gaussian) only when poses are refined.
             rec.stage("lbs_bwd");

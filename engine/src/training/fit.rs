@@ -9,7 +9,7 @@ use crate::passes::render_bwd::{Cotangents, GpuGradients};
 use crate::scene::{Camera, Gaussians, RenderSettings};
 use crate::math::Rng;
 use crate::{Error, Result};
-use persona_kernels::{ActivateBwdPush, ActivateFwdPush};
+use crate::passes::{record_activate, record_activate_bwd};
 
 /// How to fit.
 #[derive(Clone, Debug)]
@@ -165,8 +165,7 @@ impl Fitter {
         let n = self.act.n as u64;
         rec.copy(&a.group("means").param, 0, &self.act.means, 0, n * 12);
         for (group, out, mode, len) in [("log_sigmas", &self.act.sigmas, EXP, n), ("opacity_logits", &self.act.opacities, SIGMOID, n), ("color_logits", &self.act.features, SIGMOID, 3 * n)] {
-            let push = ActivateFwdPush { raw: a.group(group).param.gpu(), out_: out.gpu(), n: len as u32, mode };
-            rec.dispatch(&push, len)?;
+            record_activate(rec, &a.group(group).param, out, len, mode)?;
         }
         Ok(())
     }
@@ -198,8 +197,7 @@ impl Fitter {
                 ("opacity_logits", &self.act.opacities, &self.grads.opacities, SIGMOID, n),
                 ("color_logits", &self.act.features, &self.grads.features, SIGMOID, 3 * n),
             ] {
-                let push = ActivateBwdPush { activated: act.gpu(), v_out: v_act.gpu(), v_raw: a.group(group).grad.gpu(), n: len as u32, mode };
-                rec.dispatch(&push, len)?;
+                record_activate_bwd(&mut rec, act, v_act, &a.group(group).grad, len, mode)?;
             }
             self.adam.record_step(&mut rec, Some(&fwd.isect_state))?;
             let times = rec.submit()?;
