@@ -25,11 +25,10 @@ mod tests {
             tile_rect: crate::UVec4Buf::from_address(6),
             tile_counts: crate::U32Buf::from_address(7),
             depth_keys: crate::U32Buf::from_address(8),
-            depth_vals: crate::U32Buf::from_address(9),
         };
         let mut seen = Vec::new();
         push.buffers(&mut |a, w| seen.push((a, w)));
-        assert_eq!(seen, (1..=9).map(|a| (a, a >= 5)).collect::<Vec<_>>());
+        assert_eq!(seen, (1..=8).map(|a| (a, a >= 5)).collect::<Vec<_>>());
         assert_eq!(<crate::ProjectFwdPush as Push>::KERNEL.name, "project_fwd");
         assert_eq!(crate::RASTERIZE_FWD.items_per_group, [crate::consts::TILE, crate::consts::TILE]);
         assert_eq!(crate::SCAN_BLOCKS.items_per_group, [crate::consts::SCAN_BLOCK, 1]);
