@@ -59,9 +59,7 @@ layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
 // terms are left out, and with them two floats a pixel of state.
 layout(constant_id = 5) const bool DEPTH_COTANGENT = true;
 
-// Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features,
-// the row padded to a multiple of 4 with zeros (`splat_grad_stride`).
-const uint GRAD = (11u + CHANNELS) / 4u * 4u;
+// GRAD, the floats per splat gradient: common/splat_pixel_grad.glsl.
 const uint BATCH = 16u;
 // Whether sums go per intersection (rows in shared memory): the deterministic mode, and the
 // wide build always (a CPU device's atomic mode takes rasterize_bwd_blocks).

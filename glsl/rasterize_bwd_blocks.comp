@@ -46,10 +46,7 @@ layout(constant_id = 4) const uint COTANGENT_CHANNELS = 16u;
 // terms are left out (as rasterize_bwd).
 layout(constant_id = 5) const bool DEPTH_COTANGENT = true;
 
-// Gradient values per splat: uv (2), conic (3), opacity, z, one unused, then the features,
-// the row padded to a multiple of 4 (`splat_grad_stride`; the padding stays zero).
-const uint GRAD = (11u + CHANNELS) / 4u * 4u;
-
+// GRAD, the floats per splat gradient: common/splat_pixel_grad.glsl.
 layout(push_constant, scalar) uniform Push {
     FrameIn frame;             // Frame
     U32In  tile_ranges;         // [tiles, 2] u32

@@ -1,13 +1,16 @@
 // One pixel's part of a list entry's gradient, walking back to front (rasterize_bwd and
 // rasterize_bwd_blocks). The includer defines PIX (pixels an invocation holds), CHANNELS,
-// GEOMETRY_CHANNELS, COTANGENT_CHANNELS, DEPTH_COTANGENT and GRAD (values per splat
-// gradient); PIXEL_GRAD_ATOMICS where the sums go to `pc.v_splat` by float atomics
+// GEOMETRY_CHANNELS, COTANGENT_CHANNELS and DEPTH_COTANGENT; PIXEL_GRAD_ATOMICS where the sums go to `pc.v_splat` by float atomics
 // (add_parts); and PIXEL_GRAD_SKIP where a pixel that did not blend the entry should leave by
 // a branch (a GPU) instead of through selects (a CPU device: llvmpipe runs a divergent branch
 // with its lanes masked, every assignment in it a load, blend and store of spilled state).
 
 // Included after the push constants (pixel_state reads the forward's images and the
 // cotangents from them).
+
+// Floats per splat gradient: uv (2), conic (3), opacity, z, one unused, then the features, the
+// row padded to a multiple of 4 with zeros (`splat_grad_stride`, which sizes `v_splat`).
+const uint GRAD = (11u + CHANNELS) / 4u * 4u;
 
 // Per pixel of this invocation: its state, indexed only by unrolled loops so that it stays in
 // registers (indexed by a loop variable it would live in scratch memory).
