@@ -154,11 +154,18 @@ fn mesh_mask_matches_its_twin_on(dev: &persona_engine::Device) {
     assert_clean(&dev);
 }
 
-/// A whole part render: Gaussians gathered, rendered, both terms, two backwards, scattered;
-/// against the subset uploaded and rendered directly with cotangents from the CPU twins, and
-/// the gradients of Gaussians outside the part untouched.
+/// A whole part render: Gaussians gathered, rendered, both terms, one backward, scattered;
+/// against the subset uploaded and rendered directly with cotangents from the CPU twins, each
+/// term's backward apart (the mask term's geometry, the TV term's colours), and the gradients
+/// of Gaussians outside the part untouched. In both backward modes.
 #[test]
 fn part_render_equals_its_pieces_composed() {
+    for deterministic in [true, false] {
+        part_render_case(deterministic);
+    }
+}
+
+fn part_render_case(deterministic: bool) {
     let dev = device();
     let mut rng = Rng::new(5);
     let (w, h) = (48u32, 40u32);
@@ -183,7 +190,7 @@ fn part_render_equals_its_pieces_composed() {
     }
     let wt = PartWeights { mask: 2.0, tv: 5.0 };
     let mut rec = dev.recorder().unwrap();
-    let mut f = part.record(&mut rec, &full, &mesh, &cam, &grads, wt, true).unwrap().unwrap();
+    let mut f = part.record(&mut rec, &full, &mesh, &cam, &grads, wt, deterministic).unwrap().unwrap();
     let times = rec.submit().unwrap();
     assert!(part.finish(&mut f, times).unwrap());
     let (mask_value, tv_value) = part.values(w, h).unwrap();

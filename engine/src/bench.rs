@@ -136,8 +136,12 @@ impl BenchReport {
 }
 
 /// Whether a timed stage `n` is stage `name` or, under PERSONA_KERNEL_STAGES, one of its
-/// dispatches ("name.kernel").
+/// dispatches ("name.kernel", or "048.name.kernel" under PERSONA_KERNEL_STAGES=each).
 fn in_stage(n: &str, name: &str) -> bool {
+    let n = match n.split_once('.') {
+        Some((num, rest)) if !num.is_empty() && num.bytes().all(|b| b.is_ascii_digit()) => rest,
+        _ => n,
+    };
     n == name || n.strip_prefix(name).is_some_and(|k| k.starts_with('.'))
 }
 
@@ -478,4 +482,19 @@ pub fn bench_deform(dev: &Device, gaussians: usize, frames: u32, backward: bool,
     r.work.push(("network_half_precision".into(), half as u32 as f64));
     let flops = if backward { g.backward_flops(gaussians as u64) } else { g.frame_flops(gaussians as u64) + 2.0 * (3 * g.channels * g.hidden) as f64 * gaussians as f64 };
     Ok((r, flops / 1e9))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::in_stage;
+
+    #[test]
+    fn a_stage_holds_its_kernels_in_both_namings() {
+        assert!(in_stage("sort", "sort"));
+        assert!(in_stage("sort.sort_count_serial", "sort"));
+        assert!(in_stage("012.sort.sort_count_serial", "sort"));
+        assert!(!in_stage("sort_tiles.sort_count_serial", "sort"));
+        assert!(!in_stage("012.sort_tiles.sort_count_serial", "sort"));
+        assert!(!in_stage("loss", "sort"));
+    }
 }

@@ -154,6 +154,10 @@ pub(crate) struct Shared {
     /// `PERSONA_KERNEL_STAGES=1`: every dispatch is its own timed stage, named after its
     /// stage and kernel (`loss.ssim_map_y`), so a benchmark splits a stage by kernel.
     pub kernel_stages: bool,
+    /// `PERSONA_KERNEL_STAGES=each`: as `kernel_stages`, the names led by the stage's number in
+    /// the recording (`048.rasterize_fwd.rasterize_fwd_texels`), so each dispatch is timed
+    /// apart (two renders' backwards are two stages).
+    pub each_dispatch: bool,
     owned: bool,
 }
 
@@ -343,6 +347,7 @@ impl Shared {
             command_pool: Mutex::new(command_pool),
             info,
             kernel_stages: env_flag("PERSONA_KERNEL_STAGES"),
+            each_dispatch: std::env::var("PERSONA_KERNEL_STAGES").is_ok_and(|v| v == "each"),
             owned,
         })
     }

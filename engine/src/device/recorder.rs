@@ -410,7 +410,7 @@ impl Recorder {
     fn bind<P: bytemuck::Pod>(&mut self, kernel: &Kernel, spec: &[(u32, u32)], push: &P) -> Result<()> {
         assert!(std::mem::size_of::<P>() as u32 >= kernel.push_size, "push constants of {}", kernel.name());
         if self.shared.kernel_stages {
-            let name = format!("{}.{}", self.stage, kernel.name());
+            let name = if self.shared.each_dispatch { format!("{:03}.{}.{}", self.stages.len(), self.stage, kernel.name()) } else { format!("{}.{}", self.stage, kernel.name()) };
             self.begin_stage(&name);
         }
         let p = self.shared.pipelines.lock().unwrap().get(&self.shared.device, kernel, spec)?;

@@ -2,9 +2,11 @@
 //! into a compact set (`gather_rows`), rendered on black, its alpha scored by L1 against the
 //! part's mesh rasterised as a coverage mask (`mesh_mask`) and, for hands, its colours by the
 //! total variation inside its own alpha > 0.9 (`tv_loss`). The release detaches the geometry
-//! from the TV term, so it goes through a second backward whose geometry gradient is dropped;
-//! the mask term's gradient reaches the means and scales. Gradients are scattered back into the
-//! whole avatar's (`gather_rows` scatter-adding), in the caller's recording.
+//! from the TV term, and the mask term's cotangent is on alpha alone, so one backward takes
+//! both with no feature channel reaching the geometry (`Cotangents::geometry_channels` 0):
+//! the geometry's gradient is the mask term's, the colours' the TV term's (two backwards, one
+//! a term, cost twice the time). Gradients are scattered back into the whole avatar's
+//! (`gather_rows` scatter-adding), in the caller's recording.
 use super::loss::{Channels, Loss, LossKind, LossTerm};
 use super::render::{Forward, GpuGaussians, Renderer};
 use super::render_bwd::{Cotangents, GpuGradients};
@@ -18,10 +20,10 @@ use std::collections::HashMap;
 struct PartSize {
     /// [H,W] the mesh's coverage.
     target: Buffer,
-    mask_loss: Loss,
-    tv_loss: Option<Loss>,
-    cot_mask: Cotangents,
-    cot_tv: Cotangents,
+    /// The mask's L1 (term 0) and, for a hand, the colours' TV (term 1).
+    loss: Loss,
+    /// Both terms' cotangents, no feature channel reaching the geometry.
+    cot: Cotangents,
 }
 
 /// One part (a hand, the eyes): which Gaussians, its mesh, and its own render.
@@ -33,8 +35,8 @@ pub struct PartRender {
     t: u32,
     compact: GpuGaussians,
     renderer: Renderer,
-    geo: GpuGradients,
-    col: GpuGradients,
+    /// The part's gradients: the geometry's from the mask term, the colours' from the TV.
+    grads: GpuGradients,
     tv: bool,
     settings: RenderSettings,
     sizes: HashMap<(u32, u32), PartSize>,
@@ -117,8 +119,7 @@ impl PartRender {
             t: (tris.len() / 3) as u32,
             compact,
             renderer: Renderer::new(dev)?,
-            geo: GpuGradients::new(dev, m, 3)?,
-            col: GpuGradients::new(dev, m, 3)?,
+            grads: GpuGradients::new(dev, m, 3)?,
             tv,
             settings: RenderSettings::persona(3),
             sizes: HashMap::new(),
@@ -154,28 +155,21 @@ impl PartRender {
         let ps = self.sizes.get_mut(&(w, h)).expect("made above");
         record_mesh_mask(rec, &self.mask_scratch, mesh, &self.tris, self.t, &ps.target, cam)?;
         let fwd = self.renderer.record_frame(rec, &self.compact, cam, &self.settings)?;
-        ps.mask_loss.set_weight(0, wt.mask);
-        ps.mask_loss.record(rec, &fwd, &ps.cot_mask)?;
         let geo = wt.mask != 0.0;
-        if geo {
-            self.renderer.record_backward(rec, &fwd, &self.compact, &ps.cot_mask, &mut self.geo, deterministic)?;
+        let tv = self.tv && wt.tv != 0.0;
+        ps.loss.set_weight(0, wt.mask);
+        if self.tv {
+            ps.loss.set_weight(1, wt.tv);
         }
-        let tv = match &mut ps.tv_loss {
-            Some(l) if wt.tv != 0.0 => {
-                l.set_weight(0, wt.tv);
-                l.record(rec, &fwd, &ps.cot_tv)?;
-                self.renderer.record_backward(rec, &fwd, &self.compact, &ps.cot_tv, &mut self.col, deterministic)?;
-                true
-            }
-            _ => false,
-        };
+        ps.loss.record(rec, &fwd, &ps.cot)?;
+        self.renderer.record_backward(rec, &fwd, &self.compact, &ps.cot, &mut self.grads, deterministic)?;
         rec.stage("gather_rows");
         if geo {
-            self.rows(rec, &self.geo.means, 3, &grads.means, 3, 3, true)?;
-            self.rows(rec, &self.geo.sigmas, 1, &grads.sigmas, 1, 1, true)?;
+            self.rows(rec, &self.grads.means, 3, &grads.means, 3, 3, true)?;
+            self.rows(rec, &self.grads.sigmas, 1, &grads.sigmas, 1, 1, true)?;
         }
         if tv {
-            self.rows(rec, &self.col.features, 3, &grads.features, grads.channels, 3, true)?;
+            self.rows(rec, &self.grads.features, 3, &grads.features, grads.channels, 3, true)?;
         }
         Ok(Some(fwd))
     }
@@ -189,11 +183,8 @@ impl PartRender {
     pub fn values(&self, w: u32, h: u32) -> Result<(f32, f32)> {
         match self.sizes.get(&(w, h)) {
             Some(ps) => {
-                let tv = match &ps.tv_loss {
-                    Some(l) => l.values()?[0],
-                    None => 0.0,
-                };
-                Ok((ps.mask_loss.values()?[0], tv))
+                let v = ps.loss.values()?;
+                Ok((v[0], if self.tv { v[1] } else { 0.0 }))
             }
             None => Ok((0.0, 0.0)),
         }
@@ -218,13 +209,14 @@ impl PartRender {
         }
         let dev = self.renderer.dev.clone();
         let target = Buffer::new(&dev, &format!("{}.mesh_mask", self.name), w as u64 * h as u64 * 4)?;
-        let mask_loss = Loss::new(&dev, w, h, vec![LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: target.clone(), weight: 0.0 }])?;
-        let tv_loss = if self.tv {
-            Some(Loss::new(&dev, w, h, vec![LossTerm { kind: LossKind::Tv { threshold: 0.9 }, channels: Channels::Features { first: 0, count: 3 }, target: target.clone(), weight: 0.0 }])?)
-        } else {
-            None
-        };
-        let ps = PartSize { target, mask_loss, tv_loss, cot_mask: Cotangents::new(&dev, w, h, 3)?, cot_tv: Cotangents::new(&dev, w, h, 3)? };
+        let mut terms = vec![LossTerm { kind: LossKind::L1 { weight: None, mask: None }, channels: Channels::Alpha, target: target.clone(), weight: 0.0 }];
+        if self.tv {
+            terms.push(LossTerm { kind: LossKind::Tv { threshold: 0.9 }, channels: Channels::Features { first: 0, count: 3 }, target: target.clone(), weight: 0.0 });
+        }
+        let loss = Loss::new(&dev, w, h, terms)?;
+        let mut cot = Cotangents::new(&dev, w, h, 3)?;
+        cot.geometry_channels = 0;
+        let ps = PartSize { target, loss, cot };
         self.sizes.insert((w, h), ps);
         Ok(())
     }
