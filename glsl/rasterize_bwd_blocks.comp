@@ -12,7 +12,8 @@
 //! state instead of 32 (less of it spilled), for up to four times the subgroup sums.
 //! No barrier and no shared memory (llvmpipe runs a shader with barriers as coroutines, the
 //! per-pixel state then in memory). The deterministic mode takes `rasterize_bwd_wide`.
-//! BROADCAST as rasterize_fwd_texels': each entry's values from the lane that tested it.
+//! BROADCAST as rasterize_fwd_texels': each entry's values from the lane that tested it. With
+//! the forward's tile list only the tiles that hold splats (an empty one adds no gradient).
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -57,6 +58,7 @@ layout(push_constant, scalar) uniform Push {
     F32In  v_out_depth;         // [H,W] f32
     F32Buf v_splat;             // out [N, GRAD] f32 (zeroed before)
     F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
+    U32In  tile_list;           // [tiles] u32 the tiles to take (tile_list's), or 0: all of them
 } pc;
 
 // The list's entries as texels (a texel fetch is one gather on lavapipe 22.3, where a storage
@@ -108,7 +110,13 @@ void fetch_entry(uint j1, uint start, uint step, out uint g, out vec4 a, out vec
 
 void main() {
     Frame f = pc.frame.f;
+    // With a tile list (tile_list's, the tiles that hold splats) workgroup x takes its x-th
+    // tile; else workgroup (x, y) takes tile (x, y).
     uvec2 tile = gl_WorkGroupID.xy;
+    if (uint64_t(pc.tile_list) != 0ul) {
+        uint t = pc.tile_list.v[gl_WorkGroupID.x];
+        tile = uvec2(t % f.tiles_x, t / f.tiles_x);
+    }
     uint px = tile.x * TILE + gl_LocalInvocationID.x;
     uint py0 = tile.y * TILE + gl_LocalInvocationID.y * PIX;
     float cx = float(px) + 0.5;

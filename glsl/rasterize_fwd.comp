@@ -12,7 +12,9 @@
 //! (`bench splat`'s raster 411-425 -> 120-129 ms on lavapipe 22.3); it has no barrier and no
 //! shared memory, and culls by 8x8 block, the tests shared by a subgroup's lanes (see below):
 //! 239 -> 148 ms on a slower machine. With BROADCAST (where broadcasts gather: Mesa 25, not
-//! 22.3) a blended entry's splat and features come from the lane that tested it.
+//! 22.3) a blended entry's splat and features come from the lane that tested it. With a tile
+//! list (`tile_list`'s, a CPU device's) the workgroups take only the tiles that hold splats, the
+//! other tiles' pixels filled with the background before.
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_EXT_samplerless_texture_functions : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -58,6 +60,7 @@ layout(push_constant, scalar) uniform Push {
     U32Buf out_last;            // out [H,W] u32 entries of the tile list consumed
     U32Buf stats;               // [2] u32 longest tile list (atomic max), evaluations (atomic add); zeroed per frame
     F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
+    U32In  tile_list;           // [tiles] u32 the tiles to take (tile_list's), or 0: all of them
 } pc;
 
 #ifdef TEXELS
@@ -155,7 +158,13 @@ void blend_entry_fetched(uint j, uint start, uint g, float cx, uint py0) {
 
 void main() {
     Frame f = pc.frame.f;
+    // With a tile list (tile_list's, the tiles that hold splats) workgroup x takes its x-th
+    // tile; else workgroup (x, y) takes tile (x, y).
     uvec2 tile = gl_WorkGroupID.xy;
+    if (uint64_t(pc.tile_list) != 0ul) {
+        uint t = pc.tile_list.v[gl_WorkGroupID.x];
+        tile = uvec2(t % f.tiles_x, t / f.tiles_x);
+    }
     uint lid = gl_LocalInvocationIndex;
     uint px = tile.x * TILE + gl_LocalInvocationID.x;
     uint py0 = tile.y * TILE + gl_LocalInvocationID.y * PIX;

@@ -133,16 +133,29 @@ fn random_scenes() -> Vec<RandomCase> {
             let kind = SceneKind { n: 300, channels, width: 72, height: 56, edge_cases: true, rotated };
             let (g, cam) = random_scene(&mut rng, kind);
             let s = settings(cases.len(), channels, &mut rng);
-            let px = (cam.width * cam.height) as usize;
-            let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-            let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-            let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-            let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
-            let groups = tie_groups(&g);
-            cases.push(RandomCase { g, cam, s, channels, rotated, gf, ga, gd, want, groups });
+            cases.push(random_case(g, cam, s, channels, rotated, &mut rng));
         }
     }
+    // A sparse scene: the Gaussians left of x = -0.6 only, so that most tiles hold no splat,
+    // over a grey background (a CPU device's rasterizers then take only the tiles with splats).
+    let (g, cam) = random_scene(&mut rng, SceneKind { n: 200, channels: 3, width: 112, height: 80, edge_cases: false, rotated: false });
+    let keep: Vec<usize> = (0..g.sigmas.len()).filter(|&i| g.means[3 * i] < -0.6).collect();
+    let pick = |v: &[f32], w: usize| keep.iter().flat_map(|&i| v[w * i..w * i + w].to_vec()).collect::<Vec<f32>>();
+    let g = persona_engine::Gaussians { channels: 3, means: pick(&g.means, 3), sigmas: pick(&g.sigmas, 1), opacities: pick(&g.opacities, 1), features: pick(&g.features, 3) };
+    let s = persona_engine::RenderSettings { background: vec![0.4; 3], ..persona_engine::RenderSettings::persona(3) };
+    cases.push(random_case(g, cam, s, 3, false, &mut rng));
     cases
+}
+
+/// Random cotangents for the scene, and the twin's gradients.
+fn random_case(g: persona_engine::Gaussians, cam: persona_engine::Camera, s: persona_engine::RenderSettings, channels: usize, rotated: bool, rng: &mut Rng) -> RandomCase {
+    let px = (cam.width * cam.height) as usize;
+    let gf: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let ga: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let gd: Vec<f32> = (0..px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+    let want = render_backward_reference(&cam.view(&s), &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, &gf, &ga, &gd);
+    let groups = tie_groups(&g);
+    RandomCase { g, cam, s, channels, rotated, gf, ga, gd, want, groups }
 }
 
 fn random_scenes_match(dev: &Device, cases: &[RandomCase]) {
@@ -152,7 +165,10 @@ fn random_scenes_match(dev: &Device, cases: &[RandomCase]) {
         let fwd = renderer.render(&gpu, &c.cam, &c.s, false).unwrap();
         let cot = Cotangents::upload(dev, c.cam.width, c.cam.height, c.channels as u32, &c.gf, &c.ga, &c.gd).unwrap();
         let layout = if dev.info().cpu_layouts { "cpu" } else { "gpu" };
-        let what = format!("{layout} layout, case {} C={} rotated={}", i + 1, c.channels, c.rotated);
+        let what = format!("{layout} layout, case {} C={} rotated={} tile list {}", i + 1, c.channels, c.rotated, fwd.tile_list.is_some());
+        if i + 1 == cases.len() {
+            assert_eq!(fwd.tile_list.is_some(), dev.info().cpu_layouts, "{what}: the sparse case takes the tile list where the layout has one");
+        }
         backward_matches(dev, &renderer, &fwd, &gpu, &cot, &c.want, &c.groups, &what);
         // With no depth cotangent (`depth_cotangent` false, as a loss without a depth term
         // sets it) the backward leaves the depth terms out: the gradients are the full

@@ -73,3 +73,67 @@ fn projection_matches_its_cpu_twin() {
     }
     assert_clean(&dev);
 }
+
+/// A scene on one side of the frame, so that most tiles hold no splat: where the forward
+/// rasterizes only the tiles with splats (a CPU device's layout) the others are the background,
+/// written without the rasterizer (filled where every channel's value is the same, copied from
+/// a per-pixel background); every output (features, alpha, depth, transmittance, counts)
+/// against the f64 reference, and the list against its twin. Also over a background whose
+/// channels differ (every tile rasterized) and in the GPU's layout.
+#[test]
+fn sparse_scenes_fill_their_empty_tiles() {
+    use persona_engine::kernels::cpu::render::{project_all, render_over, tile_list, tile_lists};
+    for gpu_layouts in [false, true] {
+        let dev = Device::new(&DeviceOptions { validation: true, gpu_layouts, ..Default::default() }).unwrap();
+        let mut renderer = Renderer::new(&dev).unwrap();
+        let mut rng = Rng::new(77);
+        let channels = 4usize;
+        let (mut g, cam) = random_scene(&mut rng, SceneKind { n: 120, channels, width: 160, height: 112, edge_cases: false, rotated: false });
+        // Only the Gaussians left of x = -0.6 (about the frame's first 40 columns).
+        let keep: Vec<usize> = (0..g.sigmas.len()).filter(|&i| g.means[3 * i] < -0.6).collect();
+        let pick = |v: &[f32], w: usize| keep.iter().flat_map(|&i| v[w * i..w * i + w].to_vec()).collect::<Vec<f32>>();
+        g = persona_engine::Gaussians { channels, means: pick(&g.means, 3), sigmas: pick(&g.sigmas, 1), opacities: pick(&g.opacities, 1), features: pick(&g.features, channels) };
+        let gpu = GpuGaussians::upload(&dev, &g).unwrap();
+        let px = (cam.width * cam.height) as usize;
+        let bg_image: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let bg_buf = persona_engine::Buffer::from_slice(&dev, "bg", &bg_image).unwrap();
+        for (name, background, per_pixel) in [("equal", vec![0.25f32; channels], false), ("unequal", vec![0.1, 0.9, 0.3, 0.0], false), ("per-pixel", vec![0.0; channels], true)] {
+            let mut s = persona_engine::RenderSettings::persona(channels);
+            s.background = background;
+            let view = cam.view(&s);
+            let lists = tile_lists(&view, &project_all(&view, &g.means, &g.sigmas, &g.opacities));
+            let empty = lists.iter().filter(|l| l.is_empty()).count();
+            assert!(empty > lists.len() / 2 && empty < lists.len(), "{name}: {empty} of {} tiles empty", lists.len());
+            let fwd = loop {
+                let mut rec = dev.recorder().unwrap();
+                let mut f = renderer.record_frame_over(&mut rec, &gpu, &cam, &s, per_pixel.then_some(&bg_buf)).unwrap();
+                let t = rec.submit().unwrap();
+                if renderer.finish(&mut f, t).unwrap() {
+                    break f;
+                }
+            };
+            let what = format!("gpu_layouts={gpu_layouts} {name}");
+            let listed = dev.info().cpu_layouts && name != "unequal";
+            assert_eq!(fwd.tile_list.is_some(), listed, "{what}: the tile list taken");
+            if let Some((list, args)) = &fwd.tile_list {
+                let n = args.read_vec::<u32>(&dev, 3).unwrap();
+                assert_eq!(&n[1..], &[1, 1], "{what}: the indirect dispatch's y and z");
+                let mut got = list.read_vec::<u32>(&dev, n[0] as usize).unwrap();
+                got.sort();
+                let ranges = fwd.tile_ranges.read_vec::<u32>(&dev, 2 * lists.len()).unwrap();
+                assert_eq!(got, tile_list(&ranges), "{what}: the listed tiles");
+                let want: Vec<u32> = (0..lists.len() as u32).filter(|&t| !lists[t as usize].is_empty()).collect();
+                assert_eq!(got, want, "{what}: the tiles with splats");
+            }
+            let img = fwd.images().unwrap();
+            let r = render_over(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, per_pixel.then_some(&bg_image[..]));
+            let (t, last) = fwd.saved_state().unwrap();
+            let t64: Vec<f64> = t.iter().map(|&x| x as f64).collect();
+            let e = [max_abs_diff(&img.features, &r.features), max_abs_diff(&img.alpha, &r.alpha), max_abs_diff(&img.depth, &r.depth), max_abs_diff(&t, &r.transmittance)];
+            assert!(e.iter().all(|&x| x <= 4e-4), "{what}: |GPU - CPU| = {e:?}");
+            assert!(last == r.last, "{what}: consumed-list counts differ");
+            assert!(t64.iter().zip(&r.transmittance).filter(|(_, &w)| w == 1.0).count() > px / 2, "{what}: most pixels see no splat");
+        }
+        assert_clean(&dev);
+    }
+}

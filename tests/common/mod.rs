@@ -193,7 +193,13 @@ pub fn random_scene(rng: &mut Rng, k: SceneKind) -> (Gaussians, Camera) {
 
 /// Random settings: PERSONA's filter, the classic one, or the 3D filter too.
 pub fn settings(variant: usize, channels: usize, rng: &mut Rng) -> RenderSettings {
-    let background = (0..channels).map(|_| rng.f64() as f32).collect();
+    let mut background: Vec<f32> = (0..channels).map(|_| rng.f64() as f32).collect();
+    // Every fourth a grey one (every channel the same: where a CPU device's rasterizers take
+    // only the tiles with splats, the others filled), the rest differing by channel.
+    if variant % 4 == 3 {
+        let grey = background[0];
+        background.iter_mut().for_each(|b| *b = grey);
+    }
     match variant % 3 {
         0 => RenderSettings { filter2d: 0.1, compensation: true, filter3d: 0.0, background },
         1 => RenderSettings { filter2d: 0.3, compensation: false, filter3d: 0.0, background },

@@ -6,7 +6,7 @@ use super::sort::{RadixSort, Scan};
 use crate::device::{Buffer, Device, Recorder, StageTimes, Texels};
 use crate::scene::{Camera, Gaussians, RenderSettings, NEAR};
 use crate::{Error, Result};
-use persona_kernels::{EmitIsectsPush, Frame as FrameParams, RasterizeFwdSpec, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, ProjectFwdSpec, RasterizeFwdPush, TileRangesPush, TILE};
+use persona_kernels::{EmitIsectsPush, Frame as FrameParams, GatherCountsPush, IsectGaussiansPush, ProjectFwdPush, ProjectFwdSpec, RasterizeFwdPush, RasterizeFwdSpec, TileListPush, TileRangesPush, TILE};
 
 /// Longest tile walk a CPU Vulkan device (lavapipe) renders correctly: llvmpipe ends an
 /// invocation's loops after 65,535 iterations in all. The forward reports the larger of its
@@ -131,6 +131,10 @@ pub struct Forward {
     pub last: Buffer,
     /// [1] u32 the longest tile list.
     pub longest: Buffer,
+    /// The tiles the forward rasterized and their indirect dispatch ([tiles] u32, [3] u32),
+    /// where it took only those with splats (a CPU device's layout); the backward takes the
+    /// same. None: every tile.
+    pub tile_list: Option<(Buffer, Buffer)>,
     /// [H,W,C] f32 the per-pixel background it was composited over (None: the settings').
     pub background: Option<Buffer>,
     /// What rendering it took (filled in after its fence).
@@ -230,7 +234,22 @@ struct PerPixel {
     depth: Buffer,
     transmittance: Buffer,
     last: Buffer,
+    /// [tiles] u32 the tiles with splats (tile_list's), and [3] u32 its indirect dispatch.
+    tile_list: Buffer,
+    tile_args: Buffer,
 }
+
+/// How the forward writes an empty tile's features without rasterizing it.
+enum EmptyTiles {
+    /// A copy of the per-pixel background.
+    Copy(Buffer),
+    /// Every channel's background value (the same bits).
+    Fill(u32),
+}
+
+/// Most tiles a tile list takes (one indirect dispatch dimension of workgroups); past it every
+/// tile is rasterized.
+const MAX_LISTED_TILES: u32 = 65_535;
 
 /// Renders Gaussians; keeps its buffers between frames and grows them as needed.
 pub struct Renderer {
@@ -316,6 +335,8 @@ impl Renderer {
                 depth: Buffer::new(dev, "out_depth", px * 4)?,
                 transmittance: Buffer::new(dev, "out_transmittance", px * 4)?,
                 last: Buffer::new(dev, "out_last", px * 4)?,
+                tile_list: Buffer::new(dev, "tile_list", tiles * 4)?,
+                tile_args: Buffer::new(dev, "tile_args", 16)?,
             });
         }
         if self.isect.is_none() {
@@ -387,7 +408,16 @@ impl Renderer {
         // In the command stream: no staging submit where memory is not host-visible, and
         // an earlier frame's constants stay intact until its work is done.
         rec.update(&self.frame, 0, bytemuck::bytes_of(&frame_params(g, cam, s, self.capacity())));
-        self.record_forward(rec, g, cam, background)
+        // An empty tile's pixels, where the rasterizers take only the tiles with splats: the
+        // background (a copy of the per-pixel one, or the settings' value where every channel
+        // has the same one, a fill).
+        let bits: Vec<u32> = (0..g.channels as usize).map(|c| s.background.get(c).copied().unwrap_or(0.0).to_bits()).collect();
+        let empty = match background {
+            Some(b) => Some(EmptyTiles::Copy(b.clone())),
+            None if bits.iter().all(|&b| b == bits[0]) => Some(EmptyTiles::Fill(bits[0])),
+            None => None,
+        };
+        self.record_forward(rec, g, cam, background, empty)
     }
 
     /// After the fence of the recording that holds `fwd`: `true` when the frame is complete (its
@@ -410,8 +440,9 @@ impl Renderer {
     }
 
     /// Records the forward of `g` seen by `cam` (the frame parameters already written) and
-    /// returns what it leaves for losses and the backward.
-    pub fn record_forward(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera, background: Option<&Buffer>) -> Result<Forward> {
+    /// returns what it leaves for losses and the backward. `empty`: how an empty tile's
+    /// features can be written without the rasterizer (None: every tile is rasterized).
+    fn record_forward(&self, rec: &mut Recorder, g: &GpuGaussians, cam: &Camera, background: Option<&Buffer>, empty: Option<EmptyTiles>) -> Result<Forward> {
         let (pg, pi, pp) = (self.gauss.as_ref().unwrap(), self.isect.as_ref().unwrap(), &self.pixel[self.slot % self.pixel.len()]);
         let n = g.n as u64;
 
@@ -504,6 +535,7 @@ impl Renderer {
             out_last: pp.last.gpu(),
             stats: pp.longest.gpu(),
             background: background.map_or(Default::default(), |b| b.gpu()),
+            tile_list: Default::default(),
         };
         let (isects, splats, features) = (&pi.gaussian_from_isect, &pg.splat2d, &g.features);
         let feat_texels = Texels::features(features, g.channels);
@@ -512,9 +544,31 @@ impl Renderer {
         let spec = RasterizeFwdSpec { channels: g.channels, feat_texel: feat_texels.floats_per_texel(), broadcast: rec.broadcasts_gather(), signed_t: !rec.broadcasts_gather() };
         // A CPU device's layout reads each list entry's splat from texels; a GPU stages them in
         // shared memory.
+        let mut tile_list = None;
         if rec.texel_layout(&[isects, splats, features]) {
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
-            rec.dispatch_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, (cam.width, cam.height))?;
+            match empty {
+                // Only the tiles that hold splats (tile_list; one indirect dispatch dimension),
+                // the others' pixels filled here: on llvmpipe an empty tile's workgroup costs
+                // about what a full one's does (an empty 512x512 frame took 7 ms).
+                Some(empty) if tiles <= MAX_LISTED_TILES => {
+                    rec.update(&pp.tile_args, 0, bytemuck::cast_slice(&[0u32, 1, 1]));
+                    let list = TileListPush { tile_ranges: pp.tile_ranges.gpu(), list: pp.tile_list.gpu(), args: pp.tile_args.gpu(), tiles, _pad: 0 };
+                    rec.dispatch(&list, tiles as u64)?;
+                    match &empty {
+                        EmptyTiles::Copy(b) => rec.copy(b, 0, &pp.features, 0, pp.features.size()),
+                        EmptyTiles::Fill(bits) => rec.fill(&pp.features, *bits),
+                    }
+                    rec.fill(&pp.alpha, 0);
+                    rec.fill(&pp.depth, 0);
+                    rec.fill(&pp.transmittance, 1f32.to_bits());
+                    rec.fill(&pp.last, 0);
+                    let raster = RasterizeFwdPush { tile_list: pp.tile_list.gpu(), ..raster };
+                    rec.dispatch_indirect_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, &pp.tile_args, 0)?;
+                    tile_list = Some((pp.tile_list.clone(), pp.tile_args.clone()));
+                }
+                _ => rec.dispatch_texels(&persona_kernels::RASTERIZE_FWD_TEXELS, &raster, &spec, &texels, (cam.width, cam.height))?,
+            }
         } else {
             rec.dispatch_spec(&raster, &spec, (cam.width, cam.height))?;
         }
@@ -542,6 +596,7 @@ impl Renderer {
             transmittance: pp.transmittance.clone(),
             last: pp.last.clone(),
             longest: pp.longest.clone(),
+            tile_list,
             background: background.cloned(),
             stats: FrameStats::default(),
             dev: self.dev.clone(),

@@ -158,12 +158,17 @@ impl Renderer {
         if wide && !deterministic {
             // The forward's layout, culled as the forward culls (rasterize_bwd_blocks).
             let p = &push;
-            let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background };
+            let tile_list = fwd.tile_list.as_ref().map_or(Default::default(), |(l, _)| l.gpu());
+            let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background, tile_list };
             // Broadcasts where they gather, as the forward's.
             let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather(), cotangent_channels: spec.cotangent_channels, depth_cotangent };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
-            rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?;
+            // The tiles the forward rasterized (an empty tile adds no gradient).
+            match &fwd.tile_list {
+                Some((_, args)) => rec.dispatch_indirect_texels(kernel, &blocks, &spec, &texels, args, 0)?,
+                None => rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?,
+            }
         } else if wide {
             // The wide build serves the deterministic mode only (it has no atomics).
             let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), feat_texels];

@@ -50,6 +50,12 @@ pub fn tile_lists(view: &View, splats: &[Splat]) -> Vec<Vec<u32>> {
     lists
 }
 
+/// `tile_list`'s twin: the tiles whose range in `ranges` [tiles, 2] (start, end) is not
+/// empty, in tile order (the kernel appends them in its subgroups' order of arrival).
+pub fn tile_list(ranges: &[u32]) -> Vec<u32> {
+    ranges.chunks(2).enumerate().filter(|(_, r)| r[1] > r[0]).map(|(t, _)| t as u32).collect()
+}
+
 /// Renders `means` [N,3], `sigmas` [N], `opacities` [N], `features` [N,C].
 pub fn render_reference<T: Copy + Into<f64>>(
     view: &View,
