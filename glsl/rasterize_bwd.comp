@@ -84,6 +84,7 @@ layout(push_constant, scalar) uniform Push {
     F32Buf v_splat;             // out [N, GRAD] f32 (atomic mode; zeroed before)
     F32Buf v_isect;             // out [capacity, GRAD] f32 by emission index (deterministic mode)
     F32In  background;          // [H,W,C] f32 per-pixel background, or 0 for the frame's
+    U32In  tile_list;           // [tiles] u32 the tiles to take (tile_list's), or 0: all of them
 } pc;
 
 #ifdef WIDE
@@ -118,7 +119,13 @@ uvec2 pixel_of(uvec2 tile, uint lane, uint x) {
 
 void main() {
     Frame f = pc.frame.f;
+    // With the forward's tile list (the tiles that hold splats; an empty one adds no gradient)
+    // workgroup x takes its x-th tile; else workgroup (x, y) takes tile (x, y).
     uvec2 tile = gl_WorkGroupID.xy;
+    if (uint64_t(pc.tile_list) != 0ul) {
+        uint t = pc.tile_list.v[gl_WorkGroupID.x];
+        tile = uvec2(t % f.tiles_x, t / f.tiles_x);
+    }
     uint row = gl_LocalInvocationID.x;
     uint tile_id = tile.y * f.tiles_x + tile.x;
     uint start = pc.tile_ranges.v[2u * tile_id];

@@ -146,6 +146,7 @@ impl Renderer {
             v_splat: grads.splat.gpu(),
             v_isect: v_isect.map_or(Default::default(), |b| b.gpu()),
             background: fwd.background.as_ref().map_or(Default::default(), |b| b.gpu()),
+            tile_list: fwd.tile_list.as_ref().map_or(Default::default(), |(l, _)| l.gpu()),
         };
         let feat_texels = Texels::features(&g.features, c);
         let depth_cotangent = cot.depth_cotangent.load(std::sync::atomic::Ordering::Relaxed);
@@ -158,8 +159,7 @@ impl Renderer {
         if wide && !deterministic {
             // The forward's layout, culled as the forward culls (rasterize_bwd_blocks).
             let p = &push;
-            let tile_list = fwd.tile_list.as_ref().map_or(Default::default(), |(l, _)| l.gpu());
-            let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background, tile_list };
+            let blocks = RasterizeBwdBlocksPush { frame: p.frame, tile_ranges: p.tile_ranges, transmittance: p.transmittance, last: p.last, v_out_features: p.v_out_features, v_out_alpha: p.v_out_alpha, v_out_depth: p.v_out_depth, v_splat: p.v_splat, background: p.background, tile_list: p.tile_list };
             // Broadcasts where they gather, as the forward's.
             let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather(), cotangent_channels: spec.cotangent_channels, depth_cotangent };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
@@ -172,9 +172,16 @@ impl Renderer {
         } else if wide {
             // The wide build serves the deterministic mode only (it has no atomics).
             let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), feat_texels];
-            rec.dispatch_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, (w, h))?;
+            // The tiles the forward rasterized, as the blocks backward.
+            match &fwd.tile_list {
+                Some((_, args)) => rec.dispatch_indirect_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, args, 0)?,
+                None => rec.dispatch_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, (w, h))?,
+            }
         } else {
             let kernel = if atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
+            // Every tile (this layout serves lists past the texel limit, whose forward may
+            // still have taken a tile list: an empty tile adds nothing).
+            let push = RasterizeBwdPush { tile_list: Default::default(), ..push };
             rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
         }
         if deterministic {
