@@ -124,7 +124,8 @@ fn seam_images_match_their_twin() {
 #[test]
 fn composite_over_matches_its_twin() {
     use persona_engine::kernels::cpu::seam::composite_over;
-    use persona_engine::kernels::CompositeOverPush;
+    use persona_engine::kernels::{CompositeOverPush, CompositeOverSpec};
+    use persona_engine::device::Texels;
     let dev = device();
     let mut rng = Rng::new(7);
     let px = 29 * 31;
@@ -132,27 +133,36 @@ fn composite_over_matches_its_twin() {
     let (image, alpha, old, new, v_x) = (r(px * STRIDE, 0.0, 1.0), r(px, 0.0, 1.0), r(3 * px, 0.0, 1.0), r(3 * px, 0.0, 1.0), r(3 * px, -1.0, 1.0));
     let (v_img0, v_a0) = (r(px * STRIDE, -1.0, 1.0), r(px, -1.0, 1.0));
     let b = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
-    let (bi, ba, bo, bn, bvx, bvi, bva) = (b("image", &image), b("alpha", &alpha), b("old", &old), b("new", &new), b("v_x", &v_x), b("v_image", &v_img0), b("v_alpha", &v_a0));
-    let x = Buffer::new(&dev, "x", 12 * px as u64).unwrap();
-    let mut rec = dev.recorder().unwrap();
-    for mode in [0u32, 1] {
-        let push = CompositeOverPush { image: bi.gpu(), alpha: ba.gpu(), old_bg: bo.gpu(), new_bg: bn.gpu(), v_x: bvx.gpu(), x: x.gpu(), v_image: bvi.gpu(), v_alpha: bva.gpu(), pixels: px as u32, stride: STRIDE as u32, mode, _pad: 0 };
-        rec.dispatch(&push, px as u64).unwrap();
-    }
-    rec.submit().unwrap();
     let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
     let (wx, wvi, wva) = composite_over(&f64s(&image), STRIDE, &f64s(&alpha), &f64s(&old), &f64s(&new), &f64s(&v_x));
     let close = |a: &[f32], b: &[f64]| a.iter().zip(b).all(|(a, b)| (*a as f64 - b).abs() < 1e-6);
-    assert!(close(&x.read_vec::<f32>(&dev, 3 * px).unwrap(), &wx), "x");
-    let got_i: Vec<f32> = bvi.read_vec(&dev, px * STRIDE).unwrap();
-    for p in 0..px {
-        for c in 0..STRIDE {
-            let add = if c < 3 { wvi[3 * p + c] } else { 0.0 };
-            assert!((got_i[p * STRIDE + c] as f64 - (v_img0[p * STRIDE + c] as f64 + add)).abs() < 1e-6, "pixel {p} channel {c}");
+    // The storage kernel and the texel one (a CPU device's where storage loads are lane loops).
+    for texels in [false, true] {
+        let (bi, ba, bo, bn, bvx, bvi, bva) = (b("image", &image), b("alpha", &alpha), b("old", &old), b("new", &new), b("v_x", &v_x), b("v_image", &v_img0), b("v_alpha", &v_a0));
+        let x = Buffer::new(&dev, "x", 12 * px as u64).unwrap();
+        let mut rec = dev.recorder().unwrap();
+        for mode in [0u32, 1] {
+            let push = CompositeOverPush { image: bi.gpu(), alpha: ba.gpu(), old_bg: bo.gpu(), new_bg: bn.gpu(), v_x: bvx.gpu(), x: x.gpu(), v_image: bvi.gpu(), v_alpha: bva.gpu(), pixels: px as u32, stride: STRIDE as u32, _pad0: 0, _pad1: 0 };
+            let spec = CompositeOverSpec { mode };
+            if texels {
+                let t = [Texels::floats(&bi), Texels::floats(&ba), Texels::floats(&bo), Texels::floats(&bn), Texels::floats(&bvx)];
+                rec.dispatch_texels(&persona_engine::kernels::COMPOSITE_OVER_TEXELS, &push, &spec, &t, px as u64).unwrap();
+            } else {
+                rec.dispatch_spec(&push, &spec, px as u64).unwrap();
+            }
         }
+        rec.submit().unwrap();
+        assert!(close(&x.read_vec::<f32>(&dev, 3 * px).unwrap(), &wx), "texels={texels}: x");
+        let got_i: Vec<f32> = bvi.read_vec(&dev, px * STRIDE).unwrap();
+        for p in 0..px {
+            for c in 0..STRIDE {
+                let add = if c < 3 { wvi[3 * p + c] } else { 0.0 };
+                assert!((got_i[p * STRIDE + c] as f64 - (v_img0[p * STRIDE + c] as f64 + add)).abs() < 1e-6, "texels={texels}: pixel {p} channel {c}");
+            }
+        }
+        let want_a: Vec<f64> = wva.iter().zip(&v_a0).map(|(a, b)| a + *b as f64).collect();
+        assert!(close(&bva.read_vec::<f32>(&dev, px).unwrap(), &want_a), "texels={texels}: alpha");
     }
-    let want_a: Vec<f64> = wva.iter().zip(&v_a0).map(|(a, b)| a + *b as f64).collect();
-    assert!(close(&bva.read_vec::<f32>(&dev, px).unwrap(), &want_a), "alpha");
     // The twin's cotangents against central differences of sum(v_x * x).
     let (im, al, o, n) = (f64s(&image), f64s(&alpha), f64s(&old), f64s(&new));
     let loss = |im: &[f64], al: &[f64]| composite_over(im, STRIDE, al, &o, &n, &f64s(&v_x)).0.iter().zip(&v_x).map(|(a, b)| a * *b as f64).sum::<f64>();

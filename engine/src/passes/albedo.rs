@@ -6,9 +6,9 @@ use super::loss::{image_terms, Channels, Images, Loss};
 use super::lpips::Lpips;
 use super::render::Forward;
 use super::render_bwd::Cotangents;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::Result;
-use persona_kernels::{CompositeOverPush, ImageView};
+use persona_kernels::{self as k, CompositeOverPush, CompositeOverSpec, ImageView};
 
 /// One image size's albedo term.
 pub struct AlbedoTerm {
@@ -45,7 +45,7 @@ impl AlbedoTerm {
     pub fn record(&self, rec: &mut Recorder, fwd: &Forward, old_bg: &Buffer, cot: &Cotangents, lpips: Option<(&Lpips, f32, Option<&Buffer>)>) -> Result<()> {
         rec.stage("composite_over");
         let px = self.width * self.height;
-        let push = |mode: u32| CompositeOverPush {
+        let push = CompositeOverPush {
             image: fwd.features.gpu(),
             alpha: fwd.alpha.gpu(),
             old_bg: old_bg.gpu(),
@@ -56,17 +56,19 @@ impl AlbedoTerm {
             v_alpha: cot.alpha.gpu(),
             pixels: px,
             stride: fwd.channels,
-            mode,
-            _pad: 0,
+            _pad0: 0,
+            _pad1: 0,
         };
-        rec.dispatch(&push(0), px as u64)?;
+        // Texels where storage loads are lane loops (Mesa 22.3); mode 0 never reads v_x.
+        let texels = [Texels::floats(&fwd.features), Texels::floats(&fwd.alpha), Texels::floats(old_bg), Texels::floats(&self.target), Texels::floats(&self.cot.features)];
+        rec.dispatch_lane_texels_spec(&k::COMPOSITE_OVER_TEXELS, &push, &CompositeOverSpec { mode: 0 }, &texels, px as u64)?;
         let img = Images { width: self.width, height: self.height, channels: 3, features: &self.x, alpha: &fwd.alpha, depth: &fwd.depth };
         self.loss.record_images(rec, &img, &self.cot)?;
         if let Some((lp, wt, factor)) = lpips {
             lp.record_scaled(rec, &self.x, ImageView { stride: 3, offset: 0, channels: 3, pixels: px }, &self.target, Some((&self.cot.features, wt)), factor)?;
         }
         rec.stage("composite_over");
-        rec.dispatch(&push(1), px as u64)
+        rec.dispatch_lane_texels_spec(&k::COMPOSITE_OVER_TEXELS, &push, &CompositeOverSpec { mode: 1 }, &texels, px as u64)
     }
 
     /// The last step's term (weighted; LPIPS not included).
