@@ -7,9 +7,14 @@
 //! detached: x[6..9] = (colour, geometry detached, + bg (1 - m)) b and y = (auxiliary colour +
 //! bg (1 - m)) b, b the face's seam boundary; m itself is copied out for the mask term. Mode
 //! 1 writes the render's cotangent [H,W,stride] from those of x and m (y is a constant).
+//! The mode is a specialization constant: llvmpipe runs both sides of a branch on a push
+//! constant, masked, each storage access a loop over the lanes.
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+
+// 0: the forward's outputs; 1: the cotangents.
+layout(constant_id = 0) const uint MODE = 0u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  render;      // [H,W,stride] f32 the face render's features
@@ -24,7 +29,7 @@ layout(push_constant, scalar) uniform Push {
     uint pixels;
     uint stride;        // 4, or 16 with patch
     uint full;          // 1: the patch's sixteen channels and all its images
-    uint mode;
+    uint _pad;
 } pc;
 
 void main() {
@@ -34,7 +39,7 @@ void main() {
     uint k = pc.full != 0u ? 9u : 3u;
     float m = pc.render.v[r + 3u];
     float b = pc.full != 0u ? pc.boundary.v[p] : 0.0;
-    if (pc.mode == 0u) {
+    if (MODE == 0u) {
         pc.m.v[p] = m;
         for (uint c = 0u; c < 3u; c++) {
             float behind = pc.bg.v[3u * p + c] * (1.0 - m);

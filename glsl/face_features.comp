@@ -8,9 +8,14 @@
 //! (rendered with the geometry detached). Mode 1 adds the colour's gradient back into the
 //! training render's feature gradient: f * v[4..7] + v[7..10] (the rest are constants or
 //! detached).
+//! The mode is a specialization constant: llvmpipe runs both sides of a branch on a push
+//! constant, masked, each storage access a loop over the lanes.
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+
+// 0: the forward's outputs; 1: the cotangents.
+layout(constant_id = 0) const uint MODE = 0u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  features;    // [N,stride] f32 the training render's (colour at 0..3)
@@ -23,8 +28,8 @@ layout(push_constant, scalar) uniform Push {
     uint stride;
     uint aux;           // the auxiliary colour's first channel
     uint canonical;     // the canonical positions' first channel
-    uint mode;
-    uint _pad;
+    uint _pad0;
+    uint _pad1;
 } pc;
 
 void main() {
@@ -32,7 +37,7 @@ void main() {
     if (i >= pc.n) return;
     float f = pc.face.v[i];
     uint s = i * pc.stride, o = 16u * i;
-    if (pc.mode == 0u) {
+    if (MODE == 0u) {
         for (uint c = 0u; c < 3u; c++) {
             float rgb = pc.features.v[s + c];
             pc.out_.v[o + c] = pc.init.v[3u * i + c] * f;

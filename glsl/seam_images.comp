@@ -5,11 +5,18 @@
 //! mode 1 takes x's cotangent back to the render: b * v_x, added to the auxiliary channels'
 //! cotangent, which the render's backward keeps off the geometry and unpack_features_bwd
 //! hands to the colour (aux_to_color). A pixel, not a (pixel, channel) element, an invocation:
-//! no division by 3 (llvmpipe divides lane by lane) and the boundary loaded once.
+//! no division by 3 (llvmpipe divides lane by lane) and the boundary loaded once. The mode is a
+//! specialization constant (llvmpipe runs both sides of a branch on a push constant, masked);
+//! TEXELS (`seam_images_texels`, where storage loads are lane loops) reads the inputs as texels.
+//! CPU twin: cpu::seam::seam_images.
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_samplerless_texture_functions : require
 #include "common/buffers.glsl"
 
 layout(local_size_x = 256) in;
+
+// 0: the images; 1: the cotangent.
+layout(constant_id = 0) const uint MODE = 0u;
 
 layout(push_constant, scalar) uniform Push {
     F32In  image;       // [H,W,stride] f32 the render's features
@@ -21,20 +28,33 @@ layout(push_constant, scalar) uniform Push {
     uint pixels;
     uint stride;
     uint aux;           // the auxiliary colour's first channel (colour: 0)
-    uint mode;
+    uint _pad;
 } pc;
+
+#ifdef TEXELS
+layout(set = 0, binding = 0) uniform textureBuffer image_t;      // [H,W,stride] f32
+layout(set = 0, binding = 1) uniform textureBuffer boundary_t;   // [H,W] f32
+layout(set = 0, binding = 2) uniform textureBuffer vx_t;         // [H,W,3] f32 (mode 0: never read)
+float image_at(uint i) { return texelFetch(image_t, int(i)).x; }
+float boundary_at(uint i) { return texelFetch(boundary_t, int(i)).x; }
+float vx_at(uint i) { return texelFetch(vx_t, int(i)).x; }
+#else
+float image_at(uint i) { return pc.image.v[i]; }
+float boundary_at(uint i) { return pc.boundary.v[i]; }
+float vx_at(uint i) { return pc.v_x.v[i]; }
+#endif
 
 void main() {
     uint p = flat_workgroup() * 256u + gl_LocalInvocationID.x;
     if (p >= pc.pixels) return;
-    float b = pc.boundary.v[p];
+    float b = boundary_at(p);
     uint at = p * pc.stride;
     [[unroll]] for (uint c = 0u; c < 3u; c++) {
-        if (pc.mode == 0u) {
-            pc.x.v[3u * p + c] = pc.image.v[at + c] * b;
-            pc.y.v[3u * p + c] = pc.image.v[at + pc.aux + c] * b;
+        if (MODE == 0u) {
+            pc.x.v[3u * p + c] = image_at(at + c) * b;
+            pc.y.v[3u * p + c] = image_at(at + pc.aux + c) * b;
         } else {
-            pc.v_image.v[at + pc.aux + c] += b * pc.v_x.v[3u * p + c];
+            pc.v_image.v[at + pc.aux + c] += b * vx_at(3u * p + c);
         }
     }
 }

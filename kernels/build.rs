@@ -32,6 +32,7 @@ const VARIANTS: &[(&str, &str, &str)] = &[
     ("isect_gaussians", "isect_gaussians_texels", "TEXELS"),
     ("tile_ranges", "tile_ranges_texels", "TEXELS"),
     ("composite_over", "composite_over_texels", "TEXELS"),
+    ("seam_images", "seam_images_texels", "TEXELS"),
     ("project_bwd", "project_bwd_texels", "TEXELS"),
     ("adam_step", "adam_step_texels", "TEXELS"),
     ("add_vectors", "add_vectors_texels", "TEXELS"),

@@ -4,6 +4,7 @@
 //! channels).
 use persona_engine::kernels::cpu::seam::{dilation_radius, seam_boundary, seam_images, sobel_magnitude};
 use persona_engine::kernels::{SeamDilatePush, SeamEdgesPush, SeamImagesPush};
+use persona_engine::device::Texels;
 use persona_engine::Buffer;
 use persona_tests::{assert_clean, device, Rng};
 
@@ -98,24 +99,33 @@ fn seam_images_match_their_twin() {
     let v_x: Vec<f32> = (0..3 * px).map(|_| rng.range(-1.0, 1.0) as f32).collect();
     let v0: Vec<f32> = (0..px * STRIDE).map(|_| rng.range(-1.0, 1.0) as f32).collect();
     let b = |name: &str, v: &[f32]| Buffer::from_slice(&dev, name, v).unwrap();
-    let (bi, bb, bvx, bv) = (b("image", &image), b("boundary", &boundary), b("v_x", &v_x), b("v_image", &v0));
-    let (x, y) = (Buffer::new(&dev, "x", 12 * px as u64).unwrap(), Buffer::new(&dev, "y", 12 * px as u64).unwrap());
-    let mut rec = dev.recorder().unwrap();
-    for mode in [0u32, 1] {
-        let push = SeamImagesPush { image: bi.gpu(), boundary: bb.gpu(), v_x: bvx.gpu(), x: x.gpu(), y: y.gpu(), v_image: bv.gpu(), pixels: px as u32, stride: STRIDE as u32, aux: 10, mode };
-        rec.dispatch(&push, 3 * px as u64).unwrap();
-    }
-    rec.submit().unwrap();
     let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
     let (wx, wy) = seam_images(&f64s(&image), STRIDE, 10, &f64s(&boundary));
-    let gx: Vec<f32> = x.read_vec(&dev, 3 * px).unwrap();
-    let gy: Vec<f32> = y.read_vec(&dev, 3 * px).unwrap();
-    assert!(gx.iter().zip(&wx).all(|(a, b)| *a as f64 == *b) && gy.iter().zip(&wy).all(|(a, b)| *a as f64 == *b), "x and y");
-    let got: Vec<f32> = bv.read_vec(&dev, px * STRIDE).unwrap();
-    for p in 0..px {
-        for c in 0..STRIDE {
-            let add = if (10..13).contains(&c) { boundary[p] * v_x[3 * p + c - 10] } else { 0.0 };
-            assert_eq!(got[p * STRIDE + c], v0[p * STRIDE + c] + add, "pixel {p} channel {c}");
+    // The storage kernel and the texel one (a CPU device's where storage loads are lane loops).
+    for texels in [false, true] {
+        let (bi, bb, bvx, bv) = (b("image", &image), b("boundary", &boundary), b("v_x", &v_x), b("v_image", &v0));
+        let (x, y) = (Buffer::new(&dev, "x", 12 * px as u64).unwrap(), Buffer::new(&dev, "y", 12 * px as u64).unwrap());
+        let mut rec = dev.recorder().unwrap();
+        for mode in [0u32, 1] {
+            let push = SeamImagesPush { image: bi.gpu(), boundary: bb.gpu(), v_x: bvx.gpu(), x: x.gpu(), y: y.gpu(), v_image: bv.gpu(), pixels: px as u32, stride: STRIDE as u32, aux: 10, _pad: 0 };
+            let spec = persona_engine::kernels::SeamImagesSpec { mode };
+            if texels {
+                let t = [Texels::floats(&bi), Texels::floats(&bb), Texels::floats(&bvx)];
+                rec.dispatch_texels(&persona_engine::kernels::SEAM_IMAGES_TEXELS, &push, &spec, &t, px as u64).unwrap();
+            } else {
+                rec.dispatch_spec(&push, &spec, px as u64).unwrap();
+            }
+        }
+        rec.submit().unwrap();
+        let gx: Vec<f32> = x.read_vec(&dev, 3 * px).unwrap();
+        let gy: Vec<f32> = y.read_vec(&dev, 3 * px).unwrap();
+        assert!(gx.iter().zip(&wx).all(|(a, b)| *a as f64 == *b) && gy.iter().zip(&wy).all(|(a, b)| *a as f64 == *b), "texels={texels}: x and y");
+        let got: Vec<f32> = bv.read_vec(&dev, px * STRIDE).unwrap();
+        for p in 0..px {
+            for c in 0..STRIDE {
+                let add = if (10..13).contains(&c) { boundary[p] * v_x[3 * p + c - 10] } else { 0.0 };
+                assert_eq!(got[p * STRIDE + c], v0[p * STRIDE + c] + add, "texels={texels}: pixel {p} channel {c}");
+            }
         }
     }
     assert_clean(&dev);
@@ -125,7 +135,6 @@ fn seam_images_match_their_twin() {
 fn composite_over_matches_its_twin() {
     use persona_engine::kernels::cpu::seam::composite_over;
     use persona_engine::kernels::{CompositeOverPush, CompositeOverSpec};
-    use persona_engine::device::Texels;
     let dev = device();
     let mut rng = Rng::new(7);
     let px = 29 * 31;
@@ -199,8 +208,8 @@ fn face_features_match_their_twin() {
     let out = Buffer::new(&dev, "out", (n * FACE_CHANNELS * 4) as u64).unwrap();
     let mut rec = dev.recorder().unwrap();
     for mode in [0u32, 1] {
-        let push = FaceFeaturesPush { features: bf.gpu(), face: bface.gpu(), init: binit.gpu(), v_face: bv.gpu(), out_: out.gpu(), v_features: bv0.gpu(), n: n as u32, stride: STRIDE as u32, aux: AUX as u32, canonical: CANONICAL as u32, mode, _pad: 0 };
-        rec.dispatch(&push, n as u64).unwrap();
+        let push = FaceFeaturesPush { features: bf.gpu(), face: bface.gpu(), init: binit.gpu(), v_face: bv.gpu(), out_: out.gpu(), v_features: bv0.gpu(), n: n as u32, stride: STRIDE as u32, aux: AUX as u32, canonical: CANONICAL as u32, _pad0: 0, _pad1: 0 };
+        rec.dispatch_spec(&push, &persona_engine::kernels::FaceFeaturesSpec { mode }, n as u64).unwrap();
     }
     rec.submit().unwrap();
     let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
@@ -246,8 +255,8 @@ fn face_composite_matches_its_twin() {
         let (x, y, m, v_r) = (Buffer::new(&dev, "x", (4 * k * px) as u64).unwrap(), Buffer::new(&dev, "y", 12 * px as u64).unwrap(), Buffer::new(&dev, "m", 4 * px as u64).unwrap(), Buffer::new(&dev, "v_render", (4 * stride * px) as u64).unwrap());
         let mut rec = dev.recorder().unwrap();
         for mode in [0u32, 1] {
-            let push = FaceCompositePush { render: br.gpu(), bg: bb.gpu(), boundary: bbd.gpu(), v_x: bvx.gpu(), v_m: bvm.gpu(), x: x.gpu(), y: y.gpu(), m: m.gpu(), v_render: v_r.gpu(), pixels: px as u32, stride: stride as u32, full: full as u32, mode };
-            rec.dispatch(&push, px as u64).unwrap();
+            let push = FaceCompositePush { render: br.gpu(), bg: bb.gpu(), boundary: bbd.gpu(), v_x: bvx.gpu(), v_m: bvm.gpu(), x: x.gpu(), y: y.gpu(), m: m.gpu(), v_render: v_r.gpu(), pixels: px as u32, stride: stride as u32, full: full as u32, _pad: 0 };
+            rec.dispatch_spec(&push, &persona_engine::kernels::FaceCompositeSpec { mode }, px as u64).unwrap();
         }
         rec.submit().unwrap();
         let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();

@@ -23,7 +23,7 @@ use crate::device::{Buffer, Device, Recorder, StageTimes};
 use crate::scene::{Camera, RenderSettings};
 use crate::Result;
 use persona_kernels::cpu::features::{FACE_CHANNELS, FACE_GEOMETRY_CHANNELS};
-use persona_kernels::{FaceCompositePush, FaceFeaturesPush, ImageView};
+use persona_kernels::{FaceCompositePush, FaceCompositeSpec, FaceFeaturesPush, FaceFeaturesSpec, ImageView};
 use std::collections::HashMap;
 
 /// The terms' weights and the patch's seam settings.
@@ -173,12 +173,12 @@ impl FaceTerms {
         let fwd = self.geo_renderer.record_frame(rec, &self.geo, cam, &RenderSettings::persona(4))?;
         let px = w * h;
         let image = &s.target;
-        let push = |mode: u32| FaceCompositePush { render: fwd.features.gpu(), bg: image.gpu(), boundary: image.gpu(), v_x: s.cot_x.features.gpu(), v_m: s.cot_x.alpha.gpu(), x: s.x.gpu(), y: s.x.gpu(), m: s.m.gpu(), v_render: s.cot.features.gpu(), pixels: px, stride: 4, full: 0, mode };
+        let push = FaceCompositePush { render: fwd.features.gpu(), bg: image.gpu(), boundary: image.gpu(), v_x: s.cot_x.features.gpu(), v_m: s.cot_x.alpha.gpu(), x: s.x.gpu(), y: s.x.gpu(), m: s.m.gpu(), v_render: s.cot.features.gpu(), pixels: px, stride: 4, full: 0, _pad: 0 };
         rec.stage("face_composite");
-        rec.dispatch(&push(0), px as u64)?;
+        rec.dispatch_spec(&push, &FaceCompositeSpec { mode: 0 }, px as u64)?;
         s.loss.record_images(rec, &Images { width: w, height: h, channels: 3, features: &s.x, alpha: &s.m, depth: &s.m }, &s.cot_x)?;
         rec.stage("face_composite");
-        rec.dispatch(&push(1), px as u64)?;
+        rec.dispatch_spec(&push, &FaceCompositeSpec { mode: 1 }, px as u64)?;
         rec.fill(&s.cot.alpha, 0);
         rec.fill(&s.cot.depth, 0);
         self.geo_renderer.record_backward(rec, &fwd, &self.geo, &s.cot, &mut self.geo_grads, deterministic)?;
@@ -201,7 +201,7 @@ impl FaceTerms {
         self.patch_size(w, h)?;
         let n = self.patch.n;
         rec.stage("face_features");
-        let pack = |mode: u32| FaceFeaturesPush {
+        let pack = FaceFeaturesPush {
             features: self.base_features.gpu(),
             face: self.face.gpu(),
             init: self.init.gpu(),
@@ -212,11 +212,10 @@ impl FaceTerms {
             stride: self.base_channels,
             aux: self.aux,
             canonical: self.canonical,
-            mode,
-            _pad: 0,
+            _pad0: 0,
+            _pad1: 0,
         };
-        let (pack, unpack) = (pack(0), pack(1));
-        rec.dispatch(&pack, n as u64)?;
+        rec.dispatch_spec(&pack, &FaceFeaturesSpec { mode: 0 }, n as u64)?;
         let fwd = self.patch_renderer.record_frame(rec, &self.patch, cam, &RenderSettings::persona(FACE_CHANNELS))?;
         let s = &self.patch_sizes[&(w, h)];
         let boundary = match (&s.seams, &self.weights.seams) {
@@ -231,9 +230,9 @@ impl FaceTerms {
             }
         };
         let px = w * h;
-        let push = |mode: u32| FaceCompositePush { render: fwd.features.gpu(), bg: s.target.gpu(), boundary: boundary.gpu(), v_x: s.cot_x.features.gpu(), v_m: s.cot_x.alpha.gpu(), x: s.x.gpu(), y: s.y.gpu(), m: s.m.gpu(), v_render: s.cot.features.gpu(), pixels: px, stride: FACE_CHANNELS as u32, full: 1, mode };
+        let push = FaceCompositePush { render: fwd.features.gpu(), bg: s.target.gpu(), boundary: boundary.gpu(), v_x: s.cot_x.features.gpu(), v_m: s.cot_x.alpha.gpu(), x: s.x.gpu(), y: s.y.gpu(), m: s.m.gpu(), v_render: s.cot.features.gpu(), pixels: px, stride: FACE_CHANNELS as u32, full: 1, _pad: 0 };
         rec.stage("face_composite");
-        rec.dispatch(&push(0), px as u64)?;
+        rec.dispatch_spec(&push, &FaceCompositeSpec { mode: 0 }, px as u64)?;
         s.loss.record_images(rec, &Images { width: w, height: h, channels: 9, features: &s.x, alpha: &s.m, depth: &s.m }, &s.cot_x)?;
         if let Some(lp) = &s.lpips {
             // ImgLoss's LPIPS, scaled by the seam weights' mean as the release's broadcast does.
@@ -247,13 +246,13 @@ impl FaceTerms {
             }
         }
         rec.stage("face_composite");
-        rec.dispatch(&push(1), px as u64)?;
+        rec.dispatch_spec(&push, &FaceCompositeSpec { mode: 1 }, px as u64)?;
         rec.fill(&s.cot.alpha, 0);
         rec.fill(&s.cot.depth, 0);
         self.patch_renderer.record_backward(rec, &fwd, &self.patch, &s.cot, &mut self.patch_grads, deterministic)?;
         add_geometry(rec, &self.patch_grads, grads)?;
         rec.stage("face_features");
-        rec.dispatch(&unpack, n as u64)?;
+        rec.dispatch_spec(&pack, &FaceFeaturesSpec { mode: 1 }, n as u64)?;
         Ok(fwd)
     }
 

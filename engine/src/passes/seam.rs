@@ -12,10 +12,10 @@ use super::lpips::Lpips;
 use super::part_mask::{record_mesh_mask, MeshMaskScratch};
 use super::render::Forward;
 use super::render_bwd::Cotangents;
-use crate::device::{Buffer, Device, Recorder};
+use crate::device::{Buffer, Device, Recorder, Texels};
 use crate::scene::Camera;
 use crate::Result;
-use persona_kernels::{ImageView, SeamDilatePush, SeamEdgesPush, SeamImagesPush};
+use persona_kernels::{ImageView, SeamDilatePush, SeamEdgesPush, SeamImagesPush, SeamImagesSpec};
 
 /// The seam map's constants (the release's `boundary_thr`, `img_kernel_ratio`, the image
 /// weight on a seam) and where the training render keeps the maps.
@@ -144,15 +144,17 @@ impl Seams {
     pub fn record_term(&self, rec: &mut Recorder, fwd: &Forward, cot: &Cotangents, s: &SeamSettings, lpips: Option<(&Lpips, f32)>) -> Result<()> {
         rec.stage("seam_images");
         let px = self.width * self.height;
-        let images = |mode: u32| SeamImagesPush { image: fwd.features.gpu(), boundary: self.boundary.gpu(), v_x: self.cot.features.gpu(), x: self.x.gpu(), y: self.y.gpu(), v_image: cot.features.gpu(), pixels: px, stride: fwd.channels, aux: s.aux, mode };
-        rec.dispatch(&images(0), px as u64)?;
+        let images = SeamImagesPush { image: fwd.features.gpu(), boundary: self.boundary.gpu(), v_x: self.cot.features.gpu(), x: self.x.gpu(), y: self.y.gpu(), v_image: cot.features.gpu(), pixels: px, stride: fwd.channels, aux: s.aux, _pad: 0 };
+        // Texels where storage loads are lane loops (Mesa 22.3); mode 0 never reads v_x.
+        let texels = [Texels::floats(&fwd.features), Texels::floats(&self.boundary), Texels::floats(&self.cot.features)];
+        rec.dispatch_lane_texels_spec(&persona_kernels::SEAM_IMAGES_TEXELS, &images, &SeamImagesSpec { mode: 0 }, &texels, px as u64)?;
         let img = Images { width: self.width, height: self.height, channels: 3, features: &self.x, alpha: &self.boundary, depth: &self.boundary };
         self.loss.record_images(rec, &img, &self.cot)?;
         if let Some((lp, wt)) = lpips {
             lp.record(rec, &self.x, ImageView { stride: 3, offset: 0, channels: 3, pixels: px }, &self.y, Some((&self.cot.features, wt)))?;
         }
         rec.stage("seam_images");
-        rec.dispatch(&images(1), px as u64)
+        rec.dispatch_lane_texels_spec(&persona_kernels::SEAM_IMAGES_TEXELS, &images, &SeamImagesSpec { mode: 1 }, &texels, px as u64)
     }
 
     /// The last step's seam term (0.8 L1 + 0.2 (1 - SSIM), weighted; LPIPS not included).
