@@ -139,9 +139,7 @@ fn random_scenes() -> Vec<RandomCase> {
     // A sparse scene: the Gaussians left of x = -0.6 only, so that most tiles hold no splat,
     // over a grey background (a CPU device's rasterizers then take only the tiles with splats).
     let (g, cam) = random_scene(&mut rng, SceneKind { n: 200, channels: 3, width: 112, height: 80, edge_cases: false, rotated: false });
-    let keep: Vec<usize> = (0..g.sigmas.len()).filter(|&i| g.means[3 * i] < -0.6).collect();
-    let pick = |v: &[f32], w: usize| keep.iter().flat_map(|&i| v[w * i..w * i + w].to_vec()).collect::<Vec<f32>>();
-    let g = persona_engine::Gaussians { channels: 3, means: pick(&g.means, 3), sigmas: pick(&g.sigmas, 1), opacities: pick(&g.opacities, 1), features: pick(&g.features, 3) };
+    let g = persona_tests::left_of(&g, -0.6);
     let s = persona_engine::RenderSettings { background: vec![0.4; 3], ..persona_engine::RenderSettings::persona(3) };
     cases.push(random_case(g, cam, s, 3, false, &mut rng));
     cases
@@ -231,14 +229,7 @@ fn detached_channels_match(dev: Device) {
         assert!(rel_err_norm(&want.features, &plain.features) < 1e-12, "their features' gradient is unchanged");
         assert!(rel_err_norm(&want.means, &plain.means) > 1e-3, "the case has detached cotangents that would move the geometry");
         let bg_buf = Buffer::from_slice(&dev, "bg", &bg_image).unwrap();
-        let fwd = loop {
-            let mut rec = dev.recorder().unwrap();
-            let mut f = renderer.record_frame_over(&mut rec, &gpu, &cam, &s, per_pixel.then_some(&bg_buf)).unwrap();
-            let t = rec.submit().unwrap();
-            if renderer.finish(&mut f, t).unwrap() {
-                break f;
-            }
-        };
+        let fwd = persona_tests::frame_over(&dev, &mut renderer, &gpu, &cam, &s, per_pixel.then_some(&bg_buf));
         let img = fwd.images().unwrap();
         let ref_img = render_over(&view, &g.means, &g.sigmas, &g.opacities, &g.features, channels, &s.background, bg);
         let e = rel_err_norm(&to64(&img.features), &ref_img.features);

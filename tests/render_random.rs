@@ -88,11 +88,9 @@ fn sparse_scenes_fill_their_empty_tiles() {
         let mut renderer = Renderer::new(&dev).unwrap();
         let mut rng = Rng::new(77);
         let channels = 4usize;
-        let (mut g, cam) = random_scene(&mut rng, SceneKind { n: 120, channels, width: 160, height: 112, edge_cases: false, rotated: false });
+        let (g, cam) = random_scene(&mut rng, SceneKind { n: 120, channels, width: 160, height: 112, edge_cases: false, rotated: false });
         // Only the Gaussians left of x = -0.6 (about the frame's first 40 columns).
-        let keep: Vec<usize> = (0..g.sigmas.len()).filter(|&i| g.means[3 * i] < -0.6).collect();
-        let pick = |v: &[f32], w: usize| keep.iter().flat_map(|&i| v[w * i..w * i + w].to_vec()).collect::<Vec<f32>>();
-        g = persona_engine::Gaussians { channels, means: pick(&g.means, 3), sigmas: pick(&g.sigmas, 1), opacities: pick(&g.opacities, 1), features: pick(&g.features, channels) };
+        let g = persona_tests::left_of(&g, -0.6);
         let gpu = GpuGaussians::upload(&dev, &g).unwrap();
         let px = (cam.width * cam.height) as usize;
         let bg_image: Vec<f32> = (0..px * channels).map(|_| rng.range(-1.0, 1.0) as f32).collect();
@@ -104,14 +102,7 @@ fn sparse_scenes_fill_their_empty_tiles() {
             let lists = tile_lists(&view, &project_all(&view, &g.means, &g.sigmas, &g.opacities));
             let empty = lists.iter().filter(|l| l.is_empty()).count();
             assert!(empty > lists.len() / 2 && empty < lists.len(), "{name}: {empty} of {} tiles empty", lists.len());
-            let fwd = loop {
-                let mut rec = dev.recorder().unwrap();
-                let mut f = renderer.record_frame_over(&mut rec, &gpu, &cam, &s, per_pixel.then_some(&bg_buf)).unwrap();
-                let t = rec.submit().unwrap();
-                if renderer.finish(&mut f, t).unwrap() {
-                    break f;
-                }
-            };
+            let fwd = persona_tests::frame_over(&dev, &mut renderer, &gpu, &cam, &s, per_pixel.then_some(&bg_buf));
             let what = format!("gpu_layouts={gpu_layouts} {name}");
             let listed = dev.info().cpu_layouts && name != "unequal";
             assert_eq!(fwd.tile_list.is_some(), listed, "{what}: the tile list taken");

@@ -238,6 +238,27 @@ pub fn rel_err_norm(a: &[f64], b: &[f64]) -> f64 {
     if den == 0.0 { num } else { num / den }
 }
 
+/// The Gaussians of `g` whose mean's x is below `x` (a sparse scene: with the random scenes'
+/// camera, x < -0.6 keeps the frame's left quarter, most tiles then empty).
+pub fn left_of(g: &Gaussians, x: f32) -> Gaussians {
+    let keep: Vec<usize> = (0..g.sigmas.len()).filter(|&i| g.means[3 * i] < x).collect();
+    let pick = |v: &[f32], w: usize| keep.iter().flat_map(|&i| v[w * i..w * i + w].to_vec()).collect::<Vec<f32>>();
+    Gaussians { channels: g.channels, means: pick(&g.means, 3), sigmas: pick(&g.sigmas, 1), opacities: pick(&g.opacities, 1), features: pick(&g.features, g.channels) }
+}
+
+/// A complete frame of `g` over the settings' background or a per-pixel one (recorded again
+/// after an overflow, as `Renderer::render` does).
+pub fn frame_over(dev: &Device, renderer: &mut persona_engine::Renderer, g: &persona_engine::GpuGaussians, cam: &Camera, s: &RenderSettings, background: Option<&persona_engine::Buffer>) -> persona_engine::Forward {
+    loop {
+        let mut rec = dev.recorder().unwrap();
+        let mut f = renderer.record_frame_over(&mut rec, g, cam, s, background).unwrap();
+        let t = rec.submit().unwrap();
+        if renderer.finish(&mut f, t).unwrap() {
+            return f;
+        }
+    }
+}
+
 /// Gaussians with identical parameters at the same depth: the renderer orders them by index
 /// (conventions.md), gsplat's sort leaves their order open, so only their summed gradient is
 /// comparable. Returns, per Gaussian, the first index of its group.
