@@ -128,3 +128,43 @@ fn sparse_scenes_fill_their_empty_tiles() {
         assert_clean(&dev);
     }
 }
+
+/// `tile_list` alone against its twin: 1,000 tiles (several workgroups, a last partial
+/// subgroup), a third of them empty, through the plain dispatch and through the texel one with
+/// no texel buffers (a kernel without descriptors pushes none).
+#[test]
+fn tile_list_matches_its_twin() {
+    use persona_engine::kernels::cpu::render::tile_list;
+    use persona_engine::kernels::{TileListPush, TILE_LIST};
+    let dev = device();
+    let mut rng = Rng::new(3);
+    let tiles = 1000u32;
+    let mut ranges = Vec::new();
+    let mut at = 0u32;
+    for _ in 0..tiles {
+        let n = if rng.f64() < 0.33 { 0 } else { 1 + (rng.f64() * 5.0) as u32 };
+        ranges.extend([at, at + n]);
+        at += n;
+    }
+    let want = tile_list(&ranges);
+    assert!(want.len() > 500 && want.len() < 800);
+    let bufs = persona_engine::Buffer::from_slice(&dev, "ranges", &ranges).unwrap();
+    for texel_path in [false, true] {
+        let list = persona_engine::Buffer::new(&dev, "list", 4 * tiles as u64).unwrap();
+        let args = persona_engine::Buffer::from_slice(&dev, "args", &[0u32, 1, 1]).unwrap();
+        let push = TileListPush { tile_ranges: bufs.gpu(), list: list.gpu(), args: args.gpu(), tiles, _pad: 0 };
+        let mut rec = dev.recorder().unwrap();
+        if texel_path {
+            rec.dispatch_texels(&TILE_LIST, &push, &Default::default(), &[], tiles as u64).unwrap();
+        } else {
+            rec.dispatch(&push, tiles as u64).unwrap();
+        }
+        rec.submit().unwrap();
+        let n = args.read_vec::<u32>(&dev, 3).unwrap();
+        assert_eq!(n, vec![want.len() as u32, 1, 1], "texel_path={texel_path}: the dispatch's counts");
+        let mut got = list.read_vec::<u32>(&dev, want.len()).unwrap();
+        got.sort();
+        assert_eq!(got, want, "texel_path={texel_path}: the listed tiles");
+    }
+    assert_clean(&dev);
+}

@@ -327,11 +327,15 @@ impl Recorder {
             vk::WriteDescriptorSet::default().dst_binding(at + i as u32).descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER).texel_buffer_view(v)
         }));
         let pd = &self.shared.push_descriptor;
-        // SAFETY: recording state; the layout's set 0 was created for push descriptors with
-        // these bindings, and the buffers (and with them the views) outlive the submission:
-        // the caller holds the uniform buffers, this recording keeps the texel buffers.
-        unsafe {
-            pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
+        // A kernel without descriptors pushes none (an empty push is invalid, and lavapipe
+        // crashed on one).
+        if !writes.is_empty() {
+            // SAFETY: recording state; the layout's set 0 was created for push descriptors with
+            // these bindings, and the buffers (and with them the views) outlive the submission:
+            // the caller holds the uniform buffers, this recording keeps the texel buffers.
+            unsafe {
+                pd.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, p.layout, 0, &writes);
+            }
         }
         match launch {
             // SAFETY: recording state with the pipeline and its descriptors bound.
