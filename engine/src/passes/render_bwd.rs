@@ -164,25 +164,14 @@ impl Renderer {
             let spec = RasterizeBwdBlocksSpec { channels: c, geometry_channels: spec.geometry_channels, feat_texel: spec.feat_texel, broadcast: rec.broadcasts_gather(), cotangent_channels: spec.cotangent_channels, depth_cotangent };
             let kernel = if atomics { &k::RASTERIZE_BWD_BLOCKS } else { &k::RASTERIZE_BWD_BLOCKS_CAS };
             let texels = [Texels::u32s(isects), Texels::vec4s(splats), feat_texels];
-            // The tiles the forward rasterized (an empty tile adds no gradient).
-            match &fwd.tile_list {
-                Some((_, args)) => rec.dispatch_indirect_texels(kernel, &blocks, &spec, &texels, args, 0)?,
-                None => rec.dispatch_texels(kernel, &blocks, &spec, &texels, (w, h))?,
-            }
+            dispatch_tiles(rec, fwd, kernel, &blocks, &spec, &texels)?;
         } else if wide {
             // The wide build serves the deterministic mode only (it has no atomics).
             let texels = [Texels::u32s(isects), Texels::u32s(emits), Texels::vec4s(splats), feat_texels];
-            // The tiles the forward rasterized, as the blocks backward.
-            match &fwd.tile_list {
-                Some((_, args)) => rec.dispatch_indirect_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, args, 0)?,
-                None => rec.dispatch_texels(&k::RASTERIZE_BWD_WIDE, &push, &spec, &texels, (w, h))?,
-            }
+            dispatch_tiles(rec, fwd, &k::RASTERIZE_BWD_WIDE, &push, &spec, &texels)?;
         } else {
             let kernel = if atomics { &k::RASTERIZE_BWD } else { &k::RASTERIZE_BWD_CAS };
-            // Every tile (this layout serves lists past the texel limit, whose forward may
-            // still have taken a tile list: an empty tile adds nothing).
-            let push = RasterizeBwdPush { tile_list: Default::default(), ..push };
-            rec.dispatch_kernel(kernel, &push, &spec, (w, h))?;
+            dispatch_tiles(rec, fwd, kernel, &push, &spec, &[])?;
         }
         if deterministic {
             rec.stage("accumulate_isects");
@@ -227,5 +216,14 @@ impl Renderer {
         self.record_backward(&mut rec, fwd, g, cot, grads, deterministic)?;
         rec.submit()?;
         Ok(())
+    }
+}
+
+/// Dispatches a backward rasterizer over the tiles the forward rasterized: its tile list's
+/// indirect dispatch where it took one (an empty tile adds no gradient), else every tile.
+fn dispatch_tiles<P: persona_kernels::Push>(rec: &mut Recorder, fwd: &Forward, kernel: &k::Kernel, push: &P, spec: &P::Spec, texels: &[Texels]) -> Result<()> {
+    match &fwd.tile_list {
+        Some((_, args)) => rec.dispatch_indirect_texels(kernel, push, spec, texels, args, 0),
+        None => rec.dispatch_texels(kernel, push, spec, texels, (fwd.width, fwd.height)),
     }
 }
